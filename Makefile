@@ -1,0 +1,62 @@
+# Allegro Hand V4 grasp-stiffness control (CDS/CMS). `make test` is the one command a new user
+# types: it installs what is missing, builds, and runs every test (unit tests natively, SocketCAN
+# tests inside the vcan rig in one guest boot).
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := help
+
+PYTHON     ?= python3
+VENV       := .venv
+VPY        := $(VENV)/bin/python
+BUILD      := build
+BUILD_TYPE ?= Release
+# `make build SANITIZE=address,undefined` builds a Debug + sanitizer tree in build/firmware-san
+SANITIZE   ?=
+ifeq ($(SANITIZE),)
+FW_BUILD   := $(BUILD)/firmware
+FW_FLAGS   := -DCMAKE_BUILD_TYPE=$(BUILD_TYPE)
+else
+FW_BUILD   := $(BUILD)/firmware-san
+FW_FLAGS   := -DCMAKE_BUILD_TYPE=Debug -DALLEGRO_SANITIZE=$(SANITIZE)
+endif
+LCM_PY     := $(BUILD)/lcm/python
+SETUP_STAMP := $(VENV)/.setup-stamp
+
+.PHONY: help setup build test test-unit test-rig clean
+
+help:
+	@echo "make test    set up (Debian packages, .venv), build, run all tests"
+	@echo "make setup   install missing Debian packages (tools/setup/debian-packages.txt), create .venv"
+	@echo "make build   build firmware/ (CMake + Ninja, $(BUILD_TYPE), -Werror) and the LCM Python types"
+	@echo "             SANITIZE=address,undefined for a Debug + sanitizer build in build/firmware-san"
+	@echo "make clean   remove build/ (keeps .venv and the rig's cached guest kernel)"
+
+setup: $(SETUP_STAMP)
+
+$(SETUP_STAMP): pyproject.toml tools/setup/debian-packages.txt
+	tools/setup/install-debian-packages.sh
+	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
+	$(VPY) -m pip install -q --upgrade pip
+	$(VPY) -m pip install -q -e '.[test]'
+	# lcm-gen'd Python types live in build/ (generated, never committed); make them importable
+	echo "$(CURDIR)/$(LCM_PY)" > "$$($(VPY) -c 'import sysconfig;print(sysconfig.get_paths()["purelib"])')/allegro_lcm_generated.pth"
+	touch $@
+
+build: setup
+	rm -rf $(LCM_PY) && mkdir -p $(LCM_PY)
+	$(VENV)/bin/lcm-gen --python --ppath $(LCM_PY) protocol/lcm/*.lcm
+	cmake -S firmware -B $(FW_BUILD) -G Ninja $(FW_FLAGS) -DALLEGRO_STRICT=ON \
+	  -DCMAKE_PREFIX_PATH="$$($(VPY) -c 'import sysconfig;print(sysconfig.get_paths()["purelib"])')" >/dev/null
+	cmake --build $(FW_BUILD)
+
+test: build test-unit test-rig
+
+test-unit: build
+	ctest --test-dir $(FW_BUILD) --output-on-failure
+	$(VENV)/bin/allegro-rig --netns -- $(VPY) -m pytest -q -m "not rig"
+
+test-rig: build
+	$(VENV)/bin/allegro-rig -- $(VPY) -m pytest -q -m rig
+
+clean:
+	rm -rf $(BUILD)

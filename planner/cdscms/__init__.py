@@ -1,0 +1,1 @@
+"""CDS/CMS grasp-stiffness planner: grasp model, optimisation, experiments."""
