@@ -40,6 +40,8 @@ $(SETUP_STAMP): pyproject.toml tools/setup/debian-packages.txt
 	$(VPY) -m pip install -q -e '.[test]'
 	# lcm-gen'd Python types live in build/ (generated, never committed); make them importable
 	echo "$(CURDIR)/$(LCM_PY)" > "$$($(VPY) -c 'import sysconfig;print(sysconfig.get_paths()["purelib"])')/allegro_lcm_generated.pth"
+	# guest kernel + initramfs for the vcan rig (cached; does nothing where the kernel has CAN)
+	$(VENV)/bin/allegro-rig --prepare
 	touch $@
 
 build: setup
