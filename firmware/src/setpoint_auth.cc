@@ -1,0 +1,259 @@
+#include "setpoint_auth.h"
+
+#include <openssl/core_names.h>
+#include <openssl/crypto.h>
+#include <openssl/evp.h>
+#include <openssl/params.h>
+
+#include <algorithm>
+#include <charconv>
+#include <numeric>
+
+namespace allegro::auth {
+namespace {
+
+// big-endian stores of the MAC header fields
+template <typename T>
+std::uint8_t* PutBigEndian(std::uint8_t* out, T value) {
+  using U = std::make_unsigned_t<T>;
+  const U u = static_cast<U>(value);
+  for (std::size_t i = 0; i < sizeof(T); ++i) {
+    out[i] = static_cast<std::uint8_t>(u >> (8 * (sizeof(T) - 1 - i)));
+  }
+  return out + sizeof(T);
+}
+
+// HMAC with SHA-256, the only MAC this module uses
+EVP_MAC_CTX* NewKeyedContext(std::span<const std::uint8_t> secret) {
+  EVP_MAC* mac = EVP_MAC_fetch(nullptr, "HMAC", nullptr);
+  if (mac == nullptr) return nullptr;
+  EVP_MAC_CTX* ctx = EVP_MAC_CTX_new(mac);
+  EVP_MAC_free(mac);  // the context keeps its own reference
+  if (ctx == nullptr) return nullptr;
+  char digest[] = "SHA256";
+  const OSSL_PARAM params[] = {OSSL_PARAM_construct_utf8_string(OSSL_MAC_PARAM_DIGEST, digest, 0),
+                               OSSL_PARAM_construct_end()};
+  if (EVP_MAC_init(ctx, secret.data(), secret.size(), params) != 1) {
+    EVP_MAC_CTX_free(ctx);
+    return nullptr;
+  }
+  return ctx;
+}
+
+// header + payload through an already keyed context (re-initialised, same key)
+bool MacWithContext(EVP_MAC_CTX* ctx, bool reinit, std::span<const std::uint8_t> header,
+                    std::span<const std::uint8_t> payload, std::span<std::uint8_t, kMacBytes> out) {
+  std::size_t out_len = 0;
+  if (reinit && EVP_MAC_init(ctx, nullptr, 0, nullptr) != 1) return false;
+  if (EVP_MAC_update(ctx, header.data(), header.size()) != 1) return false;
+  if (!payload.empty() && EVP_MAC_update(ctx, payload.data(), payload.size()) != 1) return false;
+  if (EVP_MAC_final(ctx, out.data(), &out_len, out.size()) != 1) return false;
+  return out_len == kMacBytes;
+}
+
+int HexNibble(char c) {
+  if (c >= '0' && c <= '9') return c - '0';
+  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+  return -1;
+}
+
+std::string_view Trim(std::string_view s) {
+  const auto first = s.find_first_not_of(" \t\r");
+  if (first == std::string_view::npos) return {};
+  const auto last = s.find_last_not_of(" \t\r");
+  return s.substr(first, last - first + 1);
+}
+
+bool KeyLengthOk(std::size_t n) { return n >= kMinKeyBytes && n <= kMaxKeyBytes; }
+
+}  // namespace
+
+std::string_view VerdictName(Verdict verdict) {
+  switch (verdict) {
+    case Verdict::kAccepted: return "accepted";
+    case Verdict::kBadVersion: return "bad_version";
+    case Verdict::kUnknownKey: return "unknown_key";
+    case Verdict::kPayloadTooLarge: return "payload_too_large";
+    case Verdict::kStale: return "stale";
+    case Verdict::kFromFuture: return "from_future";
+    case Verdict::kReplayed: return "replayed";
+    case Verdict::kBadMac: return "bad_mac";
+    case Verdict::kCryptoError: return "crypto_error";
+  }
+  return "unknown";
+}
+
+std::array<std::uint8_t, kHeaderBytes> EncodeMacHeader(std::uint8_t version, std::uint32_t key_id,
+                                                       std::int64_t sequence, std::int64_t utime_us,
+                                                       std::uint32_t payload_size) {
+  std::array<std::uint8_t, kHeaderBytes> header{};
+  std::uint8_t* p = std::copy(kDomainTag.begin(), kDomainTag.end(), header.begin());
+  *p++ = version;
+  p = PutBigEndian(p, key_id);
+  p = PutBigEndian(p, sequence);
+  p = PutBigEndian(p, utime_us);
+  PutBigEndian(p, payload_size);
+  return header;
+}
+
+bool HmacSha256(std::span<const std::uint8_t> secret, std::span<const std::uint8_t> data,
+                std::span<std::uint8_t, kMacBytes> mac_out) {
+  EVP_MAC_CTX* ctx = NewKeyedContext(secret);
+  if (ctx == nullptr) return false;
+  const bool ok = MacWithContext(ctx, /*reinit=*/false, data, {}, mac_out);
+  EVP_MAC_CTX_free(ctx);
+  return ok;
+}
+
+bool ComputeMac(std::span<const std::uint8_t> secret, std::uint8_t version, std::uint32_t key_id,
+                std::int64_t sequence, std::int64_t utime_us, std::span<const std::uint8_t> payload,
+                std::span<std::uint8_t, kMacBytes> mac_out) {
+  if (payload.size() > UINT32_MAX) return false;
+  const auto header = EncodeMacHeader(version, key_id, sequence, utime_us,
+                                      static_cast<std::uint32_t>(payload.size()));
+  EVP_MAC_CTX* ctx = NewKeyedContext(secret);
+  if (ctx == nullptr) return false;
+  const bool ok = MacWithContext(ctx, /*reinit=*/false, header, payload, mac_out);
+  EVP_MAC_CTX_free(ctx);
+  return ok;
+}
+
+bool ParseKeyFile(std::string_view text, std::vector<Key>* keys, std::string* error) {
+  keys->clear();
+  int line_no = 0;
+  while (!text.empty()) {
+    const auto eol = text.find('\n');
+    std::string_view line = text.substr(0, eol);
+    text = eol == std::string_view::npos ? std::string_view{} : text.substr(eol + 1);
+    ++line_no;
+    const std::string where = "key file line " + std::to_string(line_no) + ": ";
+    line = Trim(line.substr(0, line.find('#')));
+    if (line.empty()) continue;
+
+    // `<key_id> <hex>`
+    const auto space = line.find_first_of(" \t");
+    if (space == std::string_view::npos) {
+      *error = where + "expected `<key_id> <secret hex>`";
+      return false;
+    }
+    const std::string_view id_text = line.substr(0, space);
+    const std::string_view hex = Trim(line.substr(space));
+    Key key;
+    const auto [ptr, ec] = std::from_chars(id_text.data(), id_text.data() + id_text.size(), key.key_id);
+    if (ec != std::errc{} || ptr != id_text.data() + id_text.size()) {
+      *error = where + "key id `" + std::string(id_text) + "` is not an unsigned 32-bit integer";
+      return false;
+    }
+    if (hex.size() % 2 != 0 || !KeyLengthOk(hex.size() / 2)) {
+      *error = where + "secret must be " + std::to_string(2 * kMinKeyBytes) + ".." +
+               std::to_string(2 * kMaxKeyBytes) + " hex digits, got " + std::to_string(hex.size());
+      return false;
+    }
+    for (std::size_t i = 0; i < hex.size(); i += 2) {
+      const int hi = HexNibble(hex[i]);
+      const int lo = HexNibble(hex[i + 1]);
+      if (hi < 0 || lo < 0) {
+        *error = where + "secret is not hexadecimal";
+        return false;
+      }
+      key.secret.push_back(static_cast<std::uint8_t>(hi * 16 + lo));
+    }
+    const bool duplicate = std::any_of(keys->begin(), keys->end(),
+                                       [&](const Key& k) { return k.key_id == key.key_id; });
+    if (duplicate) {
+      *error = where + "duplicate key id " + std::to_string(key.key_id);
+      return false;
+    }
+    keys->push_back(std::move(key));
+  }
+  if (keys->empty()) {
+    *error = "key file holds no keys";
+    return false;
+  }
+  return true;
+}
+
+std::int64_t Verifier::Counters::rejected() const {
+  return std::accumulate(by_verdict.begin() + 1, by_verdict.end(), std::int64_t{0});
+}
+
+std::unique_ptr<Verifier> Verifier::Create(std::span<const Key> keys, Options options,
+                                           std::string* error) {
+  if (keys.empty() || keys.size() > kMaxKeys) {
+    *error = "need 1.." + std::to_string(kMaxKeys) + " keys, got " + std::to_string(keys.size());
+    return nullptr;
+  }
+  if (options.window_us <= 0) {
+    *error = "auth time window must be > 0 us";
+    return nullptr;
+  }
+  std::unique_ptr<Verifier> verifier(new Verifier(options));
+  for (const Key& key : keys) {
+    if (!KeyLengthOk(key.secret.size())) {
+      *error = "key " + std::to_string(key.key_id) + ": secret must be " +
+               std::to_string(kMinKeyBytes) + ".." + std::to_string(kMaxKeyBytes) + " bytes";
+      return nullptr;
+    }
+    for (std::size_t i = 0; i < verifier->slot_count_; ++i) {
+      if (verifier->slots_[i].key_id == key.key_id) {
+        *error = "duplicate key id " + std::to_string(key.key_id);
+        return nullptr;
+      }
+    }
+    Slot& slot = verifier->slots_[verifier->slot_count_];
+    slot.key_id = key.key_id;
+    slot.ctx = NewKeyedContext(key.secret);
+    if (slot.ctx == nullptr) {
+      *error = "libcrypto: cannot create an HMAC-SHA256 context";
+      return nullptr;
+    }
+    ++verifier->slot_count_;
+  }
+  return verifier;
+}
+
+Verifier::~Verifier() {
+  for (std::size_t i = 0; i < slot_count_; ++i) EVP_MAC_CTX_free(slots_[i].ctx);
+}
+
+Verdict Verifier::Verify(const SignedMessage& message, std::int64_t now_us) noexcept {
+  const Verdict verdict = Decide(message, now_us);
+  ++counters_.by_verdict[static_cast<std::size_t>(verdict)];
+  if (verdict != Verdict::kAccepted) counters_.last_rejection = verdict;
+  return verdict;
+}
+
+Verdict Verifier::Decide(const SignedMessage& message, std::int64_t now_us) noexcept {
+  if (message.version != kVersion) return Verdict::kBadVersion;
+  Slot* slot = nullptr;
+  for (std::size_t i = 0; i < slot_count_; ++i) {
+    if (slots_[i].key_id == message.key_id) slot = &slots_[i];
+  }
+  if (slot == nullptr) return Verdict::kUnknownKey;
+  if (message.payload.size() > kMaxPayloadBytes) return Verdict::kPayloadTooLarge;
+
+  // time window; written so that extreme utime values cannot overflow
+  if (message.utime_us < now_us && now_us - options_.window_us > message.utime_us) {
+    return Verdict::kStale;
+  }
+  if (message.utime_us > now_us && message.utime_us - options_.window_us > now_us) {
+    return Verdict::kFromFuture;
+  }
+  if (slot->has_last && message.sequence <= slot->last_sequence) return Verdict::kReplayed;
+
+  const auto header = EncodeMacHeader(message.version, message.key_id, message.sequence,
+                                      message.utime_us,
+                                      static_cast<std::uint32_t>(message.payload.size()));
+  std::array<std::uint8_t, kMacBytes> expected{};
+  if (!MacWithContext(slot->ctx, /*reinit=*/true, header, message.payload, expected)) {
+    return Verdict::kCryptoError;
+  }
+  if (CRYPTO_memcmp(expected.data(), message.mac.data(), kMacBytes) != 0) return Verdict::kBadMac;
+
+  slot->has_last = true;
+  slot->last_sequence = message.sequence;
+  return Verdict::kAccepted;
+}
+
+}  // namespace allegro::auth

@@ -1,0 +1,150 @@
+// Authentication of setpoints that arrive over the network (lcmt_signed_setpoint).
+//
+// HMAC-SHA256 (OpenSSL libcrypto) over a fixed big-endian header and the LCM-encoded setpoint,
+// with a shared key per key id and replay protection by a strictly increasing sequence per key
+// and a time window around the receiver's clock. The byte layout is specified in
+// protocol/lcm/lcmt_signed_setpoint.lcm; protocol/vectors/auth.json holds the vectors that this
+// module and tools/allegro_tools/deploy/auth.py are both tested against.
+//
+// Setup (ParseKeyFile, Verifier::Create) may allocate and reports errors as strings. Verify()
+// never throws and allocates nothing itself; it returns a Verdict and counts it.
+#pragma once
+
+#include <openssl/types.h>
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace allegro::auth {
+
+/// Envelope version this module produces and accepts (lcmt_signed_setpoint::AUTH_VERSION).
+inline constexpr std::uint8_t kVersion = 1;
+/// HMAC-SHA256 output [bytes].
+inline constexpr std::size_t kMacBytes = 32;
+/// Shortest accepted key [bytes]: RFC 2104 advises at least the hash output length.
+inline constexpr std::size_t kMinKeyBytes = 32;
+/// Longest accepted key [bytes]: the SHA-256 block size; HMAC would hash longer keys, which adds
+/// nothing but confusion about which bytes are the key.
+inline constexpr std::size_t kMaxKeyBytes = 64;
+/// Most keys one verifier holds (one per sender, plus one during a key rotation).
+inline constexpr std::size_t kMaxKeys = 8;
+/// Largest payload accepted [bytes]; an encoded 16-joint lcmt_allegro_setpoint is ~600 bytes.
+inline constexpr std::size_t kMaxPayloadBytes = 4096;
+/// Domain-separation tag that starts every MAC input (ASCII, no terminator).
+inline constexpr std::string_view kDomainTag = "ALLEGRO-SETPOINT-AUTH";
+/// tag | version u8 | key_id u32 | sequence i64 | utime i64 | payload_size u32 [bytes].
+inline constexpr std::size_t kHeaderBytes = kDomainTag.size() + 1 + 4 + 8 + 8 + 4;
+/// Default acceptance window around the receiver's clock [us]. Network senders need NTP/PTP.
+inline constexpr std::int64_t kDefaultWindowUs = 500'000;
+
+/// One shared key.
+struct Key {
+  std::uint32_t key_id{};
+  std::vector<std::uint8_t> secret;  ///< kMinKeyBytes..kMaxKeyBytes
+};
+
+/// A decoded lcmt_signed_setpoint, as views into the LCM message (no copies).
+struct SignedMessage {
+  std::uint8_t version{};
+  std::uint32_t key_id{};
+  std::int64_t sequence{};
+  std::int64_t utime_us{};                       ///< sender CLOCK_REALTIME [us since epoch]
+  std::span<const std::uint8_t> payload;         ///< lcmt_allegro_setpoint encoding
+  std::span<const std::uint8_t, kMacBytes> mac;  ///< claimed HMAC
+};
+
+/// Outcome of Verify(); everything but kAccepted means "drop the message, change nothing".
+enum class Verdict : std::uint8_t {
+  kAccepted = 0,
+  kBadVersion,       ///< version != kVersion
+  kUnknownKey,       ///< key_id not in the key file
+  kPayloadTooLarge,  ///< payload > kMaxPayloadBytes
+  kStale,            ///< utime older than now - window (delayed or replayed later)
+  kFromFuture,       ///< utime newer than now + window (sender clock off)
+  kReplayed,         ///< sequence <= last accepted sequence of this key
+  kBadMac,           ///< MAC mismatch: forged, corrupted, or wrong key
+  kCryptoError,      ///< libcrypto failed (should not happen; counted, message dropped)
+};
+inline constexpr std::size_t kVerdictCount = 9;
+
+/// Stable lower-case name of a verdict ("accepted", "bad_mac", ...), for status and logs.
+std::string_view VerdictName(Verdict verdict);
+
+/// The fixed MAC-input header of a message (pure).
+std::array<std::uint8_t, kHeaderBytes> EncodeMacHeader(std::uint8_t version, std::uint32_t key_id,
+                                                       std::int64_t sequence, std::int64_t utime_us,
+                                                       std::uint32_t payload_size);
+
+/// HMAC-SHA256 of `data` under `secret` (any length), for signers and tests. Returns false only
+/// if libcrypto fails. Allocates (one-shot libcrypto context).
+bool HmacSha256(std::span<const std::uint8_t> secret, std::span<const std::uint8_t> data,
+                std::span<std::uint8_t, kMacBytes> mac_out);
+
+/// MAC of a message as the signer computes it (header + payload).
+bool ComputeMac(std::span<const std::uint8_t> secret, std::uint8_t version, std::uint32_t key_id,
+                std::int64_t sequence, std::int64_t utime_us, std::span<const std::uint8_t> payload,
+                std::span<std::uint8_t, kMacBytes> mac_out);
+
+/// Parses a key file: one key per line, `<key_id> <secret as hex>`; `#` starts a comment; blank
+/// lines are ignored. Returns false and sets *error (with the line number) on any bad line,
+/// duplicate key id, key of the wrong length, or a file without keys.
+bool ParseKeyFile(std::string_view text, std::vector<Key>* keys, std::string* error);
+
+/// Verifies signed setpoints against a fixed key set and keeps the replay state.
+///
+/// Check order is cheapest first (version, key id, size, time window, sequence), then the MAC;
+/// the replay state changes only for an accepted message, so a forged message can neither be
+/// accepted nor lock out the genuine sender.
+class Verifier {
+ public:
+  struct Options {
+    std::int64_t window_us = kDefaultWindowUs;  ///< |now - utime| limit [us], > 0
+  };
+  struct Counters {
+    std::array<std::int64_t, kVerdictCount> by_verdict{};  ///< messages per Verdict
+    Verdict last_rejection = Verdict::kAccepted;           ///< kAccepted = none rejected yet
+    std::int64_t accepted() const { return by_verdict[0]; }
+    std::int64_t rejected() const;
+  };
+
+  /// Builds a verifier (allocates the libcrypto contexts, keyed once). Returns nullptr and sets
+  /// *error on an empty or oversized key set, a bad key length, duplicate ids, a non-positive
+  /// window, or a libcrypto failure.
+  static std::unique_ptr<Verifier> Create(std::span<const Key> keys, Options options,
+                                          std::string* error);
+  ~Verifier();
+  Verifier(const Verifier&) = delete;
+  Verifier& operator=(const Verifier&) = delete;
+
+  /// Verifies one message received at receiver time now_us (CLOCK_REALTIME [us]) and, when it
+  /// is accepted, records its sequence. Never throws; no allocation by this module (OpenSSL 3.0
+  /// itself makes two small allocations when it re-initialises the HMAC context, measured in
+  /// setpoint_auth_test.cc; the verifier runs in the LCM thread, never in the control loop).
+  Verdict Verify(const SignedMessage& message, std::int64_t now_us) noexcept;
+
+  const Counters& counters() const { return counters_; }
+  std::int64_t window_us() const { return options_.window_us; }
+
+ private:
+  struct Slot {
+    std::uint32_t key_id = 0;
+    EVP_MAC_CTX* ctx = nullptr;  // keyed once in Create; re-initialised per message
+    bool has_last = false;
+    std::int64_t last_sequence = 0;
+  };
+  explicit Verifier(Options options) : options_(options) {}
+  Verdict Decide(const SignedMessage& message, std::int64_t now_us) noexcept;
+
+  Options options_;
+  std::array<Slot, kMaxKeys> slots_{};
+  std::size_t slot_count_ = 0;
+  Counters counters_;
+};
+
+}  // namespace allegro::auth
