@@ -60,3 +60,5 @@ include(cmake/protocol.cmake OPTIONAL)   # allegro_codec: the V4 CAN codec (pure
 include(cmake/core.cmake OPTIONAL)       # allegro_core: control law, filters, limits, gravity
 include(cmake/app.cmake OPTIONAL)        # allegro-fw executable (SocketCAN + LCM shell)
 include(cmake/bench.cmake OPTIONAL)      # benchmarks (make bench)
+include(cmake/auth.cmake OPTIONAL)       # allegro_auth: setpoint HMAC + replay protection (network mode)
+include(cmake/rt_check.cmake OPTIONAL)   # allegro_rt_check: `allegro-fw --check-rt` (kernel, rights, CPUs, CAN)
