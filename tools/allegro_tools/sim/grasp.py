@@ -1,0 +1,202 @@
+"""Initial grasp: place an object between three fingertips (thumb opposing index and middle).
+
+Solved once at start-up with a bounded least-squares problem over the 12 joints of the grasping
+fingers and the object pose, using MuJoCo forward kinematics of the simulated hand itself and the
+fingertips' real collision geometry (capsules, radius 12 mm):
+
+* sphere: the distance from the object centre to each grasping tip capsule's axis segment is
+  `R + r_tip - penetration`, and the unit contact normals sum to zero (equal normal forces are in
+  equilibrium without friction - a balanced grasp);
+* cuboid: the thumb presses on the box face -x, index and middle on the face +x (the box's x
+  half-extent is the grip half-width), contacts inside the faces with a margin, the thumb's contact
+  opposite the middle of the two finger contacts (no net moment from equal forces).
+
+Every other collision geom of the hand is kept `CLEARANCE_M` away from the object, so that only the
+fingertips touch. Small regularisation keeps the joints near a natural grasp posture and the
+object near the requested centre. The result is checked in MuJoCo's own collision detection: it
+is rejected with a clear error if the object touches anything but the grasping fingertips, or if
+a contact residual exceeds 0.5 mm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.optimize import least_squares
+
+from .physics import FINGER_PREFIXES, JOINT_NAMES, HandPhysics
+
+GRASP_FINGERS = ("th", "ff", "mf")
+# Start posture: fingers flexed toward the palmar side, thumb rotated in to oppose them.
+Q_NOMINAL = np.array([0.0, 0.6, 0.6, 0.6, 0.0, 0.6, 0.6, 0.6, 0.0, 0.0, 0.0, 0.0, 1.2, 0.3, 0.4, 0.4])
+CENTRE_GUESS_M = np.array([0.07, 0.02, 0.07])  # in front of the palm, between thumb and fingers
+CLEARANCE_M = 0.002
+MAX_RESIDUAL_M = 5e-4
+
+
+@dataclass(frozen=True)
+class GraspPlacement:
+    q_rad: np.ndarray            # 16 joint angles, bus order
+    object_pos_m: np.ndarray     # object centre, palm frame
+    object_quat_wxyz: np.ndarray
+    penetration_m: float
+    max_residual_m: float
+
+
+def _quat_from_rotvec(r: np.ndarray) -> np.ndarray:
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    angle = float(np.linalg.norm(r))
+    if angle > 0:
+        mujoco.mju_axisAngle2Quat(q, r / angle, angle)
+    return q
+
+
+def _segment_closest(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Point of segment ab closest to p."""
+    ab = b - a
+    t = float(np.clip(np.dot(p - a, ab) / max(float(np.dot(ab, ab)), 1e-18), 0.0, 1.0))
+    return a + t * ab
+
+
+def place_object(phys: HandPhysics, penetration_m: float = 0.001,
+                 centre_guess_m: np.ndarray = CENTRE_GUESS_M) -> GraspPlacement:
+    """Solve the initial grasp for `phys.obj` and return it (does not change `phys`'s state)."""
+    if phys.obj is None:
+        raise ValueError("place_object: the simulation has no object")
+    if not (0.0 <= penetration_m < 0.005):
+        raise ValueError(f"penetration_m must be in [0, 0.005), got {penetration_m}")
+    obj = phys.obj
+    m = phys.model
+    d = mujoco.MjData(m)
+    qadr = phys.qpos_adr
+    oadr = phys.object_qpos_adr
+    fidx = [FINGER_PREFIXES.index(f) for f in GRASP_FINGERS]
+    jsel = np.concatenate([np.arange(4 * i, 4 * i + 4) for i in fidx])
+    rng = m.jnt_range[[m.joint(JOINT_NAMES[i]).id for i in jsel]]
+    tip_geom = {f: phys.tip_geom_ids[FINGER_PREFIXES.index(f)] for f in GRASP_FINGERS}
+    others = [g for g in range(m.ngeom)
+              if m.geom_contype[g] and g not in tip_geom.values() and g != phys.object_geom_id
+              and g != phys.floor_geom_id]
+    r_tip = float(m.geom_size[tip_geom["th"], 0])
+    c0 = np.asarray(centre_guess_m, float)
+    fromto = np.zeros(6)
+
+    def pose(x, quat):
+        q = Q_NOMINAL.copy()
+        q[jsel] = x[:12]
+        d.qpos[qadr] = q
+        d.qpos[oadr:oadr + 3] = x[12:15]
+        d.qpos[oadr + 3:oadr + 7] = quat
+        mujoco.mj_kinematics(m, d)
+        segs = {}
+        for f, g in tip_geom.items():
+            axis = d.geom_xmat[g].reshape(3, 3)[:, 2] * m.geom_size[g, 1]
+            segs[f] = (d.geom_xpos[g] - axis, d.geom_xpos[g] + axis)
+        clear = []
+        for g in others:
+            dist = mujoco.mj_geomDistance(m, d, g, phys.object_geom_id, 0.05, fromto)
+            clear.append(max(0.0, CLEARANCE_M - dist) * 100.0)
+        return segs, clear
+
+    target = r_tip - penetration_m
+
+    def sphere_residual(radius):
+        def residual(x):
+            segs, clear = pose(x, np.array([1.0, 0, 0, 0]))
+            c = x[12:15]
+            r, us = [], []
+            for f in GRASP_FINGERS:
+                v = _segment_closest(*segs[f], c) - c
+                n = float(np.linalg.norm(v))
+                us.append(v / n)
+                r.append((n - radius - target) * 100.0)
+            return np.r_[r, np.sum(us, axis=0), clear, 0.05 * (x[:12] - Q_NOMINAL[jsel]), 1.0 * (x[12:15] - c0)]
+        return residual
+
+    x0 = np.r_[Q_NOMINAL[jsel], c0]
+    lo = np.r_[rng[:, 0], c0 - 0.05]
+    hi = np.r_[rng[:, 1], c0 + 0.05]
+    if obj.shape == "sphere":
+        residual = sphere_residual(obj.size_m[0])
+    else:
+        hx, hy, hz = obj.size_m
+        margin = 0.004
+        # Warm start: the sphere grasp of the grip half-width gives the posture; the box's +x axis
+        # then points from the thumb to between index and middle.
+        warm = least_squares(sphere_residual(hx), x0, bounds=(lo, hi), max_nfev=500).x
+        segs, _ = pose(warm, np.array([1.0, 0, 0, 0]))
+        tip = {f: 0.5 * (segs[f][0] + segs[f][1]) for f in GRASP_FINGERS}
+        ex = 0.5 * (tip["ff"] + tip["mf"]) - tip["th"]
+        ex /= np.linalg.norm(ex)
+        ey = tip["ff"] - tip["mf"]
+        ey -= np.dot(ey, ex) * ex
+        ey /= np.linalg.norm(ey)
+        rot0 = np.column_stack([ex, ey, np.cross(ex, ey)])
+        quat0 = np.zeros(4)
+        mujoco.mju_mat2Quat(quat0, rot0.reshape(-1))
+        rv0 = np.zeros(3)
+        mujoco.mju_quat2Vel(rv0, quat0, 1.0)
+
+        def residual(x):
+            quat = _quat_from_rotvec(x[15:18])
+            segs, clear = pose(x, quat)
+            c = x[12:15]
+            rot = np.zeros(9)
+            mujoco.mju_quat2Mat(rot, quat)
+            rot = rot.reshape(3, 3)
+            r, pts = [], {}
+            for f in GRASP_FINGERS:
+                a, b = (rot.T @ (p - c) for p in segs[f])
+                sign = -1.0 if f == "th" else 1.0   # thumb on face -x, fingers on face +x
+                ea, eb = sign * a[0] - hx, sign * b[0] - hx
+                pts[f] = a if ea < eb - 1e-4 else (b if eb < ea - 1e-4 else 0.5 * (a + b))
+                r.append((min(ea, eb) - target) * 100.0)
+            inside = []
+            for f in GRASP_FINGERS:
+                inside += [max(0.0, abs(pts[f][1]) - (hy - margin)) * 100.0,
+                           max(0.0, abs(pts[f][2]) - (hz - margin)) * 100.0]
+            mid = 0.5 * (pts["ff"][1:] + pts["mf"][1:])
+            return np.r_[r, inside, 10.0 * (pts["th"][1:] - mid), clear, 0.05 * (x[:12] - Q_NOMINAL[jsel]),
+                         1.0 * (x[12:15] - c0)]
+
+        x0 = np.r_[warm, rv0]
+        lo = np.r_[lo, rv0 - np.pi]
+        hi = np.r_[hi, rv0 + np.pi]
+
+    sol = least_squares(residual, x0, bounds=(lo, hi), xtol=1e-12, ftol=1e-12, max_nfev=3000)
+    max_res = float(np.max(np.abs(sol.fun[:3]))) / 100.0
+    q = Q_NOMINAL.copy()
+    q[jsel] = sol.x[:12]
+    pos = sol.x[12:15].copy()
+    quat = np.array([1.0, 0, 0, 0]) if obj.shape == "sphere" else _quat_from_rotvec(sol.x[15:18])
+    if max_res > MAX_RESIDUAL_M:
+        raise ValueError(f"place_object: no initial grasp for {obj.name} found (contact residual "
+                         f"{max_res * 1e3:.2f} mm); the object is probably too large or too small")
+    _check_only_tips_touch(phys, q, pos, quat)
+    return GraspPlacement(q, pos, quat, penetration_m, max_res)
+
+
+def _check_only_tips_touch(phys: HandPhysics, q, pos, quat) -> None:
+    m = phys.model
+    d = mujoco.MjData(m)
+    d.qpos[phys.qpos_adr] = q
+    a = phys.object_qpos_adr
+    d.qpos[a:a + 3] = pos
+    d.qpos[a + 3:a + 7] = quat
+    mujoco.mj_forward(m, d)
+    allowed = {int(m.geom_bodyid[phys.tip_geom_ids[FINGER_PREFIXES.index(f)]]) for f in GRASP_FINGERS}
+    touching = set()
+    for i in range(d.ncon):
+        g1, g2 = int(d.contact[i].geom[0]), int(d.contact[i].geom[1])
+        if phys.object_geom_id not in (g1, g2):
+            continue
+        body = int(m.geom_bodyid[g2 if g1 == phys.object_geom_id else g1])
+        if body not in allowed:
+            raise ValueError(f"place_object: in the initial grasp the object touches body "
+                             f"{m.body(body).name!r} (only the grasping fingertips may)")
+        touching.add(body)
+    if touching != allowed:
+        missing = sorted(m.body(b).name for b in allowed - touching)
+        raise ValueError(f"place_object: in the initial grasp the fingertips {missing} do not touch the object")
