@@ -224,7 +224,7 @@ class Request(Message):
         if self.target in _PER_FINGER:
             object.__setattr__(self, "finger", check_finger(self.finger))
         elif self.finger is not None:
-            raise ValueError(f"finger must be None for a {self.target} request, got {self.finger!r}")
+            raise ValueError(f"finger applies to position and temperature requests only, got finger={self.finger!r} for {self.target}")
 
     @property
     def msg(self) -> int:
