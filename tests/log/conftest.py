@@ -1,0 +1,66 @@
+"""Shared helpers for the allegro-log tests: message factories and a recorder running in a thread."""
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("allegro_lcm", reason="LCM types not generated; run `make build`")
+
+REPO = Path(__file__).resolve().parents[2]
+ALLEGRO_LOG = [sys.executable, "-m", "allegro_tools.log.cli"]
+
+
+from allegro_tools.log.sample_messages import make_setpoint, make_state, make_step  # noqa: F401
+
+
+class ThreadedRecorder:
+    """A Recorder on memq:// running in a thread; publish through .lc, then .stop()."""
+
+    def __init__(self, tmp_path: Path, **cfg):
+        import lcm
+
+        from allegro_tools.log.recorder import Recorder, RecorderConfig
+        self.lc = lcm.LCM("memq://")
+        can_bus = cfg.pop("can_bus", None)
+        cfg.setdefault("out_dir", tmp_path)
+        cfg.setdefault("fsync", False)
+        cfg.setdefault("lcm_url", "memq://")
+        self.rec = Recorder(RecorderConfig(**cfg), lc=self.lc, can_bus=can_bus,
+                            log=lambda s: None)
+        self.stop_event = threading.Event()
+        self.summary = None
+        self.thread = threading.Thread(target=self._run)
+        self.thread.start()
+
+    def _run(self):
+        self.summary = self.rec.run(self.stop_event)
+
+    def wait_written(self, n: int, timeout_s: float = 60):
+        """Until the recorder wrote n LCM messages (a progress wait, not a timing assertion)."""
+        t_end = time.monotonic() + timeout_s
+        while self.rec.counters.lcm_messages < n and time.monotonic() < t_end:
+            time.sleep(0.01)
+
+    def stop(self):
+        self.stop_event.set()
+        self.thread.join(60)
+        assert not self.thread.is_alive()
+        return self.summary
+
+
+@pytest.fixture
+def recorder_factory(tmp_path):
+    made = []
+
+    def make(**cfg):
+        r = ThreadedRecorder(tmp_path, **cfg)
+        made.append(r)
+        return r
+    yield make
+    for r in made:
+        if r.thread.is_alive():
+            r.stop()

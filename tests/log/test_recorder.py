@@ -1,0 +1,158 @@
+"""Recorder round trip in one process (memq://): record -> info / cat / load -> the same messages."""
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from allegro_tools.log import cat, info, load
+from allegro_tools.log.recorder import RecorderConfig, Recorder, RecorderError, effective_lcm_url
+
+from allegro_tools.log.sample_messages import make_setpoint, make_state, make_step
+
+
+def _record_sample(recorder_factory, **cfg):
+    r = recorder_factory(experiment="apple 1/b", **cfg)
+    sent = []
+    for i in range(600):
+        seq = i if i < 300 else i + 5           # one gap of 5 messages
+        data = make_state(seq).encode()
+        r.lc.publish("ALLEGRO_STATE", data)
+        sent.append(("ALLEGRO_STATE", data))
+        if i % 50 == 0:
+            d = make_setpoint(i, mode=i // 50 % 2).encode()
+            r.lc.publish("ALLEGRO_SETPOINT", d)
+            sent.append(("ALLEGRO_SETPOINT", d))
+    for k in range(3):
+        d = make_step(k).encode()
+        r.lc.publish("CDSCMS_STEP", d)
+        sent.append(("CDSCMS_STEP", d))
+    r.lc.publish("SOMEONE_ELSES", b"\x01\x02\x03\x04\x05\x06\x07\x08payload")
+    sent.append(("SOMEONE_ELSES", b"\x01\x02\x03\x04\x05\x06\x07\x08payload"))
+    r.wait_written(len(sent))
+    summary = r.stop()
+    return r.rec.path, sent, summary
+
+
+def test_round_trip_identical_messages(recorder_factory):
+    path, sent, summary = _record_sample(recorder_factory)
+    assert path.name.endswith("_apple-1-b.mcap")
+    assert summary["error"] == "" and summary["dropped_by_recorder"] == 0
+    # the mcap library itself reads the file (finished, indexed) and sees every message in order
+    with open(path, "rb") as f:
+        r = make_reader(f)
+        got = [(ch.topic, m.data) for _s, ch, m in r.iter_messages(log_time_order=False)
+               if ch.message_encoding == "lcm" and ch.topic != "ALLEGRO_RECORDER_STATUS"]
+        summ = r.get_summary()
+        schemas = {s.name: s for s in summ.schemas.values()}
+    assert got == sent
+    st = schemas["allegro_lcm.lcmt_allegro_state"]
+    assert st.encoding == "lcm" and b"struct lcmt_allegro_state" in st.data
+    # the project's own cat decodes the same messages
+    recs = [x for x in cat.iter_records(path, ["ALLEGRO_STATE"])]
+    assert len(recs) == 600
+    first = make_state(0)
+    assert recs[0]["data"]["q_rad"] == list(first.q_rad)
+    raw = list(cat.iter_records(path, ["SOMEONE_ELSES"]))
+    assert raw[0]["data"]["lcm_fingerprint"] == "0102030405060708"
+
+
+def test_info_reports_counts_gaps_and_metadata(recorder_factory):
+    path, _sent, summary = _record_sample(recorder_factory, metadata=(("object", "apple"),))
+    assert summary["sequence_gaps"] == 1 and summary["sequence_lost"] == 5
+    d = info.info(path)
+    assert d["complete"] and d["problems"] == []
+    ch = {c["topic"]: c for c in d["channels"]}
+    assert ch["ALLEGRO_STATE"]["messages"] == 600
+    assert ch["ALLEGRO_STATE"]["sequence_lost"] == 5 and ch["ALLEGRO_STATE"]["sequence_gaps"] == 1
+    assert "sequence_lost" not in ch["ALLEGRO_SETPOINT"]   # setpoint sequences need not be contiguous
+    run = d["metadata"]["run"]
+    assert run["experiment"] == "apple 1/b" and run["object"] == "apple"
+    assert "command_line" in run and "git_revision" in run
+    assert "mcap" in d["metadata"]["versions"]
+    assert json.loads(d["metadata"]["recording_summary"]["sequence_lost"]) == 5
+    assert "ALLEGRO_STATE" in info.format_text(d)
+
+
+def test_mirror_channels_are_json_with_jsonschema(recorder_factory):
+    path, _sent, _ = _record_sample(recorder_factory)
+    with open(path, "rb") as f:
+        r = make_reader(f)
+        summ = r.get_summary()
+        topics = {c.topic: (c, summ.schemas.get(c.schema_id)) for c in summ.channels.values()}
+        for topic in ("/viz/joint_states", "/viz/setpoint", "/viz/step_report",
+                      "/viz/stiffness_ellipsoids", "/viz/object_pose"):
+            ch, schema = topics[topic]
+            assert ch.message_encoding == "json" and schema.encoding == "jsonschema"
+            assert json.loads(schema.data)["type"] == "object"
+        assert topics["/viz/stiffness_ellipsoids"][1].name == "foxglove.SceneUpdate"
+        assert topics["/viz/object_pose"][1].name == "foxglove.PoseInFrame"
+        msgs = [json.loads(m.data) for _s, _c, m in r.iter_messages(topics=["/viz/stiffness_ellipsoids"])]
+    assert len(msgs) == 3
+    ids = [e["id"] for e in msgs[0]["entities"]]
+    assert ids == ["kt_initial", "kt_target", "kt_current"]
+
+
+def test_load_run_gives_numpy_columns(recorder_factory):
+    path, _sent, _ = _record_sample(recorder_factory)
+    run = load.load_run(path)
+    st = run["ALLEGRO_STATE"]
+    assert st["q_rad"].shape == (600, 16) and st["q_rad"].dtype == np.float64
+    np.testing.assert_array_equal(st["q_rad"][0], make_state(0).q_rad)
+    assert list(st["sequence"][299:301]) == [299, 305]
+    assert np.all(np.diff(st.log_time_ns) >= 0)
+    assert list(run["CDSCMS_STEP"]["iteration"]) == [0, 1, 2]
+    assert run["SOMEONE_ELSES"]["raw"][0].endswith(b"payload")
+    assert "/viz/joint_states" not in run
+
+
+def test_without_mirrors(recorder_factory):
+    path, _sent, _ = _record_sample(recorder_factory, mirrors=False)
+    assert not any(c["topic"].startswith("/viz/") for c in info.info(path)["channels"])
+
+
+def test_status_published_and_recorded(recorder_factory):
+    r = recorder_factory(experiment="status")
+    r.lc.publish("ALLEGRO_STATE", make_state(0).encode())
+    r.wait_written(2)  # the state and the first status message
+    r.stop()
+    run = load.load_run(r.rec.path, topics=["ALLEGRO_RECORDER_STATUS"])
+    st = run["ALLEGRO_RECORDER_STATUS"]
+    assert len(st) >= 1 and st["experiment"][0] == "status"
+    assert st["path"][0] == str(r.rec.path)
+
+
+def test_unwritable_directory_is_a_clear_error(tmp_path):
+    d = tmp_path / "ro"
+    d.mkdir()
+    os.chmod(d, 0o500)
+    if os.access(d, os.W_OK):  # root ignores permissions: use a path under a regular file instead
+        d = tmp_path / "file"
+        d.write_text("x")
+    with pytest.raises(RecorderError, match="cannot (create|open)"):
+        Recorder(RecorderConfig(out_dir=d / "sub", lcm_url="memq://"), lc=object())
+
+
+def test_refuses_to_start_without_free_space(tmp_path):
+    with pytest.raises(RecorderError, match="free"):
+        Recorder(RecorderConfig(out_dir=tmp_path, min_free_bytes=1 << 62, lcm_url="memq://"), lc=object())
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_refuses_to_overwrite(tmp_path):
+    p = tmp_path / "x.mcap"
+    p.write_bytes(b"keep")
+    with pytest.raises(RecorderError, match="exists"):
+        Recorder(RecorderConfig(out_path=p, lcm_url="memq://"), lc=object())
+    assert p.read_bytes() == b"keep"
+
+
+def test_effective_lcm_url_adds_receive_buffer():
+    assert effective_lcm_url("udpm://239.255.76.67:7667?ttl=0", 1024) == \
+        "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=1024"
+    assert effective_lcm_url("udpm://239.255.76.67:7667", 1024).endswith("?recv_buf_size=1024")
+    assert effective_lcm_url("udpm://x:1?recv_buf_size=5", 1024) == "udpm://x:1?recv_buf_size=5"
+    assert effective_lcm_url("memq://", 1024) == "memq://"

@@ -1,0 +1,424 @@
+"""`allegro-log record`: every LCM channel and the raw CAN traffic of one run into one MCAP file.
+
+Shape: two receive threads (LCM, CAN) that only timestamp and enqueue, and one writer (the
+caller's thread) that owns the mcap Writer, which is not thread-safe (lcm-mcap.md 2.3).
+Loss is avoided where it happens (lcm-mcap.md 1.7): the LCM subscription queue is raised from 30
+to `queue_capacity`, the udpm socket buffer is requested large, and the writer's backlog is
+bounded only by `max_backlog` (what it drops there is counted). Durability: the writer flushes
+(finishes the open chunk, writes it, fsyncs) every `flush_interval_s`, so a SIGKILL or power loss
+costs at most that much; a stop request finishes the file with its index.
+"""
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+import json
+import os
+import queue
+import re
+import shutil
+import sys
+import threading
+import time
+from pathlib import Path
+
+from mcap.writer import CompressionType, Writer
+
+from . import can_frames, run_info
+from . import mirrors as mirror_lib
+from .lcm_types import registry
+from .sequence_gaps import GapTracker
+
+DEFAULT_UDPM_URL = "udpm://239.255.76.67:7667?ttl=0"
+STATUS_CHANNEL = "ALLEGRO_RECORDER_STATUS"
+LIBRARY = "allegro-log record (mcap python)"
+STATE_RECORDING, STATE_STOPPING, STATE_FAILED = 1, 2, 3
+
+
+class RecorderError(Exception):
+    """A reason the recording cannot start or had to stop (unwritable directory, disk full, ...)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RecorderConfig:
+    experiment: str = "run"
+    out_dir: Path = run_info.DEFAULT_LOG_DIR
+    out_path: Path | None = None             # explicit file instead of out_dir/<time>_<experiment>.mcap
+    lcm_url: str = ""                        # "" = $LCM_DEFAULT_URL or the LCM default udpm group
+    channels: str = ".*"                     # LCM channel regex
+    can_interface: str | None = None
+    queue_capacity: int = 200_000            # per LCM subscription [messages]; liblcm default is 30
+    recv_buf_bytes: int = 16 << 20           # udpm SO_RCVBUF request [bytes]; Linux keeps 208 KiB otherwise
+    max_backlog: int = 5_000_000             # messages received but not yet written, before dropping
+    flush_interval_s: float = 0.5
+    fsync: bool = True
+    chunk_size_bytes: int = 4 << 20
+    mirrors: bool = True
+    ellipsoid_m_per_n_per_m: float = mirror_lib.DEFAULT_ELLIPSOID_M_PER_N_PER_M
+    status_channel: str = STATUS_CHANNEL
+    status_period_s: float = 1.0
+    min_free_bytes: int = 64 << 20           # stop cleanly (finish the file) below this much free space
+    duration_s: float | None = None
+    metadata: tuple[tuple[str, str], ...] = ()   # extra key=value pairs for the "run" metadata
+    attachments: tuple[Path, ...] = ()           # config files stored verbatim in the file
+    argv: tuple[str, ...] = ()
+
+
+def effective_lcm_url(url: str, recv_buf_bytes: int) -> str:
+    """The URL to open: the default when empty, with recv_buf_size added to a udpm URL lacking it."""
+    url = url or os.environ.get("LCM_DEFAULT_URL", "") or DEFAULT_UDPM_URL
+    if url.startswith(("udpm://", "mpudpm://")) and "recv_buf_size=" not in url and recv_buf_bytes > 0:
+        url += ("&" if "?" in url else "?") + f"recv_buf_size={recv_buf_bytes}"
+    return url
+
+
+def output_path(cfg: RecorderConfig, now: dt.datetime) -> Path:
+    if cfg.out_path is not None:
+        return Path(cfg.out_path)
+    return run_info.unique_path(Path(cfg.out_dir), run_info.run_file_name(cfg.experiment, now))
+
+
+@dataclasses.dataclass
+class Counters:
+    lcm_messages: int = 0
+    can_frames: int = 0
+    can_error_frames: int = 0
+    mirror_messages: int = 0
+    decode_errors: int = 0
+    dropped: int = 0
+    status_sequence: int = 0
+    last_flush_ns: int = 0
+
+
+class Recorder:
+    """One recording. `run(stop)` blocks until `stop` is set, the duration or the source ends."""
+
+    def __init__(self, cfg: RecorderConfig, lc=None, can_bus=None, log=None):
+        self.cfg = cfg
+        self.log = log or (lambda s: print(s, file=sys.stderr, flush=True))
+        self.types = registry()
+        self.started = dt.datetime.now(dt.timezone.utc)
+        self.path = output_path(cfg, self.started)
+        self.url = effective_lcm_url(cfg.lcm_url, cfg.recv_buf_bytes)
+        self.counters = Counters()
+        self.gaps = GapTracker()
+        self.error = ""
+        self.state = STATE_RECORDING
+        self._q: queue.SimpleQueue = queue.SimpleQueue()
+        self._threads_stop = threading.Event()
+        self._source_ended = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[tuple, int] = {}
+        self._channel_seq: dict[int, int] = {}
+        self._file = self._open_file()
+        try:
+            self.lc = lc if lc is not None else self._open_lcm()
+            self._own_can = can_bus is None and bool(cfg.can_interface)
+            self.can_bus = self._open_can() if self._own_can else can_bus
+        except Exception:
+            self._file.close()
+            self.path.unlink(missing_ok=True)
+            raise
+        self._subscribe()
+        self._writer = Writer(self._file, chunk_size=cfg.chunk_size_bytes, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library=LIBRARY)
+        self._write_start_metadata()
+
+    # -- setup -------------------------------------------------------------------------------
+
+    def _open_file(self):
+        d = self.path.parent
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise RecorderError(f"cannot create log directory {d}: {e.strerror}") from None
+        free = shutil.disk_usage(d).free
+        if free < self.cfg.min_free_bytes:
+            raise RecorderError(f"only {free / 1e6:.1f} MB free on the file system of {d}; "
+                                f"need at least {self.cfg.min_free_bytes / 1e6:.0f} MB (--min-free-mb)")
+        try:
+            return open(self.path, "xb")
+        except FileExistsError:
+            raise RecorderError(f"{self.path} exists; refusing to overwrite a recording") from None
+        except OSError as e:
+            raise RecorderError(f"cannot create {self.path}: {e.strerror}") from None
+
+    def _open_lcm(self):
+        import lcm
+        try:
+            lc = lcm.LCM(self.url)
+        except RuntimeError as e:
+            raise RecorderError(f"cannot open LCM at {self.url!r} ({e}); for udpm on a machine without "
+                                f"a network, a multicast route is needed: ip route add 224.0.0.0/4 dev lo") from None
+        return lc
+
+    def _open_can(self):
+        try:
+            return can_frames.open_socketcan(self.cfg.can_interface)
+        except OSError as e:
+            raise RecorderError(f"cannot open CAN interface {self.cfg.can_interface!r}: {e}") from None
+
+    def _write_start_metadata(self):
+        run = run_info.run_metadata(self.cfg.experiment, list(self.cfg.argv) or sys.argv, self.started)
+        run.update({"lcm_url": self.url, "can_interface": self.cfg.can_interface or "", "file": self.path.name})
+        run.update(dict(self.cfg.metadata))
+        self._writer.add_metadata("run", run)
+        self._writer.add_metadata("versions", run_info.versions())
+        cfg = {f.name: str(getattr(self.cfg, f.name)) for f in dataclasses.fields(self.cfg)}
+        self._writer.add_metadata("recorder_config", cfg)
+        for p in self.cfg.attachments:
+            try:
+                data = Path(p).read_bytes()
+            except OSError as e:
+                raise RecorderError(f"cannot read --attach {p}: {e.strerror}") from None
+            t = time.time_ns()
+            self._writer.add_attachment(create_time=t, log_time=t, name=f"config/{Path(p).name}",
+                                        media_type="text/plain", data=data)
+
+    # -- receive threads (only timestamp and enqueue) -----------------------------------------
+
+    def _on_lcm(self, channel: str, data: bytes):
+        if self._q.qsize() >= self.cfg.max_backlog:
+            self.counters.dropped += 1
+            return
+        self._q.put((time.time_ns(), channel, data))
+
+    def _subscribe(self):
+        # at construction, so nothing published between "recorder ready" and run() is missed
+        self._sub = self.lc.subscribe(self.cfg.channels, self._on_lcm)
+        self._sub.set_queue_capacity(self.cfg.queue_capacity)
+
+    def _lcm_loop(self):
+        try:
+            while not self._threads_stop.is_set():
+                self.lc.handle_timeout(100)
+        except OSError as e:
+            if self.url.startswith("file://"):
+                self._source_ended.set()   # a log-file source raises at its end (lcm-mcap.md 1.2)
+            else:
+                self._fail(f"LCM receive failed: {e}")
+        finally:
+            self.lc.unsubscribe(self._sub)
+
+    def _can_loop(self):
+        bus = self.can_bus
+        while not self._threads_stop.is_set():
+            try:
+                msg = bus.recv(timeout=0.1)
+            except Exception as e:  # python-can raises CanOperationError etc.
+                self._fail(f"CAN receive on {self.cfg.can_interface} failed: {e}")
+                return
+            if msg is None:
+                continue
+            if self._q.qsize() >= self.cfg.max_backlog:
+                self.counters.dropped += 1
+                continue
+            self._q.put((int(round(msg.timestamp * 1e9)), None, msg))
+
+    # -- writer --------------------------------------------------------------------------------
+
+    def _schema_id(self, name: str, encoding: str, data: bytes) -> int:
+        sid = self._schemas.get(name)
+        if sid is None:
+            sid = self._schemas[name] = self._writer.register_schema(name=name, encoding=encoding, data=data)
+        return sid
+
+    def _channel_id(self, key: tuple, topic: str, encoding: str, schema_id: int, metadata: dict) -> int:
+        cid = self._channels.get(key)
+        if cid is None:
+            cid = self._channels[key] = self._writer.register_channel(
+                topic=topic, message_encoding=encoding, schema_id=schema_id, metadata=metadata)
+        return cid
+
+    def _add(self, cid: int, log_time: int, publish_time: int, data: bytes):
+        seq = self._channel_seq.get(cid, 0)
+        self._channel_seq[cid] = seq + 1
+        self._writer.add_message(cid, log_time=log_time, publish_time=publish_time, data=data,
+                                 sequence=seq & 0xFFFFFFFF)
+
+    def _write_lcm(self, t_ns: int, channel: str, data: bytes):
+        t = self.types.identify(data)
+        fp = bytes(data[:8]).hex()
+        if t is None:  # unknown type: raw bytes, still channel + fingerprint
+            cid = self._channel_id((channel, fp), channel, "lcm", 0,
+                                   {"lcm_fingerprint": fp, "lcm_type": "unknown"})
+            self._add(cid, t_ns, t_ns, data)
+            self.counters.lcm_messages += 1
+            return
+        sid = self._schema_id(t.name, "lcm", t.schema_text.encode())
+        cid = self._channel_id((channel, fp), channel, "lcm", sid,
+                               {"lcm_fingerprint": fp, "lcm_type": t.name})
+        utime = t.utime_of(data)
+        pub = utime * 1000 if utime and utime > 0 else t_ns
+        self._add(cid, t_ns, pub, data)
+        self.counters.lcm_messages += 1
+        if t.sequence_contiguous:
+            missing = self.gaps.observe(channel, t.sequence_of(data))
+            if missing and self.gaps.channels[channel].gaps <= 10:
+                self.log(f"allegro-log record: {missing} message(s) missing on {channel} before "
+                         f"sequence {t.sequence_of(data)}")
+        if self.cfg.mirrors and t.short_name in mirror_lib.CONVERTERS:
+            self._write_mirrors(t, data, t_ns)
+
+    def _write_mirrors(self, t, data, t_ns):
+        try:
+            msg = t.decode(data)
+            ms = mirror_lib.mirrors_for(t.short_name, msg, t_ns) if t.short_name != "lcmt_cdscms_step_report" \
+                else mirror_lib.step_report(msg, t_ns, self.cfg.ellipsoid_m_per_n_per_m)
+        except Exception as e:  # lcm-gen decode raises ValueError/struct.error; a bad message must not stop recording
+            self.counters.decode_errors += 1
+            if self.counters.decode_errors <= 10:
+                self.log(f"allegro-log record: cannot decode a {t.short_name} for its mirror: {e}")
+            return
+        for m in ms:
+            sid = self._schema_id(m.schema_name, "jsonschema", json.dumps(m.schema).encode())
+            cid = self._channel_id((m.topic, m.schema_name), m.topic, "json", sid, {"mirror_of": t.name})
+            self._add(cid, t_ns, t_ns, mirror_lib.encode(m.message))
+            self.counters.mirror_messages += 1
+
+    def _write_can(self, t_ns: int, msg):
+        frame_t = self.types.for_schema_name("allegro_lcm.lcmt_can_frame")
+        if frame_t is None:
+            raise RecorderError("allegro_lcm.lcmt_can_frame is missing; run `make build`")
+        frame = can_frames.to_lcm(msg, frame_t.cls)
+        sid = self._schema_id(frame_t.name, "lcm", frame_t.schema_text.encode())
+        topic = can_frames.TOPIC_PREFIX + (self.cfg.can_interface or str(msg.channel or "can"))
+        cid = self._channel_id(("can", topic), topic, "lcm", sid,
+                               {"lcm_fingerprint": frame_t.fingerprint_hex, "lcm_type": frame_t.name,
+                                "can_interface": self.cfg.can_interface or ""})
+        self._add(cid, t_ns, t_ns, frame.encode())
+        self.counters.can_frames += 1
+        self.counters.can_error_frames += int(frame.is_error)
+
+    def _write_item(self, item):
+        t_ns, channel, payload = item
+        if channel is None:
+            self._write_can(t_ns, payload)
+        else:
+            self._write_lcm(t_ns, channel, payload)
+
+    def _flush(self):
+        self._writer.flush()
+        if self.cfg.fsync:
+            os.fsync(self._file.fileno())
+        self.counters.last_flush_ns = time.time_ns()
+
+    def _fail(self, why: str):
+        if not self.error:
+            self.error = why
+        self.state = STATE_FAILED
+        self._threads_stop.set()
+
+    def _publish_status(self):
+        from allegro_lcm import lcmt_recorder_status
+        c = self.counters
+        s = lcmt_recorder_status()
+        s.utime = time.time_ns() // 1000
+        s.sequence = c.status_sequence
+        c.status_sequence += 1
+        s.state, s.path, s.experiment, s.error = self.state, str(self.path), self.cfg.experiment, self.error
+        s.lcm_messages, s.can_frames, s.can_error_frames = c.lcm_messages, c.can_frames, c.can_error_frames
+        try:
+            s.bytes_written = os.fstat(self._file.fileno()).st_size
+            s.disk_free_bytes = shutil.disk_usage(self.path.parent).free
+        except (OSError, ValueError):
+            s.bytes_written, s.disk_free_bytes = -1, -1
+        s.backlog = self._q.qsize()
+        s.dropped = c.dropped
+        s.can_rx_dropped = -1  # python-can does not report SO_RXQ_OVFL
+        s.sequence_gaps, s.sequence_lost = self.gaps.gaps, self.gaps.lost
+        s.last_flush_utime = c.last_flush_ns // 1000
+        try:
+            self.lc.publish(self.cfg.status_channel, s.encode())
+        except OSError:
+            pass  # status is advisory; the recording goes on
+        return s
+
+    def summary(self) -> dict:
+        c = self.counters
+        return {"file": str(self.path), "lcm_messages": c.lcm_messages, "can_frames": c.can_frames,
+                "can_error_frames": c.can_error_frames, "mirror_messages": c.mirror_messages,
+                "decode_errors": c.decode_errors, "dropped_by_recorder": c.dropped,
+                "sequence_gaps": self.gaps.gaps, "sequence_lost": self.gaps.lost,
+                "gaps_per_channel": self.gaps.summary(), "error": self.error,
+                "ended_utc": dt.datetime.now(dt.timezone.utc).isoformat()}
+
+    def run(self, stop: threading.Event) -> dict:
+        """Record until `stop`; finish the file; return the summary (summary['error'] != '' on failure)."""
+        self._threads.append(threading.Thread(target=self._lcm_loop, name="lcm-rx", daemon=True))
+        if self.can_bus is not None:
+            self._threads.append(threading.Thread(target=self._can_loop, name="can-rx", daemon=True))
+        for th in self._threads:
+            th.start()
+        t0 = time.monotonic()
+        next_flush = t0 + self.cfg.flush_interval_s
+        next_status = t0
+        deadline = t0 + self.cfg.duration_s if self.cfg.duration_s else None
+        try:
+            while not (stop.is_set() or self._threads_stop.is_set() or self._source_ended.is_set()):
+                now = time.monotonic()
+                if deadline is not None and now >= deadline:
+                    break
+                timeout = max(0.0, min(next_flush, next_status) - now)
+                try:
+                    item = self._q.get(timeout=min(timeout, 0.2))
+                except queue.Empty:
+                    item = None
+                if item is not None:
+                    self._write_item(item)
+                    for _ in range(5000):  # drain a burst without re-checking the clock each time
+                        try:
+                            self._write_item(self._q.get_nowait())
+                        except queue.Empty:
+                            break
+                now = time.monotonic()
+                if now >= next_flush:
+                    self._flush()
+                    next_flush = now + self.cfg.flush_interval_s
+                if now >= next_status:
+                    self._publish_status()
+                    next_status = now + self.cfg.status_period_s
+                    if shutil.disk_usage(self.path.parent).free < self.cfg.min_free_bytes:
+                        self._fail(f"free space on {self.path.parent} fell below "
+                                   f"{self.cfg.min_free_bytes / 1e6:.0f} MB; stopped and finished the file")
+            return self._finish()
+        except OSError as e:  # disk full or I/O error while writing: what was flushed stays readable
+            self._fail(f"writing {self.path} failed: {e.strerror or e}; everything up to the last flush "
+                       f"is intact, `allegro-log recover {self.path}` makes the file indexed again")
+            self._abort()
+            return self.summary()
+
+    def _stop_threads(self):
+        self._threads_stop.set()
+        for th in self._threads:
+            th.join(timeout=5)
+
+    def _finish(self) -> dict:
+        if self.state != STATE_FAILED:
+            self.state = STATE_STOPPING
+        self._publish_status()
+        self._stop_threads()
+        while True:
+            try:
+                self._write_item(self._q.get_nowait())
+            except queue.Empty:
+                break
+        if self._own_can:
+            self.can_bus.shutdown()
+        summary = self.summary()
+        self._writer.add_metadata("recording_summary", {k: json.dumps(v) if not isinstance(v, str) else v
+                                                         for k, v in summary.items()})
+        self._writer.finish()
+        self._file.flush()
+        if self.cfg.fsync:
+            os.fsync(self._file.fileno())
+        self._file.close()
+        return summary
+
+    def _abort(self):
+        self._stop_threads()
+        try:
+            self._file.close()
+        except OSError:
+            pass  # the data that made it to disk is what is left; nothing more can be written
