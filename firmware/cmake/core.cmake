@@ -1,0 +1,42 @@
+# allegro_core: the pure control core (no sockets, no threads, no LCM) and its unit tests.
+add_library(allegro_core STATIC
+  src/controller.cc
+  src/cycle_assembler.cc
+  src/firmware_config.cc
+  src/fw_state.cc
+  src/gravity.cc
+  src/hand_model.cc
+  src/setpoint_interpolator.cc
+  src/setpoint_validation.cc
+  src/timing_stats.cc
+  src/toml_helpers.cc
+  src/torque_limits.cc
+  src/velocity_filter.cc)
+target_include_directories(allegro_core PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/src")
+target_link_libraries(allegro_core PUBLIC Eigen3::Eigen PkgConfig::TOMLPP)
+set_target_properties(allegro_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+set(ALLEGRO_CONFIG_DIR "${CMAKE_CURRENT_SOURCE_DIR}/config")
+
+add_executable(allegro_core_test
+  test/controller_test.cc
+  test/cycle_assembler_test.cc
+  test/firmware_config_test.cc
+  test/gravity_test.cc
+  test/hand_model_test.cc
+  test/impedance_law_test.cc
+  test/latest_slot_test.cc
+  test/setpoint_interpolator_test.cc
+  test/setpoint_validation_test.cc
+  test/timing_stats_test.cc
+  test/torque_limits_test.cc
+  test/velocity_filter_test.cc)
+target_link_libraries(allegro_core_test PRIVATE allegro_core GTest::gtest_main)
+target_compile_definitions(allegro_core_test PRIVATE ALLEGRO_CONFIG_DIR="${ALLEGRO_CONFIG_DIR}")
+gtest_discover_tests(allegro_core_test DISCOVERY_MODE PRE_TEST)
+
+# "no heap allocation in the cycle": its own binary, because it replaces malloc and operator new
+add_executable(allegro_no_alloc_test test/no_alloc_test.cc)
+target_link_libraries(allegro_no_alloc_test PRIVATE allegro_core GTest::gtest)
+target_compile_definitions(allegro_no_alloc_test PRIVATE ALLEGRO_CONFIG_DIR="${ALLEGRO_CONFIG_DIR}")
+gtest_discover_tests(allegro_no_alloc_test DISCOVERY_MODE PRE_TEST)

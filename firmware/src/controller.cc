@@ -1,0 +1,207 @@
+#include "controller.h"
+
+#include <cmath>
+
+#include "impedance_law.h"
+
+namespace allegro {
+
+namespace {
+
+void LatchFault(ControllerState& s, CycleOutput& out, std::int32_t flag, const FaultDetail& detail) {
+  if (flag == 0) return;
+  if (s.fault_flags == 0) {
+    s.fault_detail = detail;
+    s.fault_detail.flag = flag & -flag;  // lowest set bit: one reason, the first one
+    s.fault_detail.cycle = s.cycles;
+  }
+  s.fault_flags |= flag;
+  if (s.state != FwState::kFault) {
+    out.fault_latched = true;
+    out.servo_off = true;
+    s.state = FwState::kFault;
+    s.active_setpoint_sequence = -1;
+  }
+}
+
+// holds `q` with the configured safe gains
+void HoldAt(const ControllerConfig& c, ControllerState& s, const JointVector& q_rad) {
+  ImpedanceTarget hold;
+  // a hold target outside the joint range would push against the stop: clamp it inside
+  hold.q_rad = q_rad.cwiseMax(c.setpoint_limits.q_lower_rad).cwiseMin(c.setpoint_limits.q_upper_rad);
+  hold.k_q_nm_per_rad = c.hold_k_q_nm_per_rad;
+  hold.k_d_nm_s_per_rad = c.hold_k_d_nm_s_per_rad;
+  SetImmediately(s.interpolator, hold);
+  s.active_setpoint_sequence = -1;
+}
+
+void ApplyCommand(const ControllerConfig& c, ControllerState& s, const CycleInput& in, CycleOutput& out) {
+  switch (in.command) {
+    case Command::kNone: return;
+    case Command::kArm:
+      // arming needs a measured position to hold: every finger must have reported
+      if (s.state != FwState::kIdle || !in.all_fingers_seen) break;
+      HoldAt(c, s, s.q_rad);
+      s.state = FwState::kArmed;
+      s.tau_cmd_nm.setZero();  // the rate limit ramps the first torques in from zero
+      s.last_setpoint_sequence = kNoSequence;
+      ++s.arm_epoch;
+      out.servo_on = true;
+      return;
+    case Command::kHold:
+      if (s.state != FwState::kTracking && s.state != FwState::kHold && s.state != FwState::kArmed) break;
+      HoldAt(c, s, s.q_rad);
+      s.state = FwState::kArmed;
+      return;
+    case Command::kDisarm:
+      if (!IsActive(s.state)) break;
+      s.state = FwState::kIdle;
+      s.active_setpoint_sequence = -1;
+      out.servo_off = true;
+      return;
+    case Command::kClearFault:
+      if (s.state != FwState::kFault) break;
+      s.state = FwState::kIdle;
+      s.fault_flags = 0;
+      s.fault_detail = FaultDetail{};
+      s.consecutive_missed = 0;
+      s.consecutive_tx_failures = 0;
+      return;
+  }
+  out.command_refused = true;
+}
+
+void TakeSetpoint(ControllerState& s, const CycleInput& in, CycleOutput& out) {
+  if (in.setpoint == nullptr) return;
+  const Setpoint& sp = *in.setpoint;
+  RejectReason reject = RejectReason::kNone;
+  if (!IsActive(s.state)) {
+    reject = RejectReason::kNotArmed;  // a planner left running must not move an idle hand
+  } else if (s.last_setpoint_sequence != kNoSequence && sp.sequence <= s.last_setpoint_sequence) {
+    reject = RejectReason::kStaleSequence;
+  }
+  if (reject != RejectReason::kNone) {
+    out.setpoint_reject = reject;
+    s.last_reject = reject;
+    ++s.setpoints_rejected;
+    return;
+  }
+  const ImpedanceTarget& goal = s.interpolator.goal;
+  const bool same_goal = s.state == FwState::kTracking && goal.q_rad == sp.target.q_rad &&
+                         goal.k_q_nm_per_rad == sp.target.k_q_nm_per_rad &&
+                         goal.k_d_nm_s_per_rad == sp.target.k_d_nm_s_per_rad;
+  // a re-sent target only refreshes the watchdog; restarting the ramp would slow it down
+  if (!same_goal) StartRamp(s.interpolator, sp.target, sp.interpolation_cycles);
+  s.state = FwState::kTracking;
+  s.last_setpoint_sequence = sp.sequence;
+  s.active_setpoint_sequence = sp.sequence;
+  s.last_setpoint_mono_ns = sp.receipt_mono_ns;
+  ++s.setpoints_accepted;
+  out.setpoint_accepted = true;
+}
+
+}  // namespace
+
+void ResetController(ControllerState& state) { state = ControllerState{}; }
+
+bool HoldGainsWithinLimits(const ControllerConfig& c) {
+  const SetpointLimits& l = c.setpoint_limits;
+  return c.hold_k_q_nm_per_rad.minCoeff() >= l.k_q_min_nm_per_rad &&
+         c.hold_k_q_nm_per_rad.maxCoeff() <= l.k_q_max_nm_per_rad &&
+         c.hold_k_d_nm_s_per_rad.minCoeff() >= l.k_d_min_nm_s_per_rad &&
+         c.hold_k_d_nm_s_per_rad.maxCoeff() <= l.k_d_max_nm_s_per_rad;
+}
+
+CycleOutput Step(const ControllerConfig& c, ControllerState& s, const CycleInput& in) {
+  CycleOutput out;
+
+  // measurement: fingers without a fresh frame keep their last angle
+  s.q_rad = in.q_rad;
+  const JointVector& qdot = UpdateVelocityFilter(c.velocity_filter, s.velocity, s.q_rad);
+
+  // watchdogs that latch a fault
+  if (in.fresh_fingers == kAllFingersMask) {
+    s.consecutive_missed = 0;
+  } else {
+    ++s.missed_cycles;
+    ++s.consecutive_missed;
+  }
+  s.consecutive_tx_failures = in.tx_failed ? s.consecutive_tx_failures + 1 : 0;
+  if (s.state != FwState::kShutdown) {
+    FaultDetail d;
+    d.fresh_fingers = in.fresh_fingers;
+    d.hand_status_bits = in.hand_status_bits;
+    LatchFault(s, out, in.bus_faults & fault::kBusOff, d);
+    if (s.consecutive_tx_failures >= c.tx_failure_cycles) LatchFault(s, out, fault::kTxFailure, d);
+    if (s.consecutive_missed >= c.encoder_timeout_cycles) LatchFault(s, out, fault::kEncoderTimeout, d);
+    LatchFault(s, out, FaultsFromHandStatus(in.hand_status_bits), d);
+    if (in.all_fingers_seen) {
+      const double m = c.joint_limit_fault_margin_rad;
+      for (int i = 0; i < kNumJoints; ++i) {
+        const double q = s.q_rad(i);
+        if (!(q >= c.setpoint_limits.q_lower_rad(i) - m && q <= c.setpoint_limits.q_upper_rad(i) + m)) {
+          d.joint = i;
+          d.value = q;
+          LatchFault(s, out, fault::kJointLimit, d);
+          break;
+        }
+      }
+    }
+  }
+
+  ApplyCommand(c, s, in, out);
+  TakeSetpoint(s, in, out);
+
+  // setpoint watchdog: a silent planner gets the measured position held with safe gains
+  if (s.state == FwState::kTracking && in.now_mono_ns - s.last_setpoint_mono_ns > c.setpoint_timeout_ns) {
+    HoldAt(c, s, s.q_rad);
+    s.state = FwState::kHold;
+    ++s.setpoint_timeouts;
+    out.entered_hold = true;
+  }
+
+  if (IsActive(s.state)) {
+    const ImpedanceTarget& ref = StepRamp(s.interpolator);
+    if (c.gravity_compensation) {
+      s.tau_g_nm = GravityTorques(c.model, c.g_palm_m_per_s2, s.q_rad);
+    } else {
+      s.tau_g_nm.setZero();
+    }
+    const JointVector tau = ImpedanceTorque(ref.q_rad, ref.k_q_nm_per_rad, ref.k_d_nm_s_per_rad, s.q_rad, qdot,
+                                            s.tau_g_nm);
+    const JointVector tau_cmd = LimitTorque(c.torque, tau, s.tau_cmd_nm, s.q_rad, s.pwm);
+    if (!tau_cmd.allFinite()) {
+      FaultDetail d;
+      for (int i = 0; i < kNumJoints; ++i) {
+        if (!std::isfinite(tau_cmd(i))) {
+          d.joint = i;
+          break;
+        }
+      }
+      LatchFault(s, out, fault::kInternal, d);
+    } else {
+      s.tau_cmd_nm = tau_cmd;
+    }
+  }
+  if (!IsActive(s.state)) {
+    s.tau_cmd_nm.setZero();
+    s.pwm.setZero();
+    s.tau_g_nm.setZero();
+  }
+  out.pwm = s.pwm;
+  // zero-torque frames keep flowing while idle or faulted (the hand never keeps a stale torque);
+  // nothing is sent once shutting down, the shell owns the bus then
+  out.send_torque = s.state != FwState::kShutdown && s.state != FwState::kInit;
+
+  CycleRecord& r = s.history[static_cast<std::size_t>(s.cycles % kHistoryLength)];
+  r.cycle = s.cycles;
+  r.mono_ns = in.now_mono_ns;
+  r.fresh_fingers = in.fresh_fingers;
+  r.state = s.state;
+  r.q_rad = s.q_rad;
+  r.tau_cmd_nm = s.tau_cmd_nm;
+  ++s.cycles;
+  return out;
+}
+
+}  // namespace allegro
