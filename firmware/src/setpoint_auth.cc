@@ -174,6 +174,36 @@ bool ParseKeyFile(std::string_view text, std::vector<Key>* keys, std::string* er
   return true;
 }
 
+bool LcmUrlReachesNetwork(std::string_view url) {
+  if (url.empty()) return false;
+  const auto scheme_end = url.find("://");
+  if (scheme_end == std::string_view::npos) return true;
+  const std::string_view provider = url.substr(0, scheme_end);
+  const std::string_view rest = url.substr(scheme_end + 3);
+  const auto query_start = rest.find('?');
+  const std::string_view address = rest.substr(0, query_start);
+  std::string_view query = query_start == std::string_view::npos ? "" : rest.substr(query_start + 1);
+  if (provider == "memq" || provider == "file") return false;
+  if (provider == "tcpq") {
+    const std::string_view host = address.substr(0, address.rfind(':'));
+    return !(host.empty() || host == "localhost" || host.starts_with("127.") || host == "[::1]");
+  }
+  if (provider != "udpm") return true;
+  // udpm: the last ttl= option decides, as in LCM's option parser
+  std::int64_t ttl = 0;
+  while (!query.empty()) {
+    const auto amp = query.find('&');
+    const std::string_view option = query.substr(0, amp);
+    query = amp == std::string_view::npos ? std::string_view{} : query.substr(amp + 1);
+    if (option.starts_with("ttl=")) {
+      const std::string_view value = option.substr(4);
+      const auto [ptr, ec] = std::from_chars(value.data(), value.data() + value.size(), ttl);
+      if (ec != std::errc{} || ptr != value.data() + value.size()) return true;  // unreadable: fail safe
+    }
+  }
+  return ttl != 0;
+}
+
 std::int64_t Verifier::Counters::rejected() const {
   return std::accumulate(by_verdict.begin() + 1, by_verdict.end(), std::int64_t{0});
 }

@@ -96,6 +96,14 @@ bool ComputeMac(std::span<const std::uint8_t> secret, std::uint8_t version, std:
 /// duplicate key id, key of the wrong length, or a file without keys.
 bool ParseKeyFile(std::string_view text, std::vector<Key>* keys, std::string* error);
 
+/// True when LCM on `url` can carry messages off this machine, so that commands must be
+/// authenticated: udpm with ttl > 0, tcpq to a host other than localhost, or any provider this
+/// function does not know (fail safe). False for udpm with ttl=0 or no ttl (LCM's default is 0),
+/// memq:// and file://. An empty url means LCM's default (udpm, ttl 0); note that the
+/// LCM_DEFAULT_URL environment variable can change it, so the firmware should pass its url
+/// explicitly.
+bool LcmUrlReachesNetwork(std::string_view url);
+
 /// Verifies signed setpoints against a fixed key set and keeps the replay state.
 ///
 /// Check order is cheapest first (version, key id, size, time window, sequence), then the MAC;

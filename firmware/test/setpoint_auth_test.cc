@@ -35,8 +35,12 @@ void* operator new(std::size_t n) {
   if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
   throw std::bad_alloc();
 }
+// GCC cannot see that the replaced operator new above allocates with malloc
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 void operator delete(void* p) noexcept { std::free(p); }
 void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+#pragma GCC diagnostic pop
 
 namespace allegro::auth {
 namespace {
@@ -251,6 +255,23 @@ TEST(SetpointAuth, VerifyAllocation) {
   EXPECT_EQ(crypto_early, 0) << "cheap rejections must not reach libcrypto";
   // 12 steps, 2 replays rejected before the MAC: at most 2 libcrypto allocations per MAC
   EXPECT_LE(crypto_total, 2 * 10);
+}
+
+TEST(SetpointAuth, LcmUrlReachesNetwork) {
+  EXPECT_FALSE(LcmUrlReachesNetwork("udpm://239.255.76.67:7667?ttl=0"));
+  EXPECT_FALSE(LcmUrlReachesNetwork("udpm://239.255.76.67:7667"));  // LCM's default ttl is 0
+  EXPECT_FALSE(LcmUrlReachesNetwork("udpm://239.255.76.67:7667?recv_buf_size=2097152&ttl=0"));
+  EXPECT_FALSE(LcmUrlReachesNetwork("memq://"));
+  EXPECT_FALSE(LcmUrlReachesNetwork("file:///tmp/x.lcmlog?mode=r"));
+  EXPECT_FALSE(LcmUrlReachesNetwork(""));
+  EXPECT_FALSE(LcmUrlReachesNetwork("tcpq://127.0.0.1:7700"));
+  EXPECT_FALSE(LcmUrlReachesNetwork("tcpq://localhost:7700"));
+  EXPECT_TRUE(LcmUrlReachesNetwork("udpm://239.255.76.67:7667?ttl=1"));
+  EXPECT_TRUE(LcmUrlReachesNetwork("udpm://239.255.76.67:7667?ttl=0&ttl=2"));
+  EXPECT_TRUE(LcmUrlReachesNetwork("udpm://239.255.76.67:7667?ttl=x"));
+  EXPECT_TRUE(LcmUrlReachesNetwork("tcpq://10.0.0.5:7700"));
+  EXPECT_TRUE(LcmUrlReachesNetwork("mpudpm://239.255.76.67:7667"));
+  EXPECT_TRUE(LcmUrlReachesNetwork("garbage"));
 }
 
 TEST(SetpointAuth, VerdictNamesAreDistinct) {
