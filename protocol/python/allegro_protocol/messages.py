@@ -340,7 +340,7 @@ class Imu(Message):
         return ids.MSG_IMU
 
     def fields(self) -> dict[str, object]:
-        return {"quat_raw_wxyz": list(self.quat_raw)}
+        return {"quat_raw": list(self.quat_raw)}  # order w, x, y, z
 
 
 @dataclass(frozen=True, slots=True)
