@@ -166,6 +166,11 @@ class HandDevice:
         self.counters.ignored[reason] = self.counters.ignored.get(reason, 0) + 1
         return []
 
+    def count_undecodable(self, code: str) -> None:
+        """Count a bus frame the shell could not even turn into a Frame (error / FD frame)."""
+        self.counters.frames_rx += 1
+        self._ignore(code)
+
     def receive(self, frame: Frame, now_ns: int, counts: CountsFn) -> list[Frame]:
         """Process one frame from the bus at `now_ns`; returns the immediate replies."""
         self.counters.frames_rx += 1

@@ -1,0 +1,119 @@
+"""MuJoCo physics of the simulated hand: torque actuators, joint dynamics, gravity, contacts."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from allegro_tools.sim.physics import GRAVITY_PRESETS, JointDynamics, HandPhysics, PhysicsConfig
+from allegro_tools.sim.scene import CATALOGUE
+
+
+@pytest.fixture(scope="module")
+def hand():
+    return HandPhysics(PhysicsConfig())
+
+
+def test_position_actuators_are_replaced_by_torque_motors(hand):
+    m = hand.model
+    assert m.nu == 16
+    for a in range(m.nu):
+        assert m.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED and m.actuator_gainprm[a, 0] == 1.0
+        assert m.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE   # no position servo (kp) left
+        assert m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+        assert tuple(m.actuator_forcerange[a]) == (-1.0, 1.0)
+
+
+def test_commanded_torque_is_the_actuator_torque_within_the_limit():
+    p = HandPhysics(PhysicsConfig(gravity_palm_m_per_s2=(0.0, 0.0, 0.0)))
+    p.reset(np.r_[[0.0] * 12, [0.8, 0, 0, 0]])
+    tau = np.linspace(-0.3, 0.3, 16)
+    tau[5] = 3.0    # beyond the drive's limit
+    p.step(tau)
+    expect = tau.copy()
+    expect[5] = 1.0
+    np.testing.assert_allclose(p.tau_actuator_nm(), expect, atol=1e-12)
+
+
+def test_joint_dynamics_are_applied_to_every_hand_joint():
+    jd = JointDynamics(armature_kg_m2=1e-3, damping_nm_s_per_rad=0.2, frictionloss_nm=0.02)
+    p = HandPhysics(PhysicsConfig(joint=jd))
+    dofs = p.dof_adr
+    np.testing.assert_allclose(p.model.dof_armature[dofs], 1e-3)
+    np.testing.assert_allclose(p.model.dof_damping[dofs], 0.2)
+    np.testing.assert_allclose(p.model.dof_frictionloss[dofs], 0.02)
+    with pytest.raises(ValueError, match="damping"):
+        JointDynamics(damping_nm_s_per_rad=-1.0)
+
+
+def _drift(jd, tau_nm, steps):
+    p = HandPhysics(PhysicsConfig(gravity_palm_m_per_s2=(0.0, 0.0, 0.0), joint=jd))
+    q0 = np.r_[[0.0, 0.5, 0.5, 0.5] * 3, [0.8, 0.3, 0.3, 0.3]]
+    p.reset(q0)
+    tau = np.zeros(16)
+    tau[2] = tau_nm
+    for _ in range(steps):
+        p.step(tau)
+    return p.q_rad()[2] - q0[2], p.qdot_rad_per_s()[2]
+
+
+def test_coulomb_friction_resists_a_torque_below_it():
+    with_friction, _ = _drift(JointDynamics(), 0.005, 200)          # half the 0.01 Nm friction
+    without, _ = _drift(JointDynamics(frictionloss_nm=0.0), 0.005, 200)
+    assert without > 0.01                         # 0.1 rad/s through the damping alone
+    assert 0 <= with_friction < 0.2 * without     # MuJoCo's friction is soft: a slow creep only
+
+
+def test_damping_sets_the_free_running_speed():
+    _, qdot = _drift(JointDynamics(), 0.11, 60)   # (0.11 - 0.01) / 0.05 = 2 rad/s
+    assert qdot == pytest.approx(2.0, rel=0.1)
+
+
+@pytest.mark.parametrize("preset", sorted(GRAVITY_PRESETS))
+def test_gravity_points_where_the_palm_orientation_says(preset):
+    p = HandPhysics(PhysicsConfig(gravity_palm_m_per_s2=GRAVITY_PRESETS[preset]))
+    np.testing.assert_allclose(p.model.opt.gravity, GRAVITY_PRESETS[preset])
+
+
+def test_palm_is_the_world_frame_and_tip_positions_match_the_reference(hand):
+    hand.reset(np.zeros(16))
+    tips_mm = hand.tip_positions_m() * 1000
+    # allegro-v4.md 4.3 FK check values (palm frame, q = 0)
+    np.testing.assert_allclose(tips_mm, [[0, 55.3, 133.4], [0, 0, 136.2], [0, -55.3, 133.4], [-13.2, 167.7, -86.1]], atol=0.15)
+
+
+def test_a_dropped_object_comes_to_rest_on_the_floor():
+    p = HandPhysics(PhysicsConfig(gravity_palm_m_per_s2=GRAVITY_PRESETS["palm-down"]), CATALOGUE["apple"])
+    p.reset(np.zeros(16), object_pos_m=(0.1, 0.0, 0.0))
+    for _ in range(1500):
+        p.step(np.zeros(16))
+    pos, _ = p.object_pose()
+    assert pos[0] == pytest.approx(0.25 - 0.039, abs=2e-3)
+    (c,) = p.object_contacts()
+    assert c.finger == -2
+    np.testing.assert_allclose(c.force_n, [-0.150 * 9.81, 0, 0], atol=0.02)   # the floor carries the weight
+
+
+def test_pinned_joints_and_object_stay_put():
+    p = HandPhysics(PhysicsConfig(), CATALOGUE["orange"])
+    p.reset(np.full(16, 0.3), object_pos_m=(0.15, 0.0, 0.1))
+    p.hold_joints(True)
+    p.hold_object(True)
+    for _ in range(100):
+        p.step(np.full(16, 0.2))
+    np.testing.assert_array_equal(p.q_rad(), np.full(16, 0.3))
+    np.testing.assert_array_equal(p.object_pose()[0], [0.15, 0.0, 0.1])
+    p.hold_object(False)
+    p.step(np.zeros(16))
+    p.step(np.zeros(16))
+    assert p.object_pose()[0][0] < 0.15    # palm-up: falls toward the palm (-x)
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="steps_per_ms"):
+        PhysicsConfig(steps_per_ms=0)
+    with pytest.raises(ValueError, match="gravity"):
+        PhysicsConfig(gravity_palm_m_per_s2=(0.0, float("nan"), 0.0))
+    with pytest.raises(ValueError, match="16 values"):
+        HandPhysics(PhysicsConfig()).reset(np.zeros(15))
