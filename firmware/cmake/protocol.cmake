@@ -8,3 +8,7 @@ add_executable(can_codec_test test/can_codec_test.cc)
 target_link_libraries(can_codec_test PRIVATE allegro_codec GTest::gtest GTest::gtest_main nlohmann_json::nlohmann_json)
 target_compile_definitions(can_codec_test PRIVATE ALLEGRO_VECTOR_DIR="${ALLEGRO_PROTOCOL_DIR}/vectors")
 gtest_discover_tests(can_codec_test DISCOVERY_TIMEOUT 30)
+
+# Benchmark (not a test): ns per decode/encode of the loop's frames.
+add_executable(can_codec_bench test/can_codec_bench.cc)
+target_link_libraries(can_codec_bench PRIVATE allegro_codec)

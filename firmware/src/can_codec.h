@@ -128,6 +128,18 @@ struct Config {
 };
 /// What a remote frame (RTR, DLC 0) asks the hand for.
 enum class RequestTarget : std::uint8_t { kStatus, kPosition, kImu, kTemperature, kInformation, kSerial };
+/// Stable name of `target` ("status", "position", ...), equal to Python's Request.target.
+constexpr std::string_view RequestTargetName(RequestTarget target) {
+  switch (target) {
+    case RequestTarget::kStatus: return "status";
+    case RequestTarget::kPosition: return "position";
+    case RequestTarget::kImu: return "imu";
+    case RequestTarget::kTemperature: return "temperature";
+    case RequestTarget::kInformation: return "information";
+    case RequestTarget::kSerial: return "serial";
+  }
+  return "unknown_target";
+}
 struct Request {
   RequestTarget target{RequestTarget::kInformation};
   std::uint8_t finger{0};  ///< for kPosition / kTemperature; 0 otherwise

@@ -64,12 +64,10 @@ std::array<T, N> Arr(const json& j) {
 }
 
 RequestTarget Target(const std::string& s) {
-  if (s == "status") return RequestTarget::kStatus;
-  if (s == "position") return RequestTarget::kPosition;
-  if (s == "imu") return RequestTarget::kImu;
-  if (s == "temperature") return RequestTarget::kTemperature;
-  if (s == "serial") return RequestTarget::kSerial;
-  EXPECT_EQ(s, "information");
+  for (auto t : {RequestTarget::kStatus, RequestTarget::kPosition, RequestTarget::kImu, RequestTarget::kTemperature,
+                 RequestTarget::kInformation, RequestTarget::kSerial})
+    if (RequestTargetName(t) == s) return t;
+  ADD_FAILURE() << "unknown request target " << s;
   return RequestTarget::kInformation;
 }
 
