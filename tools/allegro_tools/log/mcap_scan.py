@@ -243,7 +243,7 @@ def _iter_chunks(path, scan: Scan, want_ids) -> Iterator[tuple[_Chunk, dict]]:
         _check_summary(buf, size, scan)
         pending: _Chunk | None = None
         pending_walked: dict | None = None
-        top_level: dict[int, list] = {}
+        top_level: list[tuple[int, bytes]] = []  # (channel id, record) in file order
 
         def finish_pending():
             nonlocal pending, pending_walked
@@ -287,7 +287,7 @@ def _iter_chunks(path, scan: Scan, want_ids) -> Iterator[tuple[_Chunk, dict]]:
             elif op == OP_MESSAGE:
                 cid = struct.unpack_from("<H", buf, a)[0]
                 if want_ids is None or cid in want_ids:
-                    top_level.setdefault(cid, []).append(bytes(buf[a - 9:b]))
+                    top_level.append((cid, bytes(buf[a - 9:b])))
             elif op == OP_METADATA:
                 name, p = _str(buf, a)
                 meta, _ = _map(buf, p, b)
@@ -303,22 +303,48 @@ def _iter_chunks(path, scan: Scan, want_ids) -> Iterator[tuple[_Chunk, dict]]:
         done = finish_pending()
         if done is not None:
             yield done
-        if top_level:  # unchunked files: present them as one pseudo chunk
-            blob = b"".join(r for rs in top_level.values() for r in rs)
-            offs, pos = {}, 0
-            for cid, rs in top_level.items():
-                lst = []
-                for r in rs:
-                    lst.append(pos)
-                    pos += len(r)
-                offs[cid] = np.asarray(lst, dtype=np.int64)
-            yield _Chunk(-1, blob), offs
+        if top_level:  # unchunked files: present them as one pseudo chunk, file order kept
+            blob = b"".join(r for _cid, r in top_level)
+            offs: dict[int, list[int]] = {}
+            pos = 0
+            for cid, r in top_level:
+                offs.setdefault(cid, []).append(pos)
+                pos += len(r)
+            yield _Chunk(-1, blob), {cid: np.asarray(o, dtype=np.int64) for cid, o in offs.items()}
     finally:
         del buf
         try:
             mm.close()
         except BufferError:
             pass  # a caller still holds a view into the mapping; it is unmapped when that goes
+
+
+def _index_valid(data: np.ndarray, cid: int, offs: np.ndarray) -> bool:
+    """Do all MessageIndex offsets point at Message records of this channel inside the chunk?
+
+    The MessageIndex records carry no CRC, so a flipped bit there must not send us astray.
+    """
+    if len(offs) == 0:
+        return True
+    if offs.min() < 0 or offs.max() + 9 + MESSAGE_HEADER > len(data):
+        return False
+    if not np.all(data[offs] == OP_MESSAGE):
+        return False
+    lengths = data[offs[:, None] + 1 + np.arange(8)].view("<u8").reshape(-1)
+    if np.any(lengths < MESSAGE_HEADER) or np.any(offs + 9 + lengths > len(data)):
+        return False
+    cids = data[offs[:, None] + 9 + np.arange(2)].view("<u2").reshape(-1)
+    return bool(np.all(cids == cid))
+
+
+def _checked_offsets(ch: _Chunk, offs: dict, scan: Scan) -> dict:
+    """offs, or the offsets found by walking the chunk when its index does not check out."""
+    data = np.frombuffer(ch.data, dtype=np.uint8)
+    if all(_index_valid(data, cid, o) for cid, o in offs.items()):
+        return offs
+    scan.problems.append(f"chunk at byte {ch.offset}: message index damaged; read the chunk record by record")
+    walked = _walk_chunk(ch, scan, False, scan.problems)
+    return {cid: np.asarray(o, dtype=np.int64) for cid, o in walked.items()}
 
 
 def _gather(data: np.ndarray, offs: np.ndarray):
@@ -347,12 +373,10 @@ def iter_blocks(path, topics=None, scan: Scan | None = None) -> Iterator[tuple[i
     for ch, offs in _iter_chunks(path, scan, None):
         want = scan.topic_ids(topics)
         data = np.frombuffer(ch.data, dtype=np.uint8)
+        offs = _checked_offsets(ch, offs, scan)
         for cid, o in offs.items():
             if (want is not None and cid not in want) or len(o) == 0:
                 continue
-            if o.max() + 9 + MESSAGE_HEADER > len(data) or o.min() < 0:
-                scan.problems.append(f"chunk at byte {ch.offset}: message index points outside the chunk; walked instead")
-                o = np.asarray(_walk_chunk(ch, scan, False, scan.problems).get(cid, []), dtype=np.int64)
             try:
                 parts = _gather(data, o)
             except IndexError:
@@ -385,6 +409,7 @@ def iter_messages(path, topics=None, scan: Scan | None = None) -> Iterator[Messa
     scan = scan or Scan(path=Path(path), size=0)
     for ch, offs in _iter_chunks(path, scan, None):
         want = scan.topic_ids(topics)
+        offs = _checked_offsets(ch, offs, scan)
         order = sorted((int(o), cid) for cid, arr in offs.items() if want is None or cid in want for o in arr)
         data = ch.data
         for o, cid in order:
