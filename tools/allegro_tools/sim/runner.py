@@ -177,7 +177,7 @@ class SimRunner:
             start = time.monotonic_ns()
             if streaming and dev.streaming:
                 self._receive_until(start + int(self.cfg.lockstep_wait_s * 1e9), dev.torque_set_complete)
-                if not dev.torque_set_complete():
+                if not dev.torque_set_complete() and not self._stop:
                     self.stats["lockstep_waits_expired"] += 1
             else:
                 self._receive_until(start + IDLE_CYCLE_NS)

@@ -10,6 +10,10 @@ produced from the encoder counts of that instant. Frames received at time t are 
 apply from the next step. Outgoing frames pass the fault injector and wait in an outbox until
 their release time (`take_outgoing`).
 
+Determinism: encoder noise and fault decisions come from two generators seeded with `seed`; the
+noise stream starts at the first Servo ON. Everything after the first Servo ON depends only on the
+frames and their times relative to it.
+
 Start-up: the hand is placed in its initial pose (the grasp of the object, or the vendor's home
 posture) with its joints pinned until the first Servo ON - as if a person held it until the motors
 engage. The object is pinned in the grasp until `object_hold_ms` after that first Servo ON (or
@@ -108,10 +112,13 @@ class SimHand:
 
     def __init__(self, cfg: SimConfig = SimConfig()) -> None:
         self.cfg = cfg
-        self.rng = np.random.default_rng(cfg.seed)
+        # Separate streams, so that fault decisions never shift the encoder noise. The noise stream
+        # starts at the first Servo ON: before it the hand is pinned and reports its exact pose, so
+        # a run does not depend on how many cycles the host's start-up took.
+        self._noise_rng: np.random.Generator | None = None
         self.physics = HandPhysics(cfg.physics, cfg.object)
         self.device = HandDevice(cfg.device)
-        self.faults = FaultInjector(self.rng)
+        self.faults = FaultInjector(np.random.default_rng([cfg.seed, 1]))
         self.placement: GraspPlacement | None = None
         if cfg.object is not None:
             self.placement = place_object(self.physics)
@@ -140,7 +147,9 @@ class SimHand:
         return self.cfg.physics.timestep_ns
 
     def _counts(self) -> list[int]:
-        return quantise(self.physics.q_rad(), self.cfg.encoder_noise_counts, self.rng)
+        if self._noise_rng is None:
+            return quantise(self.physics.q_rad())
+        return quantise(self.physics.q_rad(), self.cfg.encoder_noise_counts, self._noise_rng)
 
     # --- input ---------------------------------------------------------------------------------
     def handle_frame(self, frame: Frame) -> None:
@@ -149,6 +158,7 @@ class SimHand:
         replies = self.device.receive(frame, now, self._counts)
         if self.device.servo_on and self._first_servo_on_ns is None:
             self._first_servo_on_ns = now
+            self._noise_rng = np.random.default_rng([self.cfg.seed, 0])
             self.physics.hold_joints(False)
             if self.physics.object_held and self.cfg.object_hold_ms >= 0:
                 self._object_release_ns = now + self.cfg.object_hold_ms * NS_PER_MS

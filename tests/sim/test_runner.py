@@ -1,0 +1,166 @@
+"""The I/O shell (runner.py) natively: python-can's in-process virtual bus and LCM memq://, a host
+thread speaking CAN frames through python-can like the firmware does."""
+
+from __future__ import annotations
+
+import threading
+import uuid
+
+import can
+import lcm
+import numpy as np
+import pytest
+from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
+from allegro_lcm.lcmt_sim_status import lcmt_sim_status
+from allegro_protocol import codec
+from allegro_protocol.errors import DecodeError
+from allegro_protocol.pycan import from_can_message, to_can_message
+from allegro_protocol.scaling import RAD_PER_COUNT
+
+from allegro_tools.sim import lcm_messages as lm
+from allegro_tools.sim.faults import FaultState
+from allegro_tools.sim.physics import GRAVITY_PRESETS, PhysicsConfig
+from allegro_tools.sim.runner import RunnerConfig, SimRunner
+from allegro_tools.sim.scene import CATALOGUE
+from allegro_tools.sim.simulator import Control, SimConfig, SimHand
+
+
+class Host(threading.Thread):
+    """R1's start-up, then per complete set of 4 position frames one set of 4 torque frames (PD,
+    squeezing the grasp); stops the runner after `cycles` cycles."""
+
+    def __init__(self, bus, runner, cycles, squeeze=0.15):
+        super().__init__(daemon=True)
+        self.bus, self.runner, self.cycles, self.squeeze = bus, runner, cycles, squeeze
+        self.replies, self.q_log, self.error, self.undecodable = [], [], None, 0
+
+    def send(self, frame):
+        self.bus.send(to_can_message(frame))
+
+    def recv_frame(self):
+        msg = self.bus.recv(timeout=5.0)
+        if msg is None:
+            raise TimeoutError("no frame from the simulated hand within 5 s")
+        try:
+            return codec.decode(from_can_message(msg))
+        except DecodeError:
+            self.undecodable += 1
+            return None
+
+    def run(self):
+        try:
+            self.send(codec.encode_servo_off())
+            self.send(codec.encode_request_information())
+            self.replies.append(self.recv_frame())
+            self.send(codec.encode_request_serial())
+            self.replies.append(self.recv_frame())
+            self.send(codec.encode_set_period(3))
+            self.send(codec.encode_servo_on())
+            q_d, q_prev, seen, q = None, None, set(), np.zeros(16)
+            while len(self.q_log) < self.cycles:
+                m = self.recv_frame()
+                if m is None or m.name != "position":
+                    continue
+                q[4 * m.finger:4 * m.finger + 4] = np.array(m.counts) * RAD_PER_COUNT
+                seen.add(m.finger)
+                if len(seen) < 4:
+                    continue
+                seen.clear()
+                if q_d is None:
+                    q_d = q.copy()
+                    q_d[[1, 2, 3, 5, 6, 7, 13, 14, 15]] += self.squeeze
+                qdot = np.zeros(16) if q_prev is None else (q - q_prev) / 0.003
+                q_prev = q.copy()
+                self.q_log.append(q.copy())
+                tau = 1.0 * (q_d - q) - 0.03 * qdot
+                for f in range(4):
+                    self.send(codec.encode_torque_nm(f, tau[4 * f:4 * f + 4]))
+        except Exception as exc:  # reported by the test
+            self.error = exc
+        finally:
+            self.runner.stop()
+
+
+def run_session(cycles, lockstep=True, control=None, seed=0):
+    channel = f"sim-{uuid.uuid4().hex}"
+    sim_bus = can.Bus(interface="virtual", channel=channel)
+    host_bus = can.Bus(interface="virtual", channel=channel)
+    lc = lcm.LCM("memq://")
+    truth, status = [], []
+    lc.subscribe(lm.CHANNEL_TRUTH, lambda _c, d: truth.append(lcmt_sim_ground_truth.decode(d)))
+    lc.subscribe(lm.CHANNEL_STATUS, lambda _c, d: status.append(lcmt_sim_status.decode(d)))
+    sim = SimHand(SimConfig(object=CATALOGUE["apple"], seed=seed, encoder_noise_counts=1.0,
+                            physics=PhysicsConfig(gravity_palm_m_per_s2=GRAVITY_PRESETS["palm-down"])))
+    runner = SimRunner(sim, sim_bus, lc, RunnerConfig(lockstep=lockstep, lockstep_wait_s=2.0, duration_s=30.0))
+    if control is not None:
+        lc.publish(lm.CHANNEL_CONTROL, lm.control_message(control, sequence=1, sender="test").encode())
+    host = Host(host_bus, runner, cycles)
+    host.start()
+    runner.run()
+    host.join(10)
+    sim_bus.shutdown()
+    host_bus.shutdown()
+    if host.error:
+        raise host.error
+    return sim, runner, host, truth, status
+
+
+def test_lockstep_session_answers_streams_applies_and_publishes():
+    sim, runner, host, truth, status = run_session(250)
+    info, serial = host.replies
+    assert info.name == "information" and info.hardware_version >> 8 == 4
+    assert serial.name == "serial" and serial.serial == "SIM4R001"
+    c = sim.device.counters
+    assert c.torque_frames >= 4 * 249 and c.ignored_total == 0
+    assert runner.stats["lockstep_waits_expired"] == 0
+    assert len(truth) >= 240 and [m.sequence for m in truth] == list(range(len(truth)))
+    last = truth[-1]
+    assert last.has_object and last.object_name == "apple" and not last.object_held is None
+    assert last.num_contacts == len(last.contact_force_n) and last.num_joints == 16
+    assert status and status[-1].timing_mode == lcmt_sim_status.TIMING_LOCKSTEP
+    assert status[-1].servo_on and status[-1].period_position_ms == 3
+
+
+def test_lockstep_sessions_repeat_exactly():
+    a = run_session(200, seed=5)
+    b = run_session(200, seed=5)
+    np.testing.assert_array_equal(np.array(a[2].q_log), np.array(b[2].q_log))
+    np.testing.assert_array_equal(a[0].physics.data.qpos, b[0].physics.data.qpos)
+
+
+def test_control_channel_switches_faults_on():
+    sim, runner, host, truth, status = run_session(120, control=Control(faults=FaultState(malformed_per_cycle=1, status_bits=0x02)))
+    assert runner.stats["control_accepted"] == 1
+    assert sim.faults.counters.malformed_sent >= 100 and host.undecodable >= sim.faults.counters.malformed_sent - 1  # the last cycle's may be unread
+    assert truth[-1].status_bits & 0x02
+
+
+def test_invalid_control_message_is_rejected_whole():
+    sim_bus = can.Bus(interface="virtual", channel=f"sim-{uuid.uuid4().hex}")
+    lc = lcm.LCM("memq://")
+    runner = SimRunner(SimHand(SimConfig()), sim_bus, lc, RunnerConfig(lockstep=True, duration_s=0.03))
+    good = lm.control_message(Control(faults=FaultState(delay_ms=5)), sequence=1, sender="t")
+    bad = lm.control_message(Control(), sequence=2, sender="t")
+    bad.drop_fraction = 1.5
+    stale = lm.control_message(Control(), sequence=1, sender="t")
+    for m in (good, bad, stale):
+        lc.publish(lm.CHANNEL_CONTROL, m.encode())
+    lc.publish(lm.CHANNEL_CONTROL, b"not an lcm message")
+    runner.run()
+    sim_bus.shutdown()
+    assert runner.stats["control_accepted"] == 1 and runner.stats["control_rejected"] == 3
+    assert runner.sim.faults.state == FaultState(delay_ms=5)
+
+
+def test_realtime_session_runs_against_the_wall_clock():
+    sim, runner, host, truth, status = run_session(100, lockstep=False)
+    assert sim.device.counters.torque_frames >= 4 * 90
+    assert sim.time_ns >= 300 * 1_000_000 * 0.9
+    assert status[-1].timing_mode == lcmt_sim_status.TIMING_REALTIME
+
+
+def test_runner_config_validated():
+    with pytest.raises(ValueError, match="lockstep_wait_s"):
+        RunnerConfig(lockstep_wait_s=0.0)
+    with pytest.raises(ValueError, match="truth_period_ms"):
+        RunnerConfig(truth_period_ms=-1)
