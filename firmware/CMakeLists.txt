@@ -62,3 +62,4 @@ include(cmake/app.cmake OPTIONAL)        # allegro-fw executable (SocketCAN + LC
 include(cmake/bench.cmake OPTIONAL)      # benchmarks (make bench)
 include(cmake/auth.cmake OPTIONAL)       # allegro_auth: setpoint HMAC + replay protection (network mode)
 include(cmake/rt_check.cmake OPTIONAL)   # allegro_rt_check: `allegro-fw --check-rt` (kernel, rights, CPUs, CAN)
+include(cmake/rig.cmake OPTIONAL)        # can_probe: C++ decode half of the rig tests (tests/rig)
