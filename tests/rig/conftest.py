@@ -1,0 +1,161 @@
+"""Fixtures for tests that need the rig (marker `rig`): a real SocketCAN interface and LCM
+across processes. They run inside `allegro-rig` (make test-rig: one guest boot for all of them).
+
+A rig test run outside the rig fails loudly instead of skipping: a silently skipped hardware
+path is how such tests rot. Fixtures other helpers can use:
+- `can_interface`: the vcan interface the rig created (ALLEGRO_RIG_CAN, normally vcan0)
+- `lcm_url`: an udpm URL that is safe here (the rig's private network namespace or guest)
+- `socketcan_bus`: factory for python-can SocketCAN buses on it, closed after the test
+- `json_process`: factory for helper processes that print one JSON object per line
+- `can_probe`: path of the C++ decoder probe (firmware/test/rig/can_probe.cc)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import selectors
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+HOW = ("run it through the rig: `make test-rig`, or "
+       "`.venv/bin/allegro-rig -- .venv/bin/python -m pytest -m rig`")
+LCM_UDPM_URL = "udpm://239.255.76.67:7667?ttl=0"
+# The guest emulates the CPU (TCG): starting Python and importing python-can + lcm there takes
+# 10-20 s, more on a loaded machine. These bound waits for a helper, they are not speed checks.
+STARTUP_TIMEOUT_S = 240.0
+RECEIVE_TIMEOUT_S = 120.0
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    if item.get_closest_marker("rig") and not os.environ.get("ALLEGRO_RIG_CAN"):
+        pytest.fail(f"{item.nodeid} needs a real SocketCAN interface and cross-process LCM, but "
+                    f"ALLEGRO_RIG_CAN is not set (not inside allegro-rig); {HOW}", pytrace=False)
+
+
+@pytest.fixture
+def can_interface() -> str:
+    name = os.environ.get("ALLEGRO_RIG_CAN")
+    if not name:
+        pytest.fail(f"ALLEGRO_RIG_CAN is not set (not inside allegro-rig); {HOW}", pytrace=False)
+    return name
+
+
+@pytest.fixture
+def lcm_url() -> str:
+    """udpm only where multicast cannot leak onto a real network: inside the rig."""
+    if os.environ.get("ALLEGRO_RIG") not in ("native", "qemu", "netns"):
+        pytest.fail(f"LCM udpm outside allegro-rig would join a multicast group on the host's "
+                    f"real network; {HOW}", pytrace=False)
+    return LCM_UDPM_URL
+
+
+@pytest.fixture
+def socketcan_bus(can_interface):
+    """`socketcan_bus(**kw)` -> python-can Bus on the rig's interface, with a receive buffer
+    big enough for a burst of frames; all closed at teardown."""
+    import can
+
+    buses = []
+
+    def make(**kw):
+        bus = can.Bus(interface="socketcan", channel=can_interface, **kw)
+        bus.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        buses.append(bus)
+        return bus
+    yield make
+    for bus in buses:
+        bus.shutdown()
+
+
+class JsonProcess:
+    """A helper process whose stdout is one JSON object per line."""
+
+    def __init__(self, argv: Sequence[str], name: str):
+        self.name = name
+        self.proc = subprocess.Popen(list(argv), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     cwd=REPO)
+        self._sel = selectors.DefaultSelector()
+        self._sel.register(self.proc.stdout, selectors.EVENT_READ)
+        self._buf = b""
+
+    def read(self, timeout_s: float = RECEIVE_TIMEOUT_S) -> dict:
+        """The next JSON line; pytest.fail naming the process if none comes in time."""
+        deadline = time.monotonic() + timeout_s
+        while b"\n" not in self._buf:
+            left = deadline - time.monotonic()
+            if left <= 0 or not self._sel.select(left):
+                self._fail(f"no output for {timeout_s:.0f} s")
+            chunk = os.read(self.proc.stdout.fileno(), 65536)
+            if not chunk:
+                self._fail("exited early")
+            self._buf += chunk
+        line, _, self._buf = self._buf.partition(b"\n")
+        return json.loads(line)
+
+    def read_many(self, n: int, timeout_s: float = RECEIVE_TIMEOUT_S) -> list[dict]:
+        return [self.read(timeout_s) for _ in range(n)]
+
+    def wait_ready(self, timeout_s: float = STARTUP_TIMEOUT_S) -> None:
+        first = self.read(timeout_s)
+        if first != {"ready": True}:
+            self._fail(f"expected {{'ready': true}} first, got {first}")
+
+    def finish(self, timeout_s: float = RECEIVE_TIMEOUT_S) -> int:
+        try:
+            return self.proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            self.stop()
+            self._fail(f"did not exit within {timeout_s:.0f} s")
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+    def _fail(self, what: str):
+        self.stop()
+        err = self.proc.stderr.read().decode(errors="replace").strip()
+        pytest.fail(f"{self.name} {what} (exit status {self.proc.returncode}); stderr:\n{err}",
+                    pytrace=False)
+
+
+@pytest.fixture
+def json_process() -> Iterator:
+    """`json_process(argv, name)` -> JsonProcess; every one is stopped at teardown."""
+    started: list[JsonProcess] = []
+
+    def start(argv: Sequence[str], name: str | None = None) -> JsonProcess:
+        p = JsonProcess(argv, name or Path(argv[0]).name)
+        started.append(p)
+        return p
+    yield start
+    for p in started:
+        p.stop()
+        p.proc.stdout.close()
+        p.proc.stderr.close()
+
+
+def python_helper(script: str, *args: str) -> list[str]:
+    """argv running tests/rig/<script> with this interpreter (the venv's, also in the guest)."""
+    return [sys.executable, str(Path(__file__).with_name(script)), *args]
+
+
+@pytest.fixture
+def can_probe() -> Path:
+    path = Path(os.environ.get("ALLEGRO_CAN_PROBE", REPO / "build" / "firmware" / "can_probe"))
+    if not path.is_file():
+        pytest.fail(f"{path} is missing: run `make build` (firmware/cmake/rig.cmake builds it)",
+                    pytrace=False)
+    return path
