@@ -32,18 +32,6 @@ namespace {
 
 using nlohmann::json;
 
-const char* TargetName(RequestTarget t) {
-  switch (t) {
-    case RequestTarget::kStatus: return "status";
-    case RequestTarget::kPosition: return "position";
-    case RequestTarget::kImu: return "imu";
-    case RequestTarget::kTemperature: return "temperature";
-    case RequestTarget::kInformation: return "information";
-    case RequestTarget::kSerial: return "serial";
-  }
-  return "?";
-}
-
 template <typename T, std::size_t N>
 json Ints(const std::array<T, N>& a) {
   json out = json::array();
@@ -76,7 +64,7 @@ json Fields(const Payload& payload) {
                   {"new_device_id", p.new_device_id}, {"rs485_baud", p.rs485_baud}};
         } else if constexpr (std::is_same_v<T, Request>) {
           const bool per_finger = p.target == RequestTarget::kPosition || p.target == RequestTarget::kTemperature;
-          return {{"target", TargetName(p.target)}, {"finger", per_finger ? json(p.finger) : json(nullptr)}};
+          return {{"target", std::string(RequestTargetName(p.target))}, {"finger", per_finger ? json(p.finger) : json(nullptr)}};
         } else if constexpr (std::is_same_v<T, Information>) {
           return {{"hardware_version", p.hardware_version}, {"firmware_version", p.firmware_version},
                   {"hand_lr", p.hand_lr}, {"palm_temperature_c", static_cast<int>(p.palm_temperature_c)},
