@@ -20,13 +20,16 @@ a contact residual exceeds 0.5 mm.
 
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
 from scipy.optimize import least_squares
 
-from .physics import FINGER_PREFIXES, JOINT_NAMES, HandPhysics
+from .physics import FINGER_PREFIXES, JOINT_NAMES, HandPhysics, default_model_path
 
 GRASP_FINGERS = ("th", "ff", "mf")
 # Start posture: fingers flexed toward the palmar side, thumb rotated in to oppose them.
@@ -200,3 +203,71 @@ def _check_only_tips_touch(phys: HandPhysics, q, pos, quat) -> None:
     if touching != allowed:
         missing = sorted(m.body(b).name for b in allowed - touching)
         raise ValueError(f"place_object: in the initial grasp the fingertips {missing} do not touch the object")
+
+
+# --- cache of solved placements -----------------------------------------------------------------
+# Solving takes 0.1-5 s natively and ~100x longer in the rig's emulated guest, so the placements of
+# the catalogue objects are stored beside this file (grasps.json, written by
+# `python -m allegro_tools.sim.grasp`). A cached placement is used only if its key matches (shape,
+# sizes, penetration, hash of the model file) and it passes the same contact check as a fresh one.
+CACHE_PATH = Path(__file__).with_name("grasps.json")
+
+
+def cache_key(phys: HandPhysics, penetration_m: float) -> str:
+    obj = phys.obj
+    model_file = phys.cfg.model_path or default_model_path()
+    digest = hashlib.sha256(Path(model_file).read_bytes()).hexdigest()[:16]
+    sizes = ",".join(f"{s:.6g}" for s in obj.size_m)
+    return f"{obj.shape}:{sizes}:pen={penetration_m:.6g}:model={digest}"
+
+
+def _verify(phys: HandPhysics, g: GraspPlacement) -> float:
+    """Largest contact residual of a placement [m] (MuJoCo distance of each grasping tip geom to the
+    object vs -penetration); raises like place_object if anything else touches."""
+    _check_only_tips_touch(phys, g.q_rad, g.object_pos_m, g.object_quat_wxyz)
+    m = phys.model
+    d = mujoco.MjData(m)
+    d.qpos[phys.qpos_adr] = g.q_rad
+    a = phys.object_qpos_adr
+    d.qpos[a:a + 3] = g.object_pos_m
+    d.qpos[a + 3:a + 7] = g.object_quat_wxyz
+    mujoco.mj_kinematics(m, d)
+    fromto = np.zeros(6)
+    res = [abs(mujoco.mj_geomDistance(m, d, int(phys.tip_geom_ids[FINGER_PREFIXES.index(f)]), phys.object_geom_id,
+                                      0.05, fromto) + g.penetration_m) for f in GRASP_FINGERS]
+    return max(res)
+
+
+def placement(phys: HandPhysics, penetration_m: float = 0.001) -> GraspPlacement:
+    """The initial grasp of `phys.obj`: from the cache if valid there, else solved."""
+    if phys.obj is None:
+        raise ValueError("placement: the simulation has no object")
+    try:
+        entry = json.loads(CACHE_PATH.read_text())[cache_key(phys, penetration_m)]
+        g = GraspPlacement(np.array(entry["q_rad"]), np.array(entry["object_pos_m"]),
+                           np.array(entry["object_quat_wxyz"]), penetration_m, float(entry["max_residual_m"]))
+        if _verify(phys, g) <= MAX_RESIDUAL_M:
+            return g
+    except (OSError, KeyError, ValueError, TypeError):
+        pass
+    return place_object(phys, penetration_m)
+
+
+def write_cache(penetration_m: float = 0.001) -> dict:
+    from .physics import PhysicsConfig
+    from .scene import CATALOGUE
+
+    out = {}
+    for obj in CATALOGUE.values():
+        phys = HandPhysics(PhysicsConfig(), obj)
+        g = place_object(phys, penetration_m)
+        out[cache_key(phys, penetration_m)] = {
+            "object": obj.name, "q_rad": g.q_rad.tolist(), "object_pos_m": g.object_pos_m.tolist(),
+            "object_quat_wxyz": g.object_quat_wxyz.tolist(), "max_residual_m": g.max_residual_m}
+    CACHE_PATH.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
+    return out
+
+
+if __name__ == "__main__":
+    for key, entry in write_cache().items():
+        print(f"{entry['object']:10s} {key}  residual {entry['max_residual_m'] * 1e3:.4f} mm")

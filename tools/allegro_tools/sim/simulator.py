@@ -32,7 +32,7 @@ from allegro_protocol.frame import Frame
 from .device import NS_PER_MS, DeviceConfig, HandDevice
 from .encoder import check_noise_counts, quantise
 from .faults import FaultInjector, FaultState
-from .grasp import GraspPlacement, place_object
+from .grasp import GraspPlacement, placement
 from .physics import NUM_JOINTS, Contact, HandPhysics, PhysicsConfig
 from .scene import ObjectSpec
 
@@ -121,7 +121,7 @@ class SimHand:
         self.faults = FaultInjector(np.random.default_rng([cfg.seed, 1]))
         self.placement: GraspPlacement | None = None
         if cfg.object is not None:
-            self.placement = place_object(self.physics)
+            self.placement = placement(self.physics)
             self.physics.reset(self.placement.q_rad, self.placement.object_pos_m, self.placement.object_quat_wxyz)
             self.physics.hold_object(True)
             self._object_home = self.placement.object_pos_m.copy()
