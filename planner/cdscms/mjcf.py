@@ -127,6 +127,6 @@ def _authored_geom_pos(model, g) -> np.ndarray:
 
 def _tip_radius(model, body, mujoco) -> float:
     for g in range(model.body_geomadr[body], model.body_geomadr[body] + model.body_geomnum[body]):
-        if model.geom_type[g] in (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CAPSULE):
+        if int(model.geom_type[g]) in (int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_CAPSULE)):
             return float(model.geom_size[g, 0])
     return 0.012

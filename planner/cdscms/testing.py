@@ -1,0 +1,50 @@
+"""Random hands and grasps for property-based tests and benchmarks (like numpy.testing): serial
+revolute fingers defined by DH rows or by URDF-style fixed transforms + axes, arranged around a
+palm so that their tips surround an object."""
+from __future__ import annotations
+
+import numpy as np
+
+from . import transforms as tf
+from .hand import Finger, Hand
+
+
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
+    q = rng.normal(size=4)
+    return tf.quat_to_matrix(q / np.linalg.norm(q))
+
+
+def random_finger(rng: np.random.Generator, name: str, n_joints: int, style: str = "dh",
+                  base=None) -> Finger:
+    """A finger of n_joints revolute joints with 2-6 cm links, by DH rows or by joints."""
+    base = np.eye(4) if base is None else base
+    gamma = rng.uniform(0.5, 1.0, n_joints)
+    if style == "dh":
+        dh = np.column_stack([rng.uniform(-np.pi, np.pi, n_joints), rng.uniform(0.02, 0.06, n_joints),
+                              rng.uniform(-0.5, 0.5, n_joints), rng.uniform(-0.02, 0.02, n_joints)])
+        return Finger.from_dh(name, dh, base, gamma=gamma)
+    origins = [tf.make_transform(random_rotation(rng), rng.uniform(-0.01, 0.01, 3) + [0, 0, 0.04])
+               for _ in range(n_joints)]
+    axes = rng.normal(size=(n_joints, 3))
+    tip = tf.make_transform(p=[0, 0, rng.uniform(0.02, 0.04)])
+    return Finger.from_joints(name, origins, axes, tip, base, gamma=gamma)
+
+
+def random_hand(rng: np.random.Generator, n_fingers: int | None = None, max_joints: int = 5,
+                style: str | None = None) -> Hand:
+    """A hand of 1-5 fingers (bases on a circle of 5 cm, pointing up), 1..max_joints joints each."""
+    n_fingers = int(rng.integers(1, 6)) if n_fingers is None else n_fingers
+    fingers = []
+    for i in range(n_fingers):
+        ang = 2 * np.pi * i / n_fingers
+        base = tf.make_transform(tf.rot_z(ang), [0.05 * np.cos(ang), 0.05 * np.sin(ang), 0.0])
+        s = style or ("dh" if rng.random() < 0.5 else "joints")
+        fingers.append(random_finger(rng, f"f{i}", int(rng.integers(1, max_joints + 1)), s, base))
+    return Hand("random", tuple(fingers))
+
+
+def random_spd(rng: np.random.Generator, n: int, cond: float = 100.0) -> np.ndarray:
+    """Symmetric positive definite n x n with distinct eigenvalues in [1, cond]."""
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    w = np.sort(rng.uniform(1.0, cond, n))
+    return (Q * w) @ Q.T

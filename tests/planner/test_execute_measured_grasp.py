@@ -1,0 +1,50 @@
+"""Object estimate from measured fingertips (planner/cdscms/measured_grasp.py)."""
+import numpy as np
+import pytest
+
+from cdscms._validate import GraspInputError
+from cdscms.measured_grasp import sphere_center_from_tips, sphere_fit_residual_m
+
+
+def tips_on_sphere(rng, center, dist, n):
+    v = rng.normal(size=(n, 3))
+    return center + dist * v / np.linalg.norm(v, axis=1)[:, None]
+
+
+@pytest.mark.parametrize("n", [3, 4, 5])
+def test_recovers_the_centre_on_the_hint_side(n):
+    rng = np.random.default_rng(n)
+    for _ in range(50):
+        c = rng.uniform(-0.1, 0.1, 3)
+        p = tips_on_sphere(rng, c, 0.051, n)
+        # a hint nearer the true centre than its mirror image across the plane of the tips
+        nrm = np.cross(p[1] - p[0], p[2] - p[0])
+        nrm /= np.linalg.norm(nrm)
+        hint = c + 0.4 * (c - p[0]) @ nrm * nrm
+        est = sphere_center_from_tips(p, 0.051, hint)
+        np.testing.assert_allclose(est, c, atol=1e-9)
+        np.testing.assert_allclose(sphere_fit_residual_m(p, 0.051, est), 0, atol=1e-9)
+
+
+def test_the_mirror_solution_is_chosen_by_the_hint():
+    p = np.array([[0.0, 0.03, 0.0], [0.0, -0.03, 0.0], [0.0, 0.0, 0.03]])
+    front = sphere_center_from_tips(p, 0.05, [0.1, 0, 0])
+    back = sphere_center_from_tips(p, 0.05, [-0.1, 0, 0])
+    assert front[0] > 0 > back[0]
+    np.testing.assert_allclose(front[1:], back[1:], atol=1e-12)
+    np.testing.assert_allclose(sphere_fit_residual_m(p, 0.05, front), 0, atol=1e-12)
+
+
+def test_tips_too_far_apart_put_the_centre_on_their_plane():
+    p = np.array([[0.0, 0.1, 0.0], [0.0, -0.1, 0.0], [0.0, 0.0, 0.1]])
+    est = sphere_center_from_tips(p, 0.05, [0.1, 0, 0])
+    assert est[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_bad_input():
+    with pytest.raises(GraspInputError, match="at least 3"):
+        sphere_center_from_tips(np.zeros((2, 3)), 0.05, np.zeros(3))
+    with pytest.raises(GraspInputError, match="collinear"):
+        sphere_center_from_tips([[0, 0, 0], [1, 0, 0], [2, 0, 0]], 0.05, np.zeros(3))
+    with pytest.raises(GraspInputError, match="distance_m"):
+        sphere_center_from_tips(np.eye(3), 0.0, np.zeros(3))

@@ -1,0 +1,149 @@
+"""Internal-force basis, barrier cost, Newton solver optimality, PCR and the stability check."""
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from scipy.optimize import minimize
+
+from cdscms._validate import GraspInputError
+from cdscms.allegro import allegro_v4_right
+from cdscms.contacts import fingertip_contacts, make_contacts
+from cdscms.examples import APPLE_EXTENDED_CENTER_M, APPLE_EXTENDED_Q, APPLE_RADIUS_M
+from cdscms.forces import (PCR_PARAMS, STABILISATION_PARAMS, ForceParams, barrier, cone_distance,
+                           constraints, internal_force_basis, optimise_forces, particular_forces,
+                           stable_contacts)
+from cdscms.objects import Sphere, gravity_wrench
+from cdscms.state import GraspModel
+from cdscms.testing import random_hand
+
+
+@pytest.fixture(scope="module")
+def apple():
+    h = allegro_v4_right()
+    m = GraspModel(h, fingertip_contacts(h), 1e-4)
+    st_ = m.evaluate(APPLE_EXTENDED_Q, h.kq(4.0), Sphere(APPLE_EXTENDED_CENTER_M, APPLE_RADIUS_M))
+    E = internal_force_basis(st_.G, st_.J, st_.kq, m.Cs)
+    return m, st_, E
+
+
+def test_barrier_c1_and_derivatives():
+    k = 1e-3
+    s = np.array([-k - 1e-12, -k + 1e-12])
+    V, dV, d2V = barrier(s, k)
+    assert V[0] == pytest.approx(V[1], rel=1e-6) and dV[0] == pytest.approx(dV[1], rel=1e-6)
+    assert d2V[0] == pytest.approx(d2V[1], rel=1e-6)
+    for x in (-2.0, -0.01, -k / 2, 0.0, 3.0):
+        h = 1e-7 * max(1, abs(x))
+        Vp, Vm = barrier(x + h, k)[0], barrier(x - h, k)[0]
+        assert barrier(x, k)[1] == pytest.approx((Vp - Vm) / (2 * h), rel=1e-5)
+    assert barrier(-2.0, k)[0] == pytest.approx(1 / 8)
+
+
+def test_E_spans_null_G(apple):
+    _, s, E = apple
+    assert E.shape == (9, 3)
+    np.testing.assert_allclose(E.T @ E, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(s.G @ E, 0, atol=1e-12)
+    # projector onto null(G) from an independent SVD
+    _, _, Vt = np.linalg.svd(s.G)
+    N = Vt[6:].T
+    np.testing.assert_allclose(E @ E.T, N @ N.T, atol=1e-10)
+
+
+def test_E_smaller_than_null_G_without_full_row_rank():
+    # three contacts moved by two joints in all: rank J = 2 < 3nc - 6 = 3 internal forces
+    from cdscms.hand import Finger, Hand
+    from cdscms.objects import CenterOnly
+    from cdscms import transforms as tf
+    a = Finger.from_dh("a", [[np.pi / 2, 0.05, 0.0, 0.0]], tf.make_transform(p=[0, 0.03, 0]))
+    b = Finger.from_dh("b", [[np.pi / 2, 0.05, 0.0, 0.0]], tf.make_transform(tf.rot_z(np.pi), [0, -0.03, 0]))
+    h = Hand("h", (a, b))
+    cs = make_contacts(h, [{"finger": "a"}, {"finger": "a", "link": 1, "along": 0.4}, {"finger": "b"}])
+    m = GraspModel(h, cs)
+    s = m.evaluate(np.array([0.3, -0.2]), np.array([2.0, 3.0]), CenterOnly([0.0, 0.0, 0.02]))
+    assert np.linalg.matrix_rank(s.G) == 6 and np.linalg.matrix_rank(s.J) == 2
+    E = internal_force_basis(s.G, s.J, s.kq, m.Cs)
+    assert E.shape[1] <= 2 and np.abs(s.G @ E).max() < 1e-10
+
+
+def _V(y, E, lam_p, N, p):
+    sig = constraints(lam_p + E @ y, N, p)
+    return barrier(sig, p.k)[0].sum()
+
+
+@pytest.mark.parametrize("params", [PCR_PARAMS, STABILISATION_PARAMS])
+def test_optimum_is_converged(apple, params):
+    _, s, E = apple
+    w = gravity_wrench(0.2)
+    lam_p = particular_forces(s.G, w)
+    sol = optimise_forces(E, lam_p, s.normals, params)
+    # equilibrium with the external wrench
+    np.testing.assert_allclose(s.G @ sol.lam + w, 0, atol=1e-10)
+    # an independent optimiser from another start does not get lower (relative 1e-6)
+    ref = minimize(_V, np.zeros(E.shape[1]) + 0.5, args=(E, lam_p, s.normals, params), method="Nelder-Mead",
+                   options={"xatol": 1e-12, "fatol": 1e-14, "maxiter": 20000, "maxfev": 40000})
+    assert sol.cost <= ref.fun * (1 + 1e-6)
+    # gradient ~ 0 by central differences, and every direction goes up
+    h = 1e-6
+    g = np.array([(_V(sol.y + h * e, E, lam_p, s.normals, params) - _V(sol.y - h * e, E, lam_p, s.normals, params)) / (2 * h)
+                  for e in np.eye(E.shape[1])])
+    assert np.linalg.norm(g) < 1e-4 * max(1.0, sol.cost)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        d = rng.normal(size=E.shape[1]) * 1e-3
+        assert _V(sol.y + d, E, lam_p, s.normals, params) >= sol.cost
+    assert sol.pcr == pytest.approx(3 / sol.cost)
+    np.testing.assert_allclose(sol.sigma, constraints(sol.lam, s.normals, params))
+
+
+def test_pcr_invariant_to_basis_and_generalised_inverse(apple):
+    m, s, E = apple
+    w = gravity_wrench(0.2)
+    a = optimise_forces(E, particular_forces(s.G, w), s.normals)
+    Q, _ = np.linalg.qr(np.random.default_rng(5).normal(size=(3, 3)))
+    b = optimise_forces(E @ Q, particular_forces(s.G, w, weight=s.Kc), s.normals)
+    assert b.pcr == pytest.approx(a.pcr, rel=1e-8)
+    np.testing.assert_allclose(b.lam, a.lam, atol=1e-7)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_random_grasps_converge(seed):
+    rng = np.random.default_rng(seed)
+    hand = random_hand(rng, n_fingers=int(rng.integers(3, 6)), max_joints=4)
+    hand_nc = len(hand.fingers)
+    cs = make_contacts(hand, [{"finger": i} for i in range(hand_nc)])
+    m = GraspModel(hand, cs)
+    q = rng.uniform(-1, 1, hand.nq)
+    c = m.contact_frames(q)[0]
+    obj_center = c.mean(0) + rng.normal(size=3) * 1e-3
+    from cdscms.objects import CenterOnly
+    s = m.evaluate(q, rng.uniform(1, 5, hand.nq), CenterOnly(obj_center))
+    if np.linalg.matrix_rank(s.G) < 6:
+        return
+    E = internal_force_basis(s.G, s.J, s.kq, m.Cs)
+    sol = optimise_forces(E, np.zeros(3 * hand_nc), s.normals, ForceParams(mu=rng.uniform(0.3, 1.2)))
+    assert np.isfinite(sol.cost) and sol.newton_decrement2 <= 2e-10 * sol.cost + 1e-300
+    np.testing.assert_allclose(s.G @ sol.lam, 0, atol=1e-8)
+
+
+def test_stability_check():
+    n = np.array([[0, 0, 1.0]] * 3)
+    lam = np.array([[0, 0, 1.0], [0.5, 0, 1.0], [0.9, 0, 1.0]])
+    # eps = 1/sqrt(1.64) = 0.7809: stable iff eps |l| - l_n < -0.01
+    assert stable_contacts(lam, n, 0.8).tolist() == [True, True, False]
+    d = cone_distance(lam, n, 0.8)
+    assert d[0] == pytest.approx(0.8 / np.sqrt(1.64)) and d[2] < 0
+
+
+@pytest.mark.parametrize("call, msg", [
+    (lambda: ForceParams(f_min=5, f_max=2), "need f_min < f_max"),
+    (lambda: ForceParams(mu=0), "mu: must be > 0"),
+    (lambda: ForceParams(k=-1), "k: must be > 0"),
+    (lambda: optimise_forces(np.zeros((4, 1)), np.zeros(4), np.zeros((1, 3))), "3 \\* contacts"),
+    (lambda: optimise_forces(np.zeros((3, 1)), np.zeros(3), [[0, 0, 2.0]]), "normals: must be unit"),
+    (lambda: optimise_forces(np.zeros((3, 1)), np.zeros(3), [[0, 0, np.nan]]), "normals: contains NaN"),
+    (lambda: internal_force_basis(np.zeros((6, 9)), np.zeros((9, 4)), np.ones(4), 1e-4), "G: rank < 6"),
+])
+def test_bad_inputs(call, msg):
+    with pytest.raises(GraspInputError, match=msg):
+        call()

@@ -1,0 +1,48 @@
+import numpy as np
+import pytest
+
+from cdscms import transforms as tf
+from cdscms._validate import GraspInputError
+from cdscms.objects import CenterOnly, Cuboid, Sphere, gravity_wrench, in_contact, penetration_depth
+
+
+def test_sphere():
+    s = Sphere([0.1, 0, 0], 0.04, 0.2)
+    p = np.array([[0.1, 0, 0.05], [0.1, 0.03, 0]])
+    np.testing.assert_allclose(s.signed_distance(p), [0.01, -0.01])
+    np.testing.assert_allclose(s.inward_normals(p), [[0, 0, -1], [0, -1, 0]])
+    np.testing.assert_allclose(penetration_depth(s, p, 0.012), [0.002, 0.022])
+    assert in_contact(s, p, 0.012).tolist() == [True, True]
+    assert in_contact(s, p, 0.009).tolist() == [False, True]
+
+
+def test_cuboid_rotated():
+    R = tf.rot_z(np.pi / 2)
+    c = Cuboid(tf.make_transform(R, [0, 0, 0.1]), [0.03, 0.01, 0.02])
+    # local x is world y: a point 4 cm along world y is 1 cm outside the +x face
+    p = np.array([[0, 0.04, 0.1], [0.0, 0.0, 0.1 + 0.019], [0.02, 0.04, 0.1]])
+    d = c.signed_distance(p)
+    np.testing.assert_allclose(d[:2], [0.01, -0.001], atol=1e-15)
+    np.testing.assert_allclose(d[2], np.hypot(0.01, 0.01), atol=1e-15)
+    n = c.inward_normals(p[:2])
+    np.testing.assert_allclose(n, [[0, -1, 0], [0, 0, -1]], atol=1e-15)
+    np.testing.assert_allclose(c.closest_surface_points(p[:1]), [[0, 0.03, 0.1]], atol=1e-15)
+
+
+def test_bad_objects():
+    with pytest.raises(GraspInputError, match="sphere.radius: must be > 0"):
+        Sphere([0, 0, 0], 0.0)
+    with pytest.raises(GraspInputError, match="half_extents: must all be > 0"):
+        Cuboid(np.eye(4), [0.1, 0, 0.1])
+    with pytest.raises(GraspInputError, match="cuboid.pose"):
+        Cuboid(np.ones((4, 4)), [0.1, 0.1, 0.1])
+    with pytest.raises(GraspInputError, match="mass: must be >= 0"):
+        Sphere([0, 0, 0], 0.1, -1)
+    with pytest.raises(GraspInputError, match="coincides with the object centre"):
+        CenterOnly([0, 0, 0]).inward_normals([[0, 0, 0]])
+    with pytest.raises(GraspInputError, match="no surface"):
+        CenterOnly([0, 0, 0]).signed_distance([[0, 0, 1]])
+
+
+def test_gravity_wrench():
+    np.testing.assert_allclose(gravity_wrench(0.2), [0, 0, -1.962, 0, 0, 0])

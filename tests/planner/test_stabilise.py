@@ -1,0 +1,64 @@
+"""Stabilisation (method.md 5.3-5.4) and the virtual-object tracking (5.5)."""
+import numpy as np
+import pytest
+
+from cdscms import transforms as tf
+from cdscms.allegro import allegro_v4_right
+from cdscms.contacts import fingertip_contacts
+from cdscms.examples import APPLE_EXTENDED_CENTER_M, APPLE_EXTENDED_Q, APPLE_MASS_KG, APPLE_RADIUS_M
+from cdscms.forces import STABILISATION_PARAMS
+from cdscms.objects import Sphere, gravity_wrench
+from cdscms.stabilise import VirtualObject, stabilise
+from cdscms.state import GraspModel
+from cdscms.testing import random_rotation
+
+
+@pytest.fixture(scope="module")
+def apple():
+    h = allegro_v4_right()
+    m = GraspModel(h, fingertip_contacts(h))
+    obj = Sphere(APPLE_EXTENDED_CENTER_M, APPLE_RADIUS_M, APPLE_MASS_KG)
+    return h, m, obj
+
+
+def test_stabilised_apple_grasp(apple):
+    h, m, obj = apple
+    kq = h.kq(4.0)
+    w = gravity_wrench(APPLE_MASS_KG)
+    s = stabilise(m, APPLE_EXTENDED_Q, kq, obj, w)
+    st = s.state
+    # dx = Kc^-1 lambda_opt, J dq = dx (minimum-norm), q_r = q + dq
+    np.testing.assert_allclose(st.Kc @ s.dx, s.forces.lam, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(st.J @ s.dq, s.dx, atol=1e-12)
+    np.testing.assert_allclose(s.q_r, APPLE_EXTENDED_Q + s.dq)
+    np.testing.assert_allclose(st.G @ s.forces.lam + w, 0, atol=1e-10)
+    # the fingers are driven into the object and the forces respect the 2-5 N band
+    assert s.in_contact.all() and (s.penetration_m > 0).all() and s.stable.all() and s.ok
+    assert np.all(np.einsum("ij,ij->i", s.dx.reshape(3, 3), st.normals) > 0)
+    ln = np.einsum("ij,ij->i", s.forces.lam.reshape(3, 3), st.normals)
+    mag = np.linalg.norm(s.forces.lam.reshape(3, 3), axis=1)
+    assert (ln > STABILISATION_PARAMS.f_min).all() and (mag < STABILISATION_PARAMS.f_max).all()
+    assert s.within_limits
+
+
+def test_lost_contact_detected(apple):
+    h, m, _ = apple
+    small = Sphere(APPLE_EXTENDED_CENTER_M, 0.02)       # fingertips far from a small sphere
+    s = stabilise(m, APPLE_EXTENDED_Q, h.kq(4.0), small)
+    assert not s.in_contact.any() and not s.ok
+
+
+def test_virtual_object_reproduces_and_follows(apple):
+    h, m, obj = apple
+    st = m.evaluate(APPLE_EXTENDED_Q, h.kq(4.0), obj)
+    Tt = st.contact_transforms()
+    To = tf.make_transform(random_rotation(np.random.default_rng(0)), obj.center)
+    vo = VirtualObject.from_grasp(Tt, To)
+    np.testing.assert_allclose(vo.object_pose(Tt), To, atol=1e-12)
+    assert vo.spread_m(Tt) < 1e-12
+    # a rigid motion of all fingertips moves the estimate with them
+    D = tf.make_transform(tf.rot_axis([1, 2, 3], 0.3), [0.01, -0.02, 0.005])
+    np.testing.assert_allclose(vo.object_pose(D @ Tt), D @ To, atol=1e-12)
+    # spherical-joint angles change the per-finger estimates
+    phi = vo.phi0 + 0.05
+    assert vo.spread_m(Tt, phi) > 1e-4
