@@ -52,3 +52,29 @@ def make_step(iteration: int, experiment: str = "apple1"):
     m.num_joints = 16
     m.q_r_rad = [0.1] * 16
     return m
+
+
+def make_status(seq: int, state: int = 3, fault_flags: int = 0):
+    m = allegro_lcm.lcmt_allegro_status()
+    m.utime, m.sequence, m.state, m.fault_flags = 1_700_000_000_000_000 + seq * 100_000, seq, state, fault_flags
+    m.fault_reason = "encoder timeout" if fault_flags else ""
+    m.status_bits, m.cycles, m.missed_cycles = 0, seq * 33, seq // 10
+    return m
+
+
+def make_truth(seq: int, n_contacts: int = 4):
+    m = allegro_lcm.lcmt_sim_ground_truth()
+    m.utime, m.sequence, m.sim_time_ns = 1_700_000_000_000_000 + seq * 3000, seq, seq * 3_000_000
+    m.servo_on, m.num_joints = True, 16
+    for f in ("q_rad", "qdot_rad_per_s", "tau_applied_nm", "tau_external_nm", "tau_gravity_nm"):
+        setattr(m, f, [0.0] * 16)
+    m.pwm_applied = [0] * 16
+    m.has_object, m.object_name = True, "apple"
+    m.object_distance_m = 1e-5 * seq
+    m.object_position_m, m.object_quat_wxyz = [0.0, 0.0, 0.1], [1.0, 0.0, 0.0, 0.0]
+    m.num_contacts = n_contacts
+    m.contact_finger = [k % 4 for k in range(n_contacts)]
+    m.contact_position_m = [[0.0, 0.0, 0.1]] * n_contacts
+    m.contact_normal = [[0.0, 0.0, 1.0]] * n_contacts
+    m.contact_force_n = [[0.0, 0.0, 1.0 + k] for k in range(n_contacts)]
+    return m

@@ -1,0 +1,73 @@
+"""The report on a recorded run: every table and plot from the data that is there."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from allegro_tools.log import report
+from allegro_tools.log.sample_messages import make_state, make_status, make_step, make_truth
+
+
+@pytest.fixture
+def run_file(recorder_factory):
+    r = recorder_factory(experiment="apple1")
+    n = 0
+    for i in range(900):
+        r.lc.publish("ALLEGRO_STATE", make_state(i).encode())
+        r.lc.publish("ALLEGRO_SIM_TRUTH", make_truth(i, n_contacts=4 if i < 600 else 3).encode())
+        n += 2
+        if i % 30 == 0:
+            r.lc.publish("ALLEGRO_STATUS", make_status(i // 30, fault_flags=1 if i > 800 else 0,
+                                                      state=5 if i > 800 else 3).encode())
+            n += 1
+        if i % 100 == 0:
+            r.lc.publish("CDSCMS_STEP", make_step(i // 100).encode())
+            n += 1
+    r.wait_written(n)
+    r.stop()
+    return r.rec.path
+
+
+def test_report_folder(run_file, tmp_path):
+    out = tmp_path / "rep"
+    s = report.write_report(run_file, out)
+    assert (out / "index.html").exists() and json.loads((out / "summary.json").read_text())["experiment"] == "apple1"
+    assert set(s["plots"]) == {"ellipsoids.png", "iterations.png", "joints.png", "torques.png", "timing.png",
+                               "faults.png", "ground_truth.png"}
+    for p in s["plots"]:
+        assert (out / p).stat().st_size > 1000
+    (row,) = s["paper_table"]
+    assert row["experiment"] == "apple1" and row["iterations"] == 8
+    assert row["theta1_deg_initial"] == pytest.approx(40.0) and row["theta1_deg_final"] == pytest.approx(40.0 / 9)
+    assert row["pcr_final"] == pytest.approx(10.0)
+    assert s["timing"]["period_mean_us"] == pytest.approx(3000.0)
+    assert s["faults"]["fault_events"][0]["fault_flags"] == 1
+    assert s["ground_truth"]["object_drift_max_m"] == pytest.approx(899e-5)
+    assert s["tracking"]["rms_error_rad"] > 0
+    html = (out / "index.html").read_text()
+    assert "theta1" in html and "ellipsoids.png" in html
+
+
+def test_contact_forces_per_finger():
+    from allegro_tools.log.load import ChannelData
+    t = make_truth(0, n_contacts=5)
+    ch = ChannelData("T", "x.lcmt_sim_ground_truth", "lcm", np.zeros(1, np.int64), np.zeros(1, np.int64),
+                     {"contact_finger": np.array([t.contact_finger]), "contact_force_n": np.array([t.contact_force_n])})
+    np.testing.assert_allclose(report.contact_force_per_finger(ch)[0], [1 + 5, 2, 3, 4])
+
+
+def test_ellipsoid_points_lie_on_the_ellipsoid():
+    k = np.diag([3.0, 2.0, 1.0])
+    x, y, z = report.ellipsoid_points(k)
+    np.testing.assert_allclose((x / 3) ** 2 + (y / 2) ** 2 + z ** 2, 1.0, atol=1e-9)
+
+
+def test_report_of_a_run_without_planner_data(recorder_factory, tmp_path):
+    r = recorder_factory(experiment="idle")
+    r.lc.publish("ALLEGRO_STATE", make_state(0).encode())
+    r.wait_written(1)
+    r.stop()
+    s = report.write_report(r.rec.path, tmp_path / "rep")
+    assert s["paper_table"] == [] and "joints.png" in s["plots"]
