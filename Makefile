@@ -22,7 +22,7 @@ endif
 LCM_PY     := $(BUILD)/lcm/python
 SETUP_STAMP := $(VENV)/.setup-stamp
 
-.PHONY: help setup build test test-unit test-rig clean
+.PHONY: help setup build test test-unit test-rig clean bench
 
 help:
 	@echo "make test    set up (Debian packages, .venv), build, run all tests"
@@ -30,6 +30,7 @@ help:
 	@echo "make build   build firmware/ (CMake + Ninja, $(BUILD_TYPE), -Werror) and the LCM Python types"
 	@echo "             SANITIZE=address,undefined for a Debug + sanitizer build in build/firmware-san"
 	@echo "make clean   remove build/ (keeps .venv and the rig's cached guest kernel)"
+	@echo "make bench   speed benchmarks (one recipe line per part; numbers, not pass/fail)"
 
 setup: $(SETUP_STAMP)
 
@@ -59,6 +60,10 @@ test-unit: build
 
 test-rig: build
 	$(VENV)/bin/allegro-rig -- $(VPY) -m pytest -q -m rig
+
+# One recipe line per part of the system; each prints its own numbers against its targets.
+bench: build
+	$(VPY) planner/bench/bench_grasp.py
 
 clean:
 	rm -rf $(BUILD)
