@@ -214,9 +214,8 @@ Status Encode(const Message& message, Frame* out) {
 }
 
 Status Decode(const Frame& frame, Message* out) {
-  if (frame.dlc > 8) return Status::kMalformedFrame;
+  if (frame.dlc > 8 || frame.id > (frame.extended ? CAN_EFF_MASK : kMaxStandardId)) return Status::kMalformedFrame;
   if (frame.extended) return Status::kExtendedId;
-  if (frame.id > kMaxStandardId) return Status::kMalformedFrame;
   const std::uint16_t m = MsgOf(frame.id);
   const Entry e = Lookup(m);
   if (e.kind == Kind::kSetPosition) return Status::kUnsupportedMsg;

@@ -338,6 +338,9 @@ def invalid_vectors() -> list[dict]:
         bad("serial_high_byte", frame(can_id(0x088, 1), b"A080R12\xff"), "invalid_field", "serial not printable ASCII"),
         # not a classic CAN frame
         bad("rtr_dlc9", frame(can_id(0x020, 0), rtr=True, dlc=9), "malformed_frame", "DLC > 8"),
+        bad("data_9_bytes", frame(can_id(0x020, 0), bytes(9)), "malformed_frame", "DLC > 8"),
+        bad("standard_id_above_7ff", frame(0x800, z8), "malformed_frame", "11-bit ID out of range"),
+        bad("extended_id_above_29_bits", frame(0xFFFFFFFF, z8, extended=True), "malformed_frame", "29-bit ID out of range"),
     ]
     return v
 
