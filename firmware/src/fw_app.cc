@@ -1,0 +1,520 @@
+#include "fw_app.h"
+
+#include <poll.h>
+#include <pthread.h>
+#include <semaphore.h>
+#include <signal.h>
+#include <sys/signalfd.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <cstring>
+#include <lcm/lcm-cpp.hpp>
+#include <memory>
+#include <thread>
+
+#include "allegro_lcm/lcmt_allegro_control.hpp"
+#include "can_codec.h"
+#include "can_socket.h"
+#include "cycle_assembler.h"
+#include "hand_session.h"
+#include "latest_slot.h"
+#include "lcm_convert.h"
+#include "log.h"
+#include "realtime.h"
+#include "spsc_queue.h"
+
+namespace allegro {
+
+namespace {
+
+std::int64_t MonoNs() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+
+std::int64_t WallUs() {
+  timespec ts{};
+  clock_gettime(CLOCK_REALTIME, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000 + ts.tv_nsec / 1000;
+}
+
+// State shared between the three threads: only atomics and lock-free hand-overs.
+struct Shared {
+  std::atomic<bool> stop{false};
+  std::atomic<std::int8_t> fw_state{static_cast<std::int8_t>(FwState::kInit)};
+  std::atomic<std::uint32_t> arm_epoch{0};
+  LatestSlot<Setpoint> setpoints;
+  SpscQueue<Command, 16> commands;
+  LatestSlot<StateSnapshot> state_out;
+  LatestSlot<StatusSnapshot> status_out;
+  sem_t wake_publisher{};
+  // rejections before the loop (decode, validation, not armed), by the LCM thread
+  std::atomic<std::int64_t> lcm_rejected{0};
+  std::atomic<std::int8_t> lcm_last_reject{0};
+  std::atomic<std::int64_t> lcm_last_reject_ns{0};
+  std::atomic<std::int64_t> loop_last_reject_ns{0};
+  std::atomic<std::int64_t> commands_dropped{0};
+};
+
+// ---------------------------------------------------------------------------- LCM thread
+class LcmInput {
+ public:
+  LcmInput(const FirmwareConfig& config, Shared& shared) : config_(config), shared_(shared) {}
+
+  void OnSetpoint(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) {
+    allegro_lcm::lcmt_allegro_setpoint msg;
+    if (msg.decode(rbuf->data, 0, rbuf->data_size) < 0) return Reject(RejectReason::kDecodeError, -1);
+    const auto state = static_cast<FwState>(shared_.fw_state.load());
+    if (!IsActive(state)) return Reject(RejectReason::kNotArmed, msg.sequence);
+    const std::uint32_t epoch = shared_.arm_epoch.load();
+    if (epoch != epoch_) {  // a new arm session: the planner may start counting again
+      epoch_ = epoch;
+      last_sequence_ = kNoSequence;
+    }
+    Setpoint sp;
+    const RejectReason r = ValidateSetpoint(config_.controller.setpoint_limits, RequestFromLcm(msg), last_sequence_, sp);
+    if (r != RejectReason::kNone) return Reject(r, msg.sequence);
+    sp.receipt_mono_ns = MonoNs();
+    last_sequence_ = sp.sequence;
+    shared_.setpoints.Write(sp);
+  }
+
+  void OnControl(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) {
+    allegro_lcm::lcmt_allegro_control msg;
+    if (msg.decode(rbuf->data, 0, rbuf->data_size) < 0) {
+      Log(LogLevel::kWarning, "control message did not decode (wrong type on %s?)", config_.lcm.control_channel.c_str());
+      return;
+    }
+    if (msg.command < 1 || msg.command > 4) {
+      Log(LogLevel::kWarning, "unknown control command %d from '%s' ignored", msg.command, msg.sender.c_str());
+      return;
+    }
+    static constexpr const char* kNames[] = {"", "arm", "hold", "disarm", "clear-fault"};
+    Log(LogLevel::kNotice, "command %s from '%s'", kNames[msg.command], msg.sender.c_str());
+    if (!shared_.commands.Push(static_cast<Command>(msg.command))) ++shared_.commands_dropped;
+  }
+
+ private:
+  void Reject(RejectReason reason, std::int64_t sequence) {
+    ++shared_.lcm_rejected;
+    shared_.lcm_last_reject = static_cast<std::int8_t>(reason);
+    shared_.lcm_last_reject_ns = MonoNs();
+    // throttled: a stale planner streaming at 333 Hz must not flood the journal
+    const std::int64_t now = MonoNs();
+    if (now - last_log_ns_ > 1'000'000'000) {
+      last_log_ns_ = now;
+      Log(LogLevel::kWarning, "setpoint %lld rejected: %s (%lld rejected so far)", static_cast<long long>(sequence),
+          RejectReasonName(reason), static_cast<long long>(shared_.lcm_rejected.load()));
+    }
+  }
+
+  const FirmwareConfig& config_;
+  Shared& shared_;
+  std::uint32_t epoch_{0};
+  std::int64_t last_sequence_{kNoSequence};
+  std::int64_t last_log_ns_{0};
+};
+
+// ---------------------------------------------------------------------------- publisher thread
+class Publisher {
+ public:
+  Publisher(const FirmwareConfig& config, Shared& shared, lcm::LCM& lcm) : config_(config), shared_(shared), lcm_(lcm) {}
+
+  void Run() {
+    auto state = std::make_unique<StateSnapshot>();
+    auto status = std::make_unique<StatusSnapshot>();
+    allegro_lcm::lcmt_allegro_state state_msg;
+    allegro_lcm::lcmt_allegro_status status_msg;
+    while (!shared_.stop.load()) {
+      timespec until{};
+      clock_gettime(CLOCK_REALTIME, &until);
+      until.tv_nsec += 100'000'000;
+      if (until.tv_nsec >= 1'000'000'000) {
+        until.tv_nsec -= 1'000'000'000;
+        ++until.tv_sec;
+      }
+      sem_timedwait(&shared_.wake_publisher, &until);
+      if (shared_.state_out.Read(*state)) {
+        ToLcm(*state, WallUs(), &state_msg);
+        lcm_.publish(config_.lcm.state_channel, &state_msg);
+      }
+      if (shared_.status_out.Read(*status)) Publish(*status, status_msg);
+    }
+    // the final status (shutdown) goes out even if the loop wrote it just before stopping
+    if (shared_.status_out.Read(*status)) Publish(*status, status_msg);
+  }
+
+ private:
+  void Publish(const StatusSnapshot& s, allegro_lcm::lcmt_allegro_status& msg) {
+    // the newer of the two last rejections (LCM side, loop side) names the reason
+    const bool lcm_newer = shared_.lcm_last_reject_ns.load() >= shared_.loop_last_reject_ns.load();
+    const RejectReason last = lcm_newer && shared_.lcm_rejected.load() > 0
+                                  ? static_cast<RejectReason>(shared_.lcm_last_reject.load())
+                                  : s.last_reject;
+    ToLcm(s, WallUs(), sequence_++, shared_.lcm_rejected.load(), last, &msg);
+    lcm_.publish(config_.lcm.status_channel, &msg);
+    LogTransitions(s, msg);
+  }
+
+  void LogTransitions(const StatusSnapshot& s, const allegro_lcm::lcmt_allegro_status& msg) {
+    if (s.state != last_state_) {
+      Log(s.state == FwState::kFault ? LogLevel::kError : LogLevel::kNotice, "state %s -> %s", FwStateName(last_state_),
+          FwStateName(s.state));
+    }
+    if (s.fault_flags != 0 && last_faults_ == 0) {
+      Log(LogLevel::kError, "FAULT latched: %s", msg.fault_reason.c_str());
+      for (int k = 0; k < s.history_length; ++k) {
+        const CycleRecord& r = s.history[static_cast<std::size_t>(k)];
+        Log(LogLevel::kError, "  cycle %lld t=%.3f ms fingers=0x%x state=%s q[0..3]=%.4f %.4f %.4f %.4f tau[0..3]=%.4f %.4f %.4f %.4f",
+            static_cast<long long>(r.cycle), static_cast<double>(r.mono_ns) * 1e-6, r.fresh_fingers, FwStateName(r.state),
+            r.q_rad(0), r.q_rad(1), r.q_rad(2), r.q_rad(3), r.tau_cmd_nm(0), r.tau_cmd_nm(1), r.tau_cmd_nm(2),
+            r.tau_cmd_nm(3));
+      }
+    }
+    if (s.setpoint_timeouts > last_timeouts_) {
+      Log(LogLevel::kWarning, "setpoint watchdog: no fresh setpoint within %lld ms, holding the measured position",
+          static_cast<long long>(config_.controller.setpoint_timeout_ns / 1'000'000));
+    }
+    if (s.rx_dropped > last_dropped_) {
+      Log(LogLevel::kWarning, "kernel dropped %lld received frames so far (SO_RXQ_OVFL)", static_cast<long long>(s.rx_dropped));
+    }
+    last_state_ = s.state;
+    last_faults_ = s.fault_flags;
+    last_timeouts_ = s.setpoint_timeouts;
+    last_dropped_ = s.rx_dropped;
+  }
+
+  const FirmwareConfig& config_;
+  Shared& shared_;
+  lcm::LCM& lcm_;
+  std::int64_t sequence_{0};
+  FwState last_state_{FwState::kInit};
+  std::int32_t last_faults_{0};
+  std::int64_t last_timeouts_{0};
+  std::int64_t last_dropped_{0};
+};
+
+// ---------------------------------------------------------------------------- the loop
+class Loop {
+ public:
+  Loop(const AppOptions& options, Shared& shared, CanSocket& socket)
+      : options_(options), config_(options.config), shared_(shared), socket_(socket),
+        device_id_(static_cast<std::uint8_t>(options.config.bus.device_id)) {
+    ResetController(controller_);
+    state_snapshot_.temperature_c.fill(allegro_lcm::lcmt_allegro_state::TEMPERATURE_UNKNOWN);
+    state_snapshot_.device_id = static_cast<std::int8_t>(device_id_);
+  }
+
+  /// Runs until a signal arrives on `signal_fd`.
+  void Run(int signal_fd) {
+    const std::int64_t start = MonoNs();
+    ResetCycleAssembler(assembler_, start);
+    next_status_ns_ = start;
+    const std::int64_t info_period_ns = static_cast<std::int64_t>(config_.bus.info_poll_period_ms) * 1'000'000;
+    next_info_ns_ = start + info_period_ns;
+    const std::int64_t status_period_ns = static_cast<std::int64_t>(config_.lcm.status_period_ms) * 1'000'000;
+    pollfd fds[2] = {{socket_.fd(), POLLIN, 0}, {signal_fd, POLLIN, 0}};
+    for (;;) {
+      // wait until a frame arrives or the earliest absolute deadline (cycle, status, info poll)
+      std::int64_t wake = CycleDeadline(assembler_, config_.bus.cycle_deadline_ns);
+      wake = std::min(wake, next_status_ns_);
+      if (info_period_ns > 0) wake = std::min(wake, next_info_ns_);
+      const std::int64_t wait_ns = std::max<std::int64_t>(0, wake - MonoNs());
+      const timespec timeout{static_cast<time_t>(wait_ns / 1'000'000'000), static_cast<long>(wait_ns % 1'000'000'000)};
+      const int n = ::ppoll(fds, 2, &timeout, nullptr);
+      if (n > 0 && (fds[1].revents & POLLIN) != 0) return;
+      if (n > 0 && (fds[0].revents & (POLLIN | POLLERR)) != 0) DrainBus();
+      std::int64_t now = MonoNs();
+      const ClosedCycle c = CheckDeadline(assembler_, now, config_.bus.cycle_deadline_ns, closed_q_);
+      if (c.how != CycleClose::kNone) RunCycle(c, now, now);
+      now = MonoNs();
+      if (info_period_ns > 0 && now >= next_info_ns_) {
+        // the hand's status bits (temperature, comm faults) come with the information reply
+        Send({device_id_, can::Request{can::RequestTarget::kInformation, 0}});
+        next_info_ns_ = SkipMissed(next_info_ns_, info_period_ns, now);
+      }
+      if (now >= next_status_ns_) {
+        PublishStatus();
+        next_status_ns_ = SkipMissed(next_status_ns_, status_period_ns, now);
+      }
+    }
+  }
+
+  /// Marks the firmware as shutting down and publishes it.
+  void EnterShutdown() {
+    controller_.state = FwState::kShutdown;
+    shared_.fw_state = static_cast<std::int8_t>(FwState::kShutdown);
+    PublishStatus();
+  }
+
+  const ControllerState& controller() const { return controller_; }
+
+ private:
+  // next periodic deadline after `now` without a catch-up burst (ros2_control's rule)
+  static std::int64_t SkipMissed(std::int64_t next, std::int64_t period, std::int64_t now) {
+    next += period;
+    if (next <= now) next += ((now - next) / period + 1) * period;
+    return next;
+  }
+
+  void DrainBus() {
+    for (;;) {
+      const std::int64_t t_read = MonoNs();
+      can::Frame frame;
+      std::uint32_t error_class = 0;
+      const RxResult r = socket_.Receive(&frame, &error_class);
+      if (r == RxResult::kEmpty) break;
+      switch (r) {
+        case RxResult::kFrame: ++frames_rx_; HandleFrame(frame, t_read); break;
+        case RxResult::kErrorFrame:
+          ++error_frames_;
+          if ((error_class & BusOffErrorClasses()) != 0) pending_bus_faults_ |= fault::kBusOff;
+          break;
+        case RxResult::kMalformed: ++frames_rx_; ++frames_malformed_; break;
+        case RxResult::kError: ++error_frames_; return;  // e.g. ENETDOWN: the deadline keeps the cycles going
+        case RxResult::kEmpty: break;
+      }
+    }
+    rx_dropped_ = socket_.rx_dropped();
+  }
+
+  void HandleFrame(const can::Frame& frame, std::int64_t t_read) {
+    can::Message m;
+    if (can::Decode(frame, &m) != can::Status::kOk || m.device_id != device_id_) {
+      ++frames_malformed_;  // wrong DLC, remote frame, unknown content: counted, never used
+      return;
+    }
+    if (const auto* p = std::get_if<can::Position>(&m.payload)) {
+      const std::array<double, 4> q = can::PositionRad(*p);
+      const double q4[4] = {q[0], q[1], q[2], q[3]};
+      const ClosedCycle c = AddFingerPositions(assembler_, p->finger, q4, t_read, closed_q_);
+      if (c.how != CycleClose::kNone) RunCycle(c, t_read, t_read);
+    } else if (const auto* info = std::get_if<can::Information>(&m.payload)) {
+      status_bits_ = info->status_bits;
+    } else if (const auto* st = std::get_if<can::HandStatus>(&m.payload)) {
+      status_bits_ = st->status_bits;
+    } else if (const auto* t = std::get_if<can::Temperature>(&m.payload)) {
+      for (int j = 0; j < kJointsPerFinger; ++j) {
+        state_snapshot_.temperature_c[static_cast<std::size_t>(4 * t->finger + j)] = t->temperature_c[static_cast<std::size_t>(j)];
+      }
+    }
+  }
+
+  bool Send(const can::Message& m) {
+    can::Frame f;
+    if (can::Encode(m, &f) != can::Status::kOk) {
+      ++tx_errors_;
+      return false;
+    }
+    return SendFrame(f);
+  }
+
+  bool SendFrame(const can::Frame& f) {
+    switch (socket_.Send(f)) {
+      case TxResult::kOk: ++frames_tx_; return true;
+      case TxResult::kBackpressure: ++tx_backpressure_; return false;  // dropped, never retried in the loop
+      case TxResult::kError: ++tx_errors_; return false;
+    }
+    return false;
+  }
+
+  void RunCycle(const ClosedCycle& closed, std::int64_t t_close, std::int64_t t_start) {
+    CycleInput in;
+    in.now_mono_ns = t_close;
+    in.q_rad = closed_q_;
+    in.fresh_fingers = closed.fresh;
+    in.all_fingers_seen = assembler_.seen == kAllFingersMask;
+    Setpoint sp;
+    in.setpoint = shared_.setpoints.Read(sp) ? &sp : nullptr;
+    Command cmd = Command::kNone;
+    if (options_.arm_at_start && !auto_armed_ && in.all_fingers_seen && controller_.state == FwState::kIdle) {
+      cmd = Command::kArm;
+      auto_armed_ = true;
+    } else {
+      shared_.commands.Pop(cmd);
+    }
+    in.command = cmd;
+    in.bus_faults = pending_bus_faults_;
+    pending_bus_faults_ = 0;
+    in.tx_failed = tx_failed_;
+    in.hand_status_bits = status_bits_;
+    const FwState before = controller_.state;
+    const std::int64_t rejected_before = controller_.setpoints_rejected;
+
+    const CycleOutput out = Step(config_.controller, controller_, in);
+    std::array<can::Frame, kNumFingers> torque{};
+    bool encoded = true;
+    for (int f = 0; f < kNumFingers; ++f) {
+      const std::array<std::int32_t, 4> pwm = {out.pwm(4 * f), out.pwm(4 * f + 1), out.pwm(4 * f + 2), out.pwm(4 * f + 3)};
+      encoded = can::EncodeTorquePwm(device_id_, f, pwm, &torque[static_cast<std::size_t>(f)]) == can::Status::kOk && encoded;
+    }
+    const std::int64_t t_computed = MonoNs();
+
+    bool sent = true;
+    if (out.servo_on) sent = Send({device_id_, can::ServoOn{}}) && sent;
+    if (out.send_torque && encoded) {
+      for (const can::Frame& f : torque) sent = SendFrame(f) && sent;
+    }
+    if (out.servo_off) sent = Send({device_id_, can::ServoOff{}}) && sent;
+    tx_failed_ = !sent || !encoded;
+
+    compute_window_.Add(static_cast<float>(t_computed - t_start) * 1e-3f);
+    if (last_close_ns_ != 0) period_window_.Add(static_cast<float>(t_close - last_close_ns_) * 1e-3f);
+    last_close_ns_ = t_close;
+    if (out.command_refused) ++commands_refused_;
+    if (controller_.setpoints_rejected != rejected_before) shared_.loop_last_reject_ns = t_close;
+    shared_.fw_state = static_cast<std::int8_t>(controller_.state);
+    shared_.arm_epoch = controller_.arm_epoch;
+
+    Capture(controller_, &state_snapshot_);
+    state_snapshot_.cycle_mono_ns = t_close;
+    state_snapshot_.status_bits = status_bits_;
+    shared_.state_out.Write(state_snapshot_);
+    sem_post(&shared_.wake_publisher);
+    // events go out at once, not at the next 10 Hz tick
+    if (controller_.state != before || out.fault_latched || out.entered_hold) PublishStatus();
+  }
+
+  void PublishStatus() {
+    Capture(controller_, &status_snapshot_);
+    status_snapshot_.status_bits = status_bits_;
+    status_snapshot_.frames_rx = frames_rx_;
+    status_snapshot_.frames_tx = frames_tx_;
+    status_snapshot_.frames_malformed = frames_malformed_;
+    status_snapshot_.rx_dropped = rx_dropped_;
+    status_snapshot_.tx_backpressure = tx_backpressure_;
+    status_snapshot_.tx_errors = tx_errors_;
+    status_snapshot_.error_frames = error_frames_;
+    status_snapshot_.commands_refused = commands_refused_;
+    status_snapshot_.compute = compute_window_.TakeSummary();
+    status_snapshot_.period = period_window_.TakeSummary();
+    shared_.status_out.Write(status_snapshot_);
+    sem_post(&shared_.wake_publisher);
+  }
+
+  const AppOptions& options_;
+  const FirmwareConfig& config_;
+  Shared& shared_;
+  CanSocket& socket_;
+  const std::uint8_t device_id_;
+  ControllerState controller_;
+  CycleAssemblerState assembler_;
+  JointVector closed_q_{JointVector::Zero()};
+  StateSnapshot state_snapshot_;
+  StatusSnapshot status_snapshot_;
+  TimingWindow compute_window_;
+  TimingWindow period_window_;
+  std::int64_t last_close_ns_{0};
+  std::int64_t next_status_ns_{0};
+  std::int64_t next_info_ns_{0};
+  std::int32_t status_bits_{-1};
+  std::int32_t pending_bus_faults_{0};
+  bool tx_failed_{false};
+  bool auto_armed_{false};
+  std::int64_t frames_rx_{0}, frames_tx_{0}, frames_malformed_{0}, rx_dropped_{0};
+  std::int64_t tx_backpressure_{0}, tx_errors_{0}, error_frames_{0}, commands_refused_{0};
+};
+
+}  // namespace
+
+int RunFirmware(const AppOptions& options) {
+  const FirmwareConfig& config = options.config;
+
+  // SIGINT/SIGTERM are taken from a signalfd by the loop; blocked before any thread starts so
+  // that no thread is interrupted mid-write
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  const int signal_fd = signalfd(-1, &signals, SFD_CLOEXEC | SFD_NONBLOCK);
+  if (signal_fd < 0) {
+    Log(LogLevel::kError, "signalfd: %s", std::strerror(errno));
+    return exit_code::kInternal;
+  }
+
+  auto shared = std::make_unique<Shared>();
+  sem_init(&shared->wake_publisher, 0, 0);
+
+  lcm::LCM lcm(config.lcm.url);
+  if (!lcm.good()) {
+    Log(LogLevel::kError, "cannot open LCM at '%s' (udpm needs a multicast route: ip route add 224.0.0.0/4 dev lo)",
+        config.lcm.url.c_str());
+    return exit_code::kLcm;
+  }
+  LcmInput input(config, *shared);
+  lcm.subscribe(config.lcm.setpoint_channel, &LcmInput::OnSetpoint, &input);
+  lcm.subscribe(config.lcm.control_channel, &LcmInput::OnControl, &input);
+  Publisher publisher(config, *shared, lcm);
+  std::thread lcm_thread([&] {
+    while (!shared->stop.load()) lcm.handleTimeout(100);
+  });
+  std::thread publisher_thread([&] { publisher.Run(); });
+  auto stop_threads = [&] {
+    shared->stop = true;
+    sem_post(&shared->wake_publisher);
+    lcm_thread.join();
+    publisher_thread.join();
+  };
+
+  std::unique_ptr<CanSocket> socket;
+  try {
+    socket = std::make_unique<CanSocket>(options.can_interface, static_cast<std::uint8_t>(config.bus.device_id));
+  } catch (const std::exception& e) {
+    Log(LogLevel::kError, "%s", e.what());
+    stop_threads();
+    return exit_code::kCan;
+  }
+  Log(LogLevel::kInfo, "CAN %s open for device %d; config %s; model %s (%.4f kg on the joints); LCM %s",
+      options.can_interface.c_str(), config.bus.device_id, config.path.empty() ? "(built-in)" : config.path.c_str(),
+      config.model_file.c_str(), config.controller.model.TotalMass(), config.lcm.url.c_str());
+
+  try {
+    StartHandSession(*socket, config.bus);
+  } catch (const HandMismatch& e) {
+    Log(LogLevel::kError, "%s", e.what());
+    StopHandSession(*socket, config.bus);
+    stop_threads();
+    return exit_code::kHandMismatch;
+  } catch (const std::exception& e) {
+    Log(LogLevel::kError, "start-up: %s", e.what());
+    stop_threads();
+    return exit_code::kCan;
+  }
+
+  auto loop = std::make_unique<Loop>(options, *shared, *socket);
+  const RealtimeReport rt = ApplyRealtime(config.realtime);
+  for (const std::string& g : rt.granted) Log(LogLevel::kInfo, "real-time: granted %s", g.c_str());
+  for (const std::string& r : rt.refused) Log(LogLevel::kWarning, "real-time: NOT granted %s", r.c_str());
+  Log(rt.kernel_preempt_rt ? LogLevel::kInfo : LogLevel::kWarning, "real-time: kernel %s PREEMPT_RT",
+      rt.kernel_preempt_rt ? "is" : "is not");
+  if (config.realtime.require && !rt.refused.empty()) {
+    StopHandSession(*socket, config.bus);
+    stop_threads();
+    return exit_code::kRealtime;
+  }
+  shared->fw_state = static_cast<std::int8_t>(FwState::kIdle);
+  Log(LogLevel::kNotice, "running: idle (servo off) until armed%s", options.arm_at_start ? " (--arm: arming on the first positions)" : "");
+
+  loop->Run(signal_fd);
+
+  signalfd_siginfo si{};
+  const ssize_t got = ::read(signal_fd, &si, sizeof(si));
+  Log(LogLevel::kNotice, "%s: shutting down", got == sizeof(si) ? strsignal(static_cast<int>(si.ssi_signo)) : "signal");
+  loop->EnterShutdown();
+  const bool clean = StopHandSession(*socket, config.bus);
+  const ControllerState& c = loop->controller();
+  Log(LogLevel::kInfo, "stopped after %lld cycles (%lld missed), %lld setpoints accepted, %lld watchdog holds",
+      static_cast<long long>(c.cycles), static_cast<long long>(c.missed_cycles),
+      static_cast<long long>(c.setpoints_accepted), static_cast<long long>(c.setpoint_timeouts));
+  stop_threads();
+  sem_destroy(&shared->wake_publisher);
+  ::close(signal_fd);
+  return clean ? exit_code::kOk : exit_code::kCan;
+}
+
+}  // namespace allegro

@@ -1,0 +1,34 @@
+// allegro-fw: the I/O shell around the pure control core. Three threads:
+//   loop (the calling thread, optionally SCHED_FIFO): CAN in -> cycle -> CAN out, no allocation;
+//   LCM: decodes and validates setpoints and operator commands, hands them over lock-free;
+//   publisher: turns the loop's snapshots into state (every cycle) and status (10 Hz) messages
+//              and writes the log.
+#pragma once
+
+#include <string>
+
+#include "firmware_config.h"
+
+namespace allegro {
+
+/// Exit codes of allegro-fw (documented in --help and firmware/README.md).
+namespace exit_code {
+inline constexpr int kOk = 0;              ///< clean shut-down after SIGINT / SIGTERM
+inline constexpr int kInternal = 1;        ///< unexpected error
+inline constexpr int kUsage = 2;           ///< bad flags or configuration / model file
+inline constexpr int kRealtime = 3;        ///< realtime.require and a setting was not granted
+inline constexpr int kHandMismatch = 4;    ///< the hand is not a V4 (bus.require_v4)
+inline constexpr int kCan = 5;             ///< CAN interface cannot be opened or written
+inline constexpr int kLcm = 6;             ///< LCM URL cannot be opened
+}  // namespace exit_code
+
+struct AppOptions {
+  std::string can_interface{"can0"};
+  FirmwareConfig config;
+  bool arm_at_start{false};  ///< arm as soon as every finger has reported (scripts, the sim)
+};
+
+/// Runs allegro-fw until SIGINT or SIGTERM; returns the exit code.
+int RunFirmware(const AppOptions& options);
+
+}  // namespace allegro
