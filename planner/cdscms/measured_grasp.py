@@ -1,0 +1,57 @@
+"""The object of a grasp read from the encoders (method.md 5.1, "manual" initial grasp): the hand
+measures joint angles, not where the object is, so its pose is estimated from the fingertips.
+
+Sphere: the fingertip-sphere centres p_i touch the surface, so |p_i - c| = R + r_s. With three
+tips that fixes c up to a mirror image across the plane of the tips (circumcentre +- h n); the
+solution on the side of `hint` (the experiment's nominal centre, or the palmar side) is kept and,
+with more than three tips, refined by Gauss-Newton least squares. Tips farther apart than the
+sphere allows (no solution) put the centre on their plane: the grasp is then reported as is, and
+the stabilisation's contact check decides."""
+from __future__ import annotations
+
+import numpy as np
+
+from ._validate import GraspInputError, array, scalar
+
+
+def sphere_center_from_tips(tip_centers_m, distance_m: float, hint_m) -> np.ndarray:
+    """Centre c with |p_i - c| ~= distance_m (= R + r_s) for every tip centre p_i (nc >= 3)."""
+    p = array("tip_centers_m", tip_centers_m, (None, 3))
+    d = scalar("distance_m", distance_m, positive=True)
+    hint = array("hint_m", hint_m, (3,))
+    if p.shape[0] < 3:
+        raise GraspInputError(f"tip_centers_m: need at least 3 fingertips, got {p.shape[0]}")
+    a, b, c = p[0], p[1], p[2]
+    ab, ac = b - a, c - a
+    n = np.cross(ab, ac)
+    nn = float(n @ n)
+    if nn < 1e-16:
+        raise GraspInputError("tip_centers_m: the first three fingertips are collinear")
+    # circumcentre of the triangle abc
+    cc = a + (np.cross(n, ab) * (ac @ ac) + np.cross(ac, n) * (ab @ ab)) / (2.0 * nn)
+    rc2 = float((cc - a) @ (cc - a))
+    h = np.sqrt(max(d * d - rc2, 0.0))
+    nu = n / np.sqrt(nn)
+    cands = (cc + h * nu, cc - h * nu)
+    x = min(cands, key=lambda z: float(np.linalg.norm(z - hint)))
+    if p.shape[0] > 3:
+        x = _refine(p, d, x)
+    return x
+
+
+def _refine(p: np.ndarray, d: float, x: np.ndarray, iterations: int = 20) -> np.ndarray:
+    for _ in range(iterations):
+        v = x - p
+        r = np.linalg.norm(v, axis=1)
+        J = v / r[:, None]
+        step, *_ = np.linalg.lstsq(J, -(r - d), rcond=None)
+        x = x + step
+        if float(np.linalg.norm(step)) < 1e-12:
+            break
+    return x
+
+
+def sphere_fit_residual_m(tip_centers_m, distance_m: float, center_m) -> np.ndarray:
+    """|p_i - c| - distance per tip: how well the estimate explains the measured tips."""
+    p = array("tip_centers_m", tip_centers_m, (None, 3))
+    return np.linalg.norm(p - array("center_m", center_m, (3,)), axis=1) - float(distance_m)
