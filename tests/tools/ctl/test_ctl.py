@@ -1,0 +1,111 @@
+"""allegro-ctl against an in-process fake firmware on memq:// (the real firmware is exercised in
+tests/firmware, in the rig)."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import lcm
+import pytest
+
+from allegro_lcm import lcmt_allegro_control, lcmt_allegro_status
+from allegro_tools import ctl
+
+
+class FakeFirmware:
+    """Publishes a status on every handle() round and answers control commands like allegro-fw's
+    state machine (arm only from idle, clear-fault only from fault)."""
+
+    def __init__(self, lc: lcm.LCM, state: int = 1, fault_flags: int = 0):
+        self.lc = lc
+        self.state = state
+        self.fault_flags = fault_flags
+        self.commands: list[int] = []
+        lc.subscribe(ctl.CONTROL_CHANNEL, self._on_control)
+
+    def _on_control(self, _channel: str, data: bytes) -> None:
+        msg = lcmt_allegro_control.decode(data)
+        self.commands.append(msg.command)
+        if msg.command == 1 and self.state == 1:
+            self.state = 2
+        elif msg.command == 3 and self.state in (2, 3, 4):
+            self.state = 1
+        elif msg.command == 4 and self.state == 5:
+            self.state, self.fault_flags = 1, 0
+        self.publish()
+
+    def publish(self) -> None:
+        m = lcmt_allegro_status()
+        m.state = self.state
+        m.fault_flags = self.fault_flags
+        m.fault_reason = "encoder_timeout: position frames missing" if self.fault_flags else ""
+        m.cycles = 1234
+        m.setpoints_rejected = 2
+        m.last_reject_reason = "firmware not armed"
+        m.cycle_compute_p99_us = 3.5
+        self.lc.publish(ctl.STATUS_CHANNEL, m.encode())
+
+
+class PumpingLink(ctl.Link):
+    """memq delivers only what was published: the fake firmware publishes its 10 Hz status here."""
+
+    def __init__(self, lc, fw):
+        super().__init__(lc, "test")
+        self.fw = fw
+
+    def next_status(self, timeout_s, accept=lambda _m: True):
+        if self.fw is not None:
+            self.fw.publish()
+        return super().next_status(timeout_s, accept)
+
+
+def run(argv, state=1, fault_flags=0, firmware=True):
+    lc = lcm.LCM("memq://")
+    fw = FakeFirmware(lc, state, fault_flags) if firmware else None
+    args = ctl.build_parser().parse_args(["--timeout", "0.2", *argv])
+    out, err = io.StringIO(), io.StringIO()
+    code = ctl.run(args, PumpingLink(lc, fw), out, err)
+    return code, out.getvalue(), err.getvalue(), fw
+
+
+def test_status_text_and_json():
+    code, out, _, _ = run(["status"])
+    assert code == 0
+    assert "state      idle" in out and "rejected 2 (last: firmware not armed)" in out
+    code, out, _, _ = run(["--json", "status"], state=5, fault_flags=1)
+    d = json.loads(out)
+    assert code == 0
+    assert d["state"] == "fault" and d["faults"] == ["encoder_timeout"]
+    assert d["timing_us"]["compute_p99"] == 3.5
+
+
+def test_arm_reaches_armed():
+    code, out, _, fw = run(["arm"])
+    assert code == 0 and "armed" in out
+    assert fw.commands == [1]
+
+
+def test_refused_command_exits_1_and_says_why():
+    code, _, err, fw = run(["arm"], state=5, fault_flags=1)
+    assert code == ctl.EXIT_REFUSED
+    assert "fault" in err and "encoder_timeout" in err
+    assert fw.commands == [1]
+
+
+def test_clear_fault_then_json():
+    code, out, _, _ = run(["--json", "clear-fault"], state=5, fault_flags=1)
+    d = json.loads(out)
+    assert code == 0 and d["ok"] and d["status"]["state"] == "idle"
+
+
+def test_no_firmware_is_a_clear_error():
+    code, _, err, _ = run(["disarm"], firmware=False)
+    assert code == ctl.EXIT_NO_FIRMWARE
+    assert "is allegro-fw running" in err
+
+
+def test_usage_errors_exit_2():
+    assert ctl.main(["frobnicate"]) == 2
+    with pytest.raises(SystemExit):
+        ctl.build_parser().parse_args([])
