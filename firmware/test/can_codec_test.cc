@@ -191,6 +191,7 @@ TEST(CanCodecVectors, TorquePwmClampsAtPerJointLimits) {
   for (std::size_t f = 0; f < 4; ++f)
     for (std::size_t j = 0; j < 4; ++j) EXPECT_EQ(kPwmLimits[f][j], doc.at("pwm_limits")[f][j].get<int>());
   EXPECT_EQ(kRadPerCount, doc.at("rad_per_count").get<double>());
+  ASSERT_FALSE(doc.at("torque_pwm").empty());
   for (const json& v : doc.at("torque_pwm")) {
     SCOPED_TRACE(v.at("name").get<std::string>());
     Frame got;
@@ -203,6 +204,7 @@ TEST(CanCodecVectors, TorquePwmClampsAtPerJointLimits) {
 
 TEST(CanCodecVectors, TorqueNmTruncatesAndClamps) {
   const json doc = Load("can_encode_helpers.json");
+  ASSERT_FALSE(doc.at("torque_nm").empty());
   for (const json& v : doc.at("torque_nm")) {
     SCOPED_TRACE(v.at("name").get<std::string>());
     std::array<double, 4> tau{};
@@ -213,6 +215,7 @@ TEST(CanCodecVectors, TorqueNmTruncatesAndClamps) {
               Status::kOk);
     EXPECT_EQ(got, ParseFrame(v.at("frame")).frame);
   }
+  ASSERT_FALSE(doc.at("torque_nm_invalid").empty());
   for (const json& v : doc.at("torque_nm_invalid")) {
     SCOPED_TRACE(v.at("name").get<std::string>());
     std::array<double, 4> tau{};
@@ -227,13 +230,16 @@ TEST(CanCodecVectors, TorqueNmTruncatesAndClamps) {
 
 TEST(CanCodecVectors, PositionScaling) {
   const json doc = Load("can_encode_helpers.json");
+  ASSERT_FALSE(doc.at("counts_to_rad").empty());
   for (const json& v : doc.at("counts_to_rad"))
     EXPECT_EQ(CountsToRad(v.at("count").get<std::int16_t>()), v.at("q_rad").get<double>()) << v.dump();
+  ASSERT_FALSE(doc.at("rad_to_counts").empty());
   for (const json& v : doc.at("rad_to_counts")) {
     std::int16_t c = 0;
     ASSERT_EQ(RadToCounts(v.at("q_rad").get<double>(), &c), Status::kOk) << v.dump();
     EXPECT_EQ(c, v.at("count").get<std::int16_t>()) << v.dump();
   }
+  ASSERT_FALSE(doc.at("rad_to_counts_invalid").empty());
   for (const json& v : doc.at("rad_to_counts_invalid")) {
     std::int16_t c = 7;
     EXPECT_EQ(StatusName(RadToCounts(Num(v.at("q_rad")), &c)), v.at("error").get<std::string>()) << v.dump();
