@@ -270,6 +270,7 @@ class Information(Message):
     def fields(self) -> dict[str, object]:
         return {
             "hardware_version": self.hardware_version,
+            "hardware_major": self.hardware_major,
             "firmware_version": self.firmware_version,
             "hand_lr": self.hand_lr,
             "hand": self.hand,
