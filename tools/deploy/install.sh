@@ -1,0 +1,296 @@
+#!/usr/bin/env bash
+# Install or uninstall allegro-cdscms on the robot PC (make install / make uninstall / make deb).
+#
+#   tools/deploy/install.sh install     install from a built checkout (make build first)
+#   tools/deploy/install.sh deb         build BUILD/deb/allegro-cdscms_<version>_<arch>.deb (PREFIX=/usr)
+#   tools/deploy/install.sh uninstall   remove what install put there (keeps edited configuration,
+#                                       keys and recordings)
+#
+# Environment (the Makefile passes its variables through):
+#   PREFIX=/usr/local      programs, venv, units (PREFIX/lib/systemd/system), docs
+#   DESTDIR=               staging root (packaging); nothing outside it is touched then
+#   SYSCONFDIR=/etc        configuration goes to SYSCONFDIR/allegro-cdscms
+#   SYSTEMD_UNITDIR=PREFIX/lib/systemd/system
+#   BUILD=build            the checkout's build directory (allegro-fw, lcm-gen output)
+#   PYTHON=python3         interpreter of the new venv (>= 3.11)
+#   VENV_DEPS=1            0: install the project without its dependencies (tests, offline checks)
+#   PIP_ARGS=              extra pip arguments (e.g. --no-index --find-links wheels/)
+#   FW_CPU_AFFINITY=0      CPUAffinity= of allegro-fw.service (the non-loop threads)
+#   REQUIRE_FW=0           1: fail when build/firmware/allegro-fw is missing (packages)
+#   SYSTEM_ACTIVATE=auto   0: never run systemd-sysusers/-tmpfiles/systemctl (tests)
+#
+# Layout installed (paths without DESTDIR):
+#   PREFIX/bin/allegro-fw                      firmware (from BUILD/firmware)
+#   PREFIX/bin/<script>                        -> PREFIX/lib/allegro-cdscms/venv/bin/<script>
+#   PREFIX/lib/allegro-cdscms/venv             Python tools, planner, generated allegro_lcm types
+#   PREFIX/libexec/allegro-cdscms/             allegro-can-setup, allegro-hand-safe-stop
+#   PREFIX/share/allegro-cdscms/lcm/*.lcm      LCM type sources; PREFIX/include/allegro_lcm/*.hpp
+#   PREFIX/share/doc/allegro-cdscms/README.md  deployment guide
+#   SYSTEMD_UNITDIR/allegro-*.{service,path,timer,target}, PREFIX/lib/{sysusers,tmpfiles}.d/
+#   SYSCONFDIR/allegro-cdscms/                 allegro-fw.toml (+ hand model), can.env,
+#                                              recorder.toml, planner.toml
+#   PREFIX/share/allegro-cdscms/install-manifest.txt   what uninstall removes
+set -euo pipefail
+
+ROOT=$(cd "$(dirname "$0")/../.." && pwd)
+PREFIX=${PREFIX:-/usr/local}
+DESTDIR=${DESTDIR:-}
+SYSCONFDIR=${SYSCONFDIR:-/etc}
+SYSTEMD_UNITDIR=${SYSTEMD_UNITDIR:-$PREFIX/lib/systemd/system}
+BUILD=${BUILD:-$ROOT/build}
+PYTHON=${PYTHON:-python3}
+VENV_DEPS=${VENV_DEPS:-1}
+PIP_ARGS=${PIP_ARGS:-}
+FW_CPU_AFFINITY=${FW_CPU_AFFINITY:-0}
+REQUIRE_FW=${REQUIRE_FW:-0}
+
+[[ "$BUILD" = /* ]] || BUILD="$ROOT/$BUILD"
+[[ "$PREFIX" = /* ]] || { echo "install.sh: PREFIX must be absolute, got $PREFIX" >&2; exit 2; }
+[[ "$SYSCONFDIR" = /* ]] || { echo "install.sh: SYSCONFDIR must be absolute" >&2; exit 2; }
+if [[ -n "$DESTDIR" ]]; then DESTDIR=$(mkdir -p "$DESTDIR" && cd "$DESTDIR" && pwd); fi
+
+BINDIR=$PREFIX/bin
+LIBDIR=$PREFIX/lib/allegro-cdscms
+VENV=$LIBDIR/venv
+LIBEXECDIR=$PREFIX/libexec/allegro-cdscms
+DATADIR=$PREFIX/share/allegro-cdscms
+DOCDIR=$PREFIX/share/doc/allegro-cdscms
+CONFDIR=$SYSCONFDIR/allegro-cdscms
+MANIFEST=$DATADIR/install-manifest.txt
+UNITS=(allegro-cdscms.target allegro-can-setup.service allegro-fw.service allegro-recorder.service
+       allegro-log-rotate.service allegro-log-rotate.timer allegro-planner.path allegro-planner.service)
+
+log() { echo "install.sh: $*" >&2; }
+die() { log "$*"; exit 1; }
+# sysusers, tmpfiles, daemon-reload, enable/disable: only on the machine itself, as root, under
+# a running systemd, and not when SYSTEM_ACTIVATE=0 (tests install into a temporary PREFIX)
+SYSTEM_ACTIVATE=${SYSTEM_ACTIVATE:-auto}
+live_system() { [[ "$SYSTEM_ACTIVATE" != 0 && -z "$DESTDIR" && $(id -u) -eq 0 && -d /run/systemd/system ]]; }
+
+manifest_entries=()
+# put FILE at DEST (path without DESTDIR) with MODE; records it in the manifest
+put() {
+  local src=$1 dest=$2 mode=$3
+  install -D -m "$mode" "$src" "$DESTDIR$dest"
+  manifest_entries+=("file $dest")
+}
+# configuration: never overwrite an operator's edits; a changed default lands beside it as .dist
+put_config() {
+  local src=$1 dest=$2
+  local target=$DESTDIR$dest
+  if [[ -e "$target" ]] && ! cmp -s "$src" "$target"; then
+    install -D -m 0644 "$src" "$target.dist"
+    log "kept your $dest; the new default is $dest.dist (diff them)"
+  else
+    install -D -m 0644 "$src" "$target"
+  fi
+  manifest_entries+=("config $dest $(sha256sum <"$src" | cut -d' ' -f1)")
+}
+# systemd unit with the install paths filled in
+put_unit() {
+  local src=$1 dest=$2 tmp
+  tmp=$(mktemp)
+  sed -e "s|@BINDIR@|$BINDIR|g" -e "s|@LIBEXECDIR@|$LIBEXECDIR|g" -e "s|@SYSCONFDIR@|$SYSCONFDIR|g" \
+      -e "s|@DOCDIR@|$DOCDIR|g" -e "s|@FW_CPU_AFFINITY@|$FW_CPU_AFFINITY|g" "$src" >"$tmp"
+  if grep -q '@[A-Z_]*@' "$tmp"; then rm -f "$tmp"; die "unfilled placeholder in $src"; fi
+  put "$tmp" "$dest" 0644
+  rm -f "$tmp"
+}
+
+build_wheel() {
+  # from a copy holding only what the wheel is built from: keeps setuptools' build/ and
+  # egg-info out of the checkout (whose build/ is ours)
+  local src
+  src=$(mktemp -d)
+  cp "$ROOT/pyproject.toml" "$ROOT/README.md" "$ROOT/LICENSE" "$src/"
+  mkdir -p "$src/protocol/python" "$src/tools" "$src/planner"
+  cp -r "$ROOT/protocol/python/allegro_protocol" "$src/protocol/python/"
+  cp -r "$ROOT/tools/allegro_tools" "$src/tools/"
+  cp -r "$ROOT/planner/cdscms" "$src/planner/"
+  find "$src" -name __pycache__ -prune -exec rm -rf {} +
+  rm -rf "$BUILD/dist" && mkdir -p "$BUILD/dist"
+  # shellcheck disable=SC2086
+  "$DESTDIR$VENV/bin/python" -m pip wheel -q --disable-pip-version-check --no-deps $PIP_ARGS -w "$BUILD/dist" "$src" >&2 \
+    || die "pip wheel failed"
+  rm -rf "$src"
+  ls "$BUILD"/dist/allegro_cdscms-*.whl
+}
+
+make_venv() {
+  rm -rf "$DESTDIR$VENV"
+  "$PYTHON" -m venv "$DESTDIR$VENV" || die "cannot create a venv with $PYTHON (Debian: apt install python3-venv)"
+}
+
+install_venv() {
+  local wheel=$1 venv=$DESTDIR$VENV site
+  local deps=()
+  [[ "$VENV_DEPS" == 1 ]] || deps=(--no-deps)
+  # shellcheck disable=SC2086
+  "$venv/bin/python" -m pip install -q --disable-pip-version-check "${deps[@]}" $PIP_ARGS "$wheel" >&2 \
+    || die "pip install into $VENV failed (network? PIP_ARGS='--no-index --find-links DIR' installs offline)"
+  # LCM types generated by make build (never committed), importable as allegro_lcm
+  site=$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
+  cp -r "$BUILD/lcm/python/allegro_lcm" "$site/"
+  find "$venv" -name __pycache__ -prune -exec rm -rf {} +
+  # the venv was created at DESTDIR/...; make its scripts refer to the final location
+  if [[ -n "$DESTDIR" ]]; then
+    grep -rlI --null -F "$DESTDIR$VENV" "$venv" | xargs -0 -r sed -i "s|$DESTDIR$VENV|$VENV|g"
+  fi
+  manifest_entries+=("tree $VENV")
+}
+
+do_install() {
+  [[ -d "$BUILD/lcm/python/allegro_lcm" ]] || die "no $BUILD/lcm/python/allegro_lcm: run 'make build' first"
+  "$PYTHON" -c 'import sys; sys.exit(sys.version_info < (3, 11))' || die "$PYTHON is older than 3.11"
+
+  # firmware
+  if [[ -x "$BUILD/firmware/allegro-fw" ]]; then
+    put "$BUILD/firmware/allegro-fw" "$BINDIR/allegro-fw" 0755
+  elif [[ "$REQUIRE_FW" == 1 ]]; then
+    die "no $BUILD/firmware/allegro-fw: run 'make build' first"
+  else
+    log "warning: $BUILD/firmware/allegro-fw not built; allegro-fw.service cannot start until it is installed"
+  fi
+
+  # Python side in its own venv, console scripts linked into PREFIX/bin
+  local wheel
+  make_venv
+  wheel=$(build_wheel)
+  install_venv "$wheel"
+  local scripts
+  scripts=$("$DESTDIR$VENV/bin/python" - <<'EOF'
+import importlib.metadata as m
+print(" ".join(sorted(ep.name for ep in m.distribution("allegro-cdscms").entry_points if ep.group == "console_scripts")))
+EOF
+)
+  mkdir -p "$DESTDIR$BINDIR"
+  for s in $scripts; do
+    ln -sfn "$VENV/bin/$s" "$DESTDIR$BINDIR/$s"
+    manifest_entries+=("link $BINDIR/$s")
+  done
+
+  # LCM types
+  for f in "$ROOT"/protocol/lcm/*.lcm; do put "$f" "$DATADIR/lcm/$(basename "$f")" 0644; done
+  if [[ -d "$BUILD/firmware/lcm_gen/allegro_lcm" ]]; then
+    for f in "$BUILD"/firmware/lcm_gen/allegro_lcm/*.hpp; do put "$f" "$PREFIX/include/allegro_lcm/$(basename "$f")" 0644; done
+  fi
+
+  # helpers, units, users, state directories, docs
+  put "$ROOT/tools/deploy/allegro-can-setup" "$LIBEXECDIR/allegro-can-setup" 0755
+  put "$ROOT/tools/deploy/allegro-hand-safe-stop" "$LIBEXECDIR/allegro-hand-safe-stop" 0755
+  for u in "${UNITS[@]}"; do put_unit "$ROOT/tools/deploy/systemd/$u" "$SYSTEMD_UNITDIR/$u"; done
+  put "$ROOT/tools/deploy/sysusers.d/allegro-cdscms.conf" "$PREFIX/lib/sysusers.d/allegro-cdscms.conf" 0644
+  put "$ROOT/tools/deploy/tmpfiles.d/allegro-cdscms.conf" "$PREFIX/lib/tmpfiles.d/allegro-cdscms.conf" 0644
+  put "$ROOT/tools/deploy/README.md" "$DOCDIR/README.md" 0644
+
+  # configuration: the firmware's documented default, its hand model, and the deployment files
+  local fw_config=$ROOT/firmware/config/allegro_v4_right.toml
+  if [[ -f "$fw_config" ]]; then
+    put_config "$fw_config" "$CONFDIR/allegro-fw.toml"
+    local model
+    model=$(sed -n 's/^model_file *= *"\([^"]*\)".*/\1/p' "$fw_config" | head -n1)
+    [[ -n "$model" && -f "$ROOT/firmware/config/$model" ]] && put_config "$ROOT/firmware/config/$model" "$CONFDIR/$model"
+  else
+    log "warning: no firmware/config/allegro_v4_right.toml in this checkout; write $CONFDIR/allegro-fw.toml yourself"
+  fi
+  for f in can.env recorder.toml planner.toml; do put_config "$ROOT/tools/deploy/config/$f" "$CONFDIR/$f"; done
+
+  mkdir -p "$(dirname "$DESTDIR$MANIFEST")"
+  printf '%s\n' "${manifest_entries[@]}" "file $MANIFEST" >"$DESTDIR$MANIFEST"
+
+  if live_system; then
+    systemd-sysusers "$PREFIX/lib/sysusers.d/allegro-cdscms.conf"
+    systemd-tmpfiles --create "$PREFIX/lib/tmpfiles.d/allegro-cdscms.conf"
+    systemctl daemon-reload
+  fi
+  log "installed into ${DESTDIR:-/} (PREFIX=$PREFIX). Next:"
+  log "  usermod -aG allegro \$USER            # operators: submit experiments, read recordings"
+  log "  edit $CONFDIR/allegro-fw.toml ([realtime] cpu, sched_fifo_priority) and can.env"
+  log "  allegro-fw --check-rt --config $CONFDIR/allegro-fw.toml"
+  log "  systemctl enable --now allegro-cdscms.target"
+}
+
+do_uninstall() {
+  local manifest=$DESTDIR$MANIFEST kind path sum
+  [[ -f "$manifest" ]] || die "nothing to uninstall: no $MANIFEST"
+  if live_system; then
+    systemctl disable --now allegro-cdscms.target "${UNITS[@]}" 2>/dev/null || true
+  fi
+  while read -r kind path sum; do
+    case "$kind" in
+      file|link) rm -f "$DESTDIR$path" ;;
+      tree) [[ "$path" == "$LIBDIR"/* ]] && rm -rf "$DESTDIR$path" ;;
+      config)
+        if [[ -f "$DESTDIR$path" ]] && [[ "$(sha256sum <"$DESTDIR$path" | cut -d' ' -f1)" != "$sum" ]]; then
+          log "kept $path (edited)"
+        else
+          rm -f "$DESTDIR$path"
+        fi
+        rm -f "$DESTDIR$path.dist" ;;
+    esac
+  done <"$manifest"
+  # empty directories of ours only
+  for d in "$LIBDIR" "$LIBEXECDIR" "$DATADIR/lcm" "$DATADIR" "$DOCDIR" "$PREFIX/include/allegro_lcm" "$CONFDIR"; do
+    rmdir "$DESTDIR$d" 2>/dev/null || true
+  done
+  if live_system; then systemctl daemon-reload; fi
+  log "uninstalled from ${DESTDIR:-/} (PREFIX=$PREFIX); recordings in /var/lib/allegro-cdscms and keys in $CONFDIR are kept"
+}
+
+# Debian package: the same tree (PREFIX=/usr) staged in BUILD/deb/root, configuration as
+# conffiles, the user, state directories and daemon-reload in the maintainer scripts
+do_deb() {
+  local version arch stage=$BUILD/deb/root out
+  version=$(sed -n 's/^version *= *"\([^"]*\)".*/\1/p' "$ROOT/pyproject.toml" | head -n1)
+  arch=$(dpkg --print-architecture)
+  rm -rf "$BUILD/deb"
+  PREFIX=/usr SYSCONFDIR=/etc SYSTEMD_UNITDIR=/usr/lib/systemd/system DESTDIR=$stage \
+    PYTHON=${DEB_PYTHON:-/usr/bin/python3} REQUIRE_FW=$REQUIRE_FW SYSTEM_ACTIVATE=0 "$0" install
+  mkdir -p "$stage/DEBIAN"
+  cat >"$stage/DEBIAN/control" <<CONTROL
+Package: allegro-cdscms
+Version: $version
+Architecture: $arch
+Maintainer: allegro-cdscms maintainers <allegro-cdscms@localhost>
+Depends: python3 (>= 3.11), python3-venv, libssl3, libglib2.0-0, iproute2, can-utils, systemd
+Section: science
+Priority: optional
+Description: Grasp-stiffness control (CDS/CMS) for the Allegro Hand V4
+ SocketCAN joint-impedance firmware (allegro-fw), CDS/CMS planner, MCAP recorder and systemd
+ units for a headless robot PC. See /usr/share/doc/allegro-cdscms/README.md.
+CONTROL
+  (cd "$stage" && find etc -type f | sed 's|^|/|' | sort) >"$stage/DEBIAN/conffiles"
+  cat >"$stage/DEBIAN/postinst" <<'POSTINST'
+#!/bin/sh
+set -e
+if [ "$1" = configure ] && [ -d /run/systemd/system ]; then
+  systemd-sysusers /usr/lib/sysusers.d/allegro-cdscms.conf
+  systemd-tmpfiles --create /usr/lib/tmpfiles.d/allegro-cdscms.conf
+  systemctl daemon-reload
+fi
+POSTINST
+  cat >"$stage/DEBIAN/prerm" <<'PRERM'
+#!/bin/sh
+set -e
+if [ "$1" = remove ] && [ -d /run/systemd/system ]; then
+  systemctl disable --now allegro-cdscms.target allegro-fw.service allegro-recorder.service \
+    allegro-planner.path allegro-log-rotate.timer allegro-can-setup.service >/dev/null 2>&1 || true
+fi
+PRERM
+  cat >"$stage/DEBIAN/postrm" <<'POSTRM'
+#!/bin/sh
+set -e
+if [ -d /run/systemd/system ]; then systemctl daemon-reload || true; fi
+POSTRM
+  chmod 0755 "$stage/DEBIAN/postinst" "$stage/DEBIAN/prerm" "$stage/DEBIAN/postrm"
+  out=$BUILD/deb/allegro-cdscms_${version}_${arch}.deb
+  dpkg-deb --root-owner-group -Zxz --build "$stage" "$out" >&2
+  echo "$out"
+}
+
+case "${1:-}" in
+  install) do_install ;;
+  uninstall) do_uninstall ;;
+  deb) do_deb ;;
+  *) echo "usage: $0 install|uninstall|deb (see the header of this file)" >&2; exit 2 ;;
+esac
