@@ -22,7 +22,7 @@ endif
 LCM_PY     := $(BUILD)/lcm/python
 SETUP_STAMP := $(VENV)/.setup-stamp
 
-.PHONY: help setup build test test-unit test-rig clean bench
+.PHONY: help setup build test test-unit test-rig clean bench install uninstall deb
 
 help:
 	@echo "make test    set up (Debian packages, .venv), build, run all tests"
@@ -31,6 +31,10 @@ help:
 	@echo "             SANITIZE=address,undefined for a Debug + sanitizer build in build/firmware-san"
 	@echo "make clean   remove build/ (keeps .venv and the rig's cached guest kernel)"
 	@echo "make bench   speed benchmarks (one recipe line per part; numbers, not pass/fail)"
+	@echo "make install install the built tree on this robot PC (PREFIX=$(PREFIX), DESTDIR honoured);"
+	@echo "             make build first as your user, then sudo make install; tools/deploy/README.md"
+	@echo "make uninstall  remove it again (keeps edited configuration, keys, recordings)"
+	@echo "make deb     Debian package of the same tree in $(BUILD)/deb/"
 
 setup: $(SETUP_STAMP)
 
@@ -64,6 +68,18 @@ test-rig: build
 # One recipe line per part of the system; each prints its own numbers against its targets.
 bench: build
 	$(VPY) planner/bench/bench_grasp.py
+
+# Deployment (tools/deploy/install.sh). install does not build: `make build`, then `sudo make install`.
+PREFIX  ?= /usr/local
+DESTDIR ?=
+install:
+	PREFIX="$(PREFIX)" DESTDIR="$(DESTDIR)" BUILD="$(CURDIR)/$(BUILD)" tools/deploy/install.sh install
+
+uninstall:
+	PREFIX="$(PREFIX)" DESTDIR="$(DESTDIR)" BUILD="$(CURDIR)/$(BUILD)" tools/deploy/install.sh uninstall
+
+deb: build
+	BUILD="$(CURDIR)/$(BUILD)" tools/deploy/install.sh deb
 
 clean:
 	rm -rf $(BUILD)
