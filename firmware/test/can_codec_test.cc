@@ -6,7 +6,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <fstream>
+#include <sstream>
+#include <vector>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -245,6 +248,51 @@ TEST(CanCodecVectors, PositionScaling) {
     EXPECT_EQ(StatusName(RadToCounts(Num(v.at("q_rad")), &c)), v.at("error").get<std::string>()) << v.dump();
     EXPECT_EQ(c, 7);
   }
+}
+
+TEST(CanCodecVectors, DecodeSweepEveryMessageId) {
+  // Every 9-bit message ID x data DLC 0..8 (3 payload patterns) x remote DLC 0..8: the outcome of
+  // the spec's rules (can_decode_sweep.json, the same file the Python test uses).
+  const json doc = Load("can_decode_sweep.json");
+  const json& cases = doc.at("cases");
+  ASSERT_EQ(cases.size(), 36u);
+  int checked = 0;
+  for (std::uint16_t m = 0; m <= kMaxMsgId; ++m) {
+    char key[8];
+    std::snprintf(key, sizeof key, "0x%03X", m);
+    std::vector<std::string> row;
+    if (doc.at("outcomes").contains(key)) {
+      std::istringstream words(doc.at("outcomes").at(key).get<std::string>());
+      for (std::string w; words >> w;) row.push_back(w);
+    } else {
+      row.assign(cases.size(), "unknown_id");
+    }
+    ASSERT_EQ(row.size(), cases.size()) << key;
+    for (std::size_t c = 0; c < cases.size(); ++c) {
+      const json& k = cases[c];
+      Frame f;
+      f.id = MakeCanId(m, static_cast<std::uint8_t>(m & 3));
+      f.rtr = k.at("rtr").get<bool>();
+      f.dlc = k.at("dlc").get<std::uint8_t>();
+      if (!f.rtr) {
+        const auto hex = doc.at("patterns").at(k.at("pattern").get<std::string>()).get<std::string>();
+        for (std::size_t b = 0; b < f.dlc; ++b)
+          f.data[b] = static_cast<std::uint8_t>(std::stoul(hex.substr(2 * b, 2), nullptr, 16));
+      }
+      Message msg;
+      const Status s = Decode(f, &msg);
+      const std::string got{s == Status::kOk ? MessageName(msg) : StatusName(s)};
+      EXPECT_EQ(got, row[c]) << key << " case " << c;
+      if (s == Status::kOk) {
+        EXPECT_EQ(msg.device_id, m & 3);
+        Frame back;
+        ASSERT_EQ(Encode(msg, &back), Status::kOk);
+        EXPECT_EQ(back, f) << key << " case " << c;
+      }
+      ++checked;
+    }
+  }
+  EXPECT_EQ(checked, 512 * 36);
 }
 
 // ------------------------------------------------------------------------ beyond the vectors

@@ -345,6 +345,69 @@ def invalid_vectors() -> list[dict]:
     return v
 
 
+# ------------------------------------------------------------------------------ decode sweep
+# The decoder rules of spec section 7, restated as a table: msg -> (name, data DLCs, requestable).
+_RULES: dict[int, tuple[str, tuple[int, ...], bool]] = {
+    0x040: ("servo_on", (0,), False), 0x041: ("servo_off", (0,), False), 0x068: ("config", (6,), False),
+    0x081: ("set_period", (6, 8), False), 0x010: ("status", (1,), True), 0x030: ("imu", (8,), True),
+    0x080: ("information", (7,), True), 0x088: ("serial", (8,), True),
+    **{0x060 + f: ("torque", (8,), False) for f in range(4)},
+    **{0x020 + f: ("position", (8,), True) for f in range(4)},
+    **{0x038 + f: ("temperature", (4,), True) for f in range(4)},
+}
+SWEEP_PATTERNS = {"ascii": bytes(0x41 + 3 * k for k in range(8)), "zero": bytes(8), "ones": b"\xff" * 8}
+
+
+def sweep_cases() -> list[dict]:
+    """Case list of the sweep: every data DLC 0..8 with each pattern, then remote DLC 0..8."""
+    cases = [{"rtr": False, "dlc": dlc, "pattern": name} for name in SWEEP_PATTERNS for dlc in range(9)]
+    return cases + [{"rtr": True, "dlc": dlc, "pattern": None} for dlc in range(9)]
+
+
+def sweep_outcome(msg: int, case: dict) -> str:
+    """Message name, or error code, the decoder must give (spec section 7, in its order)."""
+    if 0x0E0 <= msg <= 0x0E3:
+        return "unsupported_msg"
+    if msg not in _RULES:
+        return "unknown_id"
+    name, dlcs, requestable = _RULES[msg]
+    if case["rtr"]:
+        if not requestable:
+            return "unexpected_rtr"
+        return "request" if case["dlc"] == 0 else "wrong_dlc"
+    if case["dlc"] not in dlcs:
+        return "wrong_dlc"
+    data = SWEEP_PATTERNS[case["pattern"]][: case["dlc"]]
+    if name == "config" and (data[0] & ~0x03 or data[1] > 3):
+        return "invalid_field"
+    if name == "serial":
+        body = data.rstrip(b"\0")
+        if not all(0x20 <= b <= 0x7E for b in body):
+            return "invalid_field"
+    return name
+
+
+def sweep() -> dict:
+    cases = sweep_cases()
+    outcomes = {}
+    for msg in range(0x200):
+        row = [sweep_outcome(msg, c) for c in cases]
+        if set(row) != {"unknown_id"}:
+            outcomes[f"0x{msg:03X}"] = " ".join(row)
+    return {
+        "format": FORMAT,
+        "spec": "protocol/allegro_v4_can.md section 7",
+        "generated_by": "protocol/tools/make_can_vectors.py",
+        "note": "every 9-bit message ID x case; the frame of a case has can_id = (msg << 2) | (msg & 3), "
+                "the case's DLC, and for data frames the first DLC bytes of the pattern. outcomes[msg] lists "
+                "the message name (or 'request') or error code per case, space separated; message IDs not "
+                "listed give unknown_id for every case. A decoded frame must re-encode to itself.",
+        "patterns": {k: v.hex().upper() for k, v in SWEEP_PATTERNS.items()},
+        "cases": cases,
+        "outcomes": outcomes,
+    }
+
+
 # Text that is not a frame at all (Python text parser and the CLI only).
 SYNTAX_INVALID = [
     {"text": "084#001", "error": "syntax", "why": "odd number of hex digits"},
@@ -390,6 +453,7 @@ def build() -> dict[str, dict]:
             "vectors": messages,
         },
         "can_encode_helpers.json": helper_vectors(),
+        "can_decode_sweep.json": sweep(),
         "can_invalid.json": {
             "format": FORMAT,
             "spec": "protocol/allegro_v4_can.md section 7",

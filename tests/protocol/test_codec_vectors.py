@@ -8,7 +8,7 @@ import pytest
 
 from allegro_protocol import codec, errors, scaling
 from allegro_protocol.errors import DecodeError
-from allegro_protocol.frame import format_cansend, parse_cansend
+from allegro_protocol.frame import Frame, format_cansend, parse_cansend
 
 from .vectors import HELPERS, INVALID, MESSAGES, frame_of, ids, message_of, num
 
@@ -129,3 +129,32 @@ def test_every_message_type_and_device_is_covered():
         assert {v["device_id"] for v in MESSAGES if v["message"] == name} == {0, 1, 2, 3}, name
     assert {v["error"] for v in INVALID["frames"]} == set(errors.CODES) - {errors.SYNTAX}
     assert not math.isnan(HELPERS["rad_per_count"])
+
+
+def test_decode_sweep_every_message_id():
+    """Every 9-bit message ID x data DLC 0..8 (3 payload patterns) x remote DLC 0..8 gives the
+    outcome the spec's rules give (can_decode_sweep.json), and decoded frames re-encode exactly."""
+    from .vectors import load
+
+    doc = load("can_decode_sweep.json")
+    patterns = {k: bytes.fromhex(v) for k, v in doc["patterns"].items()}
+    checked = 0
+    for msg in range(0x200):
+        row = doc["outcomes"].get(f"0x{msg:03X}", " ".join(["unknown_id"] * len(doc["cases"]))).split()
+        assert len(row) == len(doc["cases"])
+        can_id = (msg << 2) | (msg & 3)
+        for case, want in zip(doc["cases"], row):
+            if case["rtr"]:
+                f = Frame(can_id, case["dlc"], b"", is_remote=True)
+            else:
+                f = Frame(can_id, case["dlc"], patterns[case["pattern"]][: case["dlc"]])
+            try:
+                got = codec.decode(f)
+            except DecodeError as exc:
+                assert exc.code == want, (format_cansend(f), want)
+            else:
+                assert got.name == want, (format_cansend(f), want)
+                assert got.device_id == msg & 3
+                assert codec.encode(got) == f
+            checked += 1
+    assert checked == 0x200 * len(doc["cases"])
