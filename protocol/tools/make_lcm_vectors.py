@@ -15,7 +15,7 @@ examples are committed together with the type (a visible, reviewable wire change
 from __future__ import annotations
 
 import argparse
-import importlib
+import importlib.util
 import json
 import re
 import shutil
@@ -54,20 +54,16 @@ def generate_python(out_dir: Path, lcm_dir: Path = LCM_DIR) -> None:
 
 
 def load_types(py_dir: Path) -> dict[str, type]:
-    """Type name -> generated class, imported fresh from ``py_dir``."""
-    for name in [m for m in sys.modules if m == PACKAGE or m.startswith(PACKAGE + ".")]:
-        del sys.modules[name]
-    sys.path.insert(0, str(py_dir))
-    try:
-        types = {}
-        for path in sorted((py_dir / PACKAGE).glob("lcmt_*.py")):
-            module = importlib.import_module(f"{PACKAGE}.{path.stem}")
-            types[path.stem] = getattr(module, path.stem)
-        return types
-    finally:
-        sys.path.remove(str(py_dir))
-        for name in [m for m in sys.modules if m == PACKAGE or m.startswith(PACKAGE + ".")]:
-            del sys.modules[name]
+    """Type name -> generated class, loaded from ``py_dir`` under a private module name, so that
+    an ``allegro_lcm`` the process already imported (build/lcm/python) is left alone."""
+    types = {}
+    for path in sorted((py_dir / PACKAGE).glob("lcmt_*.py")):
+        spec = importlib.util.spec_from_file_location(f"_lcm_examples_{path.stem}", path)
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        types[path.stem] = getattr(module, path.stem)
+    return types
 
 
 def constants(lcm_file: Path) -> dict[str, object]:
