@@ -33,3 +33,12 @@ target_link_libraries(lcm_examples_test PRIVATE allegro_lcm_types GTest::gtest G
 target_include_directories(lcm_examples_test SYSTEM PRIVATE "${ALLEGRO_LCM_GEN_DIR}" "${CMAKE_CURRENT_BINARY_DIR}")
 target_compile_definitions(lcm_examples_test PRIVATE ALLEGRO_VECTOR_DIR="${ALLEGRO_PROTOCOL_DIR}/vectors")
 gtest_discover_tests(lcm_examples_test DISCOVERY_TIMEOUT 30)
+
+# No heap allocation anywhere in the codec (counting malloc/new for this binary).
+add_executable(can_codec_no_alloc_test test/can_codec_no_alloc_test.cc)
+target_link_libraries(can_codec_no_alloc_test PRIVATE allegro_codec GTest::gtest GTest::gtest_main)
+gtest_discover_tests(can_codec_no_alloc_test DISCOVERY_TIMEOUT 30)
+
+# The codec builds without exception support and RTTI (real-time code uses status codes only).
+add_library(allegro_codec_noexcept_check OBJECT src/can_codec.cc)
+target_compile_options(allegro_codec_noexcept_check PRIVATE -fno-exceptions -fno-rtti)
