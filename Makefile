@@ -68,6 +68,8 @@ test-rig: build
 # One recipe line per part of the system; each prints its own numbers against its targets.
 bench: build
 	$(VPY) planner/bench/bench_grasp.py
+	$(VENV)/bin/allegro-rig --netns -- $(VPY) -m allegro_tools.log.bench
+	$(VPY) -m allegro_tools.sim.bench
 
 # Deployment (tools/deploy/install.sh). install does not build: `make build`, then `sudo make install`.
 PREFIX  ?= /usr/local
