@@ -226,3 +226,28 @@ def test_installed_entry_point():
     assert bad.returncode == 1 and "wrong_dlc" in bad.stderr
     enc = subprocess.run([exe, "encode", "torque", "--finger", "3", "--tau", "0.2", "0", "0", "0"], capture_output=True, text=True)
     assert enc.stdout == "18C#F000000000000000\n"
+
+
+def test_config_supplies_device_and_pwm_per_nm(tmp_path: Path):
+    cfg = tmp_path / "fw.toml"
+    cfg.write_text('format = "allegro-fw-config/1"\n[hand]\ndevice_id = 2\n[torque]\npwm_per_nm = 800\n')
+    rc, out, _ = run("encode", "torque", "--finger", "0", "--tau", "0.1", "0", "0", "0", "--config", str(cfg))
+    assert (rc, out) == (0, "182#5000000000000000\n")  # 0.1 * 800 = 80 = 0x50, CAN ID 0x180 | 2
+    rc, out, _ = run("encode", "torque", "--finger", "0", "--tau", "0.1", "0", "0", "0", "--config", str(cfg),
+                     "--pwm-per-nm", "1200", "--device", "0")
+    assert (rc, out) == (0, "180#7800000000000000\n")  # explicit flags win
+    rc, out, _ = run("decode", "182#5000000000000000", "--config", str(cfg))
+    assert json.loads(out)["tau"][0] == 0.1
+    rc, _, err = run("encode", "servo-on", "--config", str(tmp_path / "missing.toml"))
+    assert rc == 2 and "missing.toml" in err
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[hand\n")
+    assert run("encode", "servo-on", "--config", str(bad))[0] == 2
+
+
+def test_repo_firmware_config_matches_defaults():
+    cfg = Path(__file__).resolve().parents[2] / "firmware" / "config" / "allegro_v4_right.toml"
+    if not cfg.exists():
+        pytest.skip("no firmware config in this checkout")
+    rc, out, _ = run("encode", "torque", "--finger", "3", "--tau", "0.2", "0", "0", "0", "--config", str(cfg))
+    assert (rc, out) == (0, "18C#F000000000000000\n")

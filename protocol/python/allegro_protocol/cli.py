@@ -14,7 +14,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tomllib
 from collections.abc import Iterable, Sequence
+from pathlib import Path
 from typing import TextIO
 
 from . import codec, ids, scaling
@@ -53,20 +55,45 @@ examples:
   allegro-can encode servo-on
   allegro-can encode torque --finger 0 --pwm 100 -100 0 0
   allegro-can encode torque --finger 3 --tau 0.2 0 0 0 --pwm-per-nm 1200
+  allegro-can encode torque --finger 3 --tau 0.2 0 0 0 --config firmware/config/allegro_v4_right.toml
   allegro-can encode period --position-ms 3 --temperature-ms 500
   allegro-can encode request position --finger 2
 """
 
 
 def _device_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--device", "-d", type=int, default=0, metavar="ID",
-                   help="hand device ID 0..3 (low two bits of the CAN ID; default %(default)s)")
+    p.add_argument("--device", "-d", type=int, default=None, metavar="ID",
+                   help="hand device ID 0..3 (low two bits of the CAN ID); default: [hand] device_id of --config, else 0")
 
 
 def _pwm_per_nm_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--pwm-per-nm", type=float, default=scaling.DEFAULT_PWM_PER_NM, metavar="K",
-                   help="PWM duty counts per Nm-equivalent, the vendor drivers' tau_cov_const (default %(default)g); "
-                        "there is no calibrated torque constant for V4, so 'Nm' means duty / K")
+    p.add_argument("--pwm-per-nm", type=float, default=None, metavar="K",
+                   help="PWM duty counts per Nm-equivalent, the vendor drivers' tau_cov_const; default: [torque] "
+                        f"pwm_per_nm of --config, else {scaling.DEFAULT_PWM_PER_NM:g}. There is no calibrated torque "
+                        "constant for V4, so 'Nm' means duty / K")
+
+
+def _config_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="TOML", type=Path, default=None,
+                   help="allegro-fw configuration (e.g. firmware/config/allegro_v4_right.toml) to take "
+                        "device_id and pwm_per_nm from, so the CLI scales like the firmware")
+
+
+def _from_config(args: argparse.Namespace) -> None:
+    """Fill --device / --pwm-per-nm left unset: from --config, else the defaults. ValueError if the
+    config cannot be read."""
+    hand: dict = {}
+    torque: dict = {}
+    if getattr(args, "config", None) is not None:
+        try:
+            doc = tomllib.loads(args.config.read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise ValueError(f"--config {args.config}: {exc}") from None
+        hand, torque = doc.get("hand", {}), doc.get("torque", {})
+    if hasattr(args, "device") and args.device is None:
+        args.device = hand.get("device_id", 0)
+    if hasattr(args, "pwm_per_nm") and args.pwm_per_nm is None:
+        args.pwm_per_nm = torque.get("pwm_per_nm", scaling.DEFAULT_PWM_PER_NM)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -81,6 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="also print rejected frames as {\"error\": code, \"frame\": ..., \"reason\": ...} on stdout, "
                           "so a consumer of the JSON stream sees every input line")
     _pwm_per_nm_arg(dec)
+    _config_arg(dec)
 
     enc = sub.add_parser("encode", help="encode a host-to-hand message to cansend notation",
                          description="Encode one host-to-hand Allegro V4 message.", epilog=_ENCODE_EPILOG,
@@ -96,10 +124,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="torque [Nm-equivalent] of joints 0..3; pwm = trunc(clamp(tau * K))")
     _pwm_per_nm_arg(t)
     _device_arg(t)
+    _config_arg(t)
 
     for name, msg_help in (("servo-on", "engage the motor drivers (msg 0x040)"), ("servo-off", "disengage the motor drivers (msg 0x041)")):
         s = esub.add_parser(name, help=msg_help, description=msg_help.capitalize() + ".")
         _device_arg(s)
+        _config_arg(s)
 
     per = esub.add_parser("period", help="Set Periodic Read (msg 0x081): report periods in ms",
                           description="Set Periodic Read: the hand streams each report at its period [ms]; 0 = off. "
@@ -109,12 +139,14 @@ def build_parser() -> argparse.ArgumentParser:
     per.add_argument("--temperature-ms", type=int, default=0, help="temperature report period [ms] (default 0 = off)")
     per.add_argument("--status-ms", type=int, default=None, help="status report period [ms]; makes the frame DLC 8 (manual only)")
     _device_arg(per)
+    _config_arg(per)
 
     req = esub.add_parser("request", help="remote frame asking the hand for a report",
                           description="Remote (RTR, DLC 0) frame; the hand answers with the data frame of the same ID.")
     req.add_argument("target", choices=REQUESTABLE, help="what to request")
     req.add_argument("--finger", "-F", type=int, default=None, help="finger 0..3 (position and temperature only)")
     _device_arg(req)
+    _config_arg(req)
 
     cfg = esub.add_parser("config", help="Config (msg 0x068): WRITES THE HAND'S NON-VOLATILE MEMORY",
                           description="Config frame in the manual's layout (flags, device ID, RS-485 baud). The hand stores it "
@@ -124,6 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
     cfg.add_argument("--rs485-baud", type=int, default=None, help="store this RS-485 baud rate [bit/s]")
     cfg.add_argument("--i-know-this-writes-nvm", action="store_true", help="confirm the frame is meant to be sent")
     _device_arg(cfg)
+    _config_arg(cfg)
 
     sub.add_parser("table", help="print the V4 message table", description="Print the V4 message table (IDs for device 0).")
     return parser
@@ -274,6 +307,11 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None, err: Text
     err = err or sys.stderr
     stdin = stdin or sys.stdin
     args = build_parser().parse_args(argv)
+    try:
+        _from_config(args)
+    except ValueError as exc:
+        err.write(f"{PROG}: {exc}\n")
+        return 2
     try:
         if args.command == "decode":
             return _decode(args, out, err, stdin)
