@@ -55,7 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-fsync", action="store_true", help="flush without fsync (faster on slow disks; a power loss may cost more)")
     r.add_argument("--queue-capacity", type=int, default=200_000,
                    help="LCM subscription queue [messages]; liblcm's default of 30 drops bursts")
-    r.add_argument("--recv-buf-mb", type=float, default=16.0,
+    r.add_argument("--recv-buf-mb", type=float, default=8.0,
                    help="udpm socket receive buffer to request [MiB]; the kernel clamps it to 2 x net.core.rmem_max")
     r.add_argument("--max-backlog", type=int, default=5_000_000,
                    help="messages waiting to be written before the recorder drops (and counts) new ones")

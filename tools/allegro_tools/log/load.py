@@ -66,14 +66,19 @@ def channel_type(scan: mcap_scan.Scan, channel):
     return t if fp in (None, t.fingerprint_hex) else None
 
 
-def load_run(path, topics=None, fields=None, include_json: bool = False) -> Run:
-    """Load `topics` (default: all LCM channels) of a recording; `fields` limits decoded columns."""
+def load_run(path, topics=None, fields=None, include_json: bool = False, types=None) -> Run:
+    """Load `topics` (default: all LCM channels) of a recording; `fields` limits decoded columns.
+
+    types: only channels of these lcm types (short names, e.g. {"lcmt_allegro_state"}).
+    """
     scan = mcap_scan.Scan(path=Path(path), size=0)
     parts: dict[int, list] = {}
-    for cid, block in mcap_scan.iter_blocks(path, topics, scan):
-        ch = scan.channels.get(cid)
-        if ch is None or (ch.message_encoding == "json" and not include_json):
-            continue
+
+    def select(ch, schema):
+        if ch.message_encoding == "json" and not include_json:
+            return False
+        return types is None or (schema is not None and schema.name.rpartition(".")[2] in types)
+    for cid, block in mcap_scan.iter_blocks(path, topics, scan, select):
         parts.setdefault(cid, []).append(block)
     channels: dict[str, ChannelData] = {}
     for cid, blocks in parts.items():

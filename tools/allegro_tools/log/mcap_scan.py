@@ -365,8 +365,11 @@ def _gather(data: np.ndarray, offs: np.ndarray):
     return out
 
 
-def iter_blocks(path, topics=None, scan: Scan | None = None) -> Iterator[tuple[int, Block]]:
-    """(channel_id, Block) per chunk and payload length, in file order; fills in `scan`."""
+def iter_blocks(path, topics=None, scan: Scan | None = None, select=None) -> Iterator[tuple[int, Block]]:
+    """(channel_id, Block) per chunk and payload length, in file order; fills in `scan`.
+
+    select(channel, schema_or_None) -> bool picks channels by more than their topic.
+    """
     scan = scan if scan is not None else Scan(path=Path(path), size=0)
     # the channel table may only be known after the first chunks of an unfinished file,
     # so the topic filter is applied per chunk
@@ -377,6 +380,10 @@ def iter_blocks(path, topics=None, scan: Scan | None = None) -> Iterator[tuple[i
         for cid, o in offs.items():
             if (want is not None and cid not in want) or len(o) == 0:
                 continue
+            if select is not None:
+                c = scan.channels.get(cid)
+                if c is None or not select(c, scan.schemas.get(c.schema_id)):
+                    continue
             try:
                 parts = _gather(data, o)
             except IndexError:

@@ -48,7 +48,7 @@ class RecorderConfig:
     channels: str = ".*"                     # LCM channel regex
     can_interface: str | None = None
     queue_capacity: int = 200_000            # per LCM subscription [messages]; liblcm default is 30
-    recv_buf_bytes: int = 16 << 20           # udpm SO_RCVBUF request [bytes]; Linux keeps 208 KiB otherwise
+    recv_buf_bytes: int = 8 << 20            # udpm SO_RCVBUF request [bytes]; Linux keeps 208 KiB otherwise
     max_backlog: int = 5_000_000             # messages received but not yet written, before dropping
     flush_interval_s: float = 0.5
     fsync: bool = True
@@ -346,6 +346,9 @@ class Recorder:
 
     def run(self, stop: threading.Event) -> dict:
         """Record until `stop`; finish the file; return the summary (summary['error'] != '' on failure)."""
+        # The LCM thread needs the GIL once per message; with the default 5 ms switch interval a
+        # busy writer starves it and the kernel socket buffer overflows at a few 10k msg/s.
+        sys.setswitchinterval(min(sys.getswitchinterval(), 2e-4))
         self._threads.append(threading.Thread(target=self._lcm_loop, name="lcm-rx", daemon=True))
         if self.can_bus is not None:
             self._threads.append(threading.Thread(target=self._can_loop, name="can-rx", daemon=True))

@@ -241,7 +241,8 @@ def write_report(path, out_dir) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     wanted = set(STATE_FIELDS + STATUS_FIELDS + TRUTH_FIELDS + ["experiment", "iteration", "stop_reason",
                  "kt_n_per_m", "kt_d_n_per_m", "kt_0_n_per_m", "accepted"] + [f for f, _ in PAPER_COLUMNS])
-    run = load_run(path, fields=wanted)
+    run = load_run(path, fields=wanted, types={"lcmt_allegro_state", "lcmt_cdscms_step_report",
+                                               "lcmt_allegro_status", "lcmt_sim_ground_truth"})
     state = by_type(run, "lcmt_allegro_state")
     steps = by_type(run, "lcmt_cdscms_step_report")
     status = by_type(run, "lcmt_allegro_status")
