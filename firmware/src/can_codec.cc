@@ -304,7 +304,7 @@ Status TauToPwm(double tau_nm, int finger, int joint, double pwm_per_nm, std::in
   const double limit = kPwmLimits[static_cast<std::size_t>(finger)][static_cast<std::size_t>(joint)];
   double pwm = tau_nm * pwm_per_nm;
   pwm = pwm < -limit ? -limit : (pwm > limit ? limit : pwm);
-  *out = static_cast<std::int16_t>(std::trunc(pwm));
+  *out = static_cast<std::int16_t>(std::round(pwm));  // ties away from zero, as Python
   return Status::kOk;
 }
 

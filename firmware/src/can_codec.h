@@ -240,8 +240,8 @@ constexpr std::int16_t ClampPwm(std::int32_t pwm, int finger, int joint) {
   return static_cast<std::int16_t>(pwm < -limit ? -limit : (pwm > limit ? limit : pwm));
 }
 
-/// PWM for torque `tau_nm` [Nm-equivalent]: trunc(clamp(tau * pwm_per_nm, +-limit)), as the
-/// vendor driver. kInvalidArgument if tau or pwm_per_nm not finite, pwm_per_nm <= 0, or
+/// PWM for torque `tau_nm` [Nm-equivalent]: round(clamp(tau * pwm_per_nm, +-limit)), ties away
+/// from zero (allegro_v4_can.md D11). kInvalidArgument if tau or pwm_per_nm not finite, pwm_per_nm <= 0, or
 /// finger/joint out of range.
 Status TauToPwm(double tau_nm, int finger, int joint, double pwm_per_nm, std::int16_t* out);
 

@@ -203,8 +203,12 @@ def message_vectors() -> list[dict]:
 
 
 # ------------------------------------------------------------------------------ encode helpers
-def trunc_clamp(x: float, limit: int) -> int:
-    return int(math.trunc(max(-limit, min(limit, x))))
+def round_clamp(x: float, limit: int) -> int:
+    """Nearest count, ties away from zero, of x clamped to +-limit (spec 4.2)."""
+    c = max(-limit, min(limit, x))
+    f = math.floor(abs(c))
+    r = f + 1 if abs(c) - f >= 0.5 else f
+    return int(-r if c < 0 else r)
 
 
 def helper_vectors() -> dict:
@@ -230,14 +234,16 @@ def helper_vectors() -> dict:
     nm_cases = [
         ("zero", 0, (0.0, -0.0, 0.0, 0.0), 1200.0),
         ("small", 1, (0.1, -0.1, 0.2, -0.2), 1200.0),
-        ("truncate_toward_zero", 2, (0.10004, -0.10004, 0.00083, -0.00083), 1200.0),
+        ("round_to_nearest", 2, (0.1004, -0.1004, 0.10045, -0.10045), 1200.0),
+        ("round_ties_away_from_zero", 0, (0.25, -0.25, 1.25, -1.25), 2.0),
+        ("round_below_half", 1, (0.0004, -0.0004, 0.2, -0.2), 1.0),
         ("clamp_index", 0, (1.0, -1.0, 1.0, -1.0), 1200.0),
         ("clamp_thumb", 3, (1.0, -1.0, 0.1, 0.2251), 1200.0),
         ("huge", 3, (1e300, -1e300, 27.4, -27.4), 1200.0),
         ("pwm_per_nm_800", 1, (0.25, -0.5, 0.5, -0.3), 800.0),
     ]
     for case, finger, tau, k in nm_cases:
-        pwm = [trunc_clamp(t * k, PWM_LIMITS[finger][j]) for j, t in enumerate(tau)]
+        pwm = [round_clamp(t * k, PWM_LIMITS[finger][j]) for j, t in enumerate(tau)]
         torque_nm.append({
             "name": f"torque_nm_{case}", "device_id": 0, "finger": finger, "tau_nm": list(tau), "pwm_per_nm": k,
             "pwm": pwm, "frame": frame(can_id(MSG["torque"] + finger, 0), i16(*pwm)),

@@ -75,14 +75,13 @@ def test_decode_any_frame_is_total(frame):
 
 @given(finger, st.tuples(*[st.floats(allow_nan=False, allow_infinity=False, width=64)] * 4),
        st.floats(1.0, 5000.0))
-def test_tau_to_pwm_never_exceeds_limit_nor_request(f, tau, k):
+def test_tau_to_pwm_is_nearest_within_limit(f, tau, k):
     pwm = codec.torque_nm_to_pwm(f, tau, k)
     for j, (p, t) in enumerate(zip(pwm, tau)):
         assert abs(p) <= scaling.pwm_limit(f, j)
-        assert abs(p) <= abs(t * k)  # truncation toward zero
+        limit = scaling.pwm_limit(f, j)
+        assert abs(p - max(-limit, min(limit, t * k))) <= 0.5  # nearest count of the clamped value
         assert p == 0 or math.copysign(1, p) == math.copysign(1, t)
-        if abs(t * k) < scaling.pwm_limit(f, j):
-            assert abs(t * k) - abs(p) < 1.0
 
 
 @given(finger, st.tuples(*[st.integers(-(2**40), 2**40)] * 4))

@@ -121,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
     g = t.add_mutually_exclusive_group(required=True)
     g.add_argument("--pwm", type=int, nargs=4, metavar=("P0", "P1", "P2", "P3"), help="PWM duty [counts] of joints 0..3")
     g.add_argument("--tau", type=float, nargs=4, metavar=("T0", "T1", "T2", "T3"),
-                   help="torque [Nm-equivalent] of joints 0..3; pwm = trunc(clamp(tau * K))")
+                   help="torque [Nm-equivalent] of joints 0..3; pwm = round(clamp(tau * K)), ties away from zero")
     _pwm_per_nm_arg(t)
     _device_arg(t)
     _config_arg(t)

@@ -130,7 +130,7 @@ def torque_nm_to_pwm(finger: int, tau_nm: Sequence[float], pwm_per_nm: float = D
 
 
 def encode_torque_nm(finger: int, tau_nm: Sequence[float], pwm_per_nm: float = DEFAULT_PWM_PER_NM, device_id: int = 0) -> Frame:
-    """Set Torque of ``finger`` from torques [Nm-equivalent]: trunc(clamp(tau * pwm_per_nm))."""
+    """Set Torque of ``finger`` from torques [Nm-equivalent]: round(clamp(tau * pwm_per_nm)), ties away from zero."""
     return encode(Torque(device_id=device_id, finger=finger, pwm=torque_nm_to_pwm(finger, tau_nm, pwm_per_nm)))
 
 

@@ -1,7 +1,7 @@
 """Unit conversions of the V4 protocol: position counts <-> rad, torque <-> PWM duty.
 
 * angle [rad] = count * 333.3 / 65536 * pi / 180 (every V4 driver; the manual's formula is a typo).
-* pwm [counts] = trunc(clamp(tau_nm * pwm_per_nm, -limit, +limit)), ``pwm_per_nm`` default 1200
+* pwm [counts] = round(clamp(tau_nm * pwm_per_nm, -limit, +limit)) (ties away from zero), ``pwm_per_nm`` default 1200
   (vendor drivers' ``tau_cov_const``); ``limit`` = PWM_LIMITS[finger][joint] (min of the global
   1200 and the per-joint table). The "Nm" is really duty/1200, no calibrated torque constant exists.
 See protocol/allegro_v4_can.md section 4.
@@ -95,11 +95,12 @@ def clamp_pwm(pwm: int, finger: int, joint: int) -> int:
 
 def tau_to_pwm(tau_nm: float, finger: int, joint: int, pwm_per_nm: float = DEFAULT_PWM_PER_NM) -> int:
     """PWM duty [counts] for torque ``tau_nm`` [Nm-equivalent]: tau * pwm_per_nm, clamped to the
-    joint's limit, truncated toward zero (as the vendor driver's int16 cast)."""
+    joint's limit, rounded to the nearest count, ties away from zero (C round; the firmware's
+    TorqueToPwm rounds the same way)."""
     tau = _check_finite(tau_nm, "tau_nm")
     k = check_pwm_per_nm(pwm_per_nm)
     limit = float(pwm_limit(finger, joint))
-    return int(math.trunc(max(-limit, min(limit, tau * k))))
+    return _round_half_away(max(-limit, min(limit, tau * k)))
 
 
 def pwm_to_tau(pwm: int, pwm_per_nm: float = DEFAULT_PWM_PER_NM) -> float:
