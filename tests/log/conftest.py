@@ -64,3 +64,43 @@ def recorder_factory(tmp_path):
     for r in made:
         if r.thread.is_alive():
             r.stop()
+
+
+UDPM_URL = "udpm://239.255.76.67:7667?ttl=0"
+
+
+def start_recorder_process(out, *extra, timeout_s: float = 180.0):
+    """`allegro-log record` on udpm as its own process; returns (process, LCM) once its first
+    status message arrived, i.e. once it is subscribed. Only inside a private network namespace."""
+    import subprocess
+
+    import lcm
+    lc = lcm.LCM(UDPM_URL)
+    seen = []
+    sub = lc.subscribe("ALLEGRO_RECORDER_STATUS", lambda ch, d: seen.append(d))
+    p = subprocess.Popen(ALLEGRO_LOG + ["record", "-q", "--lcm-url", UDPM_URL, "-o", str(out), *extra],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    t_end = time.monotonic() + timeout_s
+    while not seen and time.monotonic() < t_end and p.poll() is None:
+        lc.handle_timeout(100)
+    lc.unsubscribe(sub)
+    if not seen:
+        p.kill()
+        _o, err = p.communicate()
+        pytest.fail(f"recorder did not come up (rc {p.returncode}): {err.decode()[-2000:]}")
+    return p, lc
+
+
+@pytest.fixture
+def recorder_process():
+    procs = []
+
+    def start(out, *extra, timeout_s: float = 180.0):
+        p, lc = start_recorder_process(out, *extra, timeout_s=timeout_s)
+        procs.append(p)
+        return p, lc
+    yield start
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()

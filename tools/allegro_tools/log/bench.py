@@ -118,21 +118,28 @@ def _count_mcap(path: Path) -> dict:
     return {c["topic"]: c["messages"] for c in info(path)["channels"] if c["encoding"] == "lcm"}
 
 
-def _receive_once(work: Path, tool: str, rates, bursts, seconds_per_rate: float, nominal_s: float):
-    """Start one receiver, run the publisher, stop the receiver; (sent, received) per channel."""
+def _start_receiver(tool: str, out: Path):
     if tool == "allegro_log":
-        out = work / "bench.mcap"
-        proc = subprocess.Popen([sys.executable, "-m", "allegro_tools.log.cli", "record", "-q", "--lcm-url", URL,
+        return subprocess.Popen([sys.executable, "-m", "allegro_tools.log.cli", "record", "-q", "--lcm-url", URL,
                                  "-o", str(out), "-e", "bench"], stdout=subprocess.DEVNULL)
-    else:
-        out = work / "bench.lcmlog"
-        proc = subprocess.Popen([lcm_logger_binary(), "-q", "-f", "-l", URL, str(out)], stdout=subprocess.DEVNULL)
-    time.sleep(2.0)
+    return subprocess.Popen([lcm_logger_binary(), "-q", "-f", "-l", URL, str(out)], stdout=subprocess.DEVNULL)
+
+
+def _run_publisher(rates, bursts, seconds_per_rate: float, nominal_s: float) -> dict:
+    """The traffic, from its own process (as a real sender would be); returns sent per channel."""
     pub = subprocess.run([sys.executable, "-c",
-                          "import json,sys; from allegro_tools.log.bench import publish_phases; "
+                          "import json; from allegro_tools.log.bench import publish_phases; "
                           f"print(json.dumps(publish_phases({rates!r}, {bursts!r}, {seconds_per_rate}, {nominal_s})))"],
                          capture_output=True, text=True, check=True)
-    sent = json.loads(pub.stdout.strip().splitlines()[-1])
+    return json.loads(pub.stdout.strip().splitlines()[-1])
+
+
+def _receive_once(work: Path, tool: str, rates, bursts, seconds_per_rate: float, nominal_s: float):
+    """Start one receiver, run the publisher, stop the receiver; (sent, received) per channel."""
+    out = work / ("bench.mcap" if tool == "allegro_log" else "bench.lcmlog")
+    proc = _start_receiver(tool, out)
+    time.sleep(2.0)
+    sent = _run_publisher(rates, bursts, seconds_per_rate, nominal_s)
     time.sleep(2.0)  # let it drain its queue
     proc.send_signal(signal.SIGTERM if tool == "allegro_log" else signal.SIGINT)
     proc.wait(120)
@@ -149,16 +156,9 @@ def loss_run(work: Path, rates, bursts, seconds_per_rate: float, nominal_s: floa
     results = {}
     if side_by_side:
         mcap_path, lcmlog = work / "bench.mcap", work / "bench.lcmlog"
-        rec = subprocess.Popen([sys.executable, "-m", "allegro_tools.log.cli", "record", "-q", "--lcm-url", URL,
-                                "-o", str(mcap_path), "-e", "bench"], stdout=subprocess.DEVNULL)
-        logger = subprocess.Popen([lcm_logger_binary(), "-q", "-f", "-l", URL, str(lcmlog)],
-                                  stdout=subprocess.DEVNULL)
+        rec, logger = _start_receiver("allegro_log", mcap_path), _start_receiver("lcm_logger", lcmlog)
         time.sleep(2.0)
-        pub = subprocess.run([sys.executable, "-c",
-                              "import json,sys; from allegro_tools.log.bench import publish_phases; "
-                              f"print(json.dumps(publish_phases({rates!r}, {bursts!r}, {seconds_per_rate}, {nominal_s})))"],
-                             capture_output=True, text=True, check=True)
-        sent = json.loads(pub.stdout.strip().splitlines()[-1])
+        sent = _run_publisher(rates, bursts, seconds_per_rate, nominal_s)
         time.sleep(2.0)
         rec.send_signal(signal.SIGTERM)
         logger.send_signal(signal.SIGINT)
