@@ -251,3 +251,28 @@ def test_repo_firmware_config_matches_defaults():
         pytest.skip("no firmware config in this checkout")
     rc, out, _ = run("encode", "torque", "--finger", "3", "--tau", "0.2", "0", "0", "0", "--config", str(cfg))
     assert (rc, out) == (0, "18C#F000000000000000\n")
+
+
+def _screen(v: dict, ts: float | None) -> str:
+    f = v["frame"]
+    ident = f["cansend"].split("#")[0]
+    body = "remote request" if f["rtr"] else " ".join(f["data"][i:i + 2] for i in range(0, len(f["data"]), 2))
+    prefix = f"({ts:.6f})  " if ts is not None else "  "
+    return f"{prefix}can1  {ident}   [{f['dlc']}]  {body}\n"
+
+
+def test_decode_candump_screen_format():
+    text = "".join(_screen(v, 1700000000.0 + k if k % 2 else None) for k, v in enumerate(MESSAGES))
+    rc, out, err = run("decode", "-f", "-", stdin=text)
+    assert rc == 0, err
+    objs = [json.loads(line) for line in out.splitlines()]
+    assert len(objs) == len(MESSAGES)
+    for k, (obj, v) in enumerate(zip(objs, MESSAGES)):
+        assert obj["interface"] == "can1"
+        assert ("timestamp" in obj) == bool(k % 2)
+        _check_fields(obj, v)
+
+
+def test_decode_candump_screen_format_bad_length():
+    rc, _, err = run("decode", "-f", "-", stdin="  can0  084   [8]  00 10\n")
+    assert rc == 1 and "malformed_frame" in err

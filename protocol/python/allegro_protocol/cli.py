@@ -29,7 +29,8 @@ PROG = "allegro-can"
 _DECODE_EPILOG = """\
 FRAME is cansend/candump notation: <id>#<hex data> (3 hex digits = standard 11-bit ID, 8 = extended),
 <id>#R for a remote (request) frame, bytes optionally separated by '.'.  A log (-f) is `candump -L`
-output: '(<seconds>) <iface> <frame>' per line; blank lines and '#' comments are skipped.
+output, '(<seconds>) <iface> <frame>' per line, or candump's screen output ('<iface> <id> [<dlc>]
+<bytes>', with or without -t timestamps); blank lines and '#' comments are skipped.
 
 Output: one JSON object per frame on stdout, with id, device_id, msg (9-bit message ID), name,
 rtr, frame, and the decoded fields: finger + counts + q_rad (+ q_deg) for positions, finger + pwm
@@ -209,7 +210,7 @@ def _decode(args: argparse.Namespace, out: TextIO, err: TextIO, stdin: TextIO) -
             try:
                 if is_log:
                     ts, iface, frame = parse_candump_line(text)
-                    extra = {"timestamp": ts, "interface": iface}
+                    extra = {"interface": iface} if ts is None else {"timestamp": ts, "interface": iface}
                 else:
                     frame = parse_cansend(text)
                 obj = decode_to_dict(frame, pwm_per_nm)

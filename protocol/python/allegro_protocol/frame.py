@@ -6,7 +6,8 @@ invalid one raises DecodeError(code="malformed_frame"), a ValueError.
 
 Text notation (cansend / candump): ``084#0010FF7F00800000``, ``204#R`` (remote, DLC 0),
 ``204#R7`` (remote, DLC 7), ``00000084#...`` (8 hex digits = extended ID); bytes may be separated
-by ``.``. ``candump -L`` lines are ``(1700000000.123456) vcan0 084#0010FF7F00800000``.
+by ``.``. ``candump -L`` lines are ``(1700000000.123456) vcan0 084#0010FF7F00800000``; candump's
+screen format ``vcan0  084   [8]  00 10 FF 7F 00 80 00 00`` is read too.
 """
 
 from __future__ import annotations
@@ -76,6 +77,12 @@ def format_cansend(frame: Frame) -> str:
 
 _FRAME_RE = re.compile(r"^(?P<id>[0-9A-Fa-f]+)#(?P<rest>.*)$")
 _CANDUMP_RE = re.compile(r"^\((?P<ts>[0-9.]+)\)\s+(?P<iface>\S+)\s+(?P<frame>\S+)(?:\s+(?P<flag>[RT]))?\s*$")
+# candump's default screen format, optionally with a timestamp (-t a/d/z):
+#   (1700000000.123456)  can0  084   [8]  00 10 FF 7F 00 80 00 00
+#   can0  204   [0]  remote request
+_CANDUMP_SCREEN_RE = re.compile(
+    r"^(?:\((?P<ts>[0-9.]+)\)\s+)?(?P<iface>\S+)\s+(?P<id>[0-9A-Fa-f]{3}|[0-9A-Fa-f]{8})\s+\[(?P<dlc>\d)\]"
+    r"\s*(?P<rest>(?:[0-9A-Fa-f]{2}\s*)*|remote request)\s*$")
 
 
 def parse_cansend(text: str) -> Frame:
@@ -111,9 +118,25 @@ def parse_cansend(text: str) -> Frame:
         raise
 
 
-def parse_candump_line(line: str) -> tuple[float, str, Frame]:
-    """(timestamp_s, interface, Frame) of one ``candump -L`` log line."""
-    m = _CANDUMP_RE.match(line.strip())
+def parse_candump_line(line: str) -> tuple[float | None, str, Frame]:
+    """(timestamp_s, interface, Frame) of one candump line: the ``candump -L`` log format
+    ``(<time>) <iface> <id>#<data>``, or candump's screen format ``[(<time>)] <iface> <id> [<dlc>]
+    <bytes> | remote request`` (timestamp None without -t)."""
+    text = line.strip()
+    m = _CANDUMP_RE.match(text)
+    if m is not None:
+        return float(m.group("ts")), m.group("iface"), parse_cansend(m.group("frame"))
+    m = _CANDUMP_SCREEN_RE.match(text)
     if m is None:
-        raise DecodeError(errors.SYNTAX, "expected a candump -L line '(<time>) <iface> <id>#<data>'", frame=repr(line.rstrip("\n")))
-    return float(m.group("ts")), m.group("iface"), parse_cansend(m.group("frame"))
+        raise DecodeError(errors.SYNTAX, "expected a candump line: '(<time>) <iface> <id>#<data>' (candump -L) or "
+                          "'<iface> <id> [<dlc>] <bytes>'", frame=repr(line.rstrip("\n")))
+    ts = float(m.group("ts")) if m.group("ts") else None
+    ident, dlc, rest = m.group("id"), int(m.group("dlc")), m.group("rest").strip()
+    if rest == "remote request":
+        cansend = f"{ident}#R" + (str(dlc) if dlc else "")
+    else:
+        data = rest.replace(" ", "")
+        if len(data) != 2 * dlc:
+            raise DecodeError(errors.MALFORMED_FRAME, f"[{dlc}] but {len(data) // 2} data bytes", frame=text)
+        cansend = f"{ident}#{data}"
+    return ts, m.group("iface"), parse_cansend(cansend)
