@@ -116,6 +116,22 @@ class VirtualObject:
             out[i] = tf.make_transform(R, Tt[i, :3, 3] + R @ self.links[i])
         return out
 
+    def object_pose_fast(self, tip_R, tip_p, phi) -> np.ndarray:
+        """object_pose from rotations (nc x 3 x 3), points (nc x 3) and angles, vectorised and
+        unchecked (the optimisation loop's inner evaluation)."""
+        R = tip_R @ _rpy_batch(phi)
+        centres = tip_p + (R @ self.links[:, :, None])[:, :, 0]
+        T = np.eye(4)
+        if len(R) > 1:
+            U, _, Vt = np.linalg.svd(R.sum(axis=0))
+            if np.linalg.det(U @ Vt) < 0:
+                U[:, 2] = -U[:, 2]
+            T[:3, :3] = U @ Vt
+        else:
+            T[:3, :3] = R[0]
+        T[:3, 3] = centres.mean(axis=0)
+        return T
+
     def object_pose(self, tip_transforms, phi=None) -> np.ndarray:
         """Object estimate: mean of the per-finger centres, chordal mean of their rotations."""
         est = self.finger_estimates(tip_transforms, phi)
@@ -125,6 +141,23 @@ class VirtualObject:
         """Largest distance of a per-finger centre from their mean (model consistency)."""
         est = self.finger_estimates(tip_transforms, phi)[:, :3, 3]
         return float(np.linalg.norm(est - est.mean(axis=0), axis=1).max())
+
+
+def _rpy_batch(phi: np.ndarray) -> np.ndarray:
+    """URDF rpy -> rotation matrices Rz(y) Ry(p) Rx(r), for n x 3 angles."""
+    cr, cp, cy = np.cos(phi).T
+    sr, sp, sy = np.sin(phi).T
+    R = np.empty((len(phi), 3, 3))
+    R[:, 0, 0] = cy * cp
+    R[:, 0, 1] = cy * sp * sr - sy * cr
+    R[:, 0, 2] = cy * sp * cr + sy * sr
+    R[:, 1, 0] = sy * cp
+    R[:, 1, 1] = sy * sp * sr + cy * cr
+    R[:, 1, 2] = sy * sp * cr - cy * sr
+    R[:, 2, 0] = -sp
+    R[:, 2, 1] = cp * sr
+    R[:, 2, 2] = cp * cr
+    return R
 
 
 def tip_transforms(frames, contacts) -> np.ndarray:

@@ -1,0 +1,143 @@
+"""Experiment files (planner/experiments/*.toml): one of the paper's six cases (method.md
+section 8) - object, initial grasp, target, optimisation settings - and the paper's numbers to
+compare with. Loading validates every field and names the one that is wrong."""
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import transforms as tf
+from ._validate import GraspInputError, array, scalar
+from .allegro import builtin_hand
+from .contacts import ContactSet, make_contacts
+from .hand import Hand
+from .objects import Cuboid, Sphere, gravity_wrench
+from .optimise import CdsCmsOptimiser, OptimiseConfig, Run
+
+EXPERIMENTS_DIR = Path(__file__).resolve().parents[1] / "experiments"
+AXES = {"X": (1.0, 0, 0), "Y": (0, 1.0, 0), "Z": (0, 0, 1.0)}
+TABLE_KEYS = ("theta1", "theta2", "beta", "alpha", "pcr")
+
+
+@dataclass(frozen=True, eq=False)
+class Experiment:
+    name: str
+    title: str
+    table: str                  # "I" or "II"
+    hand: Hand
+    contacts: ContactSet
+    obj: object
+    q0: np.ndarray
+    posture: str
+    target: object              # ("rotate", R) or a 3x3 Kt_d
+    target_label: str
+    gravity_palm: np.ndarray
+    config: OptimiseConfig
+    paper: dict                 # key -> (initial, final)
+    path: Path
+
+    @property
+    def w(self) -> np.ndarray:
+        return gravity_wrench(self.obj.mass_kg, self.gravity_palm)
+
+    def optimiser(self, config: OptimiseConfig | None = None) -> CdsCmsOptimiser:
+        return CdsCmsOptimiser(self.hand, self.contacts, self.obj, self.target, config or self.config, w=self.w)
+
+    def run(self, config: OptimiseConfig | None = None, progress=None) -> Run:
+        return self.optimiser(config).run(self.q0, progress=progress)
+
+
+def _section(doc, key, where=""):
+    v = doc.get(key)
+    if not isinstance(v, dict):
+        raise GraspInputError(f"{where}[{key}]: required table missing")
+    return v
+
+
+def load_experiment(path) -> Experiment:
+    path = Path(path)
+    if not path.suffix:
+        path = EXPERIMENTS_DIR / f"{path}.toml"
+    try:
+        doc = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        known = ", ".join(sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.toml")))
+        raise GraspInputError(f"experiment: {path} not found (built-in: {known})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise GraspInputError(f"experiment {path.name}: not valid TOML ({exc})") from None
+    where = f"{path.name}: "
+    try:
+        return _parse(doc, path)
+    except GraspInputError as exc:
+        raise GraspInputError(where + str(exc)) from None
+
+
+def _parse(doc, path) -> Experiment:
+    name = doc.get("name", path.stem)
+    hs = _section(doc, "hand")
+    hand = builtin_hand(hs.get("model", "allegro_v4_right"))
+    contacts = make_contacts(hand, [{"finger": f} for f in hs.get("contacts", list(hand.default_contacts))])
+    o = _section(doc, "object")
+    mass = scalar("object.mass_kg", o.get("mass_kg", 0.0), nonnegative=True)
+    shape = o.get("shape")
+    if shape == "sphere":
+        obj = Sphere(array("object.center_m", o.get("center_m"), (3,)),
+                     scalar("object.radius_m", o.get("radius_m"), positive=True), mass)
+    elif shape == "cuboid":
+        R = tf.rpy_to_matrix(array("object.rpy_rad", o.get("rpy_rad", [0, 0, 0]), (3,)))
+        obj = Cuboid(tf.make_transform(R, array("object.center_m", o.get("center_m"), (3,))),
+                     array("object.half_extents_m", o.get("half_extents_m"), (3,)), mass)
+    else:
+        raise GraspInputError(f"object.shape: expected 'sphere' or 'cuboid', got {shape!r}")
+    ini = _section(doc, "initial")
+    q0 = array("initial.q_rad", ini.get("q_rad"), (hand.nq,))
+    if not hand.within_limits(q0).all():
+        bad = [hand.joint_names[i] for i in np.nonzero(~hand.within_limits(q0))[0]]
+        raise GraspInputError(f"initial.q_rad: outside the joint limits at {bad}")
+    t = _section(doc, "target")
+    if "rotate" in t:
+        r = t["rotate"]
+        ax = r.get("axis")
+        axis = AXES.get(ax) if isinstance(ax, str) else array("target.rotate.axis", ax, (3,))
+        if axis is None:
+            raise GraspInputError(f"target.rotate.axis: expected X, Y, Z or a vector, got {ax!r}")
+        ang = scalar("target.rotate.angle_deg", r.get("angle_deg"))
+        target = ("rotate", tf.rot_axis(axis, np.radians(ang)))
+        label = f"Rot({ax}, {ang:g} deg)"
+    elif "diag_n_per_m" in t:
+        d = array("target.diag_n_per_m", t["diag_n_per_m"], (3,))
+        if np.any(d <= 0):
+            raise GraspInputError("target.diag_n_per_m: must be > 0")
+        target, label = np.diag(d), "diag(" + ", ".join(f"{v:g}" for v in d) + ")"
+    else:
+        raise GraspInputError("target: give 'rotate' = {axis, angle_deg} or 'diag_n_per_m'")
+    opt = doc.get("optimisation", {})
+    allowed = set(OptimiseConfig.__dataclass_fields__) - {"pcr_params", "stab_params"}
+    unknown = set(opt) - allowed
+    if unknown:
+        raise GraspInputError(f"optimisation: unknown keys {sorted(unknown)}")
+    config = OptimiseConfig(**opt)
+    paper = {}
+    for k, v in doc.get("paper", {}).items():
+        if k in TABLE_KEYS:
+            paper[k] = tuple(array(f"paper.{k}", v, (2,)).tolist())
+    return Experiment(name=name, title=doc.get("title", name), table=str(doc.get("table", "")), hand=hand,
+                      contacts=contacts, obj=obj, q0=q0, posture=str(ini.get("posture", "measured")),
+                      target=target, target_label=label,
+                      gravity_palm=array("gravity_palm_m_s2", doc.get("gravity_palm_m_s2", [-9.81, 0, 0]), (3,)),
+                      config=config, paper=paper, path=path)
+
+
+def builtin_experiments() -> list[Path]:
+    return sorted(EXPERIMENTS_DIR.glob("*.toml"))
+
+
+def table_row(run: Run) -> dict:
+    """The paper's table entries: theta1, theta2, beta, alpha (optimiser's), PCR, initial/final."""
+    a, b = run.initial, run.final
+    return {"theta1": (a.theta1_deg, b.theta1_deg), "theta2": (a.theta2_deg, b.theta2_deg),
+            "beta": (a.beta, b.beta), "alpha": (a.alpha, b.alpha), "pcr": (a.pcr, b.pcr),
+            "iterations": b.iteration, "stop_reason": run.stop_reason}

@@ -1,0 +1,152 @@
+"""`cdscms run EXPERIMENT` and `cdscms table`: the paper's experiments offline (virtual hand)."""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+
+from ._validate import GraspInputError
+
+RUN_HELP = """\
+Run one experiment offline on the virtual hand: the stabilised initial grasp, then up to 25
+CDS/CMS steps (method.md section 6), and print the paper's table row (theta1, theta2 in deg, beta,
+alpha in Nm/rad, PCR; initial and final) next to the paper's numbers.
+
+EXPERIMENT is a built-in name (apple1, apple2, apple3, cube, orange, crackers: the files in
+planner/experiments/) or a path to a TOML file of the same form. Same file and seed, same
+trajectory. The PCR column uses the PCR authors' barrier (f_min 1 N, f_max 30 N, k 0.001), so its
+scale differs from the paper's printed values; the axis errors are directly comparable."""
+
+TABLE_HELP = """\
+Run all six experiments and print Tables I and II in the paper's layout, each measured row next to
+the paper's. Takes a few minutes (each step is a box-constrained optimisation)."""
+
+
+def _config_overrides(exp, args):
+    cfg = exp.config
+    kw = {}
+    if args.iterations is not None:
+        kw["iterations"] = args.iterations
+    if args.seed is not None:
+        kw["seed"] = args.seed
+    if args.ablation:
+        kw.update(stabilise_each_step=False, pcr_term=False)
+    return dataclasses.replace(cfg, **kw) if kw else cfg
+
+
+def _progress_bar(total, desc, enabled):
+    if not enabled:
+        return None, (lambda run, step: None)
+    from tqdm import tqdm
+    bar = tqdm(total=total, desc=desc, unit="step", file=sys.stderr, leave=False)
+
+    def cb(run, step):
+        if step is not None:
+            bar.update(1)
+            bar.set_postfix(theta1=f"{step.theta1_deg:.1f}", theta2=f"{step.theta2_deg:.1f}")
+    return bar, cb
+
+
+def run_one(exp, cfg, show_progress=True):
+    bar, cb = _progress_bar(cfg.iterations, exp.name, show_progress)
+    t0 = time.perf_counter()
+    try:
+        run = exp.run(cfg, progress=cb)
+    finally:
+        if bar is not None:
+            bar.close()
+    dt = time.perf_counter() - t0
+    from .experiment import table_row
+    row = table_row(run)
+    row["seconds"] = dt
+    row["seconds_per_iteration"] = dt / max(1, row["iterations"])
+    return run, row
+
+
+def _fmt_row(label, vals):
+    return f"  {label:<28s}" + "".join(f"{v:>10.4g}" for v in vals)
+
+
+def print_rows(exp, row, out=sys.stdout):
+    keys = ("theta1", "theta2", "beta", "alpha", "pcr")
+    print(f"{exp.name}: {exp.title}", file=out)
+    print(f"  {'':<28s}" + "".join(f"{k:>10s}" for k in ("theta1", "theta2", "beta", "alpha", "PCR")), file=out)
+    print(_fmt_row("init (measured)", [row[k][0] for k in keys]), file=out)
+    print(_fmt_row(f"final (measured, it {row['iterations']})", [row[k][1] for k in keys]), file=out)
+    if exp.paper:
+        print(_fmt_row("init (paper)", [exp.paper.get(k, (float('nan'),) * 2)[0] for k in keys]), file=out)
+        print(_fmt_row("final (paper)", [exp.paper.get(k, (float('nan'),) * 2)[1] for k in keys]), file=out)
+    print(f"  stop: {row['stop_reason']}; {row['seconds_per_iteration']:.2f} s per iteration", file=out)
+
+
+def _row_json(exp, run, row):
+    return {"experiment": exp.name, "title": exp.title, "target": exp.target_label,
+            **{k: list(row[k]) for k in ("theta1", "theta2", "beta", "alpha", "pcr")},
+            "alpha_commanded_final": run.final.alpha_cmd, "iterations": row["iterations"],
+            "stop_reason": row["stop_reason"], "rejected": run.rejected,
+            "stable_throughout": all(bool(s.stable.all()) for s in run.steps),
+            "in_contact_throughout": all(bool(s.in_contact.all()) for s in run.steps),
+            "max_drift_mm": max(float(s.drift_m.max()) for s in run.steps) * 1e3,
+            "seconds": row["seconds"], "seconds_per_iteration": row["seconds_per_iteration"],
+            "paper": {k: list(v) for k, v in exp.paper.items()}}
+
+
+def _cmd_run(args) -> int:
+    from .experiment import load_experiment
+    try:
+        exp = load_experiment(args.experiment)
+        cfg = _config_overrides(exp, args)
+        run, row = run_one(exp, cfg, show_progress=not args.no_progress)
+    except GraspInputError as exc:
+        print(f"cdscms run: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        d = _row_json(exp, run, row)
+        d["steps"] = [{"iteration": s.iteration, "theta1": s.theta1_deg, "theta2": s.theta2_deg, "beta": s.beta,
+                       "Ke": s.Ke, "alpha": s.alpha, "alpha_cmd": s.alpha_cmd, "pcr": s.pcr, "cost": s.cost,
+                       "q": s.q.tolist(), "q_r": s.q_r.tolist(), "object_pose": s.object_pose.tolist(),
+                       "drift_mm": (s.drift_m * 1e3).tolist()} for s in run.steps]
+        json.dump(d, sys.stdout, indent=1)
+        print()
+    else:
+        print_rows(exp, row)
+    return 0
+
+
+def _cmd_table(args) -> int:
+    from .experiment import builtin_experiments, load_experiment
+    exps = [load_experiment(p) for p in builtin_experiments()]
+    order = {"apple1": 0, "apple2": 1, "apple3": 2, "cube": 3, "orange": 4, "crackers": 5}
+    exps.sort(key=lambda e: order.get(e.name, 99))
+    results = []
+    for e in exps:
+        run, row = run_one(e, _config_overrides(e, args), show_progress=not args.no_progress)
+        results.append((e, run, row))
+    if args.json:
+        json.dump([_row_json(e, r, row) for e, r, row in results], sys.stdout, indent=1)
+        print()
+        return 0
+    for table, title in (("I", "TABLE I: apple"), ("II", "TABLE II: cube, orange, crackers pack")):
+        print(title + (" (ablation: no stabilisation after the initial one, no PCR term)" if args.ablation else ""))
+        for e, r, row in results:
+            if e.table == table:
+                print_rows(e, row)
+        print()
+    return 0
+
+
+def add_commands(sub) -> None:
+    for name, help_, desc, fn in (("run", "run one experiment offline and print its table row", RUN_HELP, _cmd_run),
+                                  ("table", "run all six experiments; print Tables I and II", TABLE_HELP, _cmd_table)):
+        p = sub.add_parser(name, help=help_, description=desc, formatter_class=argparse.RawDescriptionHelpFormatter)
+        if name == "run":
+            p.add_argument("experiment", metavar="EXPERIMENT", help="built-in name or TOML path")
+        p.add_argument("--iterations", type=int, help="override the iteration limit (paper: 25)")
+        p.add_argument("--seed", type=int, help="override the seed of the random initial velocities")
+        p.add_argument("--ablation", action="store_true",
+                       help="the paper's comparison: no stabilisation after the initial one, no PCR term")
+        p.add_argument("--json", action="store_true", help="machine-readable output (run: with every step)")
+        p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+        p.set_defaults(func=fn)

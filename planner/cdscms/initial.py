@@ -1,0 +1,91 @@
+"""Initial grasps (method.md 5.1): automated closing of the chosen fingers from a pre-grasp
+posture until their fingertip spheres touch the object, and the synthesis of a touching posture
+near a named pre-shape (used to write the experiment files' initial joint angles)."""
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ._validate import GraspInputError, array
+from .contacts import ContactSet
+from .hand import Hand
+from .kinematics import contact_points, forward_kinematics
+
+
+def _penetration(hand, contacts, obj, q):
+    c = contact_points(forward_kinematics(hand, q), contacts)
+    radii = np.array([hand.fingers[f].tip_radius_m for f in contacts.finger])
+    return radii - obj.signed_distance(c)
+
+
+def close_fingers(hand: Hand, contacts: ContactSet, obj, q_pre, q_closed, *, tol_m: float = 1e-5) -> np.ndarray:
+    """Move each contacting finger along the straight joint-space path q_pre -> q_closed and stop
+    it where its fingertip sphere first touches the object (bisection on the first sign change of
+    the penetration depth, sampled every 1/200 of the path). Fingers without a contact keep q_pre.
+    Raises if a finger's path never reaches the object."""
+    q_pre = hand.check_q(q_pre, "q_pre")
+    q_closed = hand.check_q(q_closed, "q_closed")
+    q = q_pre.copy()
+    for i, f in enumerate(contacts.finger):
+        sl = slice(hand.q_offsets[f], hand.q_offsets[f + 1])
+
+        def pen(t):
+            qq = q.copy()
+            qq[sl] = q_pre[sl] + t * (q_closed[sl] - q_pre[sl])
+            return _penetration(hand, contacts, obj, qq)[i]
+
+        if pen(0.0) > 0:
+            raise GraspInputError(f"q_pre: fingertip {contacts.labels[i]} already penetrates the object")
+        ts = np.linspace(0.0, 1.0, 201)
+        hit = next((t for t in ts[1:] if pen(t) > 0), None)
+        if hit is None:
+            raise GraspInputError(f"close_fingers: fingertip {contacts.labels[i]} never touches the object "
+                                  "between q_pre and q_closed")
+        lo, hi = hit - ts[1], hit
+        while hi - lo > 1e-9:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if pen(mid) > 0 else (mid, hi)
+            if abs(pen(hi)) < tol_m:
+                break
+        q[sl] = q_pre[sl] + hi * (q_closed[sl] - q_pre[sl])
+    return q
+
+
+def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_center: bool = True,
+                     regularisation: float = 0.01, center_weight: float = 10.0):
+    """A posture near the pre-shape q_shape whose fingertip spheres touch the object surface,
+    with the object centre free (moved to centre the fingertips) or fixed. Returns (q, centre)."""
+    q_shape = hand.check_q(q_shape, "q_shape")
+    idx = np.concatenate([np.arange(hand.q_offsets[f], hand.q_offsets[f + 1]) for f in contacts.finger])
+    radii = np.array([hand.fingers[f].tip_radius_m for f in contacts.finger])
+    pose0 = obj.pose.copy()
+
+    def unpack(z):
+        q = q_shape.copy()
+        q[idx] = z[:len(idx)]
+        T = pose0.copy()
+        if free_center:
+            T[:3, 3] = z[len(idx):]
+        return q, obj.moved(T)
+
+    def res(z):
+        q, o = unpack(z)
+        c = contact_points(forward_kinematics(hand, q), contacts)
+        r = [100.0 * (o.signed_distance(c) - radii), regularisation * (z[:len(idx)] - q_shape[idx])]
+        if free_center:
+            r.append(center_weight * (c - o.center).sum(axis=0))
+        return np.concatenate(r)
+
+    lo = hand.lower_rad[idx]
+    hi = hand.upper_rad[idx]
+    z0 = np.clip(q_shape[idx], lo, hi)
+    if free_center:
+        z0 = np.concatenate([z0, pose0[:3, 3]])
+        lo = np.concatenate([lo, pose0[:3, 3] - 0.2])
+        hi = np.concatenate([hi, pose0[:3, 3] + 0.2])
+    sol = least_squares(res, z0, bounds=(lo, hi), xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    q, o = unpack(sol.x)
+    gap = _penetration(hand, contacts, o, q)
+    if np.abs(gap).max() > 1e-4:
+        raise GraspInputError(f"synthesise_grasp: no touching posture near q_shape (gaps {np.round(gap * 1e3, 2)} mm)")
+    return q, array("center", o.center, (3,))

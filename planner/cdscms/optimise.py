@@ -1,0 +1,357 @@
+"""The CDS/CMS optimisation (method.md section 6, paper III-B, eq. 2).
+
+Per iteration, with x = [qdot of the contacting fingers' joints, spherical-joint rates (3 per
+contact), alpha]:
+
+    minimise  f(x) = h1 Ke + h2 sum_i |oP_ft,i - oP_ft,0| + 1/PCR     over the box bounds
+    q' = q + qdot dt, phi' = phi + phidot dt, object = mean of the virtual chains (section 5.5)
+
+then the chosen step is stabilised with the commanded alpha (never below the initial one unless
+asked) and accepted only if all five checks pass; otherwise the run stops and keeps the last
+accepted configuration. Ablation mode (the paper's comparison): no PCR term and no stabilisation
+after the initial one (the initial joint offset q_r0 - q0 is kept).
+
+The box-constrained step is solved with L-BFGS-B; its gradient is by central differences of the
+whole pipeline (FK, virtual object, K, eq. 3, warm-started PCR), which keeps the objective exactly
+the paper's, including the non-smooth axis angles and the PCR minimum."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.optimize import minimize
+
+from . import transforms as tf
+from ._validate import GraspInputError, array, scalar
+from .contacts import ContactSet
+from .forces import (PCR_PARAMS, STABILISATION_PARAMS, ForceParams, internal_force_basis,
+                     optimise_forces, particular_forces)
+from .grasp import StiffnessTarget
+from .hand import Hand
+from .stabilise import Stabilisation, VirtualObject, stabilise
+from .state import GraspModel, GraspState
+
+
+@dataclass(frozen=True)
+class OptimiseConfig:
+    """Parameters of method.md section 6 (paper IV-A values as defaults)."""
+    h1: float = 1e6
+    h2: float = 1e10
+    dt_s: float = 0.1
+    iterations: int = 25
+    qdot_max_rad_s: float = 0.52              # 30 deg/s, also for the spherical joints
+    alpha_min: float = 2.0
+    alpha_max: float = 6.0
+    alpha0: float = 4.0
+    max_step_drift_m: float = 0.003           # fingertip motion in the object frame, per step
+    max_total_drift_m: float = 0.005          # ... since the initial grasp
+    min_joint_move_deg: float = 0.01
+    stabilise_each_step: bool = True          # False + pcr_term False = the paper's ablation
+    pcr_term: bool = True
+    allow_lower_alpha: bool = False           # command the optimiser's alpha even below alpha0
+    pcr_params: ForceParams = PCR_PARAMS
+    stab_params: ForceParams = STABILISATION_PARAMS
+    stability_margin: float = -0.01
+    seed: int = 0
+    lbfgs_maxiter: int = 40
+    fd_step: float = 1e-5                     # central-difference step in x (rad/s, Nm/rad)
+    drift_smoothing_m: float = 2e-5           # the drift norm is smoothed below ~20 um (optimiser only)
+
+    def __post_init__(self):
+        for name in ("h1", "h2", "dt_s", "qdot_max_rad_s", "alpha_min", "alpha_max", "alpha0", "fd_step"):
+            scalar(name, getattr(self, name), positive=True)
+        if not self.alpha_min <= self.alpha0 <= self.alpha_max:
+            raise GraspInputError(f"alpha0: must lie in [alpha_min, alpha_max] = [{self.alpha_min}, {self.alpha_max}]")
+        if not (isinstance(self.iterations, int) and self.iterations >= 0):
+            raise GraspInputError("iterations: expected an integer >= 0")
+
+    @classmethod
+    def ablation(cls, **kw) -> "OptimiseConfig":
+        return cls(stabilise_each_step=False, pcr_term=False, **kw)
+
+
+@dataclass(frozen=True, eq=False)
+class Step:
+    """One accepted configuration (iteration 0 = the stabilised initial grasp)."""
+    iteration: int
+    q: np.ndarray                 # virtual hand (contact configuration)
+    q_r: np.ndarray               # stabilised reference, the commanded joint positions
+    phi: np.ndarray               # nc x 3 spherical-joint angles
+    alpha: float                  # optimiser's alpha (reported)
+    alpha_cmd: float              # commanded alpha
+    object_pose: np.ndarray       # 4x4
+    Kt: np.ndarray
+    theta1_deg: float
+    theta2_deg: float
+    beta: float
+    Ke: float
+    pcr: float
+    cost: float                   # f(x) of eq. 2 at this configuration
+    drift_m: np.ndarray           # nc fingertip offsets from the initial grasp, object frame
+    stable: np.ndarray            # nc
+    in_contact: np.ndarray        # nc
+    lam: np.ndarray               # 3nc stabilisation forces
+    tips_in_object_m: np.ndarray  # nc x 3 fingertip positions in the object frame
+
+
+@dataclass(eq=False)
+class Run:
+    steps: list = field(default_factory=list)
+    stop_reason: str = ""
+    rejected: dict | None = None  # the first failed check's details
+
+    @property
+    def initial(self) -> Step:
+        return self.steps[0]
+
+    @property
+    def final(self) -> Step:
+        return self.steps[-1]
+
+
+class CdsCmsOptimiser:
+    """The optimisation for one grasp: hand, contacts, object shape (moved with the estimate),
+    target Kt_d (explicit 3x3 or ('rotate', R) of the initial Kt), external wrench."""
+
+    def __init__(self, hand: Hand, contacts: ContactSet, obj, target, config: OptimiseConfig = OptimiseConfig(),
+                 Cs=1e-4, w=None):
+        if hand.gamma is None:
+            raise GraspInputError("hand: the CDS/CMS optimisation needs a stiffness synergy (gamma)")
+        if not contacts.one_per_finger:
+            raise GraspInputError("contacts: the virtual-object model needs one contact per finger")
+        self.hand, self.contacts, self.obj0, self.cfg = hand, contacts, obj, config
+        self.model = GraspModel(hand, contacts, Cs)
+        self.w = np.zeros(6) if w is None else array("w", w, (6,))
+        self._target_spec = target
+        # variables: the joints of the contacting fingers, then 3 per contact, then alpha
+        self.joint_idx = np.concatenate([np.arange(hand.q_offsets[f], hand.q_offsets[f + 1])
+                                         for f in contacts.finger])
+        self.nx = len(self.joint_idx) + 3 * contacts.nc + 1
+        self.rng = np.random.default_rng(config.seed)
+        self._gamma = hand.gamma
+        self.run_state = Run()
+        self._vo: VirtualObject | None = None
+        self._y_warm = None
+
+    # --- the pipeline of one candidate step -------------------------------------------------------
+    def _unpack(self, x, q, phi):
+        nj, nc = len(self.joint_idx), self.contacts.nc
+        dt = self.cfg.dt_s
+        q_new = q.copy()
+        q_new[self.joint_idx] += x[:nj] * dt
+        phi_new = phi + x[nj:nj + 3 * nc].reshape(nc, 3) * dt
+        return q_new, phi_new, float(x[-1])
+
+    def _object_pose(self, tip_T, phi):
+        return self._vo.object_pose(tip_T, phi)
+
+    def _grasp(self, q, phi, alpha):
+        kq = self.hand.kq(alpha)
+        c, R = self.model.contact_frames(q)
+        tip_T = np.tile(np.eye(4), (self.contacts.nc, 1, 1))
+        tip_T[:, :3, :3], tip_T[:, :3, 3] = R, c
+        To = self._object_pose(tip_T, phi)
+        obj = self.obj0.moved(To)
+        st = self.model.evaluate(q, kq, obj)
+        oP = (c - To[:3, 3]) @ To[:3, :3]               # fingertips in the object frame
+        return st, obj, To, oP
+
+    def _pcr(self, st: GraspState, warm: bool = True):
+        E = internal_force_basis(st.G, st.J, st.kq, self.model.Cs)
+        lam_p = particular_forces(st.G, self.w)
+        y0 = self._y_warm if (warm and self._y_warm is not None and self._y_warm.shape == (E.shape[1],)) else None
+        try:
+            sol = optimise_forces(E, lam_p, st.normals, self.cfg.pcr_params, y0=y0, rtol=1e-12)
+        except RuntimeError:
+            sol = optimise_forces(E, lam_p, st.normals, self.cfg.pcr_params)
+        return sol
+
+    def _fast_value(self, q, phi, alpha) -> float:
+        """h1 Ke + h2 sum |drift| (the terms whose gradient matters; scaled by 1/h1 outside)."""
+        Kt, c, R = self.model.kt_and_contacts(q, alpha * self._gamma)
+        To = self._vo.object_pose_fast(R, c, phi)
+        oP = (c - To[:3, 3]) @ To[:3, :3]
+        d = oP - self.oP0
+        # |d| smoothed at the origin (sqrt(|d|^2 + e^2) - e, e = drift_smoothing_m): the sum of
+        # norms has a kink at zero drift, where a quasi-Newton method stalls
+        e = self.cfg.drift_smoothing_m
+        drift = float((np.sqrt((d * d).sum(axis=1) + e * e) - e).sum())
+        return self.cfg.h1 * self.target.error(Kt).Ke + self.cfg.h2 * drift
+
+    def _objective_parts(self, q, phi, alpha):
+        st, obj, To, oP = self._grasp(q, phi, alpha)
+        err = self.target.error(st.K[:3, :3])
+        drift = np.linalg.norm(oP - self.oP0, axis=1)
+        pcr = self._pcr(st).pcr if self.cfg.pcr_term else np.inf
+        f = self.cfg.h1 * err.Ke + self.cfg.h2 * float(drift.sum()) + (1.0 / pcr if self.cfg.pcr_term else 0.0)
+        return f, err, drift, pcr, st, obj, To, oP
+
+    def objective(self, x, q, phi) -> float:
+        """f(x) of eq. (2) for a step x from (q, phi)."""
+        q_new, phi_new, alpha = self._unpack(x, q, phi)
+        return self._objective_parts(q_new, phi_new, alpha)[0]
+
+    # --- the run ---------------------------------------------------------------------------------
+    def initial(self, q0, object_pose=None) -> Step:
+        """Stabilised initial grasp at q0 (measured or from the automated closing)."""
+        cfg = self.cfg
+        q0 = self.hand.check_q(q0, "q0")
+        To = self.obj0.pose if object_pose is None else array("object_pose", object_pose, (4, 4))
+        obj = self.obj0.moved(To)
+        kq = self.hand.kq(cfg.alpha0)
+        st = self.model.evaluate(q0, kq, obj)
+        s = stabilise(self.model, q0, kq, obj, self.w, cfg.stab_params, state=st, margin=cfg.stability_margin)
+        if not s.ok:
+            raise GraspInputError(
+                "initial grasp: the stabilised hand does not hold the object "
+                f"(in contact {s.in_contact.tolist()}, stable {s.stable.tolist()}); check q0 and the object pose")
+        tip_T = st.contact_transforms()
+        self._vo = VirtualObject.from_grasp(tip_T, To)
+        self.oP0 = (st.points - To[:3, 3]) @ To[:3, :3]
+        spec = self._target_spec
+        Kt_d = tf_rotate(st.Kt, spec[1]) if isinstance(spec, tuple) else array("Kt_d", spec, (3, 3))
+        self.target = StiffnessTarget(Kt_d)
+        self.Kt0 = st.K[:3, :3].copy()
+        self._dq0 = s.dq
+        err = self.target.error(st.K[:3, :3])
+        sol = self._pcr(st, warm=False)
+        self._y_warm = sol.y
+        f = cfg.h1 * err.Ke + (1.0 / sol.pcr if cfg.pcr_term else 0.0)
+        step = Step(0, q0, s.q_r, self._vo.phi0.copy(), cfg.alpha0, cfg.alpha0, To, self.Kt0, err.theta1_deg,
+                    err.theta2_deg, err.beta, err.Ke, sol.pcr, f, np.zeros(self.contacts.nc), s.stable,
+                    s.in_contact, s.forces.lam, self.oP0.copy())
+        self.run_state = Run(steps=[step])
+        self._x_prev = None
+        return step
+
+    def _bounds(self):
+        c = self.cfg
+        nv = self.nx - 1
+        return [(-c.qdot_max_rad_s, c.qdot_max_rad_s)] * nv + [(c.alpha_min, c.alpha_max)]
+
+    def _start(self):
+        c = self.cfg
+        if self._x_prev is None:
+            # paper IV-A: velocities start random in [0, 0.52] rad/s (seeded), alpha at alpha0
+            x0 = np.concatenate([self.rng.uniform(0.0, c.qdot_max_rad_s, self.nx - 1), [c.alpha0]])
+        else:
+            x0 = self._x_prev.copy()
+        return x0
+
+    def _solve_step(self, q, phi):
+        """L-BFGS-B on f / h1 within the velocity bounds, narrowed so that q stays inside the
+        joint limits. Gradient: central differences of h1 Ke + h2 drift; the 1/PCR term enters
+        the values only (its gradient is ~1e-9 of the total, below any difference quotient)."""
+        cfg = self.cfg
+        x0 = self._start()
+        h = cfg.fd_step
+        lo = np.array([b[0] for b in self._bounds()])
+        hi = np.array([b[1] for b in self._bounds()])
+        nj = len(self.joint_idx)
+        qj = q[self.joint_idx]
+        lo[:nj] = np.maximum(lo[:nj], (self.hand.lower_rad[self.joint_idx] - qj) / cfg.dt_s)
+        hi[:nj] = np.minimum(hi[:nj], (self.hand.upper_rad[self.joint_idx] - qj) / cfg.dt_s)
+        lo[:nj] = np.minimum(lo[:nj], hi[:nj])
+        scale = cfg.h1
+
+        def fast(x):
+            qn, pn, a = self._unpack(x, q, phi)
+            return self._fast_value(qn, pn, a) / scale
+
+        def fun(x):
+            val = fast(x)
+            if cfg.pcr_term:
+                qn, pn, a = self._unpack(x, q, phi)
+                st = self._grasp(qn, pn, a)[0]
+                val += 1.0 / self._pcr(st).pcr / scale
+            return val
+
+        def grad(x):
+            # forward differences (backward at an upper bound)
+            g = np.empty_like(x)
+            f0 = fast(x)
+            for i in range(len(x)):
+                xp = x.copy()
+                hi_ok = x[i] + h <= hi[i]
+                xp[i] = x[i] + h if hi_ok else x[i] - h
+                g[i] = (fast(xp) - f0) / (h if hi_ok else -h)
+            return g
+
+        x0 = np.clip(x0, lo, hi)
+        res = minimize(fun, x0, jac=grad, method="L-BFGS-B", bounds=list(zip(lo, hi)),
+                       options={"maxiter": cfg.lbfgs_maxiter, "ftol": 1e-10, "gtol": 1e-9})
+        self.last_solver = {"nit": int(res.nit), "nfev": int(res.nfev), "message": str(res.message)}
+        return res.x if res.fun <= fun(x0) else x0
+
+    def next(self) -> Step | None:
+        """Optimise, stabilise and check one step; None when the run stops (see stop_reason)."""
+        run = self.run_state
+        if not run.steps:
+            raise GraspInputError("next: call initial() first")
+        if run.stop_reason:
+            return None
+        cfg = self.cfg
+        prev: Step = run.steps[-1]
+        if prev.iteration >= cfg.iterations:
+            run.stop_reason = f"iteration limit ({cfg.iterations})"
+            return None
+        x = self._solve_step(prev.q, prev.phi)
+        q, phi, alpha = self._unpack(x, prev.q, prev.phi)
+        f, err, drift, pcr, st, obj, To, oP = self._objective_parts(q, phi, alpha)
+        alpha_cmd = alpha if cfg.allow_lower_alpha else max(alpha, cfg.alpha0)
+        if cfg.stabilise_each_step:
+            kq_cmd = self.hand.kq(alpha_cmd)
+            st_cmd = st if alpha_cmd == alpha else self.model.evaluate(q, kq_cmd, obj)
+            s: Stabilisation = stabilise(self.model, q, kq_cmd, obj, self.w, cfg.stab_params, state=st_cmd,
+                                         margin=cfg.stability_margin)
+            q_r, in_contact, stable, lam = s.q_r, s.in_contact, s.stable, s.forces.lam
+        else:
+            # ablation: keep the initial squeeze offset, no new stabilisation
+            q_r = q + self._dq0
+            from .objects import penetration_depth
+            from .kinematics import contact_points, forward_kinematics
+            c_r = contact_points(forward_kinematics(self.hand, q_r), self.contacts)
+            radii = np.array([self.hand.fingers[i].tip_radius_m for i in self.contacts.finger])
+            in_contact = penetration_depth(obj, c_r, radii) > 0
+            stable = np.ones(self.contacts.nc, dtype=bool)     # not re-checked without stabilisation
+            lam = prev.lam
+        # the commanded reference is clamped to the joint range (the hand's stops); the check
+        # is on the new joint positions themselves (paper III-B)
+        q_r = np.clip(q_r, self.hand.lower_rad, self.hand.upper_rad)
+        step_drift = np.linalg.norm(oP - prev.tips_in_object_m, axis=1)
+        checks = {
+            "joint limits": bool(self.hand.within_limits(q).all()),
+            "moved": bool(np.degrees(np.abs(q - prev.q).max()) > cfg.min_joint_move_deg),
+            "fingertip drift": bool(step_drift.max() <= cfg.max_step_drift_m and drift.max() <= cfg.max_total_drift_m),
+            "contact": bool(np.all(in_contact)),
+            "stability": bool(np.all(stable)),
+        }
+        failed = [k for k, v in checks.items() if not v]
+        if failed:
+            run.stop_reason = f"check failed at iteration {prev.iteration + 1}: {', '.join(failed)}"
+            run.rejected = {"iteration": prev.iteration + 1, "failed": failed,
+                            "step_drift_mm": (step_drift * 1e3).tolist(), "total_drift_mm": (drift * 1e3).tolist(),
+                            "theta1_deg": err.theta1_deg}
+            return None
+        self._x_prev = x
+        step = Step(prev.iteration + 1, q, q_r, phi, alpha, alpha_cmd, To, st.K[:3, :3].copy(), err.theta1_deg,
+                    err.theta2_deg, err.beta, err.Ke, pcr if cfg.pcr_term else self._pcr(st).pcr, f, drift,
+                    stable, in_contact, lam, oP)
+        run.steps.append(step)
+        return step
+
+    def run(self, q0, object_pose=None, progress=None) -> Run:
+        """Initial grasp, then steps until a check fails or the iteration limit."""
+        self.initial(q0, object_pose)
+        while True:
+            s = self.next()
+            if progress is not None:
+                progress(self.run_state, s)
+            if s is None:
+                break
+        return self.run_state
+
+
+def tf_rotate(Kt0, R):
+    from .grasp import rotated_target
+    return rotated_target(Kt0, R)
