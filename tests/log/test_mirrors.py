@@ -58,3 +58,15 @@ def test_step_report_mirrors():
     for m in out:
         json.loads(mirrors.encode(m.message))
         assert m.schema["title"] == m.schema_name
+
+
+def test_signed_setpoint_mirrors_its_payload():
+    import allegro_lcm
+    from allegro_tools.log.sample_messages import make_setpoint
+    inner = make_setpoint(4, sender="signed")
+    env = allegro_lcm.lcmt_signed_setpoint()
+    env.payload = inner.encode()
+    env.payload_size = len(env.payload)
+    env.hmac = bytes(32)
+    (m,) = mirrors.mirrors_for("lcmt_signed_setpoint", allegro_lcm.lcmt_signed_setpoint.decode(env.encode()), 0)
+    assert m.topic == "/viz/setpoint" and m.message["sender"] == "signed" and m.message["sequence"] == 4

@@ -208,10 +208,17 @@ def step_report(msg, t_ns: int, m_per_n_per_m: float = DEFAULT_ELLIPSOID_M_PER_N
                    {"timestamp": stamp(t_ns), "frame_id": PALM_FRAME, "pose": _pose(p, obj_q)})]
 
 
+def signed_setpoint(msg, t_ns: int) -> list[Mirror]:
+    """The setpoint inside an authenticated envelope (the MAC is the firmware's business)."""
+    from allegro_lcm import lcmt_allegro_setpoint
+    return [setpoint(lcmt_allegro_setpoint.decode(bytes(msg.payload)), t_ns)]
+
+
 # type short name -> converter(decoded, t_ns) -> list[Mirror]
 CONVERTERS = {
     "lcmt_allegro_state": lambda m, t: [joint_state(m, t)],
     "lcmt_allegro_setpoint": lambda m, t: [setpoint(m, t)],
+    "lcmt_signed_setpoint": signed_setpoint,
     "lcmt_cdscms_step_report": step_report,
 }
 

@@ -13,7 +13,9 @@ import sys
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
-DEFAULT_LOG_DIR = REPO_ROOT / "logs"
+# In a checkout, recordings go to its logs/; an installed copy writes to ./logs (the deployment
+# units pass --out-dir).
+DEFAULT_LOG_DIR = REPO_ROOT / "logs" if (REPO_ROOT / "protocol" / "lcm").is_dir() else Path("logs")
 _SAFE = re.compile(r"[^A-Za-z0-9_.-]+")
 
 
