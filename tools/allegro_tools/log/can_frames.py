@@ -7,6 +7,7 @@ everything else in the file and `cat`/`load` decode them with the same code.
 from __future__ import annotations
 
 import socket
+from pathlib import Path
 
 CAN_EFF_MASK = 0x1FFFFFFF
 TOPIC_PREFIX = "can/"
@@ -41,6 +42,18 @@ def to_python_can(frame):
                        is_error_frame=frame.is_error, is_fd=frame.is_fd,
                        bitrate_switch=bool(frame.flags & 1), error_state_indicator=bool(frame.flags & 2),
                        dlc=frame.length, data=None if frame.is_remote else bytes(frame.data))
+
+
+def interface_rx_dropped(interface: str) -> int:
+    """The interface's rx_dropped counter (sysfs), -1 if unknown.
+
+    python-can gives no access to the socket's own drop count (SO_RXQ_OVFL needs a second control
+    message its recvmsg does not expect), so the recorder reports the interface counter instead.
+    """
+    try:
+        return int(Path(f"/sys/class/net/{interface}/statistics/rx_dropped").read_text())
+    except (OSError, ValueError):
+        return -1
 
 
 def open_socketcan(interface: str):

@@ -108,6 +108,7 @@ class Recorder:
         self._threads_stop = threading.Event()
         self._source_ended = threading.Event()
         self._threads: list[threading.Thread] = []
+        self._can_dropped_at_start = can_frames.interface_rx_dropped(cfg.can_interface) if cfg.can_interface else -1
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple, int] = {}
         self._channel_seq: dict[int, int] = {}
@@ -326,7 +327,7 @@ class Recorder:
             s.bytes_written, s.disk_free_bytes = -1, -1
         s.backlog = self._q.qsize()
         s.dropped = c.dropped
-        s.can_rx_dropped = -1  # python-can does not report SO_RXQ_OVFL
+        s.can_rx_dropped = self._can_rx_dropped()
         s.sequence_gaps, s.sequence_lost = self.gaps.gaps, self.gaps.lost
         s.last_flush_utime = c.last_flush_ns // 1000
         try:
@@ -335,10 +336,18 @@ class Recorder:
             pass  # status is advisory; the recording goes on
         return s
 
+    def _can_rx_dropped(self) -> int:
+        """Frames the CAN interface dropped since the start (-1 unknown); see can_frames."""
+        if self._can_dropped_at_start < 0:
+            return -1
+        now = can_frames.interface_rx_dropped(self.cfg.can_interface)
+        return now - self._can_dropped_at_start if now >= 0 else -1
+
     def summary(self) -> dict:
         c = self.counters
         return {"file": str(self.path), "lcm_messages": c.lcm_messages, "can_frames": c.can_frames,
-                "can_error_frames": c.can_error_frames, "mirror_messages": c.mirror_messages,
+                "can_error_frames": c.can_error_frames, "can_interface_rx_dropped": self._can_rx_dropped(),
+                "mirror_messages": c.mirror_messages,
                 "decode_errors": c.decode_errors, "dropped_by_recorder": c.dropped,
                 "sequence_gaps": self.gaps.gaps, "sequence_lost": self.gaps.lost,
                 "gaps_per_channel": self.gaps.summary(), "error": self.error,
