@@ -1,0 +1,76 @@
+"""The pure parts of `make demo` (tools/allegro_tools/demo.py): the table row from step reports,
+the held/dropped verdict from ground truth, the component command lines."""
+import argparse
+import math
+from pathlib import Path
+
+import pytest
+from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
+
+from allegro_tools import demo
+
+
+def report(i, theta1, accepted=True, stop=""):
+    r = lcmt_cdscms_step_report()
+    r.experiment, r.iteration, r.accepted, r.stop_reason = "apple1", i, accepted, stop
+    r.theta1_deg, r.theta2_deg, r.beta = theta1, theta1 / 2, 0.1 * i
+    r.alpha_nm_per_rad, r.alpha_commanded_nm_per_rad, r.pcr = 4.0 - 0.1 * i, 4.0, 0.3 + 0.01 * i
+    # through the wire format, as the demo receives it
+    return lcmt_cdscms_step_report.decode(r.encode())
+
+
+def test_table_row_initial_is_iteration_0_final_is_the_last_accepted():
+    reps = [report(0, 44.8), report(1, 30.0), report(2, 12.5), report(2, 12.5, stop="check failed: contact")]
+    row = demo.table_row(reps)
+    assert row["theta1_deg"] == {"initial": 44.8, "final": 12.5}
+    assert row["alpha_nm_per_rad"]["final"] == pytest.approx(3.8)
+    assert row["pcr"]["initial"] == pytest.approx(0.3)
+    assert row["iterations"] == 2 and row["stop_reason"] == "check failed: contact"
+    text = demo.format_row(row)
+    assert "44.800" in text and "12.500" in text and "check failed: contact" in text
+    assert text.splitlines()[2].startswith("initial") and text.splitlines()[3].startswith("final")
+
+
+def test_table_row_needs_reports():
+    with pytest.raises(ValueError, match="no step report"):
+        demo.table_row([])
+
+
+def obs(dropped, at_end=None, seen=10, dist=0.002):
+    o = demo.Observation(truth_seen=seen, dropped=dropped, dropped_at_end=at_end)
+    o.max_object_distance_m = dist
+    return o
+
+
+def test_verdict():
+    assert demo.verdict(0, obs(False, False))[0] is True
+    ok, text = demo.verdict(0, obs(True, True, dist=0.05))
+    assert not ok and "DROPPED" in text and "50.0 mm" in text
+    # what counts is the flag when the experiment ended, not after the planner let go
+    assert demo.verdict(0, obs(True, False))[0] is True
+    assert "failed (exit status 1)" in demo.verdict(1, obs(False, False))[1]
+    assert "no ground truth" in demo.verdict(0, obs(None, seen=0))[1]
+
+
+def test_commands_wire_the_components_together(tmp_path):
+    args = argparse.Namespace(record_can=False, object="apple", truth_period_ms=30, seed=0, max_iterations=3)
+    fw = Path("/x/allegro-fw")
+    cmds = demo.commands(tmp_path, tmp_path / "a.mcap", "apple1", "vcan0", fw, args)
+    assert list(cmds) == ["recorder", "sim", "firmware", "execute"]
+    rec = cmds["recorder"]
+    assert rec[rec.index("record") + 1:rec.index("record") + 3] == ["-o", str(tmp_path / "a.mcap")]
+    assert "--can" not in cmds["recorder"]
+    sim = cmds["sim"]
+    assert sim[sim.index("--channel") + 1] == "vcan0" and "--lockstep" in sim
+    assert sim[sim.index("--object-hold-ms") + 1] == "-1"     # released by the planner, after its grasp
+    assert sim[sim.index("--palm") + 1] == demo.SIM_PALM
+    assert cmds["firmware"] == [str(fw), "--can", "vcan0"]
+    ex = cmds["execute"]
+    assert ex[ex.index("execute") + 1] == "apple1" and "--release-object" in ex
+    assert ex[ex.index("--max-iterations") + 1] == "3"
+
+
+def test_outside_the_rig_it_says_how_to_run(monkeypatch, capsys):
+    monkeypatch.delenv("ALLEGRO_RIG_CAN", raising=False)
+    assert demo.main([]) == demo.EXIT_USAGE
+    assert "make demo" in capsys.readouterr().err

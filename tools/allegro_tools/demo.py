@@ -1,0 +1,300 @@
+"""`make demo`: the project's main job on its default set-up, in the vcan rig.
+
+    python -m allegro_tools.demo [EXPERIMENT]     (inside allegro-rig; `make demo` does that)
+
+Starts the recorder (one MCAP under logs/), the simulated hand holding the apple (allegro-sim,
+lockstep, on vcan0), the firmware (allegro-fw on vcan0, default configuration) and runs the
+first apple experiment closed loop (`cdscms execute`). Then it prints the paper's table row as
+measured on the simulated hand (theta1, theta2, beta, alpha, PCR, initial and final, from the
+planner's step reports on CDSCMS_STEP), whether the object was dropped (the simulator's ground
+truth on ALLEGRO_SIM_TRUTH, which the planner never sees) and where the recording is; then it
+stops everything. Exit status: 0 the run finished and the object was held, 1 it was dropped or a
+component failed (the last lines of its log are shown), 2 usage (e.g. not inside the rig),
+130 interrupted (the hand is left holding)."""
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_EXPERIMENT = "apple1"
+CHANNEL_STEP = "CDSCMS_STEP"
+CHANNEL_TRUTH = "ALLEGRO_SIM_TRUTH"
+# The hand upright, fingers to the sky: the firmware's default configuration (palm_rpy 0, gravity
+# -z), so its gravity compensation matches the simulated hand; a dropped object falls away.
+SIM_PALM = "fingers-up"
+
+
+@dataclass
+class Observation:
+    """What the demo saw on LCM during the run."""
+    reports: list = field(default_factory=list)     # decoded lcmt_cdscms_step_report, in order
+    truth_seen: int = 0
+    dropped: bool | None = None                     # latest ground-truth flag (latched in the sim)
+    dropped_at_end: bool | None = None              # the flag when the final report arrived
+    object_distance_m: float = math.nan
+    max_object_distance_m: float = 0.0
+
+
+def table_row(reports) -> dict:
+    """The paper's table row (Tables I/II) from the step reports: initial = iteration 0, final =
+    the last accepted step. Raises ValueError without reports."""
+    if not reports:
+        raise ValueError("no step report received from cdscms execute")
+    first = next((r for r in reports if r.iteration == 0), reports[0])
+    last = [r for r in reports if r.accepted][-1] if any(r.accepted for r in reports) else reports[-1]
+    row = {"experiment": first.experiment, "iterations": int(last.iteration)}
+    for key, attr in (("theta1_deg", "theta1_deg"), ("theta2_deg", "theta2_deg"), ("beta", "beta"),
+                      ("alpha_nm_per_rad", "alpha_nm_per_rad"), ("pcr", "pcr")):
+        row[key] = {"initial": float(getattr(first, attr)), "final": float(getattr(last, attr))}
+    row["alpha_commanded_nm_per_rad"] = float(last.alpha_commanded_nm_per_rad)
+    row["stop_reason"] = next((r.stop_reason for r in reversed(reports) if r.stop_reason), "")
+    return row
+
+
+def format_row(row: dict) -> str:
+    cols = [("theta1 [deg]", "theta1_deg", "{:.3f}"), ("theta2 [deg]", "theta2_deg", "{:.3f}"),
+            ("beta", "beta", "{:.3f}"), ("alpha [Nm/rad]", "alpha_nm_per_rad", "{:.3f}"),
+            ("PCR", "pcr", "{:.4g}")]
+    head = f"{'':10s}" + "".join(f"{c[0]:>16s}" for c in cols)
+    lines = [f"{row['experiment']} on the simulated hand, {row['iterations']} accepted iterations "
+             f"(stopped: {row['stop_reason'] or 'n/a'})", head]
+    for which in ("initial", "final"):
+        lines.append(f"{which:10s}" + "".join(f"{c[2].format(row[c[1]][which]):>16s}" for c in cols))
+    return "\n".join(lines)
+
+
+def verdict(execute_rc: int | None, obs: Observation) -> tuple[bool, str]:
+    """Success = the planner finished its run and the object was never dropped."""
+    dropped = obs.dropped_at_end if obs.dropped_at_end is not None else obs.dropped
+    if obs.truth_seen == 0 or dropped is None:
+        return False, "no ground truth from allegro-sim: cannot tell whether the object was held"
+    if dropped:
+        return False, (f"DROPPED: the object left the grasp (ground truth, moved "
+                       f"{obs.max_object_distance_m * 1000:.1f} mm)")
+    if execute_rc != 0:
+        return False, f"held, but cdscms execute failed (exit status {execute_rc})"
+    return True, f"held: the object never left the grasp (ground truth, moved at most {obs.max_object_distance_m * 1000:.1f} mm)"
+
+
+def find_tool(name: str, module: str) -> list[str]:
+    """The venv's console script beside this interpreter, else `python -m module`."""
+    exe = Path(sys.executable).parent / name
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", module]
+
+
+def find_firmware() -> Path | None:
+    p = REPO / "build" / "firmware" / "allegro-fw"
+    return p if p.exists() and os.access(p, os.X_OK) else None
+
+def commands(run_dir: Path, recording: Path, experiment: str, can: str, fw: Path, args) -> dict:
+    """argv of every component, in start order."""
+    rec = find_tool("allegro-log", "allegro_tools.log.cli") + [
+        "record", "-o", str(recording), "-e", experiment, "-q",
+        "--meta", f"demo=make demo {experiment}", "--meta", "hand=allegro-sim (MuJoCo, lockstep)"]
+    if args.record_can:
+        rec += ["--can", can]
+    sim = find_tool("allegro-sim", "allegro_tools.sim.cli") + [
+        "--channel", can, "--lockstep", "--object", args.object, "--object-hold-ms", "-1",
+        "--palm", SIM_PALM, "--truth-period-ms", str(args.truth_period_ms), "--seed", str(args.seed)]
+    firmware = [str(fw), "--can", can]
+    execute = find_tool("cdscms", "cdscms.cli") + [
+        "execute", experiment, "--release-object", "--connect-timeout-s", "120"]
+    if args.max_iterations is not None:
+        execute += ["--max-iterations", str(args.max_iterations)]
+    return {"recorder": rec, "sim": sim, "firmware": firmware, "execute": execute}
+
+
+class Components:
+    """The child processes, their logs in the run folder, and an orderly stop."""
+
+    def __init__(self, run_dir: Path):
+        self.run_dir = run_dir
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.logs: dict[str, Path] = {}
+
+    def start(self, name: str, argv: list[str], inherit_stderr: bool = False) -> subprocess.Popen:
+        log = self.run_dir / f"{name}.log"
+        self.logs[name] = log
+        fh = open(log, "wb")
+        p = subprocess.Popen(argv, stdout=fh, stderr=None if inherit_stderr else subprocess.STDOUT,
+                             stdin=subprocess.DEVNULL, start_new_session=True)
+        fh.close()
+        self.procs[name] = p
+        return p
+
+    def wait_for_line(self, name: str, text: str, timeout_s: float) -> bool:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout_s:
+            if text in self.logs[name].read_text(errors="replace"):
+                return True
+            if self.procs[name].poll() is not None:
+                return False
+            time.sleep(0.2)
+        return False
+
+    def tail(self, name: str, lines: int = 15) -> str:
+        try:
+            return "\n".join(f"  | {l}" for l in self.logs[name].read_text(errors="replace").splitlines()[-lines:])
+        except OSError:
+            return ""
+
+    def stop(self, name: str, sig=signal.SIGTERM, timeout_s: float = 30.0) -> int | None:
+        p = self.procs.get(name)
+        if p is None:
+            return None
+        if p.poll() is None:
+            p.send_signal(sig)
+            try:
+                p.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        return p.returncode
+
+
+def listen(url: str | None):
+    """LCM listener for step reports and ground truth; returns (lcm, Observation)."""
+    import lcm
+    from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
+    from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
+
+    lc = lcm.LCM(url) if url else lcm.LCM()
+    obs = Observation()
+
+    def on_step(_ch, data):
+        r = lcmt_cdscms_step_report.decode(data)
+        obs.reports.append(r)
+        if r.stop_reason and obs.dropped_at_end is None:
+            obs.dropped_at_end = obs.dropped
+
+    def on_truth(_ch, data):
+        m = lcmt_sim_ground_truth.decode(data)
+        if not m.has_object:
+            return
+        obs.truth_seen += 1
+        obs.dropped = bool(m.dropped)
+        obs.object_distance_m = float(m.object_distance_m)
+        if not m.object_held:      # the start-up pin is not the grasp
+            obs.max_object_distance_m = max(obs.max_object_distance_m, obs.object_distance_m)
+
+    lc.subscribe(CHANNEL_STEP, on_step)
+    lc.subscribe(CHANNEL_TRUTH, on_truth)
+    return lc, obs
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m allegro_tools.demo", description=__doc__.split("\n\n")[1],
+                                epilog=__doc__.split("\n\n")[2], formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("experiment", nargs="?", default=DEFAULT_EXPERIMENT,
+                   help="experiment name or file (planner/experiments/; default %(default)s, the paper's first apple case)")
+    p.add_argument("--object", default="apple", help="object the simulated hand holds (allegro-sim --object; default apple)")
+    p.add_argument("--max-iterations", type=int, default=None,
+                   help="stop the optimisation after N accepted steps (default: the method's own stop, at most 25)")
+    p.add_argument("--record-can", action="store_true",
+                   help="also record every CAN frame (heavy in the emulated rig: about 2700 frames/s)")
+    p.add_argument("--truth-period-ms", type=int, default=30,
+                   help="ground-truth period of the simulated hand [ms of hand time] (default 30: the dropped "
+                        "flag is latched, so nothing is missed, and the slow guest decodes 10x fewer messages)")
+    p.add_argument("--seed", type=int, default=0, help="simulator seed (default 0)")
+    p.add_argument("--run-dir", type=Path, default=None, help="folder for the recording and the component logs "
+                                                               "(default logs/demo-<UTC time>/)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object on stdout")
+    return p
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    can = os.environ.get("ALLEGRO_RIG_CAN")
+    if not can:
+        print("allegro-demo: run inside the vcan rig: `make demo`, or "
+              "`.venv/bin/allegro-rig -- .venv/bin/python -m allegro_tools.demo`", file=sys.stderr)
+        return EXIT_USAGE
+    fw = find_firmware()
+    if fw is None:
+        print(f"allegro-demo: {REPO / 'build/firmware/allegro-fw'} not found: run `make build`", file=sys.stderr)
+        return EXIT_USAGE
+    stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    run_dir = args.run_dir or REPO / "logs" / f"demo-{stamp}"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    recording = run_dir / f"{args.experiment}.mcap"
+    argv_of = commands(run_dir, recording, args.experiment, can, fw, args)
+    (run_dir / "commands.json").write_text(json.dumps(argv_of, indent=1))
+    say = lambda msg: print(f"allegro-demo: {msg}", file=sys.stderr, flush=True)  # noqa: E731
+    comps = Components(run_dir)
+    lc, obs = listen(None)
+    rc_exec: int | None = None
+    interrupted = False
+    failed: str | None = None
+    old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
+    t0 = time.monotonic()
+    try:
+        say(f"recording to {recording}")
+        comps.start("recorder", argv_of["recorder"])
+        say(f"starting the simulated hand ({args.object}, lockstep) on {can}")
+        comps.start("sim", argv_of["sim"])
+        if not comps.wait_for_line("sim", "ready", 900):
+            failed = "sim"
+            raise RuntimeError("allegro-sim did not start")
+        say("starting allegro-fw")
+        comps.start("firmware", argv_of["firmware"])
+        say(f"running `cdscms execute {args.experiment}` closed loop")
+        ex = comps.start("execute", argv_of["execute"], inherit_stderr=True)
+        while ex.poll() is None:
+            lc.handle_timeout(100)
+            for name in ("sim", "firmware", "recorder"):
+                if comps.procs[name].poll() is not None:
+                    failed = name
+                    raise RuntimeError(f"{name} exited early (status {comps.procs[name].returncode})")
+        rc_exec = ex.returncode
+        while lc.handle_timeout(200) > 0:       # reports still in flight
+            pass
+    except KeyboardInterrupt:
+        interrupted = True
+        say("interrupted: stopping the planner (the hand is left holding)")
+    except RuntimeError as exc:
+        say(str(exc))
+    finally:
+        comps.stop("execute", signal.SIGINT)
+        comps.stop("firmware")
+        comps.stop("sim")
+        comps.stop("recorder", signal.SIGINT, timeout_s=60)
+        signal.signal(signal.SIGINT, old_int)
+    elapsed = time.monotonic() - t0
+    if failed:
+        print(f"allegro-demo: last lines of {comps.logs[failed]}:\n{comps.tail(failed)}", file=sys.stderr)
+    ok, text = verdict(rc_exec, obs)
+    try:
+        row = table_row(obs.reports)
+    except ValueError as exc:
+        row = None
+        text += f"; {exc}"
+        ok = False
+    if rc_exec not in (None, 0) and not failed:
+        print(f"allegro-demo: cdscms execute exited with status {rc_exec}; its output is above", file=sys.stderr)
+    if args.json:
+        print(json.dumps({"ok": ok, "verdict": text, "row": row, "recording": str(recording),
+                          "run_dir": str(run_dir), "elapsed_s": round(elapsed, 1), "execute_rc": rc_exec}))
+    else:
+        if row is not None:
+            print(format_row(row))
+        print(("OK    " if ok else "FAIL  ") + text)
+        print(f"recording: {recording}  (allegro-log info {recording.relative_to(REPO) if recording.is_relative_to(REPO) else recording})")
+        print(f"logs: {run_dir}  ({elapsed:.0f} s)")
+    if interrupted:
+        return EXIT_INTERRUPTED
+    return EXIT_OK if ok else EXIT_FAILED
+
+
+if __name__ == "__main__":
+    sys.exit(main())
