@@ -22,10 +22,12 @@ endif
 LCM_PY     := $(BUILD)/lcm/python
 SETUP_STAMP := $(VENV)/.setup-stamp
 
-.PHONY: help setup build test test-unit test-rig clean bench install uninstall deb
+.PHONY: help setup build test test-unit test-rig clean bench install uninstall deb demo
 
 help:
 	@echo "make test    set up (Debian packages, .venv), build, run all tests"
+	@echo "make demo    set up, build, then in the vcan rig: simulated hand holding the apple, firmware,"
+	@echo "             recorder, first apple experiment closed loop; prints the table row and the recording"
 	@echo "make setup   install missing Debian packages (tools/setup/debian-packages.txt), create .venv"
 	@echo "make build   build firmware/ (CMake + Ninja, $(BUILD_TYPE), -Werror) and the LCM Python types"
 	@echo "             SANITIZE=address,undefined for a Debug + sanitizer build in build/firmware-san"
@@ -57,6 +59,10 @@ build: setup
 	cmake --build $(FW_BUILD)
 
 test: build test-unit test-rig
+
+# the project's main job on its default set-up (tools/allegro_tools/demo.py), one guest boot
+demo: build
+	$(VENV)/bin/allegro-rig -- $(VPY) -m allegro_tools.demo
 
 test-unit: build
 	ctest --test-dir $(FW_BUILD) --output-on-failure
