@@ -100,6 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--compact", action="store_true", help="one-line JSON (default: indented)")
     a.set_defaults(func=_cmd_analyze)
     _add_experiment_commands(sub)
+    from .execute_cli import add_command as _add_execute   # closed loop with the hand
+    _add_execute(sub)
     return p
 
 
