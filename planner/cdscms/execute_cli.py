@@ -119,7 +119,7 @@ def _cmd_execute(args) -> int:
 def _load_source(experiment: str):
     """(name, StepSource) of an experiment name or file."""
     from .execute_source import OptimiserSource
-    from .experiments import load_experiment
+    from .experiment import load_experiment
 
     exp = load_experiment(experiment)
     return exp.name, OptimiserSource(exp.optimiser())

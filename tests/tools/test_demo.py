@@ -52,10 +52,45 @@ def test_verdict():
     assert "no ground truth" in demo.verdict(0, obs(None, seen=0))[1]
 
 
+def test_experiment_setup_of_the_builtin_apple():
+    exp = demo.experiment_setup("apple1")
+    assert exp.path == demo.EXPERIMENTS_DIR / "apple1.toml" and exp.name == "apple1"
+    assert exp.object_name == "apple"
+    assert exp.gravity_palm_m_per_s2 == (-9.81, 0.0, 0.0)
+
+
+def test_experiment_setup_errors(tmp_path):
+    with pytest.raises(ValueError, match="not found.*apple1"):
+        demo.experiment_setup("no_such_case")
+    bad = tmp_path / "x.toml"
+    bad.write_text('name = "x"\ngravity_palm_m_s2 = [0, "a", 1]\n')
+    with pytest.raises(ValueError, match="gravity_palm_m_s2"):
+        demo.experiment_setup(str(bad))
+    bad.write_text("name = \n")
+    with pytest.raises(ValueError, match="not valid TOML"):
+        demo.experiment_setup(str(bad))
+
+
+def test_firmware_config_takes_the_experiment_gravity():
+    import tomllib
+    text = demo.firmware_config_text(demo.FW_CONFIG.read_text(), demo.FW_CONFIG.parent, (-9.81, 0.0, 0.0))
+    doc = tomllib.loads(text)
+    assert doc["hand"]["palm_rpy_rad"] == [0.0, 0.0, 0.0]
+    assert doc["hand"]["gravity_world_m_per_s2"] == [-9.81, 0.0, 0.0]
+    model = Path(doc["hand"]["model_file"])
+    assert model.is_absolute() and model.exists()
+    # everything else is the default, untouched
+    default = tomllib.loads(demo.FW_CONFIG.read_text())
+    assert doc["watchdog"] == default["watchdog"] and doc["gains"] == default["gains"]
+    with pytest.raises(ValueError, match="gravity_world_m_per_s2"):
+        demo.firmware_config_text('[hand]\nmodel_file = "m.toml"\npalm_rpy_rad = [0, 0, 0]\n', Path("."), (0, 0, -9.81))
+
+
 def test_commands_wire_the_components_together(tmp_path):
-    args = argparse.Namespace(record_can=False, object="apple", truth_period_ms=30, seed=0, max_iterations=3)
+    args = argparse.Namespace(record_can=False, truth_period_ms=30, seed=0, max_iterations=3)
     fw = Path("/x/allegro-fw")
-    cmds = demo.commands(tmp_path, tmp_path / "a.mcap", "apple1", "vcan0", fw, args)
+    exp = demo.experiment_setup("apple1")
+    cmds = demo.commands(tmp_path, tmp_path / "a.mcap", exp, "vcan0", fw, tmp_path / "fw.toml", args)
     assert list(cmds) == ["recorder", "sim", "firmware", "execute"]
     rec = cmds["recorder"]
     assert rec[rec.index("record") + 1:rec.index("record") + 3] == ["-o", str(tmp_path / "a.mcap")]
@@ -63,10 +98,12 @@ def test_commands_wire_the_components_together(tmp_path):
     sim = cmds["sim"]
     assert sim[sim.index("--channel") + 1] == "vcan0" and "--lockstep" in sim
     assert sim[sim.index("--object-hold-ms") + 1] == "-1"     # released by the planner, after its grasp
-    assert sim[sim.index("--palm") + 1] == demo.SIM_PALM
-    assert cmds["firmware"] == [str(fw), "--can", "vcan0"]
+    assert sim[sim.index("--object") + 1] == "apple"
+    g = sim.index("--gravity-palm")
+    assert [float(x) for x in sim[g + 1:g + 4]] == [-9.81, 0.0, 0.0]   # the experiment's, as the firmware's
+    assert cmds["firmware"] == [str(fw), "--can", "vcan0", "--config", str(tmp_path / "fw.toml")]
     ex = cmds["execute"]
-    assert ex[ex.index("execute") + 1] == "apple1" and "--release-object" in ex
+    assert ex[ex.index("execute") + 1] == str(exp.path) and "--release-object" in ex
     assert ex[ex.index("--max-iterations") + 1] == "3"
 
 

@@ -3,8 +3,9 @@
     python -m allegro_tools.demo [EXPERIMENT]     (inside allegro-rig; `make demo` does that)
 
 Starts the recorder (one MCAP under logs/), the simulated hand holding the apple (allegro-sim,
-lockstep, on vcan0), the firmware (allegro-fw on vcan0, default configuration) and runs the
-first apple experiment closed loop (`cdscms execute`). Then it prints the paper's table row as
+lockstep, on vcan0), the firmware (allegro-fw on vcan0, its default configuration turned to the
+experiment's hand orientation, so that sim, firmware and planner share one gravity vector) and
+runs the first apple experiment closed loop (`cdscms execute`). Then it prints the paper's table row as
 measured on the simulated hand (theta1, theta2, beta, alpha, PCR, initial and final, from the
 planner's step reports on CDSCMS_STEP), whether the object was dropped (the simulator's ground
 truth on ALLEGRO_SIM_TRUTH, which the planner never sees) and where the recording is; then it
@@ -30,9 +31,8 @@ REPO = Path(__file__).resolve().parents[2]
 DEFAULT_EXPERIMENT = "apple1"
 CHANNEL_STEP = "CDSCMS_STEP"
 CHANNEL_TRUTH = "ALLEGRO_SIM_TRUTH"
-# The hand upright, fingers to the sky: the firmware's default configuration (palm_rpy 0, gravity
-# -z), so its gravity compensation matches the simulated hand; a dropped object falls away.
-SIM_PALM = "fingers-up"
+EXPERIMENTS_DIR = REPO / "planner" / "experiments"
+FW_CONFIG = REPO / "firmware" / "config" / "allegro_v4_right.toml"
 
 
 @dataclass
@@ -87,6 +87,64 @@ def verdict(execute_rc: int | None, obs: Observation) -> tuple[bool, str]:
     return True, f"held: the object never left the grasp (ground truth, moved at most {obs.max_object_distance_m * 1000:.1f} mm)"
 
 
+@dataclass(frozen=True)
+class ExperimentSetup:
+    """What the rig's other components must agree on with the planner's experiment file."""
+    path: Path
+    name: str
+    object_name: str                    # allegro-sim catalogue object
+    gravity_palm_m_per_s2: tuple        # the hand's orientation: the sim's physics, the firmware's tau_g
+
+
+def experiment_setup(name_or_path: str) -> ExperimentSetup:
+    """Read the experiment file (planner/experiments/NAME.toml or a path) for the rig's settings.
+    ValueError naming the problem. (tomllib, not the planner: numpy and scipy take long to import
+    in the emulated guest, and the demo needs three fields.)"""
+    import tomllib
+
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = EXPERIMENTS_DIR / f"{name_or_path}.toml"
+    try:
+        doc = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        known = ", ".join(sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.toml")))
+        raise ValueError(f"experiment {path} not found (built-in: {known})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"experiment {path}: not valid TOML ({exc})") from None
+    name = str(doc.get("name", path.stem))
+    g = doc.get("gravity_palm_m_s2", [-9.81, 0.0, 0.0])   # the planner's default: palm up
+    if not (isinstance(g, list) and len(g) == 3 and all(isinstance(x, (int, float)) and math.isfinite(x) for x in g)):
+        raise ValueError(f"experiment {path}: gravity_palm_m_s2 must be three numbers, got {g!r}")
+    # the catalogue object of the case (apple1..3 -> apple), unless the file names one
+    obj = str(doc.get("object", {}).get("sim_object", name.rstrip("0123456789")))
+    return ExperimentSetup(path, name, obj, tuple(float(x) for x in g))
+
+
+def firmware_config_text(default_text: str, config_dir: Path, gravity_palm_m_per_s2) -> str:
+    """The firmware's default configuration with the experiment's hand orientation: palm_rpy 0
+    (the world frame is the palm frame) and gravity given in it, so tau_g matches the simulated
+    hand exactly. The model file becomes an absolute path (the copy lives in the run folder)."""
+    import tomllib
+
+    model_path = (config_dir / tomllib.loads(default_text)["hand"]["model_file"]).resolve()
+    out, seen = [], set()
+    for line in default_text.splitlines():
+        key = line.split("=", 1)[0].strip()
+        if key == "model_file":
+            line, _ = f'model_file = "{model_path}"', seen.add(key)
+        elif key == "palm_rpy_rad":
+            line, _ = "palm_rpy_rad = [0.0, 0.0, 0.0]", seen.add(key)
+        elif key == "gravity_world_m_per_s2":
+            g = ", ".join(repr(float(x)) for x in gravity_palm_m_per_s2)
+            line, _ = f"gravity_world_m_per_s2 = [{g}]  # the experiment's gravity in the palm frame", seen.add(key)
+        out.append(line)
+    missing = {"model_file", "palm_rpy_rad", "gravity_world_m_per_s2"} - seen
+    if missing:
+        raise ValueError(f"firmware configuration: keys {sorted(missing)} not found; the demo cannot orient the hand")
+    return "\n".join(out) + "\n"
+
+
 def find_tool(name: str, module: str) -> list[str]:
     """The venv's console script beside this interpreter, else `python -m module`."""
     exe = Path(sys.executable).parent / name
@@ -97,19 +155,22 @@ def find_firmware() -> Path | None:
     p = REPO / "build" / "firmware" / "allegro-fw"
     return p if p.exists() and os.access(p, os.X_OK) else None
 
-def commands(run_dir: Path, recording: Path, experiment: str, can: str, fw: Path, args) -> dict:
+def commands(run_dir: Path, recording: Path, exp: ExperimentSetup, can: str, fw: Path, fw_config: Path,
+             args) -> dict:
     """argv of every component, in start order."""
+    experiment = exp.name
     rec = find_tool("allegro-log", "allegro_tools.log.cli") + [
         "record", "-o", str(recording), "-e", experiment, "-q",
         "--meta", f"demo=make demo {experiment}", "--meta", "hand=allegro-sim (MuJoCo, lockstep)"]
     if args.record_can:
         rec += ["--can", can]
     sim = find_tool("allegro-sim", "allegro_tools.sim.cli") + [
-        "--channel", can, "--lockstep", "--object", args.object, "--object-hold-ms", "-1",
-        "--palm", SIM_PALM, "--truth-period-ms", str(args.truth_period_ms), "--seed", str(args.seed)]
-    firmware = [str(fw), "--can", can]
+        "--channel", can, "--lockstep", "--object", exp.object_name, "--object-hold-ms", "-1",
+        "--gravity-palm", *(repr(x) for x in exp.gravity_palm_m_per_s2),
+        "--truth-period-ms", str(args.truth_period_ms), "--seed", str(args.seed)]
+    firmware = [str(fw), "--can", can, "--config", str(fw_config)]
     execute = find_tool("cdscms", "cdscms.cli") + [
-        "execute", experiment, "--release-object", "--connect-timeout-s", "120"]
+        "execute", str(exp.path), "--release-object", "--connect-timeout-s", "600"]
     if args.max_iterations is not None:
         execute += ["--max-iterations", str(args.max_iterations)]
     return {"recorder": rec, "sim": sim, "firmware": firmware, "execute": execute}
@@ -198,7 +259,6 @@ def _parser() -> argparse.ArgumentParser:
                                 epilog=__doc__.split("\n\n")[2], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("experiment", nargs="?", default=DEFAULT_EXPERIMENT,
                    help="experiment name or file (planner/experiments/; default %(default)s, the paper's first apple case)")
-    p.add_argument("--object", default="apple", help="object the simulated hand holds (allegro-sim --object; default apple)")
     p.add_argument("--max-iterations", type=int, default=None,
                    help="stop the optimisation after N accepted steps (default: the method's own stop, at most 25)")
     p.add_argument("--record-can", action="store_true",
@@ -224,11 +284,19 @@ def main(argv=None) -> int:
     if fw is None:
         print(f"allegro-demo: {REPO / 'build/firmware/allegro-fw'} not found: run `make build`", file=sys.stderr)
         return EXIT_USAGE
+    try:
+        exp = experiment_setup(args.experiment)
+        fw_text = firmware_config_text(FW_CONFIG.read_text(), FW_CONFIG.parent, exp.gravity_palm_m_per_s2)
+    except (ValueError, KeyError, OSError) as exc:
+        print(f"allegro-demo: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     run_dir = args.run_dir or REPO / "logs" / f"demo-{stamp}"
     run_dir.mkdir(parents=True, exist_ok=True)
-    recording = run_dir / f"{args.experiment}.mcap"
-    argv_of = commands(run_dir, recording, args.experiment, can, fw, args)
+    fw_config = run_dir / "allegro-fw.toml"
+    fw_config.write_text(fw_text)
+    recording = run_dir / f"{exp.name}.mcap"
+    argv_of = commands(run_dir, recording, exp, can, fw, fw_config, args)
     (run_dir / "commands.json").write_text(json.dumps(argv_of, indent=1))
     say = lambda msg: print(f"allegro-demo: {msg}", file=sys.stderr, flush=True)  # noqa: E731
     comps = Components(run_dir)
@@ -241,14 +309,15 @@ def main(argv=None) -> int:
     try:
         say(f"recording to {recording}")
         comps.start("recorder", argv_of["recorder"])
-        say(f"starting the simulated hand ({args.object}, lockstep) on {can}")
+        say(f"starting the simulated hand ({exp.object_name}, lockstep, gravity {exp.gravity_palm_m_per_s2} m/s^2 "
+            f"in the palm frame) on {can}")
         comps.start("sim", argv_of["sim"])
         if not comps.wait_for_line("sim", "ready", 900):
             failed = "sim"
             raise RuntimeError("allegro-sim did not start")
         say("starting allegro-fw")
         comps.start("firmware", argv_of["firmware"])
-        say(f"running `cdscms execute {args.experiment}` closed loop")
+        say(f"running `cdscms execute {exp.name}` closed loop")
         ex = comps.start("execute", argv_of["execute"], inherit_stderr=True)
         while ex.poll() is None:
             lc.handle_timeout(100)
