@@ -360,7 +360,13 @@ def _gather(data: np.ndarray, offs: np.ndarray):
     for L in np.unique(lengths):
         sel = np.nonzero(lengths == L)[0]
         start = offs[sel] + 9 + MESSAGE_HEADER
-        mat = data[start[:, None] + np.arange(int(L))] if L > 0 else np.zeros((len(sel), 0), np.uint8)
+        if L == 0:
+            mat = np.zeros((len(sel), 0), np.uint8)
+        elif L >= 64:  # long rows: slicing row by row beats an (n, L) fancy index
+            raw = data.data
+            mat = np.frombuffer(b"".join([raw[a:a + L] for a in start.tolist()]), np.uint8).reshape(-1, int(L))
+        else:
+            mat = data[start[:, None] + np.arange(int(L))]
         out.append((int(L), sel, log_t[sel], pub_t[sel], mat))
     return out
 
