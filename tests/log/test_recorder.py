@@ -156,3 +156,17 @@ def test_effective_lcm_url_adds_receive_buffer():
     assert effective_lcm_url("udpm://239.255.76.67:7667", 1024).endswith("?recv_buf_size=1024")
     assert effective_lcm_url("udpm://x:1?recv_buf_size=5", 1024) == "udpm://x:1?recv_buf_size=5"
     assert effective_lcm_url("memq://", 1024) == "memq://"
+
+
+def test_malformed_messages_are_kept_raw_and_do_not_stop_recording(recorder_factory):
+    r = recorder_factory(experiment="bad")
+    good = make_state(1).encode()
+    r.lc.publish("ALLEGRO_STATE", good[:20])          # right fingerprint, truncated
+    r.lc.publish("ALLEGRO_STATE", good[:-7])          # truncated later: decode fails for the mirror
+    r.lc.publish("ALLEGRO_STATE", good)
+    r.wait_written(3)
+    s = r.stop()
+    assert s["error"] == "" and s["lcm_messages"] >= 3 and s["decode_errors"] == 2
+    recs = list(cat.iter_records(r.rec.path, ["ALLEGRO_STATE"]))
+    assert [len(x["data"]) > 2 for x in recs] == [False, False, True]   # the bad two as raw base64
+    assert recs[2]["data"]["sequence"] == 1

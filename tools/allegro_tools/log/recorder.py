@@ -254,11 +254,11 @@ class Recorder:
         pub = utime * 1000 if utime and utime > 0 else t_ns
         self._add(cid, t_ns, pub, data)
         self.counters.lcm_messages += 1
-        if t.sequence_contiguous:
-            missing = self.gaps.observe(channel, t.sequence_of(data))
+        seq = t.sequence_of(data) if t.sequence_contiguous else None
+        if seq is not None:  # None: a message too short for its type (kept raw, decoding will say)
+            missing = self.gaps.observe(channel, seq)
             if missing and self.gaps.channels[channel].gaps <= 10:
-                self.log(f"allegro-log record: {missing} message(s) missing on {channel} before "
-                         f"sequence {t.sequence_of(data)}")
+                self.log(f"allegro-log record: {missing} message(s) missing on {channel} before sequence {seq}")
         if self.cfg.mirrors and t.short_name in mirror_lib.CONVERTERS:
             self._write_mirrors(t, data, t_ns)
 
