@@ -69,7 +69,8 @@ def _fmt_row(label, vals):
     return f"  {label:<28s}" + "".join(f"{v:>10.4g}" for v in vals)
 
 
-def print_rows(exp, row, out=sys.stdout):
+def print_rows(exp, row, out=None):
+    out = sys.stdout if out is None else out
     keys = ("theta1", "theta2", "beta", "alpha", "pcr")
     print(f"{exp.name}: {exp.title}", file=out)
     print(f"  {'':<28s}" + "".join(f"{k:>10s}" for k in ("theta1", "theta2", "beta", "alpha", "PCR")), file=out)

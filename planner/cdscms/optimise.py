@@ -132,6 +132,7 @@ class CdsCmsOptimiser:
         self.run_state = Run()
         self._vo: VirtualObject | None = None
         self._y_warm = None
+        self._analytic = None
 
     # --- the pipeline of one candidate step -------------------------------------------------------
     def _unpack(self, x, q, phi):
@@ -240,11 +241,10 @@ class CdsCmsOptimiser:
 
     def _solve_step(self, q, phi):
         """L-BFGS-B on f / h1 within the velocity bounds, narrowed so that q stays inside the
-        joint limits. Gradient: central differences of h1 Ke + h2 drift; the 1/PCR term enters
-        the values only (its gradient is ~1e-9 of the total, below any difference quotient)."""
+        joint limits. Gradient of h1 Ke + h2 drift in closed form (_AnalyticObjective); the 1/PCR
+        term enters the values only (its gradient is ~1e-9 of the total)."""
         cfg = self.cfg
         x0 = self._start()
-        h = cfg.fd_step
         lo = np.array([b[0] for b in self._bounds()])
         hi = np.array([b[1] for b in self._bounds()])
         nj = len(self.joint_idx)
@@ -254,31 +254,27 @@ class CdsCmsOptimiser:
         lo[:nj] = np.minimum(lo[:nj], hi[:nj])
         scale = cfg.h1
 
-        def fast(x):
+        if self._analytic is None:
+            self._analytic = _AnalyticObjective(self)
+        an = self._analytic
+        nv = nj + 3 * self.contacts.nc
+        dt = cfg.dt_s
+
+        def fun_grad(x):
             qn, pn, a = self._unpack(x, q, phi)
-            return self._fast_value(qn, pn, a) / scale
+            val, g = an.value_grad(qn, pn, a)
+            if cfg.pcr_term:
+                st = self._grasp(qn, pn, a)[0]
+                val += 1.0 / self._pcr(st).pcr
+            gx = g.copy()
+            gx[:nv] *= dt                      # d(q + qdot dt)/d qdot = dt
+            return val / scale, gx / scale
 
         def fun(x):
-            val = fast(x)
-            if cfg.pcr_term:
-                qn, pn, a = self._unpack(x, q, phi)
-                st = self._grasp(qn, pn, a)[0]
-                val += 1.0 / self._pcr(st).pcr / scale
-            return val
-
-        def grad(x):
-            # forward differences (backward at an upper bound)
-            g = np.empty_like(x)
-            f0 = fast(x)
-            for i in range(len(x)):
-                xp = x.copy()
-                hi_ok = x[i] + h <= hi[i]
-                xp[i] = x[i] + h if hi_ok else x[i] - h
-                g[i] = (fast(xp) - f0) / (h if hi_ok else -h)
-            return g
+            return fun_grad(x)[0]
 
         x0 = np.clip(x0, lo, hi)
-        res = minimize(fun, x0, jac=grad, method="L-BFGS-B", bounds=list(zip(lo, hi)),
+        res = minimize(fun_grad, x0, jac=True, method="L-BFGS-B", bounds=list(zip(lo, hi)),
                        options={"maxiter": cfg.lbfgs_maxiter, "ftol": 1e-10, "gtol": 1e-9})
         self.last_solver = {"nit": int(res.nit), "nfev": int(res.nfev), "message": str(res.message)}
         return res.x if res.fun <= fun(x0) else x0
@@ -355,3 +351,147 @@ class CdsCmsOptimiser:
 def tf_rotate(Kt0, R):
     from .grasp import rotated_target
     return rotated_target(Kt0, R)
+
+
+def _cross(a, b):
+    return np.cross(a, b)
+
+
+def _skew_vee(A):
+    return np.array([A[2, 1], A[0, 2], A[1, 0]])
+
+
+class _AnalyticObjective:
+    """h1 Ke + h2 sum_i s(d_i) and its gradient with respect to (q of the contacting fingers,
+    spherical-joint angles phi, alpha), in closed form:
+
+    - Kt = T Kc T^T, dKt/dq_s = -(Y_s + Y_s^T), Y_s = T Kc dJ_s Kq^-1 J^T Kc T^T, with dJ/dq from
+      the revolute-chain formulas; dKt/dalpha = T Kc J Kq^-1 J^T Kc T^T / alpha;
+    - eigen-perturbation of the two main axes and values -> theta1, theta2, beta;
+    - each variable turns finger chain i with an angular velocity w_i (a joint axis, or an rpy
+      axis of the spherical joint) and moves its tip with v_i (a Jacobian column, or 0); the
+      object estimate follows through the mean centre and the derivative of the polar factor of
+      sum R_i, and d_i = Ro^T (c_i - po) - oP0_i with it."""
+
+    def __init__(self, opt: "CdsCmsOptimiser"):
+        self.opt = opt
+        m = opt.model
+        self.model = m
+        nc, L = m.q_index.shape
+        self.nc, self.L = nc, L
+        # chain level (i, s) -> position in the optimiser's joint variables (or -1)
+        pos = {int(j): n for n, j in enumerate(opt.joint_idx)}
+        self.var = np.array([[pos.get(int(m.q_index[i, s]), -1) if m._live[i, s] else -1 for s in range(L)]
+                             for i in range(nc)])
+        self.nj = len(opt.joint_idx)
+        self.s_lt_r = (np.arange(L)[:, None] < np.arange(L)[None, :])[None, :, :, None]
+
+    def value_grad(self, q, phi, alpha):
+        opt, cfg = self.opt, self.opt.cfg
+        nc, L, nj = self.nc, self.L, self.nj
+        kq = alpha * opt._gamma
+        Kt, Kc, J, z, o, c, Rc = self.model.kt_pieces(q, kq)
+        # --- stiffness part ---
+        lam, U = np.linalg.eigh(Kt)
+        lam, U = lam[::-1], U[:, ::-1]
+        tgt = opt.target
+        ud = np.array([tgt.u1, tgt.u2])                       # 2 x 3
+        cdot = np.einsum("ka,ak->k", ud, U[:, :2])              # signed cosines
+        B = Kc.reshape(nc, 3, nc, 3).sum(axis=0).reshape(3, 3 * nc)   # T Kc
+        Cq = (J / kq).T @ B.T                                  # nq x 3
+        Cext = np.vstack([Cq, np.zeros((1, 3))])
+        Cg = Cext[self.model.q_index]                          # nc x L x 3
+        rho = c[:, None, :] - o                                # nc x L x 3
+        zs, zr = z[:, :, None, :], z[:, None, :, :]
+        A = _cross(_cross(zs, zr), rho[:, None, :, :]) + _cross(zr, _cross(zs, rho[:, None, :, :]))
+        Bm = _cross(zr, _cross(zs, rho[:, :, None, :]))
+        D = np.where(self.s_lt_r, A, Bm)                       # d col_r / d q_s, nc x L(s) x L(r) x 3
+        Bb = B.reshape(3, nc, 3).transpose(1, 0, 2)            # nc x 3 x 3: T Kc columns of contact i
+        Y = np.einsum("iab,isrb,irc->isac", Bb, D, Cg)
+        dKt_q = -(Y + Y.transpose(0, 1, 3, 2))                 # nc x L x 3 x 3
+        dKt_a = (B @ J) @ Cq / alpha                            # B J Kq^-1 J^T B^T / alpha
+        dK = np.concatenate([dKt_q.reshape(-1, 3, 3), dKt_a[None]], axis=0)
+        P = np.einsum("ak,mab,bl->mkl", U, dK, U)               # in the eigenbasis
+        gap = lam[:, None] - lam[None, :]
+        np.fill_diagonal(gap, np.inf)
+        dtheta = []
+        for k in (0, 1):
+            # u_dk . du_k = sum_{j != k} P_jk (u_dk . u_j) / (lam_k - lam_j)
+            ujd = ud[k] @ U                                     # 3
+            dc = (P[:, :, k] * (ujd / gap[k])[None, :]).sum(axis=1)
+            s_ = np.sqrt(max(1.0 - cdot[k] ** 2, 0.0))
+            dtheta.append(np.degrees(-np.sign(cdot[k]) * dc / s_) if s_ > 1e-9 else np.zeros(len(P)))
+        ratio = lam[0] / lam[1]
+        dratio = (P[:, 0, 0] * lam[1] - lam[0] * P[:, 1, 1]) / lam[1] ** 2
+        bsign = np.sign(tgt.ratio - ratio)
+        dbeta = -bsign * dratio
+        th1 = np.degrees(np.arccos(min(abs(cdot[0]), 1.0)))
+        th2 = np.degrees(np.arccos(min(abs(cdot[1]), 1.0)))
+        Ke = th1 + 0.5 * th2 + 0.01 * abs(tgt.ratio - ratio)
+        dKe = dtheta[0] + 0.5 * dtheta[1] + 0.01 * dbeta        # (nc*L + 1)
+        gq = np.zeros(nj)
+        flat_var = self.var.ravel()
+        ok = flat_var >= 0
+        np.add.at(gq, flat_var[ok], dKe[:-1][ok])
+        g_alpha = dKe[-1]
+        # --- drift part ---
+        vo = opt._vo
+        Rphi = _rpy_mats(phi)
+        Ri = Rc @ Rphi                                          # nc x 3 x 3
+        a_i = (Ri @ vo.links[:, :, None])[:, :, 0]              # R_i l_i
+        ctr = c + a_i
+        po = ctr.mean(axis=0)
+        Msum = Ri.sum(axis=0)
+        Uo, S, Vt = np.linalg.svd(Msum)
+        Dfix = np.diag([1.0, 1.0, np.sign(np.linalg.det(Uo @ Vt))])
+        Ro = Uo @ Dfix @ Vt
+        Pm = Vt.T @ Dfix @ np.diag(S) @ Vt                      # Msum = Ro Pm
+        Hinv = np.linalg.inv(np.trace(Pm) * np.eye(3) - Pm)
+        e = cfg.drift_smoothing_m
+        loc = (c - po) @ Ro                                     # Ro^T (c_i - po)
+        d = loc - opt.oP0
+        nd = np.sqrt((d * d).sum(axis=1) + e * e)
+        drift = float((nd - e).sum())
+        # variables: joint levels (i, s) and spherical angles (i, j)
+        # angular velocity of chain i and tip velocity per variable
+        nvar = nc * L + 3 * nc
+        W = np.zeros((nvar, nc, 3))
+        V = np.zeros((nvar, nc, 3))
+        ii = np.repeat(np.arange(nc), L)
+        W[np.arange(nc * L), ii] = z.reshape(-1, 3)
+        V[np.arange(nc * L), ii] = _cross(z, rho).reshape(-1, 3)
+        # rpy: R = Rz(y) Ry(p) Rx(r): world axes Rc Rz Ry e_x (roll), Rc Rz e_y (pitch), Rc e_z (yaw)
+        cy, sy = np.cos(phi[:, 2]), np.sin(phi[:, 2])
+        cp, sp = np.cos(phi[:, 1]), np.sin(phi[:, 1])
+        ax_roll = np.stack([cy * cp, sy * cp, -sp], axis=1)
+        ax_pitch = np.stack([-sy, cy, np.zeros(nc)], axis=1)
+        ax_yaw = np.tile([0.0, 0.0, 1.0], (nc, 1))
+        for j, ax in enumerate((ax_roll, ax_pitch, ax_yaw)):
+            W[nc * L + 3 * np.arange(nc) + j, np.arange(nc)] = (Rc @ ax[:, :, None])[:, :, 0]
+        dctr = V + _cross(W, a_i[None])                          # nvar x nc x 3
+        dpo = dctr.mean(axis=1)                                  # nvar x 3
+        dM = np.einsum("vnab,nbc->vac", _skew_batch(W), Ri)      # sum_i S(w_i) R_i
+        RtdM = np.einsum("ba,vbc->vac", Ro, dM)
+        Askew = RtdM - RtdM.transpose(0, 2, 1)
+        w_o = np.stack([Askew[:, 2, 1], Askew[:, 0, 2], Askew[:, 1, 0]], axis=1) @ Hinv.T   # nvar x 3
+        dloc = (V - dpo[:, None, :]) @ Ro - _cross(w_o[:, None, :], loc[None])
+        ddrift = ((d[None] * dloc).sum(axis=2) / nd[None]).sum(axis=1)       # nvar
+        gq_d = np.zeros(nj)
+        np.add.at(gq_d, flat_var[ok], ddrift[:nc * L][ok])
+        g_phi = ddrift[nc * L:]
+        val = cfg.h1 * Ke + cfg.h2 * drift
+        grad = np.concatenate([cfg.h1 * gq + cfg.h2 * gq_d, cfg.h2 * g_phi, [cfg.h1 * g_alpha]])
+        return val, grad
+
+
+def _rpy_mats(phi):
+    from .stabilise import _rpy_batch
+    return _rpy_batch(phi)
+
+
+def _skew_batch(w):
+    S = np.zeros(w.shape + (3,))
+    S[..., 0, 1], S[..., 0, 2] = -w[..., 2], w[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = w[..., 2], -w[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -w[..., 1], w[..., 0]
+    return S

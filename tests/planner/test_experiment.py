@@ -1,0 +1,63 @@
+import json
+
+import numpy as np
+import pytest
+
+from cdscms._validate import GraspInputError
+from cdscms.cli import main
+from cdscms.experiment import builtin_experiments, load_experiment
+from cdscms.stabilise import stabilise
+
+NAMES = ["apple1", "apple2", "apple3", "cube", "crackers", "orange"]
+
+
+def test_six_experiments_load_and_hold():
+    assert sorted(p.stem for p in builtin_experiments()) == sorted(NAMES)
+    for n in NAMES:
+        e = load_experiment(n)
+        assert set(e.paper) == {"theta1", "theta2", "beta", "alpha", "pcr"}
+        opt = e.optimiser()
+        s = opt.initial(e.q0)
+        assert s.in_contact.all() and s.stable.all()
+        assert 15 <= s.theta1_deg <= 70     # the targets start far from the grasp (cube: 19 deg)
+    # apple1 and apple2 start from the same grasp, apple3 from another
+    a1, a2, a3 = (load_experiment(n) for n in ("apple1", "apple2", "apple3"))
+    np.testing.assert_array_equal(a1.q0, a2.q0)
+    assert not np.allclose(a1.q0, a3.q0)
+
+
+@pytest.mark.parametrize("edit, msg", [
+    (lambda s: s.replace('shape = "sphere"', 'shape = "cone"'), "object.shape"),
+    (lambda s: s.replace("[target]", "[targets]"), "[target]: required table missing"),
+    (lambda s: s.replace("seed = 0", "seeds = 0"), "optimisation: unknown keys ['seeds']"),
+    (lambda s: s.replace('axis = "Y"', 'axis = "W"'), "target.rotate.axis"),
+    (lambda s: s.replace("radius_m = 0.039", "radius_m = -1"), "object.radius_m: must be > 0"),
+    (lambda s: s.replace("q_rad = [0.2", "q_rad = [3.2"), "outside the joint limits"),
+    (lambda s: s + "\n[[broken", "not valid TOML"),
+])
+def test_bad_files(tmp_path, edit, msg):
+    src = load_experiment("apple1").path.read_text()
+    p = tmp_path / "x.toml"
+    p.write_text(edit(src))
+    with pytest.raises(GraspInputError, match=msg.replace("[", r"\[").replace("]", r"\]")):
+        load_experiment(p)
+
+
+def test_unknown_name():
+    with pytest.raises(GraspInputError, match="not found"):
+        load_experiment("banana")
+
+
+def test_cli_run_json(capsys):
+    assert main(["run", "apple2", "--iterations", "1", "--json", "--no-progress"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["experiment"] == "apple2" and r["iterations"] == 1 and len(r["steps"]) == 2
+    assert r["theta1"][1] < r["theta1"][0] and r["stable_throughout"]
+    assert r["paper"]["theta1"] == [38.25, 18.5]
+
+
+def test_cli_run_table_row(capsys):
+    assert main(["run", "crackers", "--iterations", "1", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "init (paper)" in out and "final (measured, it 1)" in out and "theta1" in out
+    assert main(["run", "nope", "--no-progress"]) == 2

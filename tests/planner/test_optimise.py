@@ -1,0 +1,109 @@
+"""The CDS/CMS optimisation on the virtual hand (method.md section 6)."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from cdscms._validate import GraspInputError
+from cdscms.experiment import load_experiment
+from cdscms.optimise import CdsCmsOptimiser, OptimiseConfig, _AnalyticObjective
+
+
+@pytest.fixture(scope="module")
+def apple1():
+    return load_experiment("apple1")
+
+
+def _fd_check(opt, q0, seed):
+    opt.initial(q0)
+    rng = np.random.default_rng(seed)
+    q = q0.copy()
+    q[opt.joint_idx] += rng.uniform(-0.03, 0.03, len(opt.joint_idx))
+    phi = opt._vo.phi0 + rng.uniform(-0.05, 0.05, opt._vo.phi0.shape)
+    alpha = float(rng.uniform(2.5, 5.5))
+    val, g = _AnalyticObjective(opt).value_grad(q, phi, alpha)
+    assert val == pytest.approx(opt._fast_value(q, phi, alpha), rel=1e-12)
+    h = 1e-7
+    nj = len(opt.joint_idx)
+    fd = np.empty(opt.nx)
+    for n in range(opt.nx):
+        def f(sgn):
+            dx = np.zeros(opt.nx)
+            dx[n] = sgn * h
+            qq = q.copy()
+            qq[opt.joint_idx] += dx[:nj]
+            return opt._fast_value(qq, phi + dx[nj:-1].reshape(phi.shape), alpha + dx[-1])
+        fd[n] = (f(1) - f(-1)) / (2 * h)
+    np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-5 * np.abs(fd).max())
+
+
+@pytest.mark.parametrize("name, seed", [("apple1", 0), ("apple3", 1), ("cube", 2), ("crackers", 3)])
+def test_analytic_gradient_matches_finite_differences(name, seed):
+    e = load_experiment(name)
+    _fd_check(e.optimiser(), e.q0, seed)
+
+
+def test_short_run_obeys_every_check(apple1):
+    cfg = dataclasses.replace(apple1.config, iterations=3)
+    run = apple1.run(cfg)
+    assert len(run.steps) == 4 and run.stop_reason == "iteration limit (3)"
+    th = [s.theta1_deg for s in run.steps]
+    assert all(b < a for a, b in zip(th, th[1:]))
+    h = apple1.hand
+    for prev, s in zip(run.steps, run.steps[1:]):
+        assert h.within_limits(s.q).all() and h.within_limits(s.q_r).all()
+        assert np.degrees(np.abs(s.q - prev.q).max()) > 0.01
+        assert np.linalg.norm(s.tips_in_object_m - prev.tips_in_object_m, axis=1).max() <= 0.003
+        assert s.drift_m.max() <= 0.005
+        assert s.in_contact.all() and s.stable.all()
+        assert 2.0 <= s.alpha <= 6.0 and s.alpha_cmd == max(s.alpha, 4.0)
+        # only the contacting fingers move (the ring finger is not in the grasp)
+        np.testing.assert_array_equal(s.q[8:12], run.initial.q[8:12])
+        # velocity bound: |dq| <= 0.52 rad/s * 0.1 s
+        assert np.abs(s.q - prev.q).max() <= 0.052 + 1e-12
+
+
+def test_reproducible(apple1):
+    cfg = dataclasses.replace(apple1.config, iterations=2)
+    a, b = apple1.run(cfg), apple1.run(cfg)
+    for sa, sb in zip(a.steps, b.steps):
+        np.testing.assert_array_equal(sa.q, sb.q)
+        assert sa.alpha == sb.alpha
+
+
+def test_failed_check_stops_and_keeps_last(apple1):
+    cfg = dataclasses.replace(apple1.config, iterations=5, max_step_drift_m=1e-12)
+    run = apple1.run(cfg)
+    assert len(run.steps) == 1 and "fingertip drift" in run.stop_reason
+    assert run.rejected["iteration"] == 1 and run.final is run.initial
+
+
+def test_ablation_keeps_initial_offset(apple1):
+    cfg = OptimiseConfig.ablation(iterations=2, seed=0)
+    run = apple1.run(cfg)
+    dq0 = run.initial.q_r - run.initial.q
+    for s in run.steps[1:]:
+        np.testing.assert_allclose(s.q_r, np.clip(s.q + dq0, apple1.hand.lower_rad, apple1.hand.upper_rad))
+    assert run.final.theta1_deg < run.initial.theta1_deg
+
+
+def test_initial_grasp_must_hold(apple1):
+    small = apple1.obj.__class__(apple1.obj.center, 0.02, 0.1)
+    opt = CdsCmsOptimiser(apple1.hand, apple1.contacts, small, apple1.target, apple1.config, w=apple1.w)
+    with pytest.raises(GraspInputError, match="initial grasp"):
+        opt.initial(apple1.q0)
+
+
+@pytest.mark.parametrize("kw, msg", [
+    ({"alpha0": 7.0}, "alpha0"), ({"dt_s": 0.0}, "dt_s"), ({"iterations": -1}, "iterations"),
+])
+def test_bad_config(kw, msg):
+    with pytest.raises(GraspInputError, match=msg):
+        OptimiseConfig(**kw)
+
+
+@pytest.mark.slow
+def test_full_apple1_halves_theta1(apple1):
+    run = apple1.run()
+    assert run.final.theta1_deg <= 0.5 * run.initial.theta1_deg
+    assert all(s.stable.all() and s.in_contact.all() for s in run.steps)
