@@ -204,6 +204,7 @@ def _decode(args: argparse.Namespace, out: TextIO, err: TextIO, stdin: TextIO) -
             return 1
         inputs = _log_lines(handle, args.file)
     failures = 0
+    live = args.file == "-"
     try:
         for where, text, is_log in inputs:
             extra: dict[str, object] = {}
@@ -222,6 +223,8 @@ def _decode(args: argparse.Namespace, out: TextIO, err: TextIO, stdin: TextIO) -
                     out.write(json.dumps({**extra, "error": exc.code, "frame": shown, "reason": exc.reason}) + "\n")
                 continue
             out.write(json.dumps({**extra, **obj}) + "\n")
+            if live:
+                out.flush()  # `candump -L can0 | allegro-can decode -f -`: one line per frame as it comes
     finally:
         if handle is not None:
             handle.close()
