@@ -2,7 +2,7 @@
 # Install or uninstall allegro-cdscms on the robot PC (make install / make uninstall / make deb).
 #
 #   tools/deploy/install.sh install     install from a built checkout (make build first)
-#   tools/deploy/install.sh deb         build BUILD/deb/allegro-cdscms_<version>_<arch>.deb (PREFIX=/usr)
+#   tools/deploy/install.sh deb         build OUTDIR/deb/allegro-cdscms_<version>_<arch>.deb (PREFIX=/usr)
 #   tools/deploy/install.sh uninstall   remove what install put there (keeps edited configuration,
 #                                       keys and recordings)
 #
@@ -12,11 +12,14 @@
 #   SYSCONFDIR=/etc        configuration goes to SYSCONFDIR/allegro-cdscms
 #   SYSTEMD_UNITDIR=PREFIX/lib/systemd/system
 #   BUILD=build            the checkout's build directory (allegro-fw, lcm-gen output)
+#   OUTDIR=BUILD           where the wheel (OUTDIR/dist) and the package (OUTDIR/deb) are made
 #   PYTHON=python3         interpreter of the new venv (>= 3.11)
 #   VENV_DEPS=1            0: install the project without its dependencies (tests, offline checks)
+#   DEB_COMPRESSION=gzip   dpkg-deb -Z (xz: smaller, much slower)
+#   WHEEL=                 install this allegro_cdscms wheel instead of building one
 #   PIP_ARGS=              extra pip arguments (e.g. --no-index --find-links wheels/)
 #   FW_CPU_AFFINITY=0      CPUAffinity= of allegro-fw.service (the non-loop threads)
-#   REQUIRE_FW=0           1: fail when build/firmware/allegro-fw is missing (packages)
+#   REQUIRE_FW=0           1: fail when BUILD/firmware/allegro-fw is missing (deb: default 1)
 #   SYSTEM_ACTIVATE=auto   0: never run systemd-sysusers/-tmpfiles/systemctl (tests)
 #
 # Layout installed (paths without DESTDIR):
@@ -38,13 +41,15 @@ DESTDIR=${DESTDIR:-}
 SYSCONFDIR=${SYSCONFDIR:-/etc}
 SYSTEMD_UNITDIR=${SYSTEMD_UNITDIR:-$PREFIX/lib/systemd/system}
 BUILD=${BUILD:-$ROOT/build}
+OUTDIR=${OUTDIR:-$BUILD}
 PYTHON=${PYTHON:-python3}
 VENV_DEPS=${VENV_DEPS:-1}
 PIP_ARGS=${PIP_ARGS:-}
 FW_CPU_AFFINITY=${FW_CPU_AFFINITY:-0}
-REQUIRE_FW=${REQUIRE_FW:-0}
+REQUIRE_FW=${REQUIRE_FW:-}
 
 [[ "$BUILD" = /* ]] || BUILD="$ROOT/$BUILD"
+[[ "$OUTDIR" = /* ]] || OUTDIR="$ROOT/$OUTDIR"
 [[ "$PREFIX" = /* ]] || { echo "install.sh: PREFIX must be absolute, got $PREFIX" >&2; exit 2; }
 [[ "$SYSCONFDIR" = /* ]] || { echo "install.sh: SYSCONFDIR must be absolute" >&2; exit 2; }
 if [[ -n "$DESTDIR" ]]; then DESTDIR=$(mkdir -p "$DESTDIR" && cd "$DESTDIR" && pwd); fi
@@ -108,12 +113,12 @@ build_wheel() {
   cp -r "$ROOT/tools/allegro_tools" "$src/tools/"
   cp -r "$ROOT/planner/cdscms" "$src/planner/"
   find "$src" -name __pycache__ -prune -exec rm -rf {} +
-  rm -rf "$BUILD/dist" && mkdir -p "$BUILD/dist"
+  rm -rf "$OUTDIR/dist" && mkdir -p "$OUTDIR/dist"
   # shellcheck disable=SC2086
-  "$DESTDIR$VENV/bin/python" -m pip wheel -q --disable-pip-version-check --no-deps $PIP_ARGS -w "$BUILD/dist" "$src" >&2 \
+  "$DESTDIR$VENV/bin/python" -m pip wheel -q --disable-pip-version-check --no-deps $PIP_ARGS -w "$OUTDIR/dist" "$src" >&2 \
     || die "pip wheel failed"
   rm -rf "$src"
-  ls "$BUILD"/dist/allegro_cdscms-*.whl
+  ls "$OUTDIR"/dist/allegro_cdscms-*.whl
 }
 
 make_venv() {
@@ -146,7 +151,7 @@ do_install() {
   # firmware
   if [[ -x "$BUILD/firmware/allegro-fw" ]]; then
     put "$BUILD/firmware/allegro-fw" "$BINDIR/allegro-fw" 0755
-  elif [[ "$REQUIRE_FW" == 1 ]]; then
+  elif [[ "${REQUIRE_FW:-0}" == 1 ]]; then
     die "no $BUILD/firmware/allegro-fw: run 'make build' first"
   else
     log "warning: $BUILD/firmware/allegro-fw not built; allegro-fw.service cannot start until it is installed"
@@ -155,7 +160,7 @@ do_install() {
   # Python side in its own venv, console scripts linked into PREFIX/bin
   local wheel
   make_venv
-  wheel=$(build_wheel)
+  if [[ -n "${WHEEL:-}" ]]; then wheel=$WHEEL; else wheel=$(build_wheel); fi
   install_venv "$wheel"
   local scripts
   scripts=$("$DESTDIR$VENV/bin/python" - <<'EOF'
@@ -240,12 +245,13 @@ do_uninstall() {
 # Debian package: the same tree (PREFIX=/usr) staged in BUILD/deb/root, configuration as
 # conffiles, the user, state directories and daemon-reload in the maintainer scripts
 do_deb() {
-  local version arch stage=$BUILD/deb/root out
+  local version arch stage=$OUTDIR/deb/root out
   version=$(sed -n 's/^version *= *"\([^"]*\)".*/\1/p' "$ROOT/pyproject.toml" | head -n1)
   arch=$(dpkg --print-architecture)
-  rm -rf "$BUILD/deb"
+  rm -rf "$OUTDIR/deb"
   PREFIX=/usr SYSCONFDIR=/etc SYSTEMD_UNITDIR=/usr/lib/systemd/system DESTDIR=$stage \
-    PYTHON=${DEB_PYTHON:-/usr/bin/python3} REQUIRE_FW=$REQUIRE_FW SYSTEM_ACTIVATE=0 "$0" install
+    PYTHON=${DEB_PYTHON:-/usr/bin/python3} REQUIRE_FW=${REQUIRE_FW:-1} SYSTEM_ACTIVATE=0 BUILD=$BUILD \
+    OUTDIR=$OUTDIR VENV_DEPS=$VENV_DEPS PIP_ARGS=$PIP_ARGS WHEEL=${WHEEL:-} FW_CPU_AFFINITY=$FW_CPU_AFFINITY "$0" install
   mkdir -p "$stage/DEBIAN"
   cat >"$stage/DEBIAN/control" <<CONTROL
 Package: allegro-cdscms
@@ -283,8 +289,8 @@ set -e
 if [ -d /run/systemd/system ]; then systemctl daemon-reload || true; fi
 POSTRM
   chmod 0755 "$stage/DEBIAN/postinst" "$stage/DEBIAN/prerm" "$stage/DEBIAN/postrm"
-  out=$BUILD/deb/allegro-cdscms_${version}_${arch}.deb
-  dpkg-deb --root-owner-group -Zxz --build "$stage" "$out" >&2
+  out=$OUTDIR/deb/allegro-cdscms_${version}_${arch}.deb
+  dpkg-deb --root-owner-group "-Z${DEB_COMPRESSION:-gzip}" --build "$stage" "$out" >&2
   echo "$out"
 }
 

@@ -1,0 +1,108 @@
+"""tools/deploy/allegro-can-setup and allegro-hand-safe-stop.
+
+Natively (no CAN in this kernel): usage errors, the missing-adapter message, a non-CAN interface.
+Marker rig (real SocketCAN in the guest): a vcan interface brought up and checked, and the exact
+frames of the safe stop, decoded with the protocol codec.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+SETUP = REPO / "tools" / "deploy" / "allegro-can-setup"
+SAFE_STOP = REPO / "tools" / "deploy" / "allegro-hand-safe-stop"
+ALLEGRO_CAN = REPO / ".venv" / "bin" / "allegro-can"
+
+
+def run(*argv: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([*map(str, argv)], capture_output=True, text=True, timeout=60, env=os.environ | (env or {}))
+
+
+def test_usage_errors_exit_2():
+    for args in (["--bitrate", "fast"], ["--interface", "bad name!"], ["--lcm-route", "maybe"], ["--nope"]):
+        r = run(SETUP, *args)
+        assert r.returncode == 2, args
+        assert r.stderr.startswith("allegro-can-setup: "), args
+    assert run(SAFE_STOP, "--device", "7").returncode == 2
+
+
+def test_help_explains_the_defaults():
+    r = run(SETUP, "--help")
+    assert r.returncode == 0
+    for word in ("1000000", "restart-ms", "txqueuelen", "PCAN-USB", "can.env"):
+        assert word in r.stdout
+
+
+def test_missing_adapter_says_what_to_do():
+    r = run(SETUP, "--interface", "nosuchcan0", "--wait-s", "0")
+    assert r.returncode == 1
+    assert "no CAN interface nosuchcan0" in r.stderr
+    assert "lsusb" in r.stderr and "peak_usb" in r.stderr and "CAN_INTERFACE" in r.stderr
+
+
+def test_environment_file_variables_are_the_defaults():
+    r = run(SETUP, "--wait-s", "0", env={"CAN_INTERFACE": "fromenv0"})
+    assert r.returncode == 1 and "no CAN interface fromenv0" in r.stderr
+
+
+def test_non_can_interface_is_refused():
+    r = run(SETUP, "--interface", "lo", "--check", "--wait-s", "0")
+    assert r.returncode == 1
+    assert "lo is not a CAN interface (ARPHRD type 772" in r.stderr
+
+
+def test_safe_stop_without_interface_fails_loudly():
+    r = run(SAFE_STOP, "--interface", "nosuchcan0")
+    assert r.returncode == 1 and "cannot send servo off" in r.stderr
+
+
+@pytest.mark.rig
+def test_rig_vcan_setup_and_check():
+    name = "vcan7"
+    try:
+        r = run(SETUP, "--vcan", "--interface", name, "--txqueuelen", "500", "--wait-s", "1", "--lcm-route", "no")
+        assert r.returncode == 0, r.stderr
+        assert f"{name} up: virtual (vcan), txqueuelen 500" in r.stderr
+        sys_net = Path("/sys/class/net") / name
+        assert int((sys_net / "flags").read_text(), 16) & 1
+        assert (sys_net / "tx_queue_len").read_text().strip() == "500"
+        assert run(SETUP, "--interface", name, "--check", "--wait-s", "0").returncode == 0
+        subprocess.run(["ip", "link", "set", "dev", name, "down"], check=True)
+        r = run(SETUP, "--interface", name, "--check", "--wait-s", "0")
+        assert r.returncode == 1 and f"{name} is down" in r.stderr
+    finally:
+        subprocess.run(["ip", "link", "del", "dev", name], capture_output=True)
+
+
+@pytest.mark.rig
+def test_rig_safe_stop_sends_zero_torque_then_servo_off():
+    import can
+
+    from allegro_protocol import codec
+    from allegro_protocol.messages import ServoOff, Torque
+    from allegro_protocol.pycan import from_can_message
+
+    bus = can.Bus(interface="socketcan", channel="vcan0", receive_own_messages=False)
+    try:
+        r = run(SAFE_STOP, "--interface", "vcan0", "--device", "2", "--encoder", ALLEGRO_CAN)
+        assert r.returncode == 0, r.stderr
+        frames = []
+        deadline = time.monotonic() + 60
+        while len(frames) < 5 and time.monotonic() < deadline:
+            msg = bus.recv(timeout=1.0)
+            if msg is not None:
+                frames.append(codec.decode(from_can_message(msg)))
+    finally:
+        bus.shutdown()
+    assert len(frames) == 5, frames
+    torques, servo_off = frames[:4], frames[4]
+    assert all(isinstance(t, Torque) for t in torques)
+    assert [t.finger for t in torques] == [0, 1, 2, 3]
+    assert all(list(t.pwm) == [0, 0, 0, 0] and t.device_id == 2 for t in torques)
+    assert isinstance(servo_off, ServoOff) and servo_off.device_id == 2

@@ -1,0 +1,194 @@
+"""make install / uninstall / deb (tools/deploy/install.sh) into temporary trees.
+
+Two installs: one into a DESTDIR with the default PREFIX (the packaging case: checks the tree,
+that no staging path leaks into any installed file, and uninstall), one into a temporary PREFIX
+without DESTDIR so that every path in the units exists and `systemd-analyze verify` can check
+them for real. Both skip the Python dependencies (VENV_DEPS=0: no 400 MB download in a unit test);
+the project's own wheel is built and installed for real. SYSTEM_ACTIVATE=0 keeps them away from
+the machine's systemd.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+INSTALL = REPO / "tools" / "deploy" / "install.sh"
+BUILD = REPO / "build"
+UNITS = ["allegro-cdscms.target", "allegro-can-setup.service", "allegro-fw.service", "allegro-recorder.service",
+         "allegro-log-rotate.service", "allegro-log-rotate.timer", "allegro-planner.path", "allegro-planner.service"]
+FW_BUILT = (BUILD / "firmware" / "allegro-fw").exists()
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(not (BUILD / "lcm" / "python" / "allegro_lcm").is_dir(), reason="needs make build"),
+]
+
+
+def run_install(tmp: Path, command: str, **env: str) -> subprocess.CompletedProcess:
+    full = os.environ | {"SYSTEM_ACTIVATE": "0", "VENV_DEPS": "0", "OUTDIR": str(tmp / "out"), "BUILD": str(BUILD),
+                         "PYTHON": sys.executable} | env
+    return subprocess.run([str(INSTALL), command], env=full, capture_output=True, text=True, timeout=900)
+
+
+@pytest.fixture(scope="module")
+def staged(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("destdir")
+    result = run_install(tmp, "install", DESTDIR=str(tmp / "root"))
+    assert result.returncode == 0, result.stderr
+    return tmp, tmp / "root", result
+
+
+def wheel_of(staged) -> str:
+    [wheel] = (staged[0] / "out" / "dist").glob("allegro_cdscms-*.whl")
+    return str(wheel)
+
+
+@pytest.fixture(scope="module")
+def prefixed(tmp_path_factory, staged):
+    tmp = tmp_path_factory.mktemp("prefix")
+    result = run_install(tmp, "install", PREFIX=str(tmp / "usr"), SYSCONFDIR=str(tmp / "etc"), WHEEL=wheel_of(staged))
+    assert result.returncode == 0, result.stderr
+    return tmp, result
+
+
+def test_tree(staged):
+    _, root, result = staged
+    usr = root / "usr" / "local"
+    for path in [
+        "lib/allegro-cdscms/venv/bin/python", "libexec/allegro-cdscms/allegro-can-setup",
+        "libexec/allegro-cdscms/allegro-hand-safe-stop", "share/allegro-cdscms/lcm/lcmt_signed_setpoint.lcm",
+        "share/allegro-cdscms/lcm/lcmt_allegro_setpoint.lcm", "share/doc/allegro-cdscms/README.md",
+        "lib/sysusers.d/allegro-cdscms.conf", "lib/tmpfiles.d/allegro-cdscms.conf",
+        "share/allegro-cdscms/install-manifest.txt",
+    ] + [f"lib/systemd/system/{u}" for u in UNITS]:
+        assert (usr / path).exists(), path
+    for conf in ["can.env", "recorder.toml", "planner.toml", "allegro-fw.toml"]:
+        assert (root / "etc" / "allegro-cdscms" / conf).is_file(), conf
+    assert os.access(usr / "libexec/allegro-cdscms/allegro-can-setup", os.X_OK)
+    assert (usr / "bin" / "allegro-fw").exists() == FW_BUILT
+    if not FW_BUILT:
+        assert "allegro-fw not built" in result.stderr
+    # every console script of the project is linked into bin/ and points into the venv
+    scripts = {"allegro-auth", "allegro-log-rotate", "allegro-queue", "allegro-can", "allegro-log", "cdscms"}
+    for s in scripts:
+        link = usr / "bin" / s
+        assert link.is_symlink() and os.readlink(link) == f"/usr/local/lib/allegro-cdscms/venv/bin/{s}", s
+        assert (usr / "lib/allegro-cdscms/venv/bin" / s).is_file(), s
+
+
+def test_no_staging_path_leaks_into_installed_files(staged):
+    _, root, _ = staged
+    needle = str(root).encode()
+    leaks = [p for p in root.rglob("*") if p.is_file() and not p.is_symlink() and needle in p.read_bytes()]
+    assert leaks == []
+    shebang = (root / "usr/local/lib/allegro-cdscms/venv/bin/allegro-auth").read_text().splitlines()[0]
+    assert shebang == "#!/usr/local/lib/allegro-cdscms/venv/bin/python"
+
+
+def test_units_have_install_paths(staged):
+    _, root, _ = staged
+    unit = (root / "usr/local/lib/systemd/system/allegro-fw.service").read_text()
+    assert "ExecStart=/usr/local/bin/allegro-fw --config /etc/allegro-cdscms/allegro-fw.toml" in unit
+    assert re.search(r"@[A-Z_]+@", unit) is None
+    for key in ["Type=notify", "WatchdogSec=", "User=allegro", "LimitMEMLOCK=infinity", "CPUSchedulingPolicy=fifo",
+                "CPUAffinity=", "ExecStopPost=-/usr/local/libexec/allegro-cdscms/allegro-hand-safe-stop",
+                "Restart=on-failure", "NoNewPrivileges=yes", "CapabilityBoundingSet=\n"]:
+        assert key in unit, key
+    assert "--arm" not in unit  # a (re)start never arms the hand
+
+
+def test_installed_venv_runs_the_tools(staged, prefixed):
+    tmp, _ = prefixed
+    usr = tmp / "usr"
+    out = subprocess.run([str(usr / "bin" / "allegro-auth"), "keygen", "--key-id", "9"], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.startswith("9 ")
+    code = "import allegro_lcm, allegro_tools.deploy.log_rotation as r; print(allegro_lcm.lcmt_signed_setpoint.__name__, r.__file__)"
+    out = subprocess.run([str(usr / "lib/allegro-cdscms/venv/bin/python"), "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    name, path = out.stdout.split()
+    assert name == "lcmt_signed_setpoint" and path.startswith(str(usr / "lib/allegro-cdscms/venv"))  # not the checkout
+
+
+def test_wheel_carries_every_package_and_data_file(staged):
+    tmp, _, _ = staged
+    [wheel] = (tmp / "out" / "dist").glob("allegro_cdscms-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    roots = {"allegro_protocol": REPO / "protocol/python/allegro_protocol", "cdscms": REPO / "planner/cdscms",
+             "allegro_tools": REPO / "tools/allegro_tools"}
+    missing = []
+    for pkg, src in roots.items():
+        for f in src.rglob("*"):
+            if f.is_dir() or "__pycache__" in f.parts or f.suffix == ".pyc":
+                continue
+            if f.suffix == ".md" and (f.parent / "__init__.py").exists():
+                continue  # a package's own notes for developers, not data it loads
+            rel = f"{pkg}/{f.relative_to(src).as_posix()}"
+            if rel not in names:
+                missing.append(rel)
+    assert missing == [], "not in the wheel (pyproject packages / package-data): " + ", ".join(missing[:20])
+    entry_points = next(n for n in names if n.endswith("entry_points.txt"))
+    text = zipfile.ZipFile(wheel).read(entry_points).decode()
+    for script in ["allegro-auth", "allegro-log-rotate", "allegro-queue"]:
+        assert f"{script} = " in text
+
+
+def test_systemd_analyze_verify(prefixed):
+    if shutil.which("systemd-analyze") is None:
+        pytest.fail("systemd-analyze missing: make setup installs systemd (tools/setup/debian-packages.txt)")
+    tmp, _ = prefixed
+    unitdir = tmp / "usr" / "lib" / "systemd" / "system"
+    result = subprocess.run(["systemd-analyze", "verify", *[str(unitdir / u) for u in UNITS]],
+                            capture_output=True, text=True, timeout=120)
+    problems = [l for l in (result.stdout + result.stderr).splitlines() if l.strip()]
+    if not FW_BUILT:  # the one expected complaint while the firmware is not built
+        problems = [l for l in problems if "allegro-fw is not executable" not in l]
+    assert problems == [], "\n".join(problems)
+    if FW_BUILT:
+        assert result.returncode == 0
+
+
+def test_config_edits_survive_reinstall_and_uninstall(staged, tmp_path):
+    root = staged[1]  # the last test on this tree: it uninstalls it
+    conf = root / "etc/allegro-cdscms"
+    (conf / "can.env").write_text("CAN_INTERFACE=can1\n")
+    (conf / "setpoint-keys").write_text("1 " + "ab" * 32 + "\n")  # the operator's, not ours
+    again = run_install(tmp_path, "install", DESTDIR=str(root), WHEEL=wheel_of(staged))
+    assert again.returncode == 0 and "kept your /etc/allegro-cdscms/can.env" in again.stderr
+    assert (conf / "can.env").read_text() == "CAN_INTERFACE=can1\n"
+    assert (conf / "can.env.dist").read_text() == (REPO / "tools/deploy/config/can.env").read_text()
+
+    gone = run_install(tmp_path, "uninstall", DESTDIR=str(root))
+    assert gone.returncode == 0, gone.stderr
+    assert "kept /etc/allegro-cdscms/can.env (edited)" in gone.stderr
+    left = sorted(str(p.relative_to(root)) for p in root.rglob("*") if p.is_file() or p.is_symlink())
+    assert left == ["etc/allegro-cdscms/can.env", "etc/allegro-cdscms/setpoint-keys"]
+    assert run_install(tmp_path, "uninstall", DESTDIR=str(root)).returncode == 1  # nothing left to remove
+
+
+def test_deb_package(staged, tmp_path):
+    if shutil.which("dpkg-deb") is None:
+        pytest.skip("dpkg-deb: not a Debian machine")
+    result = run_install(tmp_path, "deb", REQUIRE_FW="1" if FW_BUILT else "0", DEB_PYTHON=sys.executable,
+                         WHEEL=wheel_of(staged))
+    assert result.returncode == 0, result.stderr
+    deb = Path(result.stdout.strip().splitlines()[-1])
+    info = subprocess.run(["dpkg-deb", "--info", str(deb)], capture_output=True, text=True, check=True).stdout
+    assert "Package: allegro-cdscms" in info and "Depends: python3 (>= 3.11)" in info
+    contents = subprocess.run(["dpkg-deb", "--contents", str(deb)], capture_output=True, text=True, check=True).stdout
+    for path in ["./usr/lib/systemd/system/allegro-fw.service", "./usr/lib/allegro-cdscms/venv/bin/python",
+                 "./etc/allegro-cdscms/can.env", "./usr/libexec/allegro-cdscms/allegro-can-setup"]:
+        assert path in contents, path
+    assert ("./usr/bin/allegro-fw" in contents) == FW_BUILT
+    conffiles = subprocess.run(["dpkg-deb", "--ctrl-tarfile", str(deb)], capture_output=True, check=True).stdout
+    assert b"./conffiles" in conffiles or b"conffiles" in conffiles
+    unit = (tmp_path / "out/deb/root/usr/lib/systemd/system/allegro-fw.service").read_text()
+    assert "ExecStart=/usr/bin/allegro-fw " in unit
