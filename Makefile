@@ -74,6 +74,7 @@ test-rig: build
 # One recipe line per part of the system; each prints its own numbers against its targets.
 bench: build
 	$(VPY) planner/bench/bench_grasp.py
+	$(VPY) planner/bench/bench_optimise.py
 	$(VENV)/bin/allegro-rig --netns -- $(VPY) -m allegro_tools.log.bench
 	$(VPY) -m allegro_tools.sim.bench
 
