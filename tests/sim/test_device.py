@@ -230,6 +230,10 @@ def test_torque_set_complete_gates_the_lockstep_cycle():
     assert dev.torque_set_complete()
     dev.poll(6 * MS, counts)
     assert not dev.torque_set_complete()
+    rx(dev, codec.encode_servo_off())        # zero-torque frames of an idle host answer the cycle too
+    for f in range(4):
+        rx(dev, codec.encode_torque(f, [0] * 4))
+    assert dev.torque_set_complete()
 
 
 @pytest.mark.parametrize("kwargs, match", [({"device_id": 4}, "device_id"), ({"serial": "123456789"}, "serial"),

@@ -184,13 +184,13 @@ class HandDevice:
             self.counters.requests += 1
             return self._tx(self._report(msg.target, msg.finger, counts))
         if isinstance(msg, Torque):
+            f = msg.finger
+            self.torque_since_report[f] = True   # the host answered this cycle, applied or not
             if not self.servo_on:
                 return self._ignore(IGNORED_TORQUE_SERVO_OFF)
-            f = msg.finger
             self._pwm[4 * f:4 * f + 4] = list(msg.pwm)
             self._last_torque_ns[f] = now_ns
             self._timed_out[f] = False
-            self.torque_since_report[f] = True
             self.counters.torque_frames += 1
             return []
         if isinstance(msg, ServoOn):

@@ -27,7 +27,6 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from scipy.optimize import least_squares
 
 from .physics import FINGER_PREFIXES, JOINT_NAMES, HandPhysics, default_model_path
 
@@ -66,6 +65,7 @@ def _segment_closest(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
 def place_object(phys: HandPhysics, penetration_m: float = 0.001,
                  centre_guess_m: np.ndarray = CENTRE_GUESS_M) -> GraspPlacement:
     """Solve the initial grasp for `phys.obj` and return it (does not change `phys`'s state)."""
+    from scipy.optimize import least_squares  # slow to import (seconds in the rig's guest); rarely needed
     if phys.obj is None:
         raise ValueError("place_object: the simulation has no object")
     if not (0.0 <= penetration_m < 0.005):
