@@ -73,17 +73,13 @@ def test_experiment_setup_errors(tmp_path):
 
 def test_firmware_config_takes_the_experiment_gravity():
     import tomllib
-    text = demo.firmware_config_text(demo.FW_CONFIG.read_text(), demo.FW_CONFIG.parent, (-9.81, 0.0, 0.0))
-    doc = tomllib.loads(text)
+    doc = tomllib.loads(demo.firmware_config_text(demo.FW_MODEL, (-9.81, 0.0, 0.0)))
+    assert doc["format"] == "allegro-fw-config/1"
     assert doc["hand"]["palm_rpy_rad"] == [0.0, 0.0, 0.0]
     assert doc["hand"]["gravity_world_m_per_s2"] == [-9.81, 0.0, 0.0]
     model = Path(doc["hand"]["model_file"])
     assert model.is_absolute() and model.exists()
-    # everything else is the default, untouched
-    default = tomllib.loads(demo.FW_CONFIG.read_text())
-    assert doc["watchdog"] == default["watchdog"] and doc["gains"] == default["gains"]
-    with pytest.raises(ValueError, match="gravity_world_m_per_s2"):
-        demo.firmware_config_text('[hand]\nmodel_file = "m.toml"\npalm_rpy_rad = [0, 0, 0]\n', Path("."), (0, 0, -9.81))
+    assert doc["watchdog"]["setpoint_timeout_ms"] > 50      # room for the slow guest
 
 
 def test_commands_wire_the_components_together(tmp_path):

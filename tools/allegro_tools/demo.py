@@ -4,7 +4,8 @@
 
 Starts the recorder (one MCAP under logs/), the simulated hand holding the apple (allegro-sim,
 lockstep, on vcan0), the firmware (allegro-fw on vcan0, its default configuration turned to the
-experiment's hand orientation, so that sim, firmware and planner share one gravity vector) and
+experiment's hand orientation, so that sim, firmware and planner share one gravity vector, with
+wall-clock bounds for the slow emulated guest) and
 runs the first apple experiment closed loop (`cdscms execute`). Then it prints the paper's table row as
 measured on the simulated hand (theta1, theta2, beta, alpha, PCR, initial and final, from the
 planner's step reports on CDSCMS_STEP), whether the object was dropped (the simulator's ground
@@ -32,7 +33,7 @@ DEFAULT_EXPERIMENT = "apple1"
 CHANNEL_STEP = "CDSCMS_STEP"
 CHANNEL_TRUTH = "ALLEGRO_SIM_TRUTH"
 EXPERIMENTS_DIR = REPO / "planner" / "experiments"
-FW_CONFIG = REPO / "firmware" / "config" / "allegro_v4_right.toml"
+FW_MODEL = REPO / "firmware" / "config" / "allegro_v4_right.model.toml"   # the firmware's default model
 
 
 @dataclass
@@ -121,28 +122,26 @@ def experiment_setup(name_or_path: str) -> ExperimentSetup:
     return ExperimentSetup(path, name, obj, tuple(float(x) for x in g))
 
 
-def firmware_config_text(default_text: str, config_dir: Path, gravity_palm_m_per_s2) -> str:
-    """The firmware's default configuration with the experiment's hand orientation: palm_rpy 0
-    (the world frame is the palm frame) and gravity given in it, so tau_g matches the simulated
-    hand exactly. The model file becomes an absolute path (the copy lives in the run folder)."""
-    import tomllib
-
-    model_path = (config_dir / tomllib.loads(default_text)["hand"]["model_file"]).resolve()
-    out, seen = [], set()
-    for line in default_text.splitlines():
-        key = line.split("=", 1)[0].strip()
-        if key == "model_file":
-            line, _ = f'model_file = "{model_path}"', seen.add(key)
-        elif key == "palm_rpy_rad":
-            line, _ = "palm_rpy_rad = [0.0, 0.0, 0.0]", seen.add(key)
-        elif key == "gravity_world_m_per_s2":
-            g = ", ".join(repr(float(x)) for x in gravity_palm_m_per_s2)
-            line, _ = f"gravity_world_m_per_s2 = [{g}]  # the experiment's gravity in the palm frame", seen.add(key)
-        out.append(line)
-    missing = {"model_file", "palm_rpy_rad", "gravity_world_m_per_s2"} - seen
-    if missing:
-        raise ValueError(f"firmware configuration: keys {sorted(missing)} not found; the demo cannot orient the hand")
-    return "\n".join(out) + "\n"
+def firmware_config_text(model_path: Path, gravity_palm_m_per_s2) -> str:
+    """allegro-fw configuration for the simulated hand in the emulated rig: the defaults
+    (firmware/config/allegro_v4_right.toml) except for the hand's orientation, given as gravity in
+    the palm frame (palm_rpy 0), so tau_g matches the simulated hand and the planner exactly, and
+    for three wall-clock bounds that only make sense in real time: the simulated hand runs in
+    lockstep, far slower than real time in the emulated guest (a cycle takes tens of ms of wall
+    time), so the cycle deadline, the start-up replies and the setpoint watchdog get room."""
+    g = ", ".join(repr(float(x)) for x in gravity_palm_m_per_s2)
+    return f"""# allegro-fw configuration written by the demo (tools/allegro_tools/demo.py) for allegro-sim
+format = "allegro-fw-config/1"
+[hand]
+model_file = "{Path(model_path).resolve()}"
+palm_rpy_rad = [0.0, 0.0, 0.0]
+gravity_world_m_per_s2 = [{g}]   # the experiment's gravity; palm frame = world frame
+[bus]
+cycle_deadline_us = 1000000       # lockstep in the emulated guest: a cycle takes tens of ms of wall time
+startup_reply_timeout_ms = 5000
+[watchdog]
+setpoint_timeout_ms = 2000        # cdscms execute re-sends every 20 ms; the guest can stall for longer
+"""
 
 
 def find_tool(name: str, module: str) -> list[str]:
@@ -286,8 +285,8 @@ def main(argv=None) -> int:
         return EXIT_USAGE
     try:
         exp = experiment_setup(args.experiment)
-        fw_text = firmware_config_text(FW_CONFIG.read_text(), FW_CONFIG.parent, exp.gravity_palm_m_per_s2)
-    except (ValueError, KeyError, OSError) as exc:
+        fw_text = firmware_config_text(FW_MODEL, exp.gravity_palm_m_per_s2)
+    except (ValueError, OSError) as exc:
         print(f"allegro-demo: {exc}", file=sys.stderr)
         return EXIT_USAGE
     stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
