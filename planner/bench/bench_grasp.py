@@ -13,6 +13,7 @@ import json
 import sys
 import timeit
 
+import cdscms  # noqa: F401  (single-threaded BLAS before numpy loads)
 import numpy as np
 
 from cdscms import transforms as tf

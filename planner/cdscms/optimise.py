@@ -264,7 +264,7 @@ class CdsCmsOptimiser:
             qn, pn, a = self._unpack(x, q, phi)
             val, g = an.value_grad(qn, pn, a)
             if cfg.pcr_term:
-                st = self._grasp(qn, pn, a)[0]
+                st = self.model.evaluate(qn, a * self._gamma, self.obj0.moved(an.last_pose))
                 val += 1.0 / self._pcr(st).pcr
             gx = g.copy()
             gx[:nv] *= dt                      # d(q + qdot dt)/d qdot = dt
@@ -481,6 +481,9 @@ class _AnalyticObjective:
         g_phi = ddrift[nc * L:]
         val = cfg.h1 * Ke + cfg.h2 * drift
         grad = np.concatenate([cfg.h1 * gq + cfg.h2 * gq_d, cfg.h2 * g_phi, [cfg.h1 * g_alpha]])
+        To = np.eye(4)
+        To[:3, :3], To[:3, 3] = Ro, po
+        self.last_pose = To
         return val, grad
 
 
