@@ -41,6 +41,26 @@ def gravity_palm(preset: str | None, rpy_deg: list[float] | None, vector: list[f
     return GRAVITY_PRESETS[preset or "palm-up"]
 
 
+IMU_UNIT = 16384   # raw value of 1.0 in the IMU quaternion (the real scale is not documented)
+
+
+def imu_quat_raw(rpy_deg: list[float] | None, g_palm: tuple[float, float, float]) -> tuple[int, int, int, int]:
+    """Palm orientation in the world (w, x, y, z) as the IMU frame reports it: from the roll/pitch/yaw
+    if given, else the smallest rotation taking the palm's "up" (-gravity) to the world's +z."""
+    import mujoco
+
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    if rpy_deg is not None:
+        mujoco.mju_mat2Quat(q, _rpy_matrix(*(math.radians(a) for a in rpy_deg)).reshape(-1))
+    elif np.linalg.norm(g_palm) > 0:
+        up = -np.asarray(g_palm, float) / np.linalg.norm(g_palm)
+        z = np.array([0.0, 0.0, 1.0])
+        c = float(np.dot(up, z))
+        q = np.array([0.0, 1.0, 0.0, 0.0]) if c < -1 + 1e-12 else np.r_[1.0 + c, np.cross(up, z)]
+        q /= np.linalg.norm(q)
+    return tuple(int(round(x * IMU_UNIT)) for x in q)  # type: ignore[return-value]
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="allegro-sim",
@@ -120,12 +140,12 @@ def _parser() -> argparse.ArgumentParser:
 def _configs(a: argparse.Namespace):
     from .simulator import SimConfig
 
-    physics = PhysicsConfig(steps_per_ms=a.steps_per_ms,
-                            gravity_palm_m_per_s2=gravity_palm(a.palm, a.palm_rpy_deg, a.gravity_palm),
+    g_palm = gravity_palm(a.palm, a.palm_rpy_deg, a.gravity_palm)
+    physics = PhysicsConfig(steps_per_ms=a.steps_per_ms, gravity_palm_m_per_s2=g_palm,
                             joint=JointDynamics(armature_kg_m2=a.armature, damping_nm_s_per_rad=a.damping,
                                                 frictionloss_nm=a.frictionloss))
     device = DeviceConfig(device_id=a.device_id, serial=a.serial, pwm_per_nm=a.pwm_per_nm,
-                          torque_timeout_ms=a.torque_timeout_ms)
+                          torque_timeout_ms=a.torque_timeout_ms, imu_quat_raw=imu_quat_raw(a.palm_rpy_deg, g_palm))
     obj = object_from_args(a.object, a.object_shape, tuple(a.object_size) if a.object_size else None,
                            a.object_mass, a.object_friction)
     return SimConfig(device=device, physics=physics, object=obj, encoder_noise_counts=a.encoder_noise_counts,
