@@ -191,7 +191,7 @@ def optimise_forces(E, lam_p, normals, params: ForceParams = PCR_PARAMS, *, y0=N
     d = E.shape[1]
     if y0 is None:
         # start at the internal forces closest to pushing every contact at mid-range force
-        f_mid = 0.5 * (params.f_min + params.f_max) if params.f_max < 10 * params.f_min else 2 * params.f_min
+        f_mid = 0.5 * (params.f_min + params.f_max)
         y = E.T @ (f_mid * N.ravel() - lam_p)
     else:
         y = array("y0", y0, (d,)).copy()
