@@ -354,7 +354,10 @@ def tf_rotate(Kt0, R):
 
 
 def _cross(a, b):
-    return np.cross(a, b)
+    """a x b over the last axis with broadcasting (np.cross costs ~15 us of set-up per call)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
 
 
 def _skew_vee(A):
