@@ -1,0 +1,88 @@
+"""Recording the raw CAN traffic of a real SocketCAN interface, under the nominal load, in the rig.
+
+Marker rig: needs vcan (ALLEGRO_RIG_CAN names the interface) and cross-process LCM.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import can
+import numpy as np
+import pytest
+
+from allegro_tools.log import info, load
+from allegro_tools.log.sample_messages import make_state, make_status
+
+pytestmark = pytest.mark.rig
+URL = "udpm://239.255.76.67:7667?ttl=0"
+IFACE = os.environ.get("ALLEGRO_RIG_CAN", "vcan0")
+START_TIMEOUT_S = 180.0  # python + numpy imports in the emulated guest are slow
+
+
+def test_can_and_lcm_at_nominal_load_zero_loss(tmp_path, recorder_process):
+    out = tmp_path / "rig.mcap"
+    p, lc = recorder_process(out, "--can", IFACE, "-e", "rig-nominal")
+    bus = can.Bus(interface="socketcan", channel=IFACE, receive_own_messages=False)
+    cycles = 1000
+    for i in range(cycles):  # per 3 ms cycle: 4 torque + 4 position frames, one hand state
+        for f in range(4):
+            bus.send(can.Message(arbitration_id=0x100 + f, is_extended_id=False, data=i.to_bytes(8, "little")))
+            bus.send(can.Message(arbitration_id=0x110 + f, is_extended_id=False, data=(i + f).to_bytes(8, "little")))
+        lc.publish("ALLEGRO_STATE", make_state(i).encode())
+        if i % 33 == 0:
+            lc.publish("ALLEGRO_STATUS", make_status(i // 33).encode())
+        time.sleep(0.003)
+    error_sent = True
+    try:  # an error frame as the controller would report it (vcan passes it through)
+        bus.send(can.Message(arbitration_id=0x004, is_error_frame=True, is_extended_id=False, data=bytes(8)))
+    except can.CanError:
+        error_sent = False
+    burst = 1000   # a back-to-back LCM burst: liblcm's default queue of 30 would lose most of it
+    for i in range(burst):
+        lc.publish("BURST", b"BURSTMSG" + i.to_bytes(8, "big"))
+    time.sleep(1.0)
+    bus.shutdown()
+    p.send_signal(signal.SIGTERM)
+    _o, err = p.communicate(timeout=120)
+    assert p.returncode == 0, err.decode()
+    ch = {c["topic"]: c for c in info.info(out)["channels"]}
+    assert ch[f"can/{IFACE}"]["messages"] == 8 * cycles + int(error_sent)
+    assert ch["ALLEGRO_STATE"]["messages"] == cycles and ch["ALLEGRO_STATE"]["sequence_lost"] == 0
+    assert ch["BURST"]["messages"] == burst
+    fr = load.load_run(out, topics=[f"can/{IFACE}"])[f"can/{IFACE}"]
+    ts = fr["timestamp_ns"]
+    assert np.all(ts > 1_000_000_000 * 1_000_000_000) and np.all(np.diff(ts) >= 0)  # kernel time, ordered
+    assert fr["is_error"].sum() == int(error_sent)
+    data = fr["data"][~fr["is_error"]]
+    ids = fr["can_id"][~fr["is_error"]]
+    first = [int.from_bytes(bytes(d), "little") for d, cid in zip(data, ids) if cid == 0x100]
+    assert first == list(range(cycles))
+
+
+def test_replay_reinjects_can_frames(tmp_path, recorder_process):
+    out = tmp_path / "rec.mcap"
+    p, _lc = recorder_process(out, "--can", IFACE)
+    bus = can.Bus(interface="socketcan", channel=IFACE, receive_own_messages=False)
+    frames = [can.Message(arbitration_id=0x200 + k, is_extended_id=False, data=bytes([k]) * 4) for k in range(50)]
+    for m in frames:
+        bus.send(m)
+        time.sleep(0.002)
+    time.sleep(0.5)
+    p.send_signal(signal.SIGTERM)
+    p.communicate(timeout=120)
+    r = subprocess.Popen([sys.executable, "-m", "allegro_tools.log.cli", "replay", str(out), "--speed", "0",
+                          "--lcm-url", URL, "--can", IFACE, "--channels", "NONE"], stderr=subprocess.PIPE)
+    got = []
+    t_end = time.monotonic() + START_TIMEOUT_S
+    while len(got) < 50 and time.monotonic() < t_end:
+        m = bus.recv(0.5)
+        if m is not None and 0x200 <= m.arbitration_id < 0x250:
+            got.append(m)
+    r.wait(120)
+    bus.shutdown()
+    assert r.returncode == 0, r.stderr.read().decode()
+    assert [(m.arbitration_id, bytes(m.data)) for m in got] == [(m.arbitration_id, bytes(m.data)) for m in frames]
