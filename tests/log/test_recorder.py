@@ -170,3 +170,20 @@ def test_malformed_messages_are_kept_raw_and_do_not_stop_recording(recorder_fact
     recs = list(cat.iter_records(r.rec.path, ["ALLEGRO_STATE"]))
     assert [len(x["data"]) > 2 for x in recs] == [False, False, True]   # the bad two as raw base64
     assert recs[2]["data"]["sequence"] == 1
+
+
+def test_unreadable_attachment_leaves_no_file(tmp_path):
+    import lcm
+    with pytest.raises(RecorderError, match="--attach"):
+        Recorder(RecorderConfig(out_dir=tmp_path, lcm_url="memq://", attachments=(tmp_path / "nope.toml",)),
+                 lc=lcm.LCM("memq://"))
+    assert list(tmp_path.glob("*.mcap")) == []
+
+
+def test_attachments_are_stored_verbatim(recorder_factory, tmp_path):
+    cfg = tmp_path / "fw.toml"
+    cfg.write_text("[control]\nrate_hz = 333\n")
+    r = recorder_factory(attachments=(cfg,))
+    r.stop()
+    d = info.info(r.rec.path)
+    assert d["attachments"] == [{"name": "config/fw.toml", "media_type": "text/plain", "bytes": cfg.stat().st_size}]

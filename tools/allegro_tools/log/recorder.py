@@ -113,18 +113,21 @@ class Recorder:
         self._channels: dict[tuple, int] = {}
         self._channel_seq: dict[int, int] = {}
         self._file = self._open_file()
-        try:
+        self._own_can = can_bus is None and bool(cfg.can_interface)
+        self.can_bus = None
+        try:  # a setup error leaves nothing behind: no half-written file, no open bus
             self.lc = lc if lc is not None else self._open_lcm()
-            self._own_can = can_bus is None and bool(cfg.can_interface)
             self.can_bus = self._open_can() if self._own_can else can_bus
+            self._subscribe()
+            self._writer = Writer(self._file, chunk_size=cfg.chunk_size_bytes, compression=CompressionType.ZSTD)
+            self._writer.start(profile="", library=LIBRARY)
+            self._write_start_metadata()
         except Exception:
             self._file.close()
             self.path.unlink(missing_ok=True)
+            if self._own_can and self.can_bus is not None:
+                self.can_bus.shutdown()
             raise
-        self._subscribe()
-        self._writer = Writer(self._file, chunk_size=cfg.chunk_size_bytes, compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library=LIBRARY)
-        self._write_start_metadata()
 
     # -- setup -------------------------------------------------------------------------------
 
