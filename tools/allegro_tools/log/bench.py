@@ -10,7 +10,8 @@
    from each other (--side-by-side runs them together); received/sent per phase, side by side.
 2. Salvage: the recorder under nominal load is killed with SIGKILL, then `recover` runs; how many
    messages came back and how much of the end (seconds) was lost.
-3. Report: a synthetic hour of hand data (state + JSON mirror + status + step reports + 8 CAN
+3. Replay timing: a 333 Hz recording replayed over udpm; arrival vs recorded schedule.
+4. Report: a synthetic hour of hand data (state + JSON mirror + status + step reports + 8 CAN
    frames per 3 ms cycle) is written, and `report` is timed on it.
 udpm multicast needs a private network namespace (never the host's): it refuses to run the loss
 and salvage parts unless ALLEGRO_RIG says it is inside the rig.
@@ -211,6 +212,38 @@ def salvage_run(work: Path, seconds: float = 6.0) -> dict:
             "lost_tail_s": round((t_kill_ns - last_ns) / 1e9, 3), "problems": res["problems"]}
 
 
+# -- replay timing -----------------------------------------------------------------------------
+
+def replay_timing_run(work: Path, seconds: float = 5.0, speed: float = 1.0) -> dict:
+    """Replay a 333 Hz recording over udpm; how far each arrival is from its recorded schedule."""
+    import lcm
+    import numpy as np
+
+    from .load import load_run
+    path = work / "replay_src.mcap"
+    write_long_run(path, seconds / 60.0, can=False)
+    t_rec = load_run(path, topics=["ALLEGRO_STATE"], fields=["sequence"])["ALLEGRO_STATE"].log_time_ns
+    lc = lcm.LCM(URL + "&recv_buf_size=8388608")
+    arrivals = []
+    lc.subscribe("ALLEGRO_STATE", lambda ch, d: arrivals.append(time.time_ns())).set_queue_capacity(100000)
+    p = subprocess.Popen([sys.executable, "-m", "allegro_tools.log.cli", "replay", str(path), "--speed", str(speed),
+                          "--lcm-url", URL], stderr=subprocess.DEVNULL)
+    while p.poll() is None:
+        lc.handle_timeout(50)
+    while lc.handle_timeout(300) > 0:
+        pass
+    n = min(len(arrivals), len(t_rec))
+    if n < 2:
+        return {"received": len(arrivals), "sent": len(t_rec)}
+    a = np.asarray(arrivals[:n], float)
+    want = (t_rec[:n] - t_rec[0]) / speed
+    err_ms = np.abs((a - a[0]) - want) / 1e6
+    return {"sent": len(t_rec), "received": len(arrivals), "speed": speed,
+            "schedule_error_median_ms": round(float(np.median(err_ms)), 3),
+            "schedule_error_p99_ms": round(float(np.percentile(err_ms, 99)), 3),
+            "schedule_error_max_ms": round(float(err_ms.max()), 3)}
+
+
 # -- an hour of data, and the report on it -----------------------------------------------------
 
 def write_long_run(path: Path, minutes: float, can: bool = True, progress=None) -> int:
@@ -290,7 +323,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer phases and a 10-minute long run")
     ap.add_argument("--seconds-per-rate", type=float, default=2.0)
     ap.add_argument("--long-run-minutes", type=float, default=None, help="default 60 (10 with --quick)")
-    ap.add_argument("--skip", action="append", default=[], choices=["loss", "salvage", "report"])
+    ap.add_argument("--skip", action="append", default=[], choices=["loss", "salvage", "replay", "report"])
     ap.add_argument("--side-by-side", action="store_true",
                     help="run both recorders at the same time on one stream (they then compete for CPU)")
     ap.add_argument("--json", action="store_true")
@@ -310,6 +343,8 @@ def main(argv=None) -> int:
                                    side_by_side=a.side_by_side)
         if "salvage" not in a.skip and in_rig:
             out["salvage"] = salvage_run(work)
+        if "replay" not in a.skip and in_rig:
+            out["replay"] = replay_timing_run(work)
         if "report" not in a.skip:
             out["report"] = report_run(work, minutes)
     if a.json:
@@ -329,6 +364,11 @@ def main(argv=None) -> int:
         print(f"kill -9 under nominal load: recovered {s['recovered_messages']} messages "
               f"({s['recovered_state_messages']} hand states, contiguous: {s['state_sequence_contiguous']}), "
               f"lost the last {s['lost_tail_s']} s")
+    if "replay" in out:
+        r = out["replay"]
+        print(f"replay at speed {r.get('speed')}: {r['received']}/{r['sent']} received; schedule error median "
+              f"{r.get('schedule_error_median_ms')} ms, p99 {r.get('schedule_error_p99_ms')} ms, "
+              f"max {r.get('schedule_error_max_ms')} ms")
     if "report" in out:
         r = out["report"]
         print(f"report on {r['minutes']:.0f} min of data ({r['messages']} messages, {r['file_bytes'] / 1e6:.0f} MB): "

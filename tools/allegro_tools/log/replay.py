@@ -6,7 +6,10 @@ not drift however long it runs: message i goes out at start + (t_i - t_0) / spee
 from __future__ import annotations
 
 import dataclasses
+import queue
 import re
+import sys
+import threading
 import time
 from pathlib import Path
 
@@ -31,6 +34,31 @@ def due_time(log_time_ns: int, first_ns: int, start_wall_s: float, speed: float)
     return start_wall_s + (log_time_ns - first_ns) / 1e9 / speed
 
 
+def prefetch(iterable, maxsize: int = 200_000):
+    """Iterate `iterable` in a background thread, so that reading and decompressing the next chunk
+    (tens to hundreds of ms) never delays a message that is due now."""
+    q: queue.Queue = queue.Queue(maxsize)
+    end = object()
+    failure = []
+
+    def run():
+        try:
+            for x in iterable:
+                q.put(x)
+        except BaseException as e:  # handed to the consumer below
+            failure.append(e)
+        finally:
+            q.put(end)
+    threading.Thread(target=run, name="replay-read", daemon=True).start()
+    while True:
+        x = q.get()
+        if x is end:
+            if failure:
+                raise failure[0]
+            return
+        yield x
+
+
 def replay(path, lc, speed: float = 1.0, channels: str | None = None, exclude: str | None = None,
            start_s: float | None = None, end_s: float | None = None, can_bus=None,
            clock=time.time, sleep=time.sleep, stop=None, progress=None) -> ReplayResult:
@@ -47,7 +75,8 @@ def replay(path, lc, speed: float = 1.0, channels: str | None = None, exclude: s
     first = None
     t0_wall = None
     frame_types: dict[int, object] = {}
-    for m in mcap_scan.iter_messages(path, None, scan):
+    sys.setswitchinterval(min(sys.getswitchinterval(), 5e-4))  # the reader thread must not delay publishing
+    for m in prefetch(mcap_scan.iter_messages(path, None, scan)):
         ch = m.channel
         if first is None:
             first = m.log_time
