@@ -107,3 +107,14 @@ def test_full_apple1_halves_theta1(apple1):
     run = apple1.run()
     assert run.final.theta1_deg <= 0.5 * run.initial.theta1_deg
     assert all(s.stable.all() and s.in_contact.all() for s in run.steps)
+
+
+@pytest.mark.parametrize("name", ["apple1", "apple2", "apple3", "cube", "orange", "crackers"])
+def test_every_experiment_improves_within_the_checks(name):
+    # reduced (3 of 25 iterations) so that make test stays short; the full runs are `cdscms table`
+    e = load_experiment(name)
+    run = e.run(dataclasses.replace(e.config, iterations=3))
+    assert run.stop_reason == "iteration limit (3)", run.stop_reason
+    assert run.final.Ke < run.initial.Ke and run.final.theta1_deg < run.initial.theta1_deg
+    assert all(s.stable.all() and s.in_contact.all() for s in run.steps)
+    assert max(float(s.drift_m.max()) for s in run.steps) <= 0.005
