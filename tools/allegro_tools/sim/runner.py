@@ -31,6 +31,7 @@ from .device import NS_PER_MS
 from .simulator import SimHand
 
 OVERRUN_MS = 30
+DRAIN_MAX = 64
 IDLE_CYCLE_NS = 3 * NS_PER_MS
 STATUS_PERIOD_NS = 100 * NS_PER_MS
 
@@ -127,15 +128,23 @@ class SimRunner:
         self._send_outgoing()   # replies leave at once (unless delayed by a fault)
 
     def _receive_until(self, deadline_mono_ns: int, done=lambda: False) -> None:
-        """Handle frames until `deadline_mono_ns` or until `done()`."""
+        """Handle frames until `deadline_mono_ns` or until `done()`. Frames already waiting are
+        handled even when the deadline has passed (a slow machine still hears the host), at most
+        DRAIN_MAX of them, so that a flood cannot stop the clock."""
+        late = 0
         while not self._stop and not done():
             remaining = (deadline_mono_ns - time.monotonic_ns()) / 1e9
-            if remaining <= 0:
-                return
-            msg = self.bus.recv(timeout=min(remaining, 0.01))
+            msg = self.bus.recv(timeout=max(0.0, min(remaining, 0.01)))
             if msg is not None:
                 self._handle(msg)
+                late += remaining <= 0
+                if late % DRAIN_MAX == DRAIN_MAX - 1:
+                    self._poll_lcm()
+                if late < DRAIN_MAX:
+                    continue
             self._poll_lcm()
+            if remaining <= 0:
+                return
 
     def _finished(self) -> bool:
         d = self.cfg.duration_s
