@@ -30,17 +30,21 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     opt.initial(exp.q0)
     t_init = time.perf_counter() - t0
-    times = []
+    times, cpu = [], []
     while True:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         s = opt.next()
         if s is None:
             break
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
     ms = np.array(times) * 1e3
+    cpu_ms = np.array(cpu) * 1e3
     out = {"experiment": exp.name, "initial_grasp_ms": t_init * 1e3, "iterations": len(ms),
            "iteration_ms_median": float(np.median(ms)) if len(ms) else None,
-           "iteration_ms_best": float(ms.min()) if len(ms) else None, "target_ms": TARGET_ITERATION_MS,
+           "iteration_ms_best": float(ms.min()) if len(ms) else None,
+           "iteration_cpu_ms_median": float(np.median(cpu_ms)) if len(ms) else None,
+           "target_ms": TARGET_ITERATION_MS,
            "stop_reason": opt.run_state.stop_reason}
     if args.json:
         json.dump(out, sys.stdout, indent=1)
@@ -51,6 +55,9 @@ def main(argv=None) -> int:
         if len(ms):
             print(f"  per iteration             {out['iteration_ms_median']:8.1f} ms median, "
                   f"{out['iteration_ms_best']:.1f} ms best over {len(ms)} ({out['stop_reason']})")
+            # CPU time is what the step costs on an idle machine; wall time includes waiting
+            # for a core on a loaded one
+            print(f"  per iteration, CPU time   {out['iteration_cpu_ms_median']:8.1f} ms median")
     return 0
 
 

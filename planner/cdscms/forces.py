@@ -14,16 +14,17 @@ from ._validate import GraspInputError, array, scalar
 from .grasp import check_kq, compliance_matrix
 
 
-def internal_force_basis(G, J, kq, Cs, *, rtol: float = 1e-9) -> np.ndarray:
+def internal_force_basis(G, J, kq, Cs, *, rtol: float = 1e-9, Ks=None) -> np.ndarray:
     """Orthonormal basis E (3nc x dim) of the controllable internal forces: range of
     P = (I - G_K^+ G) Kc_s J X, G_K^+ = Kc_s G^T (G Kc_s G^T)^-1, X = (J^T P_q + Kq)^-1 Kq,
     P_q = (I - G_K^+ G) Kc_s J, Kc_s = Cs^-1 (SynGrasp SGquasistaticMaps, rigid synergies).
-    Equals null(G) (dimension 3nc - 6) when J has full row rank."""
+    Equals null(G) (dimension 3nc - 6) when J has full row rank. `Ks` = Cs^-1 if the caller
+    already has it (the optimisation loop)."""
     G = array("G", G, (6, None))
     n = G.shape[1]
     J = array("J", J, (n, None))
     k = check_kq(kq, J.shape[1])
-    Ks = np.linalg.inv(compliance_matrix(Cs, n // 3))
+    Ks = np.linalg.inv(compliance_matrix(Cs, n // 3)) if Ks is None else Ks
     GKs = G @ Ks
     try:
         GK = np.linalg.solve(GKs @ G.T, GKs).T             # Ks G^T (G Ks G^T)^-1

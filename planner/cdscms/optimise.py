@@ -133,6 +133,7 @@ class CdsCmsOptimiser:
         self._vo: VirtualObject | None = None
         self._y_warm = None
         self._analytic = None
+        self._Ks = None
 
     # --- the pipeline of one candidate step -------------------------------------------------------
     def _unpack(self, x, q, phi):
@@ -158,7 +159,9 @@ class CdsCmsOptimiser:
         return st, obj, To, oP
 
     def _pcr(self, st: GraspState, warm: bool = True):
-        E = internal_force_basis(st.G, st.J, st.kq, self.model.Cs)
+        if self._Ks is None:
+            self._Ks = np.linalg.inv(self.model.Cs)
+        E = internal_force_basis(st.G, st.J, st.kq, self.model.Cs, Ks=self._Ks)
         lam_p = particular_forces(st.G, self.w)
         y0 = self._y_warm if (warm and self._y_warm is not None and self._y_warm.shape == (E.shape[1],)) else None
         try:
