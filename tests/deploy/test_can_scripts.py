@@ -1,4 +1,4 @@
-"""tools/deploy/allegro-can-setup and allegro-hand-safe-stop.
+"""tools/deploy/allegro-can-setup and allegro-hand-safe-stop (tools/allegro_tools/deploy/safe_stop.py).
 
 Natively (no CAN in this kernel): usage errors, the missing-adapter message, a non-CAN interface.
 Marker rig (real SocketCAN in the guest): a vcan interface brought up and checked, and the exact
@@ -9,19 +9,23 @@ from __future__ import annotations
 
 import os
 import subprocess
+import sys
 import time
 from pathlib import Path
 
 import pytest
 
+from allegro_protocol import codec
+from allegro_protocol.messages import ServoOff, Torque
+from allegro_tools.deploy import safe_stop
+
 REPO = Path(__file__).resolve().parents[2]
 SETUP = REPO / "tools" / "deploy" / "allegro-can-setup"
-SAFE_STOP = REPO / "tools" / "deploy" / "allegro-hand-safe-stop"
-ALLEGRO_CAN = REPO / ".venv" / "bin" / "allegro-can"
+WAIT_S = 120.0  # bound on waits in the rig's emulated guest, not a speed check
 
 
 def run(*argv: str, env: dict | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([*map(str, argv)], capture_output=True, text=True, timeout=60, env=os.environ | (env or {}))
+    return subprocess.run([*map(str, argv)], capture_output=True, text=True, timeout=WAIT_S, env=os.environ | (env or {}))
 
 
 def test_usage_errors_exit_2():
@@ -29,7 +33,9 @@ def test_usage_errors_exit_2():
         r = run(SETUP, *args)
         assert r.returncode == 2, args
         assert r.stderr.startswith("allegro-can-setup: "), args
-    assert run(SAFE_STOP, "--device", "7").returncode == 2
+    with pytest.raises(SystemExit) as exc:
+        safe_stop.main(["--device", "7"])
+    assert exc.value.code == 2
 
 
 def test_help_explains_the_defaults():
@@ -57,9 +63,29 @@ def test_non_can_interface_is_refused():
     assert "lo is not a CAN interface (ARPHRD type 772" in r.stderr
 
 
-def test_safe_stop_without_interface_fails_loudly():
-    r = run(SAFE_STOP, "--interface", "nosuchcan0")
-    assert r.returncode == 1 and "cannot send servo off" in r.stderr
+def test_safe_stop_without_interface_fails_loudly(capsys):
+    assert safe_stop.main(["--interface", "nosuchcan0"]) == 1
+    assert "cannot send servo off" in capsys.readouterr().err
+
+
+def test_safe_stop_frames_are_zero_torque_then_servo_off():
+    frames = safe_stop.safe_stop_frames(device_id=1)
+    decoded = [codec.decode(f) for f in frames]
+    assert [type(m) for m in decoded] == [Torque] * 4 + [ServoOff]
+    assert [m.finger for m in decoded[:4]] == [0, 1, 2, 3]
+    assert all(tuple(m.pwm) == (0, 0, 0, 0) for m in decoded[:4])
+    assert all(m.device_id == 1 for m in decoded)
+    # the CAN IDs of protocol/allegro_v4_can.md section 3, device 1
+    assert [f.can_id for f in frames] == [0x181, 0x185, 0x189, 0x18D, 0x105]
+
+
+def test_interface_up_reads_iff_up(tmp_path):
+    (tmp_path / "can9").mkdir()
+    (tmp_path / "can9" / "flags").write_text("0x40c1\n")
+    assert safe_stop.interface_up("can9", tmp_path)
+    (tmp_path / "can9" / "flags").write_text("0x40c0\n")
+    assert not safe_stop.interface_up("can9", tmp_path)
+    assert not safe_stop.interface_up("nope", tmp_path)
 
 
 @pytest.mark.rig
@@ -84,25 +110,19 @@ def test_rig_vcan_setup_and_check():
 def test_rig_safe_stop_sends_zero_torque_then_servo_off():
     import can
 
-    from allegro_protocol import codec
-    from allegro_protocol.messages import ServoOff, Torque
     from allegro_protocol.pycan import from_can_message
 
     bus = can.Bus(interface="socketcan", channel="vcan0", receive_own_messages=False)
     try:
-        r = run(SAFE_STOP, "--interface", "vcan0", "--device", "2", "--encoder", ALLEGRO_CAN)
+        r = subprocess.run([sys.executable, "-m", "allegro_tools.deploy.safe_stop", "--interface", "vcan0", "--device", "2"],
+                           capture_output=True, text=True, timeout=WAIT_S)
         assert r.returncode == 0, r.stderr
         frames = []
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + WAIT_S
         while len(frames) < 5 and time.monotonic() < deadline:
             msg = bus.recv(timeout=1.0)
             if msg is not None:
-                frames.append(codec.decode(from_can_message(msg)))
+                frames.append(from_can_message(msg))
     finally:
         bus.shutdown()
-    assert len(frames) == 5, frames
-    torques, servo_off = frames[:4], frames[4]
-    assert all(isinstance(t, Torque) for t in torques)
-    assert [t.finger for t in torques] == [0, 1, 2, 3]
-    assert all(list(t.pwm) == [0, 0, 0, 0] and t.device_id == 2 for t in torques)
-    assert isinstance(servo_off, ServoOff) and servo_off.device_id == 2
+    assert frames == safe_stop.safe_stop_frames(device_id=2)

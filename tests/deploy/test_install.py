@@ -65,7 +65,7 @@ def test_tree(staged):
     usr = root / "usr" / "local"
     for path in [
         "lib/allegro-cdscms/venv/bin/python", "libexec/allegro-cdscms/allegro-can-setup",
-        "libexec/allegro-cdscms/allegro-hand-safe-stop", "share/allegro-cdscms/lcm/lcmt_signed_setpoint.lcm",
+"share/allegro-cdscms/lcm/lcmt_signed_setpoint.lcm",
         "share/allegro-cdscms/lcm/lcmt_allegro_setpoint.lcm", "share/doc/allegro-cdscms/README.md",
         "lib/sysusers.d/allegro-cdscms.conf", "lib/tmpfiles.d/allegro-cdscms.conf",
         "share/allegro-cdscms/install-manifest.txt",
@@ -78,7 +78,7 @@ def test_tree(staged):
     if not FW_BUILT:
         assert "allegro-fw not built" in result.stderr
     # every console script of the project is linked into bin/ and points into the venv
-    scripts = {"allegro-auth", "allegro-log-rotate", "allegro-queue", "allegro-can", "allegro-log", "cdscms"}
+    scripts = {"allegro-auth", "allegro-log-rotate", "allegro-queue", "allegro-hand-safe-stop", "allegro-can", "allegro-log", "cdscms"}
     for s in scripts:
         link = usr / "bin" / s
         assert link.is_symlink() and os.readlink(link) == f"/usr/local/lib/allegro-cdscms/venv/bin/{s}", s
@@ -100,7 +100,7 @@ def test_units_have_install_paths(staged):
     assert "ExecStart=/usr/local/bin/allegro-fw --config /etc/allegro-cdscms/allegro-fw.toml" in unit
     assert re.search(r"@[A-Z_]+@", unit) is None
     for key in ["Type=notify", "WatchdogSec=", "User=allegro", "LimitMEMLOCK=infinity", "CPUSchedulingPolicy=fifo",
-                "CPUAffinity=", "ExecStopPost=-/usr/local/libexec/allegro-cdscms/allegro-hand-safe-stop",
+                "CPUAffinity=", "ExecStopPost=-/usr/local/bin/allegro-hand-safe-stop --interface ${CAN_INTERFACE}",
                 "Restart=on-failure", "NoNewPrivileges=yes", "CapabilityBoundingSet=\n"]:
         assert key in unit, key
     assert "--arm" not in unit  # a (re)start never arms the hand
@@ -137,7 +137,7 @@ def test_wheel_carries_every_package_and_data_file(staged):
     assert missing == [], "not in the wheel (pyproject packages / package-data): " + ", ".join(missing[:20])
     entry_points = next(n for n in names if n.endswith("entry_points.txt"))
     text = zipfile.ZipFile(wheel).read(entry_points).decode()
-    for script in ["allegro-auth", "allegro-log-rotate", "allegro-queue"]:
+    for script in ["allegro-auth", "allegro-log-rotate", "allegro-queue", "allegro-hand-safe-stop"]:
         assert f"{script} = " in text
 
 

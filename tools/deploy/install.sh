@@ -26,7 +26,7 @@
 #   PREFIX/bin/allegro-fw                      firmware (from BUILD/firmware)
 #   PREFIX/bin/<script>                        -> PREFIX/lib/allegro-cdscms/venv/bin/<script>
 #   PREFIX/lib/allegro-cdscms/venv             Python tools, planner, generated allegro_lcm types
-#   PREFIX/libexec/allegro-cdscms/             allegro-can-setup, allegro-hand-safe-stop
+#   PREFIX/libexec/allegro-cdscms/             allegro-can-setup
 #   PREFIX/share/allegro-cdscms/lcm/*.lcm      LCM type sources; PREFIX/include/allegro_lcm/*.hpp
 #   PREFIX/share/doc/allegro-cdscms/README.md  deployment guide
 #   SYSTEMD_UNITDIR/allegro-*.{service,path,timer,target}, PREFIX/lib/{sysusers,tmpfiles}.d/
@@ -182,7 +182,6 @@ EOF
 
   # helpers, units, users, state directories, docs
   put "$ROOT/tools/deploy/allegro-can-setup" "$LIBEXECDIR/allegro-can-setup" 0755
-  put "$ROOT/tools/deploy/allegro-hand-safe-stop" "$LIBEXECDIR/allegro-hand-safe-stop" 0755
   for u in "${UNITS[@]}"; do put_unit "$ROOT/tools/deploy/systemd/$u" "$SYSTEMD_UNITDIR/$u"; done
   put "$ROOT/tools/deploy/sysusers.d/allegro-cdscms.conf" "$PREFIX/lib/sysusers.d/allegro-cdscms.conf" 0644
   put "$ROOT/tools/deploy/tmpfiles.d/allegro-cdscms.conf" "$PREFIX/lib/tmpfiles.d/allegro-cdscms.conf" 0644
