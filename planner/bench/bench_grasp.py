@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 import timeit
 
 import cdscms  # noqa: F401  (single-threaded BLAS before numpy loads)
@@ -30,8 +31,11 @@ TARGET_EVAL_US = 56.0
 TARGET_PCR_MS = 2.0
 
 
+TIMER = time.perf_counter
+
+
 def _time(fn, number: int, repeat: int) -> tuple[float, float]:
-    runs = timeit.repeat(fn, number=number, repeat=repeat)
+    runs = timeit.repeat(fn, number=number, repeat=repeat, timer=TIMER)
     per = sorted(r / number for r in runs)
     return per[len(per) // 2], per[0]
 
@@ -90,9 +94,14 @@ def main(argv=None) -> int:
     ap.add_argument("--number", type=int, default=2000, help="calls per repeat of the evaluation (PCR: /50)")
     ap.add_argument("--repeat", type=int, default=7, help="repeats; the median and best are reported")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    ap.add_argument("--cpu", action="store_true",
+                    help="time with this process's CPU time instead of the wall clock: on a shared, "
+                         "loaded machine that is close to what an idle one measures")
     ap.add_argument("--check", action="store_true",
                     help="exit 1 if a median is above its target (off by default: a loaded machine is slow)")
     args = ap.parse_args(argv)
+    global TIMER
+    TIMER = time.process_time if args.cpu else time.perf_counter
     h = allegro_v4_right()
     cases = [bench_case("allegro thumb+index+middle (12 joints)", h, fingertip_contacts(h), APPLE_EXTENDED_Q,
                         Sphere(APPLE_EXTENDED_CENTER_M, APPLE_RADIUS_M), args.number, args.repeat),
@@ -104,7 +113,8 @@ def main(argv=None) -> int:
                    "within_targets": ok}, sys.stdout, indent=1)
         print()
     else:
-        print(f"grasp model (targets: eval <= {TARGET_EVAL_US:g} us, PCR <= {TARGET_PCR_MS:g} ms; median / best)")
+        clock = "CPU time" if args.cpu else "wall clock"
+        print(f"grasp model (targets: eval <= {TARGET_EVAL_US:g} us, PCR <= {TARGET_PCR_MS:g} ms; median / best, {clock})")
         for c in cases:
             print(f"  {c['case']}")
             print(f"    eval (contacts, G, J, Kc, K, eq.3 errors)  {c['eval_us_median']:7.1f} / {c['eval_us_best']:7.1f} us")
