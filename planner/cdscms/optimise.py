@@ -283,7 +283,20 @@ class CdsCmsOptimiser:
         return res.x if res.fun <= fun(x0) else x0
 
     def next(self) -> Step | None:
-        """Optimise, stabilise and check one step; None when the run stops (see stop_reason)."""
+        """Optimise, stabilise and check one step; None when the run stops (see stop_reason).
+        A numerical failure inside a step (a singular grasp, a solver that does not converge)
+        stops the run like a failed check: the last accepted configuration stays."""
+        try:
+            return self._next()
+        except (GraspInputError, np.linalg.LinAlgError, RuntimeError) as exc:
+            run = self.run_state
+            if not run.steps:
+                raise
+            run.stop_reason = f"numerical failure at iteration {run.steps[-1].iteration + 1}: {exc}"
+            run.rejected = {"iteration": run.steps[-1].iteration + 1, "failed": ["numerical"], "error": str(exc)}
+            return None
+
+    def _next(self) -> Step | None:
         run = self.run_state
         if not run.steps:
             raise GraspInputError("next: call initial() first")

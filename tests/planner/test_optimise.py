@@ -118,3 +118,15 @@ def test_every_experiment_improves_within_the_checks(name):
     assert run.final.Ke < run.initial.Ke and run.final.theta1_deg < run.initial.theta1_deg
     assert all(s.stable.all() and s.in_contact.all() for s in run.steps)
     assert max(float(s.drift_m.max()) for s in run.steps) <= 0.005
+
+
+def test_numerical_failure_stops_cleanly(apple1, monkeypatch):
+    opt = apple1.optimiser(dataclasses.replace(apple1.config, iterations=3))
+    opt.initial(apple1.q0)
+
+    def boom(*a, **k):
+        raise np.linalg.LinAlgError("singular matrix")
+    monkeypatch.setattr(opt, "_solve_step", boom)
+    assert opt.next() is None
+    assert "numerical failure at iteration 1" in opt.run_state.stop_reason
+    assert len(opt.run_state.steps) == 1 and opt.next() is None
