@@ -107,14 +107,14 @@ def test_rig_vcan_setup_and_check():
 
 
 @pytest.mark.rig
-def test_rig_safe_stop_sends_zero_torque_then_servo_off():
+def test_rig_safe_stop_sends_zero_torque_then_servo_off(can_interface):
     import can
 
     from allegro_protocol.pycan import from_can_message
 
-    bus = can.Bus(interface="socketcan", channel="vcan0", receive_own_messages=False)
+    bus = can.Bus(interface="socketcan", channel=can_interface, receive_own_messages=False)
     try:
-        r = subprocess.run([sys.executable, "-m", "allegro_tools.deploy.safe_stop", "--interface", "vcan0", "--device", "2"],
+        r = subprocess.run([sys.executable, "-m", "allegro_tools.deploy.safe_stop", "--interface", can_interface, "--device", "2"],
                            capture_output=True, text=True, timeout=WAIT_S)
         assert r.returncode == 0, r.stderr
         frames = []

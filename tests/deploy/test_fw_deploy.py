@@ -1,0 +1,184 @@
+"""allegro-fw's deployment features: network mode needs authentication, signed setpoints in the rig
+(a forged, a replayed and a correct one), and `--check-rt`.
+
+They exercise the firmware binary, so each one skips (naming what is missing) while allegro-fw does
+not have the feature yet: [auth] in its configuration, `--check-rt` among its flags (integration
+notes: /work/notes/auth_integration.md). The rig test reuses the scripted hand and LCM link of
+tests/firmware/test_fw_rig.py.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from allegro_tools.deploy import auth
+
+REPO = Path(__file__).resolve().parents[2]
+FW = Path(os.environ.get("ALLEGRO_FW_BIN", REPO / "build" / "firmware" / "allegro-fw"))
+MODEL = REPO / "firmware" / "config" / "allegro_v4_right.model.toml"
+KEY = bytes(range(32))  # the public test key of protocol/vectors/auth.json
+SETPOINT_CHANNEL_SIGNED = auth.SIGNED_SETPOINT_CHANNEL
+
+
+def need_fw() -> None:
+    if not FW.is_file():
+        pytest.skip(f"{FW} not built (make build)")
+
+
+def fw_help() -> str:
+    need_fw()
+    return subprocess.run([str(FW), "--help"], capture_output=True, text=True, timeout=60).stdout
+
+
+def write_key_file(tmp_path: Path) -> Path:
+    path = tmp_path / "setpoint-keys"
+    path.write_text(auth.format_key_line(1, KEY) + "\n")
+    path.chmod(0o640)
+    return path
+
+
+def minimal_config(tmp_path: Path, extra: str) -> Path:
+    path = tmp_path / "fw.toml"
+    path.write_text(f'format = "allegro-fw-config/1"\n[hand]\nmodel_file = "{MODEL}"\n{extra}')
+    return path
+
+
+def check_config(config: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([str(FW), "--check-config", "--config", str(config)], capture_output=True, text=True, timeout=60)
+
+
+def need_auth_support(tmp_path: Path) -> None:
+    need_fw()
+    keys = write_key_file(tmp_path)
+    r = check_config(minimal_config(tmp_path, f'[auth]\nrequired = true\nkey_file = "{keys}"\n'))
+    if r.returncode != 0:
+        pytest.skip(f"allegro-fw does not take an [auth] table yet: {r.stderr.strip()[:200]}")
+
+
+def test_network_lcm_url_without_auth_is_refused(tmp_path):
+    need_auth_support(tmp_path)
+    r = check_config(minimal_config(tmp_path, '[lcm]\nurl = "udpm://239.255.76.67:7667?ttl=1"\n'))
+    assert r.returncode == 2, r.stderr
+    assert "auth" in r.stderr
+    keys = write_key_file(tmp_path)
+    ok = check_config(minimal_config(tmp_path, f'[lcm]\nurl = "udpm://239.255.76.67:7667?ttl=1"\n'
+                                               f'[auth]\nrequired = true\nkey_file = "{keys}"\n'))
+    assert ok.returncode == 0, ok.stderr
+
+
+def test_world_readable_key_file_is_refused(tmp_path):
+    need_auth_support(tmp_path)
+    keys = write_key_file(tmp_path)
+    keys.chmod(0o644)
+    r = check_config(minimal_config(tmp_path, f'[auth]\nrequired = true\nkey_file = "{keys}"\n'))
+    assert r.returncode == 2 and "setpoint-keys" in r.stderr
+
+
+def test_check_rt_reports_every_check_as_json():
+    if "--check-rt" not in fw_help():
+        pytest.skip("allegro-fw has no --check-rt yet (firmware/src/rt_check.h is ready)")
+    r = subprocess.run([str(FW), "--check-rt", "--json", "--can", "nosuchcan0"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1, r.stderr  # no such CAN interface here: a failure
+    report = json.loads(r.stdout)
+    checks = {f["check"]: f for f in report["findings"]}
+    assert report["ok"] is False
+    assert {"kernel", "sched_fifo", "memlock", "cpu", "can"} <= set(checks)
+    assert checks["can"]["status"] == "fail" and "peak_usb" in checks["can"]["fix"]
+
+
+@pytest.mark.rig
+def test_rig_check_rt_on_the_rig_interface(can_interface):
+    if "--check-rt" not in fw_help():
+        pytest.skip("allegro-fw has no --check-rt yet")
+    r = subprocess.run([str(FW), "--check-rt", "--json", "--can", can_interface], capture_output=True, text=True, timeout=240)
+    checks = {f["check"]: f for f in json.loads(r.stdout)["findings"]}
+    assert checks["can"]["status"] == "ok", checks["can"]
+    assert "vcan" in checks["can"]["detail"]
+
+
+def _fw_rig_module():
+    spec = importlib.util.spec_from_file_location("_fw_rig_helpers", REPO / "tests" / "firmware" / "test_fw_rig.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def signed_setpoint_bytes(rig, signer: auth.Signer, q_d, sequence: int) -> tuple[bytes, auth.SignedMessage]:
+    from allegro_lcm import lcmt_allegro_setpoint
+
+    m = lcmt_allegro_setpoint()
+    m.utime = time.time_ns() // 1000
+    m.sequence = sequence
+    m.sender = "test_fw_deploy"
+    m.num_joints = 16
+    m.q_d_rad = list(q_d)
+    m.stiffness_mode = lcmt_allegro_setpoint.STIFFNESS_PER_JOINT
+    m.k_q_nm_per_rad = [2.0] * 16
+    m.alpha_nm_per_rad = 0.0
+    m.gamma = [0.0] * 16
+    m.has_k_d = False
+    m.k_d_nm_s_per_rad = [0.0] * 16
+    m.interpolation_cycles = 1
+    signed = signer.sign(m.encode())
+    return signed.to_lcm().encode(), signed
+
+
+@pytest.mark.rig
+def test_rig_forged_replayed_unsigned_and_correct_setpoints(can_interface, lcm_url, tmp_path):
+    need_auth_support(tmp_path)
+    fwr = _fw_rig_module()
+    keys = write_key_file(tmp_path)
+    config = fwr.write_config(tmp_path, auth__required="true", auth__key_file=f'"{keys}"',
+                              auth__window_ms="60000")  # the guest's clock is the sender's, but slow
+    hand = fwr.ScriptedHand(can_interface)
+    hand.start()
+    link = fwr.FwLink(lcm_url)
+    fw = fwr.Firmware(can_interface, lcm_url, config, "--arm")
+    try:
+        status = link.wait_status(lambda s: s.state == fwr.STATE["armed"], "armed")
+        accepted, rejected = status.setpoints_accepted, status.setpoints_rejected
+
+        # unsigned: rejected and counted
+        link.setpoint(fwr.Q_RAD)
+        status = link.wait_status(lambda s: s.setpoints_rejected > rejected, "the plain setpoint rejected")
+        assert "unauthenticated" in status.last_reject_reason and status.setpoints_accepted == accepted
+        rejected = status.setpoints_rejected
+
+        # correct: accepted, the firmware tracks it
+        signer = auth.Signer(1, KEY)
+        data, genuine = signed_setpoint_bytes(link, signer, fwr.Q_RAD, sequence=1)
+        link.lc.publish(SETPOINT_CHANNEL_SIGNED, data)
+        status = link.wait_status(lambda s: s.setpoints_accepted > accepted, "the signed setpoint accepted")
+        assert status.state == fwr.STATE["tracking"] and status.setpoints_rejected == rejected
+        accepted = status.setpoints_accepted
+
+        # replayed: the same bytes again
+        link.lc.publish(SETPOINT_CHANNEL_SIGNED, data)
+        status = link.wait_status(lambda s: s.setpoints_rejected > rejected, "the replay rejected")
+        assert "replayed" in status.last_reject_reason and status.setpoints_accepted == accepted
+        rejected = status.setpoints_rejected
+
+        # forged: a fresh sequence, MAC not from the key
+        _, next_msg = signed_setpoint_bytes(link, signer, fwr.Q_RAD, sequence=2)
+        forged = auth.SignedMessage(next_msg.version, next_msg.key_id, next_msg.sequence, next_msg.utime_us,
+                                    next_msg.payload, bytes([next_msg.mac[0] ^ 1]) + next_msg.mac[1:])
+        link.lc.publish(SETPOINT_CHANNEL_SIGNED, forged.to_lcm().encode())
+        status = link.wait_status(lambda s: s.setpoints_rejected > rejected, "the forged setpoint rejected")
+        assert "bad_mac" in status.last_reject_reason and status.setpoints_accepted == accepted
+
+        # and the genuine sender is not locked out by the forgery
+        link.lc.publish(SETPOINT_CHANNEL_SIGNED, next_msg.to_lcm().encode())
+        link.wait_status(lambda s: s.setpoints_accepted > accepted, "the next genuine setpoint accepted")
+    finally:
+        code = fw.stop()
+        print("allegro-fw log:\n" + "".join(fw.log))
+        link.close()
+        hand.close()
+    assert code == 0
