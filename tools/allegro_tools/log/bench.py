@@ -27,7 +27,10 @@ import subprocess
 import sys
 import tempfile
 import time
+import traceback
 from pathlib import Path
+
+import numpy as np
 
 URL = "udpm://239.255.76.67:7667?ttl=0"
 PAYLOAD = 300
@@ -188,28 +191,44 @@ def loss_run(work: Path, rates, bursts, seconds_per_rate: float, nominal_s: floa
 
 # -- kill -9 and salvage -----------------------------------------------------------------------
 
-def salvage_run(work: Path, seconds: float = 6.0) -> dict:
+def _readable(path: Path, topic: str) -> int:
+    from . import mcap_scan
+    if not path.exists():
+        return 0
+    scan = mcap_scan.Scan(path=path, size=0)
+    return sum(len(b.log_time_ns) for _c, b in mcap_scan.iter_blocks(path, [topic], scan))
+
+
+def salvage_run(work: Path, seconds: float = 6.0, timeout_s: float = 300.0) -> dict:
+    """Kill -9 the recorder `seconds` after the nominal traffic reached its file; recover."""
     from .load import load_run
     from .recover import recover
     path = work / "killed.mcap"
     rec = subprocess.Popen([sys.executable, "-m", "allegro_tools.log.cli", "record", "-q", "--lcm-url", URL,
                             "-o", str(path), "-e", "kill9"], stdout=subprocess.DEVNULL)
-    time.sleep(2.0)
     pub = subprocess.Popen([sys.executable, "-c",
                             "from allegro_tools.log.bench import publish_phases; "
-                            f"publish_phases([], [], 0, {seconds + 5})"], stdout=subprocess.DEVNULL)
-    time.sleep(1.0 + seconds)
+                            f"publish_phases([], [], 0, {timeout_s})"], stdout=subprocess.DEVNULL)
+    t_end = time.monotonic() + timeout_s
+    while _readable(path, "ALLEGRO_STATE") == 0 and time.monotonic() < t_end:
+        time.sleep(0.2)  # progress wait: the first flushed hand state is on disk
+    time.sleep(seconds)
     t_kill_ns = time.time_ns()
     rec.kill()
     rec.wait()
+    pub.kill()
     pub.wait()
     res = recover(path)
-    st = load_run(res["output"], topics=["ALLEGRO_STATE"], fields=["sequence"])["ALLEGRO_STATE"]
-    last_ns = int(st.log_time_ns[-1]) if len(st) else 0
+    run = load_run(res["output"], topics=["ALLEGRO_STATE"], fields=["sequence"])
+    if "ALLEGRO_STATE" not in run:
+        return {"recovered_messages": res["messages"], "recovered_state_messages": 0,
+                "state_sequence_contiguous": False, "lost_tail_s": None, "problems": res["problems"]}
+    st = run["ALLEGRO_STATE"]
+    seq = st["sequence"]
     return {"killed_file_bytes": res["input_bytes"], "recovered_messages": res["messages"],
             "recovered_state_messages": len(st),
-            "state_sequence_contiguous": bool(len(st) and (st["sequence"] == st["sequence"][0] + range(len(st))).all()),
-            "lost_tail_s": round((t_kill_ns - last_ns) / 1e9, 3), "problems": res["problems"]}
+            "state_sequence_contiguous": bool((seq == seq[0] + np.arange(len(seq))).all()),
+            "lost_tail_s": round((t_kill_ns - int(st.log_time_ns[-1])) / 1e9, 3), "problems": res["problems"]}
 
 
 # -- replay timing -----------------------------------------------------------------------------
@@ -217,7 +236,6 @@ def salvage_run(work: Path, seconds: float = 6.0) -> dict:
 def replay_timing_run(work: Path, seconds: float = 5.0, speed: float = 1.0) -> dict:
     """Replay a 333 Hz recording over udpm; how far each arrival is from its recorded schedule."""
     import lcm
-    import numpy as np
 
     from .load import load_run
     path = work / "replay_src.mcap"
@@ -331,6 +349,7 @@ def main(argv=None) -> int:
     rates, bursts = (QUICK_RATES, QUICK_BURSTS) if a.quick else (RATES, BURSTS)
     minutes = a.long_run_minutes or (10.0 if a.quick else 60.0)
     out: dict = {}
+    failed: list[str] = []
     in_rig = bool(os.environ.get("ALLEGRO_RIG"))
     with tempfile.TemporaryDirectory(prefix="allegro-log-bench-") as d:
         work = Path(d)
@@ -338,18 +357,21 @@ def main(argv=None) -> int:
             if not in_rig:
                 print("allegro-log bench: loss and salvage need udpm in a private network namespace; "
                       "run under `allegro-rig --netns --` (skipped)", file=sys.stderr)
-        if "loss" not in a.skip and in_rig:
-            out["loss"] = loss_run(work, rates, bursts, a.seconds_per_rate, nominal_s=10.0,
-                                   side_by_side=a.side_by_side)
-        if "salvage" not in a.skip and in_rig:
-            out["salvage"] = salvage_run(work)
-        if "replay" not in a.skip and in_rig:
-            out["replay"] = replay_timing_run(work)
-        if "report" not in a.skip:
-            out["report"] = report_run(work, minutes)
+        parts = {"loss": lambda: loss_run(work, rates, bursts, a.seconds_per_rate, nominal_s=10.0,
+                                          side_by_side=a.side_by_side),
+                 "salvage": lambda: salvage_run(work), "replay": lambda: replay_timing_run(work),
+                 "report": lambda: report_run(work, minutes)}
+        for name, run_part in parts.items():
+            if name in a.skip or (name != "report" and not in_rig):
+                continue
+            try:
+                out[name] = run_part()
+            except Exception:  # one broken part must not hide the others' numbers
+                traceback.print_exc()
+                failed.append(name)
     if a.json:
         print(json.dumps(out, indent=2))
-        return 0
+        return 1 if failed else 0
     if "loss" in out:
         print(f"{'phase':<24} {'sent':>8} {'allegro-log':>12} {'lcm-logger':>11}   (received / sent, "
               f"{out['loss']['mode']})")
@@ -373,7 +395,9 @@ def main(argv=None) -> int:
         r = out["report"]
         print(f"report on {r['minutes']:.0f} min of data ({r['messages']} messages, {r['file_bytes'] / 1e6:.0f} MB): "
               f"{r['report_seconds']} s")
-    return 0
+    for name in failed:
+        print(f"{name}: FAILED (see stderr)")
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

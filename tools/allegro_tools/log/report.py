@@ -30,7 +30,7 @@ TRUTH_FIELDS = ["sequence", "object_distance_m", "dropped", "num_contacts", "con
 PAPER_COLUMNS = [("theta1_deg", "theta1 [deg]"), ("theta2_deg", "theta2 [deg]"), ("beta", "beta"),
                  ("alpha_nm_per_rad", "alpha [Nm/rad]"), ("pcr", "PCR")]
 FINGERS = ("index", "middle", "ring", "thumb")
-MAX_PLOT_POINTS = 4000   # per line: a screen cannot show more, and it keeps an hour's plot fast
+MAX_PLOT_POINTS = 2000   # per line: about the width of the plot in pixels; keeps an hour's plots fast
 STATUS_FAULT_STATE = 5
 
 
@@ -128,7 +128,8 @@ def _plots(out: Path, run, state, steps, status, truth, tim) -> list[tuple[str, 
     made = []
 
     def save(fig, name, title):
-        fig.tight_layout()
+        # fixed margins: tight_layout costs seconds on the 4x4 grids and changes nothing here
+        fig.subplots_adjust(left=0.08, right=0.98, bottom=0.08, top=0.93, wspace=0.3, hspace=0.35)
         fig.savefig(out / name, dpi=90)
         plt.close(fig)
         made.append((name, title))
