@@ -165,9 +165,11 @@ class CdsCmsOptimiser:
         lam_p = particular_forces(st.G, self.w)
         y0 = self._y_warm if (warm and self._y_warm is not None and self._y_warm.shape == (E.shape[1],)) else None
         try:
-            sol = optimise_forces(E, lam_p, st.normals, self.cfg.pcr_params, y0=y0, rtol=1e-12)
+            sol = optimise_forces(E, lam_p, st.normals, self.cfg.pcr_params, y0=y0)
         except RuntimeError:
             sol = optimise_forces(E, lam_p, st.normals, self.cfg.pcr_params)
+        if warm:
+            self._y_warm = sol.y          # neighbouring evaluations start from this optimum
         return sol
 
     def _fast_value(self, q, phi, alpha) -> float:
