@@ -70,6 +70,17 @@ def state_problem(state: HandState, status: FwStatus | None, tracking: bool) -> 
     return None
 
 
+# The firmware's reason text for RejectReason::kStaleSequence (firmware/src/setpoint_validation.cc).
+STALE_SEQUENCE_REASON = "stale or repeated sequence"
+
+
+def rejection_is_benign(reason: str) -> bool:
+    """A re-send overtaken by a newer setpoint (UDP multicast may reorder datagrams sent from
+    different CPUs) is dropped by the firmware as stale; the newer one is in force, so this is
+    not an error. Any other rejection means a setpoint the firmware refused to follow."""
+    return reason == STALE_SEQUENCE_REASON
+
+
 def step_report_message(experiment: str, step: PlanStep, targets: Targets, accepted: bool,
                         stop_reason: str, utime: int):
     """lcmt_cdscms_step_report of one iteration."""
@@ -103,6 +114,7 @@ class RunResult:
     stop_reason: str = ""
     settle_timeouts: int = 0
     watchdog_holds: int = 0                        # times the firmware fell back to hold
+    stale_rejects: int = 0                         # re-sends the firmware dropped as overtaken
     q_measured_initial: np.ndarray | None = None
 
 
@@ -137,7 +149,10 @@ class Executor:
             self._last_state, self._cycle = st, st.sequence
         st = self.link.status
         if st is not None and self._rejects_before is not None and st.setpoints_rejected > self._rejects_before:
-            raise ExecutionError(f"allegro-fw rejected a setpoint: {st.last_reject_reason}")
+            if not rejection_is_benign(st.last_reject_reason):
+                raise ExecutionError(f"allegro-fw rejected a setpoint: {st.last_reject_reason}")
+            self.result.stale_rejects += st.setpoints_rejected - self._rejects_before
+            self._rejects_before = st.setpoints_rejected
         if self._wp is not None and self.clock() - self._last_send >= self.cfg.resend_period_s:
             self._send()
         return states

@@ -88,7 +88,7 @@ def _cmd_execute(args) -> int:
     try:
         res = ex.run()
         log(f"done: {res.stop_reason}; {len(res.steps) - 1} accepted steps, {res.settle_timeouts} settle timeouts, "
-            f"{res.watchdog_holds} watchdog holds")
+            f"{res.watchdog_holds} watchdog holds, {res.stale_rejects} overtaken re-sends")
     except KeyboardInterrupt:
         log("interrupted: leaving the hand holding")
         rc = EXIT_INTERRUPTED
@@ -107,7 +107,7 @@ def _cmd_execute(args) -> int:
     if args.json:
         r = ex.result
         json.dump({"experiment": name, "exit": rc, "stop_reason": r.stop_reason, "settle_timeouts": r.settle_timeouts,
-                   "watchdog_holds": r.watchdog_holds,
+                   "watchdog_holds": r.watchdog_holds, "stale_rejects": r.stale_rejects,
                    "steps": [{"iteration": s.iteration, "theta1_deg": s.theta1_deg, "theta2_deg": s.theta2_deg,
                               "beta": s.beta, "alpha_nm_per_rad": s.alpha_nm_per_rad,
                               "alpha_commanded_nm_per_rad": s.alpha_commanded_nm_per_rad, "pcr": s.pcr,

@@ -31,6 +31,7 @@ class FakeFirmware:
         self.released_at = None
         self.rejected = 0
         self.reject_next = False
+        self.reject_reason = "q_d out of range"
         self.fault_at = None
         self.watchdog = watchdog_cycles
         self.last_setpoint_cycle = None
@@ -58,7 +59,7 @@ class FakeFirmware:
             out.append(HandState(self.seq, self.state, self.q.copy(), qdot, self.q_ref.copy(), -1))
         self.status = FwStatus(self.state, 4 if self.state == STATE_FAULT else 0,
                                "encoder timeout" if self.state == STATE_FAULT else "", self.rejected,
-                               "q_d out of range" if self.rejected else "", 0)
+                               self.reject_reason if self.rejected else "", 0)
         return out
 
     def send_setpoint(self, q, alpha, gamma, cycles):
@@ -208,6 +209,21 @@ def test_rejected_setpoint_stops_the_run():
     fw.reject_next = True
     with pytest.raises(ExecutionError, match="rejected a setpoint: q_d out of range"):
         run(fw, ScriptedSource([plan_step(0, q_path(1)[0])]))
+
+
+def test_stale_rejections_of_overtaken_resends_are_counted_not_fatal():
+    class Reordering(FakeFirmware):
+        # every 10th setpoint arrives after a newer one and is dropped as stale
+        def send_setpoint(self, q, alpha, gamma, cycles):
+            self.n = getattr(self, "n", 0) + 1
+            if self.n % 10 == 0:
+                self.rejected += 1
+                return 0
+            return super().send_setpoint(q, alpha, gamma, cycles)
+    fw = Reordering(np.zeros(N), cycles_per_poll=1)
+    fw.reject_reason = "stale or repeated sequence"
+    _, res = run(fw, ScriptedSource(plan_step(i, q) for i, q in enumerate(q_path(3))))
+    assert len(res.steps) == 3 and res.stale_rejects == fw.rejected > 0
 
 
 def test_no_firmware_times_out_with_a_hint():

@@ -83,7 +83,7 @@ def test_firmware_config_takes_the_experiment_gravity():
 
 
 def test_commands_wire_the_components_together(tmp_path):
-    args = argparse.Namespace(record_can=False, truth_period_ms=30, seed=0, max_iterations=3)
+    args = argparse.Namespace(record_can=False, truth_period_ms=30, seed=0, max_iterations=3, final_hold_cycles=50)
     fw = Path("/x/allegro-fw")
     exp = demo.experiment_setup("apple1")
     cmds = demo.commands(tmp_path, tmp_path / "a.mcap", exp, "vcan0", fw, tmp_path / "fw.toml", args)
@@ -101,6 +101,7 @@ def test_commands_wire_the_components_together(tmp_path):
     ex = cmds["execute"]
     assert ex[ex.index("execute") + 1] == str(exp.path) and "--release-object" in ex
     assert ex[ex.index("--max-iterations") + 1] == "3"
+    assert ex[ex.index("--final-hold-cycles") + 1] == "50"
 
 
 def test_outside_the_rig_it_says_how_to_run(monkeypatch, capsys):

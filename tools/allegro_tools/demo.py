@@ -169,7 +169,9 @@ def commands(run_dir: Path, recording: Path, exp: ExperimentSetup, can: str, fw:
         "--truth-period-ms", str(args.truth_period_ms), "--seed", str(args.seed)]
     firmware = [str(fw), "--can", can, "--config", str(fw_config)]
     execute = find_tool("cdscms", "cdscms.cli") + [
-        "execute", str(exp.path), "--release-object", "--connect-timeout-s", "600"]
+        "execute", str(exp.path), "--release-object", "--connect-timeout-s", "600",
+        # counted in hand cycles; in the emulated guest a cycle takes ~0.1-0.3 s of wall time
+        "--settle-timeout-cycles", "200", "--final-hold-cycles", str(args.final_hold_cycles)]
     if args.max_iterations is not None:
         execute += ["--max-iterations", str(args.max_iterations)]
     return {"recorder": rec, "sim": sim, "firmware": firmware, "execute": execute}
@@ -266,6 +268,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="ground-truth period of the simulated hand [ms of hand time] (default 30: the dropped "
                         "flag is latched, so nothing is missed, and the slow guest decodes 10x fewer messages)")
     p.add_argument("--seed", type=int, default=0, help="simulator seed (default 0)")
+    p.add_argument("--final-hold-cycles", type=int, default=100,
+                   help="control cycles the final grasp is held before the verdict (default 100: 0.3 s of hand time)")
     p.add_argument("--run-dir", type=Path, default=None, help="folder for the recording and the component logs "
                                                                "(default logs/demo-<UTC time>/)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object on stdout")
