@@ -124,7 +124,9 @@ CycleOutput Step(const ControllerConfig& c, ControllerState& s, const CycleInput
     s.consecutive_missed = 0;
   } else {
     ++s.missed_cycles;
-    ++s.consecutive_missed;
+    // the encoder watchdog starts with the stream: before every finger has reported once there
+    // is nothing to lose, and arming is refused until then
+    if (in.all_fingers_seen) ++s.consecutive_missed;
   }
   s.consecutive_tx_failures = in.tx_failed ? s.consecutive_tx_failures + 1 : 0;
   if (s.state != FwState::kShutdown) {

@@ -29,7 +29,7 @@ struct ControllerConfig {
   JointVector hold_k_q_nm_per_rad{JointVector::Constant(0.5)};  ///< stiffness while armed / hold
   JointVector hold_k_d_nm_s_per_rad{JointVector::Constant(0.03)};
   std::int64_t setpoint_timeout_ns{50'000'000};  ///< tracking without a fresh setpoint -> hold
-  int encoder_timeout_cycles{10};   ///< consecutive incomplete cycles -> encoder fault
+  int encoder_timeout_cycles{10};   ///< consecutive incomplete cycles (once streaming) -> encoder fault
   int tx_failure_cycles{10};        ///< consecutive cycles whose torque frames failed -> fault
   double joint_limit_fault_margin_rad{0.35};  ///< measured angle this far outside a limit -> fault
 };

@@ -196,6 +196,22 @@ TEST_F(ControllerTest, EncoderTimeoutLatchesAndOnlyClearFaultClears) {
   EXPECT_EQ(state_.state, FwState::kArmed);
 }
 
+TEST_F(ControllerTest, EncoderWatchdogStartsWithTheStream) {
+  // the hand has not streamed yet (start-up): deadline cycles are counted but do not fault
+  for (int k = 0; k < 3 * config_.encoder_timeout_cycles; ++k) {
+    CycleInput in;
+    now_ns_ += kPeriodNs;
+    in.now_mono_ns = now_ns_;
+    Step(config_, state_, in);
+  }
+  EXPECT_EQ(state_.state, FwState::kIdle);
+  EXPECT_EQ(state_.missed_cycles, 3 * config_.encoder_timeout_cycles);
+  // once streaming, a dropout faults even while idle
+  Cycle();
+  for (int k = 0; k < config_.encoder_timeout_cycles; ++k) Cycle(Command::kNone, nullptr, 0);
+  EXPECT_EQ(state_.state, FwState::kFault);
+}
+
 TEST_F(ControllerTest, IncompleteCyclesInterleavedWithCompleteOnesDoNotFault) {
   Arm();
   for (int k = 0; k < 100; ++k) Cycle(Command::kNone, nullptr, k % 2 ? kAllFingersMask : 0b1011);
