@@ -47,6 +47,7 @@ class ExecuteConfig:
     connect_timeout_s: float = 10.0      # wall time to wait for allegro-fw's first state
     arm_timeout_cycles: int = 333        # control cycles to wait for armed after COMMAND_ARM
     release_object: bool = False         # simulated hand: release the start-up hold after iteration 0
+    release_after_cycles: int = 150      # ... this long after the initial grasp settled (the squeeze builds up)
     final_hold_cycles: int = 333         # keep the final grasp this long before the final report
     max_iterations: int | None = None    # stop after this many accepted steps (reduced runs)
 
@@ -256,6 +257,7 @@ class Executor:
         step = self._compute(self.source.initial, q_meas)
         self._move(q_meas, step.alpha_commanded_nm_per_rad, step)
         if cfg.release_object:
+            self._wait_cycles(cfg.release_after_cycles)
             self.link.release_sim_object()
             self.log("simulated object released")
             self._settle(step.q_r_rad)

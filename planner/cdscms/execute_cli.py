@@ -45,12 +45,19 @@ def add_command(sub) -> None:
                    help="simulated hand only: once the stabilised initial grasp has settled, end allegro-sim's "
                         "start-up hold of the object (ALLEGRO_SIM_CONTROL), so that from then on only the "
                         "fingers hold it")
+    e.add_argument("--release-after-cycles", type=int, default=150, metavar="N",
+                   help="with --release-object: control cycles between the settled initial grasp and the release "
+                        "(default 150: the squeeze must have built up on the hand, not only in the firmware)")
     e.add_argument("--connect-timeout-s", type=float, default=10.0, metavar="S",
                    help="wall time to wait for allegro-fw's first state and status (default 10; the emulated "
                         "rig needs more while the other programs start)")
     e.add_argument("--settle-timeout-cycles", type=int, default=333, metavar="N",
                    help="control cycles (3 ms) to wait for the hand to settle after a step before going on "
                         "with a warning (default 333 = 1 s of hand time)")
+    e.add_argument("--settle-min-cycles", type=int, default=30, metavar="N",
+                   help="never call the hand settled sooner than N cycles after a command (default 30): torques "
+                        "reach the hand later than its positions reach the planner, and a hand that has not "
+                        "started to move yet looks still")
     e.add_argument("--final-hold-cycles", type=int, default=333, metavar="N",
                    help="control cycles to keep the final grasp before the final report (default 333)")
     e.add_argument("--sender", default=None, help="sender name in the setpoints (default 'cdscms execute EXPERIMENT')")
@@ -66,8 +73,10 @@ def _cmd_execute(args) -> int:
     log = lambda msg: print(f"cdscms execute: {msg}", file=sys.stderr, flush=True)  # noqa: E731
     try:
         name, source = _load_source(args.experiment)
-        cfg = ExecuteConfig(settle=SettleConfig(timeout_cycles=args.settle_timeout_cycles),
+        cfg = ExecuteConfig(settle=SettleConfig(timeout_cycles=args.settle_timeout_cycles,
+                                                min_cycles=args.settle_min_cycles),
                             connect_timeout_s=args.connect_timeout_s, release_object=args.release_object,
+                            release_after_cycles=args.release_after_cycles,
                             final_hold_cycles=args.final_hold_cycles, max_iterations=args.max_iterations)
     except (GraspInputError, OSError) as exc:
         print(f"cdscms execute: {args.experiment}: {exc}", file=sys.stderr)

@@ -3,8 +3,8 @@
 time: in the vcan rig the simulated hand runs in lockstep, slower than real time, and a timeout
 in seconds would mean a different thing on every machine.
 
-Settled = the firmware's active reference has reached the commanded target (its ramp is over)
-and, over the last `window_cycles` cycles, no joint moved faster than `qdot_tol_rad_per_s` and no
+Settled = at least `min_cycles` after the command, the firmware's active reference has reached
+the commanded target (its ramp is over) and, over the last `window_cycles` cycles, no joint moved faster than `qdot_tol_rad_per_s` and no
 joint's angle spread more than `q_band_rad`. A hand that has not settled after `timeout_cycles`
 is reported as timed out (the caller decides; a finger pushing against the object keeps a small
 steady error, so settling is about motion, not about reaching q_r)."""
@@ -31,9 +31,13 @@ class SettleConfig:
     q_band_rad: float = 2e-3            # ~0.11 deg spread over the window (~22 encoder counts)
     ref_tol_rad: float = 1e-6           # the firmware's reference equals the target (ramp done)
     timeout_cycles: int = 333           # 1 s of hand time
+    # Never settled sooner than this after the command: a hand that has not started to move yet
+    # is still too. Torques reach the hand a few cycles after they are computed (bus latency; in
+    # the emulated rig's lockstep, queued torque frames), while positions report at once.
+    min_cycles: int = 30
 
     def __post_init__(self):
-        for name in ("window_cycles", "timeout_cycles"):
+        for name in ("window_cycles", "timeout_cycles", "min_cycles"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise GraspInputError(f"settle.{name}: must be an integer >= 1, got {v!r}")
@@ -41,8 +45,8 @@ class SettleConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise GraspInputError(f"settle.{name}: must be a finite number > 0, got {v!r}")
-        if self.timeout_cycles < self.window_cycles:
-            raise GraspInputError("settle.timeout_cycles: must be >= window_cycles")
+        if self.timeout_cycles < max(self.window_cycles, self.min_cycles):
+            raise GraspInputError("settle.timeout_cycles: must be >= window_cycles and min_cycles")
 
 
 class SettleDetector:
@@ -83,7 +87,7 @@ class SettleDetector:
             self._still += 1
         else:
             self._still = 0
-        if self._still >= c.window_cycles:
+        if self._still >= c.window_cycles and self.cycles >= c.min_cycles:
             spread = float(np.max(self._q.max(axis=0) - self._q.min(axis=0)))
             if spread <= c.q_band_rad:
                 self.status = Settle.SETTLED

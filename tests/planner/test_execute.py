@@ -119,7 +119,7 @@ class ScriptedSource:
         return self.steps.pop(0)
 
 
-FAST = ExecuteConfig(settle=SettleConfig(window_cycles=10, timeout_cycles=400), final_hold_cycles=20,
+FAST = ExecuteConfig(settle=SettleConfig(window_cycles=10, timeout_cycles=400, min_cycles=10), final_hold_cycles=20,
                      resend_period_s=0.0)
 
 
@@ -178,9 +178,20 @@ def test_resends_finish_the_ramp_on_time_instead_of_restarting_it():
 
 def test_release_after_the_initial_grasp_has_settled():
     fw = FakeFirmware(np.zeros(N))
-    cfg = ExecuteConfig(settle=FAST.settle, final_hold_cycles=5, resend_period_s=0.0, release_object=True)
+    cfg = ExecuteConfig(settle=FAST.settle, final_hold_cycles=5, resend_period_s=0.0, release_object=True,
+                        release_after_cycles=60)
+    fw.release_seq = None
+    orig = fw.release_sim_object
+
+    def release():
+        fw.release_seq = fw.seq
+        orig()
+    fw.release_sim_object = release
     run(fw, ScriptedSource(plan_step(i, q) for i, q in enumerate(q_path(2))), cfg)
     assert fw.released_at == 0       # before the iteration-0 report
+    # not before the settle wait plus release_after_cycles past the initial grasp's last waypoint
+    reached = min(sp[3] for sp in fw.setpoints if np.array_equal(sp[0], q_path(2)[0]))
+    assert fw.release_seq - reached >= cfg.settle.min_cycles + cfg.release_after_cycles
 
 
 def test_max_iterations_reduces_the_run():

@@ -70,7 +70,7 @@ def test_oscillation_is_not_settled():
 
 
 def test_timeout_counts_cycles_from_sequence_numbers_including_gaps():
-    det = SettleDetector(np.zeros(N), SettleConfig(window_cycles=5, timeout_cycles=50))
+    det = SettleDetector(np.zeros(N), SettleConfig(window_cycles=5, timeout_cycles=50, min_cycles=5))
     moving = np.ones(N)
     assert det.update(10, np.zeros(N), moving, np.zeros(N)) is Settle.WAITING
     # a gap of lost state messages still counts as elapsed hand time
@@ -79,7 +79,7 @@ def test_timeout_counts_cycles_from_sequence_numbers_including_gaps():
 
 
 def test_repeated_and_old_samples_are_ignored():
-    cfg = SettleConfig(window_cycles=3, timeout_cycles=10)
+    cfg = SettleConfig(window_cycles=3, timeout_cycles=10, min_cycles=1)
     det = SettleDetector(np.zeros(N), cfg)
     z = np.zeros(N)
     for seq in (5, 5, 5, 4, 3):
@@ -89,7 +89,7 @@ def test_repeated_and_old_samples_are_ignored():
 
 
 def test_nan_sample_resets_the_still_window():
-    cfg = SettleConfig(window_cycles=3, timeout_cycles=100)
+    cfg = SettleConfig(window_cycles=3, timeout_cycles=100, min_cycles=1)
     det = SettleDetector(np.zeros(N), cfg)
     z = np.zeros(N)
     det.update(1, z, z, z)
@@ -101,6 +101,16 @@ def test_nan_sample_resets_the_still_window():
     assert det.update(6, z, z, z) is Settle.SETTLED
 
 
+def test_a_hand_that_has_not_started_to_move_is_not_settled():
+    # torques arrive late (bus / lockstep queue): for a while the hand is still at the old pose
+    cfg = SettleConfig(window_cycles=5, timeout_cycles=200, min_cycles=40)
+    det = SettleDetector(np.zeros(N), cfg)
+    z = np.zeros(N)
+    for seq in range(39):
+        assert det.update(seq, z, z, z) is Settle.WAITING
+    assert det.update(40, z, z, z) is Settle.SETTLED
+
+
 def test_wrong_joint_count_is_an_error():
     det = SettleDetector(np.zeros(N))
     with pytest.raises(GraspInputError, match="16 joints"):
@@ -109,7 +119,7 @@ def test_wrong_joint_count_is_an_error():
 
 @pytest.mark.parametrize("kwargs", [dict(window_cycles=0), dict(timeout_cycles=5, window_cycles=10),
                                     dict(qdot_tol_rad_per_s=float("nan")), dict(q_band_rad=-1.0),
-                                    dict(window_cycles=2.0)])
+                                    dict(window_cycles=2.0), dict(min_cycles=400), dict(min_cycles=-1)])
 def test_bad_config_is_rejected(kwargs):
     with pytest.raises(GraspInputError, match="settle"):
         SettleConfig(**kwargs)

@@ -171,7 +171,9 @@ def commands(run_dir: Path, recording: Path, exp: ExperimentSetup, can: str, fw:
     execute = find_tool("cdscms", "cdscms.cli") + [
         "execute", str(exp.path), "--release-object", "--connect-timeout-s", "600",
         # counted in hand cycles; in the emulated guest a cycle takes ~0.1-0.3 s of wall time
-        "--settle-timeout-cycles", "200", "--final-hold-cycles", str(args.final_hold_cycles)]
+        # torque frames can queue in the lockstep pipeline: tens of cycles between command and motion
+        "--settle-timeout-cycles", "300", "--settle-min-cycles", "80",
+        "--final-hold-cycles", str(args.final_hold_cycles)]
     if args.max_iterations is not None:
         execute += ["--max-iterations", str(args.max_iterations)]
     return {"recorder": rec, "sim": sim, "firmware": firmware, "execute": execute}
