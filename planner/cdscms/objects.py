@@ -146,7 +146,7 @@ def _radial(center, points) -> np.ndarray:
 def _radial_fast(center, points):
     v = center - points
     n = np.sqrt((v * v).sum(axis=1))
-    if not (n > 1e-12).all():
+    if not n.min() > 1e-12:
         return _radial(center, points)            # raises the descriptive error
     return v / n[:, None]
 

@@ -132,6 +132,7 @@ class GraspModel:
         colo = np.array([1, 2, 0, 2, 0, 1])
         self._G_dst = (rows[None, :] * 3 * nc + idx[:, None] + colo[None, :]).ravel()
         self._G_comp = np.array([2, 1, 2, 0, 1, 0])       # S(r) entries: -z, y, z, -x, -y, x
+        self._G_src = (3 * np.arange(nc)[:, None] + self._G_comp[None, :]).ravel()   # into r.ravel()
         self._G_sign = np.tile([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0], nc)
 
     def _fk(self, q):
@@ -176,9 +177,9 @@ class GraspModel:
         cols = z6[..., 1:4] * r6[..., 2:5]
         cols -= z6[..., 2:5] * r6[..., 1:4]
         J = np.zeros(self._J_shape)
-        J.flat[self._J_dst] = cols.flat[self._J_src]
+        J.put(self._J_dst, cols.take(self._J_src))
         G = self._G0.copy()
-        G.flat[self._G_dst] = (c - center)[:, self._G_comp].ravel() * self._G_sign
+        G.put(self._G_dst, (c - center).take(self._G_src) * self._G_sign)
         M = (J / kq) @ J.T
         M += self.Cs
         lu, piv, info = _getrf(M)
