@@ -22,9 +22,12 @@ def _load(name: str) -> dict:
 
 
 def sendable(frame: dict) -> bool:
-    """Frames a classic SocketCAN socket can put on the bus (DLC <= 8, data length = DLC)."""
+    """Frames a classic CAN bus can carry: DLC <= 8, data length = DLC, an 11-bit (or 29-bit)
+    ID. Wider IDs cannot exist on a bus (SocketCAN would read the extra bits as its flags)."""
     data = bytes.fromhex(frame["data"])
-    return frame["dlc"] <= 8 and (frame["rtr"] or len(data) == frame["dlc"])
+    max_id = 0x1FFFFFFF if frame["extended"] else 0x7FF
+    return (frame["dlc"] <= 8 and (frame["rtr"] or len(data) == frame["dlc"])
+            and int(frame["id"], 16) <= max_id)
 
 
 def cases() -> list[dict]:
