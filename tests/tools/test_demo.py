@@ -93,6 +93,7 @@ def test_commands_wire_the_components_together(tmp_path):
     assert "--can" not in cmds["recorder"]
     sim = cmds["sim"]
     assert sim[sim.index("--channel") + 1] == "vcan0" and "--lockstep" in sim
+    assert 500 <= int(sim[sim.index("--lockstep-wait-ms") + 1]) < 1000   # < the firmware deadline
     assert sim[sim.index("--object-hold-ms") + 1] == "-1"     # released by the planner, after its grasp
     assert sim[sim.index("--object") + 1] == "apple"
     g = sim.index("--gravity-palm")

@@ -137,7 +137,7 @@ model_file = "{Path(model_path).resolve()}"
 palm_rpy_rad = [0.0, 0.0, 0.0]
 gravity_world_m_per_s2 = [{g}]   # the experiment's gravity; palm frame = world frame
 [bus]
-cycle_deadline_us = 1000000       # lockstep in the emulated guest: a cycle takes tens of ms of wall time
+cycle_deadline_us = 1000000       # lockstep in the emulated guest: a cycle takes up to the sim's 0.7 s wait
 startup_reply_timeout_ms = 5000
 [watchdog]
 setpoint_timeout_ms = 2000        # cdscms execute re-sends every 20 ms; the guest can stall for longer
@@ -164,7 +164,10 @@ def commands(run_dir: Path, recording: Path, exp: ExperimentSetup, can: str, fw:
     if args.record_can:
         rec += ["--can", can]
     sim = find_tool("allegro-sim", "allegro_tools.sim.cli") + [
-        "--channel", can, "--lockstep", "--object", exp.object_name, "--object-hold-ms", "-1",
+        # lockstep waits for the firmware's torques even when the loaded guest starves it: every
+        # expired wait would leave the hand one cycle behind its commands for the rest of the run
+        "--channel", can, "--lockstep", "--lockstep-wait-ms", "700",
+        "--object", exp.object_name, "--object-hold-ms", "-1",
         "--gravity-palm", *(repr(x) for x in exp.gravity_palm_m_per_s2),
         "--truth-period-ms", str(args.truth_period_ms), "--seed", str(args.seed)]
     firmware = [str(fw), "--can", can, "--config", str(fw_config)]
