@@ -61,3 +61,9 @@ def test_cli_run_table_row(capsys):
     out = capsys.readouterr().out
     assert "init (paper)" in out and "final (measured, it 1)" in out and "theta1" in out
     assert main(["run", "nope", "--no-progress"]) == 2
+
+
+def test_cli_run_plot(capsys, tmp_path):
+    out = tmp_path / "run.png"
+    assert main(["run", "orange", "--iterations", "1", "--plot", str(out), "--no-progress"]) == 0
+    assert out.stat().st_size > 10_000 and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
