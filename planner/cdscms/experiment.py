@@ -93,7 +93,19 @@ def _parse(doc, path) -> Experiment:
     else:
         raise GraspInputError(f"object.shape: expected 'sphere' or 'cuboid', got {shape!r}")
     ini = _section(doc, "initial")
-    q0 = array("initial.q_rad", ini.get("q_rad"), (hand.nq,))
+    if "q_rad" in ini and ("pregrasp_rad" in ini or "closed_rad" in ini):
+        raise GraspInputError("initial: give q_rad (measured angles) or pregrasp_rad + closed_rad (automated), not both")
+    if "q_rad" in ini:
+        q0 = array("initial.q_rad", ini.get("q_rad"), (hand.nq,))
+    elif "pregrasp_rad" in ini and "closed_rad" in ini:
+        # automated initial grasp (method.md 5.1): close each contacting finger from the pre-grasp
+        # posture towards the closed one until its fingertip sphere touches the object
+        from .initial import close_fingers
+        q_pre = array("initial.pregrasp_rad", ini["pregrasp_rad"], (hand.nq,))
+        q_cl = array("initial.closed_rad", ini["closed_rad"], (hand.nq,))
+        q0 = close_fingers(hand, contacts, obj, q_pre, q_cl)
+    else:
+        raise GraspInputError("initial: give q_rad, or pregrasp_rad and closed_rad")
     if not hand.within_limits(q0).all():
         bad = [hand.joint_names[i] for i in np.nonzero(~hand.within_limits(q0))[0]]
         raise GraspInputError(f"initial.q_rad: outside the joint limits at {bad}")

@@ -67,3 +67,24 @@ def test_cli_run_plot(capsys, tmp_path):
     out = tmp_path / "run.png"
     assert main(["run", "orange", "--iterations", "1", "--plot", str(out), "--no-progress"]) == 0
     assert out.stat().st_size > 10_000 and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_automated_initial_grasp(tmp_path):
+    e = load_experiment("apple1")
+    flex = [1, 2, 3, 5, 6, 7, 13, 14, 15]
+    pre, closed = e.q0.copy(), e.q0.copy()
+    pre[flex] -= 0.2
+    closed[flex] += 0.2
+    src = e.path.read_text()
+    start = src.index("q_rad = [")
+    end = src.index("]", start) + 1
+    fmt = lambda v: "[" + ", ".join(repr(float(x)) for x in v) + "]"
+    p = tmp_path / "auto.toml"
+    p.write_text(src[:start] + f"pregrasp_rad = {fmt(pre)}\nclosed_rad = {fmt(closed)}" + src[end:])
+    a = load_experiment(p)
+    np.testing.assert_allclose(a.q0, e.q0, atol=2e-3)      # closing stops where the tips touch
+    s = a.optimiser().initial(a.q0)
+    assert s.in_contact.all() and s.stable.all()
+    p.write_text(src[:start] + f"pregrasp_rad = {fmt(pre)}" + src[end:])
+    with pytest.raises(GraspInputError, match="pregrasp_rad and closed_rad"):
+        load_experiment(p)
