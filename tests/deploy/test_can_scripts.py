@@ -21,7 +21,7 @@ from allegro_tools.deploy import safe_stop
 
 REPO = Path(__file__).resolve().parents[2]
 SETUP = REPO / "tools" / "deploy" / "allegro-can-setup"
-WAIT_S = 120.0  # bound on waits in the rig's emulated guest, not a speed check
+WAIT_S = 240.0  # bound on waits in the rig's emulated guest (Python start-up there), not a speed check
 
 
 def run(*argv: str, env: dict | None = None) -> subprocess.CompletedProcess:
@@ -77,6 +77,12 @@ def test_safe_stop_frames_are_zero_torque_then_servo_off():
     assert all(m.device_id == 1 for m in decoded)
     # the CAN IDs of protocol/allegro_v4_can.md section 3, device 1
     assert [f.can_id for f in frames] == [0x181, 0x185, 0x189, 0x18D, 0x105]
+
+
+def test_can_frame_bytes_are_struct_can_frame():
+    torque, servo_off = safe_stop.safe_stop_frames(device_id=0)[0], safe_stop.safe_stop_frames(device_id=0)[4]
+    assert safe_stop.can_frame_bytes(servo_off) == bytes.fromhex("04010000" "00" "000000" "0000000000000000")
+    assert safe_stop.can_frame_bytes(torque) == bytes.fromhex("80010000" "08" "000000" "0000000000000000")
 
 
 def test_interface_up_reads_iff_up(tmp_path):
