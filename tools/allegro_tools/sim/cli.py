@@ -91,8 +91,10 @@ def _parser() -> argparse.ArgumentParser:
     tm.add_argument("--lockstep", action="store_true",
                     help="advance the hand's clock one position period per cycle of torque frames instead of "
                          "following the wall clock: identical results on a slow emulated machine (the vcan rig)")
-    tm.add_argument("--lockstep-wait-ms", type=float, default=50.0,
-                    help="lockstep: wall time to wait for the 4 torque frames before advancing anyway (default 50)")
+    tm.add_argument("--lockstep-wait-ms", type=float, default=1000.0,
+                    help="lockstep: wall time to wait for the 4 torque frames before advancing anyway (default 1000). "
+                         "Longer than the host ever needs: torque frames that come after it are taken as the next "
+                         "cycle's, which delays the loop by a cycle (counted as lockstep_waits_expired)")
     tm.add_argument("--duration-s", type=float, default=None, help="stop after this much simulated time (default: run until SIGINT/SIGTERM)")
     tm.add_argument("--steps-per-ms", type=int, default=1, help="MuJoCo steps per millisecond (default 1: 1 ms time step)")
     tm.add_argument("--seed", type=int, default=0, help="seed of encoder noise and fault decisions (same seed + same frames = same run)")

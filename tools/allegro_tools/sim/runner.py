@@ -7,7 +7,9 @@
 * Lockstep: the hand's clock advances one position period per cycle. After each position report it
   waits until all four torque frames have arrived (then advances at once) or `lockstep_wait_s` of
   wall time has passed (counted; the hand then advances as if the host had missed the cycle, so a
-  host that stops sending still sees the configured torque-timeout behaviour). Without a position
+  host that stops sending still sees the configured torque-timeout behaviour). The frames carry no
+  cycle number, so torque frames arriving after the wait are taken as the next cycle's answer: the
+  loop is then one cycle late. The wait must therefore be longer than the host ever needs. Without a position
   stream (before Set Periodic Read, or streaming stopped) the clock advances 3 ms per 3 ms of wall
   time, so start-up sequences work unchanged. Results depend only on the frames and their order,
   never on the machine's speed.
@@ -39,7 +41,7 @@ STATUS_PERIOD_NS = 100 * NS_PER_MS
 @dataclass(frozen=True)
 class RunnerConfig:
     lockstep: bool = False
-    lockstep_wait_s: float = 0.05
+    lockstep_wait_s: float = 1.0
     truth_period_ms: int = 3          # 0 = no ground truth
     duration_s: float | None = None   # stop after this much hand time; None = until stopped
 
