@@ -67,3 +67,11 @@ def test_entry_point_streams_and_reports_signals():
     proc = subprocess.run([exe, "--netns", "--", "/bin/sh", "-c", "echo out; echo err >&2; kill -TERM $$"],
                           capture_output=True, text=True)
     assert (proc.returncode, proc.stdout, proc.stderr) == (128 + 15, "out\n", "err\n")
+
+
+def test_the_guest_never_gets_the_whole_host_read_write(monkeypatch, capsys):
+    monkeypatch.setattr(cli.native, "kernel_has_can", lambda: False)
+    monkeypatch.setattr(cli.image, "image_for_run", lambda root, log: None)
+    monkeypatch.chdir("/")
+    assert cli.main(["--workdir", "/", "--", "true"]) == cli.EXIT_RIG_FAILED
+    assert "refusing to export / read-write" in capsys.readouterr().err

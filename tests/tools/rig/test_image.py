@@ -67,10 +67,16 @@ def fake_apt(tmp_path, monkeypatch):
     return calls
 
 
+@pytest.fixture
+def bb(tmp_path) -> Path:
+    """A stand-in static busybox."""
+    path = tmp_path / "busybox"
+    path.write_bytes(elf(False))
+    return path
+
+
 @needs_dpkg
-def test_prepare_once_then_reuse(tmp_path, fake_apt):
-    bb = tmp_path / "busybox"
-    bb.write_bytes(elf(False))
+def test_prepare_once_then_reuse(tmp_path, fake_apt, bb):
     root = tmp_path / "cache"
     img = image.prepare(root, PACKAGE, log=lambda _m: None, busybox_path=bb)
     assert (img.version, img.package, img.kernel.read_bytes()) == (VERSION, PACKAGE, b"KERNEL")
@@ -86,9 +92,7 @@ def test_prepare_once_then_reuse(tmp_path, fake_apt):
 
 
 @needs_dpkg
-def test_a_new_busybox_rebuilds_only_the_initramfs(tmp_path, fake_apt):
-    bb = tmp_path / "busybox"
-    bb.write_bytes(elf(False))
+def test_a_new_busybox_rebuilds_only_the_initramfs(tmp_path, fake_apt, bb):
     root = tmp_path / "cache"
     old = image.prepare(root, PACKAGE, log=lambda _m: None, busybox_path=bb)
     bb.write_bytes(elf(False) + b"v2")
@@ -98,9 +102,7 @@ def test_a_new_busybox_rebuilds_only_the_initramfs(tmp_path, fake_apt):
 
 
 @needs_dpkg
-def test_an_interrupted_entry_is_not_used(tmp_path, fake_apt):
-    bb = tmp_path / "busybox"
-    bb.write_bytes(elf(False))
+def test_an_interrupted_entry_is_not_used(tmp_path, fake_apt, bb):
     root = tmp_path / "cache"
     (root / VERSION / "modules").mkdir(parents=True)       # no kernel.json: incomplete
     assert image.cached_versions(root) == []

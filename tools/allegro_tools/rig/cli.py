@@ -177,6 +177,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         img = image.image_for_run(root, log=_say)
         cwd = os.getcwd()
         workdir = (args.workdir or job.find_workdir(Path(cwd))).resolve()
+        if workdir == Path("/"):
+            raise guest.RigError("refusing to export / read-write into the guest (the current "
+                                 "directory is not inside a checkout); pass --workdir DIR")
         env = job.guest_environment(os.environ, "qemu", args.can_interface,
                                     sys.stdout.isatty(), args.extra_env)
         opts = guest.GuestOptions(memory_mib=args.memory_mib, cpus=args.cpus,
