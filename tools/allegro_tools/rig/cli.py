@@ -162,7 +162,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     log = _say if args.verbose else (lambda _m: None)
     try:
-        mode = choose_mode(args.mode, args.netns, has_can=native.kernel_has_can())
+        mode = choose_mode(args.mode, args.netns,
+                           has_can=False if args.netns else native.kernel_has_can())
     except ValueError as exc:
         _say(str(exc))
         return EXIT_RIG_FAILED
