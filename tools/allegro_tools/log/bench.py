@@ -255,11 +255,14 @@ def replay_timing_run(work: Path, seconds: float = 5.0, speed: float = 1.0) -> d
         return {"received": len(arrivals), "sent": len(t_rec)}
     a = np.asarray(arrivals[:n], float)
     want = (t_rec[:n] - t_rec[0]) / speed
-    err_ms = np.abs((a - a[0]) - want) / 1e6
+    lag_ms = ((a - a[0]) - want) / 1e6          # how late message i arrived, against message 0
+    offset = float(np.median(lag_ms))            # a constant start-up delay after the first message
+    jitter_ms = np.abs(lag_ms - offset)
     return {"sent": len(t_rec), "received": len(arrivals), "speed": speed,
-            "schedule_error_median_ms": round(float(np.median(err_ms)), 3),
-            "schedule_error_p99_ms": round(float(np.percentile(err_ms, 99)), 3),
-            "schedule_error_max_ms": round(float(err_ms.max()), 3)}
+            "start_offset_ms": round(offset, 3),
+            "jitter_median_ms": round(float(np.median(jitter_ms)), 3),
+            "jitter_p99_ms": round(float(np.percentile(jitter_ms, 99)), 3),
+            "jitter_max_ms": round(float(jitter_ms.max()), 3)}
 
 
 # -- an hour of data, and the report on it -----------------------------------------------------
@@ -330,10 +333,11 @@ def report_run(work: Path, minutes: float) -> dict:
     n_cycles = int(minutes * 60 * 333)
     with tqdm(total=n_cycles, unit=" cycles", desc="writing long run", disable=None, file=sys.stderr) as bar:
         total = write_long_run(path, minutes, progress=bar.update)
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     s = write_report(path, work / "long_run_report")
     return {"minutes": minutes, "messages": total, "file_bytes": path.stat().st_size,
-            "state_messages": s["channels"].get("ALLEGRO_STATE"), "report_seconds": round(time.perf_counter() - t, 2)}
+            "state_messages": s["channels"].get("ALLEGRO_STATE"), "report_seconds": round(time.perf_counter() - t, 2),
+            "report_cpu_seconds": round(time.process_time() - c, 2)}
 
 
 def main(argv=None) -> int:
@@ -388,13 +392,13 @@ def main(argv=None) -> int:
               f"lost the last {s['lost_tail_s']} s")
     if "replay" in out:
         r = out["replay"]
-        print(f"replay at speed {r.get('speed')}: {r['received']}/{r['sent']} received; schedule error median "
-              f"{r.get('schedule_error_median_ms')} ms, p99 {r.get('schedule_error_p99_ms')} ms, "
-              f"max {r.get('schedule_error_max_ms')} ms")
+        print(f"replay at speed {r.get('speed')}: {r['received']}/{r['sent']} received; against the recorded "
+              f"intervals: jitter median {r.get('jitter_median_ms')} ms, p99 {r.get('jitter_p99_ms')} ms, "
+              f"max {r.get('jitter_max_ms')} ms (constant start offset {r.get('start_offset_ms')} ms)")
     if "report" in out:
         r = out["report"]
         print(f"report on {r['minutes']:.0f} min of data ({r['messages']} messages, {r['file_bytes'] / 1e6:.0f} MB): "
-              f"{r['report_seconds']} s")
+              f"{r['report_seconds']} s wall, {r['report_cpu_seconds']} s CPU (wall includes waiting for a shared CPU)")
     for name in failed:
         print(f"{name}: FAILED (see stderr)")
     return 1 if failed else 0
