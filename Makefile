@@ -47,6 +47,8 @@ $(SETUP_STAMP): pyproject.toml tools/setup/debian-packages.txt
 	$(VPY) -m pip install -q -e '.[test]'
 	# lcm-gen'd Python types live in build/ (generated, never committed); make them importable
 	echo "$(CURDIR)/$(LCM_PY)" > "$$($(VPY) -c 'import sysconfig;print(sysconfig.get_paths()["purelib"])')/allegro_lcm_generated.pth"
+	# allegro_core_py (firmware/cmake/python.cmake): the firmware's control core for native closed-loop runs
+	echo "$(CURDIR)/$(BUILD)/firmware/python" > "$$($(VPY) -c 'import sysconfig;print(sysconfig.get_paths()["purelib"])')/allegro_core_py.pth"
 	# guest kernel + initramfs for the vcan rig (cached; does nothing where the kernel has CAN)
 	$(VENV)/bin/allegro-rig --prepare
 	touch $@
