@@ -142,6 +142,8 @@ PYBIND11_MODULE(allegro_core_py, m) {
       .def_property_readonly("state", [](const Controller& c) { return static_cast<int>(c.state_.state); })
       .def_property_readonly("fault_flags", [](const Controller& c) { return c.state_.fault_flags; })
       .def_property_readonly("cycles", [](const Controller& c) { return c.state_.cycles; })
+      .def_property_readonly("qdot_rad_per_s",  // the filtered velocity the law used (ALLEGRO_STATE's qdot)
+                             [](const Controller& c) { return JointVector(c.state_.velocity.qdot_rad_per_s); })
       .def_property_readonly("q_ref_rad", [](const Controller& c) { return JointVector(c.state_.interpolator.current.q_rad); })
       .def_property_readonly("k_q_nm_per_rad",
                              [](const Controller& c) { return JointVector(c.state_.interpolator.current.k_q_nm_per_rad); })
