@@ -78,7 +78,11 @@ def test_tree(staged):
     if not FW_BUILT:
         assert "allegro-fw not built" in result.stderr
     # every console script of the project is linked into bin/ and points into the venv
-    scripts = {"allegro-auth", "allegro-log-rotate", "allegro-queue", "allegro-hand-safe-stop", "allegro-can", "allegro-log", "cdscms"}
+    code = 'import importlib.metadata as m; print(*(e.name for e in m.distribution("allegro-cdscms").entry_points))'
+    venv_python = usr / "lib/allegro-cdscms/venv/bin/python"
+    scripts = set(subprocess.run([str(venv_python), "-I", "-B", "-c", code], capture_output=True, text=True).stdout.split())
+    assert {"allegro-auth", "allegro-log-rotate", "allegro-queue", "allegro-hand-safe-stop", "allegro-can",
+            "allegro-log", "cdscms"} <= scripts
     for s in scripts:
         link = usr / "bin" / s
         assert link.is_symlink() and os.readlink(link) == f"/usr/local/lib/allegro-cdscms/venv/bin/{s}", s

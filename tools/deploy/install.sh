@@ -163,7 +163,8 @@ do_install() {
   if [[ -n "${WHEEL:-}" ]]; then wheel=$WHEEL; else wheel=$(build_wheel); fi
   install_venv "$wheel"
   local scripts
-  scripts=$("$DESTDIR$VENV/bin/python" - <<'EOF'
+  # -I: not the checkout's (possibly stale) egg-info in the current directory; -B: no staging paths in .pyc
+  scripts=$("$DESTDIR$VENV/bin/python" -I -B - <<'EOF'
 import importlib.metadata as m
 print(" ".join(sorted(ep.name for ep in m.distribution("allegro-cdscms").entry_points if ep.group == "console_scripts")))
 EOF
