@@ -8,7 +8,7 @@ on the native hand (native_hand.py: allegro-sim's MuJoCo physics + allegro-fw's 
 "ablation" (no stabilisation after the initial one, no PCR term: OptimiseConfig.ablation). The
 repetition's seed sets the optimiser's random start, the encoder noise and a sub-millimetre jitter
 of the object's placement. A run fails when the physics says the object left the hand (moved more
-than allegro-sim's drop threshold from where it was grasped) or the firmware faulted."""
+than allegro-sim's drop threshold relative to the grasping fingertips) or the firmware faulted."""
 from __future__ import annotations
 
 import dataclasses
@@ -31,7 +31,8 @@ class RunOutcome:
     seed: int
     held: bool                     # finished, object never dropped, no firmware fault
     dropped: bool
-    max_object_distance_mm: float  # after the release of the start-up pin
+    max_object_slip_mm: float      # relative to the grasping fingertips, after the release
+    max_object_travel_mm: float    # palm frame, from the grasp position (moved by the steps too)
     accepted_steps: int
     stop_reason: str
     error: str = ""                # firmware fault / executor error, "" if none
@@ -79,7 +80,8 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
         ex.hold()
     res = ex.result
     return RunOutcome(case=exp.name, method=method, seed=seed, held=not hand.dropped and not error,
-                      dropped=hand.dropped, max_object_distance_mm=hand.max_object_distance_m * 1000,
+                      dropped=hand.dropped, max_object_slip_mm=hand.max_object_slip_m * 1000,
+                      max_object_travel_mm=hand.max_object_distance_m * 1000,
                       accepted_steps=max(0, len(res.steps) - 1), stop_reason=res.stop_reason, error=error)
 
 
@@ -107,15 +109,15 @@ def summary(outcomes: list[RunOutcome]) -> list[dict]:
                 held = sum(o.held for o in runs)
                 rows.append({"case": case, "method": method, "runs": len(runs), "held": held,
                              "success_pct": 100.0 * held / len(runs), "paper_success": PAPER_SUCCESS[method],
-                             "max_object_distance_mm": max(o.max_object_distance_mm for o in runs)})
+                             "max_object_slip_mm": max(o.max_object_slip_mm for o in runs)})
     return rows
 
 
 def format_table(rows: list[dict]) -> str:
-    lines = [f"{'case':10s} {'method':9s} {'held/runs':>9s} {'success':>8s} {'paper':>8s} {'max moved':>10s}"]
+    lines = [f"{'case':10s} {'method':9s} {'held/runs':>9s} {'success':>8s} {'paper':>8s} {'max slip':>10s}"]
     for r in rows:
         lines.append(f"{r['case']:10s} {r['method']:9s} {r['held']:>4d}/{r['runs']:<4d} {r['success_pct']:7.0f}% "
-                     f"{r['paper_success']:>8s} {r['max_object_distance_mm']:7.1f} mm")
+                     f"{r['paper_success']:>8s} {r['max_object_slip_mm']:7.1f} mm")
     return "\n".join(lines)
 
 
@@ -125,8 +127,8 @@ ABLATION_HELP = textwrap.dedent("""\
     object in allegro-sim's grasp) through allegro-fw's own control core (allegro_core_py, 333 Hz)
     exactly as `cdscms execute` drives the rig: measured initial grasp, stabilised; the start-up
     pin of the object released; every accepted step as a 5-waypoint trajectory, settle; final hold.
-    A run succeeds when the object never left the hand (the simulator's drop threshold, 30 mm) and
-    the firmware never faulted. Methods: full (stabilisation after every step, 1/PCR term) and
+    A run succeeds when the object never left the hand (moved by more than the simulator's drop
+    threshold, 30 mm, relative to the grasping fingertips) and the firmware never faulted. Methods: full (stabilisation after every step, 1/PCR term) and
     ablation (no stabilisation after the initial one, no PCR term). The seed sets the optimiser's
     random start, the encoder noise (1 count) and a 0.3 mm jitter of the object placement.
     Needs the bindings: make build (pybind11-dev).""")
