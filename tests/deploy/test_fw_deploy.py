@@ -182,3 +182,51 @@ def test_rig_forged_replayed_unsigned_and_correct_setpoints(can_interface, lcm_u
         link.close()
         hand.close()
     assert code == 0
+
+
+@pytest.mark.rig
+def test_rig_sd_notify_ready_and_watchdog(can_interface, lcm_url, tmp_path):
+    """The contract of allegro-fw.service (Type=notify, WatchdogSec): READY=1 once started, then
+    WATCHDOG=1 pings well within the watchdog period, STOPPING=1 on SIGTERM."""
+    import socket
+
+    need_fw()
+    if b"READY=1" not in FW.read_bytes():
+        pytest.skip("allegro-fw does not notify systemd yet (sd_notify READY=1 / WATCHDOG=1); "
+                    "allegro-fw.service is Type=notify")
+    fwr = _fw_rig_module()
+    path = tmp_path / "notify.sock"
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(str(path))
+    sock.settimeout(1.0)
+    hand = fwr.ScriptedHand(can_interface)
+    hand.start()
+    env = {"NOTIFY_SOCKET": str(path), "WATCHDOG_USEC": "30000000"}  # 30 s: generous for the TCG guest
+    old = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)  # fwr.Firmware inherits the environment
+    try:
+        fw = fwr.Firmware(can_interface, lcm_url, fwr.write_config(tmp_path))
+    finally:
+        for k, v in old.items():
+            os.environ.pop(k) if v is None else os.environ.__setitem__(k, v)
+    messages: list[str] = []
+
+    def receive_until(word: str) -> None:
+        deadline = time.monotonic() + fwr.WAIT_S
+        while time.monotonic() < deadline and not any(word in m for m in messages):
+            try:
+                messages.append(sock.recv(4096).decode())
+            except TimeoutError:
+                pass
+        assert any(word in m for m in messages), f"no {word} from allegro-fw; got {messages}"
+
+    try:
+        receive_until("READY=1")
+        receive_until("WATCHDOG=1")
+    finally:
+        code = fw.stop()
+        print("allegro-fw log:\n" + "".join(fw.log))
+        hand.close()
+    receive_until("STOPPING=1")
+    sock.close()
+    assert code == 0
