@@ -382,11 +382,7 @@ class Recorder:
                     item = None
                 if item is not None:
                     self._write_item(item)
-                    for _ in range(5000):  # drain a burst without re-checking the clock each time
-                        try:
-                            self._write_item(self._q.get_nowait())
-                        except queue.Empty:
-                            break
+                    self._drain_until(min(next_flush, next_status))
                 now = time.monotonic()
                 if now >= next_flush:
                     self._flush()
@@ -403,6 +399,19 @@ class Recorder:
                        f"is intact, `allegro-log recover {self.path}` makes the file indexed again")
             self._abort()
             return self.summary()
+
+    def _drain_until(self, t_mono: float, check_every: int = 64):
+        """Write what is queued, but look at the clock every few messages: a long backlog (a slow
+        machine, a burst) must not postpone the flush, which bounds what a SIGKILL can cost."""
+        while True:
+            for _ in range(check_every):
+                try:
+                    item = self._q.get_nowait()
+                except queue.Empty:
+                    return
+                self._write_item(item)
+            if time.monotonic() >= t_mono:
+                return
 
     def _stop_threads(self):
         self._threads_stop.set()
