@@ -15,7 +15,8 @@ target_link_libraries(allegro_shell PUBLIC allegro_core allegro_codec allegro_lc
 target_include_directories(allegro_shell SYSTEM PUBLIC "${ALLEGRO_LCM_GEN_DIR}")
 
 add_executable(allegro-fw src/main.cc)
-target_link_libraries(allegro-fw PRIVATE allegro_shell CLI11::CLI11)
+# allegro_rt_check: firmware/cmake/rt_check.cmake (`--check-rt`)
+target_link_libraries(allegro-fw PRIVATE allegro_shell allegro_rt_check CLI11::CLI11)
 target_compile_definitions(allegro-fw PRIVATE
   ALLEGRO_DEFAULT_CONFIG="${CMAKE_CURRENT_SOURCE_DIR}/config/allegro_v4_right.toml")
 

@@ -6,6 +6,7 @@
 
 #include "fw_app.h"
 #include "log.h"
+#include "rt_check.h"
 
 #ifndef ALLEGRO_DEFAULT_CONFIG
 #define ALLEGRO_DEFAULT_CONFIG "firmware/config/allegro_v4_right.toml"
@@ -63,7 +64,7 @@ int main(int argc, char** argv) {
   std::string config_path = ALLEGRO_DEFAULT_CONFIG;
   std::string lcm_url;
   int device_id = -1, rt_priority = -1, cpu = -2;
-  bool print_config = false, check_config = false;
+  bool print_config = false, check_config = false, check_rt = false, json = false;
   app.add_option("--can", options.can_interface,
                  "SocketCAN interface of the hand (can0 on the robot PC, vcan0 in the test rig). The firmware "
                  "must be the only program sending torque frames on it.")
@@ -89,6 +90,11 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(-1, 1023));
   app.add_flag("--print-config", print_config, "Print the resolved configuration and exit: check what will run before it runs.");
   app.add_flag("--check-config", check_config, "Only load and validate the configuration and model file (exit 0 or 2).");
+  app.add_flag("--check-rt", check_rt,
+               "Check this machine for the loop (PREEMPT_RT kernel, SCHED_FIFO and memlock rights, CPU isolation and "
+               "governor, the CAN interface) against the configuration, print what to fix, exit 0 or 1. Run it once "
+               "on a new robot PC: a stock kernel shows milliseconds of jitter.");
+  app.add_flag("--json", json, "With --check-rt: one JSON object instead of text.");
 
   try {
     app.parse(argc, argv);
@@ -118,6 +124,16 @@ int main(int argc, char** argv) {
     return allegro::exit_code::kOk;
   }
   if (check_config) return allegro::exit_code::kOk;
+  if (check_rt) {
+    allegro::rt::RtRequirements req;
+    req.can_interface = options.can_interface;
+    req.sched_fifo_priority = options.config.realtime.sched_fifo_priority;
+    req.cpu = options.config.realtime.cpu;
+    req.lock_memory = options.config.realtime.lock_memory;
+    const auto findings = allegro::rt::EvaluateRt(allegro::rt::ReadRtFacts("/", req), req);
+    std::fputs((json ? allegro::rt::FormatRtJson(findings) + "\n" : allegro::rt::FormatRtText(findings)).c_str(), stdout);
+    return allegro::rt::RtExitCode(findings);
+  }
   try {
     return allegro::RunFirmware(options);
   } catch (const std::exception& e) {
