@@ -20,8 +20,8 @@ pytestmark = pytest.mark.rig
 # Measured 2026-12-13 (two rig runs): the stabilised grasp builds 3-4 N on all three fingertips as
 # planned (the object still pinned), then the finger joints oscillate with saturated torques and
 # the object is dropped right after the release. The same grasp, gains, damping, 30 Hz velocity
-# filter and torque limits against the same MuJoCo hand in-process (no bus, one or two cycles of
-# delay) hold the apple. Evidence in the recordings points at the lockstep path: allegro-fw closed
+# filter and torque limits against the same MuJoCo hand in-process (no bus) hold the apple with up
+# to 4 cycles of torque delay and oscillate like the rig (0.1-0.25 rad swings) with 8. Evidence in the recordings points at the lockstep path: allegro-fw closed
 # 13 cycles by its deadline while tracking (the loaded guest stalled the simulator > 1 s), and in
 # lockstep allegro-sim stops reading the bus as soon as one complete torque set has arrived, so a
 # surplus set stays queued and from then on the hand applies older torques; the firmware ran 12
