@@ -169,6 +169,7 @@ def test_config_edits_survive_reinstall_and_uninstall(staged, tmp_path):
     assert again.returncode == 0 and "kept your /etc/allegro-cdscms/can.env" in again.stderr
     assert (conf / "can.env").read_text() == "CAN_INTERFACE=can1\n"
     assert (conf / "can.env.dist").read_text() == (REPO / "tools/deploy/config/can.env").read_text()
+    assert 'command = ["/usr/local/bin/cdscms", "execute"]' in (conf / "planner.toml").read_text()
 
     gone = run_install(tmp_path, "uninstall", DESTDIR=str(root))
     assert gone.returncode == 0, gone.stderr

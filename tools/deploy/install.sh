@@ -198,7 +198,13 @@ EOF
   else
     log "warning: no firmware/config/allegro_v4_right.toml in this checkout; write $CONFDIR/allegro-fw.toml yourself"
   fi
-  for f in can.env recorder.toml planner.toml; do put_config "$ROOT/tools/deploy/config/$f" "$CONFDIR/$f"; done
+  local filled
+  filled=$(mktemp)
+  for f in can.env recorder.toml planner.toml; do
+    sed -e "s|@BINDIR@|$BINDIR|g" "$ROOT/tools/deploy/config/$f" >"$filled"
+    put_config "$filled" "$CONFDIR/$f"
+  done
+  rm -f "$filled"
 
   mkdir -p "$(dirname "$DESTDIR$MANIFEST")"
   printf '%s\n' "${manifest_entries[@]}" "file $MANIFEST" >"$DESTDIR$MANIFEST"
