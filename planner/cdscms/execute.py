@@ -239,13 +239,14 @@ class Executor:
         if s in (STATE_IDLE, STATE_INIT):
             self.log("arming the hand")
             self.link.send_command(COMMAND_ARM)
-            start = self._cycle
+            start = last_arm = self._cycle
             while self._last_state.fw_state not in (STATE_ARMED, STATE_TRACKING, STATE_HOLD):
                 if self._cycle - start > self.cfg.arm_timeout_cycles:
                     raise ExecutionError(f"allegro-fw did not arm within {self.cfg.arm_timeout_cycles} cycles "
                                          f"(state {STATE_NAMES[self._last_state.fw_state]})")
-                if (self._cycle - start) % 100 == 99:
+                if self._cycle - last_arm >= 100:      # commands travel over UDP: ask again
                     self.link.send_command(COMMAND_ARM)
+                    last_arm = self._cycle
                 self._pump(0.05)
 
     def run(self) -> RunResult:

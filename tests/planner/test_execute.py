@@ -201,6 +201,25 @@ def test_max_iterations_reduces_the_run():
     assert len(res.steps) == 3 and res.stop_reason == "reduced run: 2 iterations"
 
 
+def test_a_lost_arm_command_is_sent_again():
+    class Deaf(FakeFirmware):
+        def send_command(self, command):
+            self.commands.append(command)
+            if command == COMMAND_ARM and self.commands.count(COMMAND_ARM) >= 2 and self.state == STATE_IDLE:
+                self.state = STATE_ARMED
+    fw = Deaf(np.zeros(N))
+    run(fw, ScriptedSource([plan_step(0, q_path(1)[0])]))
+    assert fw.commands.count(COMMAND_ARM) == 2
+
+
+def test_a_hand_that_never_arms_is_an_error():
+    class Never(FakeFirmware):
+        def send_command(self, command):
+            self.commands.append(command)
+    with pytest.raises(ExecutionError, match="did not arm within 333 cycles"):
+        run(Never(np.zeros(N)), ScriptedSource([plan_step(0, q_path(1)[0])]))
+
+
 def test_already_armed_hand_is_not_armed_again():
     fw = FakeFirmware(np.zeros(N))
     fw.state = STATE_ARMED
