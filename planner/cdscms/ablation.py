@@ -52,6 +52,7 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
     """One closed-loop run of experiment `case` (name or file) with `method` and `seed`."""
     from allegro_tools.demo import FW_MODEL, experiment_setup, firmware_config_text
 
+    from ._validate import GraspInputError
     from .execute import ExecuteConfig, ExecutionError
     from .execute_source import OptimiserSource
     from .experiment import load_experiment
@@ -74,8 +75,8 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
     error = ""
     try:
         ex.run()
-    except ExecutionError as exc:
-        error = str(exc)
+    except (ExecutionError, GraspInputError) as exc:   # a firmware fault; a grasp the planner refuses
+        error = f"{type(exc).__name__}: {exc}"
     finally:
         ex.hold()
     res = ex.result
@@ -108,15 +109,18 @@ def summary(outcomes: list[RunOutcome]) -> list[dict]:
             if runs:
                 held = sum(o.held for o in runs)
                 rows.append({"case": case, "method": method, "runs": len(runs), "held": held,
+                             "dropped": sum(o.dropped for o in runs), "errors": sum(bool(o.error) for o in runs),
                              "success_pct": 100.0 * held / len(runs), "paper_success": PAPER_SUCCESS[method],
                              "max_object_slip_mm": max(o.max_object_slip_mm for o in runs)})
     return rows
 
 
 def format_table(rows: list[dict]) -> str:
-    lines = [f"{'case':10s} {'method':9s} {'held/runs':>9s} {'success':>8s} {'paper':>8s} {'max slip':>10s}"]
+    lines = [f"{'case':10s} {'method':9s} {'held/runs':>9s} {'dropped':>7s} {'errors':>6s} {'success':>8s} "
+             f"{'paper':>8s} {'max slip':>10s}"]
     for r in rows:
-        lines.append(f"{r['case']:10s} {r['method']:9s} {r['held']:>4d}/{r['runs']:<4d} {r['success_pct']:7.0f}% "
+        lines.append(f"{r['case']:10s} {r['method']:9s} {r['held']:>4d}/{r['runs']:<4d} {r['dropped']:7d} {r['errors']:6d} "
+                     f"{r['success_pct']:7.0f}% "
                      f"{r['paper_success']:>8s} {r['max_object_slip_mm']:7.1f} mm")
     return "\n".join(lines)
 
