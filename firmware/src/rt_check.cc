@@ -116,8 +116,8 @@ std::vector<RtFinding> Cpu(const RtFacts& f, const RtRequirements& r) {
   const std::string boot = isolcpus ? "isolcpus=" + *isolcpus : "no isolcpus= on the kernel command line";
   if (r.cpu < 0) {
     out.push_back({"cpu", RtStatus::kWarn, "loop thread not pinned (realtime.cpu = -1)",
-                   "pin it to an isolated CPU: realtime.cpu = N in the firmware config and "
-                   "CPUAffinity=N in allegro-fw.service"});
+                   "pin it to an isolated CPU: realtime.cpu = N in the firmware config, and keep "
+                   "the other threads off N with CPUAffinity= in allegro-fw.service"});
     return out;
   }
   const std::string cpu = std::to_string(r.cpu);
