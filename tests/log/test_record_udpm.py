@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from allegro_tools.log import info, load
+from allegro_tools.log import info, load, report
 from allegro_tools.log.sample_messages import make_state, make_status, make_step
 
 URL = "udpm://239.255.76.67:7667?ttl=0"
@@ -49,6 +49,11 @@ def test_nominal_load_zero_loss(tmp_path, recorder_process):
     assert ch["/viz/joint_states"]["messages"] == n
     seq = load.load_run(out, topics=["ALLEGRO_STATE"], fields=["sequence"])["ALLEGRO_STATE"]["sequence"]
     np.testing.assert_array_equal(seq, np.arange(n))
+    # and the report on that cross-process recording
+    s = report.write_report(out, tmp_path / "report")
+    assert s["problems"] == [] and s["paper_table"][0]["iterations"] == len(range(0, n, 333)) - 1
+    assert {"joints.png", "timing.png", "ellipsoids.png", "iterations.png"} <= set(s["plots"])
+    assert s["timing"]["cycles"] == n
 
 
 def test_gap_in_the_sender_sequence_is_reported(tmp_path, recorder_process):
