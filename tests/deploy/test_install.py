@@ -103,7 +103,10 @@ def test_units_have_install_paths(staged):
     unit = (root / "usr/local/lib/systemd/system/allegro-fw.service").read_text()
     assert "ExecStart=/usr/local/bin/allegro-fw --config /etc/allegro-cdscms/allegro-fw.toml" in unit
     assert re.search(r"@[A-Z_]+@", unit) is None
-    for key in ["Type=notify", "WatchdogSec=", "User=allegro", "LimitMEMLOCK=infinity", "CPUSchedulingPolicy=fifo",
+    notifies = FW_BUILT and b"READY=1" in (BUILD / "firmware" / "allegro-fw").read_bytes()
+    assert ("Type=notify\n" in unit and "WatchdogSec=1s\n" in unit) == notifies
+    assert ("Type=exec\n" in unit and "WatchdogSec=0\n" in unit) == (not notifies)
+    for key in ["User=allegro", "LimitMEMLOCK=infinity", "CPUSchedulingPolicy=fifo",
                 "CPUAffinity=", "ExecStopPost=-/usr/local/bin/allegro-hand-safe-stop --interface ${CAN_INTERFACE}",
                 "Restart=on-failure", "NoNewPrivileges=yes", "CapabilityBoundingSet=\n"]:
         assert key in unit, key

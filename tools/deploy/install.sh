@@ -19,6 +19,8 @@
 #   WHEEL=                 install this allegro_cdscms wheel instead of building one
 #   PIP_ARGS=              extra pip arguments (e.g. --no-index --find-links wheels/)
 #   FW_CPU_AFFINITY=0      CPUAffinity= of allegro-fw.service (the non-loop threads)
+#   FW_NOTIFY=auto         yes: Type=notify + WatchdogSec=1s; no: Type=exec, no watchdog; auto: yes
+#                          when the built allegro-fw sends READY=1 (sd_notify)
 #   REQUIRE_FW=0           1: fail when BUILD/firmware/allegro-fw is missing (deb: default 1)
 #   SYSTEM_ACTIVATE=auto   0: never run systemd-sysusers/-tmpfiles/systemctl (tests)
 #
@@ -96,7 +98,8 @@ put_unit() {
   local src=$1 dest=$2 tmp
   tmp=$(mktemp)
   sed -e "s|@BINDIR@|$BINDIR|g" -e "s|@LIBEXECDIR@|$LIBEXECDIR|g" -e "s|@SYSCONFDIR@|$SYSCONFDIR|g" \
-      -e "s|@DOCDIR@|$DOCDIR|g" -e "s|@FW_CPU_AFFINITY@|$FW_CPU_AFFINITY|g" "$src" >"$tmp"
+      -e "s|@DOCDIR@|$DOCDIR|g" -e "s|@FW_CPU_AFFINITY@|$FW_CPU_AFFINITY|g" \
+      -e "s|@FW_SERVICE_TYPE@|$FW_SERVICE_TYPE|g" -e "s|@FW_WATCHDOG_SEC@|$FW_WATCHDOG_SEC|g" "$src" >"$tmp"
   if grep -q '@[A-Z_]*@' "$tmp"; then rm -f "$tmp"; die "unfilled placeholder in $src"; fi
   put "$tmp" "$dest" 0644
   rm -f "$tmp"
@@ -155,6 +158,20 @@ do_install() {
     die "no $BUILD/firmware/allegro-fw: run 'make build' first"
   else
     log "warning: $BUILD/firmware/allegro-fw not built; allegro-fw.service cannot start until it is installed"
+  fi
+
+  # Type=notify + WatchdogSec only for a firmware that notifies systemd (else the start would
+  # time out); FW_NOTIFY=yes|no overrides the check
+  local notify=${FW_NOTIFY:-auto}
+  if [[ "$notify" == auto ]]; then
+    notify=no
+    [[ -x "$BUILD/firmware/allegro-fw" ]] && grep -q -a -F 'READY=1' "$BUILD/firmware/allegro-fw" && notify=yes
+  fi
+  if [[ "$notify" == yes ]]; then
+    FW_SERVICE_TYPE=notify FW_WATCHDOG_SEC=1s
+  else
+    FW_SERVICE_TYPE=exec FW_WATCHDOG_SEC=0
+    log "warning: allegro-fw does not notify systemd (no READY=1): allegro-fw.service gets Type=exec and no watchdog"
   fi
 
   # Python side in its own venv, console scripts linked into PREFIX/bin
@@ -257,7 +274,7 @@ do_deb() {
   rm -rf "$OUTDIR/deb"
   PREFIX=/usr SYSCONFDIR=/etc SYSTEMD_UNITDIR=/usr/lib/systemd/system DESTDIR=$stage \
     PYTHON=${DEB_PYTHON:-/usr/bin/python3} REQUIRE_FW=${REQUIRE_FW:-1} SYSTEM_ACTIVATE=0 BUILD=$BUILD \
-    OUTDIR=$OUTDIR VENV_DEPS=$VENV_DEPS PIP_ARGS=$PIP_ARGS WHEEL=${WHEEL:-} FW_CPU_AFFINITY=$FW_CPU_AFFINITY "$0" install
+    OUTDIR=$OUTDIR VENV_DEPS=$VENV_DEPS PIP_ARGS=$PIP_ARGS WHEEL=${WHEEL:-} FW_NOTIFY=${FW_NOTIFY:-auto} FW_CPU_AFFINITY=$FW_CPU_AFFINITY "$0" install
   mkdir -p "$stage/DEBIAN"
   cat >"$stage/DEBIAN/control" <<CONTROL
 Package: allegro-cdscms
