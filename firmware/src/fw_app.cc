@@ -100,9 +100,10 @@ class LcmInput {
 
  private:
   void Reject(RejectReason reason, std::int64_t sequence) {
-    ++shared_.lcm_rejected;
+    // reason first, count last: a status that shows the new count also shows its reason
     shared_.lcm_last_reject = static_cast<std::int8_t>(reason);
     shared_.lcm_last_reject_ns = MonoNs();
+    ++shared_.lcm_rejected;
     // throttled: a stale planner streaming at 333 Hz must not flood the journal
     const std::int64_t now = MonoNs();
     if (now - last_log_ns_ > 1'000'000'000) {
