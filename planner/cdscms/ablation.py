@@ -17,8 +17,6 @@ import sys
 import textwrap
 from dataclasses import dataclass
 
-from .execute import Executor
-
 METHODS = ("full", "ablation")
 # paper section V: success over 20 repetitions per case
 PAPER_SUCCESS = {"full": "100 %", "ablation": "0-20 %"}
@@ -38,13 +36,16 @@ class RunOutcome:
     error: str = ""                # firmware fault / executor error, "" if none
 
 
-class NativeExecutor(Executor):
+def native_executor(*args, **kw):
     """execute.Executor with the optimiser run in the loop's thread: the native hand's clock only
     moves in poll, so it waits for the optimiser as the lockstep rig's hand does (and the run does
-    not depend on the machine's speed)."""
+    not depend on the machine's speed). Imported late: `cdscms --help` must not load numpy."""
+    from .execute import Executor
 
-    def _compute(self, fn, *args):
-        return fn(*args)
+    class NativeExecutor(Executor):
+        def _compute(self, fn, *args):
+            return fn(*args)
+    return NativeExecutor(*args, **kw)
 
 
 def run_once(case: str, method: str, seed: int, iterations: int | None = None,
@@ -69,7 +70,7 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
         opt_cfg = dataclasses.replace(opt_cfg, iterations=iterations)
     hand = NativeHand(NativeHandConfig(setup.object_name, setup.gravity_palm_m_per_s2, seed=seed),
                       firmware_config_text(FW_MODEL, setup.gravity_palm_m_per_s2), str(FW_MODEL.parent))
-    ex = NativeExecutor(hand, OptimiserSource(exp.optimiser(opt_cfg)), exp.name,
+    ex = native_executor(hand, OptimiserSource(exp.optimiser(opt_cfg)), exp.name,
                         ExecuteConfig(release_object=True, final_hold_cycles=final_hold_cycles),
                         clock=lambda: hand.time_s)
     error = ""
