@@ -181,7 +181,8 @@ RtFinding Can(const RtFacts& f, const RtRequirements& r) {
     return {"can", RtStatus::kWarn, can + " txqueuelen " + std::to_string(qlen) + " is short: " + have,
             "ip link set " + can + " txqueuelen 1000 (allegro-can-setup does this)"};
   }
-  if (mtu >= 0 && mtu != 16) {
+  // vcan is FD-capable (mtu 72) by default and carries classic frames unchanged
+  if (mtu >= 0 && mtu != 16 && !f.can_is_virtual) {
     return {"can", RtStatus::kWarn, can + " is in CAN FD mode: " + have,
             "the Allegro V4 speaks classic CAN: ip link set " + can + " type can fd off"};
   }

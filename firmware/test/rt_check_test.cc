@@ -166,7 +166,7 @@ TEST_F(FakeRoot, VcanWithUnknownOperstateIsFine) {
   Write("sys/class/net/vcan0/operstate", "unknown\n");
   Write("sys/class/net/vcan0/flags", "0xc1\n");
   Write("sys/class/net/vcan0/tx_queue_len", "1000\n");
-  Write("sys/class/net/vcan0/mtu", "16\n");
+  Write("sys/class/net/vcan0/mtu", "72\n");  // vcan's default: FD-capable
   requirements_.can_interface = "vcan0";
   const auto f = Run()["can"];
   EXPECT_EQ(f.status, RtStatus::kOk) << f.detail;
