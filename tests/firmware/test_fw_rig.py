@@ -1,0 +1,422 @@
+"""allegro-fw against a scripted hand on vcan0 (marker `rig`: runs inside allegro-rig).
+
+The hand is a small python-can peer written here with the protocol's Python codec: it answers
+the start-up requests, streams position frames at the period the firmware asks for, records every
+frame it receives and can be told to go silent, lose a finger or send junk. The checks are on the
+frames themselves, byte for byte against the codec, and on the firmware's LCM status.
+
+Waits are bounded conditions (the rig's guest emulates the CPU and may be slow), never speed
+checks.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import socket
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import can
+import lcm
+import pytest
+
+from allegro_lcm import lcmt_allegro_control, lcmt_allegro_setpoint, lcmt_allegro_state, lcmt_allegro_status
+from allegro_protocol import codec
+from allegro_protocol.messages import Request, ServoOff, ServoOn, SetPeriod, Torque
+from allegro_protocol.pycan import from_can_message, to_can_message
+from allegro_protocol.scaling import RAD_PER_COUNT
+
+pytestmark = pytest.mark.rig
+
+REPO = Path(__file__).resolve().parents[2]
+FW = Path(os.environ.get("ALLEGRO_FW_BIN", REPO / "build" / "firmware" / "allegro-fw"))
+CTL = REPO / ".venv" / "bin" / "allegro-ctl"
+MODEL = REPO / "firmware" / "config" / "allegro_v4_right.model.toml"
+WAIT_S = 120.0  # bound on every wait (TCG guest); a healthy run takes a fraction of it
+PERIOD_MS = 20  # slower than the real 3 ms so that a Python hand keeps up in an emulated CPU
+
+TORQUE_IDS = [codec.encode_torque(f, [0, 0, 0, 0]).can_id for f in range(4)]
+STATE = {"idle": 1, "armed": 2, "tracking": 3, "hold": 4, "fault": 5}
+FAULT_ENCODER_TIMEOUT = 1
+
+# a pose inside every joint range (counts, bus order), and its angles as the firmware sees them
+Q_COUNTS = [[0, 5000, 6000, 5000], [0, 5000, 6000, 5000], [0, 5000, 6000, 5000], [10000, 3000, 4000, 5000]]
+Q_RAD = [c * RAD_PER_COUNT for finger in Q_COUNTS for c in finger]
+
+
+def wait_for(predicate, what: str, timeout_s: float = WAIT_S, interval_s: float = 0.02):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(interval_s)
+    pytest.fail(f"timed out after {timeout_s:.0f} s waiting for {what}", pytrace=False)
+
+
+class ScriptedHand(threading.Thread):
+    """An Allegro V4 as far as the firmware can tell: start-up replies and the position stream."""
+
+    def __init__(self, interface: str, hardware_version: int = 0x0400):
+        super().__init__(daemon=True)
+        self.bus = can.Bus(interface="socketcan", channel=interface)
+        # a Python peer in an emulated CPU falls behind in bursts: room for them, nothing dropped
+        self.bus.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        self.hardware_version = hardware_version
+        self.period_s = 0.0
+        self.streaming = True
+        self.counts = [list(f) for f in Q_COUNTS]
+        self.received: list = []  # everything from the firmware, in order (torque frames kept raw)
+        self.events: list = []    # the decoded non-torque messages, in order
+        self.lock = threading.Lock()
+        self._halt = threading.Event()
+
+    def run(self) -> None:
+        next_tick = time.monotonic()
+        while not self._halt.is_set():
+            timeout = max(0.0, next_tick - time.monotonic()) if self.period_s > 0 else 0.05
+            msg = self.bus.recv(timeout=min(timeout, 0.05))
+            if msg is not None and not msg.is_error_frame:
+                self._handle(msg)
+            if self.period_s > 0 and time.monotonic() >= next_tick:
+                next_tick = max(next_tick + self.period_s, time.monotonic() - self.period_s)
+                if self.streaming:
+                    for f in range(4):
+                        self.send(codec.encode_position(f, self.counts[f]))
+
+    def _handle(self, msg: can.Message) -> None:
+        if TORQUE_IDS[0] <= msg.arbitration_id <= TORQUE_IDS[-1] and not msg.is_remote_frame:
+            with self.lock:  # 4 per cycle: kept raw, decoded only when a test looks at them
+                self.received.append(msg)
+            return
+        try:
+            m = codec.decode(from_can_message(msg))
+        except ValueError:
+            return
+        with self.lock:
+            self.received.append(m)
+            self.events.append(m)
+        if isinstance(m, Request) and m.target == "information":
+            self.send(codec.encode_information(self.hardware_version, 0x0100, 0, 30, 0))
+        elif isinstance(m, Request) and m.target == "serial":
+            self.send(codec.encode_serial("A080R"))
+        elif isinstance(m, SetPeriod):
+            self.period_s = m.position_ms / 1000.0
+
+    def send(self, frame) -> None:
+        self.bus.send(to_can_message(frame) if not isinstance(frame, can.Message) else frame)
+
+    @staticmethod
+    def _decoded(items: list) -> list:
+        return [codec.decode(from_can_message(m)) if isinstance(m, can.Message) else m for m in items]
+
+    def messages(self) -> list:
+        """Everything received, in order (decodes the torque frames: for short checks only)."""
+        with self.lock:
+            items = list(self.received)
+        return self._decoded(items)
+
+    def seen(self, kind: type, after: int = 0) -> bool:
+        """A non-torque message of `kind` among events[after:]."""
+        with self.lock:
+            return any(isinstance(m, kind) for m in self.events[after:])
+
+    def event_count(self) -> int:
+        with self.lock:
+            return len(self.events)
+
+    def torques(self) -> list[Torque]:
+        return [m for m in self.messages() if isinstance(m, Torque)]
+
+    def torques_tail(self, n: int) -> list[Torque]:
+        """The last `n` torque frames (decoding only those: the stream thread keeps its pace)."""
+        with self.lock:
+            tail = [m for m in self.received[-4 * n:] if isinstance(m, can.Message)][-n:]
+        return self._decoded(tail)
+
+    def close(self) -> None:
+        self._halt.set()
+        self.join(5)
+        self.bus.shutdown()
+
+
+class FwLink:
+    """Test-side LCM: the firmware's status and state in, setpoints and commands out."""
+
+    def __init__(self, url: str):
+        self.url = url
+        self.lc = lcm.LCM(url)
+        self.status: lcmt_allegro_status | None = None
+        self.lc.subscribe("ALLEGRO_STATUS", lambda _c, d: setattr(self, "status", lcmt_allegro_status.decode(d)))
+        # the state comes every cycle: keep the bytes, decode on access (the GIL is shared with the hand)
+        self._state_bytes: bytes | None = None
+        self.lc.subscribe("ALLEGRO_STATE", lambda _c, d: setattr(self, "_state_bytes", d))
+        self.sequence = 0
+        self._halt = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._halt.is_set():
+            self.lc.handle_timeout(50)
+
+    @property
+    def state(self) -> lcmt_allegro_state | None:
+        data = self._state_bytes
+        return None if data is None else lcmt_allegro_state.decode(data)
+
+    def wait_status(self, predicate, what: str, timeout_s: float = WAIT_S) -> lcmt_allegro_status:
+        return wait_for(lambda: self.status if self.status is not None and predicate(self.status) else None, what,
+                        timeout_s)
+
+    def command(self, code: int) -> None:
+        m = lcmt_allegro_control()
+        m.utime = time.time_ns() // 1000
+        m.sequence = time.monotonic_ns()
+        m.sender = "test_fw_rig"
+        m.command = code
+        self.lc.publish("ALLEGRO_CONTROL", m.encode())
+
+    def setpoint(self, q_d, k_q=2.0, k_d=None, cycles=1, sequence=None, num_joints=16) -> int:
+        self.sequence = self.sequence + 1 if sequence is None else sequence
+        m = lcmt_allegro_setpoint()
+        m.utime = time.time_ns() // 1000
+        m.sequence = self.sequence
+        m.sender = "test_fw_rig"
+        m.num_joints = num_joints
+        m.q_d_rad = list(q_d)[:num_joints]
+        m.stiffness_mode = lcmt_allegro_setpoint.STIFFNESS_PER_JOINT
+        m.k_q_nm_per_rad = [k_q] * num_joints
+        m.alpha_nm_per_rad = 0.0
+        m.gamma = [0.0] * num_joints
+        m.has_k_d = k_d is not None
+        m.k_d_nm_s_per_rad = [k_d or 0.0] * num_joints
+        m.interpolation_cycles = cycles
+        self.lc.publish("ALLEGRO_SETPOINT", m.encode())
+        return self.sequence
+
+    def close(self) -> None:
+        self._halt.set()
+        self._thread.join(5)
+
+
+def write_config(tmp_path: Path, **overrides: str) -> Path:
+    """Test configuration: a 10 ms stream, gravity and the rate limit off so that torques are the
+    bare law (the unit tests cover both), generous watchdogs for an emulated CPU."""
+    sections = {
+        "hand": {"model_file": f'"{MODEL}"', "gravity_compensation": "false"},
+        "bus": {"position_period_ms": str(PERIOD_MS), "cycle_deadline_us": str(PERIOD_MS * 1500),
+                "info_poll_period_ms": "0", "startup_reply_timeout_ms": "2000"},
+        "torque": {"rate_limit_nm_per_s": "0.0"},
+        "watchdog": {"setpoint_timeout_ms": "1500", "encoder_timeout_cycles": "50"},
+    }
+    for key, value in overrides.items():
+        section, name = key.split("__")
+        sections.setdefault(section, {})[name] = value
+    text = 'format = "allegro-fw-config/1"\n' + "".join(
+        f"[{s}]\n" + "".join(f"{k} = {v}\n" for k, v in kv.items()) for s, kv in sections.items())
+    path = tmp_path / "fw.toml"
+    path.write_text(text)
+    return path
+
+
+class Firmware:
+    def __init__(self, interface: str, url: str, config: Path, *extra: str):
+        if not FW.is_file():
+            pytest.fail(f"{FW} is missing: run `make build`", pytrace=False)
+        self.proc = subprocess.Popen([str(FW), "--can", interface, "--config", str(config), "--lcm-url", url, *extra],
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        self.log: list[str] = []
+        self._reader = threading.Thread(target=lambda: self.log.extend(self.proc.stderr), daemon=True)
+        self._reader.start()
+
+    def stop(self, sig: int = signal.SIGTERM, timeout_s: float = WAIT_S) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+        try:
+            code = self.proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            pytest.fail("allegro-fw did not exit after SIGTERM:\n" + "".join(self.log), pytrace=False)
+        self._reader.join(5)
+        return code
+
+
+@pytest.fixture
+def rig(can_interface, lcm_url, tmp_path):
+    """(hand, link, start_fw) with everything stopped at teardown."""
+    hand = ScriptedHand(can_interface)
+    hand.start()
+    link = FwLink(lcm_url)
+    started: list[Firmware] = []
+
+    def start_fw(*extra: str, config: Path | None = None, **overrides: str) -> Firmware:
+        fw = Firmware(can_interface, lcm_url, config or write_config(tmp_path, **overrides), *extra)
+        started.append(fw)
+        return fw
+
+    yield hand, link, start_fw
+    for fw in started:
+        fw.stop()
+        print("allegro-fw log:\n" + "".join(fw.log))  # shown by pytest when the test failed
+    link.close()
+    hand.close()
+
+
+def expected_pwm(q_d, k_q, k_d=0.0) -> list[list[int]]:
+    """The law at rest (qdot = 0): round(1200 k_q (q_d - q)), clamped per joint as the codec does."""
+    out = []
+    for f in range(4):
+        raw = [round(1200.0 * k_q * (q_d[4 * f + j] - Q_RAD[4 * f + j])) for j in range(4)]
+        out.append(list(codec.clamp_torque_pwm(f, raw)))
+    return out
+
+
+def test_startup_idle_and_sigterm_shutdown_frames(rig):
+    hand, link, start_fw = rig
+    fw = start_fw()
+    link.wait_status(lambda s: s.state == STATE["idle"] and s.cycles > 5, "idle with cycles running")
+    msgs = hand.messages()
+    assert msgs[:4] == [ServoOff(), Request(target="information"), Request(target="serial"),
+                        SetPeriod(position_ms=PERIOD_MS, imu_ms=0, temperature_ms=0, status_ms=None)], msgs[:6]
+    # idle: zero-torque frames for all four fingers, never servo on
+    torques = wait_for(lambda: t if len(t := hand.torques()) >= 8 else None, "two cycles of torque frames")
+    assert all(t.pwm == (0, 0, 0, 0) for t in torques)
+    assert {t.finger for t in torques} == {0, 1, 2, 3}
+    assert not hand.seen(ServoOn)
+    assert link.status.status_bits == -1 or link.status.status_bits >= 0
+    assert fw.stop() == 0, "".join(fw.log)
+    wait_for(lambda: hand.seen(ServoOff, after=1), "the shut-down frames")
+    tail = hand.messages()[-6:]
+    assert tail == [Torque(finger=0), Torque(finger=1), Torque(finger=2), Torque(finger=3),
+                    SetPeriod(position_ms=0, imu_ms=0, temperature_ms=0, status_ms=None), ServoOff()], tail
+    assert any("shutting down" in line for line in fw.log)
+
+
+def test_setpoint_before_arm_is_refused_then_torque_frames_match_the_law(rig):
+    hand, link, start_fw = rig
+    fw = start_fw()
+    link.wait_status(lambda s: s.state == STATE["idle"], "idle")
+    q_d = list(Q_RAD)
+    link.setpoint(q_d)
+    st = link.wait_status(lambda s: s.setpoints_rejected >= 1, "the idle setpoint rejected")
+    assert st.last_reject_reason == "firmware not armed"
+    assert st.state == STATE["idle"]
+
+    arm = subprocess.run([str(CTL), "--lcm-url", link.url, "--timeout", str(WAIT_S), "arm"],
+                         capture_output=True, text=True, timeout=WAIT_S * 2)
+    assert arm.returncode == 0, arm.stderr
+    wait_for(lambda: hand.seen(ServoOn), "Servo ON after arm")
+
+    # deltas inside the joint ranges; joint 1 of each finger asks for more than its PWM limit
+    deltas = [0.05, 0.4, -0.03, 0.02] * 3 + [0.1, -0.02, 0.3, 0.01]
+    q_d = [q + d for q, d in zip(Q_RAD, deltas)]
+    want = expected_pwm(q_d, 2.0)
+    assert want[0][1] == 675, "the test should exercise the PWM clamp"
+    link.setpoint(q_d, k_q=2.0, k_d=0.05)
+    link.wait_status(lambda s: s.state == STATE["tracking"], "tracking")
+    expected_frames = [codec.encode_torque(f, want[f]) for f in range(4)]
+
+    def matched():
+        seen = {}
+        for t in hand.torques_tail(8):
+            seen[t.finger] = codec.encode(t)
+        return all(seen.get(f) == expected_frames[f] for f in range(4))
+    wait_for(matched, f"torque frames {want}")
+    state = link.state
+    assert state is not None and state.fw_state in (STATE["tracking"], STATE["hold"])
+    assert fw.stop() == 0
+
+
+def test_setpoint_watchdog_holds_and_a_fresh_setpoint_resumes(rig):
+    hand, link, start_fw = rig
+    start_fw("--arm", watchdog__setpoint_timeout_ms="300")
+    link.wait_status(lambda s: s.state == STATE["armed"], "armed (--arm)")
+    q_d = [q + 0.02 for q in Q_RAD]
+    link.setpoint(q_d)
+    link.wait_status(lambda s: s.setpoints_accepted >= 1, "setpoint accepted")
+    st = link.wait_status(lambda s: s.state == STATE["hold"], "the setpoint watchdog to hold")
+    assert st.setpoint_timeouts >= 1
+    # holding the measured (constant) position: the torque frames return to zero
+    wait_for(lambda: all(t.pwm == (0, 0, 0, 0) for t in hand.torques_tail(4)), "zero torque while holding")
+    link.setpoint(q_d)
+    link.wait_status(lambda s: s.state == STATE["tracking"] or s.setpoints_accepted >= 2, "a fresh setpoint resumes")
+
+
+def test_encoder_watchdog_latches_a_fault_until_clear_fault(rig):
+    hand, link, start_fw = rig
+    start_fw("--arm")
+    link.wait_status(lambda s: s.state == STATE["armed"], "armed")
+    n_before = hand.event_count()
+    hand.streaming = False
+    st = link.wait_status(lambda s: s.state == STATE["fault"], "the encoder fault")
+    assert st.fault_flags & FAULT_ENCODER_TIMEOUT
+    assert "encoder_timeout" in st.fault_reason
+    assert st.missed_cycles >= 10
+    wait_for(lambda: hand.seen(ServoOff, after=n_before), "Servo OFF on the fault")
+    hand.streaming = True
+    time.sleep(0.5)
+    assert link.status.state == STATE["fault"], "a fault stays latched when the cause goes away"
+    # arm is refused while faulted; clear-fault brings it to idle
+    link.command(1)
+    time.sleep(0.3)
+    assert link.status.state == STATE["fault"]
+    link.command(4)
+    link.wait_status(lambda s: s.state == STATE["idle"] and s.fault_flags == 0, "idle after clear-fault")
+
+
+def test_malformed_and_foreign_frames_and_bad_setpoints_change_nothing(rig):
+    hand, link, start_fw = rig
+    # the flood below stalls the Python hand's stream in an emulated CPU: not what is tested here
+    start_fw("--arm", watchdog__encoder_timeout_cycles="1000")
+    link.wait_status(lambda s: s.state == STATE["armed"], "armed")
+    before = link.wait_status(lambda s: True, "a status")
+    # a flood of foreign traffic: other IDs, another hand's device ID, extended frames, remote frames
+    for i in range(300):
+        hand.send(can.Message(arbitration_id=0x123, data=bytes(8), is_extended_id=False))
+        hand.send(can.Message(arbitration_id=codec.encode_position(0, [0, 0, 0, 0]).can_id | 1, data=bytes(8),
+                              is_extended_id=False))
+        hand.send(can.Message(arbitration_id=0x80, data=bytes(8), is_extended_id=True))
+        if i % 50 == 0:
+            time.sleep(0.01)  # let vcan's queue drain; the point is content, not overload
+    # our hand's IDs with a wrong DLC, and a remote frame on a position ID
+    for _ in range(20):
+        hand.send(can.Message(arbitration_id=0x080, data=bytes(6), is_extended_id=False))
+    st = link.wait_status(lambda s: s.frames_malformed >= before.frames_malformed + 20, "20 malformed frames counted")
+    assert st.frames_malformed == before.frames_malformed + 20, "foreign frames must stop at the kernel filter"
+    assert st.state == STATE["armed"] and st.fault_flags == 0
+
+    rejected = st.setpoints_rejected
+    nan_q = list(Q_RAD)
+    nan_q[3] = math.nan
+    link.setpoint(nan_q)
+    out_of_range = list(Q_RAD)
+    out_of_range[12] = 0.0  # thumb j0 lower limit is 0.263
+    link.setpoint(out_of_range)
+    link.setpoint(Q_RAD, num_joints=15)
+    link.setpoint(Q_RAD, k_q=50.0)
+    st = link.wait_status(lambda s: s.setpoints_rejected >= rejected + 4, "four bad setpoints rejected")
+    assert st.setpoints_accepted == before.setpoints_accepted
+    assert st.state == STATE["armed"]
+    assert all(t.pwm == (0, 0, 0, 0) for t in hand.torques_tail(8))
+    # a good one after them still works; then a repeat of its sequence is stale
+    seq = link.setpoint([q + 0.01 for q in Q_RAD])
+    link.wait_status(lambda s: s.setpoints_accepted == before.setpoints_accepted + 1, "the good setpoint")
+    link.setpoint(Q_RAD, sequence=seq)
+    link.wait_status(lambda s: s.setpoints_rejected >= rejected + 5 and s.last_reject_reason == "stale or repeated sequence",
+                     "the repeated sequence rejected as stale")
+
+
+def test_a_hand_that_is_not_v4_is_refused(can_interface, lcm_url, tmp_path):
+    hand = ScriptedHand(can_interface, hardware_version=0x0300)
+    hand.start()
+    try:
+        fw = Firmware(can_interface, lcm_url, write_config(tmp_path))
+        assert fw.stop(sig=0) == 4, "".join(fw.log)
+        assert any("hardware version 3" in line for line in fw.log)
+    finally:
+        hand.close()
