@@ -43,7 +43,7 @@ setup: $(SETUP_STAMP)
 $(SETUP_STAMP): pyproject.toml tools/setup/debian-packages.txt
 	tools/setup/install-debian-packages.sh
 	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
-	$(VPY) -m pip install -q --upgrade pip
+	$(VPY) -m pip install -q --upgrade pip 'setuptools>=68' wheel
 	$(VPY) -m pip install -q -e '.[test]'
 	# lcm-gen'd Python types live in build/ (generated, never committed); make them importable
 	echo "$(CURDIR)/$(LCM_PY)" > "$$($(VPY) -c 'import sysconfig;print(sysconfig.get_paths()["purelib"])')/allegro_lcm_generated.pth"

@@ -18,6 +18,8 @@
 #   DEB_COMPRESSION=gzip   dpkg-deb -Z (xz: smaller, much slower)
 #   WHEEL=                 install this allegro_cdscms wheel instead of building one
 #   PIP_ARGS=              extra pip arguments (e.g. --no-index --find-links wheels/)
+#   BUILD_PYTHON=.venv/bin/python  builds the wheel without build isolation (the checkout's venv
+#                          has setuptools/wheel from make setup), so a build needs no network
 #   FW_CPU_AFFINITY=0      CPUAffinity= of allegro-fw.service (the non-loop threads)
 #   FW_NOTIFY=auto         yes: Type=notify + WatchdogSec=1s; no: Type=exec, no watchdog; auto: yes
 #                          when the built allegro-fw sends READY=1 (sd_notify)
@@ -47,6 +49,7 @@ OUTDIR=${OUTDIR:-$BUILD}
 PYTHON=${PYTHON:-python3}
 VENV_DEPS=${VENV_DEPS:-1}
 PIP_ARGS=${PIP_ARGS:-}
+BUILD_PYTHON=${BUILD_PYTHON:-$ROOT/.venv/bin/python}
 FW_CPU_AFFINITY=${FW_CPU_AFFINITY:-0}
 REQUIRE_FW=${REQUIRE_FW:-}
 
@@ -118,8 +121,9 @@ build_wheel() {
   find "$src" -name __pycache__ -prune -exec rm -rf {} +
   rm -rf "$OUTDIR/dist" && mkdir -p "$OUTDIR/dist"
   # shellcheck disable=SC2086
-  "$DESTDIR$VENV/bin/python" -m pip wheel -q --disable-pip-version-check --no-deps $PIP_ARGS -w "$OUTDIR/dist" "$src" >&2 \
-    || die "pip wheel failed"
+  [[ -x "$BUILD_PYTHON" ]] || die "no $BUILD_PYTHON to build the wheel with (run make setup, or set BUILD_PYTHON)"
+  "$BUILD_PYTHON" -m pip wheel -q --disable-pip-version-check --no-deps --no-build-isolation $PIP_ARGS \
+    -w "$OUTDIR/dist" "$src" >&2 || die "pip wheel failed (BUILD_PYTHON needs setuptools>=68 and wheel: make setup)"
   rm -rf "$src"
   ls "$OUTDIR"/dist/allegro_cdscms-*.whl
 }
