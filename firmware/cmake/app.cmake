@@ -2,6 +2,9 @@
 # protocol.cmake and the generated LCM headers).
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
+# sd_notify (READY / WATCHDOG / STOPPING) for tools/deploy/systemd/allegro-fw.service (Type=notify)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 
 add_library(allegro_shell STATIC
   src/can_socket.cc
@@ -9,7 +12,7 @@ add_library(allegro_shell STATIC
   src/hand_session.cc
   src/lcm_convert.cc
   src/realtime.cc)
-target_link_libraries(allegro_shell PUBLIC allegro_core allegro_codec allegro_lcm_types Threads::Threads)
+target_link_libraries(allegro_shell PUBLIC allegro_core allegro_codec allegro_lcm_types Threads::Threads PkgConfig::SYSTEMD)
 # lcm-gen's headers do not pass -Wconversion; -isystem (which wins over the plain -I from
 # allegro_lcm_types) keeps -Werror for our code only
 target_include_directories(allegro_shell SYSTEM PUBLIC "${ALLEGRO_LCM_GEN_DIR}")

@@ -4,6 +4,7 @@
 #include <pthread.h>
 #include <semaphore.h>
 #include <signal.h>
+#include <systemd/sd-daemon.h>
 #include <sys/signalfd.h>
 #include <time.h>
 #include <unistd.h>
@@ -58,6 +59,10 @@ struct Shared {
   std::atomic<std::int64_t> lcm_last_reject_ns{0};
   std::atomic<std::int64_t> loop_last_reject_ns{0};
   std::atomic<std::int64_t> commands_dropped{0};
+  // advanced by the loop on every wake-up (frame, cycle deadline, status tick); the publisher
+  // feeds systemd's watchdog only while it moves, so a stuck loop thread gets the unit restarted
+  // while a hand that merely stopped streaming (loop healthy, fault latched) does not
+  std::atomic<std::uint64_t> loop_heartbeat{0};
 };
 
 // ---------------------------------------------------------------------------- LCM thread
@@ -123,7 +128,14 @@ class LcmInput {
 // ---------------------------------------------------------------------------- publisher thread
 class Publisher {
  public:
-  Publisher(const FirmwareConfig& config, Shared& shared, lcm::LCM& lcm) : config_(config), shared_(shared), lcm_(lcm) {}
+  Publisher(const FirmwareConfig& config, Shared& shared, lcm::LCM& lcm) : config_(config), shared_(shared), lcm_(lcm) {
+    // WATCHDOG_USEC from systemd (WatchdogSec=); 0 when unset: no pings. Ping at a quarter of
+    // the period so that one late status tick never costs a restart.
+    std::uint64_t watchdog_us = 0;
+    if (sd_watchdog_enabled(0, &watchdog_us) > 0) {
+      watchdog_ping_ns_ = std::max<std::int64_t>(static_cast<std::int64_t>(watchdog_us) * 1000 / 4, 1'000'000);
+    }
+  }
 
   void Run() {
     auto state = std::make_unique<StateSnapshot>();
@@ -144,6 +156,7 @@ class Publisher {
         lcm_.publish(config_.lcm.state_channel, &state_msg);
       }
       if (shared_.status_out.Read(*status)) Publish(*status, status_msg);
+      FeedWatchdog();
     }
     // the final status (shutdown) goes out even if the loop wrote it just before stopping
     if (shared_.status_out.Read(*status)) Publish(*status, status_msg);
@@ -161,8 +174,25 @@ class Publisher {
     LogTransitions(s, msg);
   }
 
+  // publisher thread only: sd_notify allocates and makes syscalls, never from the loop
+  void FeedWatchdog() {
+    if (watchdog_ping_ns_ == 0) return;
+    const std::uint64_t beat = shared_.loop_heartbeat.load(std::memory_order_relaxed);
+    const std::int64_t now = MonoNs();
+    if (beat == last_beat_ || now - last_ping_ns_ < watchdog_ping_ns_) return;
+    last_beat_ = beat;
+    last_ping_ns_ = now;
+    sd_notify(0, "WATCHDOG=1");
+  }
+
   void LogTransitions(const StatusSnapshot& s, const allegro_lcm::lcmt_allegro_status& msg) {
     if (s.state != last_state_) {
+      // `systemctl status allegro-fw` shows it; a no-op without NOTIFY_SOCKET
+      if (s.fault_flags != 0) {
+        sd_notifyf(0, "STATUS=%s: %s", FwStateName(s.state), msg.fault_reason.c_str());
+      } else {
+        sd_notifyf(0, "STATUS=%s", FwStateName(s.state));
+      }
       Log(s.state == FwState::kFault ? LogLevel::kError : LogLevel::kNotice, "state %s -> %s", FwStateName(last_state_),
           FwStateName(s.state));
     }
@@ -197,6 +227,9 @@ class Publisher {
   std::int32_t last_faults_{0};
   std::int64_t last_timeouts_{0};
   std::int64_t last_dropped_{0};
+  std::int64_t watchdog_ping_ns_{0};  // 0 = systemd watchdog off
+  std::int64_t last_ping_ns_{0};
+  std::uint64_t last_beat_{0};
 };
 
 // ---------------------------------------------------------------------------- the loop
@@ -227,6 +260,7 @@ class Loop {
       const std::int64_t wait_ns = std::max<std::int64_t>(0, wake - MonoNs());
       const timespec timeout{static_cast<time_t>(wait_ns / 1'000'000'000), static_cast<long>(wait_ns % 1'000'000'000)};
       const int n = ::ppoll(fds, 2, &timeout, nullptr);
+      shared_.loop_heartbeat.fetch_add(1, std::memory_order_relaxed);
       if (n > 0 && (fds[1].revents & POLLIN) != 0) return;
       if (n > 0 && (fds[0].revents & (POLLIN | POLLERR)) != 0) DrainBus();
       std::int64_t now = MonoNs();
@@ -500,12 +534,16 @@ int RunFirmware(const AppOptions& options) {
   }
   shared->fw_state = static_cast<std::int8_t>(FwState::kIdle);
   Log(LogLevel::kNotice, "running: idle (servo off) until armed%s", options.arm_at_start ? " (--arm: arming on the first positions)" : "");
+  // Type=notify: the unit counts as started only now, with the hand session up (no-op without
+  // NOTIFY_SOCKET)
+  sd_notify(0, "READY=1\nSTATUS=idle");
 
   loop->Run(signal_fd);
 
   signalfd_siginfo si{};
   const ssize_t got = ::read(signal_fd, &si, sizeof(si));
   Log(LogLevel::kNotice, "%s: shutting down", got == sizeof(si) ? strsignal(static_cast<int>(si.ssi_signo)) : "signal");
+  sd_notify(0, "STOPPING=1\nSTATUS=shutting down");
   loop->EnterShutdown();
   const bool clean = StopHandSession(*socket, config.bus);
   const ControllerState& c = loop->controller();
