@@ -164,3 +164,25 @@ def test_runner_config_validated():
         RunnerConfig(lockstep_wait_s=0.0)
     with pytest.raises(ValueError, match="truth_period_ms"):
         RunnerConfig(truth_period_ms=-1)
+
+
+def test_frames_queued_behind_a_complete_set_are_applied_newest_last():
+    # A host that closed cycles by its own deadline leaves surplus torque sets queued; lockstep must
+    # apply the newest at once instead of running a cycle late from then on.
+    channel = f"sim-{uuid.uuid4().hex}"
+    sim_bus = can.Bus(interface="virtual", channel=channel)
+    host_bus = can.Bus(interface="virtual", channel=channel)
+    try:
+        sim = SimHand(SimConfig())
+        runner = SimRunner(sim, sim_bus, None, RunnerConfig(lockstep=True))
+        host_bus.send(to_can_message(codec.encode_servo_on()))
+        runner._drain_queued()
+        for pwm in (100, -250):                      # an old set, then the newest
+            for f in range(4):
+                host_bus.send(to_can_message(codec.encode_torque(f, [pwm, pwm + 1, pwm + 2, pwm + 3])))
+        runner._drain_queued()
+        assert sim.device.applied_pwm(sim.time_ns) == [-250, -249, -248, -247] * 4
+        assert runner.stats["lockstep_drained"] == 1 + 8
+    finally:
+        sim_bus.shutdown()
+        host_bus.shutdown()

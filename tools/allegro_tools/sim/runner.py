@@ -8,8 +8,11 @@
   waits until all four torque frames have arrived (then advances at once) or `lockstep_wait_s` of
   wall time has passed (counted; the hand then advances as if the host had missed the cycle, so a
   host that stops sending still sees the configured torque-timeout behaviour). The frames carry no
-  cycle number, so torque frames arriving after the wait are taken as the next cycle's answer: the
-  loop is then one cycle late. The wait must therefore be longer than the host ever needs. Without a position
+  cycle number, so torque frames arriving after the wait would be taken as the next cycle's answer
+  and leave the loop one cycle late; a host that closes cycles by its own deadline (a stalled
+  guest) sends surplus sets that would pile up the same way. So once a set is complete, every frame
+  already queued is handled too: the newest torque per finger wins and the lag never accumulates.
+  The wait should still be longer than the host normally needs. Without a position
   stream (before Set Periodic Read, or streaming stopped) the clock advances 3 ms per 3 ms of wall
   time, so start-up sequences work unchanged. Results depend only on the frames and their order,
   never on the machine's speed.
@@ -59,7 +62,7 @@ class SimRunner:
 
     def __init__(self, sim: SimHand, bus: can.BusABC, lc=None, cfg: RunnerConfig = RunnerConfig()) -> None:
         self.sim, self.bus, self.lc, self.cfg = sim, bus, lc, cfg
-        self.stats = {"tx_errors": 0, "lockstep_waits_expired": 0, "realtime_overruns": 0,
+        self.stats = {"tx_errors": 0, "lockstep_waits_expired": 0, "lockstep_drained": 0, "realtime_overruns": 0,
                       "control_accepted": 0, "control_rejected": 0}
         self.last_control_error = ""
         self._control_seq: dict[str, int] = {}
@@ -148,6 +151,16 @@ class SimRunner:
             if remaining <= 0:
                 return
 
+    def _drain_queued(self) -> None:
+        """Handle the frames already waiting (at most DRAIN_MAX, so a flood cannot stop the clock):
+        late or surplus torque sets are applied now, newest last, instead of a cycle later."""
+        for _ in range(DRAIN_MAX):
+            msg = self.bus.recv(timeout=0.0)
+            if msg is None:
+                return
+            self.stats["lockstep_drained"] += 1
+            self._handle(msg)
+
     def _finished(self) -> bool:
         d = self.cfg.duration_s
         return self._stop or (d is not None and self.sim.time_ns >= d * 1e9)
@@ -190,6 +203,7 @@ class SimRunner:
                 self._receive_until(start + int(self.cfg.lockstep_wait_s * 1e9), dev.torque_set_complete)
                 if not dev.torque_set_complete() and not self._stop:
                     self.stats["lockstep_waits_expired"] += 1
+                self._drain_queued()
             else:
                 self._receive_until(start + IDLE_CYCLE_NS)
             self._poll_lcm()
