@@ -62,7 +62,7 @@ std::string GetString(const toml::table& t, const std::string& key, const std::s
 FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string& origin,
                                    const std::string& base_dir) {
   const toml::table root = th::ParseToml(toml_text, origin);
-  th::CheckKnownKeys(root, {"format", "hand", "bus", "gains", "torque", "watchdog", "filter", "lcm", "realtime"},
+  th::CheckKnownKeys(root, {"format", "hand", "bus", "gains", "torque", "watchdog", "filter", "lcm", "realtime", "auth"},
                      origin);
   const auto format = th::GetOptionalString(root, "format", origin);
   if (!format || *format != kFormat) {
@@ -195,6 +195,19 @@ FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string
   cfg.realtime.cpu = GetInt(rt, "cpu", -1, -1, 1023, origin, "realtime.");
   cfg.realtime.lock_memory = th::GetOptionalBool(rt, "lock_memory", origin, "realtime.").value_or(true);
   cfg.realtime.require = th::GetOptionalBool(rt, "require", origin, "realtime.").value_or(false);
+
+  // [auth] -------------------------------------------------------------------------------------
+  // the key file itself and the lcm.url rule are checked by PrepareAuth, after the flag overrides
+  const toml::table& auth = Section(root, "auth", origin) ? *Section(root, "auth", origin) : empty;
+  th::CheckKnownKeys(auth, {"required", "key_file", "window_ms", "signed_setpoint_channel", "signed_control_channel"},
+                     origin, "auth.");
+  cfg.auth.required = th::GetOptionalBool(auth, "required", origin, "auth.").value_or(false);
+  cfg.auth.key_file = GetString(auth, "key_file", cfg.auth.key_file, origin, "auth.");
+  cfg.auth.window_ms = GetInt(auth, "window_ms", 500, 1, 3'600'000, origin, "auth.");
+  cfg.auth.signed_setpoint_channel =
+      GetString(auth, "signed_setpoint_channel", cfg.auth.signed_setpoint_channel, origin, "auth.");
+  cfg.auth.signed_control_channel =
+      GetString(auth, "signed_control_channel", cfg.auth.signed_control_channel, origin, "auth.");
   return cfg;
 }
 

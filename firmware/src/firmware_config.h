@@ -32,6 +32,15 @@ struct LcmConfig {
   int status_period_ms{100};
 };
 
+/// Setpoint authentication (network mode); checked against lcm.url by PrepareAuth (fw_app.h).
+struct AuthConfig {
+  bool required{false};  ///< only signed setpoints (and signed arm / clear-fault) are accepted
+  std::string key_file{"/etc/allegro-cdscms/setpoint-keys"};  ///< `<key_id> <hex>` lines, not world-readable
+  int window_ms{500};    ///< accepted |receiver clock - message utime| [ms]; senders need NTP
+  std::string signed_setpoint_channel{"ALLEGRO_SETPOINT_SIGNED"};
+  std::string signed_control_channel{"ALLEGRO_CONTROL_SIGNED"};
+};
+
 struct RealtimeConfig {
   int sched_fifo_priority{0};  ///< 0 = normal scheduling; 1..90 = SCHED_FIFO
   int cpu{-1};                 ///< pin the loop thread to this CPU, -1 = no pinning
@@ -47,6 +56,7 @@ struct FirmwareConfig {
   BusConfig bus;
   LcmConfig lcm;
   RealtimeConfig realtime;
+  AuthConfig auth;
   ControllerConfig controller;  ///< includes the loaded model and everything derived from it
 };
 

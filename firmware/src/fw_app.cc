@@ -6,17 +6,21 @@
 #include <signal.h>
 #include <systemd/sd-daemon.h>
 #include <sys/signalfd.h>
+#include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
 #include <lcm/lcm-cpp.hpp>
 #include <memory>
+#include <stdexcept>
 #include <thread>
 
 #include "allegro_lcm/lcmt_allegro_control.hpp"
+#include "allegro_lcm/lcmt_signed_setpoint.hpp"
 #include "can_codec.h"
 #include "can_socket.h"
 #include "cycle_assembler.h"
@@ -26,6 +30,7 @@
 #include "log.h"
 #include "realtime.h"
 #include "spsc_queue.h"
+#include "toml_helpers.h"
 
 namespace allegro {
 
@@ -43,6 +48,24 @@ std::int64_t WallUs() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000 + ts.tv_nsec / 1000;
 }
 
+// Why the LCM thread dropped a message before validation, beyond RejectReason: authentication.
+// 1..kVerdictCount-1 are auth::Verdict values; the rest are envelope-level reasons.
+namespace auth_reject {
+inline constexpr std::int8_t kNone = 0;
+inline constexpr std::int8_t kUnauthenticated = 100;  // plain message while auth.required
+inline constexpr std::int8_t kMalformedEnvelope = 101;
+inline constexpr std::int8_t kPayloadNotSetpoint = 102;
+}  // namespace auth_reject
+
+std::string AuthRejectName(std::int8_t code) {
+  switch (code) {
+    case auth_reject::kUnauthenticated: return "auth: unauthenticated";
+    case auth_reject::kMalformedEnvelope: return "auth: malformed envelope";
+    case auth_reject::kPayloadNotSetpoint: return "auth: payload is not an lcmt_allegro_setpoint";
+    default: return "auth: " + std::string(auth::VerdictName(static_cast<auth::Verdict>(code)));
+  }
+}
+
 // State shared between the three threads: only atomics and lock-free hand-overs.
 struct Shared {
   std::atomic<bool> stop{false};
@@ -56,6 +79,7 @@ struct Shared {
   // rejections before the loop (decode, validation, not armed), by the LCM thread
   std::atomic<std::int64_t> lcm_rejected{0};
   std::atomic<std::int8_t> lcm_last_reject{0};
+  std::atomic<std::int8_t> lcm_last_auth_reject{auth_reject::kNone};  // set with lcm_last_reject
   std::atomic<std::int64_t> lcm_last_reject_ns{0};
   std::atomic<std::int64_t> loop_last_reject_ns{0};
   std::atomic<std::int64_t> commands_dropped{0};
@@ -68,11 +92,82 @@ struct Shared {
 // ---------------------------------------------------------------------------- LCM thread
 class LcmInput {
  public:
-  LcmInput(const FirmwareConfig& config, Shared& shared) : config_(config), shared_(shared) {}
+  /// `setpoint_verifier` / `control_verifier`: non-null exactly when auth.required.
+  LcmInput(const FirmwareConfig& config, Shared& shared, std::unique_ptr<auth::Verifier> setpoint_verifier,
+           std::unique_ptr<auth::Verifier> control_verifier)
+      : config_(config), shared_(shared), setpoint_verifier_(std::move(setpoint_verifier)),
+        control_verifier_(std::move(control_verifier)) {}
 
   void OnSetpoint(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) {
     allegro_lcm::lcmt_allegro_setpoint msg;
     if (msg.decode(rbuf->data, 0, rbuf->data_size) < 0) return Reject(RejectReason::kDecodeError, -1);
+    // counted, so that a planner that does not sign is visible in status
+    if (setpoint_verifier_) return Reject(RejectReason::kDecodeError, msg.sequence, auth_reject::kUnauthenticated);
+    HandleSetpoint(msg);
+  }
+
+  void OnSignedSetpoint(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) {
+    allegro_lcm::lcmt_signed_setpoint env;
+    if (env.decode(rbuf->data, 0, rbuf->data_size) < 0) {
+      return Reject(RejectReason::kDecodeError, -1, auth_reject::kMalformedEnvelope);
+    }
+    const auth::Verdict verdict = Verify(*setpoint_verifier_, env);
+    if (verdict != auth::Verdict::kAccepted) {
+      return Reject(RejectReason::kDecodeError, env.sequence, static_cast<std::int8_t>(verdict));
+    }
+    allegro_lcm::lcmt_allegro_setpoint msg;
+    if (msg.decode(env.payload.data(), 0, env.payload_size) < 0) {
+      return Reject(RejectReason::kDecodeError, env.sequence, auth_reject::kPayloadNotSetpoint);
+    }
+    HandleSetpoint(msg);
+  }
+
+  void OnControl(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) {
+    allegro_lcm::lcmt_allegro_control msg;
+    if (msg.decode(rbuf->data, 0, rbuf->data_size) < 0) {
+      Log(LogLevel::kWarning, "control message did not decode (wrong type on %s?)", config_.lcm.control_channel.c_str());
+      return;
+    }
+    // in network mode only the commands that make the hand safer (hold, disarm) are taken
+    // unsigned: anyone on the network could send them anyway by disturbing the stream
+    const bool moves_hand = msg.command == 1 || msg.command == 4;  // arm, clear-fault
+    if (control_verifier_ && moves_hand) {
+      Log(LogLevel::kWarning, "unsigned control command %d from '%s' refused (auth.required: sign it on %s)", msg.command,
+          msg.sender.c_str(), config_.auth.signed_control_channel.c_str());
+      return;
+    }
+    HandleControl(msg);
+  }
+
+  void OnSignedControl(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) {
+    allegro_lcm::lcmt_signed_setpoint env;
+    if (env.decode(rbuf->data, 0, rbuf->data_size) < 0) {
+      Log(LogLevel::kWarning, "signed control envelope on %s did not decode", config_.auth.signed_control_channel.c_str());
+      return;
+    }
+    const auth::Verdict verdict = Verify(*control_verifier_, env);
+    if (verdict != auth::Verdict::kAccepted) {
+      Log(LogLevel::kWarning, "signed control command refused: auth: %s (key %d)",
+          std::string(auth::VerdictName(verdict)).c_str(), env.key_id);
+      return;
+    }
+    allegro_lcm::lcmt_allegro_control msg;
+    if (msg.decode(env.payload.data(), 0, env.payload_size) < 0) {
+      Log(LogLevel::kWarning, "signed control payload is not an lcmt_allegro_control");
+      return;
+    }
+    HandleControl(msg);
+  }
+
+ private:
+  static auth::Verdict Verify(auth::Verifier& verifier, const allegro_lcm::lcmt_signed_setpoint& env) {
+    const auth::SignedMessage m{static_cast<std::uint8_t>(env.version), static_cast<std::uint32_t>(env.key_id),
+                                env.sequence, env.utime, env.payload,
+                                std::span<const std::uint8_t, auth::kMacBytes>(env.hmac, auth::kMacBytes)};
+    return verifier.Verify(m, WallUs());
+  }
+
+  void HandleSetpoint(const allegro_lcm::lcmt_allegro_setpoint& msg) {
     const auto state = static_cast<FwState>(shared_.fw_state.load());
     if (!IsActive(state)) return Reject(RejectReason::kNotArmed, msg.sequence);
     const std::uint32_t epoch = shared_.arm_epoch.load();
@@ -88,12 +183,7 @@ class LcmInput {
     shared_.setpoints.Write(sp);
   }
 
-  void OnControl(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) {
-    allegro_lcm::lcmt_allegro_control msg;
-    if (msg.decode(rbuf->data, 0, rbuf->data_size) < 0) {
-      Log(LogLevel::kWarning, "control message did not decode (wrong type on %s?)", config_.lcm.control_channel.c_str());
-      return;
-    }
+  void HandleControl(const allegro_lcm::lcmt_allegro_control& msg) {
     if (msg.command < 1 || msg.command > 4) {
       Log(LogLevel::kWarning, "unknown control command %d from '%s' ignored", msg.command, msg.sender.c_str());
       return;
@@ -103,23 +193,27 @@ class LcmInput {
     if (!shared_.commands.Push(static_cast<Command>(msg.command))) ++shared_.commands_dropped;
   }
 
- private:
-  void Reject(RejectReason reason, std::int64_t sequence) {
+  void Reject(RejectReason reason, std::int64_t sequence, std::int8_t auth_code = auth_reject::kNone) {
     // reason first, count last: a status that shows the new count also shows its reason
     shared_.lcm_last_reject = static_cast<std::int8_t>(reason);
+    shared_.lcm_last_auth_reject = auth_code;
     shared_.lcm_last_reject_ns = MonoNs();
     ++shared_.lcm_rejected;
     // throttled: a stale planner streaming at 333 Hz must not flood the journal
     const std::int64_t now = MonoNs();
     if (now - last_log_ns_ > 1'000'000'000) {
       last_log_ns_ = now;
+      const std::string why = auth_code != auth_reject::kNone ? AuthRejectName(auth_code) : RejectReasonName(reason);
       Log(LogLevel::kWarning, "setpoint %lld rejected: %s (%lld rejected so far)", static_cast<long long>(sequence),
-          RejectReasonName(reason), static_cast<long long>(shared_.lcm_rejected.load()));
+          why.c_str(), static_cast<long long>(shared_.lcm_rejected.load()));
     }
   }
 
   const FirmwareConfig& config_;
   Shared& shared_;
+  // Verify() is not thread-safe: both are used from the one LCM handler thread only
+  std::unique_ptr<auth::Verifier> setpoint_verifier_;
+  std::unique_ptr<auth::Verifier> control_verifier_;
   std::uint32_t epoch_{0};
   std::int64_t last_sequence_{kNoSequence};
   std::int64_t last_log_ns_{0};
@@ -170,6 +264,10 @@ class Publisher {
                                   ? static_cast<RejectReason>(shared_.lcm_last_reject.load())
                                   : s.last_reject;
     ToLcm(s, WallUs(), sequence_++, shared_.lcm_rejected.load(), last, &msg);
+    const std::int8_t auth_code = shared_.lcm_last_auth_reject.load();
+    if (lcm_newer && shared_.lcm_rejected.load() > 0 && auth_code != auth_reject::kNone) {
+      msg.last_reject_reason = AuthRejectName(auth_code);
+    }
     lcm_.publish(config_.lcm.status_channel, &msg);
     LogTransitions(s, msg);
   }
@@ -456,6 +554,33 @@ class Loop {
 
 }  // namespace
 
+std::vector<auth::Key> PrepareAuth(const FirmwareConfig& config) {
+  const AuthConfig& a = config.auth;
+  if (auth::LcmUrlReachesNetwork(config.lcm.url) && !a.required) {
+    throw std::runtime_error("lcm.url " + config.lcm.url +
+                             " reaches other machines (ttl > 0): set auth.required = true and auth.key_file, so "
+                             "that only authenticated setpoints move the hand");
+  }
+  if (!a.required) return {};
+  struct stat st{};
+  if (::stat(a.key_file.c_str(), &st) != 0) {
+    throw std::runtime_error("auth.key_file " + a.key_file + ": " + std::strerror(errno));
+  }
+  if ((st.st_mode & 0007) != 0) {
+    char mode[8];
+    std::snprintf(mode, sizeof(mode), "%04o", static_cast<unsigned>(st.st_mode & 07777));
+    throw std::runtime_error("auth.key_file " + a.key_file + " is readable by others (mode " + mode +
+                             "): chmod o-rwx it (0640 root:allegro)");
+  }
+  std::vector<auth::Key> keys;
+  std::string error;
+  if (!auth::ParseKeyFile(toml_helpers::ReadTextFile(a.key_file, "auth key file"), &keys, &error) ||
+      !auth::Verifier::Create(keys, {static_cast<std::int64_t>(a.window_ms) * 1000}, &error)) {
+    throw std::runtime_error("auth.key_file " + a.key_file + ": " + error);
+  }
+  return keys;
+}
+
 int RunFirmware(const AppOptions& options) {
   const FirmwareConfig& config = options.config;
 
@@ -481,9 +606,29 @@ int RunFirmware(const AppOptions& options) {
         config.lcm.url.c_str());
     return exit_code::kLcm;
   }
-  LcmInput input(config, *shared);
+  std::unique_ptr<auth::Verifier> setpoint_verifier, control_verifier;
+  if (config.auth.required) {
+    // two verifiers: setpoints and commands keep separate replay state
+    std::string error;
+    const auth::Verifier::Options vo{static_cast<std::int64_t>(config.auth.window_ms) * 1000};
+    setpoint_verifier = auth::Verifier::Create(options.auth_keys, vo, &error);
+    if (setpoint_verifier) control_verifier = auth::Verifier::Create(options.auth_keys, vo, &error);
+    if (!setpoint_verifier || !control_verifier) {
+      Log(LogLevel::kError, "%s: %s", config.auth.key_file.c_str(), error.c_str());
+      return exit_code::kUsage;
+    }
+  }
+  const bool signed_mode = config.auth.required;
+  LcmInput input(config, *shared, std::move(setpoint_verifier), std::move(control_verifier));
   lcm.subscribe(config.lcm.setpoint_channel, &LcmInput::OnSetpoint, &input);
   lcm.subscribe(config.lcm.control_channel, &LcmInput::OnControl, &input);
+  if (signed_mode) {
+    lcm.subscribe(config.auth.signed_setpoint_channel, &LcmInput::OnSignedSetpoint, &input);
+    lcm.subscribe(config.auth.signed_control_channel, &LcmInput::OnSignedControl, &input);
+    Log(LogLevel::kNotice, "auth: only signed setpoints (%s) and signed arm / clear-fault (%s) are accepted; %zu key(s), window %d ms",
+        config.auth.signed_setpoint_channel.c_str(), config.auth.signed_control_channel.c_str(), options.auth_keys.size(),
+        config.auth.window_ms);
+  }
   Publisher publisher(config, *shared, lcm);
   std::thread lcm_thread([&] {
     while (!shared->stop.load()) lcm.handleTimeout(100);

@@ -6,8 +6,10 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "firmware_config.h"
+#include "setpoint_auth.h"
 
 namespace allegro {
 
@@ -26,7 +28,14 @@ struct AppOptions {
   std::string can_interface{"can0"};
   FirmwareConfig config;
   bool arm_at_start{false};  ///< arm as soon as every finger has reported (scripts, the sim)
+  std::vector<auth::Key> auth_keys;  ///< from PrepareAuth; used only with config.auth.required
 };
+
+/// Network-mode rules, on the configuration after the flag overrides: refuses an lcm.url that
+/// reaches other machines unless auth.required; with auth.required reads auth.key_file (refused
+/// if readable by others) and checks that a verifier can be built from it. Returns the keys
+/// (empty without auth.required); throws std::runtime_error naming the url or the file.
+std::vector<auth::Key> PrepareAuth(const FirmwareConfig& config);
 
 /// Runs allegro-fw until SIGINT or SIGTERM; returns the exit code.
 int RunFirmware(const AppOptions& options);

@@ -46,6 +46,11 @@ void PrintConfig(const allegro::AppOptions& o) {
   std::printf("lcm               %s\nrealtime          priority %d, cpu %d, mlockall %s, require %s\n", c.lcm.url.c_str(),
               c.realtime.sched_fifo_priority, c.realtime.cpu, c.realtime.lock_memory ? "yes" : "no",
               c.realtime.require ? "yes" : "no");
+  std::printf("auth              %s\n", c.auth.required ? ("required, keys " + c.auth.key_file + ", window " +
+                                                          std::to_string(c.auth.window_ms) + " ms, channels " +
+                                                          c.auth.signed_setpoint_channel + " / " +
+                                                          c.auth.signed_control_channel).c_str()
+                                                     : "off (plain setpoints; lcm.url must not reach the network)");
 }
 
 }  // namespace
@@ -74,7 +79,8 @@ int main(int argc, char** argv) {
                  "The default documents every key; copy it per hand rather than passing many flags.")
       ->capture_default_str();
   app.add_option("--lcm-url", lcm_url,
-                 "Override lcm.url. Keep ttl=0 unless the planner runs on another machine: setpoints move the hand.");
+                 "Override lcm.url. Keep ttl=0 unless the planner runs on another machine: setpoints move the hand, "
+                 "so a url that reaches the network is refused unless [auth] required = true (signed setpoints).");
   app.add_option("--device-id", device_id,
                  "Override hand.device_id (0..3), for several hands on one bus; the kernel filter then passes only "
                  "that hand's replies.")
@@ -123,7 +129,6 @@ int main(int argc, char** argv) {
     PrintConfig(options);
     return allegro::exit_code::kOk;
   }
-  if (check_config) return allegro::exit_code::kOk;
   if (check_rt) {
     allegro::rt::RtRequirements req;
     req.can_interface = options.can_interface;
@@ -134,6 +139,13 @@ int main(int argc, char** argv) {
     std::fputs((json ? allegro::rt::FormatRtJson(findings) + "\n" : allegro::rt::FormatRtText(findings)).c_str(), stdout);
     return allegro::rt::RtExitCode(findings);
   }
+  try {
+    options.auth_keys = allegro::PrepareAuth(options.config);  // after --lcm-url: the url that runs
+  } catch (const std::exception& e) {
+    allegro::Log(allegro::LogLevel::kError, "%s", e.what());
+    return allegro::exit_code::kUsage;
+  }
+  if (check_config) return allegro::exit_code::kOk;
   try {
     return allegro::RunFirmware(options);
   } catch (const std::exception& e) {

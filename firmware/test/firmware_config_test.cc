@@ -45,6 +45,12 @@ TEST(FirmwareConfig, DefaultFileEqualsBuiltInDefaults) {
   EXPECT_EQ(file.lcm.url, minimal.lcm.url);
   EXPECT_EQ(file.lcm.url, "udpm://239.255.76.67:7667?ttl=0");
   EXPECT_EQ(file.realtime.sched_fifo_priority, minimal.realtime.sched_fifo_priority);
+  EXPECT_EQ(file.auth.required, minimal.auth.required);
+  EXPECT_FALSE(file.auth.required);
+  EXPECT_EQ(file.auth.key_file, minimal.auth.key_file);
+  EXPECT_EQ(file.auth.window_ms, minimal.auth.window_ms);
+  EXPECT_EQ(file.auth.signed_setpoint_channel, "ALLEGRO_SETPOINT_SIGNED");
+  EXPECT_EQ(file.auth.signed_control_channel, minimal.auth.signed_control_channel);
 }
 
 TEST(FirmwareConfig, DerivedValues) {
@@ -102,6 +108,9 @@ TEST(FirmwareConfig, BadFilesFailWithTheKey) {
             std::string::npos);
   EXPECT_NE(with("[filter]", "[filtre]").find("filtre"), std::string::npos);
   EXPECT_NE(with("k_q_min_nm_per_rad = 0.0", "k_q_min_nm_per_rad = 20.0").find("k_q_min"), std::string::npos);
+  EXPECT_NE(with("window_ms = 500", "window_ms = 0").find("auth.window_ms"), std::string::npos);
+  EXPECT_NE(with("required = false", "required = \"yes\"").find("auth.required"), std::string::npos);
+  EXPECT_NE(with("window_ms = 500", "window_s = 1").find("unknown key"), std::string::npos);
 }
 
 }  // namespace

@@ -1,0 +1,84 @@
+// PrepareAuth: the network-mode rules allegro-fw applies at start-up (--check-config included).
+#include "fw_app.h"
+
+#include <gtest/gtest.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <string>
+
+namespace allegro {
+namespace {
+
+// the public test key of protocol/vectors/auth.json: bytes 0..31
+constexpr const char* kKeyLine = "1 000102030405060708090a0b0c0d0e0f101112131415161718191a1b1c1d1e1f\n";
+
+class PrepareAuthTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    char tmpl[] = "/tmp/fw_app_test.XXXXXX";
+    ASSERT_NE(::mkdtemp(tmpl), nullptr);
+    dir_ = tmpl;
+    key_file_ = dir_ + "/setpoint-keys";
+  }
+  void TearDown() override {
+    ::unlink(key_file_.c_str());
+    ::rmdir(dir_.c_str());
+  }
+  void WriteKeys(const std::string& text, mode_t mode) {
+    std::ofstream(key_file_) << text;
+    ASSERT_EQ(::chmod(key_file_.c_str(), mode), 0);
+  }
+  FirmwareConfig Config(const std::string& url, bool required) const {
+    FirmwareConfig c;
+    c.lcm.url = url;
+    c.auth.required = required;
+    c.auth.key_file = key_file_;
+    return c;
+  }
+  static std::string ErrorOf(const FirmwareConfig& c) {
+    try {
+      PrepareAuth(c);
+    } catch (const std::runtime_error& e) {
+      return e.what();
+    }
+    return "";
+  }
+  std::string dir_, key_file_;
+};
+
+TEST_F(PrepareAuthTest, LocalUrlNeedsNoKeys) {
+  EXPECT_TRUE(PrepareAuth(Config("udpm://239.255.76.67:7667?ttl=0", false)).empty());
+  EXPECT_TRUE(PrepareAuth(Config("memq://", false)).empty());
+}
+
+TEST_F(PrepareAuthTest, NetworkUrlWithoutAuthIsRefused) {
+  const std::string e = ErrorOf(Config("udpm://239.255.76.67:7667?ttl=1", false));
+  EXPECT_NE(e.find("auth.required"), std::string::npos) << e;
+  EXPECT_NE(e.find("ttl=1"), std::string::npos) << e;
+}
+
+TEST_F(PrepareAuthTest, NetworkUrlWithKeysIsAccepted) {
+  WriteKeys(kKeyLine, 0640);
+  const auto keys = PrepareAuth(Config("udpm://239.255.76.67:7667?ttl=1", true));
+  ASSERT_EQ(keys.size(), 1u);
+  EXPECT_EQ(keys[0].key_id, 1u);
+  EXPECT_EQ(keys[0].secret.size(), 32u);
+}
+
+TEST_F(PrepareAuthTest, BadKeyFilesNameTheFile) {
+  EXPECT_NE(ErrorOf(Config("memq://", true)).find(key_file_), std::string::npos);  // missing
+  WriteKeys(kKeyLine, 0644);
+  const std::string readable = ErrorOf(Config("memq://", true));
+  EXPECT_NE(readable.find("readable by others"), std::string::npos) << readable;
+  EXPECT_NE(readable.find(key_file_), std::string::npos);
+  WriteKeys("1 00ff\n", 0600);  // too short a key
+  EXPECT_NE(ErrorOf(Config("memq://", true)).find(key_file_), std::string::npos);
+  WriteKeys("# no keys\n", 0600);
+  EXPECT_NE(ErrorOf(Config("memq://", true)).find(key_file_), std::string::npos);
+}
+
+}  // namespace
+}  // namespace allegro
