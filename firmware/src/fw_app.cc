@@ -132,7 +132,7 @@ class LcmInput {
     // unsigned: anyone on the network could send them anyway by disturbing the stream
     const bool moves_hand = msg.command == 1 || msg.command == 4;  // arm, clear-fault
     if (control_verifier_ && moves_hand) {
-      Log(LogLevel::kWarning, "unsigned control command %d from '%s' refused (auth.required: sign it on %s)", msg.command,
+      if (ControlLogAllowed()) Log(LogLevel::kWarning, "unsigned control command %d from '%s' refused (auth.required: sign it on %s)", msg.command,
           msg.sender.c_str(), config_.auth.signed_control_channel.c_str());
       return;
     }
@@ -142,24 +142,32 @@ class LcmInput {
   void OnSignedControl(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) {
     allegro_lcm::lcmt_signed_setpoint env;
     if (env.decode(rbuf->data, 0, rbuf->data_size) < 0) {
-      Log(LogLevel::kWarning, "signed control envelope on %s did not decode", config_.auth.signed_control_channel.c_str());
+      if (ControlLogAllowed()) Log(LogLevel::kWarning, "signed control envelope on %s did not decode", config_.auth.signed_control_channel.c_str());
       return;
     }
     const auth::Verdict verdict = Verify(*control_verifier_, env);
     if (verdict != auth::Verdict::kAccepted) {
-      Log(LogLevel::kWarning, "signed control command refused: auth: %s (key %d)",
+      if (ControlLogAllowed()) Log(LogLevel::kWarning, "signed control command refused: auth: %s (key %d)",
           std::string(auth::VerdictName(verdict)).c_str(), env.key_id);
       return;
     }
     allegro_lcm::lcmt_allegro_control msg;
     if (msg.decode(env.payload.data(), 0, env.payload_size) < 0) {
-      Log(LogLevel::kWarning, "signed control payload is not an lcmt_allegro_control");
+      if (ControlLogAllowed()) Log(LogLevel::kWarning, "signed control payload is not an lcmt_allegro_control");
       return;
     }
     HandleControl(msg);
   }
 
  private:
+  // refused commands are logged at most once a second: forged traffic must not flood the journal
+  bool ControlLogAllowed() {
+    const std::int64_t now = MonoNs();
+    if (now - last_control_log_ns_ < 1'000'000'000) return false;
+    last_control_log_ns_ = now;
+    return true;
+  }
+
   static auth::Verdict Verify(auth::Verifier& verifier, const allegro_lcm::lcmt_signed_setpoint& env) {
     const auth::SignedMessage m{static_cast<std::uint8_t>(env.version), static_cast<std::uint32_t>(env.key_id),
                                 env.sequence, env.utime, env.payload,
@@ -217,6 +225,7 @@ class LcmInput {
   std::uint32_t epoch_{0};
   std::int64_t last_sequence_{kNoSequence};
   std::int64_t last_log_ns_{0};
+  std::int64_t last_control_log_ns_{0};
 };
 
 // ---------------------------------------------------------------------------- publisher thread
