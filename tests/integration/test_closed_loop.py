@@ -17,21 +17,12 @@ TIMEOUT_S = 3600      # bounds a hung run; not a speed check (TCG guest on a sha
 
 pytestmark = pytest.mark.rig
 
-# Measured 2026-12-13 (two rig runs): the stabilised grasp builds 3-4 N on all three fingertips as
-# planned (the object still pinned), then the finger joints oscillate with saturated torques and
-# the object is dropped right after the release. The same grasp, gains, damping, 30 Hz velocity
-# filter and torque limits against the same MuJoCo hand in-process (no bus) hold the apple with up
-# to 4 cycles of torque delay and oscillate like the rig (0.1-0.25 rad swings) with 8. Evidence in the recordings points at the lockstep path: allegro-fw closed
-# 13 cycles by its deadline while tracking (the loaded guest stalled the simulator > 1 s), and in
-# lockstep allegro-sim stops reading the bus as soon as one complete torque set has arrived, so a
-# surplus set stays queued and from then on the hand applies older torques; the firmware ran 12
-# cycles more than the hand by the end. Needs a fix in the firmware/simulator lockstep contract
-# (e.g. the simulator draining the queue and applying the newest torque per finger).
-LOCKSTEP_LAG = ("grasp oscillates and drops in the emulated rig: firmware/simulator lockstep latency "
-                "under a loaded guest (see the comment above)")
+# History: until allegro-sim's lockstep drained the torque frames queued behind a complete set
+# (d425188), surplus sets from cycles that allegro-fw closed by its deadline while a loaded guest
+# stalled the simulator left the hand applying ever older torques; the grasp oscillated and the
+# apple was dropped. This test caught it and now guards it.
 
 
-@pytest.mark.xfail(reason=LOCKSTEP_LAG, strict=False)
 def test_apple1_closed_loop_holds_the_object_and_turns_the_stiffness_axis(tmp_path):
     if not os.environ.get("ALLEGRO_RIG_CAN"):
         pytest.fail("needs vcan0 and cross-process LCM: run it through `make test-rig`", pytrace=False)
