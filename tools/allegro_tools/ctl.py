@@ -21,6 +21,8 @@ from typing import Any
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 STATUS_CHANNEL = "ALLEGRO_STATUS"
 CONTROL_CHANNEL = "ALLEGRO_CONTROL"
+RECORDER_STATUS_CHANNEL = "ALLEGRO_RECORDER_STATUS"  # allegro-log record, 1 Hz
+RECORDER_WAIT_S = 1.5  # a little over the recorder's status period
 
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_NO_FIRMWARE = 0, 1, 2, 3
 
@@ -53,6 +55,32 @@ def status_to_dict(msg: Any) -> dict[str, Any]:
     return d
 
 
+RECORDER_STATE_NAMES = {1: "recording", 2: "stopping", 3: "failed"}
+
+
+def recorder_to_dict(msg: Any, now_us: int) -> dict[str, Any]:
+    """Plain dict of an lcmt_recorder_status; `age_s` = how old its last flush is."""
+    fields = ("path", "experiment", "error", "lcm_messages", "can_frames", "can_error_frames",
+              "bytes_written", "backlog", "dropped", "can_rx_dropped", "sequence_gaps", "sequence_lost",
+              "disk_free_bytes")
+    d: dict[str, Any] = {"state": RECORDER_STATE_NAMES.get(msg.state, f"unknown({msg.state})")}
+    d.update({f: getattr(msg, f) for f in fields})
+    d["last_flush_age_s"] = round(max(0, now_us - msg.last_flush_utime) / 1e6, 3) if msg.last_flush_utime else None
+    return d
+
+
+def format_recorder(r: dict[str, Any] | None) -> str:
+    if r is None:
+        return f"recorder   not seen on {RECORDER_STATUS_CHANNEL} within {RECORDER_WAIT_S:g} s: this session is NOT being recorded"
+    line = (f"recorder   {r['state']}  {r['path']}  {r['lcm_messages']} msgs + {r['can_frames']} CAN frames, "
+            f"{r['bytes_written'] / 1e6:.1f} MB, disk free {r['disk_free_bytes'] / 1e9:.1f} GB")
+    if r["dropped"] or r["sequence_lost"]:
+        line += f"   LOSS: dropped {r['dropped']}, {r['sequence_lost']} missing in {r['sequence_gaps']} gaps"
+    if r["error"]:
+        line += f"   ERROR: {r['error']}"
+    return line
+
+
 def format_status(d: dict[str, Any]) -> str:
     """Human-readable status, one topic per line."""
     t = d["timing_us"]
@@ -70,6 +98,8 @@ def format_status(d: dict[str, Any]) -> str:
         f"{t['compute_p99']:.1f}/{t['compute_max']:.1f} us   period mean/max {t['period_mean']:.0f}/"
         f"{t['period_max']:.0f} us",
     ]
+    if "recorder" in d:
+        lines.append(format_recorder(d["recorder"]))
     return "\n".join(lines)
 
 
@@ -84,9 +114,29 @@ class Link:
         self._latest: Any = None
         self._decode = lcmt_allegro_status.decode
         self._sub = lc.subscribe(STATUS_CHANNEL, self._on_status)
+        self._recorder: Any = None
+        self._recorder_sub = lc.subscribe(RECORDER_STATUS_CHANNEL, self._on_recorder)
 
     def _on_status(self, _channel: str, data: bytes) -> None:
         self._latest = self._decode(data)
+
+    def _on_recorder(self, _channel: str, data: bytes) -> None:
+        from allegro_lcm import lcmt_recorder_status
+
+        try:
+            self._recorder = lcmt_recorder_status.decode(data)
+        except ValueError:  # another type on the channel: not a recorder we know
+            pass
+
+    def recorder_status(self, timeout_s: float) -> Any:
+        """The recorder's latest status (already seen, or within `timeout_s`), or None."""
+        deadline = time.monotonic() + timeout_s
+        while self._recorder is None:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            self._lc.handle_timeout(max(1, int(left * 1000)))
+        return self._recorder
 
     def next_status(self, timeout_s: float, accept: Callable[[Any], bool] = lambda _m: True) -> Any:
         """The next status message that `accept`s, or None after `timeout_s`."""
@@ -114,6 +164,7 @@ class Link:
 
     def close(self) -> None:
         self._lc.unsubscribe(self._sub)
+        self._lc.unsubscribe(self._recorder_sub)
 
 
 def run(args: argparse.Namespace, link: Link, out=sys.stdout, err=sys.stderr) -> int:
@@ -125,6 +176,8 @@ def run(args: argparse.Namespace, link: Link, out=sys.stdout, err=sys.stderr) ->
         return EXIT_NO_FIRMWARE
     if args.command == "status":
         d = status_to_dict(first)
+        rec = link.recorder_status(RECORDER_WAIT_S)
+        d["recorder"] = None if rec is None else recorder_to_dict(rec, time.time_ns() // 1000)
         print(json.dumps(d) if args.json else format_status(d), file=out)
         return EXIT_OK
     code, wanted = COMMANDS[args.command]
@@ -160,7 +213,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "default %(default)s)")
     p.add_argument("--json", action="store_true", help="print one JSON object (for scripts)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    sub.add_parser("status", help="state, faults, counters and loop timing")
+    sub.add_parser("status", help="state, faults, counters and loop timing, and the recorder's state "
+                                  f"(allegro-log record on {RECORDER_STATUS_CHANNEL}: file, counts, loss, disk)")
     sub.add_parser("arm", help="idle -> armed: servo on, hold the measured position; setpoints are accepted after this")
     sub.add_parser("hold", help="tracking -> armed: stop following setpoints, hold the measured position")
     sub.add_parser("disarm", help="-> idle: zero torque, servo off")

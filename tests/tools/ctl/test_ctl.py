@@ -109,3 +109,44 @@ def test_usage_errors_exit_2():
     assert ctl.main(["frobnicate"]) == 2
     with pytest.raises(SystemExit):
         ctl.build_parser().parse_args([])
+
+
+def _recorder_status(state=1, dropped=0, lost=0, error=""):
+    from allegro_lcm import lcmt_recorder_status
+
+    m = lcmt_recorder_status()
+    m.state, m.path, m.experiment, m.error = state, "logs/20261213T040000Z_apple1.mcap", "apple1", error
+    m.lcm_messages, m.can_frames, m.bytes_written, m.disk_free_bytes = 1000, 8000, 2_500_000, 40_000_000_000
+    m.dropped, m.sequence_lost, m.sequence_gaps = dropped, lost, 1 if lost else 0
+    m.last_flush_utime = 1
+    return m
+
+
+def test_status_shows_the_recorder():
+    lc = lcm.LCM("memq://")
+    fw = FakeFirmware(lc)
+    link = PumpingLink(lc, fw)       # memq delivers to the subscribers that exist at publish time
+    lc.publish(ctl.RECORDER_STATUS_CHANNEL, _recorder_status(lost=3).encode())
+    args = ctl.build_parser().parse_args(["--timeout", "0.2", "status"])
+    out = io.StringIO()
+    assert ctl.run(args, link, out, io.StringIO()) == 0
+    link.close()
+    text = out.getvalue()
+    assert "recorder   recording  logs/20261213T040000Z_apple1.mcap  1000 msgs + 8000 CAN frames" in text
+    assert "LOSS: dropped 0, 3 missing in 1 gaps" in text
+
+    link = PumpingLink(lc, fw)
+    lc.publish(ctl.RECORDER_STATUS_CHANNEL, _recorder_status(state=3, error="disk full").encode())
+    args = ctl.build_parser().parse_args(["--timeout", "0.2", "--json", "status"])
+    out = io.StringIO()
+    assert ctl.run(args, link, out, io.StringIO()) == 0
+    rec = json.loads(out.getvalue())["recorder"]
+    assert rec["state"] == "failed" and rec["error"] == "disk full" and rec["experiment"] == "apple1"
+
+
+def test_status_says_when_nothing_records(monkeypatch):
+    monkeypatch.setattr(ctl, "RECORDER_WAIT_S", 0.05)
+    code, out, _, _ = run(["status"])
+    assert code == 0 and "this session is NOT being recorded" in out
+    code, out, _, _ = run(["--json", "status"])
+    assert json.loads(out)["recorder"] is None
