@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import signal
+import os
 import sys
 import textwrap
 
@@ -62,6 +63,10 @@ def add_command(sub) -> None:
                    help="control cycles to keep the final grasp before the final report (default 333)")
     e.add_argument("--sender", default=None, help="sender name in the setpoints (default 'cdscms execute EXPERIMENT')")
     e.add_argument("--json", action="store_true", help="print the run's result as one JSON object on stdout")
+    e.add_argument("--key-file", default=os.environ.get("ALLEGRO_KEY_FILE"), metavar="PATH",
+                   help="sign setpoints and commands with this key file (default: $ALLEGRO_KEY_FILE): needed "
+                        "when allegro-fw runs in network mode (auth.required), where it refuses plain setpoints")
+    e.add_argument("--key-id", type=int, default=None, metavar="N", help="key id in --key-file (default: the lowest)")
     e.set_defaults(func=_cmd_execute)
 
 
@@ -83,8 +88,18 @@ def _cmd_execute(args) -> int:
         return EXIT_USAGE
     from .hand_link import HandLink
 
+    signer = None
+    if args.key_file:
+        from allegro_tools.deploy.auth import KeyFileError
+        from allegro_tools.deploy.signed_publish import signer_from_key_file
+
+        try:
+            signer = signer_from_key_file(args.key_file, args.key_id)
+        except (OSError, KeyFileError) as exc:
+            print(f"cdscms execute: --key-file: {exc}", file=sys.stderr)
+            return EXIT_USAGE
     try:
-        link = HandLink(args.lcm_url, args.sender or f"cdscms execute {name}")
+        link = HandLink(args.lcm_url, args.sender or f"cdscms execute {name}", signer=signer)
     except (RuntimeError, OSError) as exc:
         print(f"cdscms execute: cannot open LCM ({args.lcm_url or 'default URL'}): {exc}", file=sys.stderr)
         return EXIT_FAILED

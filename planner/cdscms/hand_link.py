@@ -44,12 +44,17 @@ def _utime() -> int:
 class HandLink:
     """One LCM instance; `poll` handles what has arrived and returns the new state samples."""
 
-    def __init__(self, url: str | None, sender: str):
+    def __init__(self, url: str | None, sender: str, signer=None):
+        """`signer` (allegro_tools.deploy.auth.Signer): sign setpoints and commands, for a firmware
+        in network mode (auth.required); None publishes them plain."""
         import lcm
+
+        from allegro_tools.deploy.signed_publish import SignedPublisher
         from allegro_lcm.lcmt_allegro_state import lcmt_allegro_state
         from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status
 
         self._lc = lcm.LCM(url) if url else lcm.LCM()
+        self._publisher = SignedPublisher(self._lc, signer)
         self.sender = sender
         # Strictly increasing across runs too (the firmware rejects repeats): start at the clock.
         self._seq = _utime()
@@ -105,7 +110,7 @@ class HandLink:
         m.has_k_d = False                    # firmware: k_d = sqrt(k_q / c_f), paper IV-B
         m.k_d_nm_s_per_rad = [0.0] * m.num_joints
         m.interpolation_cycles = int(interpolation_cycles)
-        self._lc.publish(CHANNEL_SETPOINT, m.encode())
+        self._publisher.publish(CHANNEL_SETPOINT, m.encode())
         return m.sequence
 
     def send_command(self, command: int) -> None:
@@ -113,7 +118,7 @@ class HandLink:
 
         m = lcmt_allegro_control()
         m.utime, m.sequence, m.sender, m.command = _utime(), self._next_seq(), self.sender, command
-        self._lc.publish(CHANNEL_CONTROL, m.encode())
+        self._publisher.publish(CHANNEL_CONTROL, m.encode())
 
     def release_sim_object(self) -> None:
         """allegro-sim only: end the start-up hold of the object (lcmt_sim_control.OBJECT_RELEASE)."""

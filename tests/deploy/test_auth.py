@@ -51,7 +51,9 @@ def test_signer_output_verifies_and_sequence_increases():
     assert first.sequence == now[0]  # starts at the start time, so it survives sender restarts
     now[0] += 3000
     second = signer.sign(payload)
-    assert second.sequence == first.sequence + 1 and second.utime_us == now[0]
+    assert second.sequence == now[0] and second.utime_us == now[0]   # follows the clock
+    third = signer.sign(payload)                                      # same microsecond: +1
+    assert third.sequence == second.sequence + 1
     assert verifier.verify(first, now[0]) is auth.Verdict.ACCEPTED
     assert verifier.verify(second, now[0]) is auth.Verdict.ACCEPTED
     assert verifier.verify(first, now[0]) is auth.Verdict.REPLAYED
@@ -134,3 +136,20 @@ def test_lcm_round_trip():
     m = message(VECTORS["mac_vectors"][0])
     decoded = lcm_types.lcmt_signed_setpoint.decode(m.to_lcm().encode())
     assert auth.SignedMessage.from_lcm(decoded) == m
+
+
+def test_two_senders_sharing_a_key_stay_in_order():
+    # the planner signs for minutes, then the operator's allegro-ctl (started later) sends one
+    # command, then the planner again: the firmware's per-key replay check must accept all three
+    now = [1_765_000_000_000_000]
+    clock = lambda: now[0]  # noqa: E731
+    planner = auth.Signer(7, KEYS[7], clock_us=clock)
+    payload = bytes.fromhex(VECTORS["mac_vectors"][0]["payload_hex"])
+    verifier = auth.Verifier(KEYS)
+    for _ in range(100):
+        assert verifier.verify(planner.sign(payload), now[0]) is auth.Verdict.ACCEPTED
+        now[0] += 3000
+    ctl = auth.Signer(7, KEYS[7], clock_us=clock)
+    assert verifier.verify(ctl.sign(payload), now[0]) is auth.Verdict.ACCEPTED
+    now[0] += 3000
+    assert verifier.verify(planner.sign(payload), now[0]) is auth.Verdict.ACCEPTED

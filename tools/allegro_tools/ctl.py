@@ -106,10 +106,13 @@ def format_status(d: dict[str, Any]) -> str:
 class Link:
     """The LCM side of allegro-ctl: receive status, send control. `lc` is an lcm.LCM."""
 
-    def __init__(self, lc: Any, sender: str):
+    def __init__(self, lc: Any, sender: str, signer: Any = None):
         from allegro_lcm import lcmt_allegro_status  # generated at build time (make build)
 
+        from allegro_tools.deploy.signed_publish import SignedPublisher
+
         self._lc = lc
+        self._publisher = SignedPublisher(lc, signer)   # signer: network mode (firmware auth.required)
         self._sender = sender
         self._latest: Any = None
         self._decode = lcmt_allegro_status.decode
@@ -160,7 +163,7 @@ class Link:
         msg.sequence = time.monotonic_ns()  # strictly increasing per sender
         msg.sender = self._sender
         msg.command = command
-        self._lc.publish(CONTROL_CHANNEL, msg.encode())
+        self._publisher.publish(CONTROL_CHANNEL, msg.encode())
 
     def close(self) -> None:
         self._lc.unsubscribe(self._sub)
@@ -212,6 +215,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds to wait for the status and for the command's effect (status comes at 10 Hz; "
                         "default %(default)s)")
     p.add_argument("--json", action="store_true", help="print one JSON object (for scripts)")
+    p.add_argument("--key-file", default=os.environ.get("ALLEGRO_KEY_FILE"),
+                   help="sign commands with this key file (default: $ALLEGRO_KEY_FILE): needed when the firmware "
+                        "runs in network mode (auth.required), where it refuses unsigned arm and clear-fault")
+    p.add_argument("--key-id", type=int, default=None,
+                   help="key id in --key-file (default: the lowest)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sub.add_parser("status", help="state, faults, counters and loop timing, and the recorder's state "
                                   f"(allegro-log record on {RECORDER_STATUS_CHANNEL}: file, counts, loss, disk)")
@@ -235,7 +243,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (OSError, RuntimeError) as e:
         print(f"allegro-ctl: cannot open LCM at {args.lcm_url}: {e}", file=sys.stderr)
         return EXIT_NO_FIRMWARE
-    link = Link(lc, sender=f"allegro-ctl pid {os.getpid()}")
+    signer = None
+    if args.key_file:
+        from allegro_tools.deploy.auth import KeyFileError
+        from allegro_tools.deploy.signed_publish import signer_from_key_file
+
+        try:
+            signer = signer_from_key_file(args.key_file, args.key_id)
+        except (OSError, KeyFileError) as e:
+            print(f"allegro-ctl: --key-file: {e}", file=sys.stderr)
+            return EXIT_USAGE
+    link = Link(lc, sender=f"allegro-ctl pid {os.getpid()}", signer=signer)
     try:
         return run(args, link)
     finally:

@@ -50,8 +50,8 @@ class FakeFirmware:
 class PumpingLink(ctl.Link):
     """memq delivers only what was published: the fake firmware publishes its 10 Hz status here."""
 
-    def __init__(self, lc, fw):
-        super().__init__(lc, "test")
+    def __init__(self, lc, fw, signer=None):
+        super().__init__(lc, "test", signer)
         self.fw = fw
 
     def next_status(self, timeout_s, accept=lambda _m: True):
@@ -150,3 +150,36 @@ def test_status_says_when_nothing_records(monkeypatch):
     assert code == 0 and "this session is NOT being recorded" in out
     code, out, _, _ = run(["--json", "status"])
     assert json.loads(out)["recorder"] is None
+
+
+def test_key_file_signs_the_command(tmp_path):
+    import os
+
+    from allegro_lcm import lcmt_signed_setpoint
+    from allegro_tools.deploy import auth
+
+    secret = bytes(range(32))
+    key_file = tmp_path / "keys"
+    key_file.write_text(auth.format_key_line(2, secret) + "\n")
+    os.chmod(key_file, 0o600)
+    lc = lcm.LCM("memq://")
+    fw = FakeFirmware(lc)
+    signed = []
+    lc.subscribe("ALLEGRO_CONTROL_SIGNED", lambda _c, d: signed.append(lcmt_signed_setpoint.decode(d)))
+    args = ctl.build_parser().parse_args(["--timeout", "0.2", "--key-file", str(key_file), "arm"])
+    from allegro_tools.deploy.signed_publish import signer_from_key_file
+    link = PumpingLink(lc, fw, signer_from_key_file(args.key_file))
+    ctl.run(args, link, io.StringIO(), io.StringIO())
+    assert fw.commands == []                     # nothing on the plain channel
+    assert len(signed) == 1
+    msg = auth.SignedMessage.from_lcm(signed[0])
+    assert auth.Verifier({2: secret}).verify(msg, msg.utime_us) is auth.Verdict.ACCEPTED
+    assert lcmt_allegro_control.decode(msg.payload).command == 1
+
+
+def test_unsafe_key_file_is_a_usage_error(tmp_path, capsys):
+    key_file = tmp_path / "keys"
+    key_file.write_text("1 " + "ab" * 32 + "\n")
+    key_file.chmod(0o644)
+    assert ctl.main(["--lcm-url", "memq://", "--key-file", str(key_file), "status"]) == ctl.EXIT_USAGE
+    assert "readable or writable by others" in capsys.readouterr().err

@@ -105,9 +105,10 @@ def check_secret(secret: bytes, what: str = "secret") -> bytes:
 class Signer:
     """Signs payloads for one key id, with a strictly increasing sequence.
 
-    The sequence starts at the signer's start time in microseconds, so that it keeps increasing
-    across sender restarts (the firmware remembers the last sequence per key for as long as it
-    runs) as long as fewer than a million messages are signed per second.
+    The sequence is the signing time in microseconds, or the previous sequence + 1 when that is
+    not larger, so that it keeps increasing across sender restarts (the firmware remembers the last
+    sequence per key for as long as it runs) and senders sharing a key on one machine stay in
+    order, as long as fewer than a million messages are signed per second.
     """
 
     def __init__(
@@ -129,8 +130,11 @@ class Signer:
         """Envelope for one encoded setpoint, stamped with the current time."""
         if len(payload) > MAX_PAYLOAD_BYTES:
             raise ValueError(f"payload is {len(payload)} bytes, at most {MAX_PAYLOAD_BYTES}")
-        sequence, self._next_sequence = self._next_sequence, self._next_sequence + 1
         utime_us = self._clock_us()
+        # never below the clock: two senders sharing a key id (planner, allegro-ctl) then stay in
+        # time order for the firmware's per-key replay check instead of one starving the other
+        sequence = max(self._next_sequence, utime_us)
+        self._next_sequence = sequence + 1
         mac = compute_mac(self._secret, VERSION, self.key_id, sequence, utime_us, payload)
         return SignedMessage(VERSION, self.key_id, sequence, utime_us, bytes(payload), mac)
 

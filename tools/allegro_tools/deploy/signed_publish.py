@@ -1,0 +1,52 @@
+"""Publishing commands to allegro-fw, plain or signed (network mode, firmware `auth.required`).
+
+With a signer, a message for a protected channel (setpoints, control commands) goes out in the
+authenticated envelope (lcmt_signed_setpoint, see auth.py) on its signed channel instead of the
+plain one; every other channel is published unchanged. The firmware then refuses the plain
+channels, so a sender that forgot its key is visible in `allegro-ctl status`.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from typing import Any
+
+from .auth import KeyFileError, Signer, load_key_file
+
+SIGNED_CHANNELS: Mapping[str, str] = {
+    "ALLEGRO_SETPOINT": "ALLEGRO_SETPOINT_SIGNED",  # firmware auth.signed_setpoint_channel
+    "ALLEGRO_CONTROL": "ALLEGRO_CONTROL_SIGNED",    # firmware auth.signed_control_channel
+}
+KEY_FILE_ENV = "ALLEGRO_KEY_FILE"
+
+
+def signer_from_key_file(path: str | os.PathLike[str], key_id: int | None = None) -> Signer:
+    """A Signer for `key_id` of the key file (the lowest id when None). KeyFileError when the file
+    is unsafe or malformed or lacks that id."""
+    keys = load_key_file(path)
+    kid = min(keys) if key_id is None else key_id
+    if kid not in keys:
+        raise KeyFileError(f"{path}: no key with id {kid} (ids: {', '.join(map(str, sorted(keys)))})")
+    return Signer(kid, keys[kid])
+
+
+class SignedPublisher:
+    """`publish(channel, encoded)` as lcm.LCM.publish, signing the protected channels when a signer
+    is given. `signed_channels` maps plain -> signed channel names (the firmware's [auth] keys)."""
+
+    def __init__(self, lc: Any, signer: Signer | None, signed_channels: Mapping[str, str] = SIGNED_CHANNELS):
+        self._lc = lc
+        self._signer = signer
+        self._signed = dict(signed_channels)
+
+    @property
+    def signing(self) -> bool:
+        return self._signer is not None
+
+    def publish(self, channel: str, encoded: bytes) -> None:
+        target = self._signed.get(channel) if self._signer is not None else None
+        if target is None:
+            self._lc.publish(channel, encoded)
+        else:
+            self._lc.publish(target, self._signer.sign(encoded).to_lcm().encode())
