@@ -2,16 +2,16 @@
 
 The closed loop's one difference from an offline run is the initial grasp: its joint angles are
 the encoders', and the object is where those fingertips say it is (measured_grasp.py; a sphere's
-centre is fitted to the fingertip spheres, a cuboid keeps the experiment's nominal pose, since
-three fingertip points cannot fix a box's pose). From there the optimisation runs on its virtual
+centre is fitted to the fingertip spheres, a cuboid is moved to the pose nearest its nominal one at
+which every fingertip sphere touches it: three tip points alone cannot fix a box's pose). From there the optimisation runs on its virtual
 hand exactly as offline; the executor only waits for the real hand to follow each step."""
 from __future__ import annotations
 
 import numpy as np
 
 from . import transforms as tf
-from .measured_grasp import sphere_center_from_tips, sphere_fit_residual_m
-from .objects import Sphere
+from .measured_grasp import cuboid_pose_from_tips, sphere_center_from_tips, sphere_fit_residual_m
+from .objects import Cuboid, Sphere
 from .optimise import CdsCmsOptimiser, Step
 from .step_source import PlanStep, Targets
 
@@ -27,11 +27,13 @@ def plan_step(s: Step) -> PlanStep:
 def measured_object_pose(optimiser: CdsCmsOptimiser, q_measured_rad) -> tuple[np.ndarray, float]:
     """Object pose (4x4) for the grasp at the measured angles, and the worst fit residual [m]."""
     obj = optimiser.obj0
-    if not isinstance(obj, Sphere):
+    if not isinstance(obj, (Sphere, Cuboid)):
         return obj.pose, 0.0
     hand, contacts = optimiser.hand, optimiser.contacts
     tips, _ = optimiser.model.contact_frames(q_measured_rad)
     r_s = np.array([hand.fingers[f].tip_radius_m for f in contacts.finger])
+    if isinstance(obj, Cuboid):
+        return cuboid_pose_from_tips(tips, r_s, obj)
     dist = obj.radius_m + float(r_s.mean())
     c = sphere_center_from_tips(tips, dist, obj.center)
     return tf.make_transform(np.eye(3), c), float(np.abs(sphere_fit_residual_m(tips, dist, c)).max())

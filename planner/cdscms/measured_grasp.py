@@ -55,3 +55,35 @@ def sphere_fit_residual_m(tip_centers_m, distance_m: float, center_m) -> np.ndar
     """|p_i - c| - distance per tip: how well the estimate explains the measured tips."""
     p = array("tip_centers_m", tip_centers_m, (None, 3))
     return np.linalg.norm(p - array("center_m", center_m, (3,)), axis=1) - float(distance_m)
+
+
+def cuboid_pose_from_tips(tip_centers_m, tip_radius_m, cuboid, prior_weight: float = 1e-3):
+    """palm_T_object of `cuboid` (a Cuboid at its nominal pose) moved so that every fingertip
+    sphere touches its surface: signed distance of each tip centre = tip radius.
+
+    Three or four tip points do not fix a box's six pose parameters, so the answer is the pose
+    nearest the nominal one that touches all tips (least squares, the nominal pose as a weak
+    prior: `prior_weight` per metre of translation and per 10 cm-equivalent radian of rotation).
+    Returns (pose 4x4, worst |residual| [m] of the tips)."""
+    from scipy.optimize import least_squares
+    from scipy.spatial.transform import Rotation
+
+    p = array("tip_centers_m", tip_centers_m, (None, 3))
+    r = np.broadcast_to(np.asarray(tip_radius_m, float), (p.shape[0],))
+    pose0 = np.asarray(cuboid.pose, float)
+    R0, t0 = pose0[:3, :3], pose0[:3, 3]
+    w = scalar("prior_weight", prior_weight, positive=True)
+
+    def pose_of(x):
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_rotvec(x[:3]).as_matrix() @ R0
+        T[:3, 3] = t0 + x[3:]
+        return T
+
+    def residuals(x):
+        d = cuboid.moved(pose_of(x)).signed_distance(p) - r
+        return np.concatenate([d, w * 0.1 * x[:3], w * x[3:]])
+
+    sol = least_squares(residuals, np.zeros(6), xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+    pose = pose_of(sol.x)
+    return pose, float(np.abs(cuboid.moved(pose).signed_distance(p) - r).max())

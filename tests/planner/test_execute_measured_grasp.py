@@ -48,3 +48,25 @@ def test_bad_input():
         sphere_center_from_tips([[0, 0, 0], [1, 0, 0], [2, 0, 0]], 0.05, np.zeros(3))
     with pytest.raises(GraspInputError, match="distance_m"):
         sphere_center_from_tips(np.eye(3), 0.0, np.zeros(3))
+
+
+def test_cuboid_pose_from_tips_touches_every_tip_near_the_nominal_pose():
+    from cdscms import transforms as tf
+    from cdscms.measured_grasp import cuboid_pose_from_tips
+    from cdscms.objects import Cuboid
+
+    nominal = Cuboid(tf.make_transform(np.eye(3), [0.08, 0.0, 0.10]), [0.03, 0.03, 0.03], 0.08)
+    true = nominal.moved(tf.make_transform(tf.rot_z(0.05), [0.083, -0.002, 0.101]))
+    r_tip = 0.012
+    # tip centres one radius outside three faces of the true box
+    local = np.array([[0.03 + r_tip, 0.005, 0.0], [-0.03 - r_tip, -0.004, 0.006], [0.002, 0.03 + r_tip, -0.003]])
+    tips = local @ true.pose[:3, :3].T + true.pose[:3, 3]
+    pose, worst = cuboid_pose_from_tips(tips, r_tip, nominal)
+    assert worst < 1e-6
+    np.testing.assert_allclose(nominal.moved(pose).signed_distance(tips), r_tip, atol=1e-6)
+    assert np.linalg.norm(pose[:3, 3] - true.pose[:3, 3]) < 5e-3     # near the truth it came from
+    # tips already touching the nominal box: the nominal pose is kept
+    tips0 = local @ nominal.pose[:3, :3].T + nominal.pose[:3, 3]
+    pose0, worst0 = cuboid_pose_from_tips(tips0, r_tip, nominal)
+    assert worst0 < 1e-9
+    np.testing.assert_allclose(pose0, nominal.pose, atol=1e-9)

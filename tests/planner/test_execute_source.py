@@ -28,12 +28,18 @@ def test_the_sphere_is_found_where_the_measured_fingertips_touch_it():
     assert residual < 1e-4      # the example angles are rounded to 1 mrad
 
 
-def test_a_cuboid_keeps_the_experiment_pose():
+def test_a_cuboid_is_moved_to_touch_the_measured_fingertips():
+    # the apple grasp's fingertips around a cube near them: the cube moves (a little) until every
+    # fingertip sphere touches a face, rather than keeping the file's pose
     T = tf.make_transform(tf.rot_z(0.3), [0.09, 0.02, 0.05])
-    opt = optimiser(Cuboid(T, [0.03, 0.03, 0.03], 0.1))
+    cube = Cuboid(T, [0.03, 0.03, 0.03], 0.1)
+    opt = optimiser(cube)
     pose, residual = measured_object_pose(opt, APPLE_EXTENDED_Q)
-    np.testing.assert_allclose(pose, T)
-    assert residual == 0.0
+    tips, _ = opt.model.contact_frames(APPLE_EXTENDED_Q)
+    r_s = np.array([opt.hand.fingers[f].tip_radius_m for f in opt.contacts.finger])
+    np.testing.assert_allclose(cube.moved(pose).signed_distance(tips), r_s, atol=1e-5)
+    assert residual < 1e-5
+    np.testing.assert_allclose(pose[3], [0, 0, 0, 1])
 
 
 def test_initial_step_is_the_stabilised_measured_grasp():
