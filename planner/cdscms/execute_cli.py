@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 import signal
-import os
 import sys
 import textwrap
 
@@ -30,6 +29,8 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 def add_command(sub) -> None:
+    from allegro_tools.deploy.signed_publish import add_key_arguments
+
     import argparse
 
     e = sub.add_parser("execute", help="run one experiment closed loop on the hand (allegro-fw over LCM)",
@@ -63,10 +64,7 @@ def add_command(sub) -> None:
                    help="control cycles to keep the final grasp before the final report (default 333)")
     e.add_argument("--sender", default=None, help="sender name in the setpoints (default 'cdscms execute EXPERIMENT')")
     e.add_argument("--json", action="store_true", help="print the run's result as one JSON object on stdout")
-    e.add_argument("--key-file", default=os.environ.get("ALLEGRO_KEY_FILE"), metavar="PATH",
-                   help="sign setpoints and commands with this key file (default: $ALLEGRO_KEY_FILE): needed "
-                        "when allegro-fw runs in network mode (auth.required), where it refuses plain setpoints")
-    e.add_argument("--key-id", type=int, default=None, metavar="N", help="key id in --key-file (default: the lowest)")
+    add_key_arguments(e, "setpoints and commands")
     e.set_defaults(func=_cmd_execute)
 
 
@@ -88,16 +86,14 @@ def _cmd_execute(args) -> int:
         return EXIT_USAGE
     from .hand_link import HandLink
 
-    signer = None
-    if args.key_file:
-        from allegro_tools.deploy.auth import KeyFileError
-        from allegro_tools.deploy.signed_publish import signer_from_key_file
+    from allegro_tools.deploy.auth import KeyFileError
+    from allegro_tools.deploy.signed_publish import signer_from_args
 
-        try:
-            signer = signer_from_key_file(args.key_file, args.key_id)
-        except (OSError, KeyFileError) as exc:
-            print(f"cdscms execute: --key-file: {exc}", file=sys.stderr)
-            return EXIT_USAGE
+    try:
+        signer = signer_from_args(args)
+    except KeyFileError as exc:
+        print(f"cdscms execute: --key-file: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     try:
         link = HandLink(args.lcm_url, args.sender or f"cdscms execute {name}", signer=signer)
     except (RuntimeError, OSError) as exc:

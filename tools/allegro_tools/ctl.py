@@ -18,6 +18,9 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from allegro_tools.deploy.auth import KeyFileError
+from allegro_tools.deploy.signed_publish import add_key_arguments, signer_from_args
+
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 STATUS_CHANNEL = "ALLEGRO_STATUS"
 CONTROL_CHANNEL = "ALLEGRO_CONTROL"
@@ -215,11 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds to wait for the status and for the command's effect (status comes at 10 Hz; "
                         "default %(default)s)")
     p.add_argument("--json", action="store_true", help="print one JSON object (for scripts)")
-    p.add_argument("--key-file", default=os.environ.get("ALLEGRO_KEY_FILE"),
-                   help="sign commands with this key file (default: $ALLEGRO_KEY_FILE): needed when the firmware "
-                        "runs in network mode (auth.required), where it refuses unsigned arm and clear-fault")
-    p.add_argument("--key-id", type=int, default=None,
-                   help="key id in --key-file (default: the lowest)")
+    add_key_arguments(p, "commands")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sub.add_parser("status", help="state, faults, counters and loop timing, and the recorder's state "
                                   f"(allegro-log record on {RECORDER_STATUS_CHANNEL}: file, counts, loss, disk)")
@@ -243,16 +242,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (OSError, RuntimeError) as e:
         print(f"allegro-ctl: cannot open LCM at {args.lcm_url}: {e}", file=sys.stderr)
         return EXIT_NO_FIRMWARE
-    signer = None
-    if args.key_file:
-        from allegro_tools.deploy.auth import KeyFileError
-        from allegro_tools.deploy.signed_publish import signer_from_key_file
-
-        try:
-            signer = signer_from_key_file(args.key_file, args.key_id)
-        except (OSError, KeyFileError) as e:
-            print(f"allegro-ctl: --key-file: {e}", file=sys.stderr)
-            return EXIT_USAGE
+    try:
+        signer = signer_from_args(args)
+    except KeyFileError as e:
+        print(f"allegro-ctl: --key-file: {e}", file=sys.stderr)
+        return EXIT_USAGE
     link = Link(lc, sender=f"allegro-ctl pid {os.getpid()}", signer=signer)
     try:
         return run(args, link)

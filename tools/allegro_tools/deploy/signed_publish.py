@@ -31,6 +31,25 @@ def signer_from_key_file(path: str | os.PathLike[str], key_id: int | None = None
     return Signer(kid, keys[kid])
 
 
+def add_key_arguments(parser: Any, signs: str) -> None:
+    """--key-file / --key-id on a sender's command line; `signs` says what gets signed."""
+    parser.add_argument("--key-file", default=os.environ.get(KEY_FILE_ENV), metavar="PATH",
+                        help=f"sign {signs} with this key file (default: ${KEY_FILE_ENV}): needed when allegro-fw "
+                             "runs in network mode (auth.required), where it refuses plain setpoints, arm and clear-fault")
+    parser.add_argument("--key-id", type=int, default=None, metavar="N", help="key id in --key-file (default: the lowest)")
+
+
+def signer_from_args(args: Any) -> Signer | None:
+    """The Signer of parsed add_key_arguments options, None without --key-file. KeyFileError
+    (also for an unreadable file) names what is wrong."""
+    if not args.key_file:
+        return None
+    try:
+        return signer_from_key_file(args.key_file, args.key_id)
+    except OSError as e:
+        raise KeyFileError(f"{args.key_file}: {e.strerror or e}") from None
+
+
 class SignedPublisher:
     """`publish(channel, encoded)` as lcm.LCM.publish, signing the protected channels when a signer
     is given. `signed_channels` maps plain -> signed channel names (the firmware's [auth] keys)."""
