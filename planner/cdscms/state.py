@@ -191,10 +191,8 @@ class GraspModel:
         K = GKc @ G.T
         return GraspState(q, kq, c, n, center, G, J, Kc, K, WL.copy(), self.post_R)
 
-    def kt_and_contacts(self, q, kq):
-        """Kt = T Kc T^T (T = [I3 ... I3]: the translational rows of G do not depend on the
-        object centre), contact points (nc x 3) and contact-frame rotations, from one FK pass;
-        q and kq are trusted (the optimisation loop's inner evaluation)."""
+    def _kt_core(self, q, kq):
+        """One FK pass -> Kt, Kc, J and the FK pieces (shared by kt_fast and kt_pieces)."""
         o6, z6, c6, WL = self._fk(q)
         r6 = c6[:, None, :] - o6
         cols = z6[..., 1:4] * r6[..., 2:5]
@@ -210,27 +208,20 @@ class GraspModel:
             raise GraspInputError("Kc: Cs + J Kq^-1 J^T is singular (check Cs)")
         nc = c6.shape[0]
         Kt = Kc.reshape(nc, 3, nc, 3).sum(axis=(0, 2))
+        return Kt, Kc, J, o6, z6, c6, WL
+
+    def kt_and_contacts(self, q, kq):
+        """Kt = T Kc T^T (T = [I3 ... I3]: the translational rows of G do not depend on the
+        object centre), contact points (nc x 3) and contact-frame rotations, from one FK pass;
+        q and kq are trusted (the optimisation loop's inner evaluation)."""
+        Kt, Kc, J, o6, z6, c6, WL = self._kt_core(q, kq)
         return Kt, c6[:, :3], WL @ self.post_R
 
     def kt_pieces(self, q, kq):
         """Everything the optimiser's analytic gradient needs, from one FK pass (trusted input):
         Kt, Kc, J, per chain level the world joint axes z and origins o (nc x L x 3), the
         contact points c (nc x 3) and contact-frame rotations R (nc x 3 x 3)."""
-        o6, z6, c6, WL = self._fk(q)
-        r6 = c6[:, None, :] - o6
-        cols = z6[..., 1:4] * r6[..., 2:5]
-        cols -= z6[..., 2:5] * r6[..., 1:4]
-        J = np.zeros(self._J_shape)
-        J.flat[self._J_dst] = cols.flat[self._J_src]
-        M = (J / kq) @ J.T
-        M += self.Cs
-        lu, piv, info = _getrf(M)
-        if info == 0:
-            Kc, info = _getri(lu, piv)
-        if info != 0:
-            raise GraspInputError("Kc: Cs + J Kq^-1 J^T is singular (check Cs)")
-        nc = c6.shape[0]
-        Kt = Kc.reshape(nc, 3, nc, 3).sum(axis=(0, 2))
+        Kt, Kc, J, o6, z6, c6, WL = self._kt_core(q, kq)
         return Kt, Kc, J, z6[..., :3], o6[..., :3], c6[:, :3], WL @ self.post_R
 
     def frames(self, q) -> Frames:
