@@ -10,10 +10,8 @@ cycle of hand time: encoders -> firmware cycle -> PWM / pwm_per_nm held over the
 steps. The hand's clock runs only in `poll`, so a run is deterministic for its seed.
 
 Dropped: once released, the object has moved more than allegro-sim's drop threshold (30 mm)
-relative to the grasping fingertips (the centroid of the th, ff, mf tip spheres). allegro-sim
-measures from the grasp position in the palm frame, but the CDS/CMS steps move the held object
-by design (several centimetres over 25 steps for the apple), so for whole runs the hand-relative
-displacement is the one that says the object left the hand."""
+relative to the grasping fingertips - allegro-sim's own DropMonitor (allegro_tools/sim/drop.py),
+so the native runs and the rig judge a run the same way."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -44,6 +42,7 @@ class NativeHand:
         from allegro_tools.sim.grasp import GRASP_FINGERS, placement
         from allegro_tools.sim.physics import FINGER_PREFIXES, HandPhysics, PhysicsConfig
         from allegro_tools.sim.scene import object_from_args
+        from allegro_tools.sim.drop import DropMonitor
         from allegro_tools.sim.simulator import SimConfig
 
         self.cfg = config
@@ -59,17 +58,15 @@ class NativeHand:
         self.physics.reset(g.q_rad, self.object_home_m, g.object_quat_wxyz)
         self.physics.hold_object(True)       # pinned until released, as allegro-sim's start-up
         self.physics.hold_joints(True)       # ... and the fingers until the first Servo ON
-        self.drop_threshold_m = SimConfig().drop_threshold_m
         self._grasp_tips = [FINGER_PREFIXES.index(f) for f in GRASP_FINGERS]
-        self._offset0_m = self._grasp_offset_m()
+        self.drop = DropMonitor(SimConfig().drop_threshold_m)
+        self.drop.reset(self.physics.object_pose()[0], self._tips_m())
         self._steps_per_cycle = round(self.fw.period_s * 1000) * config.steps_per_ms
         self._pwm = np.zeros(16)
         self._command = 0
         self._seq = 0
         self.cycle = 0
-        self.dropped = False
         self.max_object_distance_m = 0.0     # palm frame, from the grasp position
-        self.max_object_slip_m = 0.0         # relative to the grasping fingertips
         self.status: FwStatus | None = None
 
     @property
@@ -87,12 +84,21 @@ class NativeHand:
         pos, _ = self.physics.object_pose()
         return float(np.linalg.norm(pos - self.object_home_m))
 
-    def _grasp_offset_m(self) -> np.ndarray:
-        pos, _ = self.physics.object_pose()
-        return pos - self.physics.tip_positions_m()[self._grasp_tips].mean(axis=0)
+    def _tips_m(self) -> np.ndarray:
+        return self.physics.tip_positions_m()[self._grasp_tips]
 
-    def object_slip_m(self) -> float:
-        return float(np.linalg.norm(self._grasp_offset_m() - self._offset0_m))
+    @property
+    def dropped(self) -> bool:
+        return self.drop.dropped
+
+    @property
+    def max_object_slip_m(self) -> float:
+        """Largest object motion relative to the grasping fingertips since the release [m]."""
+        return self.drop.max_slip_m
+
+    @property
+    def drop_threshold_m(self) -> float:
+        return self.drop.threshold_m
 
     def poll(self, timeout_s: float = 0.0) -> list[HandState]:
         """One control cycle of hand time (timeout_s is wall time for the LCM link: unused)."""
@@ -107,9 +113,7 @@ class NativeHand:
             self.physics.step(tau)
         if not self.physics.object_held:
             self.max_object_distance_m = max(self.max_object_distance_m, self.object_distance_m())
-            slip = self.object_slip_m()
-            self.max_object_slip_m = max(self.max_object_slip_m, slip)
-            self.dropped = self.dropped or slip > self.drop_threshold_m
+            self.drop.update(self.physics.object_pose()[0], self._tips_m())
         self.status = FwStatus(state=self.fw.state, fault_flags=self.fw.fault_flags, fault_reason="",
                                setpoints_rejected=self.fw.setpoints_rejected,
                                last_reject_reason=self.fw.last_reject_reason,

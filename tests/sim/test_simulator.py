@@ -41,7 +41,7 @@ def test_a_squeezed_object_is_held_under_gravity(pd_host, obj):
     sim, _ = run_grasp(pd_host, 0.15, 700, obj=obj)   # 2.1 s, 1.6 s of it after the start-up hold
     gt = sim.ground_truth()
     assert not gt.object_held and not gt.dropped
-    assert gt.object_distance_m < 0.02
+    assert gt.object_distance_m < 0.02 and gt.object_slip_m < 0.02
     fingers = {c.finger for c in gt.contacts}
     assert {0, 1, 3} <= fingers
 
@@ -49,7 +49,7 @@ def test_a_squeezed_object_is_held_under_gravity(pd_host, obj):
 def test_an_opened_grasp_drops_the_object(pd_host):
     sim, _ = run_grasp(pd_host, -0.3, 700)
     gt = sim.ground_truth()
-    assert gt.dropped and gt.object_distance_m > 0.1
+    assert gt.dropped and gt.object_distance_m > 0.1 and gt.object_slip_m > 0.1
     assert {c.finger for c in gt.contacts} == {-2}   # resting on the floor
 
 

@@ -36,16 +36,19 @@ def test_table_row_needs_reports():
         demo.table_row([])
 
 
-def obs(dropped, at_end=None, seen=10, dist=0.002):
+def obs(dropped, at_end=None, seen=10, slip=0.002):
     o = demo.Observation(truth_seen=seen, dropped=dropped, dropped_at_end=at_end)
-    o.max_object_distance_m = dist
+    o.max_object_slip_m = slip
+    o.max_object_distance_m = 0.07
     return o
 
 
 def test_verdict():
     assert demo.verdict(0, obs(False, False))[0] is True
-    ok, text = demo.verdict(0, obs(True, True, dist=0.05))
+    ok, text = demo.verdict(0, obs(True, True, slip=0.05))
     assert not ok and "DROPPED" in text and "50.0 mm" in text
+    ok, text = demo.verdict(0, obs(False, False))
+    assert ok and "2.0 mm relative to the fingertips" in text and "carried 70.0 mm" in text
     # what counts is the flag when the experiment ended, not after the planner let go
     assert demo.verdict(0, obs(True, False))[0] is True
     assert "failed (exit status 1)" in demo.verdict(1, obs(False, False))[1]

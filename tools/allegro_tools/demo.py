@@ -44,7 +44,8 @@ class Observation:
     dropped: bool | None = None                     # latest ground-truth flag (latched in the sim)
     dropped_at_end: bool | None = None              # the flag when the final report arrived
     object_distance_m: float = math.nan
-    max_object_distance_m: float = 0.0
+    max_object_distance_m: float = 0.0              # palm frame: the steps carry the object
+    max_object_slip_m: float = 0.0                  # relative to the grasping fingertips (the drop test)
 
 
 def table_row(reports) -> dict:
@@ -81,11 +82,13 @@ def verdict(execute_rc: int | None, obs: Observation) -> tuple[bool, str]:
     if obs.truth_seen == 0 or dropped is None:
         return False, "no ground truth from allegro-sim: cannot tell whether the object was held"
     if dropped:
-        return False, (f"DROPPED: the object left the grasp (ground truth, moved "
-                       f"{obs.max_object_distance_m * 1000:.1f} mm)")
+        return False, (f"DROPPED: the object left the grasp (ground truth: slipped "
+                       f"{obs.max_object_slip_m * 1000:.1f} mm relative to the fingertips)")
     if execute_rc != 0:
         return False, f"held, but cdscms execute failed (exit status {execute_rc})"
-    return True, f"held: the object never left the grasp (ground truth, moved at most {obs.max_object_distance_m * 1000:.1f} mm)"
+    return True, (f"held: the object never left the grasp (ground truth: slipped at most "
+                  f"{obs.max_object_slip_m * 1000:.1f} mm relative to the fingertips, carried "
+                  f"{obs.max_object_distance_m * 1000:.1f} mm by the hand)")
 
 
 @dataclass(frozen=True)
@@ -254,6 +257,7 @@ def listen(url: str | None):
         obs.object_distance_m = float(m.object_distance_m)
         if not m.object_held:      # the start-up pin is not the grasp
             obs.max_object_distance_m = max(obs.max_object_distance_m, obs.object_distance_m)
+            obs.max_object_slip_m = max(obs.max_object_slip_m, float(m.object_slip_m))
 
     lc.subscribe(CHANNEL_STEP, on_step)
     lc.subscribe(CHANNEL_TRUTH, on_truth)

@@ -25,7 +25,7 @@ STATE_FIELDS = ["sequence", "cycle_mono_utime", "fw_state", "q_rad", "q_ref_rad"
 STATUS_FIELDS = ["state", "fault_flags", "fault_reason", "missed_cycles", "rx_dropped", "tx_errors",
                  "tx_backpressure", "frames_malformed", "error_frames", "setpoints_accepted",
                  "setpoints_rejected", "setpoint_timeouts", "cycle_compute_max_us", "cycle_compute_p99_us"]
-TRUTH_FIELDS = ["sequence", "object_distance_m", "dropped", "num_contacts", "contact_finger", "contact_force_n",
+TRUTH_FIELDS = ["sequence", "object_distance_m", "object_slip_m", "dropped", "num_contacts", "contact_finger", "contact_force_n",
                 "has_object", "object_name"]
 PAPER_COLUMNS = [("theta1_deg", "theta1 [deg]"), ("theta2_deg", "theta2 [deg]"), ("beta", "beta"),
                  ("alpha_nm_per_rad", "alpha [Nm/rad]"), ("pcr", "PCR")]
@@ -208,15 +208,18 @@ def _plots(out: Path, run, state, steps, status, truth, tim) -> list[tuple[str, 
                           truth.publish_time_ns[s], {k: v[s] for k, v in truth.fields.items()})
         t = (sub.log_time_ns - t0) / 1e9
         fig, axs = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-        axs[0].plot(t, sub["object_distance_m"] * 1e3)
-        axs[0].set_ylabel("object drift [mm]")
+        axs[0].plot(t, sub["object_distance_m"] * 1e3, label="carried (palm frame)")
+        if "object_slip_m" in sub.fields:
+            axs[0].plot(t, sub["object_slip_m"] * 1e3, label="slip (relative to the fingertips)")
+        axs[0].set_ylabel("object motion [mm]")
+        axs[0].legend(fontsize=7)
         forces = contact_force_per_finger(sub)
         for k in range(4):
             axs[1].plot(t, forces[:, k], lw=0.8, label=FINGERS[k])
         axs[1].set_ylabel("contact force [N]")
         axs[1].set_xlabel("t [s]")
         axs[1].legend(fontsize=7)
-        save(fig, "ground_truth.png", "Simulator ground truth: object drift and contact forces")
+        save(fig, "ground_truth.png", "Simulator ground truth: object motion and contact forces")
     return made
 
 
@@ -260,6 +263,8 @@ def write_report(path, out_dir) -> dict:
         drift = {"object_drift_max_m": float(np.max(truth["object_distance_m"])),
                  "object_drift_final_m": float(truth["object_distance_m"][-1]),
                  "dropped": bool(np.any(truth["dropped"]))}
+        if "object_slip_m" in truth.fields:
+            drift["object_slip_max_m"] = float(np.max(truth["object_slip_m"]))
     plots = _plots(out, run, state, steps, status, truth, tim)
     span = [c.log_time_ns for c in run.channels.values() if len(c)]
     summary = {

@@ -71,6 +71,7 @@ def make_truth(seq: int, n_contacts: int = 4):
     m.pwm_applied = [0] * 16
     m.has_object, m.object_name = True, "apple"
     m.object_distance_m = 1e-5 * seq
+    m.object_slip_m = 1e-6 * seq
     m.object_position_m, m.object_quat_wxyz = [0.0, 0.0, 0.1], [1.0, 0.0, 0.0, 0.0]
     m.num_contacts = n_contacts
     m.contact_finger = [k % 4 for k in range(n_contacts)]

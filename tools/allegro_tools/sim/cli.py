@@ -126,7 +126,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="keep the object pinned in the grasp this long after the first Servo ON, so the host "
                          "can close the grasp (default 500; -1 = until released over ALLEGRO_SIM_CONTROL)")
     ob.add_argument("--drop-threshold-m", type=float, default=0.03,
-                    help="the object counts as dropped once its centre is this far from its grasp position (default 0.03)")
+                    help="the object counts as dropped once its centre has moved this far relative to the grasping fingertips (th, ff, mf), not the palm: the planner moves a held object on purpose (default 0.03)")
     out = p.add_argument_group("output")
     out.add_argument("--lcm-url", default=None, help="LCM provider URL (default: LCM's default, udpm). Never udpm in the "
                                                      "host's own network namespace: use the rig or unshare -n")

@@ -35,6 +35,7 @@ def ground_truth_message(gt: GroundTruth, sequence: int, utime: int) -> lcmt_sim
     m.tau_gravity_nm = gt.tau_gravity_nm.tolist()
     m.has_object, m.object_name, m.object_held, m.dropped = gt.has_object, gt.object_name, gt.object_held, gt.dropped
     m.object_distance_m = gt.object_distance_m
+    m.object_slip_m = gt.object_slip_m
     m.object_position_m = gt.object_position_m.tolist()
     m.object_quat_wxyz = gt.object_quat_wxyz.tolist()
     m.object_velocity_m_per_s = gt.object_velocity_m_per_s.tolist()

@@ -31,9 +31,10 @@ from allegro_protocol.frame import Frame
 
 from .device import NS_PER_MS, DeviceConfig, HandDevice
 from .encoder import check_noise_counts, quantise
+from .drop import DropMonitor
 from .faults import FaultInjector, FaultState
-from .grasp import GraspPlacement, placement
-from .physics import NUM_JOINTS, Contact, HandPhysics, PhysicsConfig
+from .grasp import GRASP_FINGERS, GraspPlacement, placement
+from .physics import FINGER_PREFIXES, NUM_JOINTS, Contact, HandPhysics, PhysicsConfig
 from .scene import ObjectSpec
 
 # Vendor home posture (R1 initial_position.yaml, allegro-v4.md 4.1) [deg], bus order.
@@ -51,7 +52,7 @@ class SimConfig:
     encoder_noise_counts: float = 0.0   # standard deviation [counts]; 0 = quantisation only
     seed: int = 0
     object_hold_ms: int = 500           # object pinned until this long after the first Servo ON; -1: until released
-    drop_threshold_m: float = 0.03      # "dropped" once the object is this far from its initial grasp position
+    drop_threshold_m: float = 0.03      # "dropped" once the object moved this far relative to the grasping fingertips (drop.py)
     q_initial_rad: tuple[float, ...] | None = None  # start posture without an object (default HOME_RAD)
 
     def __post_init__(self) -> None:
@@ -98,8 +99,9 @@ class GroundTruth:
     has_object: bool
     object_name: str
     object_held: bool
-    dropped: bool
-    object_distance_m: float
+    dropped: bool                      # latched: slipped out of the grasp by > drop threshold (drop.py)
+    object_distance_m: float           # from the initial grasp position, palm frame [m]
+    object_slip_m: float               # relative to the grasping fingertips [m] (drop.py)
     object_position_m: np.ndarray
     object_quat_wxyz: np.ndarray
     object_velocity_m_per_s: np.ndarray
@@ -130,12 +132,20 @@ class SimHand:
             self._object_home = np.zeros(3)
         self.physics.hold_joints(True)
         self.tau_external_nm = np.zeros(NUM_JOINTS)
-        self.dropped = False
+        self._grasp_tips = [FINGER_PREFIXES.index(f) for f in GRASP_FINGERS]
+        self.drop = DropMonitor(cfg.drop_threshold_m)
+        if self.physics.has_object:
+            self.drop.reset(self.physics.object_pose()[0], self.physics.tip_positions_m()[self._grasp_tips])
         self._first_servo_on_ns: int | None = None
         self._object_release_ns: int | None = None
         self._outbox: list[tuple[int, int, Frame]] = []
         self._outbox_seq = 0
         self.position_cycles = 0
+
+    @property
+    def dropped(self) -> bool:
+        """Latched: the released object slipped out of the grasp (drop.py)."""
+        return self.drop.dropped
 
     # --- clock ---------------------------------------------------------------------------------
     @property
@@ -189,9 +199,8 @@ class SimHand:
         if self._object_release_ns is not None and now >= self._object_release_ns:
             self.physics.hold_object(False)
             self._object_release_ns = None
-        if self.physics.has_object and not self.physics.object_held and not self.dropped:
-            pos, _ = self.physics.object_pose()
-            self.dropped = bool(np.linalg.norm(pos - self._object_home) > self.cfg.drop_threshold_m)
+        if self.physics.has_object and not self.physics.object_held:
+            self.drop.update(self.physics.object_pose()[0], self.physics.tip_positions_m()[self._grasp_tips])
         if now % NS_PER_MS == 0:
             frames = self.device.poll(now, self._counts)
             if frames:
@@ -234,5 +243,6 @@ class SimHand:
             has_object=has, object_name=self.cfg.object.name if has else "",
             object_held=p.object_held, dropped=self.dropped,
             object_distance_m=float(np.linalg.norm(pos - self._object_home)) if has else 0.0,
+            object_slip_m=self.drop.slip_m if has else 0.0,
             object_position_m=pos, object_quat_wxyz=quat, object_velocity_m_per_s=lin,
             object_angular_velocity_rad_per_s=ang, contacts=p.object_contacts())
