@@ -17,9 +17,16 @@ import sys
 import textwrap
 from dataclasses import dataclass
 
-METHODS = ("full", "ablation")
+METHODS = ("full", "ablation", "ablation-offset")
+DEFAULT_METHODS = ("full", "ablation")
+# OptimiseConfig changes per method (optimise.py, module docstring: the two ablation readings)
+METHOD_CONFIG = {
+    "full": {},
+    "ablation": {"stabilise_each_step": False, "pcr_term": False, "ablation_reference": "optimised"},
+    "ablation-offset": {"stabilise_each_step": False, "pcr_term": False, "ablation_reference": "initial-offset"},
+}
 # paper section V: success over 20 repetitions per case
-PAPER_SUCCESS = {"full": "100 %", "ablation": "0-20 %"}
+PAPER_SUCCESS = {"full": "100 %", "ablation": "0-20 %", "ablation-offset": "0-20 %"}
 
 
 @dataclass(frozen=True)
@@ -63,9 +70,7 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     exp = load_experiment(case)
     setup = experiment_setup(str(exp.path))
-    opt_cfg = dataclasses.replace(exp.config, seed=seed)
-    if method == "ablation":
-        opt_cfg = dataclasses.replace(opt_cfg, stabilise_each_step=False, pcr_term=False)
+    opt_cfg = dataclasses.replace(exp.config, seed=seed, **METHOD_CONFIG[method])
     if iterations is not None:
         opt_cfg = dataclasses.replace(opt_cfg, iterations=iterations)
     hand = NativeHand(NativeHandConfig(setup.object_name, setup.gravity_palm_m_per_s2, seed=seed),
@@ -87,7 +92,7 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
                       accepted_steps=max(0, len(res.steps) - 1), stop_reason=res.stop_reason, error=error)
 
 
-def run_ablation(cases, repetitions: int, methods=METHODS, iterations: int | None = None,
+def run_ablation(cases, repetitions: int, methods=DEFAULT_METHODS, iterations: int | None = None,
                  first_seed: int = 0, progress: bool = True) -> list[RunOutcome]:
     """Every case x method x repetition (seeds first_seed, first_seed + 1, ...)."""
     from tqdm import tqdm
@@ -133,8 +138,14 @@ ABLATION_HELP = textwrap.dedent("""\
     exactly as `cdscms execute` drives the rig: measured initial grasp, stabilised; the start-up
     pin of the object released; every accepted step as a 5-waypoint trajectory, settle; final hold.
     A run succeeds when the object never left the hand (moved by more than the simulator's drop
-    threshold, 30 mm, relative to the grasping fingertips) and the firmware never faulted. Methods: full (stabilisation after every step, 1/PCR term) and
-    ablation (no stabilisation after the initial one, no PCR term). The seed sets the optimiser's
+    threshold, 30 mm, relative to the grasping fingertips) and the firmware never faulted. Methods:
+      full             stabilisation after every step, 1/PCR term (the method);
+      ablation         the paper's ablation: no stabilisation after the initial one, no PCR term;
+                       the optimised poses are commanded as they are (the initial squeeze is
+                       given up with the first step);
+      ablation-offset  as ablation, but the initial squeeze offset q_r0 - q0 is carried along
+                       (a milder reading of the paper's sentence; not run unless asked).
+    The seed sets the optimiser's
     random start, the encoder noise (1 count) and a 0.3 mm jitter of the object placement.
     Needs the bindings: make build (pybind11-dev).""")
 
@@ -151,7 +162,8 @@ def add_command(sub) -> None:
                    help="runs per case and method (default 20, the paper's; each takes tens of seconds)")
     a.add_argument("--cases", nargs="+", default=[p.stem for p in builtin_experiments()], metavar="CASE",
                    help="experiment names or files (default: the six built-in cases)")
-    a.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS), help="default: both")
+    a.add_argument("--methods", nargs="+", choices=METHODS, default=list(DEFAULT_METHODS),
+                   help="default: full ablation")
     a.add_argument("--iterations", type=int, default=None, metavar="K",
                    help="optimisation iterations per run (default: the experiment's, 25)")
     a.add_argument("--first-seed", type=int, default=0, metavar="S", help="seed of the first repetition (default 0)")

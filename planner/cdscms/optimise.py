@@ -8,12 +8,20 @@ contact), alpha]:
 
 then the chosen step is stabilised with the commanded alpha (never below the initial one unless
 asked) and accepted only if all five checks pass; otherwise the run stops and keeps the last
-accepted configuration. Ablation mode (the paper's comparison): no PCR term and no stabilisation
-after the initial one (the initial joint offset q_r0 - q0 is kept).
+accepted configuration.
 
-The box-constrained step is solved with L-BFGS-B; its gradient is by central differences of the
-whole pipeline (FK, virtual object, K, eq. 3, warm-started PCR), which keeps the objective exactly
-the paper's, including the non-smooth axis angles and the PCR minimum."""
+Ablation mode (the paper's comparison, section V): no PCR term and no stabilisation after the
+initial one. What the hand is then commanded is `ablation_reference`:
+  "optimised"       (default) the paper's words - "we remove the stabilization process in the
+                    subsequent optimized hand poses": the optimised pose q itself, so the squeeze
+                    of the initial stabilisation is given up from the first step on;
+  "initial-offset"  a milder reading: q + (q_r0 - q0), the initial squeeze offset carried along.
+Without a stabilised virtual hand, the contact check asks whether each fingertip sphere of the
+commanded hand still reaches the estimated object within `ablation_contact_gap_m`; the stability
+check is not made (there are no stabilisation forces to check).
+
+The box-constrained step is solved with L-BFGS-B, the gradient of h1 Ke + h2 drift in closed form
+(_AnalyticObjective), the 1/PCR term in the values (warm-started PCR)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
@@ -32,6 +40,9 @@ from .stabilise import Stabilisation, VirtualObject, stabilise
 from .state import GraspModel, GraspState
 
 
+ABLATION_REFERENCES = ("optimised", "initial-offset")
+
+
 @dataclass(frozen=True)
 class OptimiseConfig:
     """Parameters of method.md section 6 (paper IV-A values as defaults)."""
@@ -48,6 +59,8 @@ class OptimiseConfig:
     min_joint_move_deg: float = 0.01
     stabilise_each_step: bool = True          # False + pcr_term False = the paper's ablation
     pcr_term: bool = True
+    ablation_reference: str = "optimised"     # without stabilisation: "optimised" q or "initial-offset" q + dq0
+    ablation_contact_gap_m: float = 1e-3      # without stabilisation: tip sphere within this of the object
     allow_lower_alpha: bool = False           # command the optimiser's alpha even below alpha0
     pcr_params: ForceParams = PCR_PARAMS
     stab_params: ForceParams = STABILISATION_PARAMS
@@ -64,6 +77,10 @@ class OptimiseConfig:
             raise GraspInputError(f"alpha0: must lie in [alpha_min, alpha_max] = [{self.alpha_min}, {self.alpha_max}]")
         if not (isinstance(self.iterations, int) and self.iterations >= 0):
             raise GraspInputError("iterations: expected an integer >= 0")
+        if self.ablation_reference not in ABLATION_REFERENCES:
+            raise GraspInputError(f"ablation_reference: expected one of {ABLATION_REFERENCES}, "
+                                  f"got {self.ablation_reference!r}")
+        scalar("ablation_contact_gap_m", self.ablation_contact_gap_m, nonnegative=True)
 
     @classmethod
     def ablation(cls, **kw) -> "OptimiseConfig":
@@ -320,13 +337,13 @@ class CdsCmsOptimiser:
                                          margin=cfg.stability_margin)
             q_r, in_contact, stable, lam = s.q_r, s.in_contact, s.stable, s.forces.lam
         else:
-            # ablation: keep the initial squeeze offset, no new stabilisation
-            q_r = q + self._dq0
+            # ablation: no new stabilisation (module docstring)
+            q_r = q if cfg.ablation_reference == "optimised" else q + self._dq0
             from .objects import penetration_depth
             from .kinematics import contact_points, forward_kinematics
             c_r = contact_points(forward_kinematics(self.hand, q_r), self.contacts)
             radii = np.array([self.hand.fingers[i].tip_radius_m for i in self.contacts.finger])
-            in_contact = penetration_depth(obj, c_r, radii) > 0
+            in_contact = penetration_depth(obj, c_r, radii) > -cfg.ablation_contact_gap_m
             stable = np.ones(self.contacts.nc, dtype=bool)     # not re-checked without stabilisation
             lam = prev.lam
         # the commanded reference is clamped to the joint range (the hand's stops); the check

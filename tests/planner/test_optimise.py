@@ -78,13 +78,40 @@ def test_failed_check_stops_and_keeps_last(apple1):
     assert run.rejected["iteration"] == 1 and run.final is run.initial
 
 
-def test_ablation_keeps_initial_offset(apple1):
-    cfg = OptimiseConfig.ablation(iterations=2, seed=0)
-    run = apple1.run(cfg)
-    dq0 = run.initial.q_r - run.initial.q
+def test_ablation_commands_the_optimised_pose(apple1):
+    """The paper's ablation: after the initial stabilisation the optimised poses go out as they
+    are - the squeeze is given up - and the optimisation itself is the same as with the offset."""
+    run = apple1.run(OptimiseConfig.ablation(iterations=2, seed=0))
+    assert np.any(run.initial.q_r != run.initial.q)          # the initial grasp is stabilised
     for s in run.steps[1:]:
-        np.testing.assert_allclose(s.q_r, np.clip(s.q + dq0, apple1.hand.lower_rad, apple1.hand.upper_rad))
+        np.testing.assert_array_equal(s.q_r, np.clip(s.q, apple1.hand.lower_rad, apple1.hand.upper_rad))
     assert run.final.theta1_deg < run.initial.theta1_deg
+    offset = apple1.run(OptimiseConfig.ablation(iterations=2, seed=0, ablation_reference="initial-offset"))
+    dq0 = offset.initial.q_r - offset.initial.q
+    for s, o in zip(run.steps[1:], offset.steps[1:]):
+        np.testing.assert_array_equal(s.q, o.q)
+        np.testing.assert_allclose(o.q_r, np.clip(o.q + dq0, apple1.hand.lower_rad, apple1.hand.upper_rad))
+
+
+def test_ablation_tips_sit_on_the_estimated_surface(apple1):
+    """Without stabilisation the commanded fingertips touch the estimated object (no squeeze):
+    the contact check passes within ablation_contact_gap_m, and far from the 12 mm of the
+    stabilised initial grasp."""
+    from cdscms.kinematics import contact_points, forward_kinematics
+    from cdscms.objects import penetration_depth
+
+    run = apple1.run(OptimiseConfig.ablation(iterations=2, seed=0))
+    radii = np.array([apple1.hand.fingers[i].tip_radius_m for i in apple1.contacts.finger])
+    pen = [penetration_depth(apple1.obj.moved(s.object_pose),
+                             contact_points(forward_kinematics(apple1.hand, s.q_r), apple1.contacts), radii)
+           for s in run.steps]
+    assert pen[0].max() > 3e-3                                   # stabilised: squeezes
+    for p, s in zip(pen[1:], run.steps[1:]):
+        assert np.abs(p).max() < 1e-4 and s.in_contact.all()
+    with pytest.raises(GraspInputError, match="ablation_reference"):
+        OptimiseConfig.ablation(ablation_reference="stale")
+    with pytest.raises(GraspInputError, match="ablation_contact_gap_m"):
+        OptimiseConfig.ablation(ablation_contact_gap_m=-1e-3)
 
 
 def test_initial_grasp_must_hold(apple1):
