@@ -22,12 +22,16 @@ endif
 LCM_PY     := $(BUILD)/lcm/python
 SETUP_STAMP := $(VENV)/.setup-stamp
 
-.PHONY: help setup build test test-unit test-rig clean bench install uninstall deb demo
+.PHONY: help setup build test test-unit test-rig clean bench install uninstall deb demo rig-experiments ablation
 
 help:
 	@echo "make test    set up (Debian packages, .venv), build, run all tests"
 	@echo "make demo    set up, build, then in the vcan rig: simulated hand holding the apple, firmware,"
 	@echo "             recorder, first apple experiment closed loop; prints the table row and the recording"
+	@echo "make rig-experiments  the paper's six cases one after the other in one rig boot (about 25 min"
+	@echo "             on a quiet machine): Tables I/II measured on the simulated hand, logs/demo-<time>/"
+	@echo "             METHOD=ablation for the paper's ablation instead of the method"
+	@echo "make ablation  the paper's ablation statistics natively (20 runs per case and method; ~15 min)"
 	@echo "make setup   install missing Debian packages (tools/setup/debian-packages.txt), create .venv"
 	@echo "make build   build firmware/ (CMake + Ninja, $(BUILD_TYPE), -Werror) and the LCM Python types"
 	@echo "             SANITIZE=address,undefined for a Debug + sanitizer build in build/firmware-san"
@@ -65,6 +69,13 @@ test: build test-unit test-rig
 # the project's main job on its default set-up (tools/allegro_tools/demo.py), one guest boot
 demo: build
 	$(VENV)/bin/allegro-rig -- $(VPY) -m allegro_tools.demo
+
+METHOD ?= full
+rig-experiments: build
+	$(VENV)/bin/allegro-rig -- $(VPY) -m allegro_tools.demo --method $(METHOD) all
+
+ablation: build
+	$(VENV)/bin/cdscms ablation
 
 test-unit: build
 	ctest --test-dir $(FW_BUILD) --output-on-failure

@@ -25,6 +25,8 @@ METHOD_CONFIG = {
     "ablation": {"stabilise_each_step": False, "pcr_term": False, "ablation_reference": "optimised"},
     "ablation-offset": {"stabilise_each_step": False, "pcr_term": False, "ablation_reference": "initial-offset"},
 }
+METHOD_HELP = ("ablation commands the optimised poses as they are (the initial squeeze is given up), "
+               "ablation-offset carries the initial squeeze offset along")
 # paper section V: success over 20 repetitions per case
 PAPER_SUCCESS = {"full": "100 %", "ablation": "0-20 %", "ablation-offset": "0-20 %"}
 

@@ -41,6 +41,10 @@ def add_command(sub) -> None:
                    help="experiment name (planner/experiments/NAME.toml) or file")
     e.add_argument("--lcm-url", default=None,
                    help="LCM URL (default: LCM's default udpm group, the firmware's default too)")
+    from .ablation import METHOD_HELP, METHODS
+    e.add_argument("--method", choices=METHODS, default="full",
+                   help="full (default): the method; ablation / ablation-offset: the paper's comparison "
+                        "without stabilisation and PCR term - " + METHOD_HELP)
     e.add_argument("--max-iterations", type=int, default=None, metavar="N",
                    help="stop after N accepted steps (reduced runs, e.g. the rig test); default: the method's")
     e.add_argument("--release-object", action="store_true",
@@ -75,7 +79,7 @@ def _cmd_execute(args) -> int:
 
     log = lambda msg: print(f"cdscms execute: {msg}", file=sys.stderr, flush=True)  # noqa: E731
     try:
-        name, source = _load_source(args.experiment)
+        name, source = _load_source(args.experiment, args.method)
         cfg = ExecuteConfig(settle=SettleConfig(timeout_cycles=args.settle_timeout_cycles,
                                                 min_cycles=args.settle_min_cycles),
                             connect_timeout_s=args.connect_timeout_s, release_object=args.release_object,
@@ -136,10 +140,13 @@ def _cmd_execute(args) -> int:
     return rc
 
 
-def _load_source(experiment: str):
-    """(name, StepSource) of an experiment name or file."""
+def _load_source(experiment: str, method: str = "full"):
+    """(name, StepSource) of an experiment name or file, optimised with `method` (ablation.py)."""
+    import dataclasses
+
+    from .ablation import METHOD_CONFIG
     from .execute_source import OptimiserSource
     from .experiment import load_experiment
 
     exp = load_experiment(experiment)
-    return exp.name, OptimiserSource(exp.optimiser())
+    return exp.name, OptimiserSource(exp.optimiser(dataclasses.replace(exp.config, **METHOD_CONFIG[method])))

@@ -25,3 +25,23 @@ def test_help_explains_the_loop(capsys):
     assert e.value.code == 0
     out = capsys.readouterr().out
     assert "HOLD" in out and "5-waypoint" in out and "--release-object" in out
+
+
+@pytest.mark.parametrize("method, stab, pcr, ref", [
+    ("full", True, True, "optimised"), ("ablation", False, False, "optimised"),
+    ("ablation-offset", False, False, "initial-offset")])
+def test_method_sets_the_optimiser(method, stab, pcr, ref):
+    from cdscms.execute_cli import _load_source
+
+    name, source = _load_source("apple1", method)
+    cfg = source.opt.cfg
+    assert name == "apple1"
+    assert (cfg.stabilise_each_step, cfg.pcr_term) == (stab, pcr)
+    assert not stab or cfg.iterations == 25
+    assert stab or cfg.ablation_reference == ref
+
+
+def test_bad_method_is_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["execute", "apple1", "--method", "none"])
+    assert e.value.code == 2

@@ -86,7 +86,8 @@ def test_firmware_config_takes_the_experiment_gravity():
 
 
 def test_commands_wire_the_components_together(tmp_path):
-    args = argparse.Namespace(record_can=False, truth_period_ms=30, seed=0, max_iterations=3, final_hold_cycles=50)
+    args = argparse.Namespace(record_can=False, truth_period_ms=30, seed=0, max_iterations=3, final_hold_cycles=50,
+                              method="ablation")
     fw = Path("/x/allegro-fw")
     exp = demo.experiment_setup("apple1")
     cmds = demo.commands(tmp_path, tmp_path / "a.mcap", exp, "vcan0", fw, tmp_path / "fw.toml", args)
@@ -106,9 +107,30 @@ def test_commands_wire_the_components_together(tmp_path):
     assert ex[ex.index("execute") + 1] == str(exp.path) and "--release-object" in ex
     assert ex[ex.index("--max-iterations") + 1] == "3"
     assert ex[ex.index("--final-hold-cycles") + 1] == "50"
+    assert ex[ex.index("--method") + 1] == "ablation"
 
 
 def test_outside_the_rig_it_says_how_to_run(monkeypatch, capsys):
     monkeypatch.delenv("ALLEGRO_RIG_CAN", raising=False)
     assert demo.main([]) == demo.EXIT_USAGE
     assert "make demo" in capsys.readouterr().err
+
+
+def test_summary_is_one_line_per_experiment():
+    row = demo.table_row([report(0, 44.8), report(25, 5.0)])
+    ok = {"experiment": "apple1", "ok": True, "row": row, "verdict": "held", "max_object_slip_mm": 4.2,
+          "max_object_travel_mm": 70.5}
+    bad = {"experiment": "cube", "ok": False, "row": None, "verdict": "no ground truth from allegro-sim",
+           "max_object_slip_mm": 0.0, "max_object_travel_mm": 0.0}
+    lines = demo.format_summary([ok, bad]).splitlines()
+    assert len(lines) == 3 and lines[0].startswith("case")
+    assert lines[1].split()[:3] == ["apple1", "yes", "25"] and "44.80 ->   5.00" in lines[1]
+    assert lines[1].rstrip().endswith("4.2 /  70.5")
+    assert lines[2].split()[:2] == ["cube", "FAIL"] and "no ground truth" in lines[2]
+
+
+def test_unknown_experiment_is_a_usage_error(monkeypatch, capsys):
+    monkeypatch.setenv("ALLEGRO_RIG_CAN", "vcan0")
+    monkeypatch.setattr(demo, "find_firmware", lambda: Path("/x/allegro-fw"))
+    assert demo.main(["apple1", "no_such_case"]) == demo.EXIT_USAGE
+    assert "no_such_case" in capsys.readouterr().err

@@ -1,6 +1,6 @@
 """`make demo`: the project's main job on its default set-up, in the vcan rig.
 
-    python -m allegro_tools.demo [EXPERIMENT]     (inside allegro-rig; `make demo` does that)
+    python -m allegro_tools.demo [EXPERIMENT ...|all]   (inside allegro-rig; `make demo` does that)
 
 Starts the recorder (one MCAP under logs/), the simulated hand holding the apple (allegro-sim,
 lockstep, on vcan0), the firmware (allegro-fw on vcan0, its default configuration turned to the
@@ -12,7 +12,9 @@ planner's step reports on CDSCMS_STEP), whether the object was dropped (the simu
 truth on ALLEGRO_SIM_TRUTH, which the planner never sees) and where the recording is; then it
 stops everything. Exit status: 0 the run finished and the object was held, 1 it was dropped or a
 component failed (the last lines of its log are shown), 2 usage (e.g. not inside the rig),
-130 interrupted (the hand is left holding)."""
+130 interrupted (the hand is left holding). Several experiments (or `all`) run one after the
+other, each with fresh components and its own folder and recording, then a summary table
+(`make rig-experiments`); the exit status is 0 only if every one held its object."""
 from __future__ import annotations
 
 import argparse
@@ -175,7 +177,7 @@ def commands(run_dir: Path, recording: Path, exp: ExperimentSetup, can: str, fw:
         "--truth-period-ms", str(args.truth_period_ms), "--seed", str(args.seed)]
     firmware = [str(fw), "--can", can, "--config", str(fw_config)]
     execute = find_tool("cdscms", "cdscms.cli") + [
-        "execute", str(exp.path), "--release-object", "--connect-timeout-s", "600",
+        "execute", str(exp.path), "--method", args.method, "--release-object", "--connect-timeout-s", "600",
         # counted in hand cycles; in the emulated guest a cycle takes ~0.1-0.3 s of wall time
         # torque frames can queue in the lockstep pipeline: tens of cycles between command and motion
         "--settle-timeout-cycles", "300", "--settle-min-cycles", "80",
@@ -267,8 +269,13 @@ def listen(url: str | None):
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m allegro_tools.demo", description=__doc__.split("\n\n")[1],
                                 epilog=__doc__.split("\n\n")[2], formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("experiment", nargs="?", default=DEFAULT_EXPERIMENT,
-                   help="experiment name or file (planner/experiments/; default %(default)s, the paper's first apple case)")
+    p.add_argument("experiment", nargs="*", default=None,
+                   help="experiment names or files (planner/experiments/; default apple1, the paper's first apple "
+                        "case), run one after the other in the same rig; `all` = the paper's six cases, followed by "
+                        "Tables I/II as measured on the simulated hand")
+    p.add_argument("--method", choices=("full", "ablation", "ablation-offset"), default="full",
+                   help="cdscms execute --method: full (default), or the paper's ablation (no stabilisation "
+                        "after the initial one, no PCR term)")
     p.add_argument("--max-iterations", type=int, default=None,
                    help="stop the optimisation after N accepted steps (default: the method's own stop, at most 25)")
     p.add_argument("--record-can", action="store_true",
@@ -285,32 +292,19 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv=None) -> int:
-    args = _parser().parse_args(argv)
-    can = os.environ.get("ALLEGRO_RIG_CAN")
-    if not can:
-        print("allegro-demo: run inside the vcan rig: `make demo`, or "
-              "`.venv/bin/allegro-rig -- .venv/bin/python -m allegro_tools.demo`", file=sys.stderr)
-        return EXIT_USAGE
-    fw = find_firmware()
-    if fw is None:
-        print(f"allegro-demo: {REPO / 'build/firmware/allegro-fw'} not found: run `make build`", file=sys.stderr)
-        return EXIT_USAGE
-    try:
-        exp = experiment_setup(args.experiment)
-        fw_text = firmware_config_text(FW_MODEL, exp.gravity_palm_m_per_s2)
-    except (ValueError, OSError) as exc:
-        print(f"allegro-demo: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    run_dir = args.run_dir or REPO / "logs" / f"demo-{stamp}"
+ALL_EXPERIMENTS = ("apple1", "apple2", "apple3", "cube", "orange", "crackers")   # method.md section 8
+
+
+def run_experiment(exp: ExperimentSetup, args, run_dir: Path, can: str, fw: Path, say) -> dict:
+    """One experiment closed loop in the rig: start the components, run `cdscms execute`, stop
+    everything. The result: ok, verdict, row (table_row), recording, run_dir, elapsed_s,
+    execute_rc, interrupted, failed (the component that failed, if any)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     fw_config = run_dir / "allegro-fw.toml"
-    fw_config.write_text(fw_text)
+    fw_config.write_text(firmware_config_text(FW_MODEL, exp.gravity_palm_m_per_s2))
     recording = run_dir / f"{exp.name}.mcap"
     argv_of = commands(run_dir, recording, exp, can, fw, fw_config, args)
     (run_dir / "commands.json").write_text(json.dumps(argv_of, indent=1))
-    say = lambda msg: print(f"allegro-demo: {msg}", file=sys.stderr, flush=True)  # noqa: E731
     comps = Components(run_dir)
     lc, obs = listen(None)
     rc_exec: int | None = None
@@ -329,7 +323,8 @@ def main(argv=None) -> int:
             raise RuntimeError("allegro-sim did not start")
         say("starting allegro-fw")
         comps.start("firmware", argv_of["firmware"])
-        say(f"running `cdscms execute {exp.name}` closed loop")
+        say(f"running `cdscms execute {exp.name}{'' if args.method == 'full' else ' --method ' + args.method}` "
+            "closed loop")
         ex = comps.start("execute", argv_of["execute"], inherit_stderr=True)
         while ex.poll() is None:
             lc.handle_timeout(100)
@@ -363,16 +358,85 @@ def main(argv=None) -> int:
         ok = False
     if rc_exec not in (None, 0) and not failed:
         print(f"allegro-demo: cdscms execute exited with status {rc_exec}; its output is above", file=sys.stderr)
+    return {"experiment": exp.name, "method": args.method, "ok": ok, "verdict": text, "row": row,
+            "recording": str(recording), "run_dir": str(run_dir), "elapsed_s": round(elapsed, 1),
+            "execute_rc": rc_exec, "interrupted": interrupted, "failed": failed,
+            "max_object_slip_mm": round(obs.max_object_slip_m * 1000, 2),
+            "max_object_travel_mm": round(obs.max_object_distance_m * 1000, 2)}
+
+
+def _rel(path: Path) -> Path:
+    return path.relative_to(REPO) if path.is_relative_to(REPO) else path
+
+
+def format_summary(results: list[dict]) -> str:
+    """Tables I/II as measured on the simulated hand: one line per experiment, initial -> final."""
+    lines = [f"{'case':10s} {'held':5s} {'it':>3s} {'theta1 [deg]':>17s} {'theta2 [deg]':>17s} {'beta':>13s} "
+             f"{'alpha [Nm/rad]':>15s} {'PCR':>15s}  slip / carried [mm]"]
+    for r in results:
+        row = r["row"]
+        if row is None:
+            lines.append(f"{r['experiment']:10s} {'FAIL':5s} {'-':>3s}  {r['verdict']}")
+            continue
+        cell = lambda k, f: f"{f.format(row[k]['initial'])} -> {f.format(row[k]['final'])}"  # noqa: E731
+        lines.append(f"{r['experiment']:10s} {'yes' if r['ok'] else 'NO':5s} {row['iterations']:3d} "
+                     f"{cell('theta1_deg', '{:6.2f}'):>17s} {cell('theta2_deg', '{:6.2f}'):>17s} "
+                     f"{cell('beta', '{:4.2f}'):>13s} {cell('alpha_nm_per_rad', '{:4.2f}'):>15s} "
+                     f"{cell('pcr', '{:5.2f}'):>15s}  {r['max_object_slip_mm']:5.1f} / {r['max_object_travel_mm']:5.1f}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    can = os.environ.get("ALLEGRO_RIG_CAN")
+    if not can:
+        print("allegro-demo: run inside the vcan rig: `make demo`, or "
+              "`.venv/bin/allegro-rig -- .venv/bin/python -m allegro_tools.demo`", file=sys.stderr)
+        return EXIT_USAGE
+    fw = find_firmware()
+    if fw is None:
+        print(f"allegro-demo: {REPO / 'build/firmware/allegro-fw'} not found: run `make build`", file=sys.stderr)
+        return EXIT_USAGE
+    names = args.experiment or [DEFAULT_EXPERIMENT]
+    if names == ["all"]:
+        names = list(ALL_EXPERIMENTS)
+    try:
+        setups = [experiment_setup(n) for n in names]
+    except (ValueError, OSError) as exc:
+        print(f"allegro-demo: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    base = args.run_dir or REPO / "logs" / f"demo-{stamp}"
+    say = lambda msg: print(f"allegro-demo: {msg}", file=sys.stderr, flush=True)  # noqa: E731
+    results = []
+    for i, exp in enumerate(setups):
+        if len(setups) > 1:
+            say(f"experiment {i + 1}/{len(setups)}: {exp.name}")
+        try:
+            res = run_experiment(exp, args, base if len(setups) == 1 else base / exp.name, can, fw, say)
+        except KeyboardInterrupt:          # between two runs: nothing is running
+            return EXIT_INTERRUPTED
+        results.append(res)
+        if not args.json:
+            if res["row"] is not None:
+                print(format_row(res["row"]))
+            print(("OK    " if res["ok"] else "FAIL  ") + res["verdict"])
+            print(f"recording: {res['recording']}  (allegro-log info {_rel(Path(res['recording']))})")
+            print(f"logs: {res['run_dir']}  ({res['elapsed_s']:.0f} s)", flush=True)
+        if res["interrupted"]:
+            break
+    ok = all(r["ok"] for r in results) and len(results) == len(setups)
+    if len(setups) > 1:
+        summary_text = format_summary(results)
+        (base / "summary.json").write_text(json.dumps({"ok": ok, "runs": results}, indent=1))
+        (base / "summary.txt").write_text(summary_text + "\n")
+        if not args.json:
+            print(f"\n{len(results)} experiments on the simulated hand through the rig "
+                  f"(method {args.method}; summary in {_rel(base)}/summary.txt):")
+            print(summary_text)
     if args.json:
-        print(json.dumps({"ok": ok, "verdict": text, "row": row, "recording": str(recording),
-                          "run_dir": str(run_dir), "elapsed_s": round(elapsed, 1), "execute_rc": rc_exec}))
-    else:
-        if row is not None:
-            print(format_row(row))
-        print(("OK    " if ok else "FAIL  ") + text)
-        print(f"recording: {recording}  (allegro-log info {recording.relative_to(REPO) if recording.is_relative_to(REPO) else recording})")
-        print(f"logs: {run_dir}  ({elapsed:.0f} s)")
-    if interrupted:
+        print(json.dumps(results[0] if len(setups) == 1 else {"ok": ok, "runs": results}))
+    if any(r["interrupted"] for r in results):
         return EXIT_INTERRUPTED
     return EXIT_OK if ok else EXIT_FAILED
 
