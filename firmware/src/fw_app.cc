@@ -255,6 +255,8 @@ class Publisher {
       }
       sem_timedwait(&shared_.wake_publisher, &until);
       if (shared_.state_out.Read(*state)) {
+        state_publishes_skipped_ += SkippedSequences(last_state_sequence_, state->sequence);
+        last_state_sequence_ = state->sequence;
         ToLcm(*state, WallUs(), &state_msg);
         lcm_.publish(config_.lcm.state_channel, &state_msg);
       }
@@ -273,6 +275,7 @@ class Publisher {
                                   ? static_cast<RejectReason>(shared_.lcm_last_reject.load())
                                   : s.last_reject;
     ToLcm(s, WallUs(), sequence_++, shared_.lcm_rejected.load(), last, &msg);
+    msg.state_publishes_skipped = state_publishes_skipped_;
     const std::int8_t auth_code = shared_.lcm_last_auth_reject.load();
     if (lcm_newer && shared_.lcm_rejected.load() > 0 && auth_code != auth_reject::kNone) {
       msg.last_reject_reason = AuthRejectName(auth_code);
@@ -330,6 +333,8 @@ class Publisher {
   Shared& shared_;
   lcm::LCM& lcm_;
   std::int64_t sequence_{0};
+  std::int64_t last_state_sequence_{-1};
+  std::int64_t state_publishes_skipped_{0};
   FwState last_state_{FwState::kInit};
   std::int32_t last_faults_{0};
   std::int64_t last_timeouts_{0};

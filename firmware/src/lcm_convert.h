@@ -73,6 +73,12 @@ void ToLcm(const StatusSnapshot& s, std::int64_t utime, std::int64_t sequence, s
 /// Human-readable reason of a latched fault ("" when none), e.g. for the status and the log.
 std::string FaultReason(const StatusSnapshot& s);
 
+/// Sequence numbers skipped between two consecutive values a consumer received (0 for the first
+/// value, `previous` < 0, or when `next` does not advance past `previous` + 1).
+constexpr std::int64_t SkippedSequences(std::int64_t previous, std::int64_t next) {
+  return previous >= 0 && next > previous + 1 ? next - previous - 1 : 0;
+}
+
 /// Captures the controller's state into snapshots.
 void Capture(const ControllerState& c, StateSnapshot* s);
 void Capture(const ControllerState& c, StatusSnapshot* s);

@@ -71,3 +71,19 @@ def test_report_of_a_run_without_planner_data(recorder_factory, tmp_path):
     r.stop()
     s = report.write_report(r.rec.path, tmp_path / "rep")
     assert s["paper_table"] == [] and "joints.png" in s["plots"]
+
+
+def _channel(type_name, **fields):
+    from allegro_tools.log.load import ChannelData
+    n = len(next(iter(fields.values())))
+    return ChannelData("T", type_name, "lcm", np.arange(n, dtype=np.int64), np.arange(n, dtype=np.int64),
+                       {k: np.asarray(v) for k, v in fields.items()})
+
+
+def test_state_loss_tells_firmware_skips_from_losses_after_it():
+    state = _channel("x.lcmt_allegro_state", sequence=[10, 11, 14, 15, 20])      # 2 + 4 missing
+    status = _channel("x.lcmt_allegro_status", state_publishes_skipped=[100, 101, 104])
+    assert report.state_loss(state, status) == {"state_sequence_gaps": 2, "state_sequence_missing": 6,
+                                                "skipped_by_firmware": 4, "lost_after_firmware": 2}
+    assert report.state_loss(state, None) == {"state_sequence_gaps": 2, "state_sequence_missing": 6}
+    assert report.state_loss(None, status) == {}

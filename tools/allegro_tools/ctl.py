@@ -45,7 +45,8 @@ def status_to_dict(msg: Any) -> dict[str, Any]:
     """Plain dict of an lcmt_allegro_status (the --json output)."""
     fields = ("utime", "sequence", "status_bits", "cycles", "missed_cycles", "frames_rx", "frames_tx",
               "frames_malformed", "rx_dropped", "tx_backpressure", "tx_errors", "error_frames",
-              "setpoints_accepted", "setpoints_rejected", "last_reject_reason", "setpoint_timeouts")
+              "setpoints_accepted", "setpoints_rejected", "last_reject_reason", "setpoint_timeouts",
+              "state_publishes_skipped")
     d: dict[str, Any] = {"state": STATE_NAMES.get(msg.state, f"unknown({msg.state})"),
                          "faults": [n for bit, n in FAULT_NAMES.items() if msg.fault_flags & bit],
                          "fault_flags": msg.fault_flags, "fault_reason": msg.fault_reason}
@@ -90,7 +91,8 @@ def format_status(d: dict[str, Any]) -> str:
     lines = [
         f"state      {d['state']}" + (f"   FAULT {', '.join(d['faults'])}: {d['fault_reason']}" if d["faults"] else ""),
         f"hand       status bits {'unknown' if d['status_bits'] < 0 else hex(d['status_bits'])}",
-        f"cycles     {d['cycles']} ({d['missed_cycles']} missed)",
+        f"cycles     {d['cycles']} ({d['missed_cycles']} missed; state of {d['state_publishes_skipped']} "
+        "not published, the publisher was late)",
         f"frames     rx {d['frames_rx']}  tx {d['frames_tx']}  malformed {d['frames_malformed']}  "
         f"dropped {d['rx_dropped']}  tx back-pressure {d['tx_backpressure']}  tx errors {d['tx_errors']}  "
         f"error frames {d['error_frames']}",

@@ -42,6 +42,7 @@ class FakeFirmware:
         m.fault_reason = "encoder_timeout: position frames missing" if self.fault_flags else ""
         m.cycles = 1234
         m.setpoints_rejected = 2
+        m.state_publishes_skipped = 7
         m.last_reject_reason = "firmware not armed"
         m.cycle_compute_p99_us = 3.5
         self.lc.publish(ctl.STATUS_CHANNEL, m.encode())
@@ -73,11 +74,12 @@ def test_status_text_and_json():
     code, out, _, _ = run(["status"])
     assert code == 0
     assert "state      idle" in out and "rejected 2 (last: firmware not armed)" in out
+    assert "state of 7 not published" in out
     code, out, _, _ = run(["--json", "status"], state=5, fault_flags=1)
     d = json.loads(out)
     assert code == 0
     assert d["state"] == "fault" and d["faults"] == ["encoder_timeout"]
-    assert d["timing_us"]["compute_p99"] == 3.5
+    assert d["timing_us"]["compute_p99"] == 3.5 and d["state_publishes_skipped"] == 7
 
 
 def test_arm_reaches_armed():

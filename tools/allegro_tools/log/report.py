@@ -24,7 +24,8 @@ from .load import ChannelData, load_run
 STATE_FIELDS = ["sequence", "cycle_mono_utime", "fw_state", "q_rad", "q_ref_rad", "tau_cmd_nm"]
 STATUS_FIELDS = ["state", "fault_flags", "fault_reason", "missed_cycles", "rx_dropped", "tx_errors",
                  "tx_backpressure", "frames_malformed", "error_frames", "setpoints_accepted",
-                 "setpoints_rejected", "setpoint_timeouts", "cycle_compute_max_us", "cycle_compute_p99_us"]
+                 "setpoints_rejected", "setpoint_timeouts", "state_publishes_skipped", "cycle_compute_max_us",
+                 "cycle_compute_p99_us"]
 TRUTH_FIELDS = ["sequence", "object_distance_m", "object_slip_m", "dropped", "num_contacts", "contact_finger", "contact_force_n",
                 "has_object", "object_name"]
 PAPER_COLUMNS = [("theta1_deg", "theta1 [deg]"), ("theta2_deg", "theta2 [deg]"), ("beta", "beta"),
@@ -88,6 +89,23 @@ def timing(state: ChannelData | None) -> dict:
             "late_cycles_over_1.5x": int((period_us > 1.5 * np.median(period_us)).sum()),
             "recorder_arrival_p99_us": float(np.percentile(arrival_us, 99)),
             "_period_us": period_us, "_arrival_us": arrival_us}
+
+
+def state_loss(state: ChannelData | None, status: ChannelData | None) -> dict:
+    """Missing ALLEGRO_STATE sequence numbers, and how many of them the firmware itself never
+    published (its status counter state_publishes_skipped, over the recording's status window):
+    the rest were lost between the firmware and the recorder."""
+    if state is None or len(state) < 2:
+        return {}
+    from .sequence_gaps import gaps_of
+
+    gaps, lost, _restarts = gaps_of(np.asarray(state["sequence"], np.int64))
+    out = {"state_sequence_gaps": gaps, "state_sequence_missing": lost}
+    if status is not None and len(status) and "state_publishes_skipped" in status.fields:
+        sk = np.asarray(status["state_publishes_skipped"], np.int64)
+        skipped = int(sk[-1] - sk[0])
+        out.update({"skipped_by_firmware": skipped, "lost_after_firmware": max(0, lost - skipped)})
+    return out
 
 
 def faults(status: ChannelData | None) -> dict:
@@ -273,7 +291,7 @@ def write_report(path, out_dir) -> dict:
         "duration_s": float((max(s[-1] for s in span) - min(s[0] for s in span)) / 1e9) if span else 0.0,
         "channels": {k: len(c) for k, c in run.channels.items()},
         "paper_table": paper_table(steps), "tracking": tracking,
-        "timing": {k: v for k, v in tim.items() if not k.startswith("_")},
+        "timing": {k: v for k, v in tim.items() if not k.startswith("_")} | state_loss(state, status),
         "faults": faults(status), "ground_truth": drift,
         "plots": [p for p, _ in plots],
     }

@@ -59,6 +59,7 @@ def make_status(seq: int, state: int = 3, fault_flags: int = 0):
     m.utime, m.sequence, m.state, m.fault_flags = 1_700_000_000_000_000 + seq * 100_000, seq, state, fault_flags
     m.fault_reason = "encoder timeout" if fault_flags else ""
     m.status_bits, m.cycles, m.missed_cycles = 0, seq * 33, seq // 10
+    m.state_publishes_skipped = seq // 20
     return m
 
 
