@@ -43,3 +43,22 @@ def test_apple1_closed_loop_holds_the_object_and_turns_the_stiffness_axis(tmp_pa
     rec = Path(res["recording"])
     assert rec.exists() and rec.stat().st_size > 0
     assert proc.returncode == 0
+
+
+def test_apple1_ablation_drops_the_object_through_the_rig(tmp_path):
+    """The other side of the ground truth: the paper's ablation (no stabilisation after the
+    initial grasp) lets the squeeze go with its first step and the apple falls out of the hand -
+    natively 20 of 20 runs (planner/README.md); here the same through CAN, firmware and LCM."""
+    if not os.environ.get("ALLEGRO_RIG_CAN"):
+        pytest.fail("needs vcan0 and cross-process LCM: run it through `make test-rig`", pytrace=False)
+    run_dir = REPO / "logs" / f"test-closed-loop-ablation-{os.getpid()}"
+    proc = subprocess.run([sys.executable, "-m", "allegro_tools.demo", "apple1", "--json", "--method", "ablation",
+                           "--max-iterations", "1", "--run-dir", str(run_dir)],
+                          cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=TIMEOUT_S)
+    assert proc.stdout.strip(), f"no result from the demo (exit {proc.returncode}):\n{proc.stderr[-4000:]}"
+    res = json.loads(proc.stdout.strip().splitlines()[-1])
+    detail = f"{res['verdict']}\n{proc.stderr[-4000:]}"
+    assert res["execute_rc"] == 0 and res["method"] == "ablation", detail     # the planner ran its step
+    assert not res["ok"] and "DROPPED" in res["verdict"], detail                # ground truth: it fell
+    assert res["max_object_slip_mm"] > 30, detail
+    assert proc.returncode == 1

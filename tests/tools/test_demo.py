@@ -134,3 +134,28 @@ def test_unknown_experiment_is_a_usage_error(monkeypatch, capsys):
     monkeypatch.setattr(demo, "find_firmware", lambda: Path("/x/allegro-fw"))
     assert demo.main(["apple1", "no_such_case"]) == demo.EXIT_USAGE
     assert "no_such_case" in capsys.readouterr().err
+
+
+def test_observation_ends_with_the_final_report():
+    """What happens after the planner's final report (the rig being torn down, the hand let go)
+    is not part of the run: neither the verdict nor the largest slip see it."""
+    from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
+
+    lc, obs = demo.listen("memq://")
+
+    def truth(slip, dropped=False):
+        m = lcmt_sim_ground_truth()
+        m.has_object, m.object_held, m.dropped, m.object_slip_m, m.object_distance_m = True, False, dropped, slip, 0.05
+        m.num_joints = 16
+        for f in ("q_rad", "qdot_rad_per_s", "tau_applied_nm", "tau_external_nm", "tau_gravity_nm"):
+            setattr(m, f, [0.0] * 16)
+        m.pwm_applied = [0] * 16
+        lc.publish(demo.CHANNEL_TRUTH, m.encode())
+        lc.handle_timeout(100)
+
+    truth(0.004)
+    lc.publish(demo.CHANNEL_STEP, report(25, 5.0, stop="iteration limit (25)").encode())
+    lc.handle_timeout(100)
+    truth(0.9, dropped=True)
+    assert obs.max_object_slip_m == pytest.approx(0.004) and obs.dropped_at_end is False
+    assert demo.verdict(0, obs)[0] is True

@@ -257,7 +257,8 @@ def listen(url: str | None):
         obs.truth_seen += 1
         obs.dropped = bool(m.dropped)
         obs.object_distance_m = float(m.object_distance_m)
-        if not m.object_held:      # the start-up pin is not the grasp
+        # the start-up pin is not the grasp, and after the final report the rig is torn down
+        if not m.object_held and obs.dropped_at_end is None:
             obs.max_object_distance_m = max(obs.max_object_distance_m, obs.object_distance_m)
             obs.max_object_slip_m = max(obs.max_object_slip_m, float(m.object_slip_m))
 
@@ -341,10 +342,12 @@ def run_experiment(exp: ExperimentSetup, args, run_dir: Path, can: str, fw: Path
     except RuntimeError as exc:
         say(str(exc))
     finally:
+        # the recording ends with the experiment: the firmware's shut-down (servo off) lets the
+        # object fall, which is the rig's teardown, not part of the run
         comps.stop("execute", signal.SIGINT)
+        comps.stop("recorder", signal.SIGINT, timeout_s=60)
         comps.stop("firmware")
         comps.stop("sim")
-        comps.stop("recorder", signal.SIGINT, timeout_s=60)
         signal.signal(signal.SIGINT, old_int)
     elapsed = time.monotonic() - t0
     if failed:
