@@ -24,12 +24,11 @@ The box-constrained step is solved with L-BFGS-B, the gradient of h1 Ke + h2 dri
 (_AnalyticObjective), the 1/PCR term in the values (warm-started PCR)."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import minimize
 
-from . import transforms as tf
 from ._validate import GraspInputError, array, scalar
 from .contacts import ContactSet
 from .forces import (PCR_PARAMS, STABILISATION_PARAMS, ForceParams, internal_force_basis,

@@ -14,7 +14,7 @@ import numpy as np
 
 from scipy.linalg.lapack import dgetrf as _getrf, dgetri as _getri
 
-from ._validate import GraspInputError, array, unit_vectors
+from ._validate import GraspInputError, unit_vectors
 from .contacts import ContactSet
 from .grasp import check_kq, compliance_matrix
 from .hand import Hand

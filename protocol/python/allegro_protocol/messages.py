@@ -13,7 +13,7 @@ from typing import ClassVar
 
 from . import ids
 from .ids import _is_int, check_device_id, check_finger
-from .scaling import DEFAULT_PWM_PER_NM, INT16_MAX, INT16_MIN, counts_to_rad, pwm_limit, pwm_to_tau
+from .scaling import DEFAULT_PWM_PER_NM, counts_to_rad, pwm_limit, pwm_to_tau
 
 # Status byte (Information byte 6, Status message byte 0), bit meanings as in the V4 manual p.15.
 STATUS_SERVO_ON = 0x01             # S: motor drivers engaged

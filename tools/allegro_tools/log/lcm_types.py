@@ -93,7 +93,7 @@ def _find_schema_text(short_name: str, cls) -> str:
             if pattern.search(text):
                 return text
     # Not found (installed without the sources): describe the layout so the file stays readable.
-    lines = [f"package {PACKAGE};", f"// generated from the Python class; .lcm source not found",
+    lines = [f"package {PACKAGE};", "// generated from the Python class; .lcm source not found",
              f"struct {short_name}", "{"]
     for name, typ, dim in zip(cls.__slots__, cls.__typenames__, cls.__dimensions__):
         lines.append(f"  {typ} {name}{''.join(f'[{d}]' for d in dim or ())};")

@@ -242,11 +242,10 @@ def _iter_chunks(path, scan: Scan, want_ids) -> Iterator[tuple[_Chunk, dict]]:
             return
         _check_summary(buf, size, scan)
         pending: _Chunk | None = None
-        pending_walked: dict | None = None
         top_level: list[tuple[int, bytes]] = []  # (channel id, record) in file order
 
         def finish_pending():
-            nonlocal pending, pending_walked
+            nonlocal pending
             ch, pending = pending, None
             if ch is None:
                 return None

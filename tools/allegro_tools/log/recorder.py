@@ -15,7 +15,6 @@ import datetime as dt
 import json
 import os
 import queue
-import re
 import shutil
 import sys
 import threading
