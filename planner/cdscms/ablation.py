@@ -75,7 +75,8 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
     opt_cfg = dataclasses.replace(exp.config, seed=seed, **METHOD_CONFIG[method])
     if iterations is not None:
         opt_cfg = dataclasses.replace(opt_cfg, iterations=iterations)
-    hand = NativeHand(NativeHandConfig(setup.object_name, setup.gravity_palm_m_per_s2, seed=seed),
+    hand = NativeHand(NativeHandConfig(setup.object_name, setup.gravity_palm_m_per_s2, seed=seed,
+                                       grasp_posture_rad=setup.grasp_posture_rad),
                       firmware_config_text(FW_MODEL, setup.gravity_palm_m_per_s2), str(FW_MODEL.parent))
     ex = native_executor(hand, OptimiserSource(exp.optimiser(opt_cfg)), exp.name,
                         ExecuteConfig(release_object=True, final_hold_cycles=final_hold_cycles),

@@ -31,6 +31,7 @@ class NativeHandConfig:
     encoder_noise_counts: float = 1.0      # standard deviation [counts] (1 count = 8.9e-5 rad)
     placement_jitter_m: float = 3e-4       # object position perturbation at start (uniform per axis)
     steps_per_ms: int = 1                  # physics steps per ms (allegro-sim's default)
+    grasp_posture_rad: tuple | None = None # the grasp is solved near this posture (allegro-sim --grasp-posture-rad)
 
 
 class NativeHand:
@@ -51,7 +52,7 @@ class NativeHand:
         pcfg = PhysicsConfig(steps_per_ms=config.steps_per_ms,
                              gravity_palm_m_per_s2=tuple(float(x) for x in config.gravity_palm_m_per_s2))
         self.physics = HandPhysics(pcfg, object_from_args(config.object_name))
-        g = placement(self.physics)
+        g = placement(self.physics, posture_rad=config.grasp_posture_rad)
         rng = np.random.default_rng([config.seed, 2])
         self._noise_rng = np.random.default_rng([config.seed, 0])
         self.object_home_m = g.object_pos_m + rng.uniform(-1, 1, 3) * config.placement_jitter_m

@@ -67,3 +67,26 @@ def test_object_from_args():
         object_from_args("custom", "sphere")
     with pytest.raises(ValueError, match="unknown object"):
         object_from_args("banana")
+
+
+@pytest.mark.parametrize("exp, name, posture", grasp.experiment_postures(), ids=lambda v: v if isinstance(v, str) else "")
+def test_experiment_posture_grasp_is_cached_near_the_posture(exp, name, posture):
+    """allegro-demo starts the rig from each experiment's own initial posture; the guest must find
+    it in the cache (solving takes minutes there), touching with the three tips only."""
+    phys = HandPhysics(PhysicsConfig(), CATALOGUE[name])
+    key = grasp.cache_key(phys, 0.001, posture)
+    assert key != grasp.cache_key(phys, 0.001)
+    cached = json.loads(grasp.CACHE_PATH.read_text())[key]
+    fresh = grasp.place_object(phys, posture_rad=posture)
+    np.testing.assert_allclose(cached["q_rad"], fresh.q_rad, atol=1e-6)
+    assert grasp._verify(phys, fresh) < grasp.MAX_RESIDUAL_M
+    # nearer the experiment's posture than the default grasp is
+    default = grasp.placement(phys)
+    assert np.abs(fresh.q_rad - posture).max() < np.abs(default.q_rad - posture).max()
+
+
+def test_posture_validated():
+    grasp.check_posture([0.1] * 16)
+    for bad in ([0.1] * 15, [0.1] * 15 + [float("nan")], "x"):
+        with pytest.raises(ValueError, match="16 finite joint angles"):
+            grasp.check_posture(bad)

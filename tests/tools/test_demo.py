@@ -60,6 +60,7 @@ def test_experiment_setup_of_the_builtin_apple():
     assert exp.path == demo.EXPERIMENTS_DIR / "apple1.toml" and exp.name == "apple1"
     assert exp.object_name == "apple"
     assert exp.gravity_palm_m_per_s2 == (-9.81, 0.0, 0.0)
+    assert len(exp.grasp_posture_rad) == 16 and exp.grasp_posture_rad[12] == pytest.approx(1.369705)
 
 
 def test_experiment_setup_errors(tmp_path):
@@ -68,6 +69,9 @@ def test_experiment_setup_errors(tmp_path):
     bad = tmp_path / "x.toml"
     bad.write_text('name = "x"\ngravity_palm_m_s2 = [0, "a", 1]\n')
     with pytest.raises(ValueError, match="gravity_palm_m_s2"):
+        demo.experiment_setup(str(bad))
+    bad.write_text('name = "x"\n[initial]\nq_rad = [0.1, 0.2]\n')
+    with pytest.raises(ValueError, match="q_rad must be 16 numbers"):
         demo.experiment_setup(str(bad))
     bad.write_text("name = \n")
     with pytest.raises(ValueError, match="not valid TOML"):
@@ -102,6 +106,8 @@ def test_commands_wire_the_components_together(tmp_path):
     assert sim[sim.index("--object") + 1] == "apple"
     g = sim.index("--gravity-palm")
     assert [float(x) for x in sim[g + 1:g + 4]] == [-9.81, 0.0, 0.0]   # the experiment's, as the firmware's
+    p = sim.index("--grasp-posture-rad")                               # the experiment's initial posture
+    assert tuple(float(x) for x in sim[p + 1:p + 17]) == exp.grasp_posture_rad
     assert cmds["firmware"] == [str(fw), "--can", "vcan0", "--config", str(tmp_path / "fw.toml")]
     ex = cmds["execute"]
     assert ex[ex.index("execute") + 1] == str(exp.path) and "--release-object" in ex

@@ -100,6 +100,7 @@ class ExperimentSetup:
     name: str
     object_name: str                    # allegro-sim catalogue object
     gravity_palm_m_per_s2: tuple        # the hand's orientation: the sim's physics, the firmware's tau_g
+    grasp_posture_rad: tuple | None = None  # [initial] q_rad: allegro-sim's grasp is solved near it
 
 
 def experiment_setup(name_or_path: str) -> ExperimentSetup:
@@ -124,7 +125,12 @@ def experiment_setup(name_or_path: str) -> ExperimentSetup:
         raise ValueError(f"experiment {path}: gravity_palm_m_s2 must be three numbers, got {g!r}")
     # the catalogue object of the case (apple1..3 -> apple), unless the file names one
     obj = str(doc.get("object", {}).get("sim_object", name.rstrip("0123456789")))
-    return ExperimentSetup(path, name, obj, tuple(float(x) for x in g))
+    q = doc.get("initial", {}).get("q_rad")
+    if q is not None and not (isinstance(q, list) and len(q) == 16
+                              and all(isinstance(x, (int, float)) and math.isfinite(x) for x in q)):
+        raise ValueError(f"experiment {path}: [initial] q_rad must be 16 numbers, got {q!r}")
+    return ExperimentSetup(path, name, obj, tuple(float(x) for x in g),
+                           tuple(float(x) for x in q) if q is not None else None)
 
 
 def firmware_config_text(model_path: Path, gravity_palm_m_per_s2) -> str:
@@ -173,6 +179,7 @@ def commands(run_dir: Path, recording: Path, exp: ExperimentSetup, can: str, fw:
         # expired wait would leave the hand one cycle behind its commands for the rest of the run
         "--channel", can, "--lockstep", "--lockstep-wait-ms", "700",
         "--object", exp.object_name, "--object-hold-ms", "-1",
+        *(["--grasp-posture-rad", *(repr(x) for x in exp.grasp_posture_rad)] if exp.grasp_posture_rad else []),
         "--gravity-palm", *(repr(x) for x in exp.gravity_palm_m_per_s2),
         "--truth-period-ms", str(args.truth_period_ms), "--seed", str(args.seed)]
     firmware = [str(fw), "--can", can, "--config", str(fw_config)]

@@ -125,6 +125,10 @@ def _parser() -> argparse.ArgumentParser:
     ob.add_argument("--object-hold-ms", type=int, default=500,
                     help="keep the object pinned in the grasp this long after the first Servo ON, so the host "
                          "can close the grasp (default 500; -1 = until released over ALLEGRO_SIM_CONTROL)")
+    ob.add_argument("--grasp-posture-rad", type=float, nargs=16, metavar="Q",
+                    help="16 joint angles [rad], bus order: the initial grasp is solved near this posture (an "
+                         "experiment's extended, folded or middle grasp: allegro-demo passes the experiment's "
+                         "[initial] q_rad) instead of the default one; cached in grasps.json for the built-in ones")
     ob.add_argument("--drop-threshold-m", type=float, default=0.03,
                     help="the object counts as dropped once its centre has moved this far relative to the grasping fingertips (th, ff, mf), not the palm: the planner moves a held object on purpose (default 0.03)")
     out = p.add_argument_group("output")
@@ -151,7 +155,8 @@ def _configs(a: argparse.Namespace):
     obj = object_from_args(a.object, a.object_shape, tuple(a.object_size) if a.object_size else None,
                            a.object_mass, a.object_friction)
     return SimConfig(device=device, physics=physics, object=obj, encoder_noise_counts=a.encoder_noise_counts,
-                     seed=a.seed, object_hold_ms=a.object_hold_ms, drop_threshold_m=a.drop_threshold_m)
+                     seed=a.seed, object_hold_ms=a.object_hold_ms, drop_threshold_m=a.drop_threshold_m,
+                     grasp_posture_rad=tuple(a.grasp_posture_rad) if a.grasp_posture_rad else None)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -47,6 +47,17 @@ class GraspPlacement:
     max_residual_m: float
 
 
+def check_posture(posture_rad) -> np.ndarray:
+    """A grasp posture: 16 finite joint angles [rad], bus order. ValueError otherwise."""
+    try:
+        q = np.asarray(posture_rad, dtype=float)
+    except (TypeError, ValueError):
+        q = np.zeros(0)
+    if q.shape != (16,) or not np.all(np.isfinite(q)):
+        raise ValueError(f"grasp posture must be 16 finite joint angles [rad] in bus order, got {posture_rad!r}")
+    return q
+
+
 def _quat_from_rotvec(r: np.ndarray) -> np.ndarray:
     q = np.array([1.0, 0.0, 0.0, 0.0])
     angle = float(np.linalg.norm(r))
@@ -63,8 +74,13 @@ def _segment_closest(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def place_object(phys: HandPhysics, penetration_m: float = 0.001,
-                 centre_guess_m: np.ndarray = CENTRE_GUESS_M) -> GraspPlacement:
-    """Solve the initial grasp for `phys.obj` and return it (does not change `phys`'s state)."""
+                 centre_guess_m: np.ndarray | None = None, posture_rad=None) -> GraspPlacement:
+    """Solve the initial grasp for `phys.obj` and return it (does not change `phys`'s state).
+
+    `posture_rad` (16, bus order): the posture the grasp should stay near (an experiment's initial
+    posture: extended, folded, middle); the solver starts there and regularises towards it, and the
+    object centre is then only a start value (the tips' centroid). Default: Q_NOMINAL with the
+    object near CENTRE_GUESS_M."""
     from scipy.optimize import least_squares  # slow to import (seconds in the rig's guest); rarely needed
     if phys.obj is None:
         raise ValueError("place_object: the simulation has no object")
@@ -83,11 +99,21 @@ def place_object(phys: HandPhysics, penetration_m: float = 0.001,
               if m.geom_contype[g] and g not in tip_geom.values() and g != phys.object_geom_id
               and g != phys.floor_geom_id]
     r_tip = float(m.geom_size[tip_geom["th"], 0])
-    c0 = np.asarray(centre_guess_m, float)
+    q_nom = Q_NOMINAL if posture_rad is None else check_posture(posture_rad)
+    # with a posture, the joints say where the object is; without one, the centre guess does
+    w_centre = 1.0 if posture_rad is None else 0.01
+    if centre_guess_m is not None:
+        c0 = np.asarray(centre_guess_m, float)
+    elif posture_rad is None:
+        c0 = CENTRE_GUESS_M
+    else:
+        d.qpos[qadr] = q_nom
+        mujoco.mj_kinematics(m, d)
+        c0 = d.site_xpos[phys.tip_site_ids[fidx]].mean(axis=0)
     fromto = np.zeros(6)
 
     def pose(x, quat):
-        q = Q_NOMINAL.copy()
+        q = q_nom.copy()
         q[jsel] = x[:12]
         d.qpos[qadr] = q
         d.qpos[oadr:oadr + 3] = x[12:15]
@@ -115,10 +141,10 @@ def place_object(phys: HandPhysics, penetration_m: float = 0.001,
                 n = float(np.linalg.norm(v))
                 us.append(v / n)
                 r.append((n - radius - target) * 100.0)
-            return np.r_[r, np.sum(us, axis=0), clear, 0.05 * (x[:12] - Q_NOMINAL[jsel]), 1.0 * (x[12:15] - c0)]
+            return np.r_[r, np.sum(us, axis=0), clear, 0.05 * (x[:12] - q_nom[jsel]), w_centre * (x[12:15] - c0)]
         return residual
 
-    x0 = np.r_[Q_NOMINAL[jsel], c0]
+    x0 = np.r_[q_nom[jsel], c0]
     lo = np.r_[rng[:, 0], c0 - 0.05]
     hi = np.r_[rng[:, 1], c0 + 0.05]
     if obj.shape == "sphere":
@@ -161,8 +187,8 @@ def place_object(phys: HandPhysics, penetration_m: float = 0.001,
                 inside += [max(0.0, abs(pts[f][1]) - (hy - margin)) * 100.0,
                            max(0.0, abs(pts[f][2]) - (hz - margin)) * 100.0]
             mid = 0.5 * (pts["ff"][1:] + pts["mf"][1:])
-            return np.r_[r, inside, 10.0 * (pts["th"][1:] - mid), clear, 0.05 * (x[:12] - Q_NOMINAL[jsel]),
-                         1.0 * (x[12:15] - c0)]
+            return np.r_[r, inside, 10.0 * (pts["th"][1:] - mid), clear, 0.05 * (x[:12] - q_nom[jsel]),
+                         w_centre * (x[12:15] - c0)]
 
         x0 = np.r_[warm, rv0]
         lo = np.r_[lo, rv0 - np.pi]
@@ -170,7 +196,7 @@ def place_object(phys: HandPhysics, penetration_m: float = 0.001,
 
     sol = least_squares(residual, x0, bounds=(lo, hi), xtol=1e-12, ftol=1e-12, max_nfev=3000)
     max_res = float(np.max(np.abs(sol.fun[:3]))) / 100.0
-    q = Q_NOMINAL.copy()
+    q = q_nom.copy()
     q[jsel] = sol.x[:12]
     pos = sol.x[12:15].copy()
     quat = np.array([1.0, 0, 0, 0]) if obj.shape == "sphere" else _quat_from_rotvec(sol.x[15:18])
@@ -213,12 +239,16 @@ def _check_only_tips_touch(phys: HandPhysics, q, pos, quat) -> None:
 CACHE_PATH = Path(__file__).with_name("grasps.json")
 
 
-def cache_key(phys: HandPhysics, penetration_m: float) -> str:
+def cache_key(phys: HandPhysics, penetration_m: float, posture_rad=None) -> str:
     obj = phys.obj
     model_file = phys.cfg.model_path or default_model_path()
     digest = hashlib.sha256(Path(model_file).read_bytes()).hexdigest()[:16]
     sizes = ",".join(f"{s:.6g}" for s in obj.size_m)
-    return f"{obj.shape}:{sizes}:pen={penetration_m:.6g}:model={digest}"
+    key = f"{obj.shape}:{sizes}:pen={penetration_m:.6g}:model={digest}"
+    if posture_rad is not None:
+        q = ",".join(f"{x:.6f}" for x in check_posture(posture_rad))
+        key += ":posture=" + hashlib.sha256(q.encode()).hexdigest()[:16]
+    return key
 
 
 def _verify(phys: HandPhysics, g: GraspPlacement) -> float:
@@ -238,31 +268,57 @@ def _verify(phys: HandPhysics, g: GraspPlacement) -> float:
     return max(res)
 
 
-def placement(phys: HandPhysics, penetration_m: float = 0.001) -> GraspPlacement:
-    """The initial grasp of `phys.obj`: from the cache if valid there, else solved."""
+def placement(phys: HandPhysics, penetration_m: float = 0.001, posture_rad=None) -> GraspPlacement:
+    """The initial grasp of `phys.obj` (near `posture_rad` if given, see place_object): from the
+    cache if valid there, else solved."""
     if phys.obj is None:
         raise ValueError("placement: the simulation has no object")
+    key = cache_key(phys, penetration_m, posture_rad)
     try:
-        entry = json.loads(CACHE_PATH.read_text())[cache_key(phys, penetration_m)]
+        entry = json.loads(CACHE_PATH.read_text())[key]
         g = GraspPlacement(np.array(entry["q_rad"]), np.array(entry["object_pos_m"]),
                            np.array(entry["object_quat_wxyz"]), penetration_m, float(entry["max_residual_m"]))
         if _verify(phys, g) <= MAX_RESIDUAL_M:
             return g
     except (OSError, KeyError, ValueError, TypeError):
         pass
-    return place_object(phys, penetration_m)
+    return place_object(phys, penetration_m, posture_rad=posture_rad)
+
+
+def experiment_postures() -> list[tuple[str, str, np.ndarray]]:
+    """(experiment, catalogue object, initial posture) of the planner's built-in experiments
+    (planner/experiments/*.toml, [initial] q_rad), whose grasps the rig starts from."""
+    import tomllib
+
+    out = []
+    for path in sorted((Path(__file__).resolve().parents[3] / "planner" / "experiments").glob("*.toml")):
+        doc = tomllib.loads(path.read_text())
+        q = doc.get("initial", {}).get("q_rad")
+        if q is not None:
+            name = str(doc.get("name", path.stem))
+            out.append((name, str(doc.get("object", {}).get("sim_object", name.rstrip("0123456789"))),
+                        check_posture(q)))
+    return out
 
 
 def write_cache(penetration_m: float = 0.001) -> dict:
+    """Solve and store the default grasp of every catalogue object and the grasp near every
+    built-in experiment's initial posture (solving takes minutes in the emulated guest)."""
     from .physics import PhysicsConfig
     from .scene import CATALOGUE
 
+    jobs = [(obj.name, obj, None) for obj in CATALOGUE.values()]
+    jobs += [(f"{obj} ({exp})", CATALOGUE[obj], q) for exp, obj, q in experiment_postures()]
     out = {}
-    for obj in CATALOGUE.values():
+    for label, obj, posture in jobs:
         phys = HandPhysics(PhysicsConfig(), obj)
-        g = place_object(phys, penetration_m)
-        out[cache_key(phys, penetration_m)] = {
-            "object": obj.name, "q_rad": g.q_rad.tolist(), "object_pos_m": g.object_pos_m.tolist(),
+        key = cache_key(phys, penetration_m, posture)
+        if key in out:                         # experiments sharing a posture (apple1, apple2)
+            out[key]["object"] = out[key]["object"][:-1] + ", " + label.split("(")[1]
+            continue
+        g = place_object(phys, penetration_m, posture_rad=posture)
+        out[key] = {
+            "object": label, "q_rad": g.q_rad.tolist(), "object_pos_m": g.object_pos_m.tolist(),
             "object_quat_wxyz": g.object_quat_wxyz.tolist(), "max_residual_m": g.max_residual_m}
     CACHE_PATH.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     return out

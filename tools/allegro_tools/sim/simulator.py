@@ -33,7 +33,7 @@ from .device import NS_PER_MS, DeviceConfig, HandDevice
 from .encoder import check_noise_counts, quantise
 from .drop import DropMonitor
 from .faults import FaultInjector, FaultState
-from .grasp import GRASP_FINGERS, GraspPlacement, placement
+from .grasp import GRASP_FINGERS, GraspPlacement, check_posture, placement
 from .physics import FINGER_PREFIXES, NUM_JOINTS, Contact, HandPhysics, PhysicsConfig
 from .scene import ObjectSpec
 
@@ -54,6 +54,7 @@ class SimConfig:
     object_hold_ms: int = 500           # object pinned until this long after the first Servo ON; -1: until released
     drop_threshold_m: float = 0.03      # "dropped" once the object moved this far relative to the grasping fingertips (drop.py)
     q_initial_rad: tuple[float, ...] | None = None  # start posture without an object (default HOME_RAD)
+    grasp_posture_rad: tuple[float, ...] | None = None  # with an object: solve the grasp near this posture (grasp.py)
 
     def __post_init__(self) -> None:
         check_noise_counts(self.encoder_noise_counts)
@@ -63,6 +64,8 @@ class SimConfig:
             raise ValueError(f"object_hold_ms must be an integer >= 0, or -1 (until released), got {self.object_hold_ms!r}")
         if not (math.isfinite(self.drop_threshold_m) and self.drop_threshold_m > 0):
             raise ValueError(f"drop_threshold_m must be finite and > 0, got {self.drop_threshold_m!r}")
+        if self.grasp_posture_rad is not None:
+            check_posture(self.grasp_posture_rad)
         if self.q_initial_rad is not None and len(self.q_initial_rad) != NUM_JOINTS:
             raise ValueError(f"q_initial_rad must have {NUM_JOINTS} values (bus order)")
         if self.physics.steps_per_ms < 1:
@@ -123,7 +126,7 @@ class SimHand:
         self.faults = FaultInjector(np.random.default_rng([cfg.seed, 1]))
         self.placement: GraspPlacement | None = None
         if cfg.object is not None:
-            self.placement = placement(self.physics)
+            self.placement = placement(self.physics, posture_rad=cfg.grasp_posture_rad)
             self.physics.reset(self.placement.q_rad, self.placement.object_pos_m, self.placement.object_quat_wxyz)
             self.physics.hold_object(True)
             self._object_home = self.placement.object_pos_m.copy()
