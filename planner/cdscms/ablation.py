@@ -137,7 +137,8 @@ def format_table(rows: list[dict]) -> str:
 ABLATION_HELP = textwrap.dedent("""\
     The paper's ablation statistics, natively: for every case and method, N closed-loop runs with
     different seeds, each driving the simulated hand (allegro-sim's MuJoCo physics, the catalogue
-    object in allegro-sim's grasp) through allegro-fw's own control core (allegro_core_py, 333 Hz)
+    object in allegro-sim's grasp near the experiment's initial posture, as allegro-demo starts the
+    rig) through allegro-fw's own control core (allegro_core_py, 333 Hz)
     exactly as `cdscms execute` drives the rig: measured initial grasp, stabilised; the start-up
     pin of the object released; every accepted step as a 5-waypoint trajectory, settle; final hold.
     A run succeeds when the object never left the hand (moved by more than the simulator's drop
