@@ -133,6 +133,12 @@ def test_summary_is_one_line_per_experiment():
     assert lines[1].split()[:3] == ["apple1", "yes", "25"] and "44.80 ->   5.00" in lines[1]
     assert lines[1].rstrip().endswith("4.2 /  70.5")
     assert lines[2].split()[:2] == ["cube", "FAIL"] and "no ground truth" in lines[2]
+    paper = demo.experiment_setup("apple1").paper
+    assert paper["theta1"] == [44.81, 9.676]
+    lines = demo.format_summary([ok], {"apple1": paper}).splitlines()
+    assert len(lines) == 3 and lines[2].split()[0] == "paper" and "44.81 ->   9.68" in lines[2]
+    # the columns line up with the measured line above
+    assert lines[2].index("44.81") == lines[1].index("44.80")
 
 
 def test_unknown_experiment_is_a_usage_error(monkeypatch, capsys):

@@ -101,6 +101,7 @@ class ExperimentSetup:
     object_name: str                    # allegro-sim catalogue object
     gravity_palm_m_per_s2: tuple        # the hand's orientation: the sim's physics, the firmware's tau_g
     grasp_posture_rad: tuple | None = None  # [initial] q_rad: allegro-sim's grasp is solved near it
+    paper: dict = field(default_factory=dict)  # [paper]: {"theta1": [initial, final], ...} as printed
 
 
 def experiment_setup(name_or_path: str) -> ExperimentSetup:
@@ -129,8 +130,10 @@ def experiment_setup(name_or_path: str) -> ExperimentSetup:
     if q is not None and not (isinstance(q, list) and len(q) == 16
                               and all(isinstance(x, (int, float)) and math.isfinite(x) for x in q)):
         raise ValueError(f"experiment {path}: [initial] q_rad must be 16 numbers, got {q!r}")
+    paper = {k: [float(v[0]), float(v[1])] for k, v in doc.get("paper", {}).items()
+             if isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)}
     return ExperimentSetup(path, name, obj, tuple(float(x) for x in g),
-                           tuple(float(x) for x in q) if q is not None else None)
+                           tuple(float(x) for x in q) if q is not None else None, paper)
 
 
 def firmware_config_text(model_path: Path, gravity_palm_m_per_s2) -> str:
@@ -368,7 +371,7 @@ def run_experiment(exp: ExperimentSetup, args, run_dir: Path, can: str, fw: Path
         ok = False
     if rc_exec not in (None, 0) and not failed:
         print(f"allegro-demo: cdscms execute exited with status {rc_exec}; its output is above", file=sys.stderr)
-    return {"experiment": exp.name, "method": args.method, "ok": ok, "verdict": text, "row": row,
+    return {"experiment": exp.name, "method": args.method, "ok": ok, "verdict": text, "row": row, "paper": exp.paper,
             "recording": str(recording), "run_dir": str(run_dir), "elapsed_s": round(elapsed, 1),
             "execute_rc": rc_exec, "interrupted": interrupted, "failed": failed,
             "max_object_slip_mm": round(obs.max_object_slip_m * 1000, 2),
@@ -379,20 +382,33 @@ def _rel(path: Path) -> Path:
     return path.relative_to(REPO) if path.is_relative_to(REPO) else path
 
 
-def format_summary(results: list[dict]) -> str:
-    """Tables I/II as measured on the simulated hand: one line per experiment, initial -> final."""
+PAPER_KEYS = {"theta1_deg": "theta1", "theta2_deg": "theta2", "beta": "beta", "alpha_nm_per_rad": "alpha",
+              "pcr": "pcr"}
+
+
+def format_summary(results: list[dict], papers: dict | None = None) -> str:
+    """Tables I/II as measured on the simulated hand: one line per experiment, initial -> final,
+    with the paper's line below it where `papers` ({experiment: ExperimentSetup.paper}) has it."""
     lines = [f"{'case':10s} {'held':5s} {'it':>3s} {'theta1 [deg]':>17s} {'theta2 [deg]':>17s} {'beta':>13s} "
              f"{'alpha [Nm/rad]':>15s} {'PCR':>15s}  slip / carried [mm]"]
+    fmt = {"theta1_deg": "{:6.2f}", "theta2_deg": "{:6.2f}", "beta": "{:4.2f}", "alpha_nm_per_rad": "{:4.2f}",
+           "pcr": "{:5.2f}"}
+    width = {"theta1_deg": 17, "theta2_deg": 17, "beta": 13, "alpha_nm_per_rad": 15, "pcr": 15}
+
+    def cells(get):
+        return " ".join(f"{fmt[k].format(get(k)[0])} -> {fmt[k].format(get(k)[1])}".rjust(width[k]) for k in fmt)
+
     for r in results:
         row = r["row"]
         if row is None:
             lines.append(f"{r['experiment']:10s} {'FAIL':5s} {'-':>3s}  {r['verdict']}")
             continue
-        cell = lambda k, f: f"{f.format(row[k]['initial'])} -> {f.format(row[k]['final'])}"  # noqa: E731
         lines.append(f"{r['experiment']:10s} {'yes' if r['ok'] else 'NO':5s} {row['iterations']:3d} "
-                     f"{cell('theta1_deg', '{:6.2f}'):>17s} {cell('theta2_deg', '{:6.2f}'):>17s} "
-                     f"{cell('beta', '{:4.2f}'):>13s} {cell('alpha_nm_per_rad', '{:4.2f}'):>15s} "
-                     f"{cell('pcr', '{:5.2f}'):>15s}  {r['max_object_slip_mm']:5.1f} / {r['max_object_travel_mm']:5.1f}")
+                     + cells(lambda k: (row[k]["initial"], row[k]["final"]))
+                     + f"  {r['max_object_slip_mm']:5.1f} / {r['max_object_travel_mm']:5.1f}")
+        paper = (papers or {}).get(r["experiment"], {})
+        if all(v in paper for v in PAPER_KEYS.values()):
+            lines.append(f"{'  paper':10s} {'':5s} {'':3s} " + cells(lambda k: paper[PAPER_KEYS[k]]))
     return "\n".join(lines)
 
 
@@ -437,7 +453,7 @@ def main(argv=None) -> int:
             break
     ok = all(r["ok"] for r in results) and len(results) == len(setups)
     if len(setups) > 1:
-        summary_text = format_summary(results)
+        summary_text = format_summary(results, {e.name: e.paper for e in setups})
         (base / "summary.json").write_text(json.dumps({"ok": ok, "runs": results}, indent=1))
         (base / "summary.txt").write_text(summary_text + "\n")
         if not args.json:
