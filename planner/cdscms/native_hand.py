@@ -40,10 +40,10 @@ class NativeHand:
 
     def __init__(self, config: NativeHandConfig, fw_config_text: str, fw_base_dir: str):
         import allegro_core_py
-        from allegro_tools.sim.grasp import GRASP_FINGERS, placement
-        from allegro_tools.sim.physics import FINGER_PREFIXES, HandPhysics, PhysicsConfig
+        from allegro_tools.sim.drop import DropMonitor, grasp_points_m
+        from allegro_tools.sim.grasp import placement
+        from allegro_tools.sim.physics import HandPhysics, PhysicsConfig
         from allegro_tools.sim.scene import object_from_args
-        from allegro_tools.sim.drop import DropMonitor
         from allegro_tools.sim.simulator import SimConfig
 
         self.cfg = config
@@ -59,9 +59,9 @@ class NativeHand:
         self.physics.reset(g.q_rad, self.object_home_m, g.object_quat_wxyz)
         self.physics.hold_object(True)       # pinned until released, as allegro-sim's start-up
         self.physics.hold_joints(True)       # ... and the fingers until the first Servo ON
-        self._grasp_tips = [FINGER_PREFIXES.index(f) for f in GRASP_FINGERS]
+        self._grasp_points = grasp_points_m
         self.drop = DropMonitor(SimConfig().drop_threshold_m)
-        self.drop.reset(self.physics.object_pose()[0], self._tips_m())
+        self.drop.reset(*grasp_points_m(self.physics))
         self._steps_per_cycle = round(self.fw.period_s * 1000) * config.steps_per_ms
         self._pwm = np.zeros(16)
         self._command = 0
@@ -84,9 +84,6 @@ class NativeHand:
     def object_distance_m(self) -> float:
         pos, _ = self.physics.object_pose()
         return float(np.linalg.norm(pos - self.object_home_m))
-
-    def _tips_m(self) -> np.ndarray:
-        return self.physics.tip_positions_m()[self._grasp_tips]
 
     @property
     def dropped(self) -> bool:
@@ -114,7 +111,7 @@ class NativeHand:
             self.physics.step(tau)
         if not self.physics.object_held:
             self.max_object_distance_m = max(self.max_object_distance_m, self.object_distance_m())
-            self.drop.update(self.physics.object_pose()[0], self._tips_m())
+            self.drop.update(*self._grasp_points(self.physics))
         self.status = FwStatus(state=self.fw.state, fault_flags=self.fw.fault_flags, fault_reason="",
                                setpoints_rejected=self.fw.setpoints_rejected,
                                last_reject_reason=self.fw.last_reject_reason,

@@ -43,3 +43,17 @@ def test_bad_threshold(thr):
 def test_bad_tips(tips):
     with pytest.raises(ValueError, match="tip_positions_m"):
         grasp_offset_m(OBJ, tips)
+
+
+def test_grasp_points_are_the_object_and_the_three_grasping_tips():
+    from allegro_tools.sim.drop import grasp_points_m
+    from allegro_tools.sim.grasp import GRASP_FINGERS, placement
+    from allegro_tools.sim.physics import FINGER_PREFIXES, HandPhysics, PhysicsConfig
+    from allegro_tools.sim.scene import CATALOGUE
+
+    phys = HandPhysics(PhysicsConfig(), CATALOGUE["apple"])
+    g = placement(phys)
+    phys.reset(g.q_rad, g.object_pos_m, g.object_quat_wxyz)
+    obj, tips = grasp_points_m(phys)
+    np.testing.assert_allclose(obj, g.object_pos_m)
+    np.testing.assert_array_equal(tips, phys.tip_positions_m()[[FINGER_PREFIXES.index(f) for f in GRASP_FINGERS]])

@@ -13,6 +13,17 @@ import math
 
 import numpy as np
 
+from .grasp import GRASP_FINGERS
+from .physics import FINGER_PREFIXES
+
+_GRASP_TIPS = [FINGER_PREFIXES.index(f) for f in GRASP_FINGERS]
+
+
+def grasp_points_m(physics) -> tuple[np.ndarray, np.ndarray]:
+    """(object centre, (3, 3) grasping fingertip-sphere centres) of a HandPhysics [m], palm frame:
+    the arguments DropMonitor.reset / update take."""
+    return physics.object_pose()[0], physics.tip_positions_m()[_GRASP_TIPS]
+
 
 def grasp_offset_m(object_pos_m, tip_positions_m) -> np.ndarray:
     """Object centre minus the centroid of the grasping fingertip-sphere centres [m], palm frame.

@@ -31,10 +31,10 @@ from allegro_protocol.frame import Frame
 
 from .device import NS_PER_MS, DeviceConfig, HandDevice
 from .encoder import check_noise_counts, quantise
-from .drop import DropMonitor
+from .drop import DropMonitor, grasp_points_m
 from .faults import FaultInjector, FaultState
-from .grasp import GRASP_FINGERS, GraspPlacement, check_posture, placement
-from .physics import FINGER_PREFIXES, NUM_JOINTS, Contact, HandPhysics, PhysicsConfig
+from .grasp import GraspPlacement, check_posture, placement
+from .physics import NUM_JOINTS, Contact, HandPhysics, PhysicsConfig
 from .scene import ObjectSpec
 
 # Vendor home posture (R1 initial_position.yaml, allegro-v4.md 4.1) [deg], bus order.
@@ -135,10 +135,9 @@ class SimHand:
             self._object_home = np.zeros(3)
         self.physics.hold_joints(True)
         self.tau_external_nm = np.zeros(NUM_JOINTS)
-        self._grasp_tips = [FINGER_PREFIXES.index(f) for f in GRASP_FINGERS]
         self.drop = DropMonitor(cfg.drop_threshold_m)
         if self.physics.has_object:
-            self.drop.reset(self.physics.object_pose()[0], self.physics.tip_positions_m()[self._grasp_tips])
+            self.drop.reset(*grasp_points_m(self.physics))
         self._first_servo_on_ns: int | None = None
         self._object_release_ns: int | None = None
         self._outbox: list[tuple[int, int, Frame]] = []
@@ -203,7 +202,7 @@ class SimHand:
             self.physics.hold_object(False)
             self._object_release_ns = None
         if self.physics.has_object and not self.physics.object_held:
-            self.drop.update(self.physics.object_pose()[0], self.physics.tip_positions_m()[self._grasp_tips])
+            self.drop.update(*grasp_points_m(self.physics))
         if now % NS_PER_MS == 0:
             frames = self.device.poll(now, self._counts)
             if frames:
