@@ -60,7 +60,8 @@ def native_executor(*args, **kw):
 def run_once(case: str, method: str, seed: int, iterations: int | None = None,
              final_hold_cycles: int = 333) -> RunOutcome:
     """One closed-loop run of experiment `case` (name or file) with `method` and `seed`."""
-    from allegro_tools.demo import FW_MODEL, experiment_setup, firmware_config_text
+    from allegro_tools.demo import FW_MODEL, firmware_config_text
+    from allegro_tools.experiment_setup import experiment_setup
 
     from ._validate import GraspInputError
     from .execute import ExecuteConfig, ExecutionError

@@ -1,13 +1,13 @@
 """The pure parts of `make demo` (tools/allegro_tools/demo.py): the table row from step reports,
 the held/dropped verdict from ground truth, the component command lines."""
 import argparse
-import math
 from pathlib import Path
 
 import pytest
 from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
 
 from allegro_tools import demo
+from allegro_tools.experiment_setup import experiment_setup
 
 
 def report(i, theta1, accepted=True, stop=""):
@@ -55,29 +55,6 @@ def test_verdict():
     assert "no ground truth" in demo.verdict(0, obs(None, seen=0))[1]
 
 
-def test_experiment_setup_of_the_builtin_apple():
-    exp = demo.experiment_setup("apple1")
-    assert exp.path == demo.EXPERIMENTS_DIR / "apple1.toml" and exp.name == "apple1"
-    assert exp.object_name == "apple"
-    assert exp.gravity_palm_m_per_s2 == (-9.81, 0.0, 0.0)
-    assert len(exp.grasp_posture_rad) == 16 and exp.grasp_posture_rad[12] == pytest.approx(1.369705)
-
-
-def test_experiment_setup_errors(tmp_path):
-    with pytest.raises(ValueError, match="not found.*apple1"):
-        demo.experiment_setup("no_such_case")
-    bad = tmp_path / "x.toml"
-    bad.write_text('name = "x"\ngravity_palm_m_s2 = [0, "a", 1]\n')
-    with pytest.raises(ValueError, match="gravity_palm_m_s2"):
-        demo.experiment_setup(str(bad))
-    bad.write_text('name = "x"\n[initial]\nq_rad = [0.1, 0.2]\n')
-    with pytest.raises(ValueError, match="q_rad must be 16 numbers"):
-        demo.experiment_setup(str(bad))
-    bad.write_text("name = \n")
-    with pytest.raises(ValueError, match="not valid TOML"):
-        demo.experiment_setup(str(bad))
-
-
 def test_firmware_config_takes_the_experiment_gravity():
     import tomllib
     doc = tomllib.loads(demo.firmware_config_text(demo.FW_MODEL, (-9.81, 0.0, 0.0)))
@@ -93,7 +70,7 @@ def test_commands_wire_the_components_together(tmp_path):
     args = argparse.Namespace(record_can=False, truth_period_ms=30, seed=0, max_iterations=3, final_hold_cycles=50,
                               method="ablation")
     fw = Path("/x/allegro-fw")
-    exp = demo.experiment_setup("apple1")
+    exp = experiment_setup("apple1")
     cmds = demo.commands(tmp_path, tmp_path / "a.mcap", exp, "vcan0", fw, tmp_path / "fw.toml", args)
     assert list(cmds) == ["recorder", "sim", "firmware", "execute"]
     rec = cmds["recorder"]
@@ -133,7 +110,7 @@ def test_summary_is_one_line_per_experiment():
     assert lines[1].split()[:3] == ["apple1", "yes", "25"] and "44.80 ->   5.00" in lines[1]
     assert lines[1].rstrip().endswith("4.2 /  70.5")
     assert lines[2].split()[:2] == ["cube", "FAIL"] and "no ground truth" in lines[2]
-    paper = demo.experiment_setup("apple1").paper
+    paper = experiment_setup("apple1").paper
     assert paper["theta1"] == [44.81, 9.676]
     lines = demo.format_summary([ok], {"apple1": paper}).splitlines()
     assert len(lines) == 3 and lines[2].split()[0] == "paper" and "44.81 ->   9.68" in lines[2]

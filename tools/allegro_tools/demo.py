@@ -29,12 +29,13 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .experiment_setup import ALL_EXPERIMENTS, ExperimentSetup, experiment_setup
+
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_EXPERIMENT = "apple1"
 CHANNEL_STEP = "CDSCMS_STEP"
 CHANNEL_TRUTH = "ALLEGRO_SIM_TRUTH"
-EXPERIMENTS_DIR = REPO / "planner" / "experiments"
 FW_MODEL = REPO / "firmware" / "config" / "allegro_v4_right.model.toml"   # the firmware's default model
 
 
@@ -91,49 +92,6 @@ def verdict(execute_rc: int | None, obs: Observation) -> tuple[bool, str]:
     return True, (f"held: the object never left the grasp (ground truth: slipped at most "
                   f"{obs.max_object_slip_m * 1000:.1f} mm relative to the fingertips, carried "
                   f"{obs.max_object_distance_m * 1000:.1f} mm by the hand)")
-
-
-@dataclass(frozen=True)
-class ExperimentSetup:
-    """What the rig's other components must agree on with the planner's experiment file."""
-    path: Path
-    name: str
-    object_name: str                    # allegro-sim catalogue object
-    gravity_palm_m_per_s2: tuple        # the hand's orientation: the sim's physics, the firmware's tau_g
-    grasp_posture_rad: tuple | None = None  # [initial] q_rad: allegro-sim's grasp is solved near it
-    paper: dict = field(default_factory=dict)  # [paper]: {"theta1": [initial, final], ...} as printed
-
-
-def experiment_setup(name_or_path: str) -> ExperimentSetup:
-    """Read the experiment file (planner/experiments/NAME.toml or a path) for the rig's settings.
-    ValueError naming the problem. (tomllib, not the planner: numpy and scipy take long to import
-    in the emulated guest, and the demo needs three fields.)"""
-    import tomllib
-
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = EXPERIMENTS_DIR / f"{name_or_path}.toml"
-    try:
-        doc = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        known = ", ".join(sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.toml")))
-        raise ValueError(f"experiment {path} not found (built-in: {known})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"experiment {path}: not valid TOML ({exc})") from None
-    name = str(doc.get("name", path.stem))
-    g = doc.get("gravity_palm_m_s2", [-9.81, 0.0, 0.0])   # the planner's default: palm up
-    if not (isinstance(g, list) and len(g) == 3 and all(isinstance(x, (int, float)) and math.isfinite(x) for x in g)):
-        raise ValueError(f"experiment {path}: gravity_palm_m_s2 must be three numbers, got {g!r}")
-    # the catalogue object of the case (apple1..3 -> apple), unless the file names one
-    obj = str(doc.get("object", {}).get("sim_object", name.rstrip("0123456789")))
-    q = doc.get("initial", {}).get("q_rad")
-    if q is not None and not (isinstance(q, list) and len(q) == 16
-                              and all(isinstance(x, (int, float)) and math.isfinite(x) for x in q)):
-        raise ValueError(f"experiment {path}: [initial] q_rad must be 16 numbers, got {q!r}")
-    paper = {k: [float(v[0]), float(v[1])] for k, v in doc.get("paper", {}).items()
-             if isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)}
-    return ExperimentSetup(path, name, obj, tuple(float(x) for x in g),
-                           tuple(float(x) for x in q) if q is not None else None, paper)
 
 
 def firmware_config_text(model_path: Path, gravity_palm_m_per_s2) -> str:
@@ -284,7 +242,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="experiment names or files (planner/experiments/; default apple1, the paper's first apple "
                         "case), run one after the other in the same rig; `all` = the paper's six cases, followed by "
                         "Tables I/II as measured on the simulated hand")
-    p.add_argument("--method", choices=("full", "ablation", "ablation-offset"), default="full",
+    from cdscms.ablation import METHODS   # names only: no numpy
+    p.add_argument("--method", choices=METHODS, default="full",
                    help="cdscms execute --method: full (default), or the paper's ablation (no stabilisation "
                         "after the initial one, no PCR term)")
     p.add_argument("--max-iterations", type=int, default=None,
@@ -301,9 +260,6 @@ def _parser() -> argparse.ArgumentParser:
                                                                "(default logs/demo-<UTC time>/)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object on stdout")
     return p
-
-
-ALL_EXPERIMENTS = ("apple1", "apple2", "apple3", "cube", "orange", "crackers")   # method.md section 8
 
 
 def run_experiment(exp: ExperimentSetup, args, run_dir: Path, can: str, fw: Path, say) -> dict:

@@ -286,19 +286,12 @@ def placement(phys: HandPhysics, penetration_m: float = 0.001, posture_rad=None)
 
 
 def experiment_postures() -> list[tuple[str, str, np.ndarray]]:
-    """(experiment, catalogue object, initial posture) of the planner's built-in experiments
-    (planner/experiments/*.toml, [initial] q_rad), whose grasps the rig starts from."""
-    import tomllib
+    """(experiment, catalogue object, initial posture) of the planner's built-in experiments,
+    whose grasps allegro-demo starts the rig from."""
+    from ..experiment_setup import ALL_EXPERIMENTS, experiment_setup
 
-    out = []
-    for path in sorted((Path(__file__).resolve().parents[3] / "planner" / "experiments").glob("*.toml")):
-        doc = tomllib.loads(path.read_text())
-        q = doc.get("initial", {}).get("q_rad")
-        if q is not None:
-            name = str(doc.get("name", path.stem))
-            out.append((name, str(doc.get("object", {}).get("sim_object", name.rstrip("0123456789"))),
-                        check_posture(q)))
-    return out
+    setups = [experiment_setup(name) for name in ALL_EXPERIMENTS]
+    return [(e.name, e.object_name, check_posture(e.grasp_posture_rad)) for e in setups if e.grasp_posture_rad]
 
 
 def write_cache(penetration_m: float = 0.001) -> dict:

@@ -1,0 +1,55 @@
+"""What the rig needs from a planner experiment file (planner/experiments/NAME.toml): the
+simulated object, the hand's orientation, the initial posture and the paper's printed row.
+
+Read with tomllib, not the planner: numpy and scipy take minutes to import in the emulated
+guest, and allegro-demo, `cdscms ablation` and allegro-sim's grasp cache need only these fields.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+EXPERIMENTS_DIR = Path(__file__).resolve().parents[2] / "planner" / "experiments"
+ALL_EXPERIMENTS = ("apple1", "apple2", "apple3", "cube", "orange", "crackers")   # method.md section 8, paper order
+
+
+@dataclass(frozen=True)
+class ExperimentSetup:
+    """What the rig's other components must agree on with the planner's experiment file."""
+    path: Path
+    name: str
+    object_name: str                    # allegro-sim catalogue object
+    gravity_palm_m_per_s2: tuple        # the hand's orientation: the sim's physics, the firmware's tau_g
+    grasp_posture_rad: tuple | None = None  # [initial] q_rad: allegro-sim's grasp is solved near it
+    paper: dict = field(default_factory=dict)  # [paper]: {"theta1": [initial, final], ...} as printed
+
+
+def experiment_setup(name_or_path: str) -> ExperimentSetup:
+    """Read the experiment file (planner/experiments/NAME.toml or a path) for the rig's settings.
+    ValueError naming the problem."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = EXPERIMENTS_DIR / f"{name_or_path}.toml"
+    try:
+        doc = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        known = ", ".join(sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.toml")))
+        raise ValueError(f"experiment {path} not found (built-in: {known})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"experiment {path}: not valid TOML ({exc})") from None
+    name = str(doc.get("name", path.stem))
+    g = doc.get("gravity_palm_m_s2", [-9.81, 0.0, 0.0])   # the planner's default: palm up
+    if not (isinstance(g, list) and len(g) == 3 and all(isinstance(x, (int, float)) and math.isfinite(x) for x in g)):
+        raise ValueError(f"experiment {path}: gravity_palm_m_s2 must be three numbers, got {g!r}")
+    # the catalogue object of the case (apple1..3 -> apple), unless the file names one
+    obj = str(doc.get("object", {}).get("sim_object", name.rstrip("0123456789")))
+    q = doc.get("initial", {}).get("q_rad")
+    if q is not None and not (isinstance(q, list) and len(q) == 16
+                              and all(isinstance(x, (int, float)) and math.isfinite(x) for x in q)):
+        raise ValueError(f"experiment {path}: [initial] q_rad must be 16 numbers, got {q!r}")
+    paper = {k: [float(v[0]), float(v[1])] for k, v in doc.get("paper", {}).items()
+             if isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)}
+    return ExperimentSetup(path, name, obj, tuple(float(x) for x in g),
+                           tuple(float(x) for x in q) if q is not None else None, paper)
