@@ -3,11 +3,11 @@ section 8) - object, initial grasp, target, optimisation settings - and the pape
 compare with. Loading validates every field and names the one that is wrong."""
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from allegro_tools.experiment_setup import EXPERIMENTS_DIR, read_experiment_file
 
 from . import transforms as tf
 from ._validate import GraspInputError, array, scalar
@@ -17,7 +17,6 @@ from .hand import Hand
 from .objects import Cuboid, Sphere, gravity_wrench
 from .optimise import CdsCmsOptimiser, OptimiseConfig, Run
 
-EXPERIMENTS_DIR = Path(__file__).resolve().parents[1] / "experiments"
 AXES = {"X": (1.0, 0, 0), "Y": (0, 1.0, 0), "Z": (0, 0, 1.0)}
 TABLE_KEYS = ("theta1", "theta2", "beta", "alpha", "pcr")
 
@@ -58,16 +57,10 @@ def _section(doc, key, where=""):
 
 
 def load_experiment(path) -> Experiment:
-    path = Path(path)
-    if not path.suffix:
-        path = EXPERIMENTS_DIR / f"{path}.toml"
     try:
-        doc = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        known = ", ".join(sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.toml")))
-        raise GraspInputError(f"experiment: {path} not found (built-in: {known})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise GraspInputError(f"experiment {path.name}: not valid TOML ({exc})") from None
+        path, doc = read_experiment_file(path)
+    except ValueError as exc:
+        raise GraspInputError(str(exc)) from None
     where = f"{path.name}: "
     try:
         return _parse(doc, path)

@@ -68,7 +68,7 @@ def test_tree(staged):
 "share/allegro-cdscms/lcm/lcmt_signed_setpoint.lcm",
         "share/allegro-cdscms/lcm/lcmt_allegro_setpoint.lcm", "share/doc/allegro-cdscms/README.md",
         "lib/sysusers.d/allegro-cdscms.conf", "lib/tmpfiles.d/allegro-cdscms.conf",
-        "share/allegro-cdscms/install-manifest.txt",
+        "share/allegro-cdscms/install-manifest.txt", "share/allegro-cdscms/experiments/apple1.toml",
     ] + [f"lib/systemd/system/{u}" for u in UNITS]:
         assert (usr / path).exists(), path
     for conf in ["can.env", "recorder.toml", "planner.toml", "allegro-fw.toml"]:
@@ -87,6 +87,21 @@ def test_tree(staged):
         link = usr / "bin" / s
         assert link.is_symlink() and os.readlink(link) == f"/usr/local/lib/allegro-cdscms/venv/bin/{s}", s
         assert (usr / "lib/allegro-cdscms/venv/bin" / s).is_file(), s
+
+
+def test_installed_planner_finds_the_builtin_experiments(staged):
+    """`allegro-queue submit apple1` runs `cdscms execute apple1`: the installed planner must find
+    the built-in experiment files without the checkout."""
+    _, root, _ = staged
+    venv_python = root / "usr/local/lib/allegro-cdscms/venv/bin/python"
+    # the planner's load_experiment reads files through read_experiment_file (numpy is not in this
+    # test venv: it is installed --no-deps)
+    code = ("from allegro_tools.experiment_setup import EXPERIMENTS_DIR as d, read_experiment_file as f; "
+            "print(d); print(f('apple3')[1]['name'])")
+    out = subprocess.run([str(venv_python), "-I", "-B", "-c", code], capture_output=True, text=True, cwd="/")
+    assert out.returncode == 0, out.stderr
+    where, name = out.stdout.split()
+    assert where == str(root / "usr/local/share/allegro-cdscms/experiments") and name == "apple3"
 
 
 def test_no_staging_path_leaks_into_installed_files(staged):

@@ -7,11 +7,22 @@ guest, and allegro-demo, `cdscms ablation` and allegro-sim's grasp cache need on
 from __future__ import annotations
 
 import math
+import sys
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-EXPERIMENTS_DIR = Path(__file__).resolve().parents[2] / "planner" / "experiments"
+
+def _experiments_dir() -> Path:
+    """planner/experiments of the checkout; installed (tools/deploy/install.sh: the venv is
+    PREFIX/lib/allegro-cdscms/venv) PREFIX/share/allegro-cdscms/experiments."""
+    checkout = Path(__file__).resolve().parents[2] / "planner" / "experiments"
+    venv = Path(sys.prefix).resolve()
+    installed = venv.parents[2] / "share" / "allegro-cdscms" / "experiments" if len(venv.parents) > 2 else checkout
+    return checkout if checkout.is_dir() or not installed.is_dir() else installed
+
+
+EXPERIMENTS_DIR = _experiments_dir()
 ALL_EXPERIMENTS = ("apple1", "apple2", "apple3", "cube", "orange", "crackers")   # method.md section 8, paper order
 
 
@@ -26,19 +37,26 @@ class ExperimentSetup:
     paper: dict = field(default_factory=dict)  # [paper]: {"theta1": [initial, final], ...} as printed
 
 
-def experiment_setup(name_or_path: str) -> ExperimentSetup:
-    """Read the experiment file (planner/experiments/NAME.toml or a path) for the rig's settings.
-    ValueError naming the problem."""
+def read_experiment_file(name_or_path) -> tuple[Path, dict]:
+    """(path, parsed TOML) of a built-in experiment name (planner/experiments/NAME.toml) or a file.
+    ValueError naming the file (and the built-in names when it does not exist). The planner's
+    load_experiment reads its files through this too."""
     path = Path(name_or_path)
     if not path.suffix:
         path = EXPERIMENTS_DIR / f"{name_or_path}.toml"
     try:
-        doc = tomllib.loads(path.read_text())
+        return path, tomllib.loads(path.read_text())
     except FileNotFoundError:
         known = ", ".join(sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.toml")))
         raise ValueError(f"experiment {path} not found (built-in: {known})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"experiment {path}: not valid TOML ({exc})") from None
+
+
+def experiment_setup(name_or_path: str) -> ExperimentSetup:
+    """Read the experiment file (planner/experiments/NAME.toml or a path) for the rig's settings.
+    ValueError naming the problem."""
+    path, doc = read_experiment_file(name_or_path)
     name = str(doc.get("name", path.stem))
     g = doc.get("gravity_palm_m_s2", [-9.81, 0.0, 0.0])   # the planner's default: palm up
     if not (isinstance(g, list) and len(g) == 3 and all(isinstance(x, (int, float)) and math.isfinite(x) for x in g)):

@@ -32,6 +32,7 @@
 #   PREFIX/lib/allegro-cdscms/venv             Python tools, planner, generated allegro_lcm types
 #   PREFIX/libexec/allegro-cdscms/             allegro-can-setup
 #   PREFIX/share/allegro-cdscms/lcm/*.lcm      LCM type sources; PREFIX/include/allegro_lcm/*.hpp
+#   PREFIX/share/allegro-cdscms/experiments    the built-in experiment files (planner/experiments)
 #   PREFIX/share/doc/allegro-cdscms/README.md  deployment guide
 #   SYSTEMD_UNITDIR/allegro-*.{service,path,timer,target}, PREFIX/lib/{sysusers,tmpfiles}.d/
 #   SYSCONFDIR/allegro-cdscms/                 allegro-fw.toml (+ hand model), can.env,
@@ -196,8 +197,9 @@ EOF
     manifest_entries+=("link $BINDIR/$s")
   done
 
-  # LCM types
+  # LCM types; the built-in experiments (`cdscms execute apple1`, `allegro-queue submit apple1`)
   for f in "$ROOT"/protocol/lcm/*.lcm; do put "$f" "$DATADIR/lcm/$(basename "$f")" 0644; done
+  for f in "$ROOT"/planner/experiments/*.toml; do put "$f" "$DATADIR/experiments/$(basename "$f")" 0644; done
   if [[ -d "$BUILD/firmware/lcm_gen/allegro_lcm" ]]; then
     for f in "$BUILD"/firmware/lcm_gen/allegro_lcm/*.hpp; do put "$f" "$PREFIX/include/allegro_lcm/$(basename "$f")" 0644; done
   fi
