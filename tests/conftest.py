@@ -8,3 +8,20 @@ from hypothesis import settings
 
 settings.register_profile("allegro", deadline=None, print_blob=True)
 settings.load_profile("allegro")
+
+# The rig's fixtures and its fail-loudly-outside-the-rig hook (tests/rig/conftest.py:
+# can_interface, lcm_url, socketcan_bus, json_process, can_probe) for every test directory,
+# loaded from that file once here rather than by a loader in each directory.
+import importlib.util as _importlib_util  # noqa: E402
+from pathlib import Path as _Path  # noqa: E402
+
+_spec = _importlib_util.spec_from_file_location("_allegro_rig_fixtures", _Path(__file__).parent / "rig" / "conftest.py")
+_rig = _importlib_util.module_from_spec(_spec)
+_spec.loader.exec_module(_rig)
+
+can_interface = _rig.can_interface
+lcm_url = _rig.lcm_url
+socketcan_bus = _rig.socketcan_bus
+json_process = _rig.json_process
+can_probe = _rig.can_probe
+pytest_runtest_setup = _rig.pytest_runtest_setup

@@ -1,23 +1,11 @@
-"""Fixtures of the simulated-hand tests: the reference PD host, and the rig's fixtures
-(tests/rig/conftest.py: can_interface, lcm_url, the fail-loudly-outside-the-rig hook), loaded from
-that file rather than copied."""
+"""Fixtures of the simulated-hand tests: the reference PD host (the rig's fixtures come from
+tests/conftest.py)."""
 
 from __future__ import annotations
-
-import importlib.util
-from pathlib import Path
 
 import pytest
 
 from allegro_tools.sim.reference_host import PdHost
-
-_spec = importlib.util.spec_from_file_location("_allegro_rig_conftest_sim", Path(__file__).parents[1] / "rig" / "conftest.py")
-_rig = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_rig)
-
-can_interface = _rig.can_interface
-lcm_url = _rig.lcm_url
-pytest_runtest_setup = _rig.pytest_runtest_setup
 
 
 @pytest.fixture
