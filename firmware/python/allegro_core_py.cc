@@ -28,8 +28,8 @@ JointVector ToJoints(const std::vector<double>& v, const char* what) {
   return Eigen::Map<const JointVector>(v.data());
 }
 
-// The firmware's loop and the part of its LCM thread that validates a setpoint (fw_app.cc
-// LcmInput::OnSetpoint), with the hand's clock supplied by the caller.
+// The firmware's loop and the admission of a setpoint its LCM thread makes (AdmitSetpoint, as
+// fw_app.cc LcmInput::HandleSetpoint), with the hand's clock supplied by the caller.
 class Controller {
  public:
   explicit Controller(FirmwareConfig config) : config_(std::move(config)) { ResetController(state_); }
@@ -37,11 +37,6 @@ class Controller {
   // ValidateSetpoint against the configured limits; an accepted one is handed to the next Step.
   int Submit(std::int64_t sequence, const std::vector<double>& q_d_rad, std::optional<double> alpha_nm_per_rad,
              const std::vector<double>& gamma_or_k_q, int interpolation_cycles, std::int64_t receipt_ns) {
-    if (!IsActive(state_.state)) return Reject(RejectReason::kNotArmed);
-    if (state_.arm_epoch != epoch_) {  // a new arm session: the planner may start counting again
-      epoch_ = state_.arm_epoch;
-      last_sequence_ = kNoSequence;
-    }
     SetpointRequest r;
     r.sequence = sequence;
     r.num_joints = static_cast<int>(q_d_rad.size());
@@ -60,10 +55,9 @@ class Controller {
     r.k_d_nm_s_per_rad = std::span<const double>(zeros_);
     r.interpolation_cycles = interpolation_cycles;
     Setpoint sp;
-    const RejectReason reason = ValidateSetpoint(config_.controller.setpoint_limits, r, last_sequence_, sp);
+    const RejectReason reason = AdmitSetpoint(config_.controller.setpoint_limits, IsActive(state_.state),
+                                              state_.arm_epoch, r, receipt_ns, admission_, sp);
     if (reason != RejectReason::kNone) return Reject(reason);
-    sp.receipt_mono_ns = receipt_ns;
-    last_sequence_ = sp.sequence;
     pending_ = sp;
     return 0;
   }
@@ -103,8 +97,7 @@ class Controller {
   FirmwareConfig config_;
   ControllerState state_;
   std::optional<Setpoint> pending_;
-  std::int64_t last_sequence_{kNoSequence};
-  std::uint32_t epoch_{0};
+  SetpointAdmission admission_;
   std::int64_t lcm_rejected_{0};
   RejectReason last_reject_{RejectReason::kNone};
   std::vector<double> zeros_ = std::vector<double>(kNumJoints, 0.0);

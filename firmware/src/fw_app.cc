@@ -176,18 +176,11 @@ class LcmInput {
   }
 
   void HandleSetpoint(const allegro_lcm::lcmt_allegro_setpoint& msg) {
-    const auto state = static_cast<FwState>(shared_.fw_state.load());
-    if (!IsActive(state)) return Reject(RejectReason::kNotArmed, msg.sequence);
-    const std::uint32_t epoch = shared_.arm_epoch.load();
-    if (epoch != epoch_) {  // a new arm session: the planner may start counting again
-      epoch_ = epoch;
-      last_sequence_ = kNoSequence;
-    }
     Setpoint sp;
-    const RejectReason r = ValidateSetpoint(config_.controller.setpoint_limits, RequestFromLcm(msg), last_sequence_, sp);
+    const RejectReason r = AdmitSetpoint(config_.controller.setpoint_limits,
+                                         IsActive(static_cast<FwState>(shared_.fw_state.load())),
+                                         shared_.arm_epoch.load(), RequestFromLcm(msg), MonoNs(), admission_, sp);
     if (r != RejectReason::kNone) return Reject(r, msg.sequence);
-    sp.receipt_mono_ns = MonoNs();
-    last_sequence_ = sp.sequence;
     shared_.setpoints.Write(sp);
   }
 
@@ -222,8 +215,7 @@ class LcmInput {
   // Verify() is not thread-safe: both are used from the one LCM handler thread only
   std::unique_ptr<auth::Verifier> setpoint_verifier_;
   std::unique_ptr<auth::Verifier> control_verifier_;
-  std::uint32_t epoch_{0};
-  std::int64_t last_sequence_{kNoSequence};
+  SetpointAdmission admission_;
   std::int64_t last_log_ns_{0};
   std::int64_t last_control_log_ns_{0};
 };

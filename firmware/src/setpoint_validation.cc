@@ -83,4 +83,19 @@ RejectReason ValidateSetpoint(const SetpointLimits& limits, const SetpointReques
   return RejectReason::kNone;
 }
 
+RejectReason AdmitSetpoint(const SetpointLimits& limits, bool firmware_active, std::uint32_t arm_epoch,
+                           const SetpointRequest& request, std::int64_t receipt_mono_ns,
+                           SetpointAdmission& admission, Setpoint& out) {
+  if (!firmware_active) return RejectReason::kNotArmed;
+  if (arm_epoch != admission.arm_epoch) {  // a new arm session: the planner may start counting again
+    admission.arm_epoch = arm_epoch;
+    admission.last_sequence = kNoSequence;
+  }
+  const RejectReason r = ValidateSetpoint(limits, request, admission.last_sequence, out);
+  if (r != RejectReason::kNone) return r;
+  out.receipt_mono_ns = receipt_mono_ns;
+  admission.last_sequence = out.sequence;
+  return RejectReason::kNone;
+}
+
 }  // namespace allegro

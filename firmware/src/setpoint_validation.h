@@ -77,4 +77,18 @@ struct Setpoint {
 RejectReason ValidateSetpoint(const SetpointLimits& limits, const SetpointRequest& request,
                               std::int64_t last_accepted_sequence, Setpoint& out);
 
+/// Sequence bookkeeping of the side that receives setpoints: per arm session (a new session may
+/// start counting again), the last accepted sequence.
+struct SetpointAdmission {
+  std::uint32_t arm_epoch{0};
+  std::int64_t last_sequence{kNoSequence};
+};
+
+/// A received setpoint as allegro-fw takes it: refused unless the firmware is armed
+/// (`firmware_active`), sequence reset on a new `arm_epoch`, validated; on kNone `out` is ready
+/// for the loop (receipt time set) and `admission` advanced. Never allocates.
+RejectReason AdmitSetpoint(const SetpointLimits& limits, bool firmware_active, std::uint32_t arm_epoch,
+                           const SetpointRequest& request, std::int64_t receipt_mono_ns,
+                           SetpointAdmission& admission, Setpoint& out);
+
 }  // namespace allegro

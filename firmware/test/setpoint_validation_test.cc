@@ -117,6 +117,35 @@ TEST(SetpointValidation, SequenceMustStrictlyIncrease) {
   EXPECT_EQ(f.Validate(kNoSequence), RejectReason::kNone);  // first of a session
 }
 
+TEST(SetpointValidation, AdmissionPerArmSession) {
+  Fixture f;
+  f.Bind();
+  SetpointAdmission adm;
+  Setpoint out;
+  // not armed: refused, nothing remembered
+  EXPECT_EQ(AdmitSetpoint(f.limits, false, 1, f.r, 100, adm, out), RejectReason::kNotArmed);
+  EXPECT_EQ(adm.last_sequence, kNoSequence);
+  ASSERT_EQ(AdmitSetpoint(f.limits, true, 1, f.r, 100, adm, out), RejectReason::kNone);
+  EXPECT_EQ(out.receipt_mono_ns, 100);
+  EXPECT_EQ(out.sequence, 7);
+  EXPECT_EQ(adm.last_sequence, 7);
+  EXPECT_EQ(adm.arm_epoch, 1u);
+  // the same sequence again in the same session: stale, the admission unchanged
+  Setpoint again;
+  EXPECT_EQ(AdmitSetpoint(f.limits, true, 1, f.r, 200, adm, again), RejectReason::kStaleSequence);
+  EXPECT_EQ(adm.last_sequence, 7);
+  // re-armed: the planner may start counting again
+  f.r.sequence = 1;
+  ASSERT_EQ(AdmitSetpoint(f.limits, true, 2, f.r, 300, adm, out), RejectReason::kNone);
+  EXPECT_EQ(adm.last_sequence, 1);
+  EXPECT_EQ(adm.arm_epoch, 2u);
+  // a rejected setpoint of a new session still starts that session
+  f.q[0] = 9.0;
+  EXPECT_EQ(AdmitSetpoint(f.limits, true, 3, f.r, 400, adm, out), RejectReason::kOutsideJointLimits);
+  EXPECT_EQ(adm.arm_epoch, 3u);
+  EXPECT_EQ(adm.last_sequence, kNoSequence);
+}
+
 TEST(SetpointValidation, LimitsAreInclusive) {
   Fixture f;
   f.q.assign(16, 1.5);
