@@ -80,3 +80,14 @@ def test_gravity_and_rate_limit_come_from_the_configuration():
     # the first armed cycle ramps in from zero: |tau| <= 100 Nm/s * 3 ms
     out = ctl.step(q, 3 * MS)
     assert np.all(np.abs(out["tau_nm"]) <= 0.3 * 2 + 1e-12)
+
+
+def test_the_planner_recognises_the_firmware_stale_sequence_reason():
+    """cdscms execute tells an overtaken re-send (benign) from a real rejection by the reason text
+    allegro-fw puts in its status; that text comes from the firmware's RejectReasonName."""
+    from cdscms.execute import STALE_SEQUENCE_REASON, rejection_is_benign
+
+    stale = 8   # RejectReason::kStaleSequence (firmware/src/setpoint_validation.h)
+    assert core.reject_reason_name(stale) == STALE_SEQUENCE_REASON
+    assert rejection_is_benign(core.reject_reason_name(stale))
+    assert not any(rejection_is_benign(core.reject_reason_name(r)) for r in range(1, 12) if r != stale)
