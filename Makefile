@@ -21,8 +21,9 @@ FW_FLAGS   := -DCMAKE_BUILD_TYPE=Debug -DALLEGRO_SANITIZE=$(SANITIZE)
 endif
 LCM_PY     := $(BUILD)/lcm/python
 SETUP_STAMP := $(VENV)/.setup-stamp
+LOCK       := tools/setup/requirements.lock
 
-.PHONY: help setup build test test-unit test-rig clean bench install uninstall deb demo rig-experiments ablation
+.PHONY: help setup build test test-unit test-rig test-cxx lock clean bench install uninstall deb demo rig-experiments ablation
 
 help:
 	@echo "make test    set up (Debian packages, .venv), build, run all tests"
@@ -33,6 +34,9 @@ help:
 	@echo "             METHOD=ablation for the paper's ablation instead of the method"
 	@echo "make ablation  the paper's ablation statistics natively (20 runs per case and method; ~15 min)"
 	@echo "make setup   install missing Debian packages (tools/setup/debian-packages.txt), create .venv"
+	@echo "             with exactly the versions of tools/setup/requirements.lock"
+	@echo "make lock    re-resolve the lock from pyproject.toml and regenerate what depends on the"
+	@echo "             versions (the grasp cache); UPGRADE=1 newest of everything, PIN='mujoco==4.0.1'"
 	@echo "make build   build firmware/ (CMake + Ninja, $(BUILD_TYPE), -Werror) and the LCM Python types"
 	@echo "             SANITIZE=address,undefined for a Debug + sanitizer build in build/firmware-san"
 	@echo "make clean   remove build/ (keeps .venv and the rig's cached guest kernel)"
@@ -44,11 +48,9 @@ help:
 
 setup: $(SETUP_STAMP)
 
-$(SETUP_STAMP): pyproject.toml tools/setup/debian-packages.txt
+$(SETUP_STAMP): pyproject.toml tools/setup/debian-packages.txt $(LOCK) tools/setup/sync-venv.sh
 	tools/setup/install-debian-packages.sh
-	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
-	$(VPY) -m pip install -q --upgrade pip 'setuptools>=68' wheel
-	$(VPY) -m pip install -q -e '.[test]'
+	tools/setup/sync-venv.sh $(VENV) $(PYTHON)
 	# lcm-gen'd Python types live in build/ (generated, never committed); make them importable
 	echo "$(CURDIR)/$(LCM_PY)" > "$$($(VPY) -c 'import sysconfig;print(sysconfig.get_paths()["purelib"])')/allegro_lcm_generated.pth"
 	# allegro_core_py (firmware/cmake/python.cmake): the firmware's control core for native closed-loop runs
@@ -56,6 +58,22 @@ $(SETUP_STAMP): pyproject.toml tools/setup/debian-packages.txt
 	# guest kernel + initramfs for the vcan rig (cached; does nothing where the kernel has CAN)
 	$(VENV)/bin/allegro-rig --prepare
 	touch $@
+	@echo "setup: the project's programs (cdscms, allegro-log, allegro-sim, allegro-ctl, ...) are in"
+	@echo "       $(CURDIR)/$(VENV)/bin; to run them as the docs print them, in each new shell:"
+	@echo "         source $(CURDIR)/$(VENV)/bin/activate"
+
+# Refresh the lock (keeps today's pins where pyproject.toml allows them; UPGRADE=1 takes the newest
+# of everything, PIN='pkg==version ...' moves single packages), sync .venv to it, then regenerate
+# every checked-in result that depends on the library versions.
+UPGRADE ?=
+PIN     ?=
+lock:
+	test -x $(VENV)/bin/uv || $(MAKE) setup
+	$(VPY) tools/setup/lock.py compile $(if $(UPGRADE),--upgrade) $(foreach p,$(PIN),--upgrade-package $(p))
+	tools/setup/sync-venv.sh $(VENV) $(PYTHON)
+	touch $(SETUP_STAMP)
+	# the simulator's cached initial grasps (solved with MuJoCo + numpy + scipy; records their versions)
+	$(VPY) -m allegro_tools.sim.grasp
 
 build: setup
 	rm -rf $(LCM_PY) && mkdir -p $(LCM_PY)
@@ -64,7 +82,18 @@ build: setup
 	  -DCMAKE_PREFIX_PATH="$$($(VPY) -c 'import sysconfig;print(sysconfig.get_paths()["purelib"])')" >/dev/null
 	cmake --build $(FW_BUILD)
 
-test: build test-unit test-rig
+# Every stage of `make test` with its wall time printed at the end (tools/setup/run-stages.sh).
+CXX_TESTS    := ctest --test-dir $(FW_BUILD) --output-on-failure
+PY_UNIT      := $(VENV)/bin/allegro-rig --netns -- $(VPY) -m pytest -q -m "not rig"
+PY_RIG       := $(VENV)/bin/allegro-rig -- $(VPY) -m pytest -q -m rig
+test:
+	tools/setup/run-stages.sh \
+	  setup "$(MAKE) --no-print-directory setup" \
+	  build "$(MAKE) --no-print-directory build" \
+	  lock-check "$(VPY) tools/setup/lock.py check" \
+	  cxx-tests "$(CXX_TESTS)" \
+	  python-unit "$(PY_UNIT)" \
+	  rig "$(PY_RIG)"
 
 # the project's main job on its default set-up (tools/allegro_tools/demo.py), one guest boot
 demo: build
@@ -77,12 +106,15 @@ rig-experiments: build
 ablation: build
 	$(VENV)/bin/cdscms ablation
 
+test-cxx: build
+	$(CXX_TESTS)
+
 test-unit: build
-	ctest --test-dir $(FW_BUILD) --output-on-failure
-	$(VENV)/bin/allegro-rig --netns -- $(VPY) -m pytest -q -m "not rig"
+	$(CXX_TESTS)
+	$(PY_UNIT)
 
 test-rig: build
-	$(VENV)/bin/allegro-rig -- $(VPY) -m pytest -q -m rig
+	$(PY_RIG)
 
 # One recipe line per part of the system; each prints its own numbers against its targets.
 bench: build

@@ -1,9 +1,18 @@
 #!/usr/bin/env bash
 # Install the Debian packages listed in debian-packages.txt that are missing.
 # Idempotent: prints nothing and exits 0 when everything is present.
+# --versions: install nothing; print the installed version of each listed package (CI logs it, so
+# that drift in Debian's packages shows beside the Python lock).
 set -euo pipefail
 list="$(dirname "$0")/debian-packages.txt"
 mapfile -t wanted < <(sed -e 's/#.*//' -e '/^[[:space:]]*$/d' "$list")
+if [[ ${1:-} == --versions ]]; then
+  echo "Debian packages ($(. /etc/os-release && echo "$PRETTY_NAME"), kernel $(uname -r)):"
+  for p in "${wanted[@]}"; do
+    printf '  %-20s %s\n' "$p" "$(dpkg-query -W -f='${Version}' "$p" 2>/dev/null || echo 'not installed')"
+  done
+  exit 0
+fi
 missing=()
 for p in "${wanted[@]}"; do
   status=$(dpkg-query -W -f='${Status}' "$p" 2>/dev/null || true)
