@@ -21,6 +21,7 @@ a contact residual exceeds 0.5 mm.
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -234,9 +235,31 @@ def _check_only_tips_touch(phys: HandPhysics, q, pos, quat) -> None:
 # --- cache of solved placements -----------------------------------------------------------------
 # Solving takes 0.1-5 s natively and ~100x longer in the rig's emulated guest, so the placements of
 # the catalogue objects are stored beside this file (grasps.json, written by
-# `python -m allegro_tools.sim.grasp`). A cached placement is used only if its key matches (shape,
-# sizes, penetration, hash of the model file) and it passes the same contact check as a fresh one.
+# `python -m allegro_tools.sim.grasp`, which `make lock` runs). The solve's last digits depend on
+# the numerical libraries (and on the CPU and BLAS kernels they pick), so the file records the
+# versions it was computed with. A cached placement is used only if those are the installed ones,
+# its key matches (shape, sizes, penetration, hash of the model file) and it passes the same
+# contact check as a fresh one; otherwise the grasp is solved again.
 CACHE_PATH = Path(__file__).with_name("grasps.json")
+SOLVER_PACKAGES = ("mujoco", "numpy", "scipy")
+
+
+def solver_versions() -> dict[str, str]:
+    """Installed versions of the libraries a solved placement depends on."""
+    return {name: importlib.metadata.version(name) for name in SOLVER_PACKAGES}
+
+
+def read_cache(path: Path | None = None) -> tuple[dict[str, str], dict[str, dict]]:
+    """(versions the cache was computed with, its placements by cache_key); ({}, {}) if the file is
+    missing or not a cache. Raises nothing: a bad cache only means solving."""
+    try:
+        doc = json.loads((path or CACHE_PATH).read_text())
+        versions, grasps = doc["computed_with"], doc["grasps"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}, {}
+    if not (isinstance(versions, dict) and isinstance(grasps, dict)):
+        return {}, {}
+    return versions, grasps
 
 
 def cache_key(phys: HandPhysics, penetration_m: float, posture_rad=None) -> str:
@@ -274,8 +297,11 @@ def placement(phys: HandPhysics, penetration_m: float = 0.001, posture_rad=None)
     if phys.obj is None:
         raise ValueError("placement: the simulation has no object")
     key = cache_key(phys, penetration_m, posture_rad)
+    versions, grasps = read_cache()
     try:
-        entry = json.loads(CACHE_PATH.read_text())[key]
+        if versions != solver_versions():
+            raise KeyError("cache computed with other library versions")
+        entry = grasps[key]
         g = GraspPlacement(np.array(entry["q_rad"]), np.array(entry["object_pos_m"]),
                            np.array(entry["object_quat_wxyz"]), penetration_m, float(entry["max_residual_m"]))
         if _verify(phys, g) <= MAX_RESIDUAL_M:
@@ -313,7 +339,8 @@ def write_cache(penetration_m: float = 0.001) -> dict:
         out[key] = {
             "object": label, "q_rad": g.q_rad.tolist(), "object_pos_m": g.object_pos_m.tolist(),
             "object_quat_wxyz": g.object_quat_wxyz.tolist(), "max_residual_m": g.max_residual_m}
-    CACHE_PATH.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
+    doc = {"computed_with": solver_versions(), "grasps": out}
+    CACHE_PATH.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
     return out
 
 
