@@ -1,5 +1,5 @@
 """The Allegro Hand V4 (right) as data: the ROS1 URDF chain (identical to the MuJoCo Menagerie MJCF
-in shared/models/wonik_allegro/right_hand.xml), joint limits, fingertip spheres and the paper's
+in tools/allegro_tools/sim/models/wonik_allegro/right_hand.xml), joint limits, fingertip spheres and the paper's
 stiffness synergy Gamma. Fingers in bus order (index, middle, ring, thumb), so q is the flat
 16-joint vector of the CAN protocol (4 * finger + joint)."""
 from __future__ import annotations

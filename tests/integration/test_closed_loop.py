@@ -1,7 +1,7 @@
 """One experiment closed loop, end to end, in the vcan rig: allegro-sim (MuJoCo hand holding the
 apple, lockstep) <- SocketCAN vcan0 -> allegro-fw <- LCM -> cdscms execute, recorded by
 allegro-log, orchestrated exactly as `make demo` does (tools/allegro_tools/demo.py). The run is
-reduced to a few optimisation steps: the emulated guest is slow (shared/reference/vcan-rig.md).
+reduced to a few optimisation steps: the emulated guest is slow (tools/allegro_tools/rig/README.md).
 The simulator's ground truth, which the planner never sees, says whether the object was held."""
 import json
 import os

@@ -1,4 +1,6 @@
-"""Allegro V4 model against the zero-pose check values of shared/reference/allegro-v4.md 4.3."""
+"""Allegro V4 model against zero-pose check values: joint origins, axes and fingertips at q = 0, worked
+out by hand from the vendor's V4 description URDF (allegro_hand_description_right.urdf: palm frame
++z along the extended fingers, +x palmar, +y towards the index)."""
 import numpy as np
 import pytest
 

@@ -8,16 +8,14 @@ from cdscms._validate import GraspInputError
 from cdscms.allegro import allegro_v4_right
 from cdscms.kinematics import forward_kinematics
 from cdscms.mjcf import load_mjcf
+from allegro_tools.sim.physics import default_model_path
 
-MODEL = Path(__file__).resolve().parents[3] / "shared" / "models" / "wonik_allegro" / "right_hand.xml"
-if not MODEL.exists():
-    MODEL = Path("/work/shared/models/wonik_allegro/right_hand.xml")
+# the in-tree copy of the Menagerie model that allegro-sim simulates (its LICENSE beside it)
+MODEL = default_model_path()
 
 
 @pytest.fixture(scope="module")
 def mj_hand():
-    if not MODEL.exists():
-        pytest.skip("shared/models/wonik_allegro not present")
     return load_mjcf(MODEL)
 
 

@@ -1,6 +1,6 @@
 """The Allegro Hand V4 as a CAN device: a pure state machine, no I/O, no physics.
 
-It does what the reference (shared/reference/allegro-v4.md section 1-2) says the hand does, through
+It does what the protocol specification (protocol/allegro_v4_can.md) says the hand does, through
 the project's codec (`allegro_protocol`):
 
 * Servo ON / OFF engage / release the motor drivers (status bit S). While the servo is off the
