@@ -29,6 +29,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from allegro_protocol.runnable import command
+
 from .experiment_setup import ALL_EXPERIMENTS, ExperimentSetup, experiment_setup
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -403,7 +405,7 @@ def main(argv=None) -> int:
             if res["row"] is not None:
                 print(format_row(res["row"]))
             print(("OK    " if res["ok"] else "FAIL  ") + res["verdict"])
-            print(f"recording: {res['recording']}  (allegro-log info {_rel(Path(res['recording']))})")
+            print(f"recording: {res['recording']}  ({command('allegro-log', 'info', _rel(Path(res['recording'])))})")
             print(f"logs: {res['run_dir']}  ({res['elapsed_s']:.0f} s)", flush=True)
         if res["interrupted"]:
             break

@@ -23,6 +23,8 @@ from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
 
+from allegro_protocol.runnable import command
+
 from . import can_frames, run_info
 from . import mirrors as mirror_lib
 from .lcm_types import registry
@@ -395,7 +397,7 @@ class Recorder:
             return self._finish()
         except OSError as e:  # disk full or I/O error while writing: what was flushed stays readable
             self._fail(f"writing {self.path} failed: {e.strerror or e}; everything up to the last flush "
-                       f"is intact, `allegro-log recover {self.path}` makes the file indexed again")
+                       f"is intact, `{command('allegro-log', 'recover', self.path)}` makes the file indexed again")
             self._abort()
             return self.summary()
 
