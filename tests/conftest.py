@@ -4,6 +4,8 @@ Hypothesis' per-example deadline is a timed assertion: on a shared, loaded 2-cor
 the emulated rig guest) a correct example can take longer than 200 ms, so the deadline is off;
 speed is measured by `make bench`, not by tests.
 """
+import os
+
 from hypothesis import settings
 
 settings.register_profile("allegro", deadline=None, print_blob=True)
@@ -25,3 +27,26 @@ socketcan_bus = _rig.socketcan_bus
 json_process = _rig.json_process
 can_probe = _rig.can_probe
 pytest_runtest_setup = _rig.pytest_runtest_setup
+
+
+# `make test` sets ALLEGRO_FAIL_ON_SKIP=1: there, on the machine the project supports, a skipped
+# test means something was not tested (a missing build product, a tool not installed), so the run
+# fails and names each skip with its reason instead of passing quietly. Elsewhere skips stay skips.
+_skipped: list[str] = []
+
+
+def pytest_runtest_logreport(report):
+    if report.skipped and not hasattr(report, "wasxfail"):
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+        _skipped.append(f"{report.nodeid}: {reason}")
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if _skipped and os.environ.get("ALLEGRO_FAIL_ON_SKIP") == "1" and exitstatus == 0:
+        session.exitstatus = 1
+        tr = session.config.pluginmanager.get_plugin("terminalreporter")
+        if tr is not None:
+            tr.write_line(f"ALLEGRO_FAIL_ON_SKIP: {len(_skipped)} test(s) skipped, which make test does not allow:",
+                          red=True)
+            for line in _skipped:
+                tr.write_line(f"  {line}")
