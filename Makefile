@@ -86,7 +86,11 @@ build: setup
 CXX_TESTS    := ctest --test-dir $(FW_BUILD) --output-on-failure
 # a skipped test fails make test (tests/conftest.py): on this supported set-up nothing may go untested
 PY_UNIT      := ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig --netns -- $(VPY) -m pytest -q -m 'not rig'
-PY_RIG       := ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig -- $(VPY) -m pytest -q -m rig
+# The guest is slow at importing Python: the files holding rig tests are found natively (a
+# collection, no test run) and only those are imported in the guest, not the whole suite.
+RIG_FILES    := $(BUILD)/rig-test-files.txt
+PY_RIG       := $(VPY) -m pytest --collect-only -q -m rig | sed -n 's/::.*//p' | sort -u > $(RIG_FILES) && \
+                ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig -- $(VPY) -m pytest -q -m rig @$(RIG_FILES)
 test:
 	tools/setup/run-stages.sh \
 	  setup "$(MAKE) --no-print-directory setup" \
