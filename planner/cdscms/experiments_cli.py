@@ -33,6 +33,8 @@ def _config_overrides(exp, args):
         kw["seed"] = args.seed
     if args.ablation:
         kw.update(stabilise_each_step=False, pcr_term=False)
+    if getattr(args, "solver", None) is not None:
+        kw["solver"] = args.solver
     return dataclasses.replace(cfg, **kw) if kw else cfg
 
 
@@ -155,7 +157,8 @@ def _cmd_run(args) -> int:
         d["steps"] = [{"iteration": s.iteration, "theta1": s.theta1_deg, "theta2": s.theta2_deg, "beta": s.beta,
                        "Ke": s.Ke, "alpha": s.alpha, "alpha_cmd": s.alpha_cmd, "pcr": s.pcr, "cost": s.cost,
                        "q": s.q.tolist(), "q_r": s.q_r.tolist(), "object_pose": s.object_pose.tolist(),
-                       "drift_mm": (s.drift_m * 1e3).tolist()} for s in run.steps]
+                       "drift_mm": (s.drift_m * 1e3).tolist(), "link_depth_mm": s.link_depth_m * 1e3,
+                       "finger_overlap_mm": s.link_overlap_m * 1e3} for s in run.steps]
         json.dump(d, sys.stdout, indent=1)
         print()
     else:
@@ -195,6 +198,9 @@ def add_commands(sub) -> None:
                                                           "ellipsoid sections (initial, target, final)")
         p.add_argument("--iterations", type=int, help="override the iteration limit (paper: 25)")
         p.add_argument("--seed", type=int, help="override the seed of the random initial velocities")
+        p.add_argument("--solver", choices=("sqp", "lbfgsb"),
+                       help="each step: sqp = the constrained sequential QP (osqp; default), lbfgsb = "
+                            "L-BFGS-B in the velocity box only (no clearance constraints)")
         p.add_argument("--ablation", action="store_true",
                        help="the paper's comparison: no stabilisation after the initial one, no PCR term")
         p.add_argument("--json", action="store_true", help="machine-readable output (run: with every step)")

@@ -27,6 +27,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import osqp
+import scipy.sparse as sp
 from scipy.optimize import minimize
 
 from ._validate import GraspInputError, array, scalar
@@ -35,11 +37,16 @@ from .forces import (PCR_PARAMS, STABILISATION_PARAMS, ForceParams, internal_for
                      optimise_forces, particular_forces)
 from .grasp import StiffnessTarget
 from .hand import Hand
-from .stabilise import Stabilisation, VirtualObject, stabilise
+from .kinematics import contact_points, forward_kinematics
+from .clearance import LinkClearance
+from .link_geometry import allegro_link_geometry
+from .objects import Cuboid, Sphere, penetration_depth
+from .stabilise import Stabilisation, VirtualObject, commanded_reference, stabilise
 from .state import GraspModel, GraspState
 
 
 ABLATION_REFERENCES = ("optimised", "initial-offset")
+SOLVERS = ("sqp", "lbfgsb")
 
 
 @dataclass(frozen=True)
@@ -65,7 +72,17 @@ class OptimiseConfig:
     stab_params: ForceParams = STABILISATION_PARAMS
     stability_margin: float = -0.01
     seed: int = 0
+    solver: str = "sqp"                       # "sqp" (osqp subproblems, constrained) or "lbfgsb" (box only)
     lbfgs_maxiter: int = 40
+    sqp_maxiter: int = 12
+    sqp_first_maxiter: int = 40               # the first step starts from random velocities: further to go
+    sqp_hessian: str = "gauss-newton"         # or "bfgs" (damped, carried from step to step)
+    sqp_step_tol: float = 1e-4                # stop when the QP step is below this (rad/s, Nm/rad)
+    clearance: bool = True                    # link clearance: the sixth check, and constraints in the SQP
+    clearance_margin_m: float = 1e-3          # check: no link deeper than at the initial grasp + this
+    clearance_qp_margin_m: float = 0.5e-3     # what the SQP's linearised constraints aim at
+    clearance_active_m: float = 0.01          # pairs closer than their bound + this enter the QP
+    clearance_penalty: float = 1e6            # merit / slack weight per metre of violation (f / h1 units)
     fd_step: float = 1e-5                     # central-difference step in x (rad/s, Nm/rad)
     drift_smoothing_m: float = 2e-5           # the drift norm is smoothed below ~20 um (optimiser only)
 
@@ -80,6 +97,17 @@ class OptimiseConfig:
             raise GraspInputError(f"ablation_reference: expected one of {ABLATION_REFERENCES}, "
                                   f"got {self.ablation_reference!r}")
         scalar("ablation_contact_gap_m", self.ablation_contact_gap_m, nonnegative=True)
+        if self.solver not in SOLVERS:
+            raise GraspInputError(f"solver: expected one of {SOLVERS}, got {self.solver!r}")
+        for name in ("clearance_margin_m", "clearance_qp_margin_m", "clearance_active_m"):
+            scalar(name, getattr(self, name), nonnegative=True)
+        if self.clearance_qp_margin_m > self.clearance_margin_m:
+            raise GraspInputError("clearance_qp_margin_m: must not exceed clearance_margin_m (the check's)")
+        if self.sqp_hessian not in ("gauss-newton", "bfgs"):
+            raise GraspInputError(f"sqp_hessian: expected 'gauss-newton' or 'bfgs', got {self.sqp_hessian!r}")
+        for name in ("sqp_maxiter", "sqp_first_maxiter"):
+            if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
+                raise GraspInputError(f"{name}: expected an integer >= 1")
 
     @classmethod
     def ablation(cls, **kw) -> "OptimiseConfig":
@@ -108,6 +136,8 @@ class Step:
     in_contact: np.ndarray        # nc
     lam: np.ndarray               # 3nc stabilisation forces
     tips_in_object_m: np.ndarray  # nc x 3 fingertip positions in the object frame
+    link_depth_m: float = 0.0     # deepest watched link inside the object beyond its initial depth (m)
+    link_overlap_m: float = 0.0   # deepest overlap of two fingers (or finger and palm) beyond the initial
 
 
 @dataclass(eq=False)
@@ -130,7 +160,10 @@ class CdsCmsOptimiser:
     target Kt_d (explicit 3x3 or ('rotate', R) of the initial Kt), external wrench."""
 
     def __init__(self, hand: Hand, contacts: ContactSet, obj, target, config: OptimiseConfig = OptimiseConfig(),
-                 Cs=1e-4, w=None):
+                 Cs=1e-4, w=None, link_geometry=None):
+        """link_geometry: the hand's collision geoms (link_geometry.LinkGeometry) for the link
+        clearance; default: the in-tree MJCF's for the Allegro hand, none for other hands (then
+        there is no clearance check or constraint)."""
         if hand.gamma is None:
             raise GraspInputError("hand: the CDS/CMS optimisation needs a stiffness synergy (gamma)")
         if not contacts.one_per_finger:
@@ -150,6 +183,12 @@ class CdsCmsOptimiser:
         self._y_warm = None
         self._analytic = None
         self._Ks = None
+        if link_geometry is None and config.clearance and hand.name == "allegro_v4_right":
+            link_geometry = allegro_link_geometry()
+        self.link_geometry = link_geometry
+        self._clear: LinkClearance | None = None
+        self._B = None                     # the SQP's quasi-Newton Hessian, carried from step to step
+        self.last_solver = {}
 
     # --- the pipeline of one candidate step -------------------------------------------------------
     def _unpack(self, x, q, phi):
@@ -244,7 +283,60 @@ class CdsCmsOptimiser:
                     s.in_contact, s.forces.lam, self.oP0.copy())
         self.run_state = Run(steps=[step])
         self._x_prev = None
+        self._B = None
+        self._setup_clearance(q0, obj)
         return step
+
+    # --- link clearance ---------------------------------------------------------------------------
+    def _setup_clearance(self, q0, obj):
+        """The pairs watched and their floors: no link deeper in the object, and no two fingers
+        further into each other, than at the initial grasp (an initial gap counts as 0)."""
+        self._clear = None
+        if not (self.cfg.clearance and self.link_geometry is not None and isinstance(obj, (Sphere, Cuboid))):
+            return
+        g = self.link_geometry
+        fingers = [int(f) for f in self.contacts.finger]
+        tips = [i for i in range(g.n) if g.leaf[i] and g.finger[i] in fingers]
+        self._clear = LinkClearance(g, self.hand, fingers, exempt_geoms=tips)
+        fr = forward_kinematics(self.hand, q0)
+        self._floor_obj = np.minimum(self._clear.object_distances(fr, obj).d, 0.0)
+        self._floor_link = np.minimum(self._clear.link_distances(fr).d, 0.0)
+
+    def link_excess(self, q, obj):
+        """(deepest link inside obj beyond its initial depth, deepest finger overlap beyond the
+        initial), in m (<= 0: none), and the names of the worst pairs."""
+        if self._clear is None:
+            return 0.0, 0.0, "", ""
+        fr = forward_kinematics(self.hand, q)
+        poses = self._clear.geom_poses(fr)
+        eo = self._floor_obj - self._clear.object_distances(fr, obj, poses).d
+        el = self._floor_link - self._clear.link_distances(fr, poses).d
+        io = int(eo.argmax())
+        il = int(el.argmax()) if len(el) else 0
+        return (float(eo[io]), float(el[il]) if len(el) else 0.0, self._clear.object_names()[io],
+                self._clear.pair_names()[il] if len(el) else "")
+
+    def _clearance_rows(self, q_new, obj, dt):
+        """Linearised clearance constraints c + C dx >= 0 (x = the optimiser's variables) for the
+        pairs within clearance_active_m of their floor: c = d - floor + qp margin."""
+        cl, cfg = self._clear, self.cfg
+        fr = forward_kinematics(self.hand, q_new)
+        poses = cl.geom_poses(fr)
+        do = cl.object_distances(fr, obj, poses)
+        dl = cl.link_distances(fr, poses)
+        c = np.concatenate([do.d - self._floor_obj, dl.d - self._floor_link]) + cfg.clearance_qp_margin_m
+        viol = float(np.maximum(-c, 0.0).sum())
+        act = c < cfg.clearance_active_m + cfg.clearance_qp_margin_m
+        nj = len(self.joint_idx)
+        dpo_x, wo_x = self._analytic.last_object_motion
+        gq = np.vstack([do.grad_q, dl.grad_q])[act]
+        lin = np.vstack([do.obj_lin, dl.obj_lin])[act]
+        ang = np.vstack([do.obj_ang, dl.obj_ang])[act]
+        C = np.zeros((int(act.sum()), self.nx))
+        C[:, :nj] = gq[:, self.joint_idx]
+        C[:, :-1] += lin @ dpo_x.T + ang @ wo_x.T
+        C[:, :-1] *= dt                         # d(q, phi)/dx = dt
+        return c, c[act], C, viol
 
     def _bounds(self):
         c = self.cfg
@@ -261,18 +353,14 @@ class CdsCmsOptimiser:
         return x0
 
     def _solve_step(self, q, phi):
-        """L-BFGS-B on f / h1 within the velocity bounds, narrowed so that q stays inside the
-        joint limits. Gradient of h1 Ke + h2 drift in closed form (_AnalyticObjective); the 1/PCR
+        """L-BFGS-B on f / h1 within the paper's plain velocity box (the joint limits are the
+        step's check, not a bound). Gradient of h1 Ke + h2 drift in closed form (_AnalyticObjective); the 1/PCR
         term enters the values only (its gradient is ~1e-9 of the total)."""
         cfg = self.cfg
         x0 = self._start()
         lo = np.array([b[0] for b in self._bounds()])
         hi = np.array([b[1] for b in self._bounds()])
         nj = len(self.joint_idx)
-        qj = q[self.joint_idx]
-        lo[:nj] = np.maximum(lo[:nj], (self.hand.lower_rad[self.joint_idx] - qj) / cfg.dt_s)
-        hi[:nj] = np.minimum(hi[:nj], (self.hand.upper_rad[self.joint_idx] - qj) / cfg.dt_s)
-        lo[:nj] = np.minimum(lo[:nj], hi[:nj])
         scale = cfg.h1
 
         if self._analytic is None:
@@ -300,6 +388,118 @@ class CdsCmsOptimiser:
         self.last_solver = {"nit": int(res.nit), "nfev": int(res.nfev), "message": str(res.message)}
         return res.x if res.fun <= fun(x0) else x0
 
+    def _solve_step_sqp(self, q, phi):
+        """Sequential QP on f / h1 (eq. 2), each subproblem solved by osqp:
+        minimise g.p + p.B.p / 2 over the step p in x, with the paper's plain velocity box and
+        alpha in [alpha_min, alpha_max], the joint limits of q + (x + p) dt as hard rows, and the
+        linearised link clearance c + C p + s >= 0 with one elastic slack s >= 0 (weight
+        clearance_penalty; it keeps the subproblem feasible from an infeasible start). B is a
+        Gauss-Newton model Hessian (_AnalyticObjective.gauss_newton) with Levenberg-Marquardt
+        damping, or a damped-BFGS one (Powell) carried from step to step. A step p is taken with
+        backtracking on the merit f + penalty * sum(max(0, -c)). The 1/PCR term (~3e-8 of f / h1
+        with the paper's weights, below every tolerance here) is left out of the iterations; the
+        accepted step's cost includes it."""
+        cfg = self.cfg
+        if self._analytic is None:
+            self._analytic = _AnalyticObjective(self)
+        an = self._analytic
+        nj, nc, nx = len(self.joint_idx), self.contacts.nc, self.nx
+        nv = nj + 3 * nc
+        dt, scale = cfg.dt_s, cfg.h1
+        lo = np.array([b[0] for b in self._bounds()])
+        hi = np.array([b[1] for b in self._bounds()])
+        qj = q[self.joint_idx]
+        # joint limits as rows on x (an inward 1e-9 rad keeps q + x dt inside after rounding)
+        jl_lo = (self.hand.lower_rad[self.joint_idx] + 1e-9 - qj) / dt
+        jl_hi = (self.hand.upper_rad[self.joint_idx] - 1e-9 - qj) / dt
+        mu = cfg.clearance_penalty
+
+        def evaluate(x):
+            qn, pn, a = self._unpack(x, q, phi)
+            val, g = an.value_grad(qn, pn, a)
+            obj = self.obj0.moved(an.last_pose)
+            gx = g / scale
+            gx[:nv] *= dt
+            if self._clear is not None:
+                _, c_act, C, viol = self._clearance_rows(qn, obj, dt)
+            else:
+                c_act, C, viol = np.zeros(0), np.zeros((0, nx)), 0.0
+            return val / scale, gx, c_act, C, viol
+
+        x0 = np.clip(self._start(), lo, hi)
+        x0[:nj] = np.clip(x0[:nj], jl_lo, jl_hi)
+        x = x0.copy()
+        f, g, c, C, viol = evaluate(x)
+        merit0 = merit = f + mu * viol
+        gn = cfg.sqp_hessian == "gauss-newton"
+        H = an.gauss_newton(dt) if gn else None
+        lam = 1e-6                                   # Levenberg-Marquardt damping (x max diag H)
+        B = self._B
+        if B is None:
+            B = np.eye(nx) * max(np.abs(g).max(), 1.0) / (0.5 * cfg.qdot_max_rad_s)
+        nfev, nit, message = 1, 0, "iteration limit"
+        maxiter = cfg.sqp_first_maxiter if self._x_prev is None else cfg.sqp_maxiter
+        for nit in range(1, maxiter + 1):
+            if gn:
+                B = H + np.eye(nx) * (lam * float(np.diag(H).max()) + 1e-9)
+            m = len(c)
+            # variables [p (nx), s (1)]; rows: box+alpha, joint limits, clearance, s >= 0
+            P = np.zeros((nx + 1, nx + 1))
+            P[:nx, :nx] = B
+            P[nx, nx] = 1e-6
+            qv = np.concatenate([g, [mu * 1e-3]])          # slack in mm: well scaled for osqp
+            A = np.zeros((nx + nj + m + 1, nx + 1))
+            A[:nx, :nx] = np.eye(nx)
+            A[nx:nx + nj, :nj] = np.eye(nj)
+            A[nx + nj:nx + nj + m, :nx] = 1e3 * C          # clearance rows in mm (osqp's scaling)
+            A[nx + nj:nx + nj + m, nx] = 1.0
+            A[-1, nx] = 1.0
+            l = np.concatenate([lo - x, jl_lo - x[:nj], -1e3 * c, [0.0]])
+            u = np.concatenate([hi - x, jl_hi - x[:nj], np.full(m, np.inf), [np.inf]])
+            res = _solve_qp(P, qv, A, l, u)
+            if res.info.status_val not in (1, 2):            # solved, solved inaccurate
+                message = f"osqp: {res.info.status}"
+                break
+            p = res.x[:nx]
+            if np.abs(p).max() < cfg.sqp_step_tol:
+                message = "step below tolerance"
+                break
+            pred = float(g @ p + 0.5 * p @ B @ p)
+            t, accepted = 1.0, False
+            for _ in range(3):
+                xn = np.clip(x + t * p, lo, hi)
+                xn[:nj] = np.clip(xn[:nj], jl_lo, jl_hi)
+                fn, gn_, cn, Cn, violn = evaluate(xn)
+                nfev += 1
+                meritn = fn + mu * violn
+                if meritn <= merit + 1e-4 * t * min(pred, 0.0):
+                    accepted = True
+                    break
+                t *= 0.5
+            if not accepted:
+                if gn and lam < 1e2:
+                    lam *= 30.0                            # a shorter, steeper step next
+                    continue
+                message = "no descent along the QP step"
+                break
+            if gn:
+                H = an.gauss_newton(dt)                    # at xn, the last point evaluated
+                lam = max(lam / 10.0, 1e-6) if t == 1.0 else lam
+            else:
+                # damped BFGS (Powell) on the objective gradient
+                sv, yv = xn - x, gn_ - g
+                Bs = B @ sv
+                sBs, sy = float(sv @ Bs), float(sv @ yv)
+                if sBs > 1e-16:
+                    theta = 1.0 if sy >= 0.2 * sBs else 0.8 * sBs / (sBs - sy)
+                    r = theta * yv + (1 - theta) * Bs
+                    B = B - np.outer(Bs, Bs) / sBs + np.outer(r, r) / float(sv @ r)
+            x, f, g, c, C, viol, merit = xn, fn, gn_, cn, Cn, violn, meritn
+        if not gn:
+            self._B = B
+        self.last_solver = {"nit": nit, "nfev": nfev, "message": message}
+        return x if merit <= merit0 else x0
+
     def next(self) -> Step | None:
         """Optimise, stabilise and check one step; None when the run stops (see stop_reason).
         A numerical failure inside a step (a singular grasp, a solver that does not converge)
@@ -325,7 +525,7 @@ class CdsCmsOptimiser:
         if prev.iteration >= cfg.iterations:
             run.stop_reason = f"iteration limit ({cfg.iterations})"
             return None
-        x = self._solve_step(prev.q, prev.phi)
+        x = self._solve_step_sqp(prev.q, prev.phi) if cfg.solver == "sqp" else self._solve_step(prev.q, prev.phi)
         q, phi, alpha = self._unpack(x, prev.q, prev.phi)
         f, err, drift, pcr, st, obj, To, oP = self._objective_parts(q, phi, alpha)
         alpha_cmd = alpha if cfg.allow_lower_alpha else max(alpha, cfg.alpha0)
@@ -334,39 +534,46 @@ class CdsCmsOptimiser:
             st_cmd = st if alpha_cmd == alpha else self.model.evaluate(q, kq_cmd, obj)
             s: Stabilisation = stabilise(self.model, q, kq_cmd, obj, self.w, cfg.stab_params, state=st_cmd,
                                          margin=cfg.stability_margin)
-            q_r, in_contact, stable, lam = s.q_r, s.in_contact, s.stable, s.forces.lam
+            # the reference sent is clamped to the joint range (the hand's stops) first; contact
+            # and stability are checked on that reference, not on the unclamped one
+            cmd = commanded_reference(self.model, s, obj, cfg.stab_params.mu, cfg.stability_margin)
+            q_r, in_contact, stable, lam = cmd.q_r, cmd.in_contact, cmd.stable, cmd.lam
         else:
-            # ablation: no new stabilisation (module docstring)
+            # ablation: no new stabilisation (module docstring); the commanded pose, clamped to
+            # the joint range, must still reach the estimated object
             q_r = q if cfg.ablation_reference == "optimised" else q + self._dq0
-            from .objects import penetration_depth
-            from .kinematics import contact_points, forward_kinematics
+            q_r = np.clip(q_r, self.hand.lower_rad, self.hand.upper_rad)
             c_r = contact_points(forward_kinematics(self.hand, q_r), self.contacts)
             radii = np.array([self.hand.fingers[i].tip_radius_m for i in self.contacts.finger])
             in_contact = penetration_depth(obj, c_r, radii) > -cfg.ablation_contact_gap_m
             stable = np.ones(self.contacts.nc, dtype=bool)     # not re-checked without stabilisation
             lam = prev.lam
-        # the commanded reference is clamped to the joint range (the hand's stops); the check
-        # is on the new joint positions themselves (paper III-B)
-        q_r = np.clip(q_r, self.hand.lower_rad, self.hand.upper_rad)
         step_drift = np.linalg.norm(oP - prev.tips_in_object_m, axis=1)
         checks = {
-            "joint limits": bool(self.hand.within_limits(q).all()),
+            "joint limits": bool(self.hand.within_limits(q).all()),      # the planned pose itself
             "moved": bool(np.degrees(np.abs(q - prev.q).max()) > cfg.min_joint_move_deg),
             "fingertip drift": bool(step_drift.max() <= cfg.max_step_drift_m and drift.max() <= cfg.max_total_drift_m),
             "contact": bool(np.all(in_contact)),
             "stability": bool(np.all(stable)),
         }
+        depth, overlap, worst_link, worst_pair = self.link_excess(q, obj)
+        if self._clear is not None:
+            checks["link clearance"] = bool(depth <= cfg.clearance_margin_m and overlap <= cfg.clearance_margin_m)
         failed = [k for k, v in checks.items() if not v]
         if failed:
             run.stop_reason = f"check failed at iteration {prev.iteration + 1}: {', '.join(failed)}"
+            beyond = np.nonzero(~self.hand.within_limits(q))[0]
             run.rejected = {"iteration": prev.iteration + 1, "failed": failed,
                             "step_drift_mm": (step_drift * 1e3).tolist(), "total_drift_mm": (drift * 1e3).tolist(),
-                            "theta1_deg": err.theta1_deg}
+                            "theta1_deg": err.theta1_deg,
+                            "beyond_limits": {self.hand.joint_names[j]: float(q[j]) for j in beyond},
+                            "link_depth_mm": depth * 1e3, "deepest_link": worst_link,
+                            "finger_overlap_mm": overlap * 1e3, "overlapping": worst_pair}
             return None
         self._x_prev = x
         step = Step(prev.iteration + 1, q, q_r, phi, alpha, alpha_cmd, To, st.K[:3, :3].copy(), err.theta1_deg,
                     err.theta2_deg, err.beta, err.Ke, pcr if cfg.pcr_term else self._pcr(st).pcr, f, drift,
-                    stable, in_contact, lam, oP)
+                    stable, in_contact, lam, oP, max(depth, 0.0), max(overlap, 0.0))
         run.steps.append(step)
         return step
 
@@ -380,6 +587,21 @@ class CdsCmsOptimiser:
             if s is None:
                 break
         return self.run_state
+
+
+def _solve_qp(P, q, A, l, u):
+    """osqp on a small dense QP: a coarse ADMM solve whose active set the polishing step then
+    solves exactly (the QP is ill-conditioned for ADMM alone: thousands of iterations to 1e-6);
+    if polishing fails, a tight solve."""
+    Pc, Ac = sp.csc_matrix(np.triu(P)), sp.csc_matrix(A)
+    solver = osqp.OSQP()
+    solver.setup(Pc, q, Ac, l, u, verbose=False, eps_abs=1e-2, eps_rel=1e-2, polishing=True, max_iter=4000)
+    res = solver.solve(raise_error=False)
+    if res.info.status_polish != 1:
+        solver = osqp.OSQP()
+        solver.setup(Pc, q, Ac, l, u, verbose=False, eps_abs=1e-7, eps_rel=1e-7, polishing=True, max_iter=50000)
+        res = solver.solve(raise_error=False)
+    return res
 
 
 def tf_rotate(Kt0, R):
@@ -521,7 +743,45 @@ class _AnalyticObjective:
         To = np.eye(4)
         To[:3, :3], To[:3, 3] = Ro, po
         self.last_pose = To
+        # the object estimate's motion per optimiser variable (joints of the contacting fingers,
+        # then phi): centre velocity and angular velocity, both in the palm frame (w_o above is
+        # in the object frame)
+        dpo_x = np.zeros((nj + 3 * nc, 3))
+        wo_x = np.zeros((nj + 3 * nc, 3))
+        w_world = w_o @ Ro.T
+        np.add.at(dpo_x, flat_var[ok], dpo[:nc * L][ok])
+        np.add.at(wo_x, flat_var[ok], w_world[:nc * L][ok])
+        dpo_x[nj:], wo_x[nj:] = dpo[nc * L:], w_world[nc * L:]
+        self.last_object_motion = (dpo_x, wo_x)
+        # Gauss-Newton pieces (for the SQP): the gradients of theta1, theta2, beta and the
+        # Jacobians of the drift vectors d_i, in the layout of grad (q and phi values, alpha)
+        nvx = nj + 3 * nc + 1
+        gk = np.zeros((3, nvx))
+        for k, dv in enumerate((dtheta[0], dtheta[1], dbeta)):
+            np.add.at(gk[k], flat_var[ok], dv[:-1][ok])
+            gk[k, -1] = dv[-1]
+        Jd = np.zeros((nvx, nc, 3))
+        np.add.at(Jd, flat_var[ok], dloc[:nc * L][ok])
+        Jd[nj:nj + 3 * nc] = dloc[nc * L:]
+        self.last_gn = (np.array([th1, th2, abs(tgt.ratio - ratio)]), gk, d, nd, Jd.transpose(1, 2, 0))
         return val, grad
+
+    def gauss_newton(self, dt: float, theta_floor: float = 1e-3) -> np.ndarray:
+        """A positive semi-definite model Hessian of (h1 Ke + h2 drift) / h1 in the optimiser's
+        variables x (q and phi move by x dt), at the last value_grad point:
+        - each error term t >= 0 of Ke (theta1, theta2, beta, weights 1, 0.5, 0.01) as the square
+          of sqrt(t): w grad t grad t^T / (2 t) (t floored at theta_floor);
+        - each drift term s(d_i) = sqrt(|d_i|^2 + e^2) - e through the linearised d_i:
+          J_i^T (I - d_i d_i^T / r_i^2) / r_i J_i, r_i = sqrt(|d_i|^2 + e^2)."""
+        cfg = self.opt.cfg
+        t, gk, d, nd, Jd = self.last_gn
+        w = np.array([1.0, 0.5, 0.01])
+        H = (gk.T * (w / (2.0 * np.maximum(t, theta_floor)))) @ gk
+        Hs = (np.eye(3)[None] - d[:, :, None] * d[:, None, :] / (nd ** 2)[:, None, None]) / nd[:, None, None]
+        H += (cfg.h2 / cfg.h1) * np.einsum("iax,iab,iby->xy", Jd, Hs, Jd)
+        sc = np.ones(len(H))
+        sc[:-1] = dt
+        return H * np.outer(sc, sc)
 
 
 def _rpy_mats(phi):

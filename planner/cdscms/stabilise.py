@@ -177,3 +177,36 @@ def check_object(obj):
     if not hasattr(obj, "center") or not hasattr(obj, "inward_normals"):
         raise GraspInputError("object: expected a Sphere, Cuboid or CenterOnly")
     return obj
+
+
+@dataclass(frozen=True, eq=False)
+class CommandedReference:
+    """The contact and stability checks on the reference actually sent (q_r clamped to the joint
+    range): the squeeze the impedance law then applies is lambda = Kc J (q_r - q), the fingertip
+    displacement that reference commands (= lambda_opt when nothing was clamped)."""
+    q_r: np.ndarray
+    clamped: np.ndarray          # nq bool: joints whose reference was moved to a joint stop
+    penetration_m: np.ndarray    # nc fingertip-sphere overlap with the object at q_r
+    in_contact: np.ndarray
+    lam: np.ndarray              # 3nc commanded squeeze
+    stable: np.ndarray
+
+
+def commanded_reference(model: GraspModel, s: Stabilisation, obj, mu: float,
+                        margin: float = STABILITY_MARGIN) -> CommandedReference:
+    """Clamp s.q_r to the hand's joint range, then check contact and stability at what is sent."""
+    hand = model.hand
+    q_r = np.clip(s.q_r, hand.lower_rad, hand.upper_rad)
+    clamped = q_r != s.q_r
+    if not clamped.any():
+        return CommandedReference(q_r, clamped, s.penetration_m, s.in_contact, s.forces.lam, s.stable)
+    st = s.state
+    c_r = contact_points(forward_kinematics(hand, q_r), model.contacts)
+    radii = np.array([hand.fingers[f].tip_radius_m for f in model.contacts.finger])
+    pen = penetration_depth(obj, c_r, radii) if _has_surface(obj) else \
+        np.einsum("ij,ij->i", (c_r - st.points), st.normals)
+    # lambda = Kc dx with dx = J dq: a solve with Kc^-1 = Cs + J Kq^-1 J^T
+    Cc = model.Cs + (st.J / st.kq) @ st.J.T
+    lam = np.linalg.solve(Cc, st.J @ (q_r - st.q))
+    stable = stable_contacts(lam, st.normals, mu, margin)
+    return CommandedReference(q_r, clamped, pen, pen > 0, lam, stable)

@@ -1,4 +1,6 @@
 """Stabilisation (method.md 5.3-5.4) and the virtual-object tracking (5.5)."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -7,8 +9,9 @@ from cdscms.allegro import allegro_v4_right
 from cdscms.contacts import fingertip_contacts
 from cdscms.examples import APPLE_EXTENDED_CENTER_M, APPLE_EXTENDED_Q, APPLE_MASS_KG, APPLE_RADIUS_M
 from cdscms.forces import STABILISATION_PARAMS
-from cdscms.objects import Sphere, gravity_wrench
-from cdscms.stabilise import VirtualObject, stabilise
+from cdscms.objects import Sphere, gravity_wrench, penetration_depth
+from cdscms.kinematics import contact_points, forward_kinematics
+from cdscms.stabilise import VirtualObject, commanded_reference, stabilise
 from cdscms.state import GraspModel
 from cdscms.testing import random_rotation
 
@@ -62,3 +65,34 @@ def test_virtual_object_reproduces_and_follows(apple):
     # spherical-joint angles change the per-finger estimates
     phi = vo.phi0 + 0.05
     assert vo.spread_m(Tt, phi) > 1e-4
+
+
+def test_commanded_reference_unclamped_is_the_stabilisation(apple):
+    h, m, obj = apple
+    s = stabilise(m, APPLE_EXTENDED_Q, h.kq(4.0), obj, gravity_wrench(APPLE_MASS_KG))
+    cmd = commanded_reference(m, s, obj, STABILISATION_PARAMS.mu)
+    assert not cmd.clamped.any()
+    np.testing.assert_array_equal(cmd.q_r, s.q_r)
+    np.testing.assert_array_equal(cmd.lam, s.forces.lam)
+    np.testing.assert_array_equal(cmd.in_contact, s.in_contact)
+
+
+def test_commanded_reference_checks_the_clamped_reference(apple):
+    """A reference beyond a stop is clamped, and contact and squeeze are those of the clamped one:
+    here the thumb's reference is pulled back to its joint range away from the apple."""
+    h, m, obj = apple
+    s = stabilise(m, APPLE_EXTENDED_Q, h.kq(4.0), obj, gravity_wrench(APPLE_MASS_KG))
+    # pretend the stabilisation asked for the thumb's distal joints beyond their lower stops:
+    # the clamped reference opens the thumb and loses its squeeze
+    q_r = s.q_r.copy()
+    q_r[13:16] = h.lower_rad[13:16] - 0.3
+    s_bad = dataclasses.replace(s, q_r=q_r)
+    cmd = commanded_reference(m, s_bad, obj, STABILISATION_PARAMS.mu)
+    assert cmd.clamped[13:16].all() and h.within_limits(cmd.q_r).all()
+    fr = forward_kinematics(h, cmd.q_r)
+    c = contact_points(fr, m.contacts)
+    np.testing.assert_allclose(cmd.penetration_m, penetration_depth(obj, c, 0.012))
+    thumb = list(m.contacts.finger).index(3)
+    assert not cmd.in_contact[thumb]
+    st = s.state
+    np.testing.assert_allclose(st.J @ (cmd.q_r - st.q), (m.Cs + (st.J / st.kq) @ st.J.T) @ cmd.lam, atol=1e-12)
