@@ -2,20 +2,25 @@
 fingers, with their derivatives (vectorised over all geom pairs).
 
 Each geom and the object is a convex body with a signed distance function (box, capsule,
-sphere) and a set of sample points swept by a radius (sphere: its centre and radius; capsule:
-points along its segment and its radius; box: its corners and points along its edges, radius 0).
-The distance of a pair is the smaller of (samples of A in the distance function of B) and the
-reverse. For a sphere against anything this is exact; for boxes it is exact when a vertex or
-edge point is the deepest point, and otherwise it under-estimates a penetration by at most the
-sampling gap (edges sampled every <= 5 mm). It is an under-estimate of the separation of two
-convex bodies in no case worse than that gap.
+sphere) and a set of segments swept by a radius: a box its 12 edges (radius 0), a capsule its
+axis, a sphere its centre (a segment of length 0). The distance of a pair is the smaller of
+(the minimum of B's distance function along A's segments, less A's radius) and the reverse. The
+distance function of a convex body is convex along a segment, and its minimum there is found
+exactly among closed-form candidates (for a box: the ends, where a coordinate crosses a face
+plane or zero, where two face distances are equal, and the stationary points of each smooth
+piece; for a capsule or sphere core: the segment-segment closest points). So a separation is
+exact, and so is a penetration of a sphere or capsule (the depth of its deepest core point).
+Two overlapping boxes (a link and a cuboid object, or two links) take the minimum translation
+depth of the separating-axis test instead (15 axes), which is what MuJoCo reports for them.
 
-Derivatives: the witness (sample point p, unit gradient n of the other body's distance function
-there) gives d' = n . (v_A(p) - v_B(p)), the motion of p on its own body relative to the other;
+Derivatives: the witness (point p on A's segment, unit gradient n of B's distance function
+there; for separating axes the support vertex, or the closest points of the two supporting
+edges) gives d' = n . (v_A(p_A) - v_B(p_B)), the motion of the witness on each body;
 link points move with their finger's joints (z_j x (p - o_j)), the object's with its estimate's
 velocity (linear v_o, angular w_o): d' = grad_q . qdot + obj_lin . v_o + obj_ang . w_o."""
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,44 +29,87 @@ from .kinematics import Frames, _cross
 from .link_geometry import BOX, CAPSULE, PALM, SPHERE, LinkGeometry
 from .objects import Cuboid, Sphere
 
-EDGE_SPACING_M = 0.005
-EDGE_POINTS_MAX = 9   # per edge (long edges, e.g. the palm's 113 mm: every 14 mm)
-CAPSULE_SAMPLES = 5
-NEAR_M = 0.02       # pairs whose bounding spheres are further apart than this: bound only, no witness
+NEAR_M = 0.015      # pairs further apart than this by a cheap lower bound: the bound only, no witness
 
 
-def _box_samples(h, spacing=EDGE_SPACING_M):
-    """Corners and points along the 12 edges of a box of half-extents h (local frame)."""
-    pts = []
+def _box_edges(h):
+    """The 12 edges of a box of half-extents h (local frame), E x 2 x 3."""
+    out = []
     for ax in range(3):
-        n = min(max(2, int(np.ceil(2 * h[ax] / spacing)) + 1), EDGE_POINTS_MAX)
-        t = np.linspace(-h[ax], h[ax], n)
         o1, o2 = [a for a in range(3) if a != ax]
         for s1 in (-1, 1):
             for s2 in (-1, 1):
-                p = np.zeros((n, 3))
-                p[:, ax], p[:, o1], p[:, o2] = t, s1 * h[o1], s2 * h[o2]
-                pts.append(p)
-    return np.unique(np.round(np.concatenate(pts), 12), axis=0)
+                e = np.zeros((2, 3))
+                e[:, ax] = (-h[ax], h[ax])
+                e[:, o1], e[:, o2] = s1 * h[o1], s2 * h[o2]
+                out.append(e)
+    return np.array(out)
 
 
-def _local_samples(kind, size):
-    if kind == SPHERE:
-        return np.zeros((1, 3)), size[0]
+def _local_segments(kind, size):
+    """Segments (12 x 2 x 3, padded by repetition) and radius of a body."""
+    if kind == BOX:
+        return _box_edges(size), 0.0
+    seg = np.zeros((2, 3))
     if kind == CAPSULE:
-        p = np.zeros((CAPSULE_SAMPLES, 3))
-        p[:, 2] = np.linspace(-size[1], size[1], CAPSULE_SAMPLES)
-        return p, size[0]
-    return _box_samples(size), 0.0
+        seg[:, 2] = (-size[1], size[1])
+    return np.repeat(seg[None], 12, axis=0), size[0]
 
 
-def _padded(sets):
-    """Pad point sets to one length by repeating their first point (the min is unchanged)."""
-    S = max(len(p) for p in sets)
-    out = np.empty((len(sets), S, 3))
-    for i, p in enumerate(sets):
-        out[i, :len(p)], out[i, len(p):] = p, p[0]
-    return out
+# candidate parameters of the minimum of a box's distance function along a segment
+_PAIRS = [(i, j, si, sj) for i, j in ((0, 1), (0, 2), (1, 2)) for si in (-1, 1) for sj in (-1, 1)]
+
+
+def _subset_signs():
+    """Rows (26 x 3): for every non-empty set of axes outside the box, and every side of each,
+    the sign of that axis (0 = not outside)."""
+    rows = []
+    for S in ((0,), (1,), (2,), (0, 1), (0, 2), (1, 2), (0, 1, 2)):
+        for signs in itertools.product((-1.0, 1.0), repeat=len(S)):
+            r = [0.0, 0.0, 0.0]
+            for k, sg in zip(S, signs):
+                r[k] = sg
+            rows.append(r)
+    return np.array(rows)
+
+
+_SUBSETS = _subset_signs()
+
+
+def _div(n, d):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = n / d
+    return np.where(np.isfinite(t), t, 0.0)
+
+
+def _box_candidates(a, u, h):
+    """t in [0, 1] (.. x K) among which the minimum over t of the box distance at a + t u lies."""
+    c = [np.zeros(a.shape[:-1] + (1,)), np.ones(a.shape[:-1] + (1,))]
+    c.append(_div(h - a, u))
+    c.append(_div(-h - a, u))
+    c.append(_div(-a, u))
+    c.append(np.stack([_div(h[..., i] - h[..., j] - si * a[..., i] + sj * a[..., j], si * u[..., i] - sj * u[..., j])
+                       for i, j, si, sj in _PAIRS], axis=-1))
+    # outside, with the axes of M outside on M's sides: d^2 = sum (M_i L_i - h_i)^2 is
+    # stationary at t = sum (M_i h_i - M_i^2 a_i) u_i / sum M_i^2 u_i^2
+    M, M2 = _SUBSETS, _SUBSETS ** 2
+    c.append(_div((h * u) @ M.T - (a * u) @ M2.T, (u * u) @ M2.T))
+    return np.clip(np.concatenate(c, axis=-1), 0.0, 1.0)
+
+
+def _core_candidates(a, u, hl):
+    """t candidates for the distance from a + t u to the segment (0, 0, +-hl) (capsule core; hl = 0
+    for a sphere): ends, the projections of the core's ends, the xy-stationary point, the
+    points where the z coordinate reaches +-hl."""
+    uu = (u * u).sum(axis=-1)
+    c = [np.zeros_like(uu), np.ones_like(uu)]
+    for z in (-hl, hl):
+        e = np.zeros(a.shape)
+        e[..., 2] = z
+        c.append(_div(((e - a) * u).sum(axis=-1), uu))
+        c.append(_div(z - a[..., 2], u[..., 2]))
+    c.append(_div(-(a[..., 0] * u[..., 0] + a[..., 1] * u[..., 1]), u[..., 0] ** 2 + u[..., 1] ** 2))
+    return np.clip(np.stack(c, axis=-1), 0.0, 1.0)
 
 
 def _bounding_radius(kind, size):
@@ -69,33 +117,104 @@ def _bounding_radius(kind, size):
                     np.where(kind == CAPSULE, size[..., 0] + size[..., 1], size[..., 0]))
 
 
-def sdf(kind, size, R, p, points):
-    """Signed distance and unit world gradient of P bodies at their P x S points (world).
-    kind, size (P x 3), R (P x 3 x 3), p (P x 3): the bodies' type and pose."""
-    L = (points - p[:, None, :]) @ R                               # body-local
+def _sdf_local(kind, size, L):
+    """Signed distance and unit local gradient of P bodies (kind P, size P x 3) at their local
+    points L (P x N x 3)."""
     if (kind == BOX).all():
-        d, g = _box_sdf(L, size[:, None, :])
-        return d, g @ R.transpose(0, 2, 1)
+        return _box_sdf(L, size[:, None, :])
     d = np.empty(L.shape[:2])
     g = np.empty(L.shape)
-    # sphere
-    m = kind == SPHERE
-    if m.any():
-        n = np.linalg.norm(L[m], axis=2)
-        d[m] = n - size[m, 0][:, None]
-        g[m] = L[m] / np.maximum(n, 1e-12)[..., None]
-    m = kind == CAPSULE
-    if m.any():
-        hl = size[m, 1][:, None]
-        v = L[m].copy()
-        v[..., 2] -= np.clip(v[..., 2], -hl, hl)
-        n = np.linalg.norm(v, axis=2)
-        d[m] = n - size[m, 0][:, None]
-        g[m] = v / np.maximum(n, 1e-12)[..., None]
     m = kind == BOX
     if m.any():
         d[m], g[m] = _box_sdf(L[m], size[m][:, None, :])
-    return d, g @ R.transpose(0, 2, 1)
+    m = ~m
+    if m.any():
+        hl = size[m, 1][:, None]                  # 0 for a sphere
+        v = L[m].copy()
+        v[..., 2] -= np.clip(v[..., 2], -hl, hl)
+        n = np.sqrt((v * v).sum(axis=-1))
+        d[m] = n - size[m, 0][:, None]
+        g[m] = v / np.maximum(n, 1e-12)[..., None]
+    return d, g
+
+
+def segment_distance(seg_w, radius, kind, size, R, p):
+    """Minimum over P sets of world segments (P x E x 2 x 3, swept by radius P) of the signed
+    distance of P bodies (kind, size, pose R, p): value (P), witness point on the segments
+    (P x 3, world) and the body's unit gradient there (P x 3, world)."""
+    a = (seg_w[:, :, 0] - p[:, None, :]) @ R
+    u = (seg_w[:, :, 1] - seg_w[:, :, 0]) @ R
+    P, E = a.shape[:2]
+    # only segments that can hold the minimum: the distance function is 1-Lipschitz, so along a
+    # segment it is >= its least value at the ends and middle less a quarter of the length
+    f3 = _sdf_local(kind, size, (a[:, :, None, :] + np.array([0.0, 0.5, 1.0])[:, None] * u[:, :, None, :])
+                    .reshape(P, -1, 3))[0].reshape(P, E, 3)
+    lb = f3.min(axis=2) - 0.25 * np.sqrt((u * u).sum(axis=2))
+    keep = lb <= f3.min(axis=(1, 2))[:, None]
+    k = int(keep.sum(axis=1).max())
+    if k < E:
+        order = np.argsort(lb, axis=1)[:, :k]
+        a, u = np.take_along_axis(a, order[..., None], axis=1), np.take_along_axis(u, order[..., None], axis=1)
+    box = kind == BOX
+    hb = np.broadcast_to(size[:, None, :], a.shape)
+    tb = _box_candidates(a, u, hb)
+    tc = _core_candidates(a, u, np.broadcast_to(size[:, None, 1], a.shape[:2]))
+    tc = np.concatenate([tc, np.zeros(tc.shape[:-1] + (tb.shape[-1] - tc.shape[-1],))], axis=-1)
+    t = np.where(box[:, None, None], tb, tc)                       # P x E x K
+    L = a[:, :, None, :] + t[..., None] * u[:, :, None, :]
+    d, g = _sdf_local(kind, size, L.reshape(P, -1, 3))
+    i = d.argmin(axis=1)
+    r = np.arange(P)
+    Lb, gb = L.reshape(P, -1, 3)[r, i], g[r, i]
+    return d[r, i] - radius, p + np.einsum("pab,pb->pa", R, Lb), np.einsum("pab,pb->pa", R, gb)
+
+
+def box_box_penetration(RA, cA, hA, RB, cB, hB):
+    """Separating-axis test of P box pairs (rotations P x 3 x 3, centres, half-extents P x 3): the
+    minimum translation depth (> 0 = overlap; MuJoCo's box-box contact depth) over the 15 axes,
+    the unit axis from B towards A, and the witness points on the body that carries them (A for
+    a face of B or an edge pair, B for a face of A): p_own on the moving side, p_other where the
+    other body is, so that depth' = -n . (v_own(p_own) - v_other(p_other)); own_is_A per pair."""
+    P = len(cA)
+    ax = np.concatenate([RA.transpose(0, 2, 1), RB.transpose(0, 2, 1),
+                         _cross(RA.transpose(0, 2, 1)[:, :, None, :], RB.transpose(0, 2, 1)[:, None, :, :]).reshape(P, 9, 3)],
+                        axis=1)                                             # P x 15 x 3
+    nrm = np.sqrt((ax * ax).sum(axis=2))
+    ok = nrm > 1e-9
+    ax = ax / np.where(ok, nrm, 1.0)[..., None]
+    projA = np.abs(np.einsum("pka,pai->pki", ax, RA))                      # |n . RA_i|
+    projB = np.abs(np.einsum("pka,pai->pki", ax, RB))
+    sep = np.einsum("pka,pa->pk", ax, cA - cB)
+    overlap = (projA * hA[:, None, :]).sum(axis=2) + (projB * hB[:, None, :]).sum(axis=2) - np.abs(sep)
+    overlap = np.where(ok, overlap, np.inf)
+    k = overlap.argmin(axis=1)
+    r = np.arange(P)
+    depth = overlap[r, k]
+    n = ax[r, k] * np.where(sep[r, k] >= 0, 1.0, -1.0)[:, None]             # from B to A
+    sA = np.where(np.einsum("pa,pai->pi", n, RA) >= 0, 1.0, -1.0)           # A's support along -n: -sA
+    sB = np.where(np.einsum("pa,pai->pi", n, RB) >= 0, 1.0, -1.0)           # B's support along +n: +sB
+    vA = cA - np.einsum("pai,pi->pa", RA, sA * hA)                          # vertex of A deepest into B
+    vB = cB + np.einsum("pai,pi->pa", RB, sB * hB)
+    p_own, p_other = vA.copy(), vA.copy()
+    own_is_A = np.ones(P, dtype=bool)
+    faceA = k < 3
+    p_own[faceA], p_other[faceA], own_is_A[faceA] = vB[faceA], vB[faceA], False
+    edge = np.nonzero(k >= 6)[0]
+    if len(edge):
+        i, j = (k[edge] - 6) // 3, (k[edge] - 6) % 3
+        uA, uB = RA[edge, :, i], RB[edge, :, j]
+        # the supporting edges: through the support vertices, free along their own axis
+        eA = vA[edge] + uA * (sA[edge, i] * hA[edge, i])[:, None]
+        eB = vB[edge] - uB * (sB[edge, j] * hB[edge, j])[:, None]
+        w0 = eA - eB
+        b = (uA * uB).sum(axis=1)
+        dd, ee = (uA * w0).sum(axis=1), (uB * w0).sum(axis=1)
+        den = np.maximum(1.0 - b * b, 1e-12)
+        tA = np.clip((b * ee - dd) / den, -hA[edge, i], hA[edge, i])
+        tB = np.clip((ee - b * dd) / den, -hB[edge, j], hB[edge, j])
+        p_own[edge], p_other[edge] = eA + uA * tA[:, None], eB + uB * tB[:, None]
+    n_own = np.where(own_is_A[:, None], n, -n)
+    return depth, n_own, p_own, p_other, own_is_A
 
 
 def _box_sdf(L, h):
@@ -129,9 +248,8 @@ class LinkClearance:
     def __init__(self, geom: LinkGeometry, hand, moving_fingers, exempt_geoms=()):
         self.geom, self.hand = geom, hand
         G = geom.n
-        samples, radii = zip(*(_local_samples(k, s) for k, s in zip(geom.kind, geom.size)))
-        self._samples = _padded(samples)           # G x S x 3 local
-        self._count = np.array([len(p) for p in samples])
+        segs, radii = zip(*(_local_segments(k, s) for k, s in zip(geom.kind, geom.size)))
+        self._segments = np.array(segs)            # G x 12 x 2 x 3 local
         self._radius = np.array(radii)
         self._bound = _bounding_radius(geom.kind, geom.size)
         moving = np.isin(geom.finger, list(moving_fingers))
@@ -167,14 +285,28 @@ class LinkClearance:
         return R, p
 
     def _object_body(self, obj):
+        """kind, size, rotation, centre, local segments, radius of the object."""
         if isinstance(obj, Sphere):
-            return SPHERE, np.array([obj.radius_m, 0, 0]), np.eye(3), obj.center, np.zeros((1, 3)), obj.radius_m
+            return (SPHERE, np.array([obj.radius_m, 0.0, 0.0]), np.eye(3), obj.center,
+                    _local_segments(SPHERE, np.array([obj.radius_m, 0.0, 0.0]))[0], obj.radius_m)
         if isinstance(obj, Cuboid):
             key = tuple(obj.half_extents_m)
             if self._obj_cache is None or self._obj_cache[0] != key:
-                self._obj_cache = (key, _box_samples(obj.half_extents_m))
+                self._obj_cache = (key, _box_edges(obj.half_extents_m))
             return BOX, obj.half_extents_m, obj.pose[:3, :3], obj.pose[:3, 3], self._obj_cache[1], 0.0
         raise TypeError("link clearance: the object needs a surface (sphere or cuboid)")
+
+    def _world_segments(self, g, R, p):
+        return np.einsum("gab,gesb->gesa", R[g], self._segments[g]) + p[g][:, None, None, :]
+
+    @staticmethod
+    def _lower_bound(ka, sa, Ra, pa, ba, kb, sb, Rb, pb, bb):
+        """A lower bound of the distance of bodies A and B (P pairs): each one's distance function
+        at the other's centre less the other's bounding radius (distance functions are
+        1-Lipschitz), the larger of the two."""
+        da = _sdf_local(ka, sa, ((pb - pa)[:, None, :] @ Ra))[0][:, 0] - bb
+        db = _sdf_local(kb, sb, ((pa - pb)[:, None, :] @ Rb))[0][:, 0] - ba
+        return np.maximum(da, db)
 
     def _point_grad_q(self, fr: Frames, g, pts):
         """P x 3 x nq velocity Jacobian of world points rigidly on geoms g (palm: 0)."""
@@ -198,37 +330,44 @@ class LinkClearance:
         gall = self.object_geoms
         ok, osz, oR, op, osamp, orad = self._object_body(obj)
         Pall = len(gall)
-        bound = np.linalg.norm(p[gall] - op, axis=1) - self._bound[gall] - _bounding_radius(ok, osz)
+        bound = self._lower_bound(self.geom.kind[gall], self.geom.size[gall], R[gall], p[gall], self._bound[gall],
+                                  np.full(len(gall), ok), np.tile(osz, (len(gall), 1)), np.tile(oR, (len(gall), 1, 1)),
+                                  np.tile(op, (len(gall), 1)), np.full(len(gall), _bounding_radius(ok, osz)))
         out = Distances(bound.copy(), np.zeros((Pall, self.nq)), np.zeros((Pall, 3)), np.zeros((Pall, 3)))
         near = np.nonzero(bound < NEAR_M)[0]
         if len(near) == 0:
             return out
         g = gall[near]
         P = len(g)
-        S = int(self._count[g].max())
-        # A = link samples in the object's distance function
-        pts_a = self._samples[g, :S] @ R[g].transpose(0, 2, 1) + p[g][:, None, :]
-        da, na = sdf(np.full(P, ok), np.tile(osz, (P, 1)), np.tile(oR, (P, 1, 1)), np.tile(op, (P, 1)), pts_a)
-        da -= self._radius[g][:, None]
-        # B = object samples in each link's distance function
-        pts_b = np.broadcast_to(osamp @ oR.T + op, (P,) + osamp.shape)
-        db, nb = sdf(self.geom.kind[g], self.geom.size[g], R[g], p[g], pts_b)
-        db -= orad
-        ia, ib = da.argmin(axis=1), db.argmin(axis=1)
-        r = np.arange(P)
-        va, vb = da[r, ia], db[r, ib]
-        use_a = va <= vb
-        d = np.where(use_a, va, vb)
-        w = np.where(use_a[:, None], pts_a[r, ia], pts_b[r, ib])
-        n = np.where(use_a[:, None], na[r, ia], nb[r, ib])
-        Jp = self._point_grad_q(fr, g, w)
-        # link sample in object: d' = n.(v_link - v_obj); object sample in link: n.(v_obj - v_link)
-        s = np.where(use_a, 1.0, -1.0)
+        # A = link segments in the object's distance function, B = the object's in each link's
+        da, wa, na = segment_distance(self._world_segments(g, R, p), self._radius[g], np.full(P, ok),
+                                      np.tile(osz, (P, 1)), np.tile(oR, (P, 1, 1)), np.tile(op, (P, 1)))
+        oseg = np.broadcast_to(np.einsum("ab,esb->esa", oR, osamp) + op, (P,) + osamp.shape)
+        db, wb, nb = segment_distance(oseg, np.full(P, orad), self.geom.kind[g], self.geom.size[g], R[g], p[g])
+        use_a = da <= db
+        d = np.where(use_a, da, db)
+        w_link = w_obj = np.where(use_a[:, None], wa, wb)
+        n = np.where(use_a[:, None], na, nb)           # outward of the body the point is not on
+        s = np.where(use_a, 1.0, -1.0)                  # +1: the point is on the link
+        if ok == BOX:
+            # overlapping boxes: the minimum translation (separating axes), as MuJoCo measures
+            bb = np.nonzero((self.geom.kind[g] == BOX) & (d < 0))[0]
+            if len(bb):
+                gb = g[bb]
+                dep, n2, po_, pt_, own_link = box_box_penetration(R[gb], p[gb], self.geom.size[gb], oR[None].repeat(len(bb), 0),
+                                                                  np.tile(op, (len(bb), 1)), np.tile(osz, (len(bb), 1)))
+                d, n, s = d.copy(), n.copy(), s.copy()
+                w_link, w_obj = w_link.copy(), w_obj.copy()
+                d[bb], n[bb], s[bb] = -dep, n2, np.where(own_link, 1.0, -1.0)
+                w_link[bb] = np.where(own_link[:, None], po_, pt_)
+                w_obj[bb] = np.where(own_link[:, None], pt_, po_)
+        Jp = self._point_grad_q(fr, g, w_link)
+        # d' = n.(v_own(p_own) - v_other(p_other)): link own -> n.J_link - n.v_obj; object own -> reverse
         out.d[near] = d
         out.grad_q[near] = s[:, None] * np.einsum("pa,pak->pk", n, Jp)
         out.obj_lin[near] = -s[:, None] * n
         # v_obj(w) = v_o + w_o x (w - po): c . (w_o x r) = w_o . (r x c)
-        out.obj_ang[near] = _cross(w - op, out.obj_lin[near])
+        out.obj_ang[near] = _cross(w_obj - op, out.obj_lin[near])
         return out
 
     def link_distances(self, fr: Frames, poses=None) -> Distances:
@@ -240,7 +379,9 @@ class LinkClearance:
         if Pall == 0:
             return out
         a, b = self.pairs[:, 0], self.pairs[:, 1]
-        out.d[:] = np.linalg.norm(p[a] - p[b], axis=1) - self._bound[a] - self._bound[b]
+        g = self.geom
+        out.d[:] = self._lower_bound(g.kind[a], g.size[a], R[a], p[a], self._bound[a],
+                                     g.kind[b], g.size[b], R[b], p[b], self._bound[b])
         near = np.nonzero(out.d < NEAR_M)[0]
         if len(near) == 0:
             return out
@@ -248,22 +389,24 @@ class LinkClearance:
         return out
 
     def _pairs_exact(self, fr, R, p, a, b, rows, out):
-        P = len(a)
-        Sa, Sb = int(self._count[a].max()), int(self._count[b].max())
-        kind, size, smp = self.geom.kind, self.geom.size, self._samples
-        wa = smp[a, :Sa] @ R[a].transpose(0, 2, 1) + p[a][:, None, :]
-        wb = smp[b, :Sb] @ R[b].transpose(0, 2, 1) + p[b][:, None, :]
-        dab, nab = sdf(kind[b], size[b], R[b], p[b], wa)       # a's samples in b
-        dab -= self._radius[a][:, None]
-        dba, nba = sdf(kind[a], size[a], R[a], p[a], wb)
-        dba -= self._radius[b][:, None]
-        i1, i2 = dab.argmin(axis=1), dba.argmin(axis=1)
-        r = np.arange(P)
-        v1, v2 = dab[r, i1], dba[r, i2]
-        use1 = v1 <= v2
-        w = np.where(use1[:, None], wa[r, i1], wb[r, i2])
-        n = np.where(use1[:, None], nab[r, i1], nba[r, i2])
-        own = np.where(use1, a, b)          # the body the sample point is on
+        kind, size = self.geom.kind, self.geom.size
+        d1, w1, n1 = segment_distance(self._world_segments(a, R, p), self._radius[a], kind[b], size[b], R[b], p[b])
+        d2, w2, n2 = segment_distance(self._world_segments(b, R, p), self._radius[b], kind[a], size[a], R[a], p[a])
+        use1 = d1 <= d2
+        d = np.where(use1, d1, d2)
+        w_own = w_other = np.where(use1[:, None], w1, w2)
+        n = np.where(use1[:, None], n1, n2)
+        own = np.where(use1, a, b)          # the body the witness point is on
         other = np.where(use1, b, a)
-        out.d[rows] = np.where(use1, v1, v2)
-        out.grad_q[rows] = np.einsum("pa,pak->pk", n, self._point_grad_q(fr, own, w) - self._point_grad_q(fr, other, w))
+        bb = np.nonzero((kind[a] == BOX) & (kind[b] == BOX) & (d < 0))[0]
+        if len(bb):
+            # overlapping boxes: the minimum translation (separating axes), as MuJoCo measures
+            dep, n2, po_, pt_, own_a = box_box_penetration(R[a[bb]], p[a[bb]], size[a[bb]], R[b[bb]], p[b[bb]], size[b[bb]])
+            d, n, own, other = d.copy(), n.copy(), own.copy(), other.copy()
+            w_own, w_other = w_own.copy(), w_other.copy()
+            d[bb], n[bb], w_own[bb], w_other[bb] = -dep, n2, po_, pt_
+            own[bb] = np.where(own_a, a[bb], b[bb])
+            other[bb] = np.where(own_a, b[bb], a[bb])
+        out.d[rows] = d
+        out.grad_q[rows] = np.einsum("pa,pak->pk", n, self._point_grad_q(fr, own, w_own)
+                                     - self._point_grad_q(fr, other, w_other))

@@ -19,17 +19,16 @@ def _clearance(exp):
 
 @pytest.mark.parametrize("name", ["apple1", "cube", "crackers"])
 def test_object_distances_match_mujoco(name, mujoco_hand_scene):
-    """Near the object surface (MuJoCo's distance within -3 .. +15 mm) the planner's distance of
-    every link equals MuJoCo's: to 1e-6 m for the sphere, within the edge sampling (1 mm) for the
-    boxes. Deeper inside, the box-box distance may under-estimate the penetration (sampled
-    vertices and edges instead of the separating axes) but never reports one where there is none."""
+    """The planner's distance of every link within 15 mm of the object equals MuJoCo's: to 1e-6 m
+    for the sphere; for the boxes exactly when apart or less than 3 mm inside (segments and
+    separating axes), deeper within 1 mm (MuJoCo's box-box depth is itself approximate there)."""
     e = load_experiment(name)
     lc = _clearance(e)
     scene = mujoco_hand_scene(e.obj)
     assert lc.object_names() == scene.names
     rng = np.random.default_rng(5)
     sphere = name.startswith("apple")
-    tol = 1e-6 if sphere else 1e-3
+    tol = 1e-6 if sphere else 1e-5
     near = 0
     for _ in range(10):
         q = np.clip(e.q0 + rng.uniform(-0.15, 0.15, 16), e.hand.lower_rad, e.hand.upper_rad)
@@ -43,7 +42,7 @@ def test_object_distances_match_mujoco(name, mujoco_hand_scene):
         near += int(m.sum())
         np.testing.assert_allclose(mine[m], ref[m], atol=tol)
         deep = ref <= -0.003
-        assert (mine[deep] < 0).all() and (mine[deep] >= ref[deep] - tol).all()
+        np.testing.assert_allclose(mine[deep], ref[deep], atol=tol if sphere else 1e-3)
         # far away the planner reports a lower bound of the distance (bounding spheres)
         far = ref >= 0.015
         assert (mine[far] <= ref[far] + tol).all()
