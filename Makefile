@@ -88,6 +88,7 @@ test-rig: build
 bench: build
 	$(VPY) planner/bench/bench_grasp.py
 	$(VPY) planner/bench/bench_optimise.py
+	$(VPY) planner/bench/bench_optimise.py --solver lbfgsb
 	$(VENV)/bin/allegro-rig --netns -- $(VPY) -m allegro_tools.log.bench
 	$(VPY) -m allegro_tools.sim.bench
 	$(FW_BUILD)/allegro_cycle_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true

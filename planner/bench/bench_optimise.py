@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
-"""CDS/CMS optimisation benchmark (issue 6): wall time per iteration (one box-constrained step of
-eq. 2 with its closed-form gradient, the virtual-object update, the stabilisation and the five
-checks) on the paper's first apple case. Target: < 100 ms per iteration (the step dt), so the
-planner can run in step with the hand."""
+"""CDS/CMS optimisation benchmark: wall and CPU time per whole iteration (one step of eq. 2 -
+by default the constrained sequential QP with osqp, or L-BFGS-B in the velocity box with
+--solver lbfgsb - the virtual-object update, the stabilisation and the six checks) on the
+paper's first apple case. Target: < 100 ms per iteration (the step dt), so the planner can run
+in step with the hand."""
 from __future__ import annotations
 
 import argparse
@@ -23,10 +24,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--experiment", default="apple1", help="built-in experiment or TOML path")
     ap.add_argument("--iterations", type=int, default=5, help="optimisation steps to time")
+    ap.add_argument("--solver", choices=("sqp", "lbfgsb"), default="sqp", help="the step's solver")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
     exp = load_experiment(args.experiment)
-    opt = exp.optimiser(dataclasses.replace(exp.config, iterations=args.iterations))
+    opt = exp.optimiser(dataclasses.replace(exp.config, iterations=args.iterations, solver=args.solver))
     t0 = time.perf_counter()
     opt.initial(exp.q0)
     t_init = time.perf_counter() - t0
@@ -40,7 +42,7 @@ def main(argv=None) -> int:
         cpu.append(time.process_time() - c)
     ms = np.array(times) * 1e3
     cpu_ms = np.array(cpu) * 1e3
-    out = {"experiment": exp.name, "initial_grasp_ms": t_init * 1e3, "iterations": len(ms),
+    out = {"experiment": exp.name, "solver": args.solver, "initial_grasp_ms": t_init * 1e3, "iterations": len(ms),
            "iteration_ms_median": float(np.median(ms)) if len(ms) else None,
            "iteration_ms_best": float(ms.min()) if len(ms) else None,
            "iteration_cpu_ms_median": float(np.median(cpu_ms)) if len(ms) else None,
@@ -50,7 +52,7 @@ def main(argv=None) -> int:
         json.dump(out, sys.stdout, indent=1)
         print()
     else:
-        print(f"CDS/CMS optimisation ({exp.name}; target < {TARGET_ITERATION_MS:g} ms per iteration)")
+        print(f"CDS/CMS optimisation ({exp.name}, {args.solver}; target < {TARGET_ITERATION_MS:g} ms per iteration)")
         print(f"  stabilised initial grasp  {out['initial_grasp_ms']:8.1f} ms")
         if len(ms):
             print(f"  per iteration             {out['iteration_ms_median']:8.1f} ms median, "

@@ -82,19 +82,24 @@ def _div(n, d):
     return np.where(np.isfinite(t), t, 0.0)
 
 
+_PI, _PJ, _PSI, _PSJ = (np.array(v) for v in zip(*_PAIRS))
+
+
 def _box_candidates(a, u, h):
-    """t in [0, 1] (.. x K) among which the minimum over t of the box distance at a + t u lies."""
-    c = [np.zeros(a.shape[:-1] + (1,)), np.ones(a.shape[:-1] + (1,))]
-    c.append(_div(h - a, u))
-    c.append(_div(-h - a, u))
-    c.append(_div(-a, u))
-    c.append(np.stack([_div(h[..., i] - h[..., j] - si * a[..., i] + sj * a[..., j], si * u[..., i] - sj * u[..., j])
-                       for i, j, si, sj in _PAIRS], axis=-1))
-    # outside, with the axes of M outside on M's sides: d^2 = sum (M_i L_i - h_i)^2 is
-    # stationary at t = sum (M_i h_i - M_i^2 a_i) u_i / sum M_i^2 u_i^2
+    """t in [0, 1] (.. x K) among which the minimum over t of the box distance at a + t u lies:
+    the ends; where a coordinate reaches +-h (a face plane) or 0; where two face distances are
+    equal (s_i L_i - h_i = s_j L_j - h_j, the kinks inside); and outside, with the axes of M
+    outside on M's sides, the stationary point of d^2 = sum (M_i L_i - h_i)^2,
+    t = sum (M_i h_i - M_i^2 a_i) u_i / sum M_i^2 u_i^2."""
     M, M2 = _SUBSETS, _SUBSETS ** 2
-    c.append(_div((h * u) @ M.T - (a * u) @ M2.T, (u * u) @ M2.T))
-    return np.clip(np.concatenate(c, axis=-1), 0.0, 1.0)
+    num = np.concatenate([h - a, -h - a, -a,
+                          h[..., _PI] - h[..., _PJ] - _PSI * a[..., _PI] + _PSJ * a[..., _PJ],
+                          (h * u) @ M.T - (a * u) @ M2.T], axis=-1)
+    den = np.concatenate([u, u, u, _PSI * u[..., _PI] - _PSJ * u[..., _PJ], (u * u) @ M2.T], axis=-1)
+    t = _div(num, den)
+    ends = np.zeros(a.shape[:-1] + (2,))
+    ends[..., 1] = 1.0
+    return np.clip(np.concatenate([ends, t], axis=-1), 0.0, 1.0)
 
 
 def _core_candidates(a, u, hl):
@@ -145,6 +150,10 @@ def segment_distance(seg_w, radius, kind, size, R, p):
     a = (seg_w[:, :, 0] - p[:, None, :]) @ R
     u = (seg_w[:, :, 1] - seg_w[:, :, 0]) @ R
     P, E = a.shape[:2]
+    if not u.any():
+        # points (sphere centres): the distance function at the point itself
+        d, g = _sdf_local(kind, size, a[:, :1])
+        return d[:, 0] - radius, seg_w[:, 0, 0], np.einsum("pab,pb->pa", R, g[:, 0])
     # only segments that can hold the minimum: the distance function is 1-Lipschitz, so along a
     # segment it is >= its least value at the ends and middle less a quarter of the length
     f3 = _sdf_local(kind, size, (a[:, :, None, :] + np.array([0.0, 0.5, 1.0])[:, None] * u[:, :, None, :])
@@ -340,10 +349,14 @@ class LinkClearance:
         g = gall[near]
         P = len(g)
         # A = link segments in the object's distance function, B = the object's in each link's
-        da, wa, na = segment_distance(self._world_segments(g, R, p), self._radius[g], np.full(P, ok),
-                                      np.tile(osz, (P, 1)), np.tile(oR, (P, 1, 1)), np.tile(op, (P, 1)))
         oseg = np.broadcast_to(np.einsum("ab,esb->esa", oR, osamp) + op, (P,) + osamp.shape)
         db, wb, nb = segment_distance(oseg, np.full(P, orad), self.geom.kind[g], self.geom.size[g], R[g], p[g])
+        if ok == SPHERE:
+            # a sphere: its centre in each link's distance function is the exact distance
+            da, wa, na = np.full(P, np.inf), wb, nb
+        else:
+            da, wa, na = segment_distance(self._world_segments(g, R, p), self._radius[g], np.full(P, ok),
+                                          np.tile(osz, (P, 1)), np.tile(oR, (P, 1, 1)), np.tile(op, (P, 1)))
         use_a = da <= db
         d = np.where(use_a, da, db)
         w_link = w_obj = np.where(use_a[:, None], wa, wb)

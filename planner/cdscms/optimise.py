@@ -592,14 +592,14 @@ class CdsCmsOptimiser:
 def _solve_qp(P, q, A, l, u):
     """osqp on a small dense QP: a coarse ADMM solve whose active set the polishing step then
     solves exactly (the QP is ill-conditioned for ADMM alone: thousands of iterations to 1e-6);
-    if polishing fails, a tight solve."""
-    Pc, Ac = sp.csc_matrix(np.triu(P)), sp.csc_matrix(A)
+    if polishing fails, the same solver continues warm-started to 1e-5 (a step direction needs
+    no more: the step is clipped into the box and the joint range afterwards)."""
     solver = osqp.OSQP()
-    solver.setup(Pc, q, Ac, l, u, verbose=False, eps_abs=1e-2, eps_rel=1e-2, polishing=True, max_iter=4000)
+    solver.setup(sp.csc_matrix(np.triu(P)), q, sp.csc_matrix(A), l, u, verbose=False, eps_abs=1e-2,
+                 eps_rel=1e-2, polishing=True, max_iter=4000)
     res = solver.solve(raise_error=False)
     if res.info.status_polish != 1:
-        solver = osqp.OSQP()
-        solver.setup(Pc, q, Ac, l, u, verbose=False, eps_abs=1e-7, eps_rel=1e-7, polishing=True, max_iter=50000)
+        solver.update_settings(eps_abs=1e-5, eps_rel=1e-5, max_iter=20000)
         res = solver.solve(raise_error=False)
     return res
 
