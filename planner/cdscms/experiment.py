@@ -49,10 +49,43 @@ class Experiment:
         return self.optimiser(config).run(self.q0, progress=progress)
 
 
+# every key a file may hold, per table ("" = top level); anything else is refused (a typo such
+# as `mass = 0.18` would otherwise silently give a massless object). object.sim_object names the
+# simulated hand's catalogue object (read by the rig, tools/allegro_tools/experiment_setup.py).
+KEYS = {
+    "": {"name", "title", "table", "gravity_palm_m_s2", "hand", "object", "initial", "target", "optimisation", "paper"},
+    "hand": {"model", "contacts"},
+    "object": {"shape", "center_m", "mass_kg", "sim_object"},
+    "object.sphere": {"radius_m"},
+    "object.cuboid": {"half_extents_m", "rpy_rad"},
+    "initial": {"posture", "q_rad", "pregrasp_rad", "closed_rad"},
+    "target": {"rotate", "diag_n_per_m"},
+    "target.rotate": {"axis", "angle_deg"},
+    "paper": set(TABLE_KEYS),
+}
+
+
+def _known(table: dict, where: str, allowed) -> None:
+    unknown = sorted(set(table) - set(allowed))
+    if unknown:
+        label = f"[{where}]" if where else "top level"
+        raise GraspInputError(f"{label}: unknown keys {unknown} (known: {sorted(allowed)})")
+
+
+def _required(table: dict, key: str, where: str):
+    if key not in table:
+        raise GraspInputError(f"{where}.{key}: required key missing")
+    return table[key]
+
+
 def _section(doc, key, where=""):
     v = doc.get(key)
-    if not isinstance(v, dict):
+    if v is None:
         raise GraspInputError(f"{where}[{key}]: required table missing")
+    if not isinstance(v, dict):
+        raise GraspInputError(f"{where}[{key}]: expected a table, got {type(v).__name__}")
+    if key in KEYS and key != "object":      # the object's keys depend on its shape
+        _known(v, key, KEYS[key])
     return v
 
 
@@ -69,22 +102,24 @@ def load_experiment(path) -> Experiment:
 
 
 def _parse(doc, path) -> Experiment:
+    _known(doc, "", KEYS[""])
     name = doc.get("name", path.stem)
     hs = _section(doc, "hand")
     hand = builtin_hand(hs.get("model", "allegro_v4_right"))
     contacts = make_contacts(hand, [{"finger": f} for f in hs.get("contacts", list(hand.default_contacts))])
     o = _section(doc, "object")
     mass = scalar("object.mass_kg", o.get("mass_kg", 0.0), nonnegative=True)
-    shape = o.get("shape")
-    if shape == "sphere":
-        obj = Sphere(array("object.center_m", o.get("center_m"), (3,)),
-                     scalar("object.radius_m", o.get("radius_m"), positive=True), mass)
-    elif shape == "cuboid":
-        R = tf.rpy_to_matrix(array("object.rpy_rad", o.get("rpy_rad", [0, 0, 0]), (3,)))
-        obj = Cuboid(tf.make_transform(R, array("object.center_m", o.get("center_m"), (3,))),
-                     array("object.half_extents_m", o.get("half_extents_m"), (3,)), mass)
-    else:
+    shape = _required(o, "shape", "object")
+    if shape not in ("sphere", "cuboid"):
         raise GraspInputError(f"object.shape: expected 'sphere' or 'cuboid', got {shape!r}")
+    _known(o, f"object ({shape})", KEYS["object"] | KEYS[f"object.{shape}"])
+    center = array("object.center_m", _required(o, "center_m", "object"), (3,))
+    if shape == "sphere":
+        obj = Sphere(center, scalar("object.radius_m", _required(o, "radius_m", "object"), positive=True), mass)
+    else:
+        R = tf.rpy_to_matrix(array("object.rpy_rad", o.get("rpy_rad", [0, 0, 0]), (3,)))
+        obj = Cuboid(tf.make_transform(R, center),
+                     array("object.half_extents_m", _required(o, "half_extents_m", "object"), (3,)), mass)
     ini = _section(doc, "initial")
     if "q_rad" in ini and ("pregrasp_rad" in ini or "closed_rad" in ini):
         raise GraspInputError("initial: give q_rad (measured angles) or pregrasp_rad + closed_rad (automated), not both")
@@ -103,13 +138,18 @@ def _parse(doc, path) -> Experiment:
         bad = [hand.joint_names[i] for i in np.nonzero(~hand.within_limits(q0))[0]]
         raise GraspInputError(f"initial.q_rad: outside the joint limits at {bad}")
     t = _section(doc, "target")
+    if "rotate" in t and "diag_n_per_m" in t:
+        raise GraspInputError("target: give 'rotate' or 'diag_n_per_m', not both")
     if "rotate" in t:
         r = t["rotate"]
-        ax = r.get("axis")
+        if not isinstance(r, dict):
+            raise GraspInputError("target.rotate: expected a table {axis, angle_deg}")
+        _known(r, "target.rotate", KEYS["target.rotate"])
+        ax = _required(r, "axis", "target.rotate")
         axis = AXES.get(ax) if isinstance(ax, str) else array("target.rotate.axis", ax, (3,))
         if axis is None:
             raise GraspInputError(f"target.rotate.axis: expected X, Y, Z or a vector, got {ax!r}")
-        ang = scalar("target.rotate.angle_deg", r.get("angle_deg"))
+        ang = scalar("target.rotate.angle_deg", _required(r, "angle_deg", "target.rotate"))
         target = ("rotate", tf.rot_axis(axis, np.radians(ang)))
         label = f"Rot({ax}, {ang:g} deg)"
     elif "diag_n_per_m" in t:
@@ -120,15 +160,20 @@ def _parse(doc, path) -> Experiment:
     else:
         raise GraspInputError("target: give 'rotate' = {axis, angle_deg} or 'diag_n_per_m'")
     opt = doc.get("optimisation", {})
+    if not isinstance(opt, dict):
+        raise GraspInputError("[optimisation]: expected a table")
     allowed = set(OptimiseConfig.__dataclass_fields__) - {"pcr_params", "stab_params"}
     unknown = set(opt) - allowed
     if unknown:
         raise GraspInputError(f"optimisation: unknown keys {sorted(unknown)}")
     config = OptimiseConfig(**opt)
     paper = {}
-    for k, v in doc.get("paper", {}).items():
-        if k in TABLE_KEYS:
-            paper[k] = tuple(array(f"paper.{k}", v, (2,)).tolist())
+    pp = doc.get("paper", {})
+    if not isinstance(pp, dict):
+        raise GraspInputError("[paper]: expected a table")
+    _known(pp, "paper", KEYS["paper"])
+    for k, v in pp.items():
+        paper[k] = tuple(array(f"paper.{k}", v, (2,)).tolist())
     return Experiment(name=name, title=doc.get("title", name), table=str(doc.get("table", "")), hand=hand,
                       contacts=contacts, obj=obj, q0=q0, posture=str(ini.get("posture", "measured")),
                       target=target, target_label=label,

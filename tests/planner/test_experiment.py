@@ -1,4 +1,5 @@
 import json
+import re
 
 import numpy as np
 import pytest
@@ -28,18 +29,34 @@ def test_six_experiments_load_and_hold():
 
 @pytest.mark.parametrize("edit, msg", [
     (lambda s: s.replace('shape = "sphere"', 'shape = "cone"'), "object.shape"),
-    (lambda s: s.replace("[target]", "[targets]"), "[target]: required table missing"),
+    (lambda s: s.replace("[target]", "[targets]"), "top level: unknown keys ['targets']"),
+    (lambda s: s.replace('[target]\nrotate = { axis = "Y", angle_deg = 45.0 }\n', ""), "[target]: required table missing"),
     (lambda s: s.replace("seed = 0", "seeds = 0"), "optimisation: unknown keys ['seeds']"),
     (lambda s: s.replace('axis = "Y"', 'axis = "W"'), "target.rotate.axis"),
     (lambda s: s.replace("radius_m = 0.039", "radius_m = -1"), "object.radius_m: must be > 0"),
     (lambda s: s.replace("q_rad = [0.2", "q_rad = [3.2"), "outside the joint limits"),
     (lambda s: s + "\n[[broken", "not valid TOML"),
+    # unknown keys in every table are refused, a missing key is reported as missing
+    (lambda s: s.replace("mass_kg = 0.15", "mass = 0.18"), "[object (sphere)]: unknown keys ['mass']"),
+    (lambda s: s.replace('model = "allegro_v4_right"', 'model = "allegro_v4_right"\nfingers = 3'), "[hand]: unknown keys ['fingers']"),
+    (lambda s: s.replace('posture = "extended"', 'postur = "extended"'), "[initial]: unknown keys ['postur']"),
+    (lambda s: s.replace("theta1 = [44.81", "theta_1 = [44.81"), "[paper]: unknown keys ['theta_1']"),
+    (lambda s: s.replace("table = \"I\"", "tabel = \"I\""), "top level: unknown keys ['tabel']"),
+    (lambda s: s.replace('rotate = { axis = "Y", angle_deg = 45.0 }', 'rotate = { axis = "Y", angle = 45.0 }'),
+     "[target.rotate]: unknown keys ['angle']"),
+    (lambda s: s.replace("radius_m = 0.039\n", ""), "object.radius_m: required key missing"),
+    (lambda s: s.replace("center_m = [0.093810, 0.025785, 0.048476]\n", ""), "object.center_m: required key missing"),
+    (lambda s: s.replace('shape = "sphere"\n', ""), "object.shape: required key missing"),
+    (lambda s: s.replace('rotate = { axis = "Y", angle_deg = 45.0 }', 'rotate = { axis = "Y" }'),
+     "target.rotate.angle_deg: required key missing"),
+    (lambda s: s.replace("radius_m = 0.039", "half_extents_m = [0.03, 0.03, 0.03]"),
+     "[object (sphere)]: unknown keys ['half_extents_m']"),
 ])
 def test_bad_files(tmp_path, edit, msg):
     src = load_experiment("apple1").path.read_text()
     p = tmp_path / "x.toml"
     p.write_text(edit(src))
-    with pytest.raises(GraspInputError, match=msg.replace("[", r"\[").replace("]", r"\]")):
+    with pytest.raises(GraspInputError, match=re.escape(msg)):
         load_experiment(p)
 
 
@@ -88,3 +105,13 @@ def test_automated_initial_grasp(tmp_path):
     p.write_text(src[:start] + f"pregrasp_rad = {fmt(pre)}" + src[end:])
     with pytest.raises(GraspInputError, match="pregrasp_rad and closed_rad"):
         load_experiment(p)
+
+
+
+def test_a_path_without_toml_suffix_is_a_path(tmp_path):
+    p = tmp_path / "my_apple"
+    p.write_text(load_experiment("apple1").path.read_text().replace('name = "apple1"', 'name = "my_apple"'))
+    e = load_experiment(str(p))
+    assert e.name == "my_apple" and e.path == p
+    with pytest.raises(GraspInputError, match="not found"):
+        load_experiment(str(tmp_path / "no_such_file"))

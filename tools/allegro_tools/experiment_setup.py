@@ -42,7 +42,8 @@ def read_experiment_file(name_or_path) -> tuple[Path, dict]:
     ValueError naming the file (and the built-in names when it does not exist). The planner's
     load_experiment reads its files through this too."""
     path = Path(name_or_path)
-    if not path.suffix:
+    if not path.suffix and not path.is_file():
+        # a bare name is a built-in experiment; a file that exists is a file, suffix or not
         path = EXPERIMENTS_DIR / f"{name_or_path}.toml"
     try:
         return path, tomllib.loads(path.read_text())
