@@ -21,7 +21,7 @@ scale differs from the paper's printed values; the axis errors are directly comp
 
 TABLE_HELP = """\
 Run all six experiments and print Tables I and II in the paper's layout, each measured row next to
-the paper's. Takes a few minutes (each step is a box-constrained optimisation)."""
+the paper's. Takes a few minutes (each step is a constrained optimisation)."""
 
 
 def _config_overrides(exp, args):
@@ -92,6 +92,8 @@ def _row_json(exp, run, row):
             "stable_throughout": all(bool(s.stable.all()) for s in run.steps),
             "in_contact_throughout": all(bool(s.in_contact.all()) for s in run.steps),
             "max_drift_mm": max(float(s.drift_m.max()) for s in run.steps) * 1e3,
+            "max_link_depth_mm": max(s.link_depth_m for s in run.steps) * 1e3,
+            "max_finger_overlap_mm": max(s.link_overlap_m for s in run.steps) * 1e3,
             "seconds": row["seconds"], "seconds_per_iteration": row["seconds_per_iteration"],
             "paper": {k: list(v) for k, v in exp.paper.items()}}
 

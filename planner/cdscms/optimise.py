@@ -7,8 +7,10 @@ contact), alpha]:
     q' = q + qdot dt, phi' = phi + phidot dt, object = mean of the virtual chains (section 5.5)
 
 then the chosen step is stabilised with the commanded alpha (never below the initial one unless
-asked) and accepted only if all five checks pass; otherwise the run stops and keeps the last
-accepted configuration.
+asked), its reference q_r clamped to the joint range, and the step accepted only if all six
+checks pass (joint limits of q, moved, fingertip drift, contact and stability at the clamped q_r
+that is sent, link clearance at q); otherwise the run stops and keeps the last accepted
+configuration.
 
 Ablation mode (the paper's comparison, section V): no PCR term and no stabilisation after the
 initial one. What the hand is then commanded is `ablation_reference`:
@@ -20,8 +22,10 @@ Without a stabilised virtual hand, the contact check asks whether each fingertip
 commanded hand still reaches the estimated object within `ablation_contact_gap_m`; the stability
 check is not made (there are no stabilisation forces to check).
 
-The box-constrained step is solved with L-BFGS-B, the gradient of h1 Ke + h2 drift in closed form
-(_AnalyticObjective), the 1/PCR term in the values (warm-started PCR)."""
+Each step is a sequential QP whose subproblems osqp solves (solver "sqp", _solve_step_sqp: the
+velocity box, alpha's range, joint limits and linearised link clearance as constraints), or
+L-BFGS-B in the velocity box alone (solver "lbfgsb", _solve_step); both use the gradient of
+h1 Ke + h2 drift in closed form (_AnalyticObjective)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
