@@ -3,18 +3,30 @@
 # Idempotent: prints nothing and exits 0 when everything is present.
 # --versions: install nothing; print the installed version of each listed package (CI logs it, so
 # that drift in Debian's packages shows beside the Python lock).
+# A line "PACKAGE command=CMD" counts as present when CMD is on PATH from any source (e.g. npm,
+# which NodeSource's nodejs package brings without Debian's npm package, and which conflict).
 set -euo pipefail
-list="$(dirname "$0")/debian-packages.txt"
-mapfile -t wanted < <(sed -e 's/#.*//' -e '/^[[:space:]]*$/d' "$list")
+list=${ALLEGRO_DEBIAN_PACKAGES:-"$(dirname "$0")/debian-packages.txt"}   # the variable: tests
+mapfile -t lines < <(sed -e 's/#.*//' -e '/^[[:space:]]*$/d' "$list")
+wanted=() commands=()
+for line in "${lines[@]}"; do
+  read -r pkg opt _ <<<"$line"
+  wanted+=("$pkg"); commands+=("${opt#command=}")
+done
 if [[ ${1:-} == --versions ]]; then
   echo "Debian packages ($(. /etc/os-release && echo "$PRETTY_NAME"), kernel $(uname -r)):"
-  for p in "${wanted[@]}"; do
-    printf '  %-20s %s\n' "$p" "$(dpkg-query -W -f='${Version}' "$p" 2>/dev/null || echo 'not installed')"
+  for i in "${!wanted[@]}"; do
+    p=${wanted[$i]} c=${commands[$i]}
+    v=$(dpkg-query -W -f='${Version}' "$p" 2>/dev/null || true)
+    [[ -n $v || -z $c ]] || v="$(command -v "$c" >/dev/null && echo "(not the package; $c $("$c" --version 2>/dev/null | head -n1))")"
+    printf '  %-20s %s\n' "$p" "${v:-not installed}"
   done
   exit 0
 fi
 missing=()
-for p in "${wanted[@]}"; do
+for i in "${!wanted[@]}"; do
+  p=${wanted[$i]} c=${commands[$i]}
+  [[ -n $c ]] && command -v "$c" >/dev/null && continue
   status=$(dpkg-query -W -f='${Status}' "$p" 2>/dev/null || true)
   [[ "$status" == "install ok installed" ]] || missing+=("$p")
 done
