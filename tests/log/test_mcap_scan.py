@@ -150,3 +150,18 @@ def test_recover_complete_file_is_identical(tmp_path):
     res = recover.recover(p, tmp_path / "copy.mcap")
     assert res["input_complete"] and res["problems"] == []
     assert library_messages(tmp_path / "copy.mcap") == library_messages(p)
+
+
+def test_recover_keeps_attachments_times(tmp_path):
+    p = tmp_path / "f.mcap"
+    with open(p, "wb") as f:
+        w = Writer(f)
+        w.start(profile="", library="test")
+        w.add_attachment(create_time=1_700_000_000_123_456_789, log_time=1_800_000_000_000_000_001,
+                         name="config/fw.toml", media_type="text/plain", data=b"period_ns = 3000000\n")
+        w.finish()
+    recover.recover(p, tmp_path / "r.mcap")
+    with open(tmp_path / "r.mcap", "rb") as f:
+        (a,) = list(make_reader(f).iter_attachments())
+    assert (a.create_time, a.log_time, a.name, a.media_type, a.data) == (
+        1_700_000_000_123_456_789, 1_800_000_000_000_000_001, "config/fw.toml", "text/plain", b"period_ns = 3000000\n")

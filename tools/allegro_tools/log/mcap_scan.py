@@ -37,6 +37,7 @@ class Attachment:
     media_type: str
     log_time: int
     data: bytes
+    create_time: int = 0
 
 
 @dataclasses.dataclass
@@ -296,7 +297,7 @@ def _iter_chunks(path, scan: Scan, want_ids) -> Iterator[tuple[_Chunk, dict]]:
                 name, p = _str(buf, a + 16)
                 mt, p = _str(buf, p)
                 n = _U64.unpack_from(buf, p)[0]
-                scan.attachments.append(Attachment(name, mt, lt, bytes(buf[p + 8:p + 8 + n])))
+                scan.attachments.append(Attachment(name, mt, lt, bytes(buf[p + 8:p + 8 + n]), ct))
             elif op in (OP_DATA_END, OP_FOOTER):
                 break
         done = finish_pending()

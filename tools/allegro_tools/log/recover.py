@@ -58,7 +58,7 @@ def recover(path, out=None, progress=None) -> dict:
         for md in scan.metadata:
             w.add_metadata(md.name, dict(md.metadata))
         for a in scan.attachments:
-            w.add_attachment(create_time=a.log_time, log_time=a.log_time, name=a.name,
+            w.add_attachment(create_time=a.create_time, log_time=a.log_time, name=a.name,
                              media_type=a.media_type, data=a.data)
         result = {"input": str(path), "output": str(out), "input_complete": scan.complete,
                   "messages": sum(counts.values()), "per_channel": counts,
