@@ -44,8 +44,11 @@ help:
 
 setup: $(SETUP_STAMP)
 
-$(SETUP_STAMP): pyproject.toml tools/setup/debian-packages.txt
+$(SETUP_STAMP): pyproject.toml tools/setup/debian-packages.txt tools/foxglove-schemas/package-lock.json
 	tools/setup/install-debian-packages.sh
+	# the official Foxglove JSON Schemas (npm @foxglove/schemas, pinned by the lock file) the tests
+	# check the recorder's Foxglove mirrors against; gitignored node_modules
+	npm ci --prefix tools/foxglove-schemas --no-audit --no-fund --loglevel=error
 	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
 	$(VPY) -m pip install -q --upgrade pip 'setuptools>=68' wheel
 	$(VPY) -m pip install -q -e '.[test]'

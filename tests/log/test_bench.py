@@ -13,7 +13,7 @@ def test_synthetic_long_run_is_a_valid_recording(tmp_path):
     ch = {c["topic"]: c for c in d["channels"]}
     assert ch["ALLEGRO_STATE"]["messages"] == 999 and ch["ALLEGRO_STATE"]["sequence_lost"] == 0
     assert ch["can/can0"]["messages"] == 8 * 999
-    assert ch["/viz/joint_states"]["messages"] == 999
+    assert ch["/viz/ALLEGRO_STATE/joint_states"]["messages"] == 999
     run = load_run(p, types={"lcmt_can_frame"})
     assert set(run.channels) == {"can/can0"} and run["can/can0"]["can_id"][0] == 0x104
 

@@ -1,4 +1,4 @@
-"""Mirror conversions: the JSON Foxglove reads, and the ellipsoid geometry."""
+"""Mirror conversions: the JSON and foxglove-sdk messages Foxglove reads, and the ellipsoid geometry."""
 from __future__ import annotations
 
 import json
@@ -33,8 +33,9 @@ def test_joint_state_mirror_is_strict_json_even_with_nan():
     q = list(m.q_rad)
     q[3] = float("nan")
     m.q_rad = q
-    mm = mirrors.joint_state(m, 1_500_000_000_123_456_789)
-    d = json.loads(mirrors.encode(mm.message))
+    mm = mirrors.joint_state(m, 1_500_000_000_123_456_789, "ALLEGRO_STATE")
+    assert mm.topic == "/viz/ALLEGRO_STATE/joint_states"
+    d = json.loads(mm.encode())
     assert d["timestamp"] == {"sec": 1_500_000_000, "nsec": 123_456_789}
     assert d["q_rad"][3] is None and len(d["name"]) == 16 and d["name"][12] == "thumb_0"
     assert d["q_error_rad"][0] == pytest.approx(m.q_ref_rad[0] - m.q_rad[0])
@@ -46,18 +47,53 @@ def test_setpoint_mirror_resolves_alpha_gamma():
     assert mirrors.setpoint(make_setpoint(1, mode=0), 0).message["k_q_nm_per_rad"] == [1.0] * 16
 
 
+def _decoded(m):
+    from mcap.records import Schema
+
+    from allegro_tools.log import foxglove_json
+    dec = foxglove_json.decoder(Schema(id=1, name=m.schema_name, encoding=m.schema_encoding, data=m.schema_data))
+    return foxglove_json.to_foxglove_json(dec(m.encode()))
+
+
 def test_step_report_mirrors():
-    out = mirrors.step_report(make_step(2), 5)
+    out = mirrors.step_report(make_step(2), 5, "CDSCMS_STEP")
     topics = [m.topic for m in out]
-    assert topics == ["/viz/step_report", "/viz/stiffness_ellipsoids", "/viz/object_pose"]
-    scene = out[1].message
+    assert topics == ["/viz/CDSCMS_STEP/step_report", "/viz/CDSCMS_STEP/stiffness_ellipsoids",
+                      "/viz/CDSCMS_STEP/object_pose"]
+    assert [m.schema_name for m in out] == ["cdscms.StepReport", "foxglove.SceneUpdate", "foxglove.PoseInFrame"]
+    assert out[1].schema_encoding == out[2].schema_encoding == "protobuf"   # foxglove-sdk's own schemas
+    scene = _decoded(out[1])
     assert [e["id"] for e in scene["entities"]] == ["kt_initial", "kt_target", "kt_current"]
     assert all(e["frame_id"] == "palm" for e in scene["entities"])
-    assert out[2].message["pose"]["position"]["y"] == pytest.approx(0.02)
+    current = scene["entities"][2]["spheres"][0]
+    assert current["size"]["x"] == pytest.approx(2 * 1800.0 * mirrors.DEFAULT_ELLIPSOID_M_PER_N_PER_M)
+    assert _decoded(out[2])["pose"]["position"]["y"] == pytest.approx(0.02)
     assert out[0].message["theta1_deg"] == pytest.approx(40.0 / 3)
-    for m in out:
-        json.loads(mirrors.encode(m.message))
-        assert m.schema["title"] == m.schema_name
+    json.loads(out[0].encode())
+    assert json.loads(out[0].schema_data)["title"] == out[0].schema_name
+
+
+def test_generic_mirror_of_status_names_state_and_faults():
+    from allegro_tools.log.sample_messages import make_status
+    (m,) = mirrors.mirrors_for("lcmt_allegro_status", make_status(4, state=5, fault_flags=1 | 32), 9, "ALLEGRO_STATUS")
+    assert m.topic == "/viz/ALLEGRO_STATUS/message" and m.schema_encoding == "jsonschema"
+    assert m.message["state_name"] == "FAULT" and m.message["faults"] == ["ENCODER_TIMEOUT", "JOINT_LIMIT"]
+    assert m.message["cycles"] == 4 * 33 and m.message["timestamp"] == {"sec": 0, "nsec": 9}
+    schema = json.loads(m.schema_data)
+    assert set(schema["required"]) == set(m.message) and schema["additionalProperties"] is False
+
+
+def test_ground_truth_gives_the_true_object_pose():
+    from allegro_tools.log.sample_messages import make_truth
+    truth, pose = mirrors.mirrors_for("lcmt_sim_ground_truth", make_truth(2), 0, "ALLEGRO_SIM_TRUTH")
+    assert truth.message["object_name"] == "apple" and len(truth.message["contact_force_n"]) == 4
+    d = _decoded(pose)
+    assert pose.topic == "/viz/ALLEGRO_SIM_TRUTH/object_pose" and d["frame_id"] == "palm"
+    assert d["pose"]["position"]["z"] == pytest.approx(0.1)
+
+
+def test_can_frames_are_not_mirrored():
+    assert mirrors.mirrors_for("lcmt_can_frame", object(), 0, "can/can0") == []
 
 
 def test_signed_setpoint_mirrors_its_payload():
@@ -68,5 +104,7 @@ def test_signed_setpoint_mirrors_its_payload():
     env.payload = inner.encode()
     env.payload_size = len(env.payload)
     env.hmac = bytes(32)
-    (m,) = mirrors.mirrors_for("lcmt_signed_setpoint", allegro_lcm.lcmt_signed_setpoint.decode(env.encode()), 0)
-    assert m.topic == "/viz/setpoint" and m.message["sender"] == "signed" and m.message["sequence"] == 4
+    (m,) = mirrors.mirrors_for("lcmt_signed_setpoint", allegro_lcm.lcmt_signed_setpoint.decode(env.encode()), 0,
+                               "ALLEGRO_SETPOINT_SIGNED")
+    assert m.topic == "/viz/ALLEGRO_SETPOINT_SIGNED/setpoint"
+    assert m.message["sender"] == "signed" and m.message["sequence"] == 4

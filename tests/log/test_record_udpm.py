@@ -46,7 +46,7 @@ def test_nominal_load_zero_loss(tmp_path, recorder_process):
     assert ch["ALLEGRO_STATE"]["messages"] == n and ch["ALLEGRO_STATE"]["sequence_lost"] == 0
     assert ch["ALLEGRO_STATUS"]["messages"] == len(range(0, n, 33))
     assert ch["CDSCMS_STEP"]["messages"] == len(range(0, n, 333))
-    assert ch["/viz/joint_states"]["messages"] == n
+    assert ch["/viz/ALLEGRO_STATE/joint_states"]["messages"] == n
     seq = load.load_run(out, topics=["ALLEGRO_STATE"], fields=["sequence"])["ALLEGRO_STATE"]["sequence"]
     np.testing.assert_array_equal(seq, np.arange(n))
     # and the report on that cross-process recording

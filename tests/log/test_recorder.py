@@ -77,23 +77,67 @@ def test_info_reports_counts_gaps_and_metadata(recorder_factory):
     assert "ALLEGRO_STATE" in info.format_text(d)
 
 
-def test_mirror_channels_are_json_with_jsonschema(recorder_factory):
+def test_mirror_channels_one_per_source_channel(recorder_factory):
     path, _sent, _ = _record_sample(recorder_factory)
     with open(path, "rb") as f:
         r = make_reader(f)
         summ = r.get_summary()
         topics = {c.topic: (c, summ.schemas.get(c.schema_id)) for c in summ.channels.values()}
-        for topic in ("/viz/joint_states", "/viz/setpoint", "/viz/step_report",
-                      "/viz/stiffness_ellipsoids", "/viz/object_pose"):
+        for topic, enc, name in (
+                ("/viz/ALLEGRO_STATE/joint_states", "json", "allegro.JointStates"),
+                ("/viz/ALLEGRO_SETPOINT/setpoint", "json", "allegro.Setpoint"),
+                ("/viz/CDSCMS_STEP/step_report", "json", "cdscms.StepReport"),
+                ("/viz/CDSCMS_STEP/stiffness_ellipsoids", "protobuf", "foxglove.SceneUpdate"),
+                ("/viz/CDSCMS_STEP/object_pose", "protobuf", "foxglove.PoseInFrame"),
+                ("/viz/ALLEGRO_RECORDER_STATUS/message", "json", "allegro_lcm.lcmt_recorder_status.json")):
             ch, schema = topics[topic]
-            assert ch.message_encoding == "json" and schema.encoding == "jsonschema"
-            assert json.loads(schema.data)["type"] == "object"
-        assert topics["/viz/stiffness_ellipsoids"][1].name == "foxglove.SceneUpdate"
-        assert topics["/viz/object_pose"][1].name == "foxglove.PoseInFrame"
-        msgs = [json.loads(m.data) for _s, _c, m in r.iter_messages(topics=["/viz/stiffness_ellipsoids"])]
-    assert len(msgs) == 3
-    ids = [e["id"] for e in msgs[0]["entities"]]
-    assert ids == ["kt_initial", "kt_target", "kt_current"]
+            assert (ch.message_encoding, schema.name) == (enc, name)
+            assert schema.encoding == {"json": "jsonschema", "protobuf": "protobuf"}[enc]
+            assert ch.metadata["mirror_of"] == topic.split("/")[2]
+    recs = list(cat.iter_records(path, ["/viz/CDSCMS_STEP/stiffness_ellipsoids"]))
+    assert len(recs) == 3 and recs[0]["type"] == "foxglove.SceneUpdate"
+    assert [e["id"] for e in recs[0]["data"]["entities"]] == ["kt_initial", "kt_target", "kt_current"]
+
+
+def test_every_mirror_passes_the_official_schemas(recorder_factory, check_mirrors):
+    """Every project type on its channel, the hand state on two channels (two hands): each mirror
+    message validates against the official Foxglove JSON Schemas / its own strict schema."""
+    import allegro_lcm
+
+    from allegro_tools.log.sample_messages import make_status, make_truth
+    r = recorder_factory(experiment="mirrors")
+    env = allegro_lcm.lcmt_signed_setpoint()
+    env.payload = make_setpoint(9, sender="signed").encode()
+    env.payload_size, env.hmac = len(env.payload), bytes(32)
+    msgs = [("ALLEGRO_STATE", make_state(i)) for i in range(20)] + \
+           [("ALLEGRO_STATE_RIGHT", make_state(i)) for i in range(7)] + \
+           [("ALLEGRO_SETPOINT", make_setpoint(i, mode=i % 2)) for i in range(4)] + \
+           [("CDSCMS_STEP", make_step(k)) for k in range(3)] + \
+           [("ALLEGRO_STATUS", make_status(k, state=5, fault_flags=3)) for k in range(3)] + \
+           [("ALLEGRO_SIM_TRUTH", make_truth(k)) for k in range(5)] + [("ALLEGRO_SETPOINT_SIGNED", env)]
+    for ch, m in msgs:
+        r.lc.publish(ch, m.encode())
+    r.wait_written(len(msgs))
+    r.stop()
+    checked, problems = check_mirrors(r.rec.path)
+    assert problems == []
+    assert checked["/viz/ALLEGRO_STATE/joint_states"] == 20 and checked["/viz/ALLEGRO_STATE_RIGHT/joint_states"] == 7
+    assert checked["/viz/CDSCMS_STEP/stiffness_ellipsoids"] == 3 and checked["/viz/CDSCMS_STEP/object_pose"] == 3
+    assert checked["/viz/ALLEGRO_SIM_TRUTH/object_pose"] == 5 and checked["/viz/ALLEGRO_SIM_TRUTH/message"] == 5
+    assert checked["/viz/ALLEGRO_STATUS/message"] == 3 and checked["/viz/ALLEGRO_SETPOINT_SIGNED/setpoint"] == 1
+    status = next(x for x in cat.iter_records(r.rec.path, ["/viz/ALLEGRO_STATUS/message"]))["data"]
+    assert status["state_name"] == "FAULT" and status["faults"] == ["ENCODER_TIMEOUT", "BUS_OFF"]
+
+
+def test_the_mirror_check_catches_what_the_issue_found(official_foxglove_schemas):
+    """A SceneEntity without the primitive arrays (what the recorder wrote before) fails the
+    official schema: the check above can fail."""
+    import jsonschema
+    entity = {"timestamp": {"sec": 0, "nsec": 0}, "frame_id": "palm", "id": "kt", "lifetime": {"sec": 0, "nsec": 0},
+              "frame_locked": False, "metadata": [], "spheres": []}
+    v = jsonschema.Draft202012Validator(official_foxglove_schemas["foxglove.SceneUpdate"])
+    missing = {e.message for e in v.iter_errors({"deletions": [], "entities": [entity]})}
+    assert any("'arrows' is a required property" in m for m in missing)
 
 
 def test_load_run_gives_numpy_columns(recorder_factory):
@@ -106,7 +150,7 @@ def test_load_run_gives_numpy_columns(recorder_factory):
     assert np.all(np.diff(st.log_time_ns) >= 0)
     assert list(run["CDSCMS_STEP"]["iteration"]) == [0, 1, 2]
     assert run["SOMEONE_ELSES"]["raw"][0].endswith(b"payload")
-    assert "/viz/joint_states" not in run
+    assert not any(k.startswith("/viz/") for k in run.channels)
 
 
 def test_without_mirrors(recorder_factory):

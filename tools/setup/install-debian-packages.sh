@@ -5,7 +5,9 @@ set -euo pipefail
 list="$(dirname "$0")/debian-packages.txt"
 mapfile -t wanted < <(sed -e 's/#.*//' -e '/^[[:space:]]*$/d' "$list")
 missing=()
-for p in "${wanted[@]}"; do
+for line in "${wanted[@]}"; do
+  read -r p cmd <<<"$line"   # package [command whose presence counts as installed]
+  [[ -n "${cmd:-}" ]] && command -v "$cmd" >/dev/null && continue
   status=$(dpkg-query -W -f='${Status}' "$p" 2>/dev/null || true)
   [[ "$status" == "install ok installed" ]] || missing+=("$p")
 done

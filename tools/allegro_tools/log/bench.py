@@ -269,7 +269,6 @@ def replay_timing_run(work: Path, seconds: float = 5.0, speed: float = 1.0) -> d
 
 def write_long_run(path: Path, minutes: float, can: bool = True, progress=None) -> int:
     """A synthetic recording of `minutes` of hand data as the recorder writes it (same channels)."""
-    import json as _json
 
     from mcap.writer import CompressionType, Writer
 
@@ -296,11 +295,12 @@ def write_long_run(path: Path, minutes: float, can: bool = True, progress=None) 
         c_status = chan("ALLEGRO_STATUS", "allegro_lcm.lcmt_allegro_status")
         c_step = chan("CDSCMS_STEP", "allegro_lcm.lcmt_cdscms_step_report")
         c_can = chan("can/can0", "allegro_lcm.lcmt_can_frame")
-        js = w.register_schema("allegro.JointStates", "jsonschema", _json.dumps(mirrors.JOINT_STATE_SCHEMA).encode())
-        c_js = w.register_channel("/viz/joint_states", "json", js)
+        js0 = mirrors.joint_state(make_state(0), 0, "ALLEGRO_STATE")
+        js = w.register_schema(js0.schema_name, js0.schema_encoding, js0.schema_data)
+        c_js = w.register_channel(js0.topic, js0.message_encoding, js)
         templates = [make_state(i) for i in range(50)]
         enc = [m.encode() for m in templates]
-        js_msgs = [mirrors.encode(mirrors.joint_state(m, 0).message) for m in templates]
+        js_msgs = [mirrors.joint_state(m, 0, "ALLEGRO_STATE").encode() for m in templates]
         frame = to_lcm(pycan.Message(timestamp=0, arbitration_id=0x104, is_extended_id=False, data=bytes(8)),
                        allegro_lcm.lcmt_can_frame).encode()
         for i in range(n_cycles):

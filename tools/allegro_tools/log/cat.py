@@ -7,9 +7,12 @@ from fnmatch import fnmatchcase
 from pathlib import Path
 from typing import Iterator
 
-from . import mcap_scan
+from . import foxglove_json, mcap_scan
 from .lcm_types import to_jsonable
 from .load import channel_type
+
+
+_protobuf_decoders: dict = {}
 
 
 def decoded(scan: mcap_scan.Scan, m: mcap_scan.Message):
@@ -20,6 +23,15 @@ def decoded(scan: mcap_scan.Scan, m: mcap_scan.Message):
         try:
             return (schema.name if schema else ""), json.loads(m.data)
         except ValueError:
+            pass
+    if ch.message_encoding == "protobuf" and schema is not None:
+        try:
+            key = (schema.name, bytes(schema.data))
+            dec = _protobuf_decoders.get(key)
+            if dec is None:
+                dec = _protobuf_decoders[key] = foxglove_json.decoder(schema)
+            return schema.name, foxglove_json.to_foxglove_json(dec(m.data))
+        except Exception:  # a damaged message or schema: shown raw below
             pass
     t = channel_type(scan, ch)
     if t is not None:

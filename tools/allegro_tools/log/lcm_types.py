@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import math
 import os
 import pkgutil
 import re
@@ -173,8 +174,8 @@ def _jsonable(v):
         return [_jsonable(x) for x in v]
     if hasattr(v, "__slots__") and hasattr(v, "encode"):
         return to_jsonable(v)
-    if isinstance(v, float) and v != v:
-        return None  # NaN is not JSON
+    if isinstance(v, float) and not math.isfinite(v):
+        return None  # NaN and inf are not JSON
     return v
 
 
@@ -184,13 +185,19 @@ _JSON_TYPE = {"int8_t": "integer", "int16_t": "integer", "int32_t": "integer", "
 
 
 def json_schema(t: LcmType) -> dict:
-    """A JSON Schema of `to_jsonable(decoded message)`, for the Foxglove-decodable mirror."""
+    """A JSON Schema of `to_jsonable(decoded message)`, for the Foxglove-decodable mirror: every
+    field required, no others; fixed-size arrays with their length."""
     props = {}
     for name, typ, dim in zip(t.cls.__slots__, t.cls.__typenames__, t.cls.__dimensions__):
         s = {"type": _JSON_TYPE.get(typ, "object")}
         if typ in ("float", "double"):
             s = {"type": ["number", "null"]}
-        for _ in dim or ():
+        elif typ == "byte":
+            s = {"type": "integer", "minimum": 0, "maximum": 255}
+        for d in reversed(dim or ()):
             s = {"type": "array", "items": s}
+            if isinstance(d, int):
+                s.update(minItems=d, maxItems=d)
         props[name] = s
-    return {"title": t.name, "type": "object", "properties": props}
+    return {"title": t.name, "type": "object", "properties": props, "required": list(props),
+            "additionalProperties": False}

@@ -75,7 +75,7 @@ def load_run(path, topics=None, fields=None, include_json: bool = False, types=N
     parts: dict[int, list] = {}
 
     def select(ch, schema):
-        if ch.message_encoding == "json" and not include_json:
+        if ch.message_encoding != "lcm" and not include_json:  # the mirrors (JSON, protobuf)
             return False
         return types is None or (schema is not None and schema.name.rpartition(".")[2] in types)
     for cid, block in mcap_scan.iter_blocks(path, topics, scan, select):

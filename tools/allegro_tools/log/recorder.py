@@ -261,23 +261,24 @@ class Recorder:
             missing = self.gaps.observe(channel, seq)
             if missing and self.gaps.channels[channel].gaps <= 10:
                 self.log(f"allegro-log record: {missing} message(s) missing on {channel} before sequence {seq}")
-        if self.cfg.mirrors and t.short_name in mirror_lib.CONVERTERS:
-            self._write_mirrors(t, data, t_ns)
+        if self.cfg.mirrors and mirror_lib.is_mirrored(t.short_name):
+            self._write_mirrors(t, channel, data, t_ns)
 
-    def _write_mirrors(self, t, data, t_ns):
+    def _write_mirrors(self, t, channel: str, data: bytes, t_ns: int):
         try:
             msg = t.decode(data)
-            ms = mirror_lib.mirrors_for(t.short_name, msg, t_ns) if t.short_name != "lcmt_cdscms_step_report" \
-                else mirror_lib.step_report(msg, t_ns, self.cfg.ellipsoid_m_per_n_per_m)
+            ms = mirror_lib.mirrors_for(t.short_name, msg, t_ns, channel, self.cfg.ellipsoid_m_per_n_per_m)
+            encoded = [m.encode() for m in ms]
         except Exception as e:  # lcm-gen decode raises ValueError/struct.error; a bad message must not stop recording
             self.counters.decode_errors += 1
             if self.counters.decode_errors <= 10:
                 self.log(f"allegro-log record: cannot decode a {t.short_name} for its mirror: {e}")
             return
-        for m in ms:
-            sid = self._schema_id(m.schema_name, "jsonschema", json.dumps(m.schema).encode())
-            cid = self._channel_id((m.topic, m.schema_name), m.topic, "json", sid, {"mirror_of": t.name})
-            self._add(cid, t_ns, t_ns, mirror_lib.encode(m.message))
+        for m, payload in zip(ms, encoded):
+            sid = self._schema_id(m.schema_name, m.schema_encoding, m.schema_data)
+            cid = self._channel_id((m.topic, m.schema_name), m.topic, m.message_encoding, sid,
+                                   {"mirror_of": channel, "mirror_of_type": t.name})
+            self._add(cid, t_ns, t_ns, payload)
             self.counters.mirror_messages += 1
 
     def _write_can(self, t_ns: int, msg):
