@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import signal
 import sys
 import threading
@@ -97,6 +98,18 @@ def build_parser() -> argparse.ArgumentParser:
     p_r.add_argument("--end", type=float, default=None, help="seconds from the first message")
     p_r.add_argument("--lcm-url", default="", help="where to publish (default $LCM_DEFAULT_URL or the LCM default)")
     p_r.add_argument("--can", metavar="IFACE", default=None, help="also send the recorded CAN frames on this interface")
+
+    ex = sub.add_parser("export", help="the recording for the lab's tools: candump -L text (canplayer) or an LCM log (lcm-logplayer)")
+    ex.add_argument("file", type=Path)
+    kind = ex.add_mutually_exclusive_group(required=True)
+    kind.add_argument("--candump", action="store_true", help="the CAN frames as candump -L text (canplayer -I, cantools decode)")
+    kind.add_argument("--lcmlog", action="store_true", help="the LCM channels as an LCM log (lcm-logplayer)")
+    ex.add_argument("-o", "--output", type=Path, default=None,
+                    help="default: FILE without .mcap + .candump.log / .lcmlog")
+    ex.add_argument("--interface", default=None, help="--candump: interface name written on each line (default: the recorded one)")
+    ex.add_argument("--error-frames", action="store_true", help="--candump: also the error frames (canplayer cannot send them)")
+    ex.add_argument("--channels", default=None, help="--lcmlog: regex of channels (default: every LCM channel)")
+    ex.add_argument("--json", action="store_true", help="print the counts as JSON")
 
     rp = sub.add_parser("report", help="write a report folder: summary table and PNG/HTML plots")
     rp.add_argument("file", type=Path)
@@ -242,6 +255,34 @@ def cmd_replay(a) -> int:
     return 1 if res.problems or res.can_errors else 0
 
 
+def cmd_export(a) -> int:
+    from . import export
+    if not _need_file(a.file):
+        return 2
+    kind = "candump" if a.candump else "lcmlog"
+    out = a.output or export.default_output(a.file, kind)
+    if a.channels is not None:
+        try:
+            re.compile(a.channels)
+        except re.error as e:
+            _err(f"--channels {a.channels!r} is not a regex: {e}")
+            return 2
+    try:
+        res = export.export_candump(a.file, out, a.interface, a.error_frames) if a.candump \
+            else export.export_lcmlog(a.file, out, a.channels)
+    except FileExistsError:
+        _err(f"{out}: exists; pass -o for another output file")
+        return 2
+    for p in res["problems"]:
+        _err(f"{a.file}: {p}")
+    if a.json:
+        print(json.dumps(res, indent=2))
+    else:
+        n = res["frames"] if a.candump else res["events"]
+        print(f"{n} {'CAN frames' if a.candump else 'LCM events'} -> {out}")
+    return 1 if res["problems"] else 0
+
+
 def cmd_report(a) -> int:
     from . import report
     if not _need_file(a.file):
@@ -256,7 +297,7 @@ def cmd_report(a) -> int:
 
 
 COMMANDS = {"record": cmd_record, "info": cmd_info, "cat": cmd_cat, "recover": cmd_recover,
-            "replay": cmd_replay, "report": cmd_report}
+            "replay": cmd_replay, "export": cmd_export, "report": cmd_report}
 
 
 def main(argv=None) -> int:
