@@ -2,9 +2,11 @@
 // state out over LCM. See firmware/README.md.
 #include <CLI/CLI.hpp>
 #include <cstdio>
+#include <cstdlib>
 #include <iostream>
 
 #include "fw_app.h"
+#include "lcm_url.h"
 #include "log.h"
 #include "rt_check.h"
 
@@ -79,7 +81,7 @@ int main(int argc, char** argv) {
                  "The default documents every key; copy it per hand rather than passing many flags.")
       ->capture_default_str();
   app.add_option("--lcm-url", lcm_url,
-                 "Override lcm.url. Keep ttl=0 unless the planner runs on another machine: setpoints move the hand, "
+                 "Override lcm.url (and $LCM_DEFAULT_URL, which overrides lcm.url). Keep ttl=0 unless the planner runs on another machine: setpoints move the hand, "
                  "so a url that reaches the network is refused unless [auth] required = true (signed setpoints).");
   app.add_option("--device-id", device_id,
                  "Override hand.device_id (0..3), for several hands on one bus; the kernel filter then passes only "
@@ -121,7 +123,7 @@ int main(int argc, char** argv) {
     allegro::Log(allegro::LogLevel::kError, "%s", e.what());
     return allegro::exit_code::kUsage;
   }
-  if (!lcm_url.empty()) options.config.lcm.url = lcm_url;
+  options.config.lcm.url = allegro::EffectiveLcmUrl(lcm_url, std::getenv(allegro::kLcmUrlEnv), options.config.lcm.url);
   if (device_id >= 0) options.config.bus.device_id = device_id;
   if (rt_priority >= 0) options.config.realtime.sched_fifo_priority = rt_priority;
   if (cpu >= -1) options.config.realtime.cpu = cpu;

@@ -6,6 +6,8 @@ import signal
 import sys
 import textwrap
 
+from allegro_protocol.lcm_url import effective_url
+
 EXECUTE_HELP = textwrap.dedent("""\
     Run one experiment closed loop with the hand through allegro-fw (LCM):
 
@@ -40,7 +42,7 @@ def add_command(sub) -> None:
     e.add_argument("experiment", metavar="EXPERIMENT",
                    help="experiment name (planner/experiments/NAME.toml) or file")
     e.add_argument("--lcm-url", default=None,
-                   help="LCM URL (default: LCM's default udpm group, the firmware's default too)")
+                   help="LCM URL (default: $LCM_DEFAULT_URL, else udpm://239.255.76.67:7667?ttl=0, the firmware's default too)")
     from .ablation import METHOD_HELP, METHODS
     e.add_argument("--method", choices=METHODS, default="full",
                    help="full (default): the method; ablation / ablation-offset: the paper's comparison "
@@ -101,7 +103,7 @@ def _cmd_execute(args) -> int:
     try:
         link = HandLink(args.lcm_url, args.sender or f"cdscms execute {name}", signer=signer)
     except (RuntimeError, OSError) as exc:
-        print(f"cdscms execute: cannot open LCM ({args.lcm_url or 'default URL'}): {exc}", file=sys.stderr)
+        print(f"cdscms execute: cannot open LCM ({effective_url(args.lcm_url)}): {exc}", file=sys.stderr)
         return EXIT_FAILED
     ex = Executor(link, source, name, cfg, log=log)
 

@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from allegro_protocol.lcm_url import effective_url
+
 CHANNEL_STATE = "ALLEGRO_STATE"
 CHANNEL_STATUS = "ALLEGRO_STATUS"
 CHANNEL_SETPOINT = "ALLEGRO_SETPOINT"
@@ -53,7 +55,8 @@ class HandLink:
         from allegro_lcm.lcmt_allegro_state import lcmt_allegro_state
         from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status
 
-        self._lc = lcm.LCM(url) if url else lcm.LCM()
+        self.url = effective_url(url)
+        self._lc = lcm.LCM(self.url)
         self._publisher = SignedPublisher(self._lc, signer)
         self.sender = sender
         # Strictly increasing across runs too (the firmware rejects repeats): start at the clock.

@@ -18,10 +18,11 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from allegro_protocol import lcm_url
+
 from allegro_tools.deploy.auth import KeyFileError
 from allegro_tools.deploy.signed_publish import add_key_arguments, signer_from_args
 
-DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 STATUS_CHANNEL = "ALLEGRO_STATUS"
 CONTROL_CHANNEL = "ALLEGRO_CONTROL"
 RECORDER_STATUS_CHANNEL = "ALLEGRO_RECORDER_STATUS"  # allegro-log record, 1 Hz
@@ -175,8 +176,9 @@ class Link:
         self._lc.unsubscribe(self._recorder_sub)
 
 
-def run(args: argparse.Namespace, link: Link, out=sys.stdout, err=sys.stderr) -> int:
+def run(args: argparse.Namespace, link: Link, out=None, err=None) -> int:
     """Executes one parsed command over `link`; returns the exit code."""
+    out, err = out or sys.stdout, err or sys.stderr  # at call time (redirected streams, tests)
     first = link.next_status(args.timeout)
     if first is None:
         print(f"allegro-ctl: no status from allegro-fw on {STATUS_CHANNEL} within {args.timeout:g} s: "
@@ -214,8 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="exit codes: 0 done, 1 refused / no effect (state and fault are printed), 2 usage, "
                "3 no status from allegro-fw. States: idle (servo off) -> arm -> armed (holding) -> "
                "tracking (setpoints); hold = watchdog; fault is latched until clear-fault.")
-    p.add_argument("--lcm-url", default=os.environ.get("ALLEGRO_LCM_URL", DEFAULT_LCM_URL),
-                   help="LCM URL of allegro-fw (default: $ALLEGRO_LCM_URL or %(default)s; ttl=0 keeps it on this machine)")
+    p.add_argument("--lcm-url", default=None,
+                   help=f"LCM URL of allegro-fw (default: ${lcm_url.ENV}, else {lcm_url.DEFAULT_URL}; ttl=0 keeps "
+                        "it on this machine)")
     p.add_argument("--timeout", type=float, default=2.0,
                    help="seconds to wait for the status and for the command's effect (status comes at 10 Hz; "
                         "default %(default)s)")
@@ -237,6 +240,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as e:  # argparse: 0 for --help, 2 for usage errors
         return int(e.code or 0)
+    args.lcm_url = lcm_url.effective_url(args.lcm_url)
     import lcm
 
     try:

@@ -29,6 +29,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from allegro_protocol.lcm_url import effective_url
+
 from .experiment_setup import ALL_EXPERIMENTS, ExperimentSetup, experiment_setup
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -209,7 +211,7 @@ def listen(url: str | None):
     from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
     from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
 
-    lc = lcm.LCM(url) if url else lcm.LCM()
+    lc = lcm.LCM(effective_url(url))
     obs = Observation()
 
     def on_step(_ch, data):

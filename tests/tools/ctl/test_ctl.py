@@ -107,6 +107,20 @@ def test_no_firmware_is_a_clear_error():
     assert "is allegro-fw running" in err
 
 
+def test_lcm_url_is_the_flag_else_lcm_default_url(monkeypatch, capfd):
+    """allegro-ctl opens $LCM_DEFAULT_URL (LCM's own variable) unless --lcm-url is given."""
+    monkeypatch.setenv("LCM_DEFAULT_URL", "bogus://nowhere")
+    assert ctl.main(["--timeout", "0.1", "status"]) == ctl.EXIT_NO_FIRMWARE
+    assert "cannot open LCM at bogus://nowhere" in capfd.readouterr().err
+    # the flag wins: memq opens (and, with no firmware on it, nothing answers)
+    assert ctl.main(["--lcm-url", "memq://", "--timeout", "0.1", "status"]) == ctl.EXIT_NO_FIRMWARE
+    err = capfd.readouterr().err
+    assert "no status from allegro-fw" in err and "same LCM URL (memq://)" in err
+    monkeypatch.setenv("LCM_DEFAULT_URL", "memq://")
+    assert ctl.main(["--timeout", "0.1", "status"]) == ctl.EXIT_NO_FIRMWARE
+    assert "same LCM URL (memq://)" in capfd.readouterr().err
+
+
 def test_usage_errors_exit_2():
     assert ctl.main(["frobnicate"]) == 2
     with pytest.raises(SystemExit):

@@ -23,12 +23,13 @@ from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
 
+from allegro_protocol.lcm_url import effective_url
+
 from . import can_frames, run_info
 from . import mirrors as mirror_lib
 from .lcm_types import registry
 from .sequence_gaps import GapTracker
 
-DEFAULT_UDPM_URL = "udpm://239.255.76.67:7667?ttl=0"
 STATUS_CHANNEL = "ALLEGRO_RECORDER_STATUS"
 LIBRARY = "allegro-log record (mcap python)"
 STATE_RECORDING, STATE_STOPPING, STATE_FAILED = 1, 2, 3
@@ -65,7 +66,7 @@ class RecorderConfig:
 
 def effective_lcm_url(url: str, recv_buf_bytes: int) -> str:
     """The URL to open: the default when empty, with recv_buf_size added to a udpm URL lacking it."""
-    url = url or os.environ.get("LCM_DEFAULT_URL", "") or DEFAULT_UDPM_URL
+    url = effective_url(url)
     if url.startswith(("udpm://", "mpudpm://")) and "recv_buf_size=" not in url and recv_buf_bytes > 0:
         url += ("&" if "?" in url else "?") + f"recv_buf_size={recv_buf_bytes}"
     return url

@@ -11,6 +11,8 @@ import sys
 
 import numpy as np
 
+from allegro_protocol.lcm_url import effective_url
+
 from .device import DeviceConfig
 from .physics import GRAVITY_PRESETS, JointDynamics, PhysicsConfig
 from .scene import CATALOGUE, object_from_args
@@ -132,7 +134,7 @@ def _parser() -> argparse.ArgumentParser:
     ob.add_argument("--drop-threshold-m", type=float, default=0.03,
                     help="the object counts as dropped once its centre has moved this far relative to the grasping fingertips (th, ff, mf), not the palm: the planner moves a held object on purpose (default 0.03)")
     out = p.add_argument_group("output")
-    out.add_argument("--lcm-url", default=None, help="LCM provider URL (default: LCM's default, udpm). Never udpm in the "
+    out.add_argument("--lcm-url", default=None, help="LCM provider URL (default: $LCM_DEFAULT_URL, else udpm ttl=0). Never udpm in the "
                                                      "host's own network namespace: use the rig or unshare -n")
     out.add_argument("--no-lcm", action="store_true", help="publish nothing on LCM and take no control messages")
     out.add_argument("--truth-period-ms", type=int, default=3, help="ground-truth period [ms of hand time] (default 3; 0 = off)")
@@ -204,9 +206,9 @@ def main(argv: list[str] | None = None) -> int:
         import lcm
 
         try:
-            lc = lcm.LCM(a.lcm_url) if a.lcm_url else lcm.LCM()
+            lc = lcm.LCM(effective_url(a.lcm_url))
         except RuntimeError as exc:
-            print(f"allegro-sim: cannot open LCM ({a.lcm_url or 'default URL'}): {exc}", file=sys.stderr)
+            print(f"allegro-sim: cannot open LCM ({effective_url(a.lcm_url)}): {exc}", file=sys.stderr)
             bus.shutdown()
             return EXIT_RUNTIME
     from .runner import SimRunner
