@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import struct
-import sys
 from pathlib import Path
 
 import cantools
@@ -26,6 +25,7 @@ from cantools.database.can import Database, Message, Node, Signal
 from cantools.database.conversion import BaseConversion
 
 from allegro_protocol import codec, ids, messages, scaling
+from allegro_protocol.generated_file import write_or_check
 
 DBC_PATH = Path(__file__).resolve().parents[1] / "allegro_v4.dbc"
 HOST, HAND = "host", "hand"
@@ -135,16 +135,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="exit 1 if the committed file differs")
     a = ap.parse_args(argv)
-    want = text()
-    if a.check:
-        if not DBC_PATH.exists() or DBC_PATH.read_text() != want:
-            print(f"{DBC_PATH} is stale: run {Path(__file__).name}", file=sys.stderr)
-            return 1
-        return 0
-    DBC_PATH.write_text(want)
-    cantools.database.load_file(str(DBC_PATH))  # it reads back
-    print(DBC_PATH)
-    return 0
+    rc = write_or_check(DBC_PATH, text(), a.check, f"python {Path(__file__).name}")
+    if rc == 0 and not a.check:
+        cantools.database.load_file(str(DBC_PATH))  # it reads back
+    return rc
 
 
 if __name__ == "__main__":
