@@ -148,3 +148,28 @@ def test_observation_ends_with_the_final_report():
     truth(0.9, dropped=True)
     assert obs.max_object_slip_m == pytest.approx(0.004) and obs.dropped_at_end is False
     assert demo.verdict(0, obs)[0] is True
+
+
+def test_the_run_report_is_written_beside_the_recording(tmp_path):
+    """What `make demo` leaves after a run, on a recording as the recorder writes it (the
+    benchmark's synthetic hand data: state, status, step reports, CAN)."""
+    from allegro_tools.log import bench
+    rec = tmp_path / "apple1.mcap"
+    bench.write_long_run(rec, minutes=0.05)
+    res = demo.write_run_report(rec)
+    index = tmp_path / "apple1_report" / "index.html"
+    assert res["report"] == str(index) and index.exists() and res["report_problems"] == []
+    assert {"iterations.png", "joints.png", "ellipsoids.png"} <= set(res["report_plots"])
+    assert all((index.parent / p).stat().st_size > 1000 for p in res["report_plots"])
+    html = index.read_text()
+    assert "theta1" in html and "iterations.png" in html
+    lines = demo.result_lines({"recording": str(rec), **res})
+    assert any(line.startswith("report: " + str(index)) for line in lines)
+    fox = next(line for line in lines if line.startswith("Foxglove:"))
+    assert "apple1.mcap" in fox and "tools/foxglove/allegro-cdscms.json" in fox
+
+
+def test_no_recording_no_report(tmp_path):
+    res = demo.write_run_report(tmp_path / "missing.mcap")
+    assert res["report"] is None and "no recording" in res["report_error"]
+    assert "report: not written (no recording" in demo.result_lines({"recording": str(tmp_path / "missing.mcap"), **res})[1]

@@ -10,7 +10,8 @@ runs the first apple experiment closed loop (`cdscms execute`). Then it prints t
 measured on the simulated hand (theta1, theta2, beta, alpha, PCR, initial and final, from the
 planner's step reports on CDSCMS_STEP), whether the object was dropped (the simulator's ground
 truth on ALLEGRO_SIM_TRUTH, which the planner never sees) and where the recording is; then it
-stops everything. Exit status: 0 the run finished and the object was held, 1 it was dropped or a
+stops everything and writes the run's report beside the recording (`allegro-log report`:
+<experiment>_report/index.html), printing its path and how to open the recording in Foxglove. Exit status: 0 the run finished and the object was held, 1 it was dropped or a
 component failed (the last lines of its log are shown), 2 usage (e.g. not inside the rig),
 130 interrupted (the hand is left holding). Several experiments (or `all`) run one after the
 other, each with fresh components and its own folder and recording, then a summary table
@@ -329,11 +330,42 @@ def run_experiment(exp: ExperimentSetup, args, run_dir: Path, can: str, fw: Path
         ok = False
     if rc_exec not in (None, 0) and not failed:
         print(f"allegro-demo: cdscms execute exited with status {rc_exec}; its output is above", file=sys.stderr)
+    say(f"writing the report of {recording.name}")
+    reported = write_run_report(recording)
     return {"experiment": exp.name, "method": args.method, "ok": ok, "verdict": text, "row": row, "paper": exp.paper,
-            "recording": str(recording), "run_dir": str(run_dir), "elapsed_s": round(elapsed, 1),
+            "recording": str(recording), **reported, "run_dir": str(run_dir), "elapsed_s": round(elapsed, 1),
             "execute_rc": rc_exec, "interrupted": interrupted, "failed": failed,
             "max_object_slip_mm": round(obs.max_object_slip_m * 1000, 2),
             "max_object_travel_mm": round(obs.max_object_distance_m * 1000, 2)}
+
+
+def write_run_report(recording: Path) -> dict:
+    """`allegro-log report` of a run's recording, into <recording without .mcap>_report/ beside it:
+    the paper-style table, theta1/theta2/beta/alpha/PCR per iteration, joint tracking, the
+    stiffness ellipsoids. Returns report (index.html), plots and problems, or report None and why."""
+    from allegro_tools.log import report
+    recording = Path(recording)
+    if not recording.exists():
+        return {"report": None, "report_error": f"no recording {recording}"}
+    out = recording.with_name(recording.stem + "_report")
+    s = report.write_report(recording, out)
+    return {"report": str(out / "index.html"), "report_plots": s["plots"], "report_problems": s["problems"]}
+
+
+def result_lines(res: dict) -> list[str]:
+    """Where a run's results are and how to look at them."""
+    from allegro_tools.log.foxglove_layout import LAYOUT_PATH
+    rec = Path(res["recording"])
+    lines = [f"recording: {rec}  (allegro-log info {_rel(rec)})"]
+    if res.get("report"):
+        lines.append(f"report: {res['report']}  (theta1/theta2/alpha per iteration, joint tracking, "
+                     f"stiffness ellipsoids: {', '.join(res['report_plots'])})")
+    else:
+        lines.append(f"report: not written ({res.get('report_error', 'no report')})")
+    lines.append(f"Foxglove: open {rec.name} (Open local file, or drag it in) and import the layout "
+                 f"{_rel(LAYOUT_PATH)}: 3D view of the ellipsoids and object poses in frame palm, joint "
+                 f"tracking, theta1/theta2/alpha per iteration, firmware status")
+    return lines
 
 
 def _rel(path: Path) -> Path:
@@ -405,7 +437,8 @@ def main(argv=None) -> int:
             if res["row"] is not None:
                 print(format_row(res["row"]))
             print(("OK    " if res["ok"] else "FAIL  ") + res["verdict"])
-            print(f"recording: {res['recording']}  (allegro-log info {_rel(Path(res['recording']))})")
+            for line in result_lines(res):
+                print(line)
             print(f"logs: {res['run_dir']}  ({res['elapsed_s']:.0f} s)", flush=True)
         if res["interrupted"]:
             break
