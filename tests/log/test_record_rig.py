@@ -63,17 +63,23 @@ def test_can_and_lcm_at_nominal_load_zero_loss(tmp_path, recorder_process):
     assert first == list(range(cycles))
 
 
-def test_replay_reinjects_can_frames(tmp_path, recorder_process):
-    out = tmp_path / "rec.mcap"
+def _record_frames(out, recorder_process, frames):
+    """Record `frames` sent on the rig's interface into `out`; returns the open bus."""
     p, _lc = recorder_process(out, "--can", IFACE)
     bus = can.Bus(interface="socketcan", channel=IFACE, receive_own_messages=False)
-    frames = [can.Message(arbitration_id=0x200 + k, is_extended_id=False, data=bytes([k]) * 4) for k in range(50)]
     for m in frames:
         bus.send(m)
         time.sleep(0.002)
     time.sleep(0.5)
     p.send_signal(signal.SIGTERM)
     p.communicate(timeout=120)
+    return bus
+
+
+def test_replay_reinjects_can_frames(tmp_path, recorder_process):
+    out = tmp_path / "rec.mcap"
+    frames = [can.Message(arbitration_id=0x200 + k, is_extended_id=False, data=bytes([k]) * 4) for k in range(50)]
+    bus = _record_frames(out, recorder_process, frames)
     r = subprocess.Popen([sys.executable, "-m", "allegro_tools.log.cli", "replay", str(out), "--speed", "0",
                           "--lcm-url", URL, "--can", IFACE, "--channels", "NONE"], stderr=subprocess.PIPE)
     got = []
@@ -86,3 +92,29 @@ def test_replay_reinjects_can_frames(tmp_path, recorder_process):
     bus.shutdown()
     assert r.returncode == 0, r.stderr.read().decode()
     assert [(m.arbitration_id, bytes(m.data)) for m in got] == [(m.arbitration_id, bytes(m.data)) for m in frames]
+
+
+def test_canplayer_replays_an_export_onto_the_bus(tmp_path, recorder_process):
+    """Recorded frames -> `allegro-log export --candump` -> can-utils' canplayer onto the bus ->
+    the same frames, in order (the lab's own replay path)."""
+    out = tmp_path / "rec.mcap"
+    frames = [can.Message(arbitration_id=0x080 + k % 4, is_extended_id=False, data=bytes([k, 0x10, 0xFF, 0x7F]) * 2)
+              for k in range(40)]
+    frames.append(can.Message(arbitration_id=0x1ABCDE, is_extended_id=True, data=b"\x01\x02\x03"))
+    bus = _record_frames(out, recorder_process, frames)
+    log = tmp_path / "rec.candump.log"
+    r = subprocess.run([sys.executable, "-m", "allegro_tools.log.cli", "export", str(out), "--candump", "-o", str(log)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    player = subprocess.Popen(["canplayer", "-I", str(log)], stderr=subprocess.PIPE)
+    got = []
+    t_end = time.monotonic() + START_TIMEOUT_S
+    while len(got) < len(frames) and time.monotonic() < t_end:
+        m = bus.recv(0.5)
+        if m is not None:
+            got.append(m)
+    player.wait(120)
+    bus.shutdown()
+    assert player.returncode == 0, player.stderr.read().decode()
+    assert [(m.arbitration_id, m.is_extended_id, bytes(m.data)) for m in got] == \
+        [(m.arbitration_id, m.is_extended_id, bytes(m.data)) for m in frames]
