@@ -22,7 +22,7 @@ endif
 LCM_PY     := $(BUILD)/lcm/python
 SETUP_STAMP := $(VENV)/.setup-stamp
 
-.PHONY: help setup build test test-unit test-rig clean bench install uninstall deb demo rig-experiments ablation
+.PHONY: help setup build test test-unit test-rig clean bench install uninstall deb demo rig-experiments ablation lcm-spy
 
 help:
 	@echo "make test    set up (Debian packages, .venv), build, run all tests"
@@ -35,6 +35,8 @@ help:
 	@echo "make setup   install missing Debian packages (tools/setup/debian-packages.txt), create .venv"
 	@echo "make build   build firmware/ (CMake + Ninja, $(BUILD_TYPE), -Werror) and the LCM Python types"
 	@echo "             SANITIZE=address,undefined for a Debug + sanitizer build in build/firmware-san"
+	@echo "make lcm-spy build the LCM types for Java and start lcm-spy with them (needs a JDK: default-jdk,"
+	@echo "             and a display; LCM_DEFAULT_URL picks the LCM group)"
 	@echo "make clean   remove build/ (keeps .venv and the rig's cached guest kernel)"
 	@echo "make bench   speed benchmarks (one recipe line per part; numbers, not pass/fail)"
 	@echo "make install install the built tree on this robot PC (PREFIX=$(PREFIX), DESTDIR honoured);"
@@ -79,6 +81,11 @@ rig-experiments: build
 
 ablation: build
 	$(VENV)/bin/cdscms ablation
+
+# lcm-spy (from the lcm wheel, with its lcm.jar) decoding the project's types: lcm-gen --java, javac
+lcm-spy: setup
+	tools/lcm-spy/build-java-types.sh $(VPY) $(BUILD)/lcm
+	CLASSPATH="$(CURDIR)/$(BUILD)/lcm/allegro_lcm.jar" $(VENV)/bin/lcm-spy
 
 test-unit: build
 	ctest --test-dir $(FW_BUILD) --output-on-failure
