@@ -105,7 +105,7 @@ def test_every_mirror_passes_the_official_schemas(recorder_factory, check_mirror
     import allegro_lcm
 
     from allegro_tools.log.sample_messages import make_status, make_truth
-    r = recorder_factory(experiment="mirrors")
+    r = recorder_factory(experiment="mirrors", hand_view_period_s=1e-9)   # a hand view for every state
     env = allegro_lcm.lcmt_signed_setpoint()
     env.payload = make_setpoint(9, sender="signed").encode()
     env.payload_size, env.hmac = len(env.payload), bytes(32)
@@ -125,8 +125,22 @@ def test_every_mirror_passes_the_official_schemas(recorder_factory, check_mirror
     assert checked["/viz/CDSCMS_STEP/stiffness_ellipsoids"] == 3 and checked["/viz/CDSCMS_STEP/object_pose"] == 3
     assert checked["/viz/ALLEGRO_SIM_TRUTH/object_pose"] == 5 and checked["/viz/ALLEGRO_SIM_TRUTH/message"] == 5
     assert checked["/viz/ALLEGRO_STATUS/message"] == 3 and checked["/viz/ALLEGRO_SETPOINT_SIGNED/setpoint"] == 1
+    assert checked["/viz/ALLEGRO_STATE/hand_frames"] == checked["/viz/ALLEGRO_STATE/hand"] == 20
+    assert checked["/viz/ALLEGRO_STATE_RIGHT/hand_frames"] == 7
     status = next(x for x in cat.iter_records(r.rec.path, ["/viz/ALLEGRO_STATUS/message"]))["data"]
     assert status["state_name"] == "FAULT" and status["faults"] == ["ENCODER_TIMEOUT", "BUS_OFF"]
+
+
+def test_hand_view_is_paced_per_channel(recorder_factory):
+    r = recorder_factory(hand_view_period_s=0.1)
+    due = r.rec._hand_view_due
+    assert due("ALLEGRO_STATE", 1_000_000_000) and not due("ALLEGRO_STATE", 1_050_000_000)
+    assert due("ALLEGRO_STATE_RIGHT", 1_050_000_000)          # another hand has its own pace
+    assert due("ALLEGRO_STATE", 1_100_000_000) and not due("ALLEGRO_STATE", 1_199_999_999)
+    r.stop()
+    off = recorder_factory(hand_view_period_s=0.0)
+    assert not off.rec._hand_view_due("ALLEGRO_STATE", 0)
+    off.stop()
 
 
 def test_the_mirror_check_catches_what_the_issue_found(official_foxglove_schemas):

@@ -68,6 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="store a configuration file verbatim in the recording (repeatable)")
     r.add_argument("--ellipsoid-scale", type=_positive, default=None,
                    help="drawing scale of the stiffness ellipsoids [m per N/m] (default 2e-5)")
+    r.add_argument("--hand-view-hz", type=float, default=10.0,
+                   help="rate of the hand's frames and skeleton for Foxglove's 3D panel, from the measured joint "
+                        "angles [Hz] (default 10; 0 = none)")
     r.add_argument("-q", "--quiet", action="store_true", help="no status line on stderr")
 
     i = sub.add_parser("info", help="channels, counts, rates, duration, gaps and problems of a recording")
@@ -132,6 +135,10 @@ def cmd_record(a) -> int:
         metadata=tuple(a.meta), attachments=tuple(a.attach), argv=tuple(sys.argv))
     if a.out_dir is not None:
         cfg_kwargs["out_dir"] = a.out_dir
+    if a.hand_view_hz < 0:
+        _err(f"--hand-view-hz must be >= 0, got {a.hand_view_hz}")
+        return 2
+    cfg_kwargs["hand_view_period_s"] = 1.0 / a.hand_view_hz if a.hand_view_hz > 0 else 0.0
     if a.ellipsoid_scale is not None:
         cfg_kwargs["ellipsoid_m_per_n_per_m"] = a.ellipsoid_scale
     cfg = rec.RecorderConfig(**cfg_kwargs)

@@ -3,7 +3,7 @@
     python -m allegro_tools.log.foxglove_layout          # rewrite tools/foxglove/allegro-cdscms.json
     python -m allegro_tools.log.foxglove_layout --check  # exit 1 if the committed file is stale
 
-Panels: a 3D view in the palm frame (the stiffness ellipsoids initial / target / current, the
+Panels: a 3D view in the palm frame (the hand from its measured angles, the stiffness ellipsoids initial / target / current, the
 planner's object estimate and the simulator's true object), theta1 / theta2 and alpha / PCR per
 iteration, joint tracking (reference against measured angle of each finger's first joints), the
 firmware state over time and its latest status. Topics are the recorder's mirrors
@@ -28,6 +28,7 @@ STATUS = mirrors.topic("ALLEGRO_STATUS", "message")
 ELLIPSOIDS = mirrors.topic("CDSCMS_STEP", "stiffness_ellipsoids")
 OBJECT_ESTIMATE = mirrors.topic("CDSCMS_STEP", "object_pose")
 OBJECT_TRUTH = mirrors.topic("ALLEGRO_SIM_TRUTH", "object_pose")
+HAND = mirrors.topic("ALLEGRO_STATE", "hand")
 TRACKED_JOINTS = (1, 2, 5, 13)   # index_1, index_2, middle_1, thumb_1: the joints that move most in a grasp
 
 
@@ -39,9 +40,10 @@ def _per_iteration(title: str, fields: tuple[str, ...]) -> fl.PlotPanel:
 
 
 def layout() -> fl.Layout:
-    scene = fl.ThreeDeePanel(title="palm frame: stiffness ellipsoids, object estimate and truth",
+    scene = fl.ThreeDeePanel(title="palm frame: the hand, stiffness ellipsoids, object estimate and truth",
                              config=fl.ThreeDeeConfig(follow_tf=mirrors.PALM_FRAME,
                                                       topics={
+        HAND: fl.BaseRendererSceneUpdateTopicSettings(visible=True),
         ELLIPSOIDS: fl.BaseRendererSceneUpdateTopicSettings(visible=True),
         OBJECT_ESTIMATE: fl.BaseRendererPoseTopicSettings(visible=True, type="axis", axis_scale=0.05),
         OBJECT_TRUTH: fl.BaseRendererPoseTopicSettings(visible=True, type="arrow", color="#1f77b4")}))

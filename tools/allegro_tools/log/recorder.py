@@ -55,6 +55,7 @@ class RecorderConfig:
     chunk_size_bytes: int = 4 << 20
     mirrors: bool = True
     ellipsoid_m_per_n_per_m: float = mirror_lib.DEFAULT_ELLIPSOID_M_PER_N_PER_M
+    hand_view_period_s: float = 0.1          # hand frames + skeleton from the hand state (~1 ms each); 0 = off
     status_channel: str = STATUS_CHANNEL
     status_period_s: float = 1.0
     min_free_bytes: int = 64 << 20           # stop cleanly (finish the file) below this much free space
@@ -112,6 +113,7 @@ class Recorder:
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple, int] = {}
         self._channel_seq: dict[int, int] = {}
+        self._hand_view_ns: dict[str, int] = {}   # LCM channel -> log time of its last hand view
         self._file = self._open_file()
         self._own_can = can_bus is None and bool(cfg.can_interface)
         self.can_bus = None
@@ -269,6 +271,8 @@ class Recorder:
         try:
             msg = t.decode(data)
             ms = mirror_lib.mirrors_for(t.short_name, msg, t_ns, channel, self.cfg.ellipsoid_m_per_n_per_m)
+            if t.short_name == "lcmt_allegro_state" and self._hand_view_due(channel, t_ns):
+                ms += mirror_lib.hand_view(msg, t_ns, channel)
             encoded = [m.encode() for m in ms]
         except Exception as e:  # lcm-gen decode raises ValueError/struct.error; a bad message must not stop recording
             self.counters.decode_errors += 1
@@ -281,6 +285,16 @@ class Recorder:
                                    {"mirror_of": channel, "mirror_of_type": t.name})
             self._add(cid, t_ns, t_ns, payload)
             self.counters.mirror_messages += 1
+
+    def _hand_view_due(self, channel: str, t_ns: int) -> bool:
+        period_ns = int(self.cfg.hand_view_period_s * 1e9)
+        if period_ns <= 0:
+            return False
+        last = self._hand_view_ns.get(channel)
+        if last is not None and t_ns - last < period_ns:
+            return False
+        self._hand_view_ns[channel] = t_ns
+        return True
 
     def _write_can(self, t_ns: int, msg):
         frame_t = self.types.for_schema_name("allegro_lcm.lcmt_can_frame")
