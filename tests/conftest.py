@@ -25,3 +25,80 @@ socketcan_bus = _rig.socketcan_bus
 json_process = _rig.json_process
 can_probe = _rig.can_probe
 pytest_runtest_setup = _rig.pytest_runtest_setup
+
+# The official Foxglove JSON Schemas and the check of a recording's mirrors against them, for the
+# recorder's tests (tests/log) and the recorded closed-loop run in the rig (tests/integration).
+import pytest as _pytest  # noqa: E402
+
+
+FOXGLOVE_SCHEMAS_DIR = _Path(__file__).resolve().parents[1] / "tools" / "foxglove-schemas"
+
+
+@_pytest.fixture(scope="session")
+def official_foxglove_schemas() -> dict:
+    """The JSON Schemas of npm @foxglove/schemas (pinned in tools/foxglove-schemas, installed by
+    `make setup`), by schema name ("foxglove.SceneUpdate" -> schema), read with node."""
+    import json
+    import shutil
+    import subprocess
+    if shutil.which("node") is None or not (FOXGLOVE_SCHEMAS_DIR / "node_modules" / "@foxglove" / "schemas").is_dir():
+        _pytest.fail("node or @foxglove/schemas missing: `make setup` installs them (tools/foxglove-schemas)")
+    out = subprocess.run(["node", "-e", 'process.stdout.write(JSON.stringify(require("@foxglove/schemas/jsonschema")))'],
+                         cwd=FOXGLOVE_SCHEMAS_DIR, check=True, capture_output=True, text=True).stdout
+    schemas = {s["title"]: s for s in json.loads(out).values() if isinstance(s, dict) and "title" in s}
+    assert "foxglove.SceneUpdate" in schemas and "arrows" in schemas["foxglove.SceneEntity"]["required"]
+    return schemas
+
+
+def mirror_problems(path, official: dict) -> tuple[dict, list]:
+    """Validate every mirror message of a recording: foxglove.* schemas against the official JSON
+    Schema (protobuf ones in Foxglove's JSON form), the project's against the JSON Schema embedded
+    in the file. Returns ({topic: messages checked}, [problems])."""
+    import json
+
+    import jsonschema
+    from mcap.reader import make_reader
+
+    from allegro_tools.log import foxglove_json
+    checked, problems, validators, decoders = {}, [], {}, {}
+    with open(path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            if channel.message_encoding == "lcm":
+                continue
+            key = schema.id
+            if key not in validators:
+                if schema.name.startswith("foxglove."):
+                    if schema.name not in official:
+                        problems.append(f"{channel.topic}: {schema.name} is no official Foxglove schema")
+                        validators[key] = None
+                        continue
+                    s = official[schema.name]
+                else:
+                    assert schema.encoding == "jsonschema", (channel.topic, schema.encoding)
+                    s = json.loads(schema.data)
+                cls = jsonschema.validators.validator_for(s)
+                cls.check_schema(s)
+                validators[key] = cls(s)
+                if channel.message_encoding == "protobuf":
+                    decoders[key] = foxglove_json.decoder(schema)
+            v = validators[key]
+            if v is None:
+                continue
+            if channel.message_encoding == "json":
+                doc = json.loads(message.data)
+            elif channel.message_encoding == "protobuf":
+                doc = foxglove_json.to_foxglove_json(decoders[key](message.data))
+            else:
+                problems.append(f"{channel.topic}: message encoding {channel.message_encoding}")
+                continue
+            errs = list(v.iter_errors(doc))
+            if errs:
+                problems.append(f"{channel.topic} ({schema.name}): {errs[0].message} at {list(errs[0].absolute_path)}")
+            checked[channel.topic] = checked.get(channel.topic, 0) + 1
+    return checked, problems
+
+
+@_pytest.fixture(scope="session")
+def check_mirrors(official_foxglove_schemas):
+    """check_mirrors(path) -> ({topic: messages checked}, [problems]) (see mirror_problems)."""
+    return lambda path: mirror_problems(path, official_foxglove_schemas)

@@ -23,7 +23,7 @@ pytestmark = pytest.mark.rig
 # apple was dropped. This test caught it and now guards it.
 
 
-def test_apple1_closed_loop_holds_the_object_and_turns_the_stiffness_axis(tmp_path):
+def test_apple1_closed_loop_holds_the_object_and_turns_the_stiffness_axis(tmp_path, check_mirrors):
     if not os.environ.get("ALLEGRO_RIG_CAN"):
         pytest.fail("needs vcan0 and cross-process LCM: run it through `make test-rig`", pytrace=False)
     run_dir = REPO / "logs" / f"test-closed-loop-{os.getpid()}"
@@ -42,6 +42,15 @@ def test_apple1_closed_loop_holds_the_object_and_turns_the_stiffness_axis(tmp_pa
     assert row["alpha_nm_per_rad"]["final"] > 0 and row["pcr"]["final"] > 0
     rec = Path(res["recording"])
     assert rec.exists() and rec.stat().st_size > 0
+    # every Foxglove mirror of the recorded run passes the official schemas (or its own, strict one)
+    checked, problems = check_mirrors(rec)
+    assert problems == [], problems[:5]
+    for topic in ("/viz/ALLEGRO_STATE/joint_states", "/viz/ALLEGRO_STATE/hand_frames", "/viz/ALLEGRO_STATE/hand",
+                  "/viz/CDSCMS_STEP/stiffness_ellipsoids", "/viz/CDSCMS_STEP/step_report",
+                  "/viz/ALLEGRO_SIM_TRUTH/object_pose", "/viz/ALLEGRO_STATUS/message"):
+        assert checked.get(topic, 0) > 0, (topic, sorted(checked))
+    # and the demo left its report beside the recording
+    assert res["report"] and Path(res["report"]).exists() and "iterations.png" in res["report_plots"], res
     assert proc.returncode == 0
 
 

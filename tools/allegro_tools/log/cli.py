@@ -68,6 +68,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="store a configuration file verbatim in the recording (repeatable)")
     r.add_argument("--ellipsoid-scale", type=_positive, default=None,
                    help="drawing scale of the stiffness ellipsoids [m per N/m] (default 2e-5)")
+    r.add_argument("--live", action="store_true",
+                   help="also serve the mirrors live on Foxglove's WebSocket protocol (Foxglove: Open connection, "
+                        "ws://HOST:PORT)")
+    r.add_argument("--live-host", default="127.0.0.1", help="address the live view binds to (default 127.0.0.1: this machine only)")
+    r.add_argument("--live-port", type=int, default=8765, help="port of the live view (default 8765; 0 = any free port)")
     r.add_argument("--hand-view-hz", type=float, default=10.0,
                    help="rate of the hand's frames and skeleton for Foxglove's 3D panel, from the measured joint "
                         "angles [Hz] (default 10; 0 = none)")
@@ -131,7 +136,8 @@ def cmd_record(a) -> int:
         experiment=a.experiment, out_path=a.output, lcm_url=a.lcm_url, channels=a.channels,
         can_interface=a.can, queue_capacity=a.queue_capacity, recv_buf_bytes=int(a.recv_buf_mb * (1 << 20)),
         max_backlog=a.max_backlog, flush_interval_s=a.flush_interval, fsync=not a.no_fsync,
-        mirrors=not a.no_mirrors, min_free_bytes=int(a.min_free_mb * 1e6), duration_s=a.duration,
+        mirrors=not a.no_mirrors, live=a.live, live_host=a.live_host, live_port=a.live_port,
+        min_free_bytes=int(a.min_free_mb * 1e6), duration_s=a.duration,
         metadata=tuple(a.meta), attachments=tuple(a.attach), argv=tuple(sys.argv))
     if a.out_dir is not None:
         cfg_kwargs["out_dir"] = a.out_dir
@@ -152,6 +158,8 @@ def cmd_record(a) -> int:
         return 2
     if not a.quiet:
         _err(f"recording to {r.path} (LCM {r.url}{', CAN ' + a.can if a.can else ''}); Ctrl-C to stop")
+    if r.live_port is not None:   # also with -q: it is where to point Foxglove
+        _err(f"live view: Foxglove > Open connection > Foxglove WebSocket > ws://{a.live_host}:{r.live_port}")
     s = r.run(stop)
     if not a.quiet:
         _err(f"{s['lcm_messages']} LCM messages, {s['can_frames']} CAN frames "

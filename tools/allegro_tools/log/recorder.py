@@ -56,6 +56,9 @@ class RecorderConfig:
     mirrors: bool = True
     ellipsoid_m_per_n_per_m: float = mirror_lib.DEFAULT_ELLIPSOID_M_PER_N_PER_M
     hand_view_period_s: float = 0.1          # hand frames + skeleton from the hand state (~1 ms each); 0 = off
+    live: bool = False                       # serve the mirrors on Foxglove's WebSocket protocol too
+    live_host: str = "127.0.0.1"
+    live_port: int = 8765                    # 0 = any free port (Recorder.live_port says which)
     status_channel: str = STATUS_CHANNEL
     status_period_s: float = 1.0
     min_free_bytes: int = 64 << 20           # stop cleanly (finish the file) below this much free space
@@ -117,19 +120,27 @@ class Recorder:
         self._file = self._open_file()
         self._own_can = can_bus is None and bool(cfg.can_interface)
         self.can_bus = None
-        try:  # a setup error leaves nothing behind: no half-written file, no open bus
+        self._live = None
+        try:  # a setup error leaves nothing behind: no half-written file, no open bus, no server
             self.lc = lc if lc is not None else self._open_lcm()
             self.can_bus = self._open_can() if self._own_can else can_bus
             self._subscribe()
             self._writer = Writer(self._file, chunk_size=cfg.chunk_size_bytes, compression=CompressionType.ZSTD)
             self._writer.start(profile="", library=LIBRARY)
             self._write_start_metadata()
+            if cfg.live:
+                self._live = self._open_live()
         except Exception:
             self._file.close()
             self.path.unlink(missing_ok=True)
             if self._own_can and self.can_bus is not None:
                 self.can_bus.shutdown()
             raise
+
+    @property
+    def live_port(self) -> int | None:
+        """The port of the live view's WebSocket server, None without --live."""
+        return self._live.port if self._live is not None else None
 
     # -- setup -------------------------------------------------------------------------------
 
@@ -158,6 +169,15 @@ class Recorder:
             raise RecorderError(f"cannot open LCM at {self.url!r} ({e}); for udpm on a machine without "
                                 f"a network, a multicast route is needed: ip route add 224.0.0.0/4 dev lo") from None
         return lc
+
+    def _open_live(self):
+        from .live import LiveView
+        if not self.cfg.mirrors:
+            raise RecorderError("--live serves the mirrors: it cannot be used with --no-mirrors")
+        try:
+            return LiveView(self.cfg.live_host, self.cfg.live_port)
+        except Exception as e:  # the SDK raises its own error types (address in use, bad host)
+            raise RecorderError(f"cannot serve the live view on {self.cfg.live_host}:{self.cfg.live_port}: {e}") from None
 
     def _open_can(self):
         try:
@@ -285,6 +305,8 @@ class Recorder:
                                    {"mirror_of": channel, "mirror_of_type": t.name})
             self._add(cid, t_ns, t_ns, payload)
             self.counters.mirror_messages += 1
+            if self._live is not None:
+                self._live.publish(m, payload, t_ns)
 
     def _hand_view_due(self, channel: str, t_ns: int) -> bool:
         period_ns = int(self.cfg.hand_view_period_s * 1e9)
@@ -445,6 +467,8 @@ class Recorder:
                 break
         if self._own_can:
             self.can_bus.shutdown()
+        if self._live is not None:
+            self._live.close()
         summary = self.summary()
         self._writer.add_metadata("recording_summary", {k: json.dumps(v) if not isinstance(v, str) else v
                                                          for k, v in summary.items()})
@@ -457,6 +481,8 @@ class Recorder:
 
     def _abort(self):
         self._stop_threads()
+        if self._live is not None:
+            self._live.close()
         try:
             self._file.close()
         except OSError:
