@@ -50,10 +50,11 @@ def official_foxglove_schemas() -> dict:
     return schemas
 
 
-def mirror_problems(path, official: dict) -> tuple[dict, list]:
+def mirror_problems(path, official: dict, per_topic: int | None = None) -> tuple[dict, list]:
     """Validate every mirror message of a recording: foxglove.* schemas against the official JSON
     Schema (protobuf ones in Foxglove's JSON form), the project's against the JSON Schema embedded
-    in the file. Returns ({topic: messages checked}, [problems])."""
+    in the file; `per_topic` checks only the first N messages of each topic (the emulated rig is
+    slow). Returns ({topic: messages checked}, [problems])."""
     import json
 
     import jsonschema
@@ -64,6 +65,8 @@ def mirror_problems(path, official: dict) -> tuple[dict, list]:
     with open(path, "rb") as f:
         for schema, channel, message in make_reader(f).iter_messages():
             if channel.message_encoding == "lcm":
+                continue
+            if per_topic is not None and checked.get(channel.topic, 0) >= per_topic:
                 continue
             key = schema.id
             if key not in validators:
@@ -100,5 +103,5 @@ def mirror_problems(path, official: dict) -> tuple[dict, list]:
 
 @_pytest.fixture(scope="session")
 def check_mirrors(official_foxglove_schemas):
-    """check_mirrors(path) -> ({topic: messages checked}, [problems]) (see mirror_problems)."""
-    return lambda path: mirror_problems(path, official_foxglove_schemas)
+    """check_mirrors(path, per_topic=None) -> ({topic: messages checked}, [problems]) (see mirror_problems)."""
+    return lambda path, per_topic=None: mirror_problems(path, official_foxglove_schemas, per_topic)

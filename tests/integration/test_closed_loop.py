@@ -42,8 +42,10 @@ def test_apple1_closed_loop_holds_the_object_and_turns_the_stiffness_axis(tmp_pa
     assert row["alpha_nm_per_rad"]["final"] > 0 and row["pcr"]["final"] > 0
     rec = Path(res["recording"])
     assert rec.exists() and rec.stat().st_size > 0
-    # every Foxglove mirror of the recorded run passes the official schemas (or its own, strict one)
-    checked, problems = check_mirrors(rec)
+    # every Foxglove mirror topic of the recorded run passes the official schemas (or its own,
+    # strict one): the first 50 messages of each (all of them take minutes in the emulated guest;
+    # the recorder's own tests check every message)
+    checked, problems = check_mirrors(rec, per_topic=50)
     assert problems == [], problems[:5]
     for topic in ("/viz/ALLEGRO_STATE/joint_states", "/viz/ALLEGRO_STATE/hand_frames", "/viz/ALLEGRO_STATE/hand",
                   "/viz/CDSCMS_STEP/stiffness_ellipsoids", "/viz/CDSCMS_STEP/step_report",
