@@ -23,7 +23,7 @@ LCM_PY     := $(BUILD)/lcm/python
 SETUP_STAMP := $(VENV)/.setup-stamp
 LOCK       := tools/setup/requirements.lock
 
-.PHONY: help setup build test test-unit test-rig test-cxx lock clean bench install uninstall deb demo rig-experiments ablation
+.PHONY: help setup build test test-unit test-rig test-cxx lock clean bench install uninstall deb demo rig-experiments ablation lcm-spy
 
 help:
 	@echo "make test    set up (Debian packages, .venv), build, run all tests"
@@ -39,6 +39,8 @@ help:
 	@echo "             versions (the grasp cache); UPGRADE=1 newest of everything, PIN='mujoco==4.0.1'"
 	@echo "make build   build firmware/ (CMake + Ninja, $(BUILD_TYPE), -Werror) and the LCM Python types"
 	@echo "             SANITIZE=address,undefined for a Debug + sanitizer build in build/firmware-san"
+	@echo "make lcm-spy build the LCM types for Java and start lcm-spy with them (needs a JDK: default-jdk,"
+	@echo "             and a display; LCM_DEFAULT_URL picks the LCM group)"
 	@echo "make clean   remove build/ (keeps .venv and the rig's cached guest kernel)"
 	@echo "make bench   speed benchmarks (one recipe line per part; numbers, not pass/fail)"
 	@echo "make install install the built tree on this robot PC (PREFIX=$(PREFIX), DESTDIR honoured);"
@@ -48,8 +50,11 @@ help:
 
 setup: $(SETUP_STAMP)
 
-$(SETUP_STAMP): pyproject.toml tools/setup/debian-packages.txt $(LOCK) tools/setup/sync-venv.sh
+$(SETUP_STAMP): pyproject.toml tools/setup/debian-packages.txt $(LOCK) tools/setup/sync-venv.sh tools/foxglove-schemas/package-lock.json
 	tools/setup/install-debian-packages.sh
+	# the official Foxglove JSON Schemas (npm @foxglove/schemas, pinned by the lock file) the tests
+	# check the recorder's Foxglove mirrors against; gitignored node_modules
+	npm ci --prefix tools/foxglove-schemas --no-audit --no-fund --loglevel=error
 	tools/setup/sync-venv.sh $(VENV) $(PYTHON)
 	# lcm-gen'd Python types live in build/ (generated, never committed); make them importable
 	echo "$(CURDIR)/$(LCM_PY)" > "$$($(VPY) -c 'import sysconfig;print(sysconfig.get_paths()["purelib"])')/allegro_lcm_generated.pth"
@@ -113,6 +118,11 @@ ablation: build
 
 test-cxx: build
 	$(CXX_TESTS)
+
+# lcm-spy (from the lcm wheel, with its lcm.jar) decoding the project's types: lcm-gen --java, javac
+lcm-spy: setup
+	tools/lcm-spy/build-java-types.sh $(VPY) $(BUILD)/lcm
+	CLASSPATH="$(CURDIR)/$(BUILD)/lcm/allegro_lcm.jar" $(VENV)/bin/lcm-spy
 
 test-unit: build
 	$(CXX_TESTS)

@@ -104,3 +104,4 @@ def recorder_process():
         if p.poll() is None:
             p.kill()
             p.communicate()
+

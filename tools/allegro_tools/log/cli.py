@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import signal
 import sys
 import threading
@@ -67,6 +68,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="store a configuration file verbatim in the recording (repeatable)")
     r.add_argument("--ellipsoid-scale", type=_positive, default=None,
                    help="drawing scale of the stiffness ellipsoids [m per N/m] (default 2e-5)")
+    r.add_argument("--live", action="store_true",
+                   help="also serve the mirrors live on Foxglove's WebSocket protocol (Foxglove: Open connection, "
+                        "ws://HOST:PORT)")
+    r.add_argument("--live-host", default="127.0.0.1", help="address the live view binds to (default 127.0.0.1: this machine only)")
+    r.add_argument("--live-port", type=int, default=8765, help="port of the live view (default 8765; 0 = any free port)")
+    r.add_argument("--hand-view-hz", type=float, default=10.0,
+                   help="rate of the hand's frames and skeleton for Foxglove's 3D panel, from the measured joint "
+                        "angles [Hz] (default 10; 0 = none)")
     r.add_argument("-q", "--quiet", action="store_true", help="no status line on stderr")
 
     i = sub.add_parser("info", help="channels, counts, rates, duration, gaps and problems of a recording")
@@ -98,6 +107,18 @@ def build_parser() -> argparse.ArgumentParser:
     p_r.add_argument("--lcm-url", default="", help="where to publish (default $LCM_DEFAULT_URL or the LCM default)")
     p_r.add_argument("--can", metavar="IFACE", default=None, help="also send the recorded CAN frames on this interface")
 
+    ex = sub.add_parser("export", help="the recording for the lab's tools: candump -L text (canplayer) or an LCM log (lcm-logplayer)")
+    ex.add_argument("file", type=Path)
+    kind = ex.add_mutually_exclusive_group(required=True)
+    kind.add_argument("--candump", action="store_true", help="the CAN frames as candump -L text (canplayer -I, cantools decode)")
+    kind.add_argument("--lcmlog", action="store_true", help="the LCM channels as an LCM log (lcm-logplayer)")
+    ex.add_argument("-o", "--output", type=Path, default=None,
+                    help="default: FILE without .mcap + .candump.log / .lcmlog")
+    ex.add_argument("--interface", default=None, help="--candump: interface name written on each line (default: the recorded one)")
+    ex.add_argument("--error-frames", action="store_true", help="--candump: also the error frames (canplayer cannot send them)")
+    ex.add_argument("--channels", default=None, help="--lcmlog: regex of channels (default: every LCM channel)")
+    ex.add_argument("--json", action="store_true", help="print the counts as JSON")
+
     rp = sub.add_parser("report", help="write a report folder: summary table and PNG/HTML plots")
     rp.add_argument("file", type=Path)
     rp.add_argument("-o", "--output", type=Path, default=None, help="folder (default: FILE without .mcap + _report)")
@@ -115,10 +136,15 @@ def cmd_record(a) -> int:
         experiment=a.experiment, out_path=a.output, lcm_url=a.lcm_url, channels=a.channels,
         can_interface=a.can, queue_capacity=a.queue_capacity, recv_buf_bytes=int(a.recv_buf_mb * (1 << 20)),
         max_backlog=a.max_backlog, flush_interval_s=a.flush_interval, fsync=not a.no_fsync,
-        mirrors=not a.no_mirrors, min_free_bytes=int(a.min_free_mb * 1e6), duration_s=a.duration,
+        mirrors=not a.no_mirrors, live=a.live, live_host=a.live_host, live_port=a.live_port,
+        min_free_bytes=int(a.min_free_mb * 1e6), duration_s=a.duration,
         metadata=tuple(a.meta), attachments=tuple(a.attach), argv=tuple(sys.argv))
     if a.out_dir is not None:
         cfg_kwargs["out_dir"] = a.out_dir
+    if a.hand_view_hz < 0:
+        _err(f"--hand-view-hz must be >= 0, got {a.hand_view_hz}")
+        return 2
+    cfg_kwargs["hand_view_period_s"] = 1.0 / a.hand_view_hz if a.hand_view_hz > 0 else 0.0
     if a.ellipsoid_scale is not None:
         cfg_kwargs["ellipsoid_m_per_n_per_m"] = a.ellipsoid_scale
     cfg = rec.RecorderConfig(**cfg_kwargs)
@@ -132,6 +158,8 @@ def cmd_record(a) -> int:
         return 2
     if not a.quiet:
         _err(f"recording to {r.path} (LCM {r.url}{', CAN ' + a.can if a.can else ''}); Ctrl-C to stop")
+    if r.live_port is not None:   # also with -q: it is where to point Foxglove
+        _err(f"live view: Foxglove > Open connection > Foxglove WebSocket > ws://{a.live_host}:{r.live_port}")
     s = r.run(stop)
     if not a.quiet:
         _err(f"{s['lcm_messages']} LCM messages, {s['can_frames']} CAN frames "
@@ -242,6 +270,34 @@ def cmd_replay(a) -> int:
     return 1 if res.problems or res.can_errors else 0
 
 
+def cmd_export(a) -> int:
+    from . import export
+    if not _need_file(a.file):
+        return 2
+    kind = "candump" if a.candump else "lcmlog"
+    out = a.output or export.default_output(a.file, kind)
+    if a.channels is not None:
+        try:
+            re.compile(a.channels)
+        except re.error as e:
+            _err(f"--channels {a.channels!r} is not a regex: {e}")
+            return 2
+    try:
+        res = export.export_candump(a.file, out, a.interface, a.error_frames) if a.candump \
+            else export.export_lcmlog(a.file, out, a.channels)
+    except FileExistsError:
+        _err(f"{out}: exists; pass -o for another output file")
+        return 2
+    for p in res["problems"]:
+        _err(f"{a.file}: {p}")
+    if a.json:
+        print(json.dumps(res, indent=2))
+    else:
+        n = res["frames"] if a.candump else res["events"]
+        print(f"{n} {'CAN frames' if a.candump else 'LCM events'} -> {out}")
+    return 1 if res["problems"] else 0
+
+
 def cmd_report(a) -> int:
     from . import report
     if not _need_file(a.file):
@@ -256,7 +312,7 @@ def cmd_report(a) -> int:
 
 
 COMMANDS = {"record": cmd_record, "info": cmd_info, "cat": cmd_cat, "recover": cmd_recover,
-            "replay": cmd_replay, "report": cmd_report}
+            "replay": cmd_replay, "export": cmd_export, "report": cmd_report}
 
 
 def main(argv=None) -> int:

@@ -23,6 +23,7 @@ from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
 
+from allegro_protocol.lcm_url import effective_url
 from allegro_protocol.runnable import command
 
 from . import can_frames, run_info
@@ -30,7 +31,6 @@ from . import mirrors as mirror_lib
 from .lcm_types import registry
 from .sequence_gaps import GapTracker
 
-DEFAULT_UDPM_URL = "udpm://239.255.76.67:7667?ttl=0"
 STATUS_CHANNEL = "ALLEGRO_RECORDER_STATUS"
 LIBRARY = "allegro-log record (mcap python)"
 STATE_RECORDING, STATE_STOPPING, STATE_FAILED = 1, 2, 3
@@ -56,6 +56,10 @@ class RecorderConfig:
     chunk_size_bytes: int = 4 << 20
     mirrors: bool = True
     ellipsoid_m_per_n_per_m: float = mirror_lib.DEFAULT_ELLIPSOID_M_PER_N_PER_M
+    hand_view_period_s: float = 0.1          # hand frames + skeleton from the hand state (~1 ms each); 0 = off
+    live: bool = False                       # serve the mirrors on Foxglove's WebSocket protocol too
+    live_host: str = "127.0.0.1"
+    live_port: int = 8765                    # 0 = any free port (Recorder.live_port says which)
     status_channel: str = STATUS_CHANNEL
     status_period_s: float = 1.0
     min_free_bytes: int = 64 << 20           # stop cleanly (finish the file) below this much free space
@@ -67,7 +71,7 @@ class RecorderConfig:
 
 def effective_lcm_url(url: str, recv_buf_bytes: int) -> str:
     """The URL to open: the default when empty, with recv_buf_size added to a udpm URL lacking it."""
-    url = url or os.environ.get("LCM_DEFAULT_URL", "") or DEFAULT_UDPM_URL
+    url = effective_url(url)
     if url.startswith(("udpm://", "mpudpm://")) and "recv_buf_size=" not in url and recv_buf_bytes > 0:
         url += ("&" if "?" in url else "?") + f"recv_buf_size={recv_buf_bytes}"
     return url
@@ -113,22 +117,31 @@ class Recorder:
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple, int] = {}
         self._channel_seq: dict[int, int] = {}
+        self._hand_view_ns: dict[str, int] = {}   # LCM channel -> log time of its last hand view
         self._file = self._open_file()
         self._own_can = can_bus is None and bool(cfg.can_interface)
         self.can_bus = None
-        try:  # a setup error leaves nothing behind: no half-written file, no open bus
+        self._live = None
+        try:  # a setup error leaves nothing behind: no half-written file, no open bus, no server
             self.lc = lc if lc is not None else self._open_lcm()
             self.can_bus = self._open_can() if self._own_can else can_bus
             self._subscribe()
             self._writer = Writer(self._file, chunk_size=cfg.chunk_size_bytes, compression=CompressionType.ZSTD)
             self._writer.start(profile="", library=LIBRARY)
             self._write_start_metadata()
+            if cfg.live:
+                self._live = self._open_live()
         except Exception:
             self._file.close()
             self.path.unlink(missing_ok=True)
             if self._own_can and self.can_bus is not None:
                 self.can_bus.shutdown()
             raise
+
+    @property
+    def live_port(self) -> int | None:
+        """The port of the live view's WebSocket server, None without --live."""
+        return self._live.port if self._live is not None else None
 
     # -- setup -------------------------------------------------------------------------------
 
@@ -157,6 +170,15 @@ class Recorder:
             raise RecorderError(f"cannot open LCM at {self.url!r} ({e}); for udpm on a machine without "
                                 f"a network, a multicast route is needed: ip route add 224.0.0.0/4 dev lo") from None
         return lc
+
+    def _open_live(self):
+        from .live import LiveView
+        if not self.cfg.mirrors:
+            raise RecorderError("--live serves the mirrors: it cannot be used with --no-mirrors")
+        try:
+            return LiveView(self.cfg.live_host, self.cfg.live_port)
+        except Exception as e:  # the SDK raises its own error types (address in use, bad host)
+            raise RecorderError(f"cannot serve the live view on {self.cfg.live_host}:{self.cfg.live_port}: {e}") from None
 
     def _open_can(self):
         try:
@@ -263,24 +285,39 @@ class Recorder:
             missing = self.gaps.observe(channel, seq)
             if missing and self.gaps.channels[channel].gaps <= 10:
                 self.log(f"allegro-log record: {missing} message(s) missing on {channel} before sequence {seq}")
-        if self.cfg.mirrors and t.short_name in mirror_lib.CONVERTERS:
-            self._write_mirrors(t, data, t_ns)
+        if self.cfg.mirrors and mirror_lib.is_mirrored(t.short_name):
+            self._write_mirrors(t, channel, data, t_ns)
 
-    def _write_mirrors(self, t, data, t_ns):
+    def _write_mirrors(self, t, channel: str, data: bytes, t_ns: int):
         try:
             msg = t.decode(data)
-            ms = mirror_lib.mirrors_for(t.short_name, msg, t_ns) if t.short_name != "lcmt_cdscms_step_report" \
-                else mirror_lib.step_report(msg, t_ns, self.cfg.ellipsoid_m_per_n_per_m)
+            ms = mirror_lib.mirrors_for(t.short_name, msg, t_ns, channel, self.cfg.ellipsoid_m_per_n_per_m)
+            if t.short_name == "lcmt_allegro_state" and self._hand_view_due(channel, t_ns):
+                ms += mirror_lib.hand_view(msg, t_ns, channel)
+            encoded = [m.encode() for m in ms]
         except Exception as e:  # lcm-gen decode raises ValueError/struct.error; a bad message must not stop recording
             self.counters.decode_errors += 1
             if self.counters.decode_errors <= 10:
                 self.log(f"allegro-log record: cannot decode a {t.short_name} for its mirror: {e}")
             return
-        for m in ms:
-            sid = self._schema_id(m.schema_name, "jsonschema", json.dumps(m.schema).encode())
-            cid = self._channel_id((m.topic, m.schema_name), m.topic, "json", sid, {"mirror_of": t.name})
-            self._add(cid, t_ns, t_ns, mirror_lib.encode(m.message))
+        for m, payload in zip(ms, encoded):
+            sid = self._schema_id(m.schema_name, m.schema_encoding, m.schema_data)
+            cid = self._channel_id((m.topic, m.schema_name), m.topic, m.message_encoding, sid,
+                                   {"mirror_of": channel, "mirror_of_type": t.name})
+            self._add(cid, t_ns, t_ns, payload)
             self.counters.mirror_messages += 1
+            if self._live is not None:
+                self._live.publish(m, payload, t_ns)
+
+    def _hand_view_due(self, channel: str, t_ns: int) -> bool:
+        period_ns = int(self.cfg.hand_view_period_s * 1e9)
+        if period_ns <= 0:
+            return False
+        last = self._hand_view_ns.get(channel)
+        if last is not None and t_ns - last < period_ns:
+            return False
+        self._hand_view_ns[channel] = t_ns
+        return True
 
     def _write_can(self, t_ns: int, msg):
         frame_t = self.types.for_schema_name("allegro_lcm.lcmt_can_frame")
@@ -431,6 +468,8 @@ class Recorder:
                 break
         if self._own_can:
             self.can_bus.shutdown()
+        if self._live is not None:
+            self._live.close()
         summary = self.summary()
         self._writer.add_metadata("recording_summary", {k: json.dumps(v) if not isinstance(v, str) else v
                                                          for k, v in summary.items()})
@@ -443,6 +482,8 @@ class Recorder:
 
     def _abort(self):
         self._stop_threads()
+        if self._live is not None:
+            self._live.close()
         try:
             self._file.close()
         except OSError:
