@@ -106,12 +106,16 @@ test:
 	  rig "$(PY_RIG)"
 
 # the project's main job on its default set-up (tools/allegro_tools/demo.py), one guest boot
+# The run in the rig, then its reports natively (their figures take minutes in the emulated guest).
+DEMO_DIR = logs/demo-$(shell date -u +%Y%m%dT%H%M%SZ)
+DEMO_RUN = d=$(DEMO_DIR); rc=0; $(VENV)/bin/allegro-rig -- $(VPY) -m allegro_tools.demo --no-report --run-dir $$d
+DEMO_REPORTS = || rc=$$?; $(VPY) -m allegro_tools.demo --reports $$d || true; exit $$rc
 demo: build
-	$(VENV)/bin/allegro-rig -- $(VPY) -m allegro_tools.demo
+	@$(DEMO_RUN) $(DEMO_REPORTS)
 
 METHOD ?= full
 rig-experiments: build
-	$(VENV)/bin/allegro-rig -- $(VPY) -m allegro_tools.demo --method $(METHOD) all
+	@$(DEMO_RUN) --method $(METHOD) all $(DEMO_REPORTS)
 
 ablation: build
 	$(VENV)/bin/cdscms ablation

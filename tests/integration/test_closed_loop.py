@@ -27,7 +27,7 @@ def test_apple1_closed_loop_holds_the_object_and_turns_the_stiffness_axis(tmp_pa
     if not os.environ.get("ALLEGRO_RIG_CAN"):
         pytest.fail("needs vcan0 and cross-process LCM: run it through `make test-rig`", pytrace=False)
     run_dir = REPO / "logs" / f"test-closed-loop-{os.getpid()}"
-    proc = subprocess.run([sys.executable, "-m", "allegro_tools.demo", "apple1", "--json",
+    proc = subprocess.run([sys.executable, "-m", "allegro_tools.demo", "apple1", "--json", "--no-report",
                            "--max-iterations", str(ITERATIONS), "--run-dir", str(run_dir)],
                           cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=TIMEOUT_S)
     assert proc.stdout.strip(), f"no result from the demo (exit {proc.returncode}):\n{proc.stderr[-4000:]}"
@@ -51,8 +51,9 @@ def test_apple1_closed_loop_holds_the_object_and_turns_the_stiffness_axis(tmp_pa
                   "/viz/CDSCMS_STEP/stiffness_ellipsoids", "/viz/CDSCMS_STEP/step_report",
                   "/viz/ALLEGRO_SIM_TRUTH/object_pose", "/viz/ALLEGRO_STATUS/message"):
         assert checked.get(topic, 0) > 0, (topic, sorted(checked))
-    # and the demo left its report beside the recording
-    assert res["report"] and Path(res["report"]).exists() and "iterations.png" in res["report_plots"], res
+    # the report is left to the native step (make demo: allegro-demo --reports RUN_DIR, tested in
+    # tests/tools/test_demo.py): drawing its figures takes minutes in the emulated guest
+    assert res["report"] is None and "--reports" in res["report_error"], res
     assert proc.returncode == 0
 
 

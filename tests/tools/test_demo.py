@@ -173,3 +173,19 @@ def test_no_recording_no_report(tmp_path):
     res = demo.write_run_report(tmp_path / "missing.mcap")
     assert res["report"] is None and "no recording" in res["report_error"]
     assert "report: not written (no recording" in demo.result_lines({"recording": str(tmp_path / "missing.mcap"), **res})[1]
+
+
+def test_reports_of_a_run_folder_are_written_natively(tmp_path, capsys):
+    """make demo: the experiments run in the rig with --no-report, then `allegro-demo --reports
+    RUN_DIR` writes every recording's report natively (one per experiment folder)."""
+    from allegro_tools.log import bench
+    for name in ("apple1", "cube"):
+        (tmp_path / name).mkdir()
+        bench.write_long_run(tmp_path / name / f"{name}.mcap", minutes=0.02)
+    assert demo.main(["--reports", str(tmp_path)]) == demo.EXIT_OK
+    out = capsys.readouterr().out
+    for name in ("apple1", "cube"):
+        index = tmp_path / name / f"{name}_report" / "index.html"
+        assert index.exists() and f"report: {index}" in out
+    assert demo.main(["--reports", str(tmp_path / "apple1" / "apple1_report")]) == demo.EXIT_USAGE
+    assert "no recording" in capsys.readouterr().err

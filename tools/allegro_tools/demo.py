@@ -15,7 +15,11 @@ stops everything and writes the run's report beside the recording (`allegro-log 
 component failed (the last lines of its log are shown), 2 usage (e.g. not inside the rig),
 130 interrupted (the hand is left holding). Several experiments (or `all`) run one after the
 other, each with fresh components and its own folder and recording, then a summary table
-(`make rig-experiments`); the exit status is 0 only if every one held its object."""
+(`make rig-experiments`); the exit status is 0 only if every one held its object.
+
+The report's figures take minutes to draw in the emulated guest and seconds natively, so `make demo`
+runs the experiments in the rig with --no-report and then, natively, `allegro-demo --reports
+RUN_DIR`, which writes the report of every recording in RUN_DIR and prints where they are."""
 from __future__ import annotations
 
 import argparse
@@ -263,6 +267,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--run-dir", type=Path, default=None, help="folder for the recording and the component logs "
                                                                "(default logs/demo-<UTC time>/)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object on stdout")
+    p.add_argument("--no-report", action="store_true",
+                   help="do not write the run's report (make demo writes it natively after the rig run: "
+                        "drawing the figures takes minutes in the emulated guest)")
+    p.add_argument("--reports", type=Path, metavar="RUN_DIR", default=None,
+                   help="run nothing: write the report of every recording in RUN_DIR (a demo's run folder) "
+                        "and print where they are; needs no rig")
     return p
 
 
@@ -331,8 +341,12 @@ def run_experiment(exp: ExperimentSetup, args, run_dir: Path, can: str, fw: Path
         ok = False
     if rc_exec not in (None, 0) and not failed:
         print(f"allegro-demo: cdscms execute exited with status {rc_exec}; its output is above", file=sys.stderr)
-    say(f"writing the report of {recording.name}")
-    reported = write_run_report(recording)
+    if args.no_report:
+        reported = {"report": None, "report_error": f"not written here (--no-report): "
+                                                    f"{command('allegro-demo', '--reports', _rel(run_dir))} writes it"}
+    else:
+        say(f"writing the report of {recording.name}")
+        reported = write_run_report(recording)
     return {"experiment": exp.name, "method": args.method, "ok": ok, "verdict": text, "row": row, "paper": exp.paper,
             "recording": str(recording), **reported, "run_dir": str(run_dir), "elapsed_s": round(elapsed, 1),
             "execute_rc": rc_exec, "interrupted": interrupted, "failed": failed,
@@ -403,8 +417,26 @@ def format_summary(results: list[dict], papers: dict | None = None) -> str:
     return "\n".join(lines)
 
 
+def write_reports(run_dir: Path) -> int:
+    """--reports: the report of every recording in a demo's run folder, natively."""
+    recordings = sorted(run_dir.rglob("*.mcap"))
+    if not recordings:
+        print(f"allegro-demo: no recording (*.mcap) in {run_dir}", file=sys.stderr)
+        return EXIT_USAGE
+    rc = EXIT_OK
+    for rec in recordings:
+        res = {"recording": str(rec), **write_run_report(rec)}
+        if res["report"] is None:
+            rc = EXIT_FAILED
+        for line in result_lines(res):
+            print(line)
+    return rc
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    if args.reports is not None:
+        return write_reports(args.reports)
     can = os.environ.get("ALLEGRO_RIG_CAN")
     if not can:
         print("allegro-demo: run inside the vcan rig: `make demo`, or "
