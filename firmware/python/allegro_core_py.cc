@@ -35,9 +35,11 @@ class Controller {
   explicit Controller(FirmwareConfig config) : config_(std::move(config)) { ResetController(state_); }
 
   // ValidateSetpoint against the configured limits; an accepted one is handed to the next Step.
-  int Submit(std::int64_t sequence, const std::vector<double>& q_d_rad, std::optional<double> alpha_nm_per_rad,
-             const std::vector<double>& gamma_or_k_q, int interpolation_cycles, std::int64_t receipt_ns) {
+  int Submit(std::int64_t session, std::int64_t sequence, const std::vector<double>& q_d_rad,
+             std::optional<double> alpha_nm_per_rad, const std::vector<double>& gamma_or_k_q, int interpolation_cycles,
+             std::int64_t receipt_ns) {
     SetpointRequest r;
+    r.session = session;
     r.sequence = sequence;
     r.num_joints = static_cast<int>(q_d_rad.size());
     r.q_d_rad = std::span<const double>(q_d_rad);
@@ -56,7 +58,7 @@ class Controller {
     r.interpolation_cycles = interpolation_cycles;
     Setpoint sp;
     const RejectReason reason = AdmitSetpoint(config_.controller.setpoint_limits, IsActive(state_.state),
-                                              state_.arm_epoch, r, receipt_ns, admission_, sp);
+                                              state_.session, r, receipt_ns, admission_, sp);
     if (reason != RejectReason::kNone) return Reject(reason);
     pending_ = sp;
     return 0;
@@ -125,14 +127,17 @@ PYBIND11_MODULE(allegro_core_py, m) {
                   },
                   py::arg("toml_text"), py::arg("base_dir"),
                   "Parses configuration text; relative model paths are relative to base_dir.")
-      .def("submit_setpoint", &Controller::Submit, py::arg("sequence"), py::arg("q_d_rad"),
+      .def("submit_setpoint", &Controller::Submit, py::arg("session"), py::arg("sequence"), py::arg("q_d_rad"),
            py::arg("alpha_nm_per_rad"), py::arg("gamma_or_k_q"), py::arg("interpolation_cycles"),
            py::arg("receipt_ns"),
-           "Validates a setpoint as allegro-fw's LCM side does (alpha given: k_q = alpha * gamma; None: "
-           "gamma_or_k_q is k_q [Nm/rad]); 0 = accepted for the next step, else lcmt_allegro_status.REJECT_*.")
+           "Validates a setpoint as allegro-fw's LCM side does (session: the current arm session, see "
+           "`session`; alpha given: k_q = alpha * gamma; None: gamma_or_k_q is k_q [Nm/rad]); 0 = accepted "
+           "for the next step, else the firmware's RejectReason (reject_reason_name).")
       .def("step", &Controller::StepCycle, py::arg("q_rad"), py::arg("now_ns"), py::arg("command") = 0,
            "One control cycle with every finger fresh: returns pwm (sent on the bus), tau_nm (commanded) and flags.")
       .def_property_readonly("state", [](const Controller& c) { return static_cast<int>(c.state_.state); })
+      .def_property_readonly("session", [](const Controller& c) { return c.state_.session; },
+                             "the arm session a setpoint must name (lcmt_allegro_status.session); 0 = none")
       .def_property_readonly("fault_flags", [](const Controller& c) { return c.state_.fault_flags; })
       .def_property_readonly("cycles", [](const Controller& c) { return c.state_.cycles; })
       .def_property_readonly("qdot_rad_per_s",  // the filtered velocity the law used (ALLEGRO_STATE's qdot)

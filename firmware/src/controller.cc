@@ -21,7 +21,15 @@ void LatchFault(ControllerState& s, CycleOutput& out, std::int32_t flag, const F
     out.servo_off = true;
     s.state = FwState::kFault;
     s.active_setpoint_sequence = -1;
+    s.session = kNoSession;
   }
+}
+
+// a new arm session: setpoints of every earlier stream are refused from now on
+void StartSession(ControllerState& s) {
+  ++s.arm_epoch;
+  s.session = s.session_base + s.arm_epoch;
+  s.last_setpoint_sequence = kNoSequence;
 }
 
 // holds `q` with the configured safe gains
@@ -44,19 +52,22 @@ void ApplyCommand(const ControllerConfig& c, ControllerState& s, const CycleInpu
       HoldAt(c, s, s.q_rad);
       s.state = FwState::kArmed;
       s.tau_cmd_nm.setZero();  // the rate limit ramps the first torques in from zero
-      s.last_setpoint_sequence = kNoSequence;
-      ++s.arm_epoch;
+      StartSession(s);
       out.servo_on = true;
       return;
     case Command::kHold:
-      if (s.state != FwState::kTracking && s.state != FwState::kHold && s.state != FwState::kArmed) break;
+      // the operator's hold sticks: it ends the session, so a planner that keeps streaming is
+      // refused (wrong session) until one starts a new stream for the new session
+      if (!IsActive(s.state)) break;
       HoldAt(c, s, s.q_rad);
       s.state = FwState::kArmed;
+      StartSession(s);
       return;
     case Command::kDisarm:
       if (!IsActive(s.state)) break;
       s.state = FwState::kIdle;
       s.active_setpoint_sequence = -1;
+      s.session = kNoSession;
       out.servo_off = true;
       return;
     case Command::kClearFault:
@@ -71,12 +82,49 @@ void ApplyCommand(const ControllerConfig& c, ControllerState& s, const CycleInpu
   out.command_refused = true;
 }
 
+// Fingers whose fresh angles moved further since their last fresh angles than the fastest
+// plausible joint could in the periods between them (a corrupted or injected position frame).
+std::uint8_t ImplausibleFingers(const ControllerConfig& c, const ControllerState& s, const CycleInput& in) {
+  std::uint8_t bad = 0;
+  for (int f = 0; f < kNumFingers; ++f) {
+    // a finger's first angle has nothing to be compared with
+    if ((in.fresh_fingers & s.velocity.sampled_fingers & (1u << f)) == 0) continue;
+    const double periods = s.velocity.periods_since_sample[static_cast<std::size_t>(f)];
+    for (int j = kJointsPerFinger * f; j < kJointsPerFinger * (f + 1); ++j) {
+      const double bound = c.max_joint_speed_rad_per_s(j) * c.velocity_filter.period_s * periods;
+      // written so that a NaN angle counts as implausible too
+      if (!(std::abs(in.q_rad(j) - s.velocity.q_prev_rad(j)) <= bound)) bad |= static_cast<std::uint8_t>(1u << f);
+    }
+  }
+  return bad;
+}
+
+// the first implausible joint, its change and its bound, for the fault reason
+void JumpDetail(const ControllerConfig& c, const ControllerState& s, const CycleInput& in, std::uint8_t fingers,
+                FaultDetail& d) {
+  for (int j = 0; j < kNumJoints; ++j) {
+    const int f = j / kJointsPerFinger;
+    if ((fingers & (1u << f)) == 0) continue;  // only fingers ImplausibleFingers named
+    const double periods = s.velocity.periods_since_sample[static_cast<std::size_t>(f)];
+    const double bound = c.max_joint_speed_rad_per_s(j) * c.velocity_filter.period_s * periods;
+    const double change = in.q_rad(j) - s.velocity.q_prev_rad(j);
+    if (!(std::abs(change) <= bound)) {
+      d.joint = j;
+      d.value = change;
+      d.bound = bound;
+      return;
+    }
+  }
+}
+
 void TakeSetpoint(ControllerState& s, const CycleInput& in, CycleOutput& out) {
   if (in.setpoint == nullptr) return;
   const Setpoint& sp = *in.setpoint;
   RejectReason reject = RejectReason::kNone;
   if (!IsActive(s.state)) {
     reject = RejectReason::kNotArmed;  // a planner left running must not move an idle hand
+  } else if (sp.session != s.session) {
+    reject = RejectReason::kWrongSession;  // admitted just before an arm / hold in this cycle
   } else if (s.last_setpoint_sequence != kNoSequence && sp.sequence <= s.last_setpoint_sequence) {
     reject = RejectReason::kStaleSequence;
   }
@@ -115,9 +163,12 @@ bool HoldGainsWithinLimits(const ControllerConfig& c) {
 CycleOutput Step(const ControllerConfig& c, ControllerState& s, const CycleInput& in) {
   CycleOutput out;
 
-  // measurement: fingers without a fresh frame keep their last angle
+  // measurement: fingers without a fresh frame keep their last angle (and get zero duty below)
+  const std::uint8_t jumped = ImplausibleFingers(c, s, in);
+  FaultDetail jump;  // against the previous samples, before the filter takes the new ones
+  if (jumped != 0) JumpDetail(c, s, in, jumped, jump);
   s.q_rad = in.q_rad;
-  const JointVector& qdot = UpdateVelocityFilter(c.velocity_filter, s.velocity, s.q_rad);
+  const JointVector& qdot = UpdateVelocityFilter(c.velocity_filter, s.velocity, s.q_rad, in.fresh_fingers);
 
   // watchdogs that latch a fault
   if (in.fresh_fingers == kAllFingersMask) {
@@ -149,6 +200,11 @@ CycleOutput Step(const ControllerConfig& c, ControllerState& s, const CycleInput
         }
       }
     }
+    if (jumped != 0) {
+      jump.fresh_fingers = in.fresh_fingers;
+      jump.hand_status_bits = in.hand_status_bits;
+      LatchFault(s, out, fault::kEncoderJump, jump);
+    }
   }
 
   ApplyCommand(c, s, in, out);
@@ -171,7 +227,17 @@ CycleOutput Step(const ControllerConfig& c, ControllerState& s, const CycleInput
     }
     const JointVector tau = ImpedanceTorque(ref.q_rad, ref.k_q_nm_per_rad, ref.k_d_nm_s_per_rad, s.q_rad, qdot,
                                             s.tau_g_nm);
-    const JointVector tau_cmd = LimitTorque(c.torque, tau, s.tau_cmd_nm, s.q_rad, s.pwm);
+    JointVector tau_cmd = LimitTorque(c.torque, tau, s.tau_cmd_nm, s.q_rad, s.pwm);
+    // no torque from an angle older than one cycle: a finger without a fresh frame gets zero duty
+    // (not its last torque: that pushed where the finger was, which is no longer known); when its
+    // frames come back the rate limit ramps it in from zero again
+    for (int f = 0; f < kNumFingers; ++f) {
+      if ((in.fresh_fingers & (1u << f)) != 0) continue;
+      tau_cmd.segment<kJointsPerFinger>(kJointsPerFinger * f).setZero();
+      s.pwm.segment<kJointsPerFinger>(kJointsPerFinger * f).setZero();
+      out.zeroed_fingers |= static_cast<std::uint8_t>(1u << f);
+    }
+    if (out.zeroed_fingers != 0) ++s.encoder_zeroed_cycles;
     if (!tau_cmd.allFinite()) {
       FaultDetail d;
       for (int i = 0; i < kNumJoints; ++i) {

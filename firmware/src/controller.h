@@ -30,6 +30,9 @@ struct ControllerConfig {
   JointVector hold_k_d_nm_s_per_rad{JointVector::Constant(0.03)};
   std::int64_t setpoint_timeout_ns{50'000'000};  ///< tracking without a fresh setpoint -> hold
   int encoder_timeout_cycles{10};   ///< consecutive incomplete cycles (once streaming) -> encoder fault
+  /// fastest plausible joint motion: a fresh angle further than this times the periods since the
+  /// finger's last fresh angle from it latches the encoder_jump fault [rad/s]
+  JointVector max_joint_speed_rad_per_s{JointVector::Constant(20.0)};
   int tx_failure_cycles{10};        ///< consecutive cycles whose torque frames failed -> fault
   double joint_limit_fault_margin_rad{0.35};  ///< measured angle this far outside a limit -> fault
 };
@@ -58,6 +61,7 @@ struct CycleOutput {
   bool command_refused{false};  ///< input.command not valid in this state (e.g. arm while fault)
   bool fault_latched{false};    ///< a fault was latched in this cycle (log the history)
   bool entered_hold{false};     ///< the setpoint watchdog engaged in this cycle
+  std::uint8_t zeroed_fingers{0};  ///< active, but no fresh angle: zero duty sent for these fingers
 };
 
 /// One cycle's record, kept in a ring for the fault report (libfranka attaches its last states).
@@ -75,8 +79,9 @@ struct FaultDetail {
   std::int32_t flag{0};          ///< first latched fault bit
   std::int64_t cycle{0};         ///< cycle at which it latched
   std::uint8_t fresh_fingers{0}; ///< encoder timeout: fingers that did arrive in the last cycle
-  int joint{-1};                 ///< joint limit / internal: the joint concerned
-  double value{0.0};             ///< joint limit: the measured angle [rad]
+  int joint{-1};                 ///< joint limit / encoder jump / internal: the joint concerned
+  double value{0.0};             ///< joint limit: the measured angle; encoder jump: the change [rad]
+  double bound{0.0};             ///< encoder jump: the largest plausible change [rad]
   std::int32_t hand_status_bits{-1};
 };
 
@@ -96,13 +101,20 @@ struct ControllerState {
   std::int64_t last_setpoint_sequence{kNoSequence};  ///< last accepted in this arm session
   std::int64_t active_setpoint_sequence{-1};         ///< -1 = holding (no setpoint)
   std::int64_t last_setpoint_mono_ns{0};
-  std::uint32_t arm_epoch{0};        ///< +1 per arm: the LCM side restarts its sequence check
+  std::uint32_t arm_epoch{0};        ///< +1 per arm and per operator hold
+  /// Set once by the shell before the first cycle: sessions are session_base + arm_epoch, so that
+  /// a planner left running from an earlier allegro-fw process does not match a new session.
+  std::int64_t session_base{0};
+  /// The arm session whose setpoints are followed (kNoSession while idle / faulted). A new one
+  /// starts with every arm and every operator hold: only a stream started after it can match.
+  std::int64_t session{kNoSession};
   int consecutive_missed{0};
   int consecutive_tx_failures{0};
   // counters since start
   std::int64_t cycles{0};
   std::int64_t missed_cycles{0};
   std::int64_t setpoint_timeouts{0};
+  std::int64_t encoder_zeroed_cycles{0};  ///< active cycles with a finger zeroed for a missing frame
   std::int64_t setpoints_accepted{0};
   std::int64_t setpoints_rejected{0};  ///< by the loop (not armed, stale); the LCM side counts its own
   RejectReason last_reject{RejectReason::kNone};
@@ -113,8 +125,10 @@ struct ControllerState {
 void ResetController(ControllerState& state);
 
 /// Runs one control cycle. Order: record the measurement and velocity, latch faults (bus, tx,
-/// encoder, hand status, joint range), apply the operator command, take a new setpoint, the
-/// setpoint watchdog, then the law and the limits. Never allocates.
+/// encoder timeout, encoder jump, hand status, joint range), apply the operator command, take a
+/// new setpoint, the setpoint watchdog, then the law and the limits. A finger whose angles did
+/// not arrive in this cycle (not in `fresh_fingers`) gets zero duty: no torque is computed from
+/// an angle older than one cycle. Never allocates.
 CycleOutput Step(const ControllerConfig& config, ControllerState& state, const CycleInput& in);
 
 /// Start-up check of the configuration: the hold gains lie inside the setpoint gain ranges.

@@ -160,13 +160,19 @@ FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string
   // [watchdog] ---------------------------------------------------------------------------------
   const toml::table& wd = Section(root, "watchdog", origin) ? *Section(root, "watchdog", origin) : empty;
   th::CheckKnownKeys(wd, {"setpoint_timeout_ms", "encoder_timeout_cycles", "tx_failure_cycles",
-                          "joint_limit_fault_margin_rad"},
+                          "joint_limit_fault_margin_rad", "max_joint_speed_rad_per_s"},
                      origin, "watchdog.");
   cc.setpoint_timeout_ns = static_cast<std::int64_t>(GetInt(wd, "setpoint_timeout_ms", 50, 1, 60000, origin, "watchdog.")) *
                            1'000'000;
   cc.encoder_timeout_cycles = GetInt(wd, "encoder_timeout_cycles", 10, 1, 10000, origin, "watchdog.");
   cc.tx_failure_cycles = GetInt(wd, "tx_failure_cycles", 10, 1, 10000, origin, "watchdog.");
   cc.joint_limit_fault_margin_rad = GetNumber(wd, "joint_limit_fault_margin_rad", 0.35, 0.0, 10.0, origin, "watchdog.");
+  // twice the ~10 rad/s no-load speed the vendor's velocity-saturation controller assumes
+  cc.max_joint_speed_rad_per_s = JointVector::Constant(20.0);
+  if (auto v = GetJointVector(wd, "max_joint_speed_rad_per_s", origin, "watchdog.")) cc.max_joint_speed_rad_per_s = *v;
+  if (!(cc.max_joint_speed_rad_per_s.array() > 0.0).all() || !(cc.max_joint_speed_rad_per_s.array() <= 1e4).all()) {
+    th::Fail(origin, "watchdog.max_joint_speed_rad_per_s", "every speed must be in (0, 10000] rad/s");
+  }
 
   // [filter] -----------------------------------------------------------------------------------
   const toml::table& filter = Section(root, "filter", origin) ? *Section(root, "filter", origin) : empty;

@@ -16,6 +16,7 @@
 #include <cstring>
 #include <lcm/lcm-cpp.hpp>
 #include <memory>
+#include <random>
 #include <stdexcept>
 #include <thread>
 
@@ -70,7 +71,7 @@ std::string AuthRejectName(std::int8_t code) {
 struct Shared {
   std::atomic<bool> stop{false};
   std::atomic<std::int8_t> fw_state{static_cast<std::int8_t>(FwState::kInit)};
-  std::atomic<std::uint32_t> arm_epoch{0};
+  std::atomic<std::int64_t> session{kNoSession};  // the loop's current arm session
   LatestSlot<Setpoint> setpoints;
   SpscQueue<Command, 16> commands;
   LatestSlot<StateSnapshot> state_out;
@@ -179,7 +180,7 @@ class LcmInput {
     Setpoint sp;
     const RejectReason r = AdmitSetpoint(config_.controller.setpoint_limits,
                                          IsActive(static_cast<FwState>(shared_.fw_state.load())),
-                                         shared_.arm_epoch.load(), RequestFromLcm(msg), MonoNs(), admission_, sp);
+                                         shared_.session.load(), RequestFromLcm(msg), MonoNs(), admission_, sp);
     if (r != RejectReason::kNone) return Reject(r, msg.sequence);
     shared_.setpoints.Write(sp);
   }
@@ -337,12 +338,20 @@ class Publisher {
 };
 
 // ---------------------------------------------------------------------------- the loop
+// High bits of every arm session of this process (ControllerState::session_base): random, so a
+// planner left running from an earlier allegro-fw process never names a current session.
+std::int64_t RandomSessionBase() {
+  std::random_device rd;
+  return (static_cast<std::int64_t>(rd() & 0x3fffffffu) + 1) << 32;
+}
+
 class Loop {
  public:
   Loop(const AppOptions& options, Shared& shared, CanSocket& socket)
       : options_(options), config_(options.config), shared_(shared), socket_(socket),
         device_id_(static_cast<std::uint8_t>(options.config.bus.device_id)) {
     ResetController(controller_);
+    controller_.session_base = RandomSessionBase();
     state_snapshot_.temperature_c.fill(allegro_lcm::lcmt_allegro_state::TEMPERATURE_UNKNOWN);
     state_snapshot_.device_id = static_cast<std::int8_t>(device_id_);
   }
@@ -482,6 +491,7 @@ class Loop {
     in.tx_failed = tx_failed_;
     in.hand_status_bits = status_bits_;
     const FwState before = controller_.state;
+    const std::int64_t session_before = controller_.session;
     const std::int64_t rejected_before = controller_.setpoints_rejected;
 
     const CycleOutput out = Step(config_.controller, controller_, in);
@@ -507,7 +517,7 @@ class Loop {
     if (out.command_refused) ++commands_refused_;
     if (controller_.setpoints_rejected != rejected_before) shared_.loop_last_reject_ns = t_close;
     shared_.fw_state = static_cast<std::int8_t>(controller_.state);
-    shared_.arm_epoch = controller_.arm_epoch;
+    shared_.session = controller_.session;
 
     Capture(controller_, &state_snapshot_);
     state_snapshot_.cycle_mono_ns = t_close;
@@ -515,7 +525,10 @@ class Loop {
     shared_.state_out.Write(state_snapshot_);
     sem_post(&shared_.wake_publisher);
     // events go out at once, not at the next 10 Hz tick
-    if (controller_.state != before || out.fault_latched || out.entered_hold) PublishStatus();
+    if (controller_.state != before || controller_.session != session_before || out.fault_latched ||
+        out.entered_hold) {
+      PublishStatus();
+    }
   }
 
   void PublishStatus() {

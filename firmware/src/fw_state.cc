@@ -24,6 +24,7 @@ const char* FaultName(std::int32_t fault_bit) {
     case fault::kHandCommTimeout: return "hand_comm_timeout";
     case fault::kJointLimit: return "joint_limit";
     case fault::kInternal: return "internal";
+    case fault::kEncoderJump: return "encoder_jump";
     default: return "";
   }
 }

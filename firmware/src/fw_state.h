@@ -27,7 +27,8 @@ inline constexpr std::int32_t kHandTemperature = 8;
 inline constexpr std::int32_t kHandCommTimeout = 16;
 inline constexpr std::int32_t kJointLimit = 32;
 inline constexpr std::int32_t kInternal = 64;
-inline constexpr std::int32_t kAll = 127;
+inline constexpr std::int32_t kEncoderJump = 128;
+inline constexpr std::int32_t kAll = 255;
 }  // namespace fault
 
 /// Operator commands (lcmt_allegro_control.COMMAND_*); kNone = nothing pending.

@@ -12,6 +12,7 @@ std::vector<double> ToStd(const JointVector& v) { return {v.data(), v.data() + k
 
 SetpointRequest RequestFromLcm(const allegro_lcm::lcmt_allegro_setpoint& m) {
   SetpointRequest r;
+  r.session = m.session;
   r.sequence = m.sequence;
   r.sender_utime = m.utime;
   r.num_joints = m.num_joints;
@@ -51,6 +52,7 @@ void ToLcm(const StatusSnapshot& s, std::int64_t utime, std::int64_t sequence, s
   m->utime = utime;
   m->sequence = sequence;
   m->state = static_cast<std::int8_t>(s.state);
+  m->session = s.session;
   m->fault_flags = s.fault_flags;
   m->fault_reason = FaultReason(s);
   m->status_bits = s.status_bits;
@@ -63,6 +65,11 @@ void ToLcm(const StatusSnapshot& s, std::int64_t utime, std::int64_t sequence, s
   m->tx_backpressure = s.tx_backpressure;
   m->tx_errors = s.tx_errors;
   m->error_frames = s.error_frames;
+  m->error_frames_bus_error = s.error_frames_bus_error;
+  m->error_frames_lost_arbitration = s.error_frames_lost_arbitration;
+  m->error_frames_protocol = s.error_frames_protocol;
+  m->rx_drain_limited = s.rx_drain_limited;
+  m->encoder_zeroed_cycles = s.encoder_zeroed_cycles;
   m->setpoints_accepted = s.setpoints_accepted;
   m->setpoints_rejected = s.setpoints_rejected + lcm_rejected;
   m->last_reject_reason = RejectReasonName(last_reject);
@@ -103,6 +110,10 @@ std::string FaultReason(const StatusSnapshot& s) {
     case fault::kJointLimit:
       std::snprintf(buf, sizeof(buf), "joint_limit: joint %d measured %.4f rad, beyond its limit plus the margin, at cycle %lld",
                     d.joint, d.value, static_cast<long long>(d.cycle));
+      break;
+    case fault::kEncoderJump:
+      std::snprintf(buf, sizeof(buf), "encoder_jump: joint %d moved %.4f rad since its last report, more than the %.4f rad its maximum speed allows, at cycle %lld",
+                    d.joint, d.value, d.bound, static_cast<long long>(d.cycle));
       break;
     case fault::kInternal:
       std::snprintf(buf, sizeof(buf), "internal: non-finite torque on joint %d at cycle %lld", d.joint,
@@ -148,6 +159,8 @@ void Capture(const ControllerState& c, StatusSnapshot* s) {
   s->setpoints_rejected = c.setpoints_rejected;
   s->last_reject = c.last_reject;
   s->setpoint_timeouts = c.setpoint_timeouts;
+  s->encoder_zeroed_cycles = c.encoder_zeroed_cycles;
+  s->session = c.session;
   const std::int64_t n = c.cycles < kHistoryLength ? c.cycles : kHistoryLength;
   s->history_length = static_cast<int>(n);
   for (std::int64_t k = 0; k < n; ++k) {

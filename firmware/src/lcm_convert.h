@@ -49,6 +49,12 @@ struct StatusSnapshot {
   std::int64_t tx_backpressure{0};
   std::int64_t tx_errors{0};
   std::int64_t error_frames{0};
+  std::int64_t error_frames_bus_error{0};
+  std::int64_t error_frames_lost_arbitration{0};
+  std::int64_t error_frames_protocol{0};
+  std::int64_t rx_drain_limited{0};
+  std::int64_t encoder_zeroed_cycles{0};
+  std::int64_t session{kNoSession};
   std::int64_t setpoints_accepted{0};
   std::int64_t setpoints_rejected{0};  ///< by the loop
   RejectReason last_reject{RejectReason::kNone};

@@ -17,6 +17,7 @@ const char* RejectReasonName(RejectReason reason) {
     case RejectReason::kStaleSequence: return "stale or repeated sequence";
     case RejectReason::kNotArmed: return "firmware not armed";
     case RejectReason::kDecodeError: return "message did not decode";
+    case RejectReason::kWrongSession: return "not from the current arm session (restart the stream after arm or hold)";
   }
   return "unknown";
 }
@@ -76,6 +77,7 @@ RejectReason ValidateSetpoint(const SetpointLimits& limits, const SetpointReques
   if (last_accepted_sequence != kNoSequence && r.sequence <= last_accepted_sequence) {
     return RejectReason::kStaleSequence;
   }
+  out.session = r.session;
   out.sequence = r.sequence;
   out.sender_utime = r.sender_utime;
   out.target = t;
@@ -83,12 +85,13 @@ RejectReason ValidateSetpoint(const SetpointLimits& limits, const SetpointReques
   return RejectReason::kNone;
 }
 
-RejectReason AdmitSetpoint(const SetpointLimits& limits, bool firmware_active, std::uint32_t arm_epoch,
+RejectReason AdmitSetpoint(const SetpointLimits& limits, bool firmware_active, std::int64_t session,
                            const SetpointRequest& request, std::int64_t receipt_mono_ns,
                            SetpointAdmission& admission, Setpoint& out) {
-  if (!firmware_active) return RejectReason::kNotArmed;
-  if (arm_epoch != admission.arm_epoch) {  // a new arm session: the planner may start counting again
-    admission.arm_epoch = arm_epoch;
+  if (!firmware_active || session == kNoSession) return RejectReason::kNotArmed;
+  if (request.session != session) return RejectReason::kWrongSession;
+  if (session != admission.session) {  // a new arm session: the planner may start counting again
+    admission.session = session;
     admission.last_sequence = kNoSequence;
   }
   const RejectReason r = ValidateSetpoint(limits, request, admission.last_sequence, out);

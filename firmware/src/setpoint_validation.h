@@ -23,6 +23,7 @@ enum class RejectReason : std::int8_t {
   kStaleSequence = 8,        ///< sequence not above the last accepted one (repeat or older)
   kNotArmed = 9,             ///< the firmware is not armed (start guard: a stale planner)
   kDecodeError = 10,         ///< the LCM message did not decode (wrong type or fingerprint)
+  kWrongSession = 11,        ///< not from the current arm session (stream started before arm / hold)
 };
 
 /// Short human-readable name of a reason (static string).
@@ -34,6 +35,8 @@ inline constexpr std::int8_t kStiffnessAlphaGamma = 1;
 
 /// Sentinel for "no setpoint accepted yet".
 inline constexpr std::int64_t kNoSequence = std::numeric_limits<std::int64_t>::min();
+/// No arm session (idle, fault): lcmt_allegro_status.SESSION_NONE.
+inline constexpr std::int64_t kNoSession = 0;
 
 /// What a setpoint may contain (immutable, from the configuration).
 struct SetpointLimits {
@@ -50,6 +53,7 @@ struct SetpointLimits {
 
 /// A setpoint as received, independent of the transport (spans into the decoded message).
 struct SetpointRequest {
+  std::int64_t session{kNoSession};  ///< the arm session the sender's stream belongs to
   std::int64_t sequence{0};
   std::int64_t sender_utime{0};
   int num_joints{0};
@@ -65,6 +69,7 @@ struct SetpointRequest {
 
 /// A validated setpoint, ready for the loop (trivially copyable, fixed size).
 struct Setpoint {
+  std::int64_t session{kNoSession};
   std::int64_t sequence{kNoSequence};
   std::int64_t sender_utime{0};
   std::int64_t receipt_mono_ns{0};  ///< CLOCK_MONOTONIC when the transport received it
@@ -80,14 +85,16 @@ RejectReason ValidateSetpoint(const SetpointLimits& limits, const SetpointReques
 /// Sequence bookkeeping of the side that receives setpoints: per arm session (a new session may
 /// start counting again), the last accepted sequence.
 struct SetpointAdmission {
-  std::uint32_t arm_epoch{0};
+  std::int64_t session{kNoSession};
   std::int64_t last_sequence{kNoSequence};
 };
 
 /// A received setpoint as allegro-fw takes it: refused unless the firmware is armed
-/// (`firmware_active`), sequence reset on a new `arm_epoch`, validated; on kNone `out` is ready
-/// for the loop (receipt time set) and `admission` advanced. Never allocates.
-RejectReason AdmitSetpoint(const SetpointLimits& limits, bool firmware_active, std::uint32_t arm_epoch,
+/// (`firmware_active`) and the setpoint names the current arm `session` (a stream started before
+/// the last arm or operator hold names an older one), sequence check restarted per session,
+/// validated; on kNone `out` is ready for the loop (receipt time set) and `admission` advanced.
+/// Never allocates.
+RejectReason AdmitSetpoint(const SetpointLimits& limits, bool firmware_active, std::int64_t session,
                            const SetpointRequest& request, std::int64_t receipt_mono_ns,
                            SetpointAdmission& admission, Setpoint& out);
 

@@ -1,6 +1,9 @@
 // Joint velocity from encoder angles: backward difference followed by a first-order low-pass.
 #pragma once
 
+#include <array>
+#include <cstdint>
+
 #include "joint_vector.h"
 
 namespace allegro {
@@ -14,16 +17,19 @@ struct VelocityFilterConfig {
   double Gain() const;
 };
 
-/// State (preallocated); reset by the first sample.
+/// State (preallocated); each finger starts with its first fresh sample.
 struct VelocityFilterState {
-  JointVector q_prev_rad{JointVector::Zero()};
+  JointVector q_prev_rad{JointVector::Zero()};  ///< last fresh sample per joint
   JointVector qdot_rad_per_s{JointVector::Zero()};
-  bool initialised{false};
+  std::array<int, kNumFingers> periods_since_sample{};  ///< periods from q_prev to the next sample (>= 1)
+  std::uint8_t sampled_fingers{0};  ///< bit f: finger f has had a fresh sample
 };
 
-/// Feeds one sample of joint angles; returns the filtered velocity [rad/s]. The first sample
-/// only initialises (velocity 0).
+/// Feeds one sample of joint angles; returns the filtered velocity [rad/s]. A finger's first
+/// fresh sample only initialises it (velocity 0). Fingers not in `fresh_fingers` brought no new
+/// angle: their velocity and previous sample are kept, and their next fresh sample is
+/// differenced over every period since the last one (no spike after a lost frame).
 const JointVector& UpdateVelocityFilter(const VelocityFilterConfig& config, VelocityFilterState& state,
-                                        const JointVector& q_rad);
+                                        const JointVector& q_rad, std::uint8_t fresh_fingers = kAllFingersMask);
 
 }  // namespace allegro

@@ -38,6 +38,7 @@ class ControllerTest : public ::testing::Test {
 
   Setpoint MakeSetpoint(std::int64_t seq, double dq, double k_q, int cycles) {
     Setpoint sp;
+    sp.session = state_.session;  // a planner that started its stream in the current session
     sp.sequence = seq;
     sp.receipt_mono_ns = now_ns_;
     sp.target.q_rad = q_ + JointVector::Constant(dq);
@@ -278,12 +279,154 @@ TEST_F(ControllerTest, NewArmSessionRestartsTheSequenceCheck) {
   const Setpoint a = MakeSetpoint(100, 0.0, 2.0, 1);
   Cycle(Command::kNone, &a);
   Cycle(Command::kDisarm);
+  EXPECT_EQ(state_.session, kNoSession);
   const std::uint32_t epoch = state_.arm_epoch;
   Cycle(Command::kArm);
   EXPECT_EQ(state_.arm_epoch, epoch + 1);
   const Setpoint b = MakeSetpoint(1, 0.0, 2.0, 1);  // a restarted planner counts from 1 again
   EXPECT_TRUE(Cycle(Command::kNone, &b).setpoint_accepted);
 }
+
+TEST_F(ControllerTest, SessionsComeFromTheBaseAndNeverRepeatWithinAProcess) {
+  state_.session_base = std::int64_t{7} << 32;
+  Arm();
+  const std::int64_t first = state_.session;
+  EXPECT_EQ(first, (std::int64_t{7} << 32) + 1);
+  Cycle(Command::kHold);
+  EXPECT_EQ(state_.session, first + 1);
+  Cycle(Command::kDisarm);
+  Cycle(Command::kArm);
+  EXPECT_EQ(state_.session, first + 2);
+}
+
+// A planner that keeps streaming (the same session, a new sequence every cycle) while the operator
+// holds: the hold sticks, the stream is refused, only a stream in the new session resumes.
+TEST_F(ControllerTest, OperatorHoldSticksAgainstAStreamingPlanner) {
+  Arm();
+  const std::int64_t planner_session = state_.session;
+  std::int64_t seq = 0;
+  auto stream = [&]() {
+    Setpoint sp = MakeSetpoint(++seq, 0.05, 2.0, 1);
+    sp.session = planner_session;
+    return Cycle(Command::kNone, &sp);
+  };
+  EXPECT_TRUE(stream().setpoint_accepted);
+  EXPECT_EQ(state_.state, FwState::kTracking);
+  Setpoint during = MakeSetpoint(++seq, 0.05, 2.0, 1);
+  Cycle(Command::kHold, &during);  // a setpoint in the same cycle as the hold is refused as well
+  EXPECT_EQ(state_.state, FwState::kArmed);
+  EXPECT_NE(state_.session, planner_session);
+  EXPECT_EQ(state_.interpolator.current.q_rad, q_);
+  const std::int64_t accepted = state_.setpoints_accepted;
+  for (int k = 0; k < 100; ++k) {
+    const CycleOutput out = stream();
+    ASSERT_EQ(out.setpoint_reject, RejectReason::kWrongSession) << k;
+    ASSERT_EQ(state_.state, FwState::kArmed) << k;
+  }
+  EXPECT_EQ(state_.setpoints_accepted, accepted);
+  EXPECT_EQ(state_.last_reject, RejectReason::kWrongSession);
+  // the explicit resume: a stream started for the new session
+  const Setpoint resumed = MakeSetpoint(1, 0.02, 2.0, 1);
+  EXPECT_TRUE(Cycle(Command::kNone, &resumed).setpoint_accepted);
+  EXPECT_EQ(state_.state, FwState::kTracking);
+}
+
+// Re-arming after a fault: the planner that streamed before it (old session) stays refused.
+TEST_F(ControllerTest, ReArmAfterAFaultRefusesTheStaleStream) {
+  Arm();
+  Setpoint sp = MakeSetpoint(1, 0.05, 2.0, 1);
+  EXPECT_TRUE(Cycle(Command::kNone, &sp).setpoint_accepted);
+  const std::int64_t old_session = state_.session;
+  tx_failed_ = true;
+  for (int k = 0; k < config_.tx_failure_cycles; ++k) Cycle();
+  tx_failed_ = false;
+  ASSERT_EQ(state_.state, FwState::kFault);
+  EXPECT_EQ(state_.session, kNoSession);
+  Cycle(Command::kClearFault);
+  Cycle(Command::kArm);
+  ASSERT_EQ(state_.state, FwState::kArmed);
+  for (int k = 0; k < 50; ++k) {
+    Setpoint stale = MakeSetpoint(2 + k, 0.05, 2.0, 1);
+    stale.session = old_session;
+    ASSERT_EQ(Cycle(Command::kNone, &stale).setpoint_reject, RejectReason::kWrongSession);
+    ASSERT_EQ(state_.state, FwState::kArmed);
+  }
+}
+
+// The rule for missing positions: a finger whose frame did not arrive gets zero duty in that cycle
+// (never a torque computed from its older angles, nor the previous torque re-sent); the other
+// fingers go on; after encoder_timeout_cycles such cycles in a row the encoder fault latches.
+TEST_F(ControllerTest, NoTorqueFromPositionsOlderThanOneCycle) {
+  config_.torque.tau_rate_limit_nm_per_s = 0.0;
+  config_.gravity_compensation = false;
+  Arm();
+  const Setpoint sp = MakeSetpoint(1, 0.05, 2.0, 1);
+  Cycle(Command::kNone, &sp);
+  Cycle();
+  const PwmVector tracking = state_.pwm;
+  ASSERT_NE(tracking.segment<4>(12), (PwmVector::Zero().segment<4>(12)));
+  // the thumb's frame is missing: its four joints get zero, the others keep the law
+  CycleOutput out = Cycle(Command::kNone, nullptr, 0b0111);
+  EXPECT_EQ(out.zeroed_fingers, 0b1000);
+  EXPECT_TRUE(out.send_torque);
+  EXPECT_EQ(out.pwm.segment<4>(12), (PwmVector::Zero().segment<4>(12)));
+  EXPECT_EQ(out.pwm.head<12>(), tracking.head<12>());
+  EXPECT_EQ(state_.tau_cmd_nm.segment<4>(12), (JointVector::Zero().segment<4>(12)));
+  // every frame missing: zero for the whole hand on every cycle until the fault
+  for (int k = 1; k < config_.encoder_timeout_cycles - 1; ++k) {
+    out = Cycle(Command::kNone, nullptr, 0);
+    ASSERT_EQ(out.pwm, PwmVector::Zero()) << k;
+    ASSERT_EQ(out.zeroed_fingers, kAllFingersMask) << k;
+    ASSERT_EQ(state_.state, FwState::kTracking) << k;
+  }
+  out = Cycle(Command::kNone, nullptr, 0);
+  EXPECT_TRUE(out.fault_latched);
+  EXPECT_EQ(state_.fault_flags, fault::kEncoderTimeout);
+  EXPECT_EQ(out.pwm, PwmVector::Zero());
+}
+
+TEST_F(ControllerTest, TorqueRampsBackInAfterAMissingFrame) {
+  Arm();
+  const Setpoint sp = MakeSetpoint(1, 0.2, 10.0, 1);
+  Cycle(Command::kNone, &sp);
+  for (int k = 0; k < 10; ++k) Cycle();  // saturated at the PWM bounds by now
+  Cycle(Command::kNone, nullptr, 0b1110);
+  EXPECT_EQ(state_.tau_cmd_nm.head<4>(), (JointVector::Zero().head<4>()));
+  Cycle();
+  const double step = config_.torque.tau_rate_limit_nm_per_s * config_.torque.period_s;
+  for (int i = 0; i < 4; ++i) EXPECT_LE(std::abs(state_.tau_cmd_nm(i)), step + 1e-12) << i;
+}
+
+TEST_F(ControllerTest, AnImplausibleJumpInsideTheLimitsLatchesEncoderJump) {
+  Arm();
+  for (int k = 0; k < 5; ++k) Cycle();
+  const double bound = config_.max_joint_speed_rad_per_s(6) * config_.velocity_filter.period_s;
+  // just inside the bound: accepted motion
+  q_(6) += 0.9 * bound;
+  Cycle();
+  ASSERT_EQ(state_.state, FwState::kArmed);
+  // the middle finger misses two cycles: three periods of motion are plausible when it returns
+  Cycle(Command::kNone, nullptr, 0b1101);
+  Cycle(Command::kNone, nullptr, 0b1101);
+  q_(6) += 2.9 * bound;
+  Cycle();
+  ASSERT_EQ(state_.state, FwState::kArmed);
+  // a jump no finger makes in one period, well inside the joint range
+  q_(6) += 1.5 * bound;
+  ASSERT_LT(q_(6), config_.model.UpperLimits()(6));
+  const CycleOutput out = Cycle();
+  EXPECT_TRUE(out.fault_latched);
+  EXPECT_EQ(state_.fault_flags, fault::kEncoderJump);
+  EXPECT_EQ(state_.fault_detail.joint, 6);
+  EXPECT_NEAR(state_.fault_detail.value, 1.5 * bound, 1e-12);
+  EXPECT_NEAR(state_.fault_detail.bound, bound, 1e-12);
+  EXPECT_EQ(out.pwm, PwmVector::Zero());
+  // the new angle is the reference from now on: after clear-fault the hand can be armed again
+  Cycle(Command::kClearFault);
+  Cycle(Command::kArm);
+  EXPECT_EQ(state_.state, FwState::kArmed);
+}
+
 
 TEST_F(ControllerTest, RateLimitSoftensTheFirstTorque) {
   Arm();
@@ -295,6 +438,7 @@ TEST_F(ControllerTest, RateLimitSoftensTheFirstTorque) {
 
 TEST_F(ControllerTest, NoTorquePushesFurtherPastAJointLimit) {
   config_.torque.tau_rate_limit_nm_per_s = 0.0;
+  config_.max_joint_speed_rad_per_s.setConstant(1e4);  // the test moves joint 2 there in one cycle
   Arm();
   // joint 2 measured just above its upper limit (inside the fault margin); target further out is
   // impossible (validation), but gravity and the hold pull: outward torque must be zero

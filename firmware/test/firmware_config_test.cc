@@ -39,6 +39,8 @@ TEST(FirmwareConfig, DefaultFileEqualsBuiltInDefaults) {
   EXPECT_EQ(a.hold_k_d_nm_s_per_rad, b.hold_k_d_nm_s_per_rad);
   EXPECT_EQ(a.setpoint_timeout_ns, b.setpoint_timeout_ns);
   EXPECT_EQ(a.torque.tau_rate_limit_nm_per_s, b.torque.tau_rate_limit_nm_per_s);
+  EXPECT_EQ(a.max_joint_speed_rad_per_s, b.max_joint_speed_rad_per_s);
+  EXPECT_EQ(a.encoder_timeout_cycles, b.encoder_timeout_cycles);
   EXPECT_EQ(a.velocity_filter.cutoff_hz, b.velocity_filter.cutoff_hz);
   EXPECT_EQ(a.setpoint_limits.k_q_max_nm_per_rad, b.setpoint_limits.k_q_max_nm_per_rad);
   EXPECT_EQ(file.bus.cycle_deadline_ns, minimal.bus.cycle_deadline_ns);
@@ -63,6 +65,7 @@ TEST(FirmwareConfig, DerivedValues) {
   EXPECT_NEAR(c.controller.hold_k_d_nm_s_per_rad(0), std::sqrt(0.5 / 963.0), 1e-15);
   EXPECT_TRUE(c.controller.g_palm_m_per_s2.isApprox(Eigen::Vector3d(0, 0, -9.81)));
   EXPECT_TRUE(HoldGainsWithinLimits(c.controller));
+  EXPECT_EQ(c.controller.max_joint_speed_rad_per_s, JointVector::Constant(20.0));
 }
 
 TEST(FirmwareConfig, PalmOrientationRotatesGravity) {
@@ -76,8 +79,10 @@ TEST(FirmwareConfig, PalmOrientationRotatesGravity) {
 TEST(FirmwareConfig, ScalarOrPerJointVectors) {
   const FirmwareConfig c = ParseFirmwareConfig(
       "format = \"allegro-fw-config/1\"\n[hand]\nmodel_file = \"allegro_v4_right.model.toml\"\n"
-      "[gains]\nc_f = 500\n[torque]\npwm_limit = 300\n",
+      "[gains]\nc_f = 500\n[torque]\npwm_limit = 300\n"
+      "[watchdog]\nmax_joint_speed_rad_per_s = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16]\n",
       "x.toml", kDir);
+  EXPECT_EQ(c.controller.max_joint_speed_rad_per_s, JointVector::LinSpaced(1, 16));
   EXPECT_EQ(c.controller.setpoint_limits.c_f, JointVector::Constant(500));
   EXPECT_EQ(c.controller.torque.pwm_limit, JointVector::Constant(300));
 }
@@ -111,6 +116,12 @@ TEST(FirmwareConfig, BadFilesFailWithTheKey) {
   EXPECT_NE(with("window_ms = 500", "window_ms = 0").find("auth.window_ms"), std::string::npos);
   EXPECT_NE(with("required = false", "required = \"yes\"").find("auth.required"), std::string::npos);
   EXPECT_NE(with("window_ms = 500", "window_s = 1").find("unknown key"), std::string::npos);
+  EXPECT_NE(with("max_joint_speed_rad_per_s = 20.0", "max_joint_speed_rad_per_s = 0.0")
+                .find("watchdog.max_joint_speed_rad_per_s"),
+            std::string::npos);
+  EXPECT_NE(with("max_joint_speed_rad_per_s = 20.0", "max_joint_speed_rad_per_s = [20.0, 20.0]")
+                .find("watchdog.max_joint_speed_rad_per_s"),
+            std::string::npos);
 }
 
 }  // namespace

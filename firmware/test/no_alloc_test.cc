@@ -64,6 +64,7 @@ TEST(NoAllocation, ControlCycleInEveryState) {
     // setpoints every other cycle until 600, then silence (watchdog hold), then again
     Setpoint taken;
     if ((k < 600 || k > 1100) && k % 2 == 0) {
+      sp.session = state.session;  // the planner streams in the current arm session
       sp.sequence = k;
       sp.receipt_mono_ns = now;
       sp.target.q_rad(0) = q0(0) + 0.001 * (k % 50);
@@ -81,6 +82,7 @@ TEST(NoAllocation, ControlCycleInEveryState) {
   EXPECT_GT(state.setpoints_accepted, 500);
   EXPECT_EQ(state.state, FwState::kTracking);
   EXPECT_GT(state.missed_cycles, 0);
+  EXPECT_GT(state.encoder_zeroed_cycles, 0);
 }
 
 }  // namespace

@@ -122,27 +122,36 @@ TEST(SetpointValidation, AdmissionPerArmSession) {
   f.Bind();
   SetpointAdmission adm;
   Setpoint out;
+  f.r.session = 1;
   // not armed: refused, nothing remembered
   EXPECT_EQ(AdmitSetpoint(f.limits, false, 1, f.r, 100, adm, out), RejectReason::kNotArmed);
+  EXPECT_EQ(AdmitSetpoint(f.limits, true, kNoSession, f.r, 100, adm, out), RejectReason::kNotArmed);
   EXPECT_EQ(adm.last_sequence, kNoSequence);
   ASSERT_EQ(AdmitSetpoint(f.limits, true, 1, f.r, 100, adm, out), RejectReason::kNone);
   EXPECT_EQ(out.receipt_mono_ns, 100);
   EXPECT_EQ(out.sequence, 7);
+  EXPECT_EQ(out.session, 1);
   EXPECT_EQ(adm.last_sequence, 7);
-  EXPECT_EQ(adm.arm_epoch, 1u);
+  EXPECT_EQ(adm.session, 1);
   // the same sequence again in the same session: stale, the admission unchanged
   Setpoint again;
   EXPECT_EQ(AdmitSetpoint(f.limits, true, 1, f.r, 200, adm, again), RejectReason::kStaleSequence);
   EXPECT_EQ(adm.last_sequence, 7);
-  // re-armed: the planner may start counting again
+  // re-armed (session 2): the stream of session 1 is refused whatever its sequence
+  f.r.sequence = 1000;
+  EXPECT_EQ(AdmitSetpoint(f.limits, true, 2, f.r, 250, adm, again), RejectReason::kWrongSession);
+  EXPECT_EQ(adm.session, 1);
+  // a stream started for session 2 may start counting again
+  f.r.session = 2;
   f.r.sequence = 1;
   ASSERT_EQ(AdmitSetpoint(f.limits, true, 2, f.r, 300, adm, out), RejectReason::kNone);
   EXPECT_EQ(adm.last_sequence, 1);
-  EXPECT_EQ(adm.arm_epoch, 2u);
+  EXPECT_EQ(adm.session, 2);
   // a rejected setpoint of a new session still starts that session
+  f.r.session = 3;
   f.q[0] = 9.0;
   EXPECT_EQ(AdmitSetpoint(f.limits, true, 3, f.r, 400, adm, out), RejectReason::kOutsideJointLimits);
-  EXPECT_EQ(adm.arm_epoch, 3u);
+  EXPECT_EQ(adm.session, 3);
   EXPECT_EQ(adm.last_sequence, kNoSequence);
 }
 

@@ -12,7 +12,7 @@ TEST(VelocityFilter, FirstSampleGivesZero) {
   VelocityFilterConfig c;
   VelocityFilterState s;
   EXPECT_EQ(UpdateVelocityFilter(c, s, JointVector::Constant(1.0)), JointVector::Zero());
-  EXPECT_TRUE(s.initialised);
+  EXPECT_EQ(s.sampled_fingers, kAllFingersMask);
 }
 
 TEST(VelocityFilter, GainMatchesLibfrankaFormula) {
@@ -49,6 +49,34 @@ TEST(VelocityFilter, AttenuatesHighFrequencyNoise) {
   }
   EXPECT_LT(peak, 0.059 * 0.5);
   EXPECT_GT(peak, 0.0);
+}
+
+TEST(VelocityFilter, AFingerWithoutAFreshSampleKeepsItsVelocityAndIsDifferencedOverTheGap) {
+  VelocityFilterConfig c{0.003, 1e4};  // pure difference: the values are exact
+  VelocityFilterState s;
+  UpdateVelocityFilter(c, s, JointVector::Zero());
+  UpdateVelocityFilter(c, s, JointVector::Constant(0.003));  // 1 rad/s everywhere
+  // finger 2 misses two cycles (its angles stay at the last value, as the cycle assembler keeps them)
+  JointVector q = JointVector::Constant(0.006);
+  q.segment<4>(8).setConstant(0.003);
+  EXPECT_TRUE(UpdateVelocityFilter(c, s, q, 0b1011).isApprox(JointVector::Constant(1.0)));
+  q.head<8>().setConstant(0.009);
+  q.tail<4>().setConstant(0.009);
+  EXPECT_TRUE(UpdateVelocityFilter(c, s, q, 0b1011).isApprox(JointVector::Constant(1.0)));
+  // back: 0.009 rad over three periods is still 1 rad/s, not a 3 rad/s spike
+  const JointVector v = UpdateVelocityFilter(c, s, JointVector::Constant(0.012));
+  EXPECT_TRUE(v.isApprox(JointVector::Constant(1.0))) << v.transpose();
+}
+
+TEST(VelocityFilter, AFingersFirstSampleStartsItAtZero) {
+  VelocityFilterConfig c{0.003, 1e4};
+  VelocityFilterState s;
+  JointVector q = JointVector::Zero();
+  UpdateVelocityFilter(c, s, q, 0b0001);  // only the index finger has reported
+  q.segment<4>(4).setConstant(1.2);       // the middle finger's first angles: no velocity from 0
+  const JointVector v = UpdateVelocityFilter(c, s, q, 0b0011);
+  EXPECT_EQ(v, JointVector::Zero());
+  EXPECT_EQ(s.sampled_fingers, 0b0011);
 }
 
 }  // namespace

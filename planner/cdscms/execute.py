@@ -12,7 +12,12 @@ the optimiser computes the next step (it runs in a worker thread for that reason
 
 The executor never lets go by itself: on Ctrl-C, on an error and at the end it sends
 COMMAND_HOLD, so the firmware holds the measured position with its safe stiffness; it never
-disarms (a limp hand drops the object)."""
+disarms (a limp hand drops the object).
+
+Its setpoints carry the firmware's arm session, read once after arming
+(lcmt_allegro_status.session). An operator's hold or a re-arm starts a new session: the
+firmware refuses this run's stream from then on, and the run ends with an error rather than
+adopting the new session (only a new run may resume)."""
 from __future__ import annotations
 
 import threading
@@ -20,16 +25,23 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from allegro_lcm.lcmt_allegro_control import lcmt_allegro_control
+from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status
 
 from .hand_link import FwStatus, HandState
 from .settle import Settle, SettleConfig, SettleDetector
 from .step_source import PlanStep, StepSource, Targets
 from .trajectory import PAPER_STEPS, Waypoint, linear_trajectory, waypoint_cycles
 
-# lcmt_allegro_status.STATE_* / lcmt_allegro_control.COMMAND_* (protocol/lcm); fixed by the spec
-STATE_INIT, STATE_IDLE, STATE_ARMED, STATE_TRACKING, STATE_HOLD, STATE_FAULT, STATE_SHUTDOWN = range(7)
-COMMAND_ARM, COMMAND_HOLD = 1, 2
-STATE_NAMES = ("init", "idle", "armed", "tracking", "hold", "fault", "shutdown")
+# lcmt_allegro_status.STATE_* / lcmt_allegro_control.COMMAND_* (protocol/lcm)
+STATE_INIT, STATE_IDLE, STATE_ARMED, STATE_TRACKING, STATE_HOLD, STATE_FAULT, STATE_SHUTDOWN = (
+    lcmt_allegro_status.STATE_INIT, lcmt_allegro_status.STATE_IDLE, lcmt_allegro_status.STATE_ARMED,
+    lcmt_allegro_status.STATE_TRACKING, lcmt_allegro_status.STATE_HOLD, lcmt_allegro_status.STATE_FAULT,
+    lcmt_allegro_status.STATE_SHUTDOWN)
+COMMAND_ARM, COMMAND_HOLD = lcmt_allegro_control.COMMAND_ARM, lcmt_allegro_control.COMMAND_HOLD
+SESSION_NONE = lcmt_allegro_status.SESSION_NONE
+STATE_NAMES = {getattr(lcmt_allegro_status, n): n[len("STATE_"):].lower()
+               for n in dir(lcmt_allegro_status) if n.startswith("STATE_")}
 
 
 class ExecutionError(RuntimeError):
@@ -135,6 +147,7 @@ class Executor:
         self._cycle = None                    # latest state sequence
         self._last_state: HandState | None = None
         self._rejects_before: int | None = None   # firmware's reject counter when we started
+        self._session = SESSION_NONE          # the arm session this run streams in
 
     # ---- the shell's one loop: handle states, keep the setpoint fresh --------------------------
     def _pump(self, timeout_s: float) -> list[HandState]:
@@ -149,6 +162,10 @@ class Executor:
                 self.log("warning: allegro-fw's setpoint watchdog engaged hold; re-sending the setpoint")
             self._last_state, self._cycle = st, st.sequence
         st = self.link.status
+        if st is not None and self._tracking and st.session != self._session:
+            raise ExecutionError(f"allegro-fw's arm session changed ({self._session:#x} -> {st.session:#x}): the "
+                                 "operator held or re-armed the hand, so this run's setpoints are refused; start a "
+                                 "new run to continue")
         if st is not None and self._rejects_before is not None and st.setpoints_rejected > self._rejects_before:
             if not rejection_is_benign(st.last_reject_reason):
                 raise ExecutionError(f"allegro-fw rejected a setpoint: {st.last_reject_reason}")
@@ -165,7 +182,8 @@ class Executor:
             remaining = max(1, self._wp_cycles - (self._cycle - self._wp_first_cycle))
         elif self._cycle is not None:
             self._wp_first_cycle = self._cycle
-        self.link.send_setpoint(self._wp.q_rad, self._wp.alpha_nm_per_rad, self.source.targets.gamma, remaining)
+        self.link.send_setpoint(self._session, self._wp.q_rad, self._wp.alpha_nm_per_rad, self.source.targets.gamma,
+                                remaining)
         self._last_send = self.clock()
         self._tracking = True
 
@@ -248,6 +266,15 @@ class Executor:
                     self.link.send_command(COMMAND_ARM)
                     last_arm = self._cycle
                 self._pump(0.05)
+        # the session this run streams in: the firmware publishes its status at once on arming
+        start = self._cycle
+        while (self.link.status is None or self.link.status.session == SESSION_NONE
+               or self.link.status.state not in (STATE_ARMED, STATE_TRACKING, STATE_HOLD)):
+            if self._cycle - start > self.cfg.arm_timeout_cycles:
+                raise ExecutionError(f"no allegro-fw status with an arm session within {self.cfg.arm_timeout_cycles} "
+                                     "cycles after arming")
+            self._pump(0.05)
+        self._session = self.link.status.session
 
     def run(self) -> RunResult:
         cfg, res = self.cfg, self.result
@@ -281,8 +308,9 @@ class Executor:
         return res
 
     def hold(self) -> None:
-        """Leave the hand holding (firmware COMMAND_HOLD) and stop re-sending."""
+        """Leave the hand holding (firmware COMMAND_HOLD: a new session) and stop re-sending."""
         self._wp = None
+        self._tracking = False
         self.link.send_command(COMMAND_HOLD)
 
 

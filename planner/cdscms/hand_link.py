@@ -30,6 +30,7 @@ class HandState:
 @dataclass(frozen=True)
 class FwStatus:
     state: int
+    session: int              # the firmware's arm session (lcmt_allegro_status.session)
     fault_flags: int
     fault_reason: str
     setpoints_rejected: int
@@ -78,7 +79,7 @@ class HandLink:
             except ValueError:
                 self.decode_errors += 1
                 return
-            self.status = FwStatus(m.state, m.fault_flags, m.fault_reason, m.setpoints_rejected,
+            self.status = FwStatus(m.state, m.session, m.fault_flags, m.fault_reason, m.setpoints_rejected,
                                    m.last_reject_reason, m.setpoint_timeouts)
 
         self._subs = [self._lc.subscribe(CHANNEL_STATE, on_state),
@@ -96,11 +97,12 @@ class HandLink:
         out, self._states = self._states, []
         return out
 
-    def send_setpoint(self, q_rad, alpha_nm_per_rad: float, gamma, interpolation_cycles: int) -> int:
+    def send_setpoint(self, session: int, q_rad, alpha_nm_per_rad: float, gamma, interpolation_cycles: int) -> int:
+        """`session`: the arm session this stream was started for (FwStatus.session after arming)."""
         from allegro_lcm.lcmt_allegro_setpoint import lcmt_allegro_setpoint
 
         m = lcmt_allegro_setpoint()
-        m.utime, m.sequence, m.sender = _utime(), self._next_seq(), self.sender
+        m.utime, m.session, m.sequence, m.sender = _utime(), int(session), self._next_seq(), self.sender
         m.num_joints = len(q_rad)
         m.q_d_rad = [float(x) for x in q_rad]
         m.stiffness_mode = lcmt_allegro_setpoint.STIFFNESS_ALPHA_GAMMA

@@ -112,7 +112,8 @@ class NativeHand:
         if not self.physics.object_held:
             self.max_object_distance_m = max(self.max_object_distance_m, self.object_distance_m())
             self.drop.update(*self._grasp_points(self.physics))
-        self.status = FwStatus(state=self.fw.state, fault_flags=self.fw.fault_flags, fault_reason="",
+        self.status = FwStatus(state=self.fw.state, session=self.fw.session, fault_flags=self.fw.fault_flags,
+                               fault_reason="",
                                setpoints_rejected=self.fw.setpoints_rejected,
                                last_reject_reason=self.fw.last_reject_reason,
                                setpoint_timeouts=self.fw.setpoint_timeouts)
@@ -122,9 +123,9 @@ class NativeHand:
         self.cycle += 1
         return [st]
 
-    def send_setpoint(self, q_rad, alpha_nm_per_rad: float, gamma, interpolation_cycles: int) -> int:
+    def send_setpoint(self, session: int, q_rad, alpha_nm_per_rad: float, gamma, interpolation_cycles: int) -> int:
         self._seq += 1
-        self.fw.submit_setpoint(self._seq, [float(x) for x in q_rad], float(alpha_nm_per_rad),
+        self.fw.submit_setpoint(session, self._seq, [float(x) for x in q_rad], float(alpha_nm_per_rad),
                                 [float(x) for x in gamma], int(interpolation_cycles), self.physics.time_ns)
         return self._seq
 

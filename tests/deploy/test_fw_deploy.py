@@ -115,6 +115,7 @@ def signed_setpoint_bytes(rig, signer: auth.Signer, q_d, sequence: int) -> tuple
 
     m = lcmt_allegro_setpoint()
     m.utime = time.time_ns() // 1000
+    m.session = rig.status.session  # a planner started after the arm: the firmware's current session
     m.sequence = sequence
     m.sender = "test_fw_deploy"
     m.num_joints = 16

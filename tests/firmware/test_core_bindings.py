@@ -35,7 +35,7 @@ def test_tracking_torque_is_the_impedance_law():
     q_d[1] += 0.1        # ff j1: 0.1 rad
     q_d[13] -= 0.05      # th j1: -0.05 rad
     k_q = np.full(16, 2.0)
-    assert ctl.submit_setpoint(1, q_d.tolist(), None, k_q.tolist(), 1, 1 * MS) == 0
+    assert ctl.submit_setpoint(ctl.session, 1, q_d.tolist(), None, k_q.tolist(), 1, 1 * MS) == 0
     out = ctl.step(q, 3 * MS)                   # q unchanged: the filtered velocity is 0
     assert out["setpoint_accepted"] and core.state_name(ctl.state) == "tracking"
     expected = np.zeros(16)
@@ -50,7 +50,7 @@ def test_alpha_gamma_setpoint_ramps_over_its_cycles():
     ctl = armed(q)
     q_d = q + np.where(np.arange(16) == 5, 0.2, 0.0)
     gamma = np.full(16, 0.5)
-    assert ctl.submit_setpoint(7, q_d.tolist(), 4.0, gamma.tolist(), 4, 1 * MS) == 0
+    assert ctl.submit_setpoint(ctl.session, 7, q_d.tolist(), 4.0, gamma.tolist(), 4, 1 * MS) == 0
     out = ctl.step(q, 3 * MS)
     # after 1 of 4 ramp steps from the hold target (q, 0.5 Nm/rad): q_ref = q + 0.05, k_q = 0.5 + (2-0.5)/4
     k = 0.5 + (4.0 * 0.5 - 0.5) / 4
@@ -63,13 +63,27 @@ def test_rejected_setpoint_changes_nothing():
     ctl = armed(q)
     bad = np.full(16, 0.3)
     bad[0] = np.nan
-    assert core.reject_reason_name(ctl.submit_setpoint(1, bad.tolist(), 3.0, [1.0] * 16, 5, MS)) != ""
+    assert core.reject_reason_name(ctl.submit_setpoint(ctl.session, 1, bad.tolist(), 3.0, [1.0] * 16, 5, MS)) != ""
     out = ctl.step(q, 3 * MS)
     assert not out["setpoint_accepted"] and core.state_name(ctl.state) == "armed"
     np.testing.assert_allclose(out["tau_nm"], 0.0, atol=1e-12)
     assert ctl.setpoints_rejected == 1
     with pytest.raises(ValueError):
         ctl.step([0.0] * 3, 6 * MS)
+
+
+def test_a_setpoint_of_another_session_is_refused_and_hold_starts_a_new_session():
+    q = np.full(16, 0.3)
+    ctl = armed(q)
+    first = ctl.session
+    assert first != 0
+    assert ctl.submit_setpoint(first, 1, q.tolist(), None, [2.0] * 16, 1, MS) == 0
+    ctl.step(q, 3 * MS)
+    ctl.step(q, 6 * MS, core.COMMAND_HOLD)
+    assert core.state_name(ctl.state) == "armed" and ctl.session not in (0, first)
+    reason = ctl.submit_setpoint(first, 2, q.tolist(), None, [2.0] * 16, 1, 7 * MS)
+    assert "arm session" in core.reject_reason_name(reason)
+    assert ctl.submit_setpoint(ctl.session, 1, q.tolist(), None, [2.0] * 16, 1, 8 * MS) == 0
 
 
 def test_gravity_and_rate_limit_come_from_the_configuration():
@@ -90,4 +104,4 @@ def test_the_planner_recognises_the_firmware_stale_sequence_reason():
     stale = 8   # RejectReason::kStaleSequence (firmware/src/setpoint_validation.h)
     assert core.reject_reason_name(stale) == STALE_SEQUENCE_REASON
     assert rejection_is_benign(core.reject_reason_name(stale))
-    assert not any(rejection_is_benign(core.reject_reason_name(r)) for r in range(1, 12) if r != stale)
+    assert not any(rejection_is_benign(core.reject_reason_name(r)) for r in range(1, 13) if r != stale)

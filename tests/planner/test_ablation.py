@@ -37,7 +37,8 @@ def test_the_firmware_core_drives_the_physics():
     st = h.poll()[0]
     assert st.fw_state == 2 and not h.physics.joints_held
     q = st.q_rad + np.where(np.arange(16) == 1, 0.05, 0.0)
-    h.send_setpoint(q, 4.0, np.ones(16), 1)
+    assert h.status.session != 0
+    h.send_setpoint(h.status.session, q, 4.0, np.ones(16), 1)
     for _ in range(100):
         st = h.poll()[0]
     assert st.fw_state == 3 and h.status.setpoints_rejected == 0

@@ -35,7 +35,9 @@ class FakeFirmware:
         self.fault_at = None
         self.watchdog = watchdog_cycles
         self.last_setpoint_cycle = None
-        self.status = FwStatus(STATE_IDLE, 0, "", 0, "", 0)
+        self.session = 0            # the firmware's arm session: new on every arm and hold
+        self.hold_at = None         # cycle at which an operator holds (allegro-ctl hold)
+        self.status = FwStatus(STATE_IDLE, 0, 0, "", 0, "", 0)
 
     # HandLink interface
     def poll(self, timeout_s):
@@ -44,6 +46,8 @@ class FakeFirmware:
             self.seq += 1
             if self.fault_at is not None and self.seq >= self.fault_at:
                 self.state = STATE_FAULT
+            if self.hold_at is not None and self.seq == self.hold_at:
+                self.send_command(COMMAND_HOLD)
             if self.ramp is not None:
                 start, target, n, k = self.ramp
                 k += 1
@@ -57,14 +61,18 @@ class FakeFirmware:
             qdot = (self.q_ref - self.q) / (self.tau * 0.003)
             self.q = self.q + (self.q_ref - self.q) / self.tau
             out.append(HandState(self.seq, self.state, self.q.copy(), qdot, self.q_ref.copy(), -1))
-        self.status = FwStatus(self.state, 4 if self.state == STATE_FAULT else 0,
+        self.status = FwStatus(self.state, self.session, 4 if self.state == STATE_FAULT else 0,
                                "encoder timeout" if self.state == STATE_FAULT else "", self.rejected,
                                self.reject_reason if self.rejected else "", 0)
         return out
 
-    def send_setpoint(self, q, alpha, gamma, cycles):
+    def send_setpoint(self, session, q, alpha, gamma, cycles):
         if self.reject_next:
             self.rejected += 1
+            return 0
+        if session != self.session:
+            self.rejected += 1
+            self.reject_reason = "not from the current arm session (restart the stream after arm or hold)"
             return 0
         assert len(gamma) == N and cycles >= 1
         self.setpoints.append((np.array(q), alpha, cycles, self.seq))
@@ -78,9 +86,12 @@ class FakeFirmware:
         self.commands.append(command)
         if command == COMMAND_ARM and self.state == STATE_IDLE:
             self.state = STATE_ARMED
+            self.session += 1
         if command == COMMAND_HOLD and self.state in (STATE_TRACKING, STATE_HOLD, STATE_ARMED):
             self.state = STATE_ARMED
+            self.session += 1
             self.q_ref = self.q.copy()
+            self.ramp = None
 
     def release_sim_object(self):
         self.released_at = len(self.reports)
@@ -207,6 +218,7 @@ def test_a_lost_arm_command_is_sent_again():
             self.commands.append(command)
             if command == COMMAND_ARM and self.commands.count(COMMAND_ARM) >= 2 and self.state == STATE_IDLE:
                 self.state = STATE_ARMED
+                self.session += 1
     fw = Deaf(np.zeros(N))
     run(fw, ScriptedSource([plan_step(0, q_path(1)[0])]))
     assert fw.commands.count(COMMAND_ARM) == 2
@@ -222,7 +234,7 @@ def test_a_hand_that_never_arms_is_an_error():
 
 def test_already_armed_hand_is_not_armed_again():
     fw = FakeFirmware(np.zeros(N))
-    fw.state = STATE_ARMED
+    fw.state, fw.session = STATE_ARMED, 7   # armed by the operator: the run streams in that session
     run(fw, ScriptedSource([plan_step(0, q_path(1)[0])]))
     assert COMMAND_ARM not in fw.commands
 
@@ -244,16 +256,25 @@ def test_rejected_setpoint_stops_the_run():
 def test_stale_rejections_of_overtaken_resends_are_counted_not_fatal():
     class Reordering(FakeFirmware):
         # every 10th setpoint arrives after a newer one and is dropped as stale
-        def send_setpoint(self, q, alpha, gamma, cycles):
+        def send_setpoint(self, session, q, alpha, gamma, cycles):
             self.n = getattr(self, "n", 0) + 1
             if self.n % 10 == 0:
                 self.rejected += 1
                 return 0
-            return super().send_setpoint(q, alpha, gamma, cycles)
+            return super().send_setpoint(session, q, alpha, gamma, cycles)
     fw = Reordering(np.zeros(N), cycles_per_poll=1)
     fw.reject_reason = "stale or repeated sequence"
     _, res = run(fw, ScriptedSource(plan_step(i, q) for i, q in enumerate(q_path(3))))
     assert len(res.steps) == 3 and res.stale_rejects == fw.rejected > 0
+
+
+def test_streams_in_the_session_it_armed_and_an_operator_hold_ends_the_run():
+    fw = FakeFirmware(np.zeros(N), cycles_per_poll=1)
+    fw.hold_at = 1200            # during the second step
+    with pytest.raises(ExecutionError, match="arm session changed"):
+        run(fw, ScriptedSource(plan_step(i, q) for i, q in enumerate(q_path(4))))
+    assert fw.setpoints, "the run streamed in its session before the hold"
+    assert fw.state == STATE_ARMED and fw.session == 2
 
 
 def test_no_firmware_times_out_with_a_hint():
@@ -290,7 +311,7 @@ def st(fw_state, q=np.zeros(N)):
 
 
 def test_state_problem():
-    status = FwStatus(STATE_FAULT, 1, "encoder timeout", 0, "", 0)
+    status = FwStatus(STATE_FAULT, 0, 1, "encoder timeout", 0, "", 0)
     assert "encoder timeout" in state_problem(st(STATE_FAULT), status, False)
     assert state_problem(st(STATE_IDLE), None, False) is None
     assert "disarmed" in state_problem(st(STATE_IDLE), None, True)

@@ -111,6 +111,7 @@ class Observer:
         m = lcmt_allegro_setpoint()
         self._seq += 1
         m.utime, m.sequence, m.sender = int(time.time() * 1e6), self._seq, "closed-loop test"
+        m.session = self.last(self.status).session  # a stream started after the arm
         m.num_joints = 16
         m.q_d_rad = [float(x) for x in q_d]
         m.stiffness_mode = lcmt_allegro_setpoint.STIFFNESS_PER_JOINT

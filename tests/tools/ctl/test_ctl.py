@@ -15,34 +15,61 @@ from allegro_tools import ctl
 
 class FakeFirmware:
     """Publishes a status on every handle() round and answers control commands like allegro-fw's
-    state machine (arm only from idle, clear-fault only from fault)."""
+    state machine (arm only from idle, clear-fault only from fault; arm and hold start a new
+    session). `undo_hold`: a firmware whose hold a streaming planner undoes (tracking again at the
+    next status, as before sessions existed); `relatch`: clear-fault's cause persists."""
 
-    def __init__(self, lc: lcm.LCM, state: int = 1, fault_flags: int = 0):
+    def __init__(self, lc: lcm.LCM, state: int = 1, fault_flags: int = 0, undo_hold: bool = False,
+                 relatch: bool = False):
         self.lc = lc
         self.state = state
         self.fault_flags = fault_flags
+        self.session = 0x500000001 if state in (2, 3, 4) else lcmt_allegro_status.SESSION_NONE
+        self.sequence = 0
+        self.undo_hold = undo_hold
+        self.relatch = relatch
+        self._pending_undo = False
         self.commands: list[int] = []
         lc.subscribe(ctl.CONTROL_CHANNEL, self._on_control)
 
     def _on_control(self, _channel: str, data: bytes) -> None:
         msg = lcmt_allegro_control.decode(data)
         self.commands.append(msg.command)
-        if msg.command == 1 and self.state == 1:
-            self.state = 2
-        elif msg.command == 3 and self.state in (2, 3, 4):
-            self.state = 1
-        elif msg.command == 4 and self.state == 5:
+        if msg.command == lcmt_allegro_control.COMMAND_ARM and self.state == 1:
+            self.state, self.session = 2, self.session + 1 if self.session else 0x500000001
+        elif msg.command == lcmt_allegro_control.COMMAND_HOLD and self.state in (2, 3, 4):
+            self.state, self.session = 2, self.session + 1
+            self._pending_undo = self.undo_hold
+        elif msg.command == lcmt_allegro_control.COMMAND_DISARM and self.state in (2, 3, 4):
+            self.state, self.session = 1, lcmt_allegro_status.SESSION_NONE
+        elif msg.command == lcmt_allegro_control.COMMAND_CLEAR_FAULT and self.state == 5:
             self.state, self.fault_flags = 1, 0
+            self._pending_relatch = self.relatch
         self.publish()
 
     def publish(self) -> None:
+        if self._pending_undo and self.commands:
+            self._pending_undo = False
+            self._publish()
+            self.state = 3  # the planner's next setpoint
+        if getattr(self, "_pending_relatch", False):
+            self._pending_relatch = False
+            self._publish()
+            self.state, self.fault_flags = 5, 1
+        self._publish()
+
+    def _publish(self) -> None:
         m = lcmt_allegro_status()
+        self.sequence += 1
+        m.sequence = self.sequence
         m.state = self.state
+        m.session = self.session
         m.fault_flags = self.fault_flags
         m.fault_reason = "encoder_timeout: position frames missing" if self.fault_flags else ""
         m.cycles = 1234
         m.setpoints_rejected = 2
         m.state_publishes_skipped = 7
+        m.error_frames, m.error_frames_bus_error, m.error_frames_lost_arbitration = 9, 5, 3
         m.last_reject_reason = "firmware not armed"
         m.cycle_compute_p99_us = 3.5
         self.lc.publish(ctl.STATUS_CHANNEL, m.encode())
@@ -61,9 +88,9 @@ class PumpingLink(ctl.Link):
         return super().next_status(timeout_s, accept)
 
 
-def run(argv, state=1, fault_flags=0, firmware=True):
+def run(argv, state=1, fault_flags=0, firmware=True, **fake):
     lc = lcm.LCM("memq://")
-    fw = FakeFirmware(lc, state, fault_flags) if firmware else None
+    fw = FakeFirmware(lc, state, fault_flags, **fake) if firmware else None
     args = ctl.build_parser().parse_args(["--timeout", "0.2", *argv])
     out, err = io.StringIO(), io.StringIO()
     code = ctl.run(args, PumpingLink(lc, fw), out, err)
@@ -80,19 +107,70 @@ def test_status_text_and_json():
     assert code == 0
     assert d["state"] == "fault" and d["faults"] == ["encoder_timeout"]
     assert d["timing_us"]["compute_p99"] == 3.5 and d["state_publishes_skipped"] == 7
+    assert d["error_frames_bus_error"] == 5 and d["error_frames_lost_arbitration"] == 3
 
 
-def test_arm_reaches_armed():
+def test_status_names_the_fault_once():
+    code, out, _, _ = run(["status"], state=5, fault_flags=1)
+    assert code == 0
+    line = out.splitlines()[0]
+    assert line.count("encoder_timeout") == 1, line
+    assert "FAULT encoder_timeout: position frames missing" in line
+    assert "bus error 5, lost arbitration 3" in out
+
+
+def test_arm_reaches_armed_in_a_new_session_and_is_verified():
     code, out, _, fw = run(["arm"])
-    assert code == 0 and "armed" in out
-    assert fw.commands == [1]
+    assert code == 0 and "armed" in out and "session 0x500000001" in out
+    assert "verified over 3 status messages" in out
+    assert fw.commands == [lcmt_allegro_control.COMMAND_ARM]
+
+
+def test_hold_that_sticks_is_verified():
+    code, out, err, fw = run(["--json", "hold"], state=3)
+    d = json.loads(out)
+    assert code == 0, err
+    assert d["ok"] and d["status"]["state"] == "armed" and d["status"]["session"] == 0x500000002
+    assert d["verified_statuses"] == 3
+
+
+def test_hold_undone_by_a_streaming_planner_exits_1():
+    # what allegro-ctl reported as success before: armed for one status, tracking at the next
+    code, out, err, _ = run(["hold"], state=3, undo_hold=True)
+    assert code == ctl.EXIT_REFUSED
+    assert out == ""
+    assert "did not stick" in err and "tracking" in err
+
+
+def test_hold_without_a_new_session_is_not_effective():
+    # an armed firmware that ignored the hold: same state, same session
+    class Deaf(FakeFirmware):
+        def _on_control(self, _channel, data):
+            self.commands.append(lcmt_allegro_control.decode(data).command)
+
+    lc = lcm.LCM("memq://")
+    fw = Deaf(lc, state=2)
+    args = ctl.build_parser().parse_args(["--timeout", "0.2", "hold"])
+    err = io.StringIO()
+    assert ctl.run(args, PumpingLink(lc, fw), io.StringIO(), err) == ctl.EXIT_REFUSED
+    assert "not effective" in err.getvalue()
+
+
+def test_clear_fault_whose_cause_persists_exits_1():
+    code, _, err, _ = run(["clear-fault"], state=5, fault_flags=1, relatch=True)
+    assert code == ctl.EXIT_REFUSED
+    assert "did not stick" in err and "encoder_timeout" in err
+
+
+def test_verify_must_be_positive():
+    assert ctl.main(["--lcm-url", "memq://", "--verify", "0", "hold"]) == ctl.EXIT_USAGE
 
 
 def test_refused_command_exits_1_and_says_why():
     code, _, err, fw = run(["arm"], state=5, fault_flags=1)
     assert code == ctl.EXIT_REFUSED
     assert "fault" in err and "encoder_timeout" in err
-    assert fw.commands == [1]
+    assert fw.commands == [lcmt_allegro_control.COMMAND_ARM]
 
 
 def test_clear_fault_then_json():
