@@ -672,6 +672,21 @@ int RunFirmware(const AppOptions& options) {
       options.can_interface.c_str(), config.bus.device_id, config.path.empty() ? "(built-in)" : config.path.c_str(),
       config.model_file.c_str(), config.controller.model.TotalMass(), config.lcm.url.c_str());
 
+  // the loop, memory locking and the real-time set-up come first: the hand is told to stream
+  // (Set Periodic Read, the last start-up frame) only when the loop can take the stream at once.
+  // mlockall can take seconds on a large or slow machine; before, frames piled up meanwhile and
+  // ran as a burst of stale cycles (or were dropped by the socket).
+  auto loop = std::make_unique<Loop>(options, *shared, *socket);
+  const RealtimeReport rt = ApplyRealtime(config.realtime);
+  for (const std::string& g : rt.granted) Log(LogLevel::kInfo, "real-time: granted %s", g.c_str());
+  for (const std::string& r : rt.refused) Log(LogLevel::kWarning, "real-time: NOT granted %s", r.c_str());
+  Log(rt.kernel_preempt_rt ? LogLevel::kInfo : LogLevel::kWarning, "real-time: kernel %s PREEMPT_RT",
+      rt.kernel_preempt_rt ? "is" : "is not");
+  if (config.realtime.require && !rt.refused.empty()) {
+    stop_threads();
+    return exit_code::kRealtime;
+  }
+
   try {
     StartHandSession(*socket, config.bus);
   } catch (const HandMismatch& e) {
@@ -683,18 +698,6 @@ int RunFirmware(const AppOptions& options) {
     Log(LogLevel::kError, "start-up: %s", e.what());
     stop_threads();
     return exit_code::kCan;
-  }
-
-  auto loop = std::make_unique<Loop>(options, *shared, *socket);
-  const RealtimeReport rt = ApplyRealtime(config.realtime);
-  for (const std::string& g : rt.granted) Log(LogLevel::kInfo, "real-time: granted %s", g.c_str());
-  for (const std::string& r : rt.refused) Log(LogLevel::kWarning, "real-time: NOT granted %s", r.c_str());
-  Log(rt.kernel_preempt_rt ? LogLevel::kInfo : LogLevel::kWarning, "real-time: kernel %s PREEMPT_RT",
-      rt.kernel_preempt_rt ? "is" : "is not");
-  if (config.realtime.require && !rt.refused.empty()) {
-    StopHandSession(*socket, config.bus);
-    stop_threads();
-    return exit_code::kRealtime;
   }
   shared->fw_state = static_cast<std::int8_t>(FwState::kIdle);
   Log(LogLevel::kNotice, "running: idle (servo off) until armed%s", options.arm_at_start ? " (--arm: arming on the first positions)" : "");
