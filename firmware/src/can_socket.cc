@@ -32,10 +32,15 @@ constexpr std::array<std::uint16_t, 12> kReplyMsgIds = {
 std::uint32_t BusOffErrorClasses() { return CAN_ERR_BUSOFF | CAN_ERR_RESTARTED; }
 
 std::uint32_t SubscribedErrorClasses() {
-  // BUSERROR is left out: it "may flood" (linux/can/error.h) and says nothing the others don't
-  return CAN_ERR_TX_TIMEOUT | CAN_ERR_CRTL | CAN_ERR_PROT | CAN_ERR_TRX | CAN_ERR_ACK | CAN_ERR_BUSOFF |
-         CAN_ERR_RESTARTED;
+  // every class, BUSERROR and LOSTARB included: they are counted (a BUSERROR flood is bounded by
+  // the loop's per-wake receive limit, so it cannot starve the status or the watchdog feed)
+  return CAN_ERR_TX_TIMEOUT | CAN_ERR_LOSTARB | CAN_ERR_CRTL | CAN_ERR_PROT | CAN_ERR_TRX | CAN_ERR_ACK |
+         CAN_ERR_BUSOFF | CAN_ERR_BUSERROR | CAN_ERR_RESTARTED;
 }
+
+std::uint32_t BusErrorClass() { return CAN_ERR_BUSERROR; }
+std::uint32_t LostArbitrationClass() { return CAN_ERR_LOSTARB; }
+std::uint32_t ProtocolErrorClass() { return CAN_ERR_PROT; }
 
 CanSocket::CanSocket(const std::string& interface, std::uint8_t device_id) : interface_(interface) {
   if (interface.size() >= IFNAMSIZ) {

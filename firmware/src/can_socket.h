@@ -25,8 +25,12 @@ enum class TxResult : std::uint8_t { kOk, kBackpressure, kError };
 /// Error-frame classes that latch the bus-off fault (a restart means frames queued before the
 /// fault may still go out: the operator re-arms explicitly).
 std::uint32_t BusOffErrorClasses();
-/// Error-frame classes the socket subscribes to.
+/// Error-frame classes the socket subscribes to (all of them).
 std::uint32_t SubscribedErrorClasses();
+/// The classes counted on their own in the status: CAN_ERR_BUSERROR, CAN_ERR_LOSTARB, CAN_ERR_PROT.
+std::uint32_t BusErrorClass();
+std::uint32_t LostArbitrationClass();
+std::uint32_t ProtocolErrorClass();
 
 class CanSocket {
  public:

@@ -338,6 +338,11 @@ class Publisher {
 };
 
 // ---------------------------------------------------------------------------- the loop
+// Frames read per loop wake-up. A cycle brings 4 position frames (plus a rare information or
+// temperature reply); 32 is 8 cycles' worth, so a healthy stream never hits it, while a flood
+// (or a BUSERROR storm) yields to the cycle deadline, the info poll and the status every 32 frames.
+inline constexpr int kMaxFramesPerWake = 32;
+
 // High bits of every arm session of this process (ControllerState::session_base): random, so a
 // planner left running from an earlier allegro-fw process never names a current session.
 std::int64_t RandomSessionBase() {
@@ -375,6 +380,8 @@ class Loop {
       const int n = ::ppoll(fds, 2, &timeout, nullptr);
       shared_.loop_heartbeat.fetch_add(1, std::memory_order_relaxed);
       if (n > 0 && (fds[1].revents & POLLIN) != 0) return;
+      // at most kMaxFramesPerWake frames, then the deadline, info poll and status below: a flood
+      // on the bus delays them by one bounded batch, never until the queue runs dry
       if (n > 0 && (fds[0].revents & (POLLIN | POLLERR)) != 0) DrainBus();
       std::int64_t now = MonoNs();
       const ClosedCycle c = CheckDeadline(assembler_, now, config_.bus.cycle_deadline_ns, closed_q_);
@@ -410,7 +417,8 @@ class Loop {
   }
 
   void DrainBus() {
-    for (;;) {
+    int k = 0;
+    for (; k < kMaxFramesPerWake; ++k) {
       const std::int64_t t_read = MonoNs();
       can::Frame frame;
       std::uint32_t error_class = 0;
@@ -420,13 +428,18 @@ class Loop {
         case RxResult::kFrame: ++frames_rx_; HandleFrame(frame, t_read); break;
         case RxResult::kErrorFrame:
           ++error_frames_;
+          if ((error_class & BusErrorClass()) != 0) ++error_frames_bus_error_;
+          if ((error_class & LostArbitrationClass()) != 0) ++error_frames_lost_arbitration_;
+          if ((error_class & ProtocolErrorClass()) != 0) ++error_frames_protocol_;
           if ((error_class & BusOffErrorClasses()) != 0) pending_bus_faults_ |= fault::kBusOff;
           break;
         case RxResult::kMalformed: ++frames_rx_; ++frames_malformed_; break;
-        case RxResult::kError: ++error_frames_; return;  // e.g. ENETDOWN: the deadline keeps the cycles going
+        case RxResult::kError: ++error_frames_; k = kMaxFramesPerWake; break;  // e.g. ENETDOWN: the deadline keeps the cycles going
         case RxResult::kEmpty: break;
       }
     }
+    // the bound was reached: frames may be left (the next ppoll returns at once for them)
+    if (k == kMaxFramesPerWake) ++rx_drain_limited_;
     rx_dropped_ = socket_.rx_dropped();
   }
 
@@ -541,6 +554,10 @@ class Loop {
     status_snapshot_.tx_backpressure = tx_backpressure_;
     status_snapshot_.tx_errors = tx_errors_;
     status_snapshot_.error_frames = error_frames_;
+    status_snapshot_.error_frames_bus_error = error_frames_bus_error_;
+    status_snapshot_.error_frames_lost_arbitration = error_frames_lost_arbitration_;
+    status_snapshot_.error_frames_protocol = error_frames_protocol_;
+    status_snapshot_.rx_drain_limited = rx_drain_limited_;
     status_snapshot_.commands_refused = commands_refused_;
     status_snapshot_.compute = compute_window_.TakeSummary();
     status_snapshot_.period = period_window_.TakeSummary();
@@ -569,6 +586,8 @@ class Loop {
   bool auto_armed_{false};
   std::int64_t frames_rx_{0}, frames_tx_{0}, frames_malformed_{0}, rx_dropped_{0};
   std::int64_t tx_backpressure_{0}, tx_errors_{0}, error_frames_{0}, commands_refused_{0};
+  std::int64_t error_frames_bus_error_{0}, error_frames_lost_arbitration_{0}, error_frames_protocol_{0};
+  std::int64_t rx_drain_limited_{0};
 };
 
 }  // namespace
