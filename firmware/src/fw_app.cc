@@ -434,7 +434,7 @@ class Loop {
           if ((error_class & BusOffErrorClasses()) != 0) pending_bus_faults_ |= fault::kBusOff;
           break;
         case RxResult::kMalformed: ++frames_rx_; ++frames_malformed_; break;
-        case RxResult::kError: ++error_frames_; k = kMaxFramesPerWake; break;  // e.g. ENETDOWN: the deadline keeps the cycles going
+        case RxResult::kError: ++error_frames_; return;  // e.g. ENETDOWN: the deadline keeps the cycles going
         case RxResult::kEmpty: break;
       }
     }
