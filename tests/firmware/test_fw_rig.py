@@ -11,6 +11,7 @@ checks.
 
 from __future__ import annotations
 
+import bisect
 import math
 import os
 import signal
@@ -40,8 +41,16 @@ WAIT_S = 120.0  # bound on every wait (TCG guest); a healthy run takes a fractio
 PERIOD_MS = 20  # slower than the real 3 ms so that a Python hand keeps up in an emulated CPU
 
 TORQUE_IDS = [codec.encode_torque(f, [0, 0, 0, 0]).can_id for f in range(4)]
-STATE = {"idle": 1, "armed": 2, "tracking": 3, "hold": 4, "fault": 5}
-FAULT_ENCODER_TIMEOUT = 1
+# everything allegro-fw sends: the scripted hand's kernel filter (a flood on the hand's own IDs
+# must not swamp the Python hand, it is the firmware under test)
+FW_TX_IDS = TORQUE_IDS + [codec.encode(m).can_id for m in (
+    ServoOn(), ServoOff(), SetPeriod(position_ms=1, imu_ms=0, temperature_ms=0, status_ms=None),
+    Request(target="information"), Request(target="serial"))]
+STATE = {"idle": lcmt_allegro_status.STATE_IDLE, "armed": lcmt_allegro_status.STATE_ARMED,
+         "tracking": lcmt_allegro_status.STATE_TRACKING, "hold": lcmt_allegro_status.STATE_HOLD,
+         "fault": lcmt_allegro_status.STATE_FAULT}
+FAULT_ENCODER_TIMEOUT = lcmt_allegro_status.FAULT_ENCODER_TIMEOUT
+FAULT_ENCODER_JUMP = lcmt_allegro_status.FAULT_ENCODER_JUMP
 
 # a pose inside every joint range (counts, bus order), and its angles as the firmware sees them
 Q_COUNTS = [[0, 5000, 6000, 5000], [0, 5000, 6000, 5000], [0, 5000, 6000, 5000], [10000, 3000, 4000, 5000]]
@@ -63,7 +72,8 @@ class ScriptedHand(threading.Thread):
 
     def __init__(self, interface: str, hardware_version: int = 0x0400):
         super().__init__(daemon=True)
-        self.bus = can.Bus(interface="socketcan", channel=interface)
+        self.bus = can.Bus(interface="socketcan", channel=interface,
+                           can_filters=[{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in FW_TX_IDS])
         # a Python peer in an emulated CPU falls behind in bursts: room for them, nothing dropped
         self.bus.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.hardware_version = hardware_version
@@ -72,6 +82,12 @@ class ScriptedHand(threading.Thread):
         self.counts = [list(f) for f in Q_COUNTS]
         self.received: list = []  # everything from the firmware, in order (torque frames kept raw)
         self.events: list = []    # the decoded non-torque messages, in order
+        self.position_frames = [0, 0, 0, 0]  # sent per finger
+        self.position_sets = 0    # the hand's clock: position sets sent
+        self.received_at: list[float] = []  # kernel receive timestamp of each item of `received`
+        self.last_set_time = 0.0  # wall clock after the last position set went out
+        self.set_times: list[float] = []    # wall clock after each position set went out
+        self.info_request_times: list[float] = []  # kernel receive timestamp of each information request
         self.lock = threading.Lock()
         self._halt = threading.Event()
 
@@ -87,11 +103,16 @@ class ScriptedHand(threading.Thread):
                 if self.streaming:
                     for f in range(4):
                         self.send(codec.encode_position(f, self.counts[f]))
+                        self.position_frames[f] += 1
+                    self.position_sets += 1
+                    self.last_set_time = time.time()
+                    self.set_times.append(self.last_set_time)
 
     def _handle(self, msg: can.Message) -> None:
         if TORQUE_IDS[0] <= msg.arbitration_id <= TORQUE_IDS[-1] and not msg.is_remote_frame:
             with self.lock:  # 4 per cycle: kept raw, decoded only when a test looks at them
                 self.received.append(msg)
+                self.received_at.append(msg.timestamp)
             return
         try:
             m = codec.decode(from_can_message(msg))
@@ -99,8 +120,10 @@ class ScriptedHand(threading.Thread):
             return
         with self.lock:
             self.received.append(m)
+            self.received_at.append(msg.timestamp)
             self.events.append(m)
         if isinstance(m, Request) and m.target == "information":
+            self.info_request_times.append(msg.timestamp)
             self.send(codec.encode_information(self.hardware_version, 0x0100, 0, 30, 0))
         elif isinstance(m, Request) and m.target == "serial":
             self.send(codec.encode_serial("A080R"))
@@ -138,6 +161,13 @@ class ScriptedHand(threading.Thread):
             tail = [m for m in self.received[-4 * n:] if isinstance(m, can.Message)][-n:]
         return self._decoded(tail)
 
+    def received_since_last_set(self) -> list:
+        """Everything the kernel received after the last position set went out (decoded). By the
+        kernel's timestamps, not by when this thread got to read it."""
+        with self.lock:
+            items = [m for m, t in zip(self.received, self.received_at) if t > self.last_set_time]
+        return self._decoded(items)
+
     def close(self) -> None:
         self._halt.set()
         self.join(5)
@@ -151,7 +181,8 @@ class FwLink:
         self.url = url
         self.lc = lcm.LCM(url)
         self.status: lcmt_allegro_status | None = None
-        self.lc.subscribe("ALLEGRO_STATUS", lambda _c, d: setattr(self, "status", lcmt_allegro_status.decode(d)))
+        self.statuses: list[lcmt_allegro_status] = []  # every one, in order
+        self.lc.subscribe("ALLEGRO_STATUS", self._on_status)
         # the state comes every cycle: keep the bytes, decode on access (the GIL is shared with the hand)
         self._state_bytes: bytes | None = None
         self.lc.subscribe("ALLEGRO_STATE", lambda _c, d: setattr(self, "_state_bytes", d))
@@ -159,6 +190,17 @@ class FwLink:
         self._halt = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
+
+    def _on_status(self, _channel: str, data: bytes) -> None:
+        m = lcmt_allegro_status.decode(data)
+        self.statuses.append(m)
+        self.status = m
+
+    def next_statuses(self, n: int, what: str) -> list[lcmt_allegro_status]:
+        """The next `n` status messages after the ones already received."""
+        start = len(self.statuses)
+        wait_for(lambda: len(self.statuses) >= start + n, f"{n} status messages ({what})")
+        return self.statuses[start:start + n]
 
     def _spin(self) -> None:
         while not self._halt.is_set():
@@ -181,10 +223,12 @@ class FwLink:
         m.command = code
         self.lc.publish("ALLEGRO_CONTROL", m.encode())
 
-    def setpoint(self, q_d, k_q=2.0, k_d=None, cycles=1, sequence=None, num_joints=16) -> int:
+    def setpoint(self, q_d, k_q=2.0, k_d=None, cycles=1, sequence=None, num_joints=16, session=None) -> int:
+        """`session` None: the firmware's current arm session (a stream started after the arm)."""
         self.sequence = self.sequence + 1 if sequence is None else sequence
         m = lcmt_allegro_setpoint()
         m.utime = time.time_ns() // 1000
+        m.session = (self.status.session if self.status is not None else 0) if session is None else session
         m.sequence = self.sequence
         m.sender = "test_fw_rig"
         m.num_joints = num_joints
@@ -205,11 +249,13 @@ class FwLink:
 
 
 def write_config(tmp_path: Path, **overrides: str) -> Path:
-    """Test configuration: a 10 ms stream, gravity and the rate limit off so that torques are the
+    """Test configuration: a 20 ms stream, gravity and the rate limit off so that torques are the
     bare law (the unit tests cover both), generous watchdogs for an emulated CPU."""
     sections = {
         "hand": {"model_file": f'"{MODEL}"', "gravity_compensation": "false"},
-        "bus": {"position_period_ms": str(PERIOD_MS), "cycle_deadline_us": str(PERIOD_MS * 1500),
+        # a deadline of 4 periods: a Python hand in a loaded emulated CPU spreads a set's four frames
+        # over tens of ms, and a cycle the deadline splits gives zero duty to the late fingers
+        "bus": {"position_period_ms": str(PERIOD_MS), "cycle_deadline_us": str(PERIOD_MS * 4000),
                 "info_poll_period_ms": "0", "startup_reply_timeout_ms": "2000"},
         "torque": {"rate_limit_nm_per_s": "0.0"},
         "watchdog": {"setpoint_timeout_ms": "1500", "encoder_timeout_cycles": "50"},
@@ -322,10 +368,9 @@ def test_setpoint_before_arm_is_refused_then_torque_frames_match_the_law(rig):
     expected_frames = [codec.encode_torque(f, want[f]) for f in range(4)]
 
     def matched():
-        seen = {}
-        for t in hand.torques_tail(8):
-            seen[t.finger] = codec.encode(t)
-        return all(seen.get(f) == expected_frames[f] for f in range(4))
+        # a cycle whose four torque frames are the law's; cycles closed by the deadline in between
+        # (a slow Python hand) carry zero duty for the fingers without a fresh frame
+        return any([codec.encode(t) for t in g] == expected_frames for g in torque_cycles(hand.torques_tail(16)))
     wait_for(matched, f"torque frames {want}")
     state = link.state
     assert state is not None and state.fw_state in (STATE["tracking"], STATE["hold"])
@@ -420,3 +465,251 @@ def test_a_hand_that_is_not_v4_is_refused(can_interface, lcm_url, tmp_path):
         assert any("hardware version 3" in line for line in fw.log)
     finally:
         hand.close()
+
+
+class StreamingPlanner(threading.Thread):
+    """A planner that keeps streaming one setpoint (a new sequence each period) in the arm session
+    it read when it started, whatever the firmware does, as a planner left running would."""
+
+    def __init__(self, link: FwLink, q_d, period_s: float = PERIOD_MS / 1000.0):
+        super().__init__(daemon=True)
+        self.link, self.q_d, self.period_s = link, list(q_d), period_s
+        self.session = link.status.session
+        self.sent = 0
+        self._halt = threading.Event()
+
+    def run(self) -> None:
+        while not self._halt.is_set():
+            self.link.setpoint(self.q_d, session=self.session)
+            self.sent += 1
+            self._halt.wait(self.period_s)
+
+    def stop(self) -> None:
+        self._halt.set()
+        self.join(5)
+
+
+def ctl(link: FwLink, *argv: str) -> subprocess.CompletedProcess:
+    return subprocess.run([str(CTL), "--lcm-url", link.url, "--timeout", str(WAIT_S), *argv],
+                          capture_output=True, text=True, timeout=WAIT_S * 4)
+
+
+def torque_cycles(torques: list[Torque]) -> list[list[Torque]]:
+    """Consecutive finger 0..3 runs of torque frames: the four frames of one cycle each."""
+    return [torques[k:k + 4] for k in range(len(torques) - 3)
+            if [t.finger for t in torques[k:k + 4]] == [0, 1, 2, 3]]
+
+
+def nonzero_torque_frames(items: list) -> list[int]:
+    """Per finger, the torque frames with a non-zero duty among `items` (raw or decoded)."""
+    counts = [0, 0, 0, 0]
+    for m in ScriptedHand._decoded([m for m in items if isinstance(m, (can.Message, Torque))]):
+        if isinstance(m, Torque) and any(m.pwm):
+            counts[m.finger] += 1
+    return counts
+
+
+def test_position_silence_sends_zero_torque_at_once_and_faults_after_the_bound(rig):
+    """The rule on the wire: torque only from positions of the current cycle. A finger's frame
+    gives at most one cycle of torque, so per finger the non-zero torque frames never outnumber
+    the position frames the hand sent; once the stream stops, every torque frame is zero until
+    the encoder fault latches at the encoder_timeout_cycles-th incomplete cycle in a row."""
+    hand, link, start_fw = rig
+    # the Python hand in a loaded emulated CPU can spread one set over several deadlines: a bound
+    # well above such runs of incomplete cycles, so that only the silence latches the fault
+    timeout_cycles = 25
+    start_fw("--arm", watchdog__encoder_timeout_cycles=str(timeout_cycles))
+    link.wait_status(lambda s: s.state == STATE["armed"], "armed")
+    q_d = [q + d for q, d in zip(Q_RAD, [0.05, 0.1, -0.03, 0.02] * 4)]
+    planner = StreamingPlanner(link, q_d)
+    planner.start()
+    try:
+        link.wait_status(lambda s: s.state == STATE["tracking"], "tracking")
+        wait_for(lambda: any(all(any(t.pwm) for t in g) for g in torque_cycles(hand.torques_tail(16))),
+                 "a cycle with non-zero torque on every finger")
+        hand.streaming = False
+        st = link.wait_status(lambda s: s.state == STATE["fault"], "the encoder fault")
+    finally:
+        planner.stop()
+    assert st.fault_flags & FAULT_ENCODER_TIMEOUT and "encoder_timeout" in st.fault_reason
+    wait_for(lambda: hand.seen(ServoOff, after=1), "Servo OFF on the fault")
+    after = hand.received_since_last_set()
+    # the cycles after the last position set went out: the cycles of the sets the loop had not
+    # answered yet (non-zero, if it was behind), then zero torque in every deadline cycle, the
+    # last of which latches the fault and sends Servo OFF
+    end = next(k for k, m in enumerate(after) if isinstance(m, ServoOff))
+    torques = [m for m in after[:end] if isinstance(m, Torque)]
+    groups = [torques[k:k + 4] for k in range(0, len(torques) - 3, 4)]
+    zero = [not any(any(t.pwm) for t in g) for g in groups]
+    trailing = len(zero) - next((k + 1 for k in range(len(zero) - 1, -1, -1) if not zero[k]), 0)
+    print(f"after the last position set: {len(groups)} torque cycles before Servo OFF, the last {trailing} all zero")
+    assert len(torques) == 4 * len(groups) and all([t.finger for t in g] == [0, 1, 2, 3] for g in groups), torques
+    # the fault latches in the timeout_cycles-th incomplete cycle in a row (all of them zero, unless
+    # the deadline split the last sets: then the first carry the torque of their fresh fingers);
+    # no torque frame after the stream stopped is non-zero once a cycle went all zero
+    assert 1 <= trailing <= timeout_cycles and sum(zero) == trailing, zero
+    # over the whole run: no finger got more torque frames than it sent positions
+    sent = list(hand.position_frames)
+    nonzero = nonzero_torque_frames(hand.messages())
+    print(f"position frames sent per finger {sent}, non-zero torque frames per finger {nonzero}")
+    assert all(n <= p for n, p in zip(nonzero, sent)), (nonzero, sent)
+    assert st.encoder_zeroed_cycles >= timeout_cycles - 1
+
+
+def test_operator_hold_sticks_against_a_streaming_planner_until_a_new_stream(rig):
+    hand, link, start_fw = rig
+    start_fw("--arm")
+    link.wait_status(lambda s: s.state == STATE["armed"] and s.session != 0, "armed in a session")
+    q_d = [q + 0.05 for q in Q_RAD]
+    planner = StreamingPlanner(link, q_d)
+    planner.start()
+    try:
+        link.wait_status(lambda s: s.state == STATE["tracking"], "tracking the planner")
+        hold = ctl(link, "hold")
+        assert hold.returncode == 0, hold.stderr
+        assert "hold: firmware armed" in hold.stdout and "verified over 3 status messages" in hold.stdout
+        sent_at_hold = planner.sent
+        # the planner keeps streaming: the hold sticks over the next statuses, its setpoints refused
+        later = link.next_statuses(10, "while the planner streams")
+        assert planner.sent > sent_at_hold + 5, "the planner kept streaming"
+        assert all(m.state == STATE["armed"] for m in later), [m.state for m in later]
+        assert len({m.session for m in later}) == 1 and later[0].session != planner.session
+        assert later[-1].setpoints_rejected > later[0].setpoints_rejected
+        assert "arm session" in later[-1].last_reject_reason
+        wait_for(lambda: all(t.pwm == (0, 0, 0, 0) for t in hand.torques_tail(8)), "holding: zero torque at rest")
+    finally:
+        planner.stop()
+    # the explicit resume: a stream started for the new session is followed
+    resumed = StreamingPlanner(link, q_d)
+    resumed.start()
+    try:
+        link.wait_status(lambda s: s.state == STATE["tracking"], "tracking the new stream")
+    finally:
+        resumed.stop()
+
+
+def test_rearm_after_a_fault_refuses_a_stream_started_before_it(rig):
+    hand, link, start_fw = rig
+    start_fw("--arm")
+    link.wait_status(lambda s: s.state == STATE["armed"] and s.session != 0, "armed in a session")
+    planner = StreamingPlanner(link, [q + 0.05 for q in Q_RAD])
+    planner.start()
+    try:
+        link.wait_status(lambda s: s.state == STATE["tracking"], "tracking")
+        hand.streaming = False
+        link.wait_status(lambda s: s.state == STATE["fault"], "the encoder fault")
+        hand.streaming = True
+        clear = ctl(link, "clear-fault")
+        assert clear.returncode == 0, clear.stderr
+        arm = ctl(link, "arm")
+        assert arm.returncode == 0, arm.stderr
+        later = link.next_statuses(10, "after the re-arm, with the old stream still running")
+        assert all(m.state == STATE["armed"] for m in later), [m.state for m in later]
+        assert later[-1].setpoints_rejected > later[0].setpoints_rejected
+        assert "arm session" in later[-1].last_reject_reason
+        assert later[-1].session != planner.session
+    finally:
+        planner.stop()
+
+
+def test_an_implausible_jump_inside_the_limits_latches_encoder_jump(rig):
+    hand, link, start_fw = rig
+    speed = 10.0  # rad/s: 0.2 rad per 20 ms period
+    start_fw("--arm", watchdog__max_joint_speed_rad_per_s=str(speed))
+    link.wait_status(lambda s: s.state == STATE["armed"], "armed")
+    # the finger moves at a plausible pace: 500 counts (0.044 rad) per period
+    for _ in range(5):
+        sets = hand.position_sets
+        hand.counts[1][1] += 500
+        wait_for(lambda: hand.position_sets > sets + 1, "the hand's next position sets")
+    assert link.next_statuses(2, "after the plausible motion")[-1].state == STATE["armed"]
+    # one frame between the hand's own, 3000 counts (0.27 rad) off, well inside the joint range
+    spoofed = list(hand.counts[1])
+    spoofed[1] += 3000
+    assert spoofed[1] * RAD_PER_COUNT < 1.6, "inside ff j1's range"
+    hand.send(codec.encode_position(1, spoofed))
+    st = link.wait_status(lambda s: s.state == STATE["fault"], "the encoder_jump fault")
+    assert st.fault_flags & FAULT_ENCODER_JUMP, st.fault_reason
+    assert st.fault_reason.startswith("encoder_jump: joint 5 moved"), st.fault_reason
+    assert "joint_limit" not in st.fault_reason
+
+
+def sets_between(set_times: list[float], events: list[float]) -> int:
+    """The largest number of the hand's position sets sent between two consecutive events."""
+    return max(bisect.bisect_right(set_times, b) - bisect.bisect_right(set_times, a)
+               for a, b in zip(events, events[1:]))
+
+
+def test_a_frame_flood_does_not_starve_the_status_or_the_info_poll(rig, can_interface):
+    """A flood of valid-looking position frames of finger 0 (each closes a cycle: the expensive
+    path) on top of the hand's stream: 10 kHz asked of cangen (an emulated guest reaches less, in
+    bursts; `rx_drain_limited` shows that they outran one batch per wake-up). The firmware reads at most a bounded batch per wake-up, so
+    the status and the information poll keep their pace in the hand's clock: between two statuses
+    (by the firmware's publish time) and between two information requests (by the kernel's receive
+    time) the hand sent at most a few status periods' worth of position sets."""
+    hand, link, start_fw = rig
+    start_fw(watchdog__encoder_timeout_cycles="10000", bus__info_poll_period_ms="100")
+    link.wait_status(lambda s: s.state == STATE["idle"] and s.cycles > 5, "idle with cycles running")
+    # the hand listens only for the start-up frames and requests now: the flood makes torque frames
+    hand.bus.set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in FW_TX_IDS[4:]])
+    flood = codec.encode_position(0, hand.counts[0])
+    n_flood = 20000
+    before = link.next_statuses(1, "before the flood")[0]
+    t0, statuses_before = time.time(), len(link.statuses)
+    gen = subprocess.run(["cangen", can_interface, "-g", "0.1", "-p", "10", "-I", f"{flood.can_id:03X}", "-L", "8",
+                          "-D", flood.data.hex().upper(), "-n", str(n_flood)], capture_output=True, text=True,
+                         timeout=WAIT_S * 4)
+    assert gen.returncode == 0, gen.stderr
+    t1 = time.time()
+    after = link.wait_status(lambda s: s.frames_rx + s.rx_dropped >= before.frames_rx + before.rx_dropped + n_flood,
+                             "every flood frame read or counted as dropped")
+    during = [m for m in link.statuses[statuses_before:] if t0 <= m.utime / 1e6 <= t1]
+    sets = [t for t in hand.set_times if t0 <= t <= t1]
+    nominal = 100 / PERIOD_MS  # position sets per status period (and per information poll)
+    status_gap = sets_between(hand.set_times, [t0] + [m.utime / 1e6 for m in during] + [t1])
+    info = [t for t in hand.info_request_times if t0 <= t <= t1]
+    info_gap = sets_between(hand.set_times, [t0] + info + [t1])
+    lost = sum(b.sequence - a.sequence - 1 for a, b in zip(during, during[1:]))
+    print(f"flood of {n_flood} frames in {t1 - t0:.1f} s over {len(sets)} hand position sets: {len(during)} "
+          f"statuses, largest gap {status_gap} sets (nominal {nominal:g}); {len(info)} info requests, largest gap "
+          f"{info_gap} sets; receive bound hit {after.rx_drain_limited - before.rx_drain_limited} times, kernel "
+          f"drops {after.rx_dropped - before.rx_dropped}; status sequence numbers missing at the receiver {lost}")
+    assert after.rx_drain_limited > before.rx_drain_limited, "the flood outran one batch per wake-up"
+    assert status_gap <= 5 * nominal, (status_gap, len(sets))
+    assert info_gap <= 5 * nominal, (info_gap, len(sets))
+
+
+def test_bus_error_and_lost_arbitration_error_frames_are_counted(rig, can_interface):
+    hand, link, start_fw = rig
+    start_fw()
+    before = link.wait_status(lambda s: s.state == STATE["idle"], "idle")
+    err_buserror, err_lostarb = 0x00000080, 0x00000002  # linux/can/error.h CAN_ERR_BUSERROR, CAN_ERR_LOSTARB
+    sender = can.Bus(interface="socketcan", channel=can_interface)
+    try:
+        for _ in range(7):
+            sender.send(can.Message(arbitration_id=err_buserror, is_error_frame=True, is_extended_id=False,
+                                    dlc=8, data=bytes(8)))
+        for _ in range(3):
+            sender.send(can.Message(arbitration_id=err_lostarb, is_error_frame=True, is_extended_id=False,
+                                    dlc=8, data=bytes(8)))
+    finally:
+        sender.shutdown()
+    st = link.wait_status(lambda s: s.error_frames >= before.error_frames + 10, "10 error frames counted")
+    assert st.error_frames_bus_error == before.error_frames_bus_error + 7
+    assert st.error_frames_lost_arbitration == before.error_frames_lost_arbitration + 3
+    assert st.state == STATE["idle"] and st.fault_flags == 0
+    out = ctl(link, "status")
+    assert out.returncode == 0 and "bus error 7, lost arbitration 3" in out.stdout, out.stdout
+
+
+def test_startup_sets_up_the_loop_before_the_hand_streams(rig):
+    """Set Periodic Read is the last start-up frame and comes after the real-time set-up (the log
+    says so in order: before, mlockall came after it and the stream piled up); the socket drops
+    nothing."""
+    hand, link, start_fw = rig
+    fw = start_fw()
+    st = link.wait_status(lambda s: s.state == STATE["idle"] and s.cycles > 20, "idle with cycles running")
+    rt = next(i for i, line in enumerate(fw.log) if "real-time:" in line)
+    hand_line = next(i for i, line in enumerate(fw.log) if "hand: hardware" in line)
+    assert rt < hand_line, "".join(fw.log)
+    assert st.rx_dropped == 0
