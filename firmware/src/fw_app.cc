@@ -16,6 +16,7 @@
 #include <cstring>
 #include <lcm/lcm-cpp.hpp>
 #include <memory>
+#include <random>
 #include <stdexcept>
 #include <thread>
 
@@ -70,7 +71,7 @@ std::string AuthRejectName(std::int8_t code) {
 struct Shared {
   std::atomic<bool> stop{false};
   std::atomic<std::int8_t> fw_state{static_cast<std::int8_t>(FwState::kInit)};
-  std::atomic<std::uint32_t> arm_epoch{0};
+  std::atomic<std::int64_t> session{kNoSession};  // the loop's current arm session
   LatestSlot<Setpoint> setpoints;
   SpscQueue<Command, 16> commands;
   LatestSlot<StateSnapshot> state_out;
@@ -179,7 +180,7 @@ class LcmInput {
     Setpoint sp;
     const RejectReason r = AdmitSetpoint(config_.controller.setpoint_limits,
                                          IsActive(static_cast<FwState>(shared_.fw_state.load())),
-                                         shared_.arm_epoch.load(), RequestFromLcm(msg), MonoNs(), admission_, sp);
+                                         shared_.session.load(), RequestFromLcm(msg), MonoNs(), admission_, sp);
     if (r != RejectReason::kNone) return Reject(r, msg.sequence);
     shared_.setpoints.Write(sp);
   }
@@ -337,12 +338,25 @@ class Publisher {
 };
 
 // ---------------------------------------------------------------------------- the loop
+// Frames read per loop wake-up. A cycle brings 4 position frames (plus a rare information or
+// temperature reply); 32 is 8 cycles' worth, so a healthy stream never hits it, while a flood
+// (or a BUSERROR storm) yields to the cycle deadline, the info poll and the status every 32 frames.
+inline constexpr int kMaxFramesPerWake = 32;
+
+// High bits of every arm session of this process (ControllerState::session_base): random, so a
+// planner left running from an earlier allegro-fw process never names a current session.
+std::int64_t RandomSessionBase() {
+  std::random_device rd;
+  return (static_cast<std::int64_t>(rd() & 0x3fffffffu) + 1) << 32;
+}
+
 class Loop {
  public:
   Loop(const AppOptions& options, Shared& shared, CanSocket& socket)
       : options_(options), config_(options.config), shared_(shared), socket_(socket),
         device_id_(static_cast<std::uint8_t>(options.config.bus.device_id)) {
     ResetController(controller_);
+    controller_.session_base = RandomSessionBase();
     state_snapshot_.temperature_c.fill(allegro_lcm::lcmt_allegro_state::TEMPERATURE_UNKNOWN);
     state_snapshot_.device_id = static_cast<std::int8_t>(device_id_);
   }
@@ -366,6 +380,8 @@ class Loop {
       const int n = ::ppoll(fds, 2, &timeout, nullptr);
       shared_.loop_heartbeat.fetch_add(1, std::memory_order_relaxed);
       if (n > 0 && (fds[1].revents & POLLIN) != 0) return;
+      // at most kMaxFramesPerWake frames, then the deadline, info poll and status below: a flood
+      // on the bus delays them by one bounded batch, never until the queue runs dry
       if (n > 0 && (fds[0].revents & (POLLIN | POLLERR)) != 0) DrainBus();
       std::int64_t now = MonoNs();
       const ClosedCycle c = CheckDeadline(assembler_, now, config_.bus.cycle_deadline_ns, closed_q_);
@@ -401,7 +417,8 @@ class Loop {
   }
 
   void DrainBus() {
-    for (;;) {
+    int k = 0;
+    for (; k < kMaxFramesPerWake; ++k) {
       const std::int64_t t_read = MonoNs();
       can::Frame frame;
       std::uint32_t error_class = 0;
@@ -411,6 +428,9 @@ class Loop {
         case RxResult::kFrame: ++frames_rx_; HandleFrame(frame, t_read); break;
         case RxResult::kErrorFrame:
           ++error_frames_;
+          if ((error_class & BusErrorClass()) != 0) ++error_frames_bus_error_;
+          if ((error_class & LostArbitrationClass()) != 0) ++error_frames_lost_arbitration_;
+          if ((error_class & ProtocolErrorClass()) != 0) ++error_frames_protocol_;
           if ((error_class & BusOffErrorClasses()) != 0) pending_bus_faults_ |= fault::kBusOff;
           break;
         case RxResult::kMalformed: ++frames_rx_; ++frames_malformed_; break;
@@ -418,6 +438,8 @@ class Loop {
         case RxResult::kEmpty: break;
       }
     }
+    // the bound was reached: frames may be left (the next ppoll returns at once for them)
+    if (k == kMaxFramesPerWake) ++rx_drain_limited_;
     rx_dropped_ = socket_.rx_dropped();
   }
 
@@ -482,6 +504,7 @@ class Loop {
     in.tx_failed = tx_failed_;
     in.hand_status_bits = status_bits_;
     const FwState before = controller_.state;
+    const std::int64_t session_before = controller_.session;
     const std::int64_t rejected_before = controller_.setpoints_rejected;
 
     const CycleOutput out = Step(config_.controller, controller_, in);
@@ -507,7 +530,7 @@ class Loop {
     if (out.command_refused) ++commands_refused_;
     if (controller_.setpoints_rejected != rejected_before) shared_.loop_last_reject_ns = t_close;
     shared_.fw_state = static_cast<std::int8_t>(controller_.state);
-    shared_.arm_epoch = controller_.arm_epoch;
+    shared_.session = controller_.session;
 
     Capture(controller_, &state_snapshot_);
     state_snapshot_.cycle_mono_ns = t_close;
@@ -515,7 +538,10 @@ class Loop {
     shared_.state_out.Write(state_snapshot_);
     sem_post(&shared_.wake_publisher);
     // events go out at once, not at the next 10 Hz tick
-    if (controller_.state != before || out.fault_latched || out.entered_hold) PublishStatus();
+    if (controller_.state != before || controller_.session != session_before || out.fault_latched ||
+        out.entered_hold) {
+      PublishStatus();
+    }
   }
 
   void PublishStatus() {
@@ -528,6 +554,10 @@ class Loop {
     status_snapshot_.tx_backpressure = tx_backpressure_;
     status_snapshot_.tx_errors = tx_errors_;
     status_snapshot_.error_frames = error_frames_;
+    status_snapshot_.error_frames_bus_error = error_frames_bus_error_;
+    status_snapshot_.error_frames_lost_arbitration = error_frames_lost_arbitration_;
+    status_snapshot_.error_frames_protocol = error_frames_protocol_;
+    status_snapshot_.rx_drain_limited = rx_drain_limited_;
     status_snapshot_.commands_refused = commands_refused_;
     status_snapshot_.compute = compute_window_.TakeSummary();
     status_snapshot_.period = period_window_.TakeSummary();
@@ -556,6 +586,8 @@ class Loop {
   bool auto_armed_{false};
   std::int64_t frames_rx_{0}, frames_tx_{0}, frames_malformed_{0}, rx_dropped_{0};
   std::int64_t tx_backpressure_{0}, tx_errors_{0}, error_frames_{0}, commands_refused_{0};
+  std::int64_t error_frames_bus_error_{0}, error_frames_lost_arbitration_{0}, error_frames_protocol_{0};
+  std::int64_t rx_drain_limited_{0};
 };
 
 }  // namespace
@@ -659,6 +691,21 @@ int RunFirmware(const AppOptions& options) {
       options.can_interface.c_str(), config.bus.device_id, config.path.empty() ? "(built-in)" : config.path.c_str(),
       config.model_file.c_str(), config.controller.model.TotalMass(), config.lcm.url.c_str());
 
+  // the loop, memory locking and the real-time set-up come first: the hand is told to stream
+  // (Set Periodic Read, the last start-up frame) only when the loop can take the stream at once.
+  // mlockall can take seconds on a large or slow machine; before, frames piled up meanwhile and
+  // ran as a burst of stale cycles (or were dropped by the socket).
+  auto loop = std::make_unique<Loop>(options, *shared, *socket);
+  const RealtimeReport rt = ApplyRealtime(config.realtime);
+  for (const std::string& g : rt.granted) Log(LogLevel::kInfo, "real-time: granted %s", g.c_str());
+  for (const std::string& r : rt.refused) Log(LogLevel::kWarning, "real-time: NOT granted %s", r.c_str());
+  Log(rt.kernel_preempt_rt ? LogLevel::kInfo : LogLevel::kWarning, "real-time: kernel %s PREEMPT_RT",
+      rt.kernel_preempt_rt ? "is" : "is not");
+  if (config.realtime.require && !rt.refused.empty()) {
+    stop_threads();
+    return exit_code::kRealtime;
+  }
+
   try {
     StartHandSession(*socket, config.bus);
   } catch (const HandMismatch& e) {
@@ -670,18 +717,6 @@ int RunFirmware(const AppOptions& options) {
     Log(LogLevel::kError, "start-up: %s", e.what());
     stop_threads();
     return exit_code::kCan;
-  }
-
-  auto loop = std::make_unique<Loop>(options, *shared, *socket);
-  const RealtimeReport rt = ApplyRealtime(config.realtime);
-  for (const std::string& g : rt.granted) Log(LogLevel::kInfo, "real-time: granted %s", g.c_str());
-  for (const std::string& r : rt.refused) Log(LogLevel::kWarning, "real-time: NOT granted %s", r.c_str());
-  Log(rt.kernel_preempt_rt ? LogLevel::kInfo : LogLevel::kWarning, "real-time: kernel %s PREEMPT_RT",
-      rt.kernel_preempt_rt ? "is" : "is not");
-  if (config.realtime.require && !rt.refused.empty()) {
-    StopHandSession(*socket, config.bus);
-    stop_threads();
-    return exit_code::kRealtime;
   }
   shared->fw_state = static_cast<std::int8_t>(FwState::kIdle);
   Log(LogLevel::kNotice, "running: idle (servo off) until armed%s", options.arm_at_start ? " (--arm: arming on the first positions)" : "");
