@@ -10,14 +10,18 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <array>
 #include <atomic>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
 #include <lcm/lcm-cpp.hpp>
 #include <memory>
+#include <span>
 #include <stdexcept>
 #include <thread>
+#include <utility>
+#include <vector>
 
 #include "allegro_lcm/lcmt_allegro_control.hpp"
 #include "allegro_lcm/lcmt_signed_setpoint.hpp"
@@ -26,6 +30,7 @@
 #include "cycle_assembler.h"
 #include "hand_session.h"
 #include "latest_slot.h"
+#include "lcm_untrusted.h"
 #include "lcm_convert.h"
 #include "log.h"
 #include "realtime.h"
@@ -83,6 +88,11 @@ struct Shared {
   std::atomic<std::int64_t> lcm_last_reject_ns{0};
   std::atomic<std::int64_t> loop_last_reject_ns{0};
   std::atomic<std::int64_t> commands_dropped{0};
+  // packets on each input channel that were not a message of its type (LcmInputChannel order)
+  std::array<std::atomic<std::int64_t>, kLcmInputChannels> lcm_malformed{};
+  // what the LCM thread handed to the loop (LcmInputProbe's view)
+  std::atomic<std::int64_t> lcm_setpoints_handed_over{0};
+  std::atomic<std::int64_t> lcm_commands_handed_over{0};
   // advanced by the loop on every wake-up (frame, cycle deadline, status tick); the publisher
   // feeds systemd's watchdog only while it moves, so a stuck loop thread gets the unit restarted
   // while a hand that merely stopped streaming (loop healthy, fault latched) does not
@@ -90,6 +100,57 @@ struct Shared {
 };
 
 // ---------------------------------------------------------------------------- LCM thread
+// Largest packet taken on each input channel [bytes]: a 16-joint lcmt_allegro_setpoint encodes to
+// ~600 bytes plus its sender name, a command to ~30 plus the name. Bigger packets are refused
+// before decoding (lcm_untrusted.h).
+inline constexpr std::size_t kMaxSetpointBytes = auth::kMaxPayloadBytes;
+inline constexpr std::size_t kMaxControlBytes = 1024;
+
+// An lcmt_signed_setpoint with an empty payload [bytes]: the envelope's fixed part. Its
+// payload_size field is the int32 just before the payload, and the hmac follows the payload.
+std::size_t EmptyEnvelopeBytes() {
+  static const std::size_t n = static_cast<std::size_t>(allegro_lcm::lcmt_signed_setpoint().getEncodedSize());
+  return n;
+}
+
+// lcmt_signed_setpoint's decoder resizes the payload to payload_size before it checks that the
+// bytes are there: the declared size must be within the limit and match the packet's length.
+bool EnvelopeLengthConsistent(std::span<const std::uint8_t> bytes) {
+  const std::size_t fixed = EmptyEnvelopeBytes();
+  if (bytes.size() < fixed || bytes.size() - fixed > auth::kMaxPayloadBytes) return false;
+  const std::uint8_t* p = bytes.data() + fixed - auth::kMacBytes - 4;
+  const std::uint32_t declared = (std::uint32_t{p[0]} << 24) | (std::uint32_t{p[1]} << 16) | (std::uint32_t{p[2]} << 8) | p[3];
+  return declared == bytes.size() - fixed;
+}
+
+// At most `lines` log lines per second from one attacker-reachable path; what it suppresses is
+// counted and named with the next line that goes out.
+class LogBudget {
+ public:
+  explicit LogBudget(int lines) : lines_(lines) {}
+  bool Allow() {
+    const std::int64_t now = MonoNs();
+    if (now - window_start_ns_ >= 1'000'000'000) {
+      window_start_ns_ = now;
+      used_ = 0;
+    }
+    if (used_ >= lines_) {
+      ++suppressed_;
+      return false;
+    }
+    ++used_;
+    return true;
+  }
+  /// Lines suppressed since the last call (then reset), for "(n more not logged)".
+  std::int64_t TakeSuppressed() { return std::exchange(suppressed_, 0); }
+
+ private:
+  int lines_;
+  int used_{0};
+  std::int64_t window_start_ns_{0};
+  std::int64_t suppressed_{0};
+};
+
 class LcmInput {
  public:
   /// `setpoint_verifier` / `control_verifier`: non-null exactly when auth.required.
@@ -98,74 +159,145 @@ class LcmInput {
       : config_(config), shared_(shared), setpoint_verifier_(std::move(setpoint_verifier)),
         control_verifier_(std::move(control_verifier)) {}
 
-  void OnSetpoint(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) {
-    allegro_lcm::lcmt_allegro_setpoint msg;
-    if (msg.decode(rbuf->data, 0, rbuf->data_size) < 0) return Reject(RejectReason::kDecodeError, -1);
-    // counted, so that a planner that does not sign is visible in status
-    if (setpoint_verifier_) return Reject(RejectReason::kDecodeError, msg.sequence, auth_reject::kUnauthenticated);
-    HandleSetpoint(msg);
+  using Handler = void (LcmInput::*)(const lcm::ReceiveBuffer*, const std::string&);
+  struct Route {
+    std::string channel;
+    LcmInputChannel which;
+    Handler handler;
+  };
+  /// The channels this input takes with its configuration and their handlers: what RunFirmware
+  /// subscribes and what LcmInputProbe delivers to.
+  std::vector<Route> Routes() const {
+    std::vector<Route> r{{config_.lcm.setpoint_channel, LcmInputChannel::kSetpoint, &LcmInput::OnSetpoint},
+                         {config_.lcm.control_channel, LcmInputChannel::kControl, &LcmInput::OnControl}};
+    if (setpoint_verifier_) {
+      r.push_back({config_.auth.signed_setpoint_channel, LcmInputChannel::kSignedSetpoint, &LcmInput::OnSignedSetpoint});
+      r.push_back({config_.auth.signed_control_channel, LcmInputChannel::kSignedControl, &LcmInput::OnSignedControl});
+    }
+    return r;
   }
 
-  void OnSignedSetpoint(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) {
-    allegro_lcm::lcmt_signed_setpoint env;
-    if (env.decode(rbuf->data, 0, rbuf->data_size) < 0) {
-      return Reject(RejectReason::kDecodeError, -1, auth_reject::kMalformedEnvelope);
-    }
-    const auth::Verdict verdict = Verify(*setpoint_verifier_, env);
-    if (verdict != auth::Verdict::kAccepted) {
-      return Reject(RejectReason::kDecodeError, env.sequence, static_cast<std::int8_t>(verdict));
-    }
-    allegro_lcm::lcmt_allegro_setpoint msg;
-    if (msg.decode(env.payload.data(), 0, env.payload_size) < 0) {
-      return Reject(RejectReason::kDecodeError, env.sequence, auth_reject::kPayloadNotSetpoint);
-    }
-    HandleSetpoint(msg);
+  // Every handler is noexcept: LCM's C++ dispatch does not catch, and an exception would end the
+  // process. What the guard catches is counted as malformed on the handler's channel.
+  void OnSetpoint(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) noexcept {
+    Guarded(LcmInputChannel::kSetpoint, [&] {
+      allegro_lcm::lcmt_allegro_setpoint msg;
+      const DecodeStatus d = DecodeUntrusted<&allegro_lcm::lcmt_allegro_setpoint::sender>(Bytes(rbuf), kMaxSetpointBytes, &msg);
+      if (d != DecodeStatus::kOk) {
+        Malformed(LcmInputChannel::kSetpoint, d, rbuf->data_size);
+        return Reject(RejectReason::kDecodeError, -1);
+      }
+      // counted, so that a planner that does not sign is visible in status
+      if (setpoint_verifier_) return Reject(RejectReason::kDecodeError, msg.sequence, auth_reject::kUnauthenticated);
+      HandleSetpoint(msg);
+    });
   }
 
-  void OnControl(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) {
-    allegro_lcm::lcmt_allegro_control msg;
-    if (msg.decode(rbuf->data, 0, rbuf->data_size) < 0) {
-      Log(LogLevel::kWarning, "control message did not decode (wrong type on %s?)", config_.lcm.control_channel.c_str());
-      return;
-    }
-    // in network mode only the commands that make the hand safer (hold, disarm) are taken
-    // unsigned: anyone on the network could send them anyway by disturbing the stream
-    const bool moves_hand = msg.command == 1 || msg.command == 4;  // arm, clear-fault
-    if (control_verifier_ && moves_hand) {
-      if (ControlLogAllowed()) Log(LogLevel::kWarning, "unsigned control command %d from '%s' refused (auth.required: sign it on %s)", msg.command,
-          msg.sender.c_str(), config_.auth.signed_control_channel.c_str());
-      return;
-    }
-    HandleControl(msg);
+  void OnSignedSetpoint(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) noexcept {
+    Guarded(LcmInputChannel::kSignedSetpoint, [&] {
+      allegro_lcm::lcmt_signed_setpoint env;
+      const DecodeStatus d = DecodeEnvelope(rbuf, &env);
+      if (d != DecodeStatus::kOk) {
+        Malformed(LcmInputChannel::kSignedSetpoint, d, rbuf->data_size);
+        return Reject(RejectReason::kDecodeError, -1, auth_reject::kMalformedEnvelope);
+      }
+      const auth::Verdict verdict = Verify(*setpoint_verifier_, env);
+      if (verdict != auth::Verdict::kAccepted) {
+        return Reject(RejectReason::kDecodeError, env.sequence, static_cast<std::int8_t>(verdict));
+      }
+      allegro_lcm::lcmt_allegro_setpoint msg;
+      if (DecodeUntrusted<&allegro_lcm::lcmt_allegro_setpoint::sender>(std::span<const std::uint8_t>(env.payload), kMaxSetpointBytes, &msg) != DecodeStatus::kOk) {
+        return Reject(RejectReason::kDecodeError, env.sequence, auth_reject::kPayloadNotSetpoint);
+      }
+      HandleSetpoint(msg);
+    });
   }
 
-  void OnSignedControl(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) {
-    allegro_lcm::lcmt_signed_setpoint env;
-    if (env.decode(rbuf->data, 0, rbuf->data_size) < 0) {
-      if (ControlLogAllowed()) Log(LogLevel::kWarning, "signed control envelope on %s did not decode", config_.auth.signed_control_channel.c_str());
-      return;
-    }
-    const auth::Verdict verdict = Verify(*control_verifier_, env);
-    if (verdict != auth::Verdict::kAccepted) {
-      if (ControlLogAllowed()) Log(LogLevel::kWarning, "signed control command refused: auth: %s (key %d)",
-          std::string(auth::VerdictName(verdict)).c_str(), env.key_id);
-      return;
-    }
-    allegro_lcm::lcmt_allegro_control msg;
-    if (msg.decode(env.payload.data(), 0, env.payload_size) < 0) {
-      if (ControlLogAllowed()) Log(LogLevel::kWarning, "signed control payload is not an lcmt_allegro_control");
-      return;
-    }
-    HandleControl(msg);
+  void OnControl(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) noexcept {
+    Guarded(LcmInputChannel::kControl, [&] {
+      allegro_lcm::lcmt_allegro_control msg;
+      const DecodeStatus d = DecodeUntrusted<&allegro_lcm::lcmt_allegro_control::sender>(Bytes(rbuf), kMaxControlBytes, &msg);
+      if (d != DecodeStatus::kOk) return Malformed(LcmInputChannel::kControl, d, rbuf->data_size);
+      // in network mode only the commands that make the hand safer (hold, disarm) are taken
+      // unsigned: anyone on the network could send them anyway by disturbing the stream
+      const bool moves_hand = msg.command == 1 || msg.command == 4;  // arm, clear-fault
+      if (control_verifier_ && moves_hand) {
+        if (refused_log_.Allow()) {
+          Log(LogLevel::kWarning, "unsigned control command %d from '%.64s' refused (auth.required: sign it on %s; %lld more not logged)",
+              msg.command, msg.sender.c_str(), config_.auth.signed_control_channel.c_str(),
+              static_cast<long long>(refused_log_.TakeSuppressed()));
+        }
+        return;
+      }
+      HandleControl(msg);
+    });
+  }
+
+  void OnSignedControl(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) noexcept {
+    Guarded(LcmInputChannel::kSignedControl, [&] {
+      allegro_lcm::lcmt_signed_setpoint env;
+      const DecodeStatus d = DecodeEnvelope(rbuf, &env);
+      if (d != DecodeStatus::kOk) return Malformed(LcmInputChannel::kSignedControl, d, rbuf->data_size);
+      const auth::Verdict verdict = Verify(*control_verifier_, env);
+      if (verdict != auth::Verdict::kAccepted) {
+        if (refused_log_.Allow()) {
+          Log(LogLevel::kWarning, "signed control command refused: auth: %s (key %d; %lld more not logged)",
+              std::string(auth::VerdictName(verdict)).c_str(), env.key_id,
+              static_cast<long long>(refused_log_.TakeSuppressed()));
+        }
+        return;
+      }
+      allegro_lcm::lcmt_allegro_control msg;
+      if (DecodeUntrusted<&allegro_lcm::lcmt_allegro_control::sender>(std::span<const std::uint8_t>(env.payload), kMaxControlBytes, &msg) != DecodeStatus::kOk) {
+        if (refused_log_.Allow()) Log(LogLevel::kWarning, "signed control payload is not an lcmt_allegro_control");
+        return;
+      }
+      HandleControl(msg);
+    });
   }
 
  private:
-  // refused commands are logged at most once a second: forged traffic must not flood the journal
-  bool ControlLogAllowed() {
-    const std::int64_t now = MonoNs();
-    if (now - last_control_log_ns_ < 1'000'000'000) return false;
-    last_control_log_ns_ = now;
-    return true;
+  static std::span<const std::uint8_t> Bytes(const lcm::ReceiveBuffer* rbuf) {
+    return {static_cast<const std::uint8_t*>(rbuf->data), rbuf->data_size};
+  }
+
+  static DecodeStatus DecodeEnvelope(const lcm::ReceiveBuffer* rbuf, allegro_lcm::lcmt_signed_setpoint* env) {
+    const std::span<const std::uint8_t> bytes = Bytes(rbuf);
+    if (bytes.size() >= kLcmFingerprintBytes &&
+        LoadBigEndian64(bytes.data()) == static_cast<std::uint64_t>(allegro_lcm::lcmt_signed_setpoint::getHash()) &&
+        !EnvelopeLengthConsistent(bytes)) {
+      return DecodeStatus::kBadLength;
+    }
+    return DecodeUntrusted(bytes, EmptyEnvelopeBytes() + auth::kMaxPayloadBytes, env);
+  }
+
+  template <typename F>
+  void Guarded(LcmInputChannel which, F&& body) noexcept {
+    try {
+      body();
+    } catch (...) {  // std::bad_alloc while logging or converting: counted, the thread goes on
+      ++shared_.lcm_malformed[static_cast<std::size_t>(which)];
+    }
+  }
+
+  // a packet that is not a message of the channel's type: counted per channel, logged at most
+  // once a second (forged traffic must not flood the journal)
+  void Malformed(LcmInputChannel which, DecodeStatus why, std::size_t size) {
+    const std::int64_t n = ++shared_.lcm_malformed[static_cast<std::size_t>(which)];
+    if (!malformed_log_.Allow()) return;
+    malformed_log_.TakeSuppressed();
+    Log(LogLevel::kWarning, "%s: dropped a packet of %zu bytes that is not a message of the channel's type: %s (%lld so far)",
+        ChannelName(which).c_str(), size, std::string(DecodeStatusName(why)).c_str(), static_cast<long long>(n));
+  }
+
+  const std::string& ChannelName(LcmInputChannel which) const {
+    switch (which) {
+      case LcmInputChannel::kSetpoint: return config_.lcm.setpoint_channel;
+      case LcmInputChannel::kControl: return config_.lcm.control_channel;
+      case LcmInputChannel::kSignedSetpoint: return config_.auth.signed_setpoint_channel;
+      case LcmInputChannel::kSignedControl: return config_.auth.signed_control_channel;
+    }
+    return config_.lcm.setpoint_channel;
   }
 
   static auth::Verdict Verify(auth::Verifier& verifier, const allegro_lcm::lcmt_signed_setpoint& env) {
@@ -182,16 +314,28 @@ class LcmInput {
                                          shared_.arm_epoch.load(), RequestFromLcm(msg), MonoNs(), admission_, sp);
     if (r != RejectReason::kNone) return Reject(r, msg.sequence);
     shared_.setpoints.Write(sp);
+    ++shared_.lcm_setpoints_handed_over;
   }
 
   void HandleControl(const allegro_lcm::lcmt_allegro_control& msg) {
     if (msg.command < 1 || msg.command > 4) {
-      Log(LogLevel::kWarning, "unknown control command %d from '%s' ignored", msg.command, msg.sender.c_str());
+      if (refused_log_.Allow()) {
+        Log(LogLevel::kWarning, "unknown control command %d from '%.64s' ignored", msg.command, msg.sender.c_str());
+      }
       return;
     }
     static constexpr const char* kNames[] = {"", "arm", "hold", "disarm", "clear-fault"};
-    Log(LogLevel::kNotice, "command %s from '%s'", kNames[msg.command], msg.sender.c_str());
-    if (!shared_.commands.Push(static_cast<Command>(msg.command))) ++shared_.commands_dropped;
+    // accepted commands are the operator's record, within a budget of their own: a flood of
+    // unsigned hold / disarm must not flood the journal, nor hide a genuine command behind refusals
+    if (command_log_.Allow()) {
+      Log(LogLevel::kNotice, "command %s from '%.64s' (%lld more not logged)", kNames[msg.command], msg.sender.c_str(),
+          static_cast<long long>(command_log_.TakeSuppressed()));
+    }
+    if (shared_.commands.Push(static_cast<Command>(msg.command))) {
+      ++shared_.lcm_commands_handed_over;
+    } else {
+      ++shared_.commands_dropped;
+    }
   }
 
   void Reject(RejectReason reason, std::int64_t sequence, std::int8_t auth_code = auth_reject::kNone) {
@@ -217,8 +361,22 @@ class LcmInput {
   std::unique_ptr<auth::Verifier> control_verifier_;
   SetpointAdmission admission_;
   std::int64_t last_log_ns_{0};
-  std::int64_t last_control_log_ns_{0};
+  LogBudget malformed_log_{1};  // the count is in the line
+  LogBudget refused_log_{1};
+  LogBudget command_log_{5};
 };
+
+// Both verifiers of network mode (setpoints and commands keep separate replay state); nullptr
+// pair without auth.required. Sets *error when a verifier cannot be built.
+bool MakeVerifiers(const FirmwareConfig& config, const std::vector<auth::Key>& keys,
+                   std::unique_ptr<auth::Verifier>* setpoint_verifier, std::unique_ptr<auth::Verifier>* control_verifier,
+                   std::string* error) {
+  if (!config.auth.required) return true;
+  const auth::Verifier::Options vo{static_cast<std::int64_t>(config.auth.window_ms) * 1000};
+  *setpoint_verifier = auth::Verifier::Create(keys, vo, error);
+  if (*setpoint_verifier) *control_verifier = auth::Verifier::Create(keys, vo, error);
+  return *setpoint_verifier && *control_verifier;
+}
 
 // ---------------------------------------------------------------------------- publisher thread
 class Publisher {
@@ -268,6 +426,10 @@ class Publisher {
                                   : s.last_reject;
     ToLcm(s, WallUs(), sequence_++, shared_.lcm_rejected.load(), last, &msg);
     msg.state_publishes_skipped = state_publishes_skipped_;
+    msg.malformed_setpoint = shared_.lcm_malformed[static_cast<std::size_t>(LcmInputChannel::kSetpoint)].load();
+    msg.malformed_control = shared_.lcm_malformed[static_cast<std::size_t>(LcmInputChannel::kControl)].load();
+    msg.malformed_signed_setpoint = shared_.lcm_malformed[static_cast<std::size_t>(LcmInputChannel::kSignedSetpoint)].load();
+    msg.malformed_signed_control = shared_.lcm_malformed[static_cast<std::size_t>(LcmInputChannel::kSignedControl)].load();
     const std::int8_t auth_code = shared_.lcm_last_auth_reject.load();
     if (lcm_newer && shared_.lcm_rejected.load() > 0 && auth_code != auth_reject::kNone) {
       msg.last_reject_reason = AuthRejectName(auth_code);
@@ -587,6 +749,58 @@ std::vector<auth::Key> PrepareAuth(const FirmwareConfig& config) {
   return keys;
 }
 
+struct LcmInputProbe::Impl {
+  Impl(const FirmwareConfig& c, std::unique_ptr<auth::Verifier> sv, std::unique_ptr<auth::Verifier> cv)
+      : config(c), input(config, shared, std::move(sv), std::move(cv)), routes(input.Routes()) {}
+  FirmwareConfig config;
+  Shared shared;
+  LcmInput input;
+  std::vector<LcmInput::Route> routes;
+};
+
+LcmInputProbe::LcmInputProbe(const FirmwareConfig& config, const std::vector<auth::Key>& keys, bool armed) {
+  std::unique_ptr<auth::Verifier> sv, cv;
+  std::string error;
+  if (!MakeVerifiers(config, keys, &sv, &cv, &error)) throw std::runtime_error(error);
+  impl_ = std::make_unique<Impl>(config, std::move(sv), std::move(cv));
+  impl_->shared.fw_state = static_cast<std::int8_t>(armed ? FwState::kArmed : FwState::kIdle);
+}
+
+LcmInputProbe::~LcmInputProbe() = default;
+
+bool LcmInputProbe::Deliver(const std::string& channel, std::span<const std::uint8_t> bytes) {
+  for (const LcmInput::Route& r : impl_->routes) {
+    if (r.channel != channel) continue;
+    lcm::ReceiveBuffer rbuf{const_cast<std::uint8_t*>(bytes.data()), static_cast<std::uint32_t>(bytes.size()), WallUs()};
+    (impl_->input.*r.handler)(&rbuf, channel);
+    return true;
+  }
+  return false;
+}
+
+std::vector<std::string> LcmInputProbe::Channels() const {
+  std::vector<std::string> out;
+  for (const LcmInput::Route& r : impl_->routes) out.push_back(r.channel);
+  return out;
+}
+
+LcmInputProbe::Counts LcmInputProbe::counts() const {
+  Counts c;
+  for (std::size_t i = 0; i < kLcmInputChannels; ++i) c.malformed[i] = impl_->shared.lcm_malformed[i].load();
+  c.rejected = impl_->shared.lcm_rejected.load();
+  c.setpoints_handed_over = impl_->shared.lcm_setpoints_handed_over.load();
+  c.commands_handed_over = impl_->shared.lcm_commands_handed_over.load();
+  c.commands_dropped = impl_->shared.commands_dropped.load();
+  return c;
+}
+
+int LcmInputProbe::TakeCommands() {
+  int n = 0;
+  Command cmd = Command::kNone;
+  while (impl_->shared.commands.Pop(cmd)) ++n;
+  return n;
+}
+
 int RunFirmware(const AppOptions& options) {
   const FirmwareConfig& config = options.config;
 
@@ -613,24 +827,14 @@ int RunFirmware(const AppOptions& options) {
     return exit_code::kLcm;
   }
   std::unique_ptr<auth::Verifier> setpoint_verifier, control_verifier;
-  if (config.auth.required) {
-    // two verifiers: setpoints and commands keep separate replay state
-    std::string error;
-    const auth::Verifier::Options vo{static_cast<std::int64_t>(config.auth.window_ms) * 1000};
-    setpoint_verifier = auth::Verifier::Create(options.auth_keys, vo, &error);
-    if (setpoint_verifier) control_verifier = auth::Verifier::Create(options.auth_keys, vo, &error);
-    if (!setpoint_verifier || !control_verifier) {
-      Log(LogLevel::kError, "%s: %s", config.auth.key_file.c_str(), error.c_str());
-      return exit_code::kUsage;
-    }
+  std::string error;
+  if (!MakeVerifiers(config, options.auth_keys, &setpoint_verifier, &control_verifier, &error)) {
+    Log(LogLevel::kError, "%s: %s", config.auth.key_file.c_str(), error.c_str());
+    return exit_code::kUsage;
   }
-  const bool signed_mode = config.auth.required;
   LcmInput input(config, *shared, std::move(setpoint_verifier), std::move(control_verifier));
-  lcm.subscribe(config.lcm.setpoint_channel, &LcmInput::OnSetpoint, &input);
-  lcm.subscribe(config.lcm.control_channel, &LcmInput::OnControl, &input);
-  if (signed_mode) {
-    lcm.subscribe(config.auth.signed_setpoint_channel, &LcmInput::OnSignedSetpoint, &input);
-    lcm.subscribe(config.auth.signed_control_channel, &LcmInput::OnSignedControl, &input);
+  for (const LcmInput::Route& r : input.Routes()) lcm.subscribe(r.channel, r.handler, &input);
+  if (config.auth.required) {
     Log(LogLevel::kNotice, "auth: only signed setpoints (%s) and signed arm / clear-fault (%s) are accepted; %zu key(s), window %d ms",
         config.auth.signed_setpoint_channel.c_str(), config.auth.signed_control_channel.c_str(), options.auth_keys.size(),
         config.auth.window_ms);

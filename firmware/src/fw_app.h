@@ -5,6 +5,11 @@
 //              and writes the log.
 #pragma once
 
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -36,6 +41,40 @@ struct AppOptions {
 /// if readable by others) and checks that a verifier can be built from it. Returns the keys
 /// (empty without auth.required); throws std::runtime_error naming the url or the file.
 std::vector<auth::Key> PrepareAuth(const FirmwareConfig& config);
+
+/// The LCM channels allegro-fw takes input on (index of the per-channel counters).
+enum class LcmInputChannel : std::uint8_t { kSetpoint, kControl, kSignedSetpoint, kSignedControl };
+inline constexpr std::size_t kLcmInputChannels = 4;
+
+/// allegro-fw's LCM input side - the very handlers RunFirmware subscribes, with their decoding,
+/// authentication, validation and hand-over - without sockets or threads, so that a test can
+/// deliver any bytes on any channel exactly as the LCM thread would (firmware/test/lcm_input_fuzz_test.cc).
+class LcmInputProbe {
+ public:
+  struct Counts {
+    std::array<std::int64_t, kLcmInputChannels> malformed{};  ///< packets not of the channel's type
+    std::int64_t rejected = 0;               ///< setpoints rejected (decode, auth, validation)
+    std::int64_t setpoints_handed_over = 0;  ///< setpoints written for the loop
+    std::int64_t commands_handed_over = 0;   ///< commands queued for the loop
+    std::int64_t commands_dropped = 0;       ///< commands that found the queue full
+  };
+  /// `keys`: as from PrepareAuth (used with config.auth.required). `armed`: the firmware state
+  /// the handlers see (setpoints are admitted only while armed). Throws std::runtime_error when
+  /// the verifiers cannot be built.
+  LcmInputProbe(const FirmwareConfig& config, const std::vector<auth::Key>& keys, bool armed);
+  ~LcmInputProbe();
+  /// Delivers one packet on `channel`; false when allegro-fw does not subscribe to it.
+  bool Deliver(const std::string& channel, std::span<const std::uint8_t> bytes);
+  /// The subscribed channels.
+  std::vector<std::string> Channels() const;
+  Counts counts() const;
+  /// Empties the command queue as the loop would; returns how many commands were in it.
+  int TakeCommands();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 /// Runs allegro-fw until SIGINT or SIGTERM; returns the exit code.
 int RunFirmware(const AppOptions& options);

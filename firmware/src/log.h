@@ -19,6 +19,12 @@ inline void Log(LogLevel level, const char* format, ...) {
   va_start(args, format);
   std::vsnprintf(line, sizeof(line), format, args);
   va_end(args);
+  // one line per call whatever a message carries: a control character (a newline in a sender
+  // name from the network would start a forged journald line with its own "<0>" priority)
+  // becomes '?'
+  for (char* c = line; *c != '\0'; ++c) {
+    if (static_cast<unsigned char>(*c) < 0x20 || *c == 0x7f) *c = '?';
+  }
   // one fprintf per line so concurrent threads never interleave inside a line
   std::fprintf(stderr, "<%d>allegro-fw: %s\n", static_cast<int>(level), line);
 }

@@ -7,6 +7,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from allegro_protocol.lcm_untrusted import decode_untrusted
 
 CHANNEL_STATE = "ALLEGRO_STATE"
 CHANNEL_STATUS = "ALLEGRO_STATUS"
@@ -62,10 +63,11 @@ class HandLink:
         self.status: FwStatus | None = None
         self.decode_errors = 0
 
+        # what arrives is counted and dropped when it is not a whole message of the channel's
+        # type: a packet from anyone on the network must not end the run
         def on_state(_ch, data):
-            try:
-                m = lcmt_allegro_state.decode(data)
-            except ValueError:
+            m = decode_untrusted(lcmt_allegro_state, data)
+            if m is None or not (m.num_joints == len(m.q_rad) == len(m.qdot_rad_per_s) == len(m.q_ref_rad) > 0):
                 self.decode_errors += 1
                 return
             self._states.append(HandState(
@@ -73,9 +75,8 @@ class HandLink:
                 np.asarray(m.q_ref_rad, float), m.setpoint_sequence))
 
         def on_status(_ch, data):
-            try:
-                m = lcmt_allegro_status.decode(data)
-            except ValueError:
+            m = decode_untrusted(lcmt_allegro_status, data)
+            if m is None:
                 self.decode_errors += 1
                 return
             self.status = FwStatus(m.state, m.fault_flags, m.fault_reason, m.setpoints_rejected,

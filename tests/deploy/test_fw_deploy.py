@@ -9,6 +9,7 @@ tests/firmware/test_fw_rig.py.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import json
 import os
@@ -19,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from allegro_tools.deploy import auth
+from allegro_tools.deploy.signed_publish import SIGNED_CHANNELS
 
 REPO = Path(__file__).resolve().parents[2]
 FW = Path(os.environ.get("ALLEGRO_FW_BIN", REPO / "build" / "firmware" / "allegro-fw"))
@@ -130,8 +132,10 @@ def signed_setpoint_bytes(rig, signer: auth.Signer, q_d, sequence: int) -> tuple
     return signed.to_lcm().encode(), signed
 
 
-@pytest.mark.rig
-def test_rig_forged_replayed_unsigned_and_correct_setpoints(can_interface, lcm_url, tmp_path):
+@contextlib.contextmanager
+def network_mode_firmware(can_interface, lcm_url, tmp_path):
+    """(test_fw_rig module, link, firmware) of allegro-fw --arm with auth.required and the test key
+    against the scripted hand; stopped at the end, which must be a clean exit."""
     need_auth_support(tmp_path)
     fwr = _fw_rig_module()
     keys = write_key_file(tmp_path)
@@ -142,6 +146,18 @@ def test_rig_forged_replayed_unsigned_and_correct_setpoints(can_interface, lcm_u
     link = fwr.FwLink(lcm_url)
     fw = fwr.Firmware(can_interface, lcm_url, config, "--arm")
     try:
+        yield fwr, link, fw
+    finally:
+        code = fw.stop()
+        print("allegro-fw log:\n" + "".join(fw.log))
+        link.close()
+        hand.close()
+    assert code == 0
+
+
+@pytest.mark.rig
+def test_rig_forged_replayed_unsigned_and_correct_setpoints(can_interface, lcm_url, tmp_path):
+    with network_mode_firmware(can_interface, lcm_url, tmp_path) as (fwr, link, fw):
         status = link.wait_status(lambda s: s.state == fwr.STATE["armed"], "armed")
         accepted, rejected = status.setpoints_accepted, status.setpoints_rejected
 
@@ -176,12 +192,29 @@ def test_rig_forged_replayed_unsigned_and_correct_setpoints(can_interface, lcm_u
         # and the genuine sender is not locked out by the forgery
         link.lc.publish(SETPOINT_CHANNEL_SIGNED, next_msg.to_lcm().encode())
         link.wait_status(lambda s: s.setpoints_accepted > accepted, "the next genuine setpoint accepted")
-    finally:
-        code = fw.stop()
-        print("allegro-fw log:\n" + "".join(fw.log))
-        link.close()
-        hand.close()
-    assert code == 0
+
+
+@pytest.mark.rig
+def test_rig_envelopes_with_impossible_sizes_are_counted_not_fatal(can_interface, lcm_url, tmp_path):
+    """payload_size -1 and 2^31 - 1 on both signed channels (lcm-gen's decoder threw, or allocated
+    2 GiB before its bounds check): counted per channel, the firmware runs on and takes the next
+    genuine setpoint."""
+    with network_mode_firmware(can_interface, lcm_url, tmp_path) as (fwr, link, fw):
+        status = link.wait_status(lambda s: s.state == fwr.STATE["armed"], "armed")
+        signer = auth.Signer(1, KEY)
+        data, _ = signed_setpoint_bytes(link, signer, fwr.Q_RAD, sequence=1)
+        at = 8 + 1 + 4 + 8 + 8     # fingerprint, version, key_id, sequence, utime: then payload_size
+        for size in (-1, 2**31 - 1, -2**31):
+            bad = data[:at] + size.to_bytes(4, "big", signed=True) + data[at + 4:]
+            link.lc.publish(SETPOINT_CHANNEL_SIGNED, bad)
+            link.lc.publish(SIGNED_CHANNELS["ALLEGRO_CONTROL"], bad)
+        link.lc.publish("ALLEGRO_SETPOINT", fwr.crash_setpoint())
+        status = link.wait_status(lambda s: s.malformed_signed_setpoint == 3 and s.malformed_signed_control == 3
+                                  and s.malformed_setpoint == 1, "each impossible packet counted on its channel")
+        assert fw.proc.poll() is None and status.state == fwr.STATE["armed"]
+        accepted = status.setpoints_accepted
+        link.lc.publish(SETPOINT_CHANNEL_SIGNED, data)
+        link.wait_status(lambda s: s.setpoints_accepted > accepted, "the genuine signed setpoint accepted")
 
 
 @pytest.mark.rig

@@ -411,6 +411,48 @@ def test_malformed_and_foreign_frames_and_bad_setpoints_change_nothing(rig):
                      "the repeated sequence rejected as stale")
 
 
+def crash_setpoint(sender: str = "test_fw_rig") -> bytes:
+    """The review's packet: an ALLEGRO_SETPOINT of 90 bytes with num_joints = -1 (lcm-gen's C++
+    decoder threw std::length_error and allegro-fw exited 134)."""
+    m = lcmt_allegro_setpoint()
+    m.utime, m.sequence, m.sender, m.num_joints = time.time_ns() // 1000, 1, sender, 16
+    m.q_d_rad = m.k_q_nm_per_rad = m.gamma = m.k_d_nm_s_per_rad = [0.0] * 16
+    b = bytearray(m.encode())
+    at = 8 + 8 + 8 + 4 + len(sender) + 1          # fingerprint, utime, sequence, sender length + text
+    b[at:at + 2] = (-1).to_bytes(2, "big", signed=True)
+    return bytes(b[:90])
+
+
+def test_crash_packets_are_counted_and_the_firmware_keeps_running(rig):
+    hand, link, start_fw = rig
+    fw = start_fw()
+    link.wait_status(lambda s: s.state == STATE["idle"], "idle")
+    link.lc.publish("ALLEGRO_SETPOINT", crash_setpoint())
+    st = link.wait_status(lambda s: s.malformed_setpoint == 1, "the crash packet counted on ALLEGRO_SETPOINT")
+    assert fw.proc.poll() is None and st.state == STATE["idle"]
+    # a control message with sender length INT32_MIN (a 2 GiB copy in lcm-gen's decoder), 0 and -1
+    c = lcmt_allegro_control()
+    c.utime, c.sequence, c.sender, c.command = time.time_ns() // 1000, 1, "x", lcmt_allegro_control.COMMAND_ARM
+    good = c.encode()
+    for length in (-2**31, 0, -1):
+        link.lc.publish("ALLEGRO_CONTROL", good[:24] + length.to_bytes(4, "big", signed=True) + good[28:])
+    # random bytes behind each fingerprint
+    rnd = __import__("random").Random(15)
+    for _ in range(100):
+        link.lc.publish("ALLEGRO_SETPOINT", lcmt_allegro_setpoint._get_packed_fingerprint() + rnd.randbytes(rnd.randrange(200)))
+        link.lc.publish("ALLEGRO_CONTROL", lcmt_allegro_control._get_packed_fingerprint() + rnd.randbytes(rnd.randrange(60)))
+    st = link.wait_status(lambda s: s.malformed_setpoint >= 101 and s.malformed_control >= 103,
+                          "every malformed packet counted on its channel")
+    assert fw.proc.poll() is None and st.state == STATE["idle"]
+    # the command channel still works: arm, and a good setpoint is accepted
+    link.command(lcmt_allegro_control.COMMAND_ARM)
+    link.wait_status(lambda s: s.state == STATE["armed"], "armed after the flood")
+    link.setpoint(Q_RAD)
+    link.wait_status(lambda s: s.setpoints_accepted >= 1, "a good setpoint accepted")
+    assert any("not a message of the channel's type" in line for line in fw.log)
+    assert fw.stop() == 0
+
+
 def test_a_hand_that_is_not_v4_is_refused(can_interface, lcm_url, tmp_path):
     hand = ScriptedHand(can_interface, hardware_version=0x0300)
     hand.start()

@@ -187,3 +187,47 @@ def test_attachments_are_stored_verbatim(recorder_factory, tmp_path):
     r.stop()
     d = info.info(r.rec.path)
     assert d["attachments"] == [{"name": "config/fw.toml", "media_type": "text/plain", "bytes": cfg.stat().st_size}]
+
+
+def test_hostile_packets_are_recorded_raw_and_the_recording_goes_on(recorder_factory, lcm_packets):
+    """One ALLEGRO_STATE of the right fingerprint and 40 random bytes used to end the recording
+    (a negative utime as the MCAP publish time: struct.error). Every hostile packet is kept as it
+    came, with a publish time MCAP can hold, and the recorder goes on."""
+    import struct
+
+    from hypothesis import given, settings
+
+    from allegro_lcm import lcmt_allegro_state, lcmt_allegro_status
+
+    r = recorder_factory()
+    fp = lcmt_allegro_state._get_packed_fingerprint()
+    # the review's packet: fingerprint, then utime = -1 and random bytes
+    sent = [("ALLEGRO_STATE", fp + struct.pack(">q", -1) + bytes(range(32)))]
+    sent.append(("ALLEGRO_STATE", fp + struct.pack(">q", 2**62) + bytes(32)))   # utime * 1000 > 2^64
+    for ch, d in sent:
+        r.lc.publish(ch, d)
+
+    @settings(max_examples=200)
+    @given(state=lcm_packets(lcmt_allegro_state, make_state(1).encode()), status=lcm_packets(lcmt_allegro_status))
+    def feed(state, status):
+        for ch, d in (("ALLEGRO_STATE", state), ("ALLEGRO_STATUS", status)):
+            r.lc.publish(ch, d)
+            sent.append((ch, d))
+
+    feed()
+    r.wait_written(len(sent))
+    summary = r.stop()
+    assert summary["error"] == ""
+    with open(r.rec.path, "rb") as f:
+        got = [(ch.topic, m.data, m.publish_time) for _s, ch, m in make_reader(f).iter_messages(log_time_order=False)
+               if ch.topic in ("ALLEGRO_STATE", "ALLEGRO_STATUS")]
+    assert [(t, d) for t, d, _p in got] == sent
+    assert got[0][2] > 0 and got[1][2] < 2**64
+
+
+def test_publish_time_is_the_senders_only_when_mcap_can_hold_it():
+    from allegro_tools.log.recorder import publish_time_ns
+
+    assert publish_time_ns(1_700_000_000_000_000, 5) == 1_700_000_000_000_000_000
+    for bad in (None, 0, -1, -2**63, 2**62, 2**63 - 1):
+        assert publish_time_ns(bad, 5) == 5

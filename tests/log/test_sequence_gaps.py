@@ -16,3 +16,17 @@ def test_tracker_counts_gaps_losses_and_restarts():
 def test_vectorised_matches_tracker_on_edge_cases():
     assert gaps_of([]) == (0, 0, 0) and gaps_of([7]) == (0, 0, 0)
     assert gaps_of([3, 3]) == (0, 0, 1)
+
+
+def test_a_forged_sequence_is_a_restart_not_loss():
+    """Anyone can publish a `sequence` of 2^63 - 1: that is another stream, not 9e18 lost messages
+    (which would overflow the recorder's int64 status fields)."""
+    from allegro_tools.log.sequence_gaps import MAX_GAP, GapTracker, gaps_of
+
+    seqs = [1, 2, 2**63 - 1, -2**63, 3, 4, 4 + MAX_GAP]
+    t = GapTracker()
+    for q in seqs:
+        t.observe("S", q)
+    assert (t.gaps, t.lost) == (1, MAX_GAP - 1)
+    assert t.channels["S"].restarts == 3
+    assert gaps_of(seqs) == (1, MAX_GAP - 1, 3)

@@ -186,3 +186,29 @@ def test_frames_queued_behind_a_complete_set_are_applied_newest_last():
     finally:
         sim_bus.shutdown()
         host_bus.shutdown()
+
+
+def test_hostile_control_packets_are_counted_and_change_nothing(lcm_packets):
+    """The simulator's control channel takes any bytes: not a whole lcmt_sim_control -> counted in
+    control_rejected with the reason, the simulation unchanged."""
+    from hypothesis import given, settings
+
+    from allegro_lcm.lcmt_sim_control import lcmt_sim_control
+
+    channel = f"sim-{uuid.uuid4().hex}"
+    bus = can.Bus(interface="virtual", channel=channel)
+    sim = SimHand(SimConfig(object=CATALOGUE["apple"], seed=0))
+    runner = SimRunner(sim, bus, None, RunnerConfig(lockstep=False, duration_s=1.0))
+    valid = lm.control_message(Control(), sequence=1, sender="test").encode()
+    seen = {"n": 0}
+
+    @settings(max_examples=300)
+    @given(data=lcm_packets(lcmt_sim_control, valid))
+    def feed(data):
+        runner._on_control(lm.CHANNEL_CONTROL, data)
+        seen["n"] += 1
+
+    feed()
+    bus.shutdown()
+    assert runner.stats["control_rejected"] > seen["n"] // 4
+    assert runner.stats["control_rejected"] + runner.stats["control_accepted"] == seen["n"]

@@ -148,3 +148,13 @@ def test_observation_ends_with_the_final_report():
     truth(0.9, dropped=True)
     assert obs.max_object_slip_m == pytest.approx(0.004) and obs.dropped_at_end is False
     assert demo.verdict(0, obs)[0] is True
+
+
+def test_listen_counts_hostile_packets(lcm_packets, publish_hostile):
+    from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
+    from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
+
+    lc, obs = demo.listen("memq://")
+    sent = publish_hostile(lc, {demo.CHANNEL_STEP: lcm_packets(lcmt_cdscms_step_report),
+                                demo.CHANNEL_TRUTH: lcm_packets(lcmt_sim_ground_truth)}, 200)
+    assert obs.decode_errors > sent // 4

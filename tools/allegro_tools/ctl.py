@@ -18,6 +18,8 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from allegro_protocol.lcm_untrusted import decode_untrusted
+
 from allegro_tools.deploy.auth import KeyFileError
 from allegro_tools.deploy.signed_publish import add_key_arguments, signer_from_args
 
@@ -46,7 +48,8 @@ def status_to_dict(msg: Any) -> dict[str, Any]:
     fields = ("utime", "sequence", "status_bits", "cycles", "missed_cycles", "frames_rx", "frames_tx",
               "frames_malformed", "rx_dropped", "tx_backpressure", "tx_errors", "error_frames",
               "setpoints_accepted", "setpoints_rejected", "last_reject_reason", "setpoint_timeouts",
-              "state_publishes_skipped")
+              "state_publishes_skipped", "malformed_setpoint", "malformed_control", "malformed_signed_setpoint",
+              "malformed_signed_control")
     d: dict[str, Any] = {"state": STATE_NAMES.get(msg.state, f"unknown({msg.state})"),
                          "faults": [n for bit, n in FAULT_NAMES.items() if msg.fault_flags & bit],
                          "fault_flags": msg.fault_flags, "fault_reason": msg.fault_reason}
@@ -96,6 +99,8 @@ def format_status(d: dict[str, Any]) -> str:
         f"frames     rx {d['frames_rx']}  tx {d['frames_tx']}  malformed {d['frames_malformed']}  "
         f"dropped {d['rx_dropped']}  tx back-pressure {d['tx_backpressure']}  tx errors {d['tx_errors']}  "
         f"error frames {d['error_frames']}",
+        f"lcm in     malformed packets dropped: setpoint {d['malformed_setpoint']}  control {d['malformed_control']}  "
+        f"signed setpoint {d['malformed_signed_setpoint']}  signed control {d['malformed_signed_control']}",
         f"setpoints  accepted {d['setpoints_accepted']}  rejected {d['setpoints_rejected']}"
         + (f" (last: {d['last_reject_reason']})" if d["last_reject_reason"] else "")
         + f"  watchdog holds {d['setpoint_timeouts']}",
@@ -120,21 +125,27 @@ class Link:
         self._publisher = SignedPublisher(lc, signer)   # signer: network mode (firmware auth.required)
         self._sender = sender
         self._latest: Any = None
-        self._decode = lcmt_allegro_status.decode
+        self._status_type = lcmt_allegro_status
+        self.decode_errors = 0   # packets on the status channels that were not a whole message
         self._sub = lc.subscribe(STATUS_CHANNEL, self._on_status)
         self._recorder: Any = None
         self._recorder_sub = lc.subscribe(RECORDER_STATUS_CHANNEL, self._on_recorder)
 
     def _on_status(self, _channel: str, data: bytes) -> None:
-        self._latest = self._decode(data)
+        m = decode_untrusted(self._status_type, data)
+        if m is None:
+            self.decode_errors += 1
+            return
+        self._latest = m
 
     def _on_recorder(self, _channel: str, data: bytes) -> None:
         from allegro_lcm import lcmt_recorder_status
 
-        try:
-            self._recorder = lcmt_recorder_status.decode(data)
-        except ValueError:  # another type on the channel: not a recorder we know
-            pass
+        m = decode_untrusted(lcmt_recorder_status, data)
+        if m is None:  # another type on the channel, or not a whole message: not a recorder we know
+            self.decode_errors += 1
+            return
+        self._recorder = m
 
     def recorder_status(self, timeout_s: float) -> Any:
         """The recorder's latest status (already seen, or within `timeout_s`), or None."""

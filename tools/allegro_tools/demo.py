@@ -29,6 +29,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from allegro_protocol.lcm_untrusted import decode_untrusted
+
 from .experiment_setup import ALL_EXPERIMENTS, ExperimentSetup, experiment_setup
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -49,6 +51,7 @@ class Observation:
     object_distance_m: float = math.nan
     max_object_distance_m: float = 0.0              # palm frame: the steps carry the object
     max_object_slip_m: float = 0.0                  # relative to the grasping fingertips (the drop test)
+    decode_errors: int = 0                          # packets that were not a whole message of the channel's type
 
 
 def table_row(reports) -> dict:
@@ -213,13 +216,19 @@ def listen(url: str | None):
     obs = Observation()
 
     def on_step(_ch, data):
-        r = lcmt_cdscms_step_report.decode(data)
+        r = decode_untrusted(lcmt_cdscms_step_report, data)
+        if r is None:
+            obs.decode_errors += 1
+            return
         obs.reports.append(r)
         if r.stop_reason and obs.dropped_at_end is None:
             obs.dropped_at_end = obs.dropped
 
     def on_truth(_ch, data):
-        m = lcmt_sim_ground_truth.decode(data)
+        m = decode_untrusted(lcmt_sim_ground_truth, data)
+        if m is None:
+            obs.decode_errors += 1
+            return
         if not m.has_object:
             return
         obs.truth_seen += 1

@@ -185,3 +185,18 @@ def test_unsafe_key_file_is_a_usage_error(tmp_path, capsys):
     key_file.chmod(0o644)
     assert ctl.main(["--lcm-url", "memq://", "--key-file", str(key_file), "status"]) == ctl.EXIT_USAGE
     assert "readable or writable by others" in capsys.readouterr().err
+
+
+def test_hostile_packets_on_the_status_channels_are_counted(lcm_packets, publish_hostile):
+    """Anyone on the network can publish on ALLEGRO_STATUS: allegro-ctl counts what is not a whole
+    status and still reads the firmware's next one."""
+    from allegro_lcm import lcmt_recorder_status
+
+    lc = lcm.LCM("memq://")
+    fw = FakeFirmware(lc)
+    link = ctl.Link(lc, "test")
+    sent = publish_hostile(lc, {ctl.STATUS_CHANNEL: lcm_packets(lcmt_allegro_status),
+                                ctl.RECORDER_STATUS_CHANNEL: lcm_packets(lcmt_recorder_status)})
+    assert link.decode_errors > sent // 4
+    fw.publish()
+    assert link.next_status(1.0).cycles == 1234

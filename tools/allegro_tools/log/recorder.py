@@ -31,8 +31,18 @@ from .sequence_gaps import GapTracker
 DEFAULT_UDPM_URL = "udpm://239.255.76.67:7667?ttl=0"
 STATUS_CHANNEL = "ALLEGRO_RECORDER_STATUS"
 LIBRARY = "allegro-log record (mcap python)"
+MAX_MCAP_TIME_NS = (1 << 64) - 1   # MCAP times are uint64 ns
 STATE_RECORDING, STATE_STOPPING, STATE_FAILED = 1, 2, 3
 
+
+
+def publish_time_ns(utime_us: int | None, log_time_ns: int) -> int:
+    """The MCAP publish time of a message: the sender's utime when it is one MCAP can hold (a
+    uint64 of ns after the epoch), else the receive time. Anyone can send any bytes on a channel:
+    a negative or huge utime must not end the recording (struct.error in the MCAP writer)."""
+    if utime_us is None or utime_us <= 0 or utime_us * 1000 > MAX_MCAP_TIME_NS:
+        return log_time_ns
+    return utime_us * 1000
 
 class RecorderError(Exception):
     """A reason the recording cannot start or had to stop (unwritable directory, disk full, ...)."""
@@ -252,9 +262,7 @@ class Recorder:
         sid = self._schema_id(t.name, "lcm", t.schema_text.encode())
         cid = self._channel_id((channel, fp), channel, "lcm", sid,
                                {"lcm_fingerprint": fp, "lcm_type": t.name})
-        utime = t.utime_of(data)
-        pub = utime * 1000 if utime and utime > 0 else t_ns
-        self._add(cid, t_ns, pub, data)
+        self._add(cid, t_ns, publish_time_ns(t.utime_of(data), t_ns), data)
         self.counters.lcm_messages += 1
         seq = t.sequence_of(data) if t.sequence_contiguous else None
         if seq is not None:  # None: a message too short for its type (kept raw, decoding will say)

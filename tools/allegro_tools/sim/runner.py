@@ -29,6 +29,7 @@ import can
 from allegro_lcm.lcmt_sim_control import lcmt_sim_control
 from allegro_protocol import errors
 from allegro_protocol.errors import DecodeError
+from allegro_protocol.lcm_untrusted import decode_untrusted
 from allegro_protocol.pycan import from_can_message, to_can_message
 
 from . import lcm_messages as lm
@@ -81,7 +82,9 @@ class SimRunner:
     # --- LCM -----------------------------------------------------------------------------------
     def _on_control(self, _channel: str, data: bytes) -> None:
         try:
-            msg = lcmt_sim_control.decode(data)
+            msg = decode_untrusted(lcmt_sim_control, data)
+            if msg is None:
+                raise ValueError(f"{len(data)} bytes on {lm.CHANNEL_CONTROL} that are not an lcmt_sim_control")
             last = self._control_seq.get(msg.sender)
             if last is not None and msg.sequence <= last:
                 raise ValueError(f"sequence {msg.sequence} from {msg.sender!r} is not after {last}")

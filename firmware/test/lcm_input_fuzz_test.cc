@@ -1,0 +1,254 @@
+// Bounded fuzz test of allegro-fw's LCM input: every handler RunFirmware subscribes (plain and
+// signed setpoints and commands) gets the crash packets of the review and tens of thousands of
+// mutated and random packets through LcmInputProbe. A handler that throws terminates the test
+// (the handlers are noexcept); what is malformed must be counted on its channel; a genuine
+// message must still get through afterwards. Deterministic (fixed seed), no wall-clock bounds.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <array>
+#include <cstdint>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "allegro_lcm/lcmt_allegro_control.hpp"
+#include "allegro_lcm/lcmt_allegro_setpoint.hpp"
+#include "allegro_lcm/lcmt_signed_setpoint.hpp"
+#include "fw_app.h"
+#include "joint_vector.h"
+#include "lcm_untrusted.h"
+#include "setpoint_auth.h"
+
+namespace allegro {
+namespace {
+
+using Bytes = std::vector<std::uint8_t>;
+
+std::int64_t WallUsNow() {
+  timespec ts{};
+  clock_gettime(CLOCK_REALTIME, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000 + ts.tv_nsec / 1000;
+}
+
+// the public test key of protocol/vectors/auth.json: key id 1, bytes 0..31
+auth::Key TestKey() {
+  auth::Key k{1, {}};
+  for (std::uint8_t i = 0; i < 32; ++i) k.secret.push_back(i);
+  return k;
+}
+
+template <typename T>
+Bytes Encode(const T& msg) {
+  Bytes b(static_cast<std::size_t>(msg.getEncodedSize()));
+  EXPECT_EQ(msg.encode(b.data(), 0, static_cast<int>(b.size())), static_cast<int>(b.size()));
+  return b;
+}
+
+Bytes Setpoint(std::int64_t sequence) {
+  allegro_lcm::lcmt_allegro_setpoint m;
+  m.utime = WallUsNow();
+  m.sequence = sequence;
+  m.sender = "fuzz";
+  m.num_joints = kNumJoints;
+  m.q_d_rad.assign(kNumJoints, 0.0);
+  m.stiffness_mode = allegro_lcm::lcmt_allegro_setpoint::STIFFNESS_PER_JOINT;
+  m.k_q_nm_per_rad.assign(kNumJoints, 1.0);
+  m.alpha_nm_per_rad = 0.0;
+  m.gamma.assign(kNumJoints, 0.0);
+  m.has_k_d = false;
+  m.k_d_nm_s_per_rad.assign(kNumJoints, 0.0);
+  m.interpolation_cycles = 0;
+  return Encode(m);
+}
+
+Bytes Control(std::int8_t command, std::int64_t sequence) {
+  allegro_lcm::lcmt_allegro_control m;
+  m.utime = WallUsNow();
+  m.sequence = sequence;
+  m.sender = "fuzz";
+  m.command = command;
+  return Encode(m);
+}
+
+Bytes Sign(const Bytes& payload, std::int64_t sequence) {
+  allegro_lcm::lcmt_signed_setpoint env;
+  env.version = auth::kVersion;
+  env.key_id = 1;
+  env.sequence = sequence;
+  env.utime = WallUsNow();
+  env.payload_size = static_cast<std::int32_t>(payload.size());
+  env.payload = payload;
+  EXPECT_TRUE(auth::ComputeMac(TestKey().secret, auth::kVersion, 1, env.sequence, env.utime, payload,
+                               std::span<std::uint8_t, auth::kMacBytes>(env.hmac, auth::kMacBytes)));
+  return Encode(env);
+}
+
+// the big-endian int32 / int16 at `offset`, as an attacker sets a length field
+void PutI32(Bytes& b, std::size_t offset, std::int32_t v) {
+  for (int i = 0; i < 4; ++i) b[offset + static_cast<std::size_t>(i)] = static_cast<std::uint8_t>(static_cast<std::uint32_t>(v) >> (24 - 8 * i));
+}
+void PutI16(Bytes& b, std::size_t offset, std::int16_t v) {
+  b[offset] = static_cast<std::uint8_t>(static_cast<std::uint16_t>(v) >> 8);
+  b[offset + 1] = static_cast<std::uint8_t>(static_cast<std::uint16_t>(v));
+}
+
+// offsets in an lcmt_allegro_setpoint / lcmt_allegro_control encoding: fingerprint, utime,
+// sequence, then the sender's int32 length (the .lcm's field order)
+constexpr std::size_t kSenderLenOffset = 8 + 8 + 8;
+std::size_t NumJointsOffset(const std::string& sender) { return kSenderLenOffset + 4 + sender.size() + 1; }
+// lcmt_signed_setpoint: fingerprint, version, key_id, sequence, utime, then payload_size
+constexpr std::size_t kPayloadSizeOffset = 8 + 1 + 4 + 8 + 8;
+
+FirmwareConfig Config(bool network) {
+  FirmwareConfig c;
+  c.auth.required = network;
+  c.auth.window_ms = 10'000;  // a loaded machine signs and verifies far apart
+  return c;
+}
+
+const std::int64_t& Malformed(const LcmInputProbe::Counts& c, LcmInputChannel ch) {
+  return c.malformed[static_cast<std::size_t>(ch)];
+}
+
+TEST(LcmInputFuzz, ReviewCrashPacketsAreCountedNotFatal) {
+  LcmInputProbe local(Config(false), {}, /*armed=*/true);
+  // the demonstrated crash: ALLEGRO_SETPOINT of 90 bytes with num_joints = -1
+  Bytes sp = Setpoint(1);
+  PutI16(sp, NumJointsOffset("fuzz"), -1);
+  sp.resize(90);
+  ASSERT_TRUE(local.Deliver("ALLEGRO_SETPOINT", sp));
+  EXPECT_EQ(Malformed(local.counts(), LcmInputChannel::kSetpoint), 1);
+  // sender_len 0 and -1 on both plain channels
+  for (const std::int32_t len : {0, -1, INT32_MIN}) {
+    Bytes s = Setpoint(2);
+    PutI32(s, kSenderLenOffset, len);
+    Bytes c = Control(2, 2);
+    PutI32(c, kSenderLenOffset, len);
+    ASSERT_TRUE(local.Deliver("ALLEGRO_SETPOINT", s));
+    ASSERT_TRUE(local.Deliver("ALLEGRO_CONTROL", c));
+  }
+  EXPECT_EQ(Malformed(local.counts(), LcmInputChannel::kSetpoint), 4);
+  EXPECT_EQ(Malformed(local.counts(), LcmInputChannel::kControl), 3);
+  EXPECT_EQ(local.counts().setpoints_handed_over, 0);
+  // and the input still works
+  ASSERT_TRUE(local.Deliver("ALLEGRO_SETPOINT", Setpoint(3)));
+  EXPECT_EQ(local.counts().setpoints_handed_over, 1);
+
+  LcmInputProbe network(Config(true), {TestKey()}, /*armed=*/true);
+  // payload_size -1, and 2^31 - 1 (which lcm-gen would allocate and zero before its bounds check)
+  for (const std::int32_t size : {-1, INT32_MAX, INT32_MIN, 1 << 20}) {
+    Bytes e = Sign(Setpoint(10), 10);
+    PutI32(e, kPayloadSizeOffset, size);
+    Bytes c = Sign(Control(1, 10), 10);
+    PutI32(c, kPayloadSizeOffset, size);
+    ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", e));
+    ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", c));
+  }
+  EXPECT_EQ(Malformed(network.counts(), LcmInputChannel::kSignedSetpoint), 4);
+  EXPECT_EQ(Malformed(network.counts(), LcmInputChannel::kSignedControl), 4);
+  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", Sign(Setpoint(11), 11)));
+  EXPECT_EQ(network.counts().setpoints_handed_over, 1);
+}
+
+// One mutation of a valid packet: flips, overwritten bytes, interesting int values at any
+// offset, truncation, extension, or random bytes behind the right fingerprint.
+Bytes Mutate(const Bytes& seed, std::mt19937_64& rng) {
+  Bytes b = seed;
+  auto pick = [&](std::size_t n) { return static_cast<std::size_t>(rng() % std::max<std::size_t>(n, 1)); };
+  static constexpr std::int32_t kInteresting[] = {0, -1, 1, INT32_MIN, INT32_MAX, 0x7fff, -0x8000, 0xffff, 4096, 4097};
+  const int rounds = 1 + static_cast<int>(rng() % 4);
+  for (int r = 0; r < rounds; ++r) {
+    switch (rng() % 6) {
+      case 0: if (!b.empty()) b[pick(b.size())] ^= static_cast<std::uint8_t>(1u << (rng() % 8)); break;
+      case 1: if (!b.empty()) b[pick(b.size())] = static_cast<std::uint8_t>(rng()); break;
+      case 2:
+        if (b.size() >= 4) PutI32(b, pick(b.size() - 3), kInteresting[pick(std::size(kInteresting))]);
+        break;
+      case 3: b.resize(pick(b.size() + 1)); break;
+      case 4: for (std::size_t n = pick(64); n > 0; --n) b.push_back(static_cast<std::uint8_t>(rng())); break;
+      case 5: {
+        b.resize(std::min<std::size_t>(b.size(), 8) + pick(700));
+        for (std::size_t i = 8; i < b.size(); ++i) b[i] = static_cast<std::uint8_t>(rng());
+        break;
+      }
+    }
+  }
+  return b;
+}
+
+void FuzzChannels(bool network, int iterations_per_channel) {
+  LcmInputProbe probe(Config(network), network ? std::vector<auth::Key>{TestKey()} : std::vector<auth::Key>{},
+                      /*armed=*/true);
+  std::mt19937_64 rng(0x5eedu + (network ? 1u : 0u));
+  std::int64_t seq = 1000;
+  struct Seed { std::string channel; LcmInputChannel which; Bytes bytes; };
+  std::vector<Seed> seeds = {{"ALLEGRO_SETPOINT", LcmInputChannel::kSetpoint, Setpoint(seq)},
+                             {"ALLEGRO_CONTROL", LcmInputChannel::kControl, Control(2, seq)}};
+  if (network) {
+    seeds.push_back({"ALLEGRO_SETPOINT_SIGNED", LcmInputChannel::kSignedSetpoint, Sign(Setpoint(seq), seq)});
+    seeds.push_back({"ALLEGRO_CONTROL_SIGNED", LcmInputChannel::kSignedControl, Sign(Control(1, seq), seq)});
+  }
+  ASSERT_EQ(probe.Channels().size(), seeds.size());
+  std::int64_t delivered_malformed_candidates = 0;
+  for (const Seed& s : seeds) {
+    for (int i = 0; i < iterations_per_channel; ++i) {
+      const Bytes b = Mutate(s.bytes, rng);
+      if (b == s.bytes) continue;  // only altered packets: the seed itself is genuine
+      ASSERT_TRUE(probe.Deliver(s.channel, b));
+      // a packet whose own length bookkeeping cannot be right is certainly malformed
+      delivered_malformed_candidates += b.size() < kLcmFingerprintBytes;
+      probe.TakeCommands();
+    }
+  }
+  const LcmInputProbe::Counts c = probe.counts();
+  std::int64_t malformed = 0;
+  for (const Seed& s : seeds) {
+    // every channel saw malformed packets and counted them on itself
+    EXPECT_GT(Malformed(c, s.which), iterations_per_channel / 10) << s.channel;
+    malformed += Malformed(c, s.which);
+  }
+  EXPECT_GE(malformed, delivered_malformed_candidates);
+  if (network) {
+    // nothing unsigned or altered got through: the one seed was never re-sent unaltered with a
+    // new sequence, so every accepted signed setpoint would be a forgery
+    EXPECT_EQ(c.setpoints_handed_over, 0);
+  }
+  // the input is still in working order: a genuine setpoint and command get through
+  // (a mutated plain setpoint may have been admitted with any sequence: INT64_MAX follows all)
+  const Bytes sp = network ? Sign(Setpoint(INT64_MAX), 1'000'000) : Setpoint(INT64_MAX);
+  const Bytes cmd = network ? Sign(Control(2, 1'000'000), 1'000'000) : Control(2, 1'000'000);
+  const std::int64_t before = c.setpoints_handed_over;
+  probe.TakeCommands();
+  ASSERT_TRUE(probe.Deliver(network ? "ALLEGRO_SETPOINT_SIGNED" : "ALLEGRO_SETPOINT", sp));
+  ASSERT_TRUE(probe.Deliver(network ? "ALLEGRO_CONTROL_SIGNED" : "ALLEGRO_CONTROL", cmd));
+  EXPECT_EQ(probe.counts().setpoints_handed_over, before + 1);
+  EXPECT_EQ(probe.TakeCommands(), 1);
+}
+
+TEST(LcmInputFuzz, LocalModeHandlersSurviveMutatedPackets) { FuzzChannels(false, 100'000); }
+
+TEST(LcmInputFuzz, NetworkModeHandlersSurviveMutatedPackets) { FuzzChannels(true, 100'000); }
+
+TEST(LcmInputFuzz, SenderNameCannotForgeALogLine) {
+  LcmInputProbe local(Config(false), {}, true);
+  allegro_lcm::lcmt_allegro_control m;
+  m.utime = WallUsNow();
+  m.sequence = 1;
+  m.sender = "ctl\n<0>allegro-fw: FAULT latched: forged\r";
+  m.command = allegro_lcm::lcmt_allegro_control::COMMAND_HOLD;
+  ::testing::internal::CaptureStderr();
+  ASSERT_TRUE(local.Deliver("ALLEGRO_CONTROL", Encode(m)));
+  const std::string err = ::testing::internal::GetCapturedStderr();
+  EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+  EXPECT_NE(err.find("ctl?<0>allegro-fw"), std::string::npos) << err;
+  EXPECT_EQ(err.rfind("<5>allegro-fw: command hold", 0), 0u) << err;
+}
+
+TEST(LcmInputFuzz, UnsubscribedChannelIsNotDelivered) {
+  LcmInputProbe local(Config(false), {}, true);
+  EXPECT_FALSE(local.Deliver("ALLEGRO_SETPOINT_SIGNED", Setpoint(1)));
+}
+
+}  // namespace
+}  // namespace allegro

@@ -1,0 +1,31 @@
+"""The planner's hand link takes anything on its state and status channels: a packet that is not a
+whole message of the channel's type is counted in decode_errors and the link goes on (memq://)."""
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("allegro_lcm", reason="LCM types not generated; run `make build`")
+from allegro_lcm.lcmt_allegro_state import lcmt_allegro_state  # noqa: E402
+from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status  # noqa: E402
+
+from allegro_tools.log.sample_messages import make_state  # noqa: E402
+from cdscms.hand_link import CHANNEL_STATE, CHANNEL_STATUS, HandLink  # noqa: E402
+
+
+def test_hostile_packets_are_counted_and_a_genuine_state_still_arrives(lcm_packets, publish_hostile):
+    link = HandLink("memq://", "test")
+    sent = publish_hostile(link._lc, {CHANNEL_STATE: lcm_packets(lcmt_allegro_state, make_state(1).encode()),
+                                      CHANNEL_STATUS: lcm_packets(lcmt_allegro_status)})
+    assert link.decode_errors > sent // 4
+    link.poll(0)   # what passed as a state (a mutation that is still a whole message)
+    link._lc.publish(CHANNEL_STATE, make_state(7).encode())
+    got = link.poll(0)
+    assert [s.sequence for s in got] == [7] and got[0].q_rad.shape == (16,)
+    link.close()
+
+
+def test_a_state_without_joints_is_dropped():
+    link = HandLink("memq://", "test")
+    link._lc.publish(CHANNEL_STATE, make_state(4, n=0).encode())
+    assert link.poll(0) == [] and link.decode_errors == 1
+    link.close()
