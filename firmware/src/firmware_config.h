@@ -34,7 +34,7 @@ struct LcmConfig {
 
 /// Setpoint authentication (network mode); checked against lcm.url by PrepareAuth (fw_app.h).
 struct AuthConfig {
-  bool required{false};  ///< only signed setpoints (and signed arm / clear-fault) are accepted
+  bool required{false};  ///< only signed setpoints and signed commands are accepted
   std::string key_file{"/etc/allegro-cdscms/setpoint-keys"};  ///< `<key_id> <hex>` lines, not world-readable
   int window_ms{500};    ///< accepted |receiver clock - message utime| [ms]; senders need NTP
   std::string signed_setpoint_channel{"ALLEGRO_SETPOINT_SIGNED"};

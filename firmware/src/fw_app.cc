@@ -6,7 +6,6 @@
 #include <signal.h>
 #include <systemd/sd-daemon.h>
 #include <sys/signalfd.h>
-#include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -35,7 +34,6 @@
 #include "log.h"
 #include "realtime.h"
 #include "spsc_queue.h"
-#include "toml_helpers.h"
 
 namespace allegro {
 
@@ -218,10 +216,11 @@ class LcmInput {
       allegro_lcm::lcmt_allegro_control msg;
       const DecodeStatus d = DecodeUntrusted<&allegro_lcm::lcmt_allegro_control::sender>(Bytes(rbuf), kMaxControlBytes, &msg);
       if (d != DecodeStatus::kOk) return Malformed(LcmInputChannel::kControl, d, rbuf->data_size);
-      // in network mode only the commands that make the hand safer (hold, disarm) are taken
-      // unsigned: anyone on the network could send them anyway by disturbing the stream
-      const bool moves_hand = msg.command == 1 || msg.command == 4;  // arm, clear-fault
-      if (control_verifier_ && moves_hand) {
+      // in network mode every command must be signed, hold and disarm too: an unsigned disarm
+      // from anyone on the network (or replayed, it has no replay check) would turn the servos
+      // off mid-grasp, and a flood of them would fill the command queue before a genuine ARM.
+      // LCM does not say where a packet came from, so "only from this machine" cannot be told.
+      if (control_verifier_) {
         if (refused_log_.Allow()) {
           Log(LogLevel::kWarning, "unsigned control command %d from '%.64s' refused (auth.required: sign it on %s; %lld more not logged)",
               msg.command, msg.sender.c_str(), config_.auth.signed_control_channel.c_str(),
@@ -722,27 +721,31 @@ class Loop {
 
 }  // namespace
 
-std::vector<auth::Key> PrepareAuth(const FirmwareConfig& config) {
+std::vector<auth::Key> PrepareAuth(const FirmwareConfig& config, const RouteProbe& probe) {
   const AuthConfig& a = config.auth;
   if (auth::LcmUrlReachesNetwork(config.lcm.url) && !a.required) {
     throw std::runtime_error("lcm.url " + config.lcm.url +
                              " reaches other machines (ttl > 0): set auth.required = true and auth.key_file, so "
                              "that only authenticated setpoints move the hand");
   }
+  // ttl=0 keeps what LCM sends on this machine, not what it receives: the group is joined on the
+  // interface its route picks, and with a route via the LAN any host there can publish to it
+  if (const std::optional<std::string> group = UdpmGroup(config.lcm.url); group && !a.required) {
+    const RouteInfo route = probe(*group);
+    if (!route.via_loopback) {
+      throw std::runtime_error("lcm.url " + config.lcm.url + ": multicast group " + *group +
+                               (route.found ? " routes via " + route.source + ", not lo"
+                                            : " has no route (" + route.source + ")") +
+                               ", so other hosts could command the hand without auth: route it via lo (`ip route "
+                               "replace " + *group + "/32 dev lo`, which allegro-can-setup does) or set "
+                               "auth.required = true");
+    }
+  }
   if (!a.required) return {};
-  struct stat st{};
-  if (::stat(a.key_file.c_str(), &st) != 0) {
-    throw std::runtime_error("auth.key_file " + a.key_file + ": " + std::strerror(errno));
-  }
-  if ((st.st_mode & 0007) != 0) {
-    char mode[8];
-    std::snprintf(mode, sizeof(mode), "%04o", static_cast<unsigned>(st.st_mode & 07777));
-    throw std::runtime_error("auth.key_file " + a.key_file + " is readable by others (mode " + mode +
-                             "): chmod o-rwx it (0640 root:allegro)");
-  }
   std::vector<auth::Key> keys;
-  std::string error;
-  if (!auth::ParseKeyFile(toml_helpers::ReadTextFile(a.key_file, "auth key file"), &keys, &error) ||
+  std::string text, error;
+  if (!auth::ReadKeyFile(a.key_file, &text, &error)) throw std::runtime_error("auth.key_file " + error);
+  if (!auth::ParseKeyFile(text, &keys, &error) ||
       !auth::Verifier::Create(keys, {static_cast<std::int64_t>(a.window_ms) * 1000}, &error)) {
     throw std::runtime_error("auth.key_file " + a.key_file + ": " + error);
   }
@@ -835,7 +838,7 @@ int RunFirmware(const AppOptions& options) {
   LcmInput input(config, *shared, std::move(setpoint_verifier), std::move(control_verifier));
   for (const LcmInput::Route& r : input.Routes()) lcm.subscribe(r.channel, r.handler, &input);
   if (config.auth.required) {
-    Log(LogLevel::kNotice, "auth: only signed setpoints (%s) and signed arm / clear-fault (%s) are accepted; %zu key(s), window %d ms",
+    Log(LogLevel::kNotice, "auth: only signed setpoints (%s) and signed commands (%s) are accepted; %zu key(s), window %d ms",
         config.auth.signed_setpoint_channel.c_str(), config.auth.signed_control_channel.c_str(), options.auth_keys.size(),
         config.auth.window_ms);
   }

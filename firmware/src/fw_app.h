@@ -8,12 +8,14 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <span>
 #include <string>
 #include <vector>
 
 #include "firmware_config.h"
+#include "lcm_route.h"
 #include "setpoint_auth.h"
 
 namespace allegro {
@@ -36,11 +38,16 @@ struct AppOptions {
   std::vector<auth::Key> auth_keys;  ///< from PrepareAuth; used only with config.auth.required
 };
 
+/// The route lookup PrepareAuth uses (ProbeRoute of lcm_route.h on the real machine).
+using RouteProbe = std::function<RouteInfo(const std::string& ipv4)>;
+
 /// Network-mode rules, on the configuration after the flag overrides: refuses an lcm.url that
-/// reaches other machines unless auth.required; with auth.required reads auth.key_file (refused
-/// if readable by others) and checks that a verifier can be built from it. Returns the keys
-/// (empty without auth.required); throws std::runtime_error naming the url or the file.
-std::vector<auth::Key> PrepareAuth(const FirmwareConfig& config);
+/// reaches other machines unless auth.required, and a udpm url whose group does not route via
+/// `lo` (so that hosts on the LAN could publish to it) unless auth.required; with auth.required
+/// reads auth.key_file (refused if readable by others) and checks that a verifier can be built
+/// from it. Returns the keys (empty without auth.required); throws std::runtime_error naming the
+/// url or the file.
+std::vector<auth::Key> PrepareAuth(const FirmwareConfig& config, const RouteProbe& probe = ProbeRoute);
 
 /// The LCM channels allegro-fw takes input on (index of the per-channel counters).
 enum class LcmInputChannel : std::uint8_t { kSetpoint, kControl, kSignedSetpoint, kSignedControl };

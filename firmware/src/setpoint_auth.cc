@@ -5,8 +5,15 @@
 #include <openssl/evp.h>
 #include <openssl/params.h>
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <charconv>
+#include <cstdio>
+#include <cstring>
 #include <numeric>
 
 namespace allegro::auth {
@@ -172,6 +179,50 @@ bool ParseKeyFile(std::string_view text, std::vector<Key>* keys, std::string* er
     return false;
   }
   return true;
+}
+
+bool ReadKeyFile(const std::string& path, std::string* text, std::string* error) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC | O_NONBLOCK | O_NOCTTY);
+  if (fd < 0) {
+    *error = path + ": " + (errno == ELOOP ? "is a symbolic link (refused: point auth.key_file at the file itself)"
+                                           : std::string(std::strerror(errno)));
+    return false;
+  }
+  struct stat st{};
+  std::string why;
+  char mode[8];
+  if (::fstat(fd, &st) != 0) {
+    why = std::strerror(errno);
+  } else {
+    std::snprintf(mode, sizeof(mode), "%04o", static_cast<unsigned>(st.st_mode & 07777));
+    if (!S_ISREG(st.st_mode)) {
+      why = "is not a regular file";
+    } else if (st.st_uid != 0 && st.st_uid != ::geteuid()) {
+      why = "is owned by uid " + std::to_string(st.st_uid) + ", neither root nor this user: chown root it";
+    } else if ((st.st_mode & 0022) != 0) {
+      why = std::string("is writable by group or others (mode ") + mode + "): chmod go-w it";
+    } else if ((st.st_mode & 0007) != 0) {
+      why = std::string("is readable by others (mode ") + mode + "): chmod o-rwx it (0640 root:allegro)";
+    }
+  }
+  if (why.empty()) {
+    text->clear();
+    char buf[4096];
+    for (;;) {
+      const ssize_t n = ::read(fd, buf, sizeof(buf));
+      if (n < 0 && errno == EINTR) continue;
+      if (n < 0) why = std::strerror(errno);
+      if (n <= 0) break;
+      text->append(buf, static_cast<std::size_t>(n));
+      if (text->size() > 65536) {
+        why = "is larger than a key file (64 KiB)";
+        break;
+      }
+    }
+  }
+  ::close(fd);
+  if (!why.empty()) *error = path + " " + why;
+  return why.empty();
 }
 
 bool LcmUrlReachesNetwork(std::string_view url) {

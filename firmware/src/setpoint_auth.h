@@ -96,6 +96,14 @@ bool ComputeMac(std::span<const std::uint8_t> secret, std::uint8_t version, std:
 /// duplicate key id, key of the wrong length, or a file without keys.
 bool ParseKeyFile(std::string_view text, std::vector<Key>* keys, std::string* error);
 
+/// Reads a key file without trusting its path: opened with O_NOFOLLOW (a symlink is refused),
+/// then checked on the opened descriptor (fstat: no window between check and read): a regular
+/// file, owned by root or by this process's user, writable by nobody else (no group or other
+/// write bit) and not accessible to others (no other bits; group read is how the firmware's
+/// user reads a root-owned 0640 file). Returns false and sets *error naming the path and the
+/// fix. The same rules as load_key_file in tools/allegro_tools/deploy/auth.py.
+bool ReadKeyFile(const std::string& path, std::string* text, std::string* error);
+
 /// True when LCM on `url` can carry messages off this machine, so that commands must be
 /// authenticated: udpm with ttl > 0, tcpq to a host other than localhost, or any provider this
 /// function does not know (fail safe). False for udpm with ttl=0 or no ttl (LCM's default is 0),

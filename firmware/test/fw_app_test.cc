@@ -38,9 +38,13 @@ class PrepareAuthTest : public ::testing::Test {
     c.auth.key_file = key_file_;
     return c;
   }
-  static std::string ErrorOf(const FirmwareConfig& c) {
+  // the machine's routes, as PrepareAuth sees them: the group via lo (the rig, a PC set up by
+  // allegro-can-setup) or via the LAN (a PC with a default route and nothing else)
+  static RouteInfo ViaLo(const std::string&) { return {true, true, "lo"}; }
+  static RouteInfo ViaLan(const std::string&) { return {true, false, "eth0"}; }
+  static std::string ErrorOf(const FirmwareConfig& c, const RouteProbe& probe = ViaLo) {
     try {
-      PrepareAuth(c);
+      PrepareAuth(c, probe);
     } catch (const std::runtime_error& e) {
       return e.what();
     }
@@ -50,8 +54,20 @@ class PrepareAuthTest : public ::testing::Test {
 };
 
 TEST_F(PrepareAuthTest, LocalUrlNeedsNoKeys) {
-  EXPECT_TRUE(PrepareAuth(Config("udpm://239.255.76.67:7667?ttl=0", false)).empty());
-  EXPECT_TRUE(PrepareAuth(Config("memq://", false)).empty());
+  EXPECT_TRUE(PrepareAuth(Config("udpm://239.255.76.67:7667?ttl=0", false), ViaLo).empty());
+  EXPECT_TRUE(PrepareAuth(Config("memq://", false), ViaLan).empty());
+}
+
+TEST_F(PrepareAuthTest, LocalUrlWhoseGroupRoutesViaTheLanIsRefused) {
+  const std::string e = ErrorOf(Config("udpm://239.255.76.68:7667?ttl=0", false), ViaLan);
+  EXPECT_NE(e.find("239.255.76.68 routes via eth0, not lo"), std::string::npos) << e;
+  EXPECT_NE(e.find("ip route replace 239.255.76.68/32 dev lo"), std::string::npos) << e;
+  EXPECT_NE(ErrorOf(Config("", false), [](const std::string&) { return RouteInfo{false, false, "no route"}; })
+                .find("239.255.76.67 has no route"),
+            std::string::npos);
+  // with authentication a LAN route is network mode, and allowed
+  WriteKeys(kKeyLine, 0600);
+  EXPECT_EQ(ErrorOf(Config("udpm://239.255.76.67:7667?ttl=0", true), ViaLan), "");
 }
 
 TEST_F(PrepareAuthTest, NetworkUrlWithoutAuthIsRefused) {
@@ -62,10 +78,28 @@ TEST_F(PrepareAuthTest, NetworkUrlWithoutAuthIsRefused) {
 
 TEST_F(PrepareAuthTest, NetworkUrlWithKeysIsAccepted) {
   WriteKeys(kKeyLine, 0640);
-  const auto keys = PrepareAuth(Config("udpm://239.255.76.67:7667?ttl=1", true));
+  const auto keys = PrepareAuth(Config("udpm://239.255.76.67:7667?ttl=1", true), ViaLan);
   ASSERT_EQ(keys.size(), 1u);
   EXPECT_EQ(keys[0].key_id, 1u);
   EXPECT_EQ(keys[0].secret.size(), 32u);
+}
+
+TEST_F(PrepareAuthTest, KeyFileIsCheckedOnTheOpenedFile) {
+  WriteKeys(kKeyLine, 0660);  // group-writable: any member could swap the keys
+  std::string e = ErrorOf(Config("memq://", true));
+  EXPECT_NE(e.find("writable by group or others (mode 0660)"), std::string::npos) << e;
+  WriteKeys(kKeyLine, 0600);
+  const std::string link = dir_ + "/link";
+  ASSERT_EQ(::symlink(key_file_.c_str(), link.c_str()), 0);
+  FirmwareConfig c = Config("memq://", true);
+  c.auth.key_file = link;
+  e = ErrorOf(c);
+  ::unlink(link.c_str());
+  EXPECT_NE(e.find("symbolic link"), std::string::npos) << e;
+  c.auth.key_file = dir_;  // a directory
+  e = ErrorOf(c);
+  EXPECT_NE(e.find("is not a regular file"), std::string::npos) << e;
+  EXPECT_EQ(ErrorOf(Config("memq://", true)), "");
 }
 
 TEST_F(PrepareAuthTest, BadKeyFilesNameTheFile) {

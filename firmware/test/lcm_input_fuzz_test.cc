@@ -252,3 +252,41 @@ TEST(LcmInputFuzz, UnsubscribedChannelIsNotDelivered) {
 
 }  // namespace
 }  // namespace allegro
+
+namespace allegro {
+namespace {
+
+// Network mode, the command channel: only fresh, genuinely signed commands reach the loop.
+TEST(LcmInputCommands, NetworkModeRefusesUnsignedAndReplayedCommands) {
+  LcmInputProbe network(Config(true), {TestKey()}, /*armed=*/true);
+  for (const std::int8_t cmd : {std::int8_t{1}, std::int8_t{2}, std::int8_t{3}, std::int8_t{4}}) {
+    ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL", Control(cmd, 1)));
+  }
+  EXPECT_EQ(network.TakeCommands(), 0) << "unsigned hold / disarm must not be taken in network mode";
+  const Bytes disarm = Sign(Control(allegro_lcm::lcmt_allegro_control::COMMAND_DISARM, 5), 5);
+  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", disarm));
+  EXPECT_EQ(network.TakeCommands(), 1);
+  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", disarm));  // the captured disarm, replayed
+  EXPECT_EQ(network.TakeCommands(), 0);
+}
+
+TEST(LcmInputCommands, AFloodCannotDropAGenuineSignedArm) {
+  LcmInputProbe network(Config(true), {TestKey()}, /*armed=*/false);
+  // far more than the 16-entry queue: unsigned holds and disarms, forged and replayed signed ones
+  const Bytes replayed = Sign(Control(allegro_lcm::lcmt_allegro_control::COMMAND_DISARM, 7), 7);
+  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", replayed));
+  ASSERT_EQ(network.TakeCommands(), 1);
+  for (int i = 0; i < 1000; ++i) {
+    network.Deliver("ALLEGRO_CONTROL", Control(static_cast<std::int8_t>(2 + i % 2), 100 + i));
+    Bytes forged = Sign(Control(3, 100 + i), 100 + i);
+    forged[forged.size() - 1] ^= 1;  // a MAC bit
+    network.Deliver("ALLEGRO_CONTROL_SIGNED", forged);
+    network.Deliver("ALLEGRO_CONTROL_SIGNED", replayed);
+  }
+  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", Sign(Control(1, 5000), 5000)));
+  EXPECT_EQ(network.counts().commands_dropped, 0);
+  EXPECT_EQ(network.TakeCommands(), 1) << "exactly the genuine ARM is queued";
+}
+
+}  // namespace
+}  // namespace allegro

@@ -88,6 +88,8 @@ def _cmd_execute(args) -> int:
     except (GraspInputError, OSError) as exc:
         print(f"cdscms execute: {args.experiment}: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    from allegro_protocol.lcm_route import NotLocalError
+
     from .hand_link import HandLink
 
     from allegro_tools.deploy.auth import KeyFileError
@@ -100,6 +102,9 @@ def _cmd_execute(args) -> int:
         return EXIT_USAGE
     try:
         link = HandLink(args.lcm_url, args.sender or f"cdscms execute {name}", signer=signer)
+    except NotLocalError as exc:
+        print(exc, file=sys.stderr)
+        return EXIT_USAGE
     except (RuntimeError, OSError) as exc:
         print(f"cdscms execute: cannot open LCM ({args.lcm_url or 'default URL'}): {exc}", file=sys.stderr)
         return EXIT_FAILED

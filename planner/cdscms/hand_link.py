@@ -7,6 +7,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from allegro_protocol.lcm_route import require_local
 from allegro_protocol.lcm_untrusted import decode_untrusted
 
 CHANNEL_STATE = "ALLEGRO_STATE"
@@ -54,6 +55,7 @@ class HandLink:
         from allegro_lcm.lcmt_allegro_state import lcmt_allegro_state
         from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status
 
+        require_local(url, "cdscms execute")   # NotLocalError: the LAN could feed it states
         self._lc = lcm.LCM(url) if url else lcm.LCM()
         self._publisher = SignedPublisher(self._lc, signer)
         self.sender = sender

@@ -90,14 +90,26 @@ def test_key_files(case):
             auth.parse_key_file(case["text"])
 
 
-def test_load_key_file_refuses_world_readable(tmp_path):
+def test_load_key_file_refuses_unsafe_files(tmp_path):
     path = tmp_path / "setpoint-keys"
     path.write_text(auth.format_key_line(3, KEYS[1]) + "\n")
     path.chmod(0o644)
-    with pytest.raises(auth.KeyFileError, match="chmod 0640"):
+    with pytest.raises(auth.KeyFileError, match="readable or writable by others .*chmod 0600"):
         auth.load_key_file(path)
     path.chmod(0o640)
     assert auth.load_key_file(path) == {3: KEYS[1]}
+    # the firmware's other rules (ReadKeyFile): no group write, no symlink, a regular file
+    path.chmod(0o660)
+    with pytest.raises(auth.KeyFileError, match="writable by group or others"):
+        auth.load_key_file(path)
+    path.chmod(0o600)
+    link = tmp_path / "link"
+    link.symlink_to(path)
+    with pytest.raises(auth.KeyFileError, match="symbolic link"):
+        auth.load_key_file(link)
+    tmp_path.chmod(0o700)
+    with pytest.raises(auth.KeyFileError, match="not a regular file"):
+        auth.load_key_file(tmp_path)
 
 
 def test_bad_arguments_raise():

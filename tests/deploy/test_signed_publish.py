@@ -52,7 +52,11 @@ def test_signer_from_key_file(tmp_path):
     f = tmp_path / "keys"
     f.write_text(f"{auth.format_key_line(9, SECRET)}\n{auth.format_key_line(4, SECRET[::-1])}\n")
     os.chmod(f, 0o600)
-    assert signer_from_key_file(f).key_id == 4           # lowest id by default
+    # one key per sender: a file with every sender's keys (the firmware's) is not a signer's
+    with pytest.raises(auth.KeyFileError, match="holds 2 keys"):
+        signer_from_key_file(f)
+    f.write_text(f"{auth.format_key_line(9, SECRET)}\n")
+    assert signer_from_key_file(f).key_id == 9
     assert signer_from_key_file(f, 9).key_id == 9
     with pytest.raises(auth.KeyFileError, match="no key with id 5"):
         signer_from_key_file(f, 5)

@@ -18,6 +18,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from allegro_protocol.lcm_route import NotLocalError, require_local
 from allegro_protocol.lcm_untrusted import decode_untrusted
 
 from allegro_tools.deploy.auth import KeyFileError
@@ -250,6 +251,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(e.code or 0)
     import lcm
 
+    try:
+        require_local(args.lcm_url, "allegro-ctl")
+    except NotLocalError as e:
+        print(e, file=sys.stderr)
+        return EXIT_USAGE
     try:
         lc = lcm.LCM(args.lcm_url)
     except (OSError, RuntimeError) as e:

@@ -29,6 +29,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from allegro_protocol.lcm_route import require_local
 from allegro_protocol.lcm_untrusted import decode_untrusted
 
 from .experiment_setup import ALL_EXPERIMENTS, ExperimentSetup, experiment_setup
@@ -212,6 +213,7 @@ def listen(url: str | None):
     from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
     from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
 
+    require_local(url, "allegro-demo")
     lc = lcm.LCM(url) if url else lcm.LCM()
     obs = Observation()
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import enum
+import errno
 import hmac
 import os
 import secrets
@@ -216,12 +217,36 @@ def parse_key_file(text: str) -> dict[int, bytes]:
 
 
 def load_key_file(path: str | os.PathLike[str]) -> dict[int, bytes]:
-    """Keys of the key file at ``path``; refuses a file that others than its owner/group can read."""
+    """Keys of the key file at ``path``, read without trusting the path (the rules of the
+    firmware's ReadKeyFile): opened with O_NOFOLLOW, then checked on the open descriptor - a
+    regular file, owned by root or this user, writable by nobody else, nothing for others."""
     path = Path(path)
-    mode = path.stat().st_mode
-    if mode & (stat.S_IROTH | stat.S_IWOTH):
-        raise KeyFileError(f"{path}: readable or writable by others (mode {stat.S_IMODE(mode):o}); chmod 0640")
-    return parse_key_file(path.read_text(encoding="ascii"))
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK | os.O_NOCTTY)
+    except OSError as e:
+        if e.errno == errno.ELOOP:
+            raise KeyFileError(f"{path}: is a symbolic link (refused: name the file itself)") from None
+        raise KeyFileError(f"{path}: {e.strerror}") from None
+    st = os.fstat(fd)
+    if not stat.S_ISREG(st.st_mode):
+        os.close(fd)
+        raise KeyFileError(f"{path}: is not a regular file")
+    with os.fdopen(fd, "rb") as f:
+        mode = stat.S_IMODE(st.st_mode)
+        if st.st_uid not in (0, os.geteuid()):
+            raise KeyFileError(f"{path}: is owned by uid {st.st_uid}, neither root nor this user")
+        if mode & 0o022:
+            raise KeyFileError(f"{path}: writable by group or others (mode {mode:04o}); chmod go-w")
+        if mode & 0o007:
+            raise KeyFileError(f"{path}: readable or writable by others (mode {mode:04o}); chmod 0600 "
+                               "(a sender's own key) or 0640 root:allegro (the firmware's)")
+        data = f.read(65537)
+    if len(data) > 65536:
+        raise KeyFileError(f"{path}: is larger than a key file (64 KiB)")
+    try:
+        return parse_key_file(data.decode("ascii"))
+    except UnicodeDecodeError:
+        raise KeyFileError(f"{path}: is not an ASCII key file") from None
 
 
 def format_key_line(key_id: int, secret: bytes) -> str:

@@ -22,9 +22,15 @@ KEY_FILE_ENV = "ALLEGRO_KEY_FILE"
 
 
 def signer_from_key_file(path: str | os.PathLike[str], key_id: int | None = None) -> Signer:
-    """A Signer for `key_id` of the key file (the lowest id when None). KeyFileError when the file
-    is unsafe or malformed or lacks that id."""
+    """A Signer for the one key of a sender's key file (`key_id`, when given, must be its id).
+    KeyFileError when the file is unsafe or malformed, lacks that id, or holds more than one key:
+    one key per sender, so that no sender (or operator) can read - and sign with - another's key;
+    the firmware's own key file, which holds them all, is not a sender's."""
     keys = load_key_file(path)
+    if len(keys) > 1:
+        raise KeyFileError(f"{path}: holds {len(keys)} keys (ids {', '.join(map(str, sorted(keys)))}); a sender's "
+                           "key file holds only its own key (`allegro-auth keygen` it alone; the firmware's "
+                           "key file lists every sender's)")
     kid = min(keys) if key_id is None else key_id
     if kid not in keys:
         raise KeyFileError(f"{path}: no key with id {kid} (ids: {', '.join(map(str, sorted(keys)))})")

@@ -12,6 +12,8 @@ import sys
 import threading
 from pathlib import Path
 
+from allegro_protocol.lcm_route import NotLocalError, require_local
+
 EPILOG = """Recordings go to logs/ by default, one file per run named <UTC time>_<experiment>.mcap.
 See tools/allegro_tools/log/README.md for the file layout and the Python API."""
 
@@ -216,7 +218,11 @@ def cmd_replay(a) -> int:
         return 2
     url = a.lcm_url or None
     try:
+        require_local(url, "allegro-log replay")
         lc = lcm.LCM(url) if url else lcm.LCM()
+    except NotLocalError as e:
+        _err(str(e))
+        return 2
     except RuntimeError as e:
         _err(f"cannot open LCM {url or '(default)'}: {e}")
         return 2

@@ -21,6 +21,7 @@ import threading
 import time
 from pathlib import Path
 
+from allegro_protocol.lcm_route import NotLocalError, require_local
 from mcap.writer import CompressionType, Writer
 
 from . import can_frames, run_info
@@ -159,6 +160,10 @@ class Recorder:
 
     def _open_lcm(self):
         import lcm
+        try:
+            require_local(self.url, "allegro-log record")
+        except NotLocalError as e:
+            raise RecorderError(str(e)) from None
         try:
             lc = lcm.LCM(self.url)
         except RuntimeError as e:

@@ -10,6 +10,7 @@ import textwrap
 import sys
 
 import numpy as np
+from allegro_protocol.lcm_route import NotLocalError, require_local
 
 from .device import DeviceConfig
 from .physics import GRAVITY_PRESETS, JointDynamics, PhysicsConfig
@@ -204,8 +205,9 @@ def main(argv: list[str] | None = None) -> int:
         import lcm
 
         try:
+            require_local(a.lcm_url, "allegro-sim")
             lc = lcm.LCM(a.lcm_url) if a.lcm_url else lcm.LCM()
-        except RuntimeError as exc:
+        except (RuntimeError, NotLocalError) as exc:
             print(f"allegro-sim: cannot open LCM ({a.lcm_url or 'default URL'}): {exc}", file=sys.stderr)
             bus.shutdown()
             return EXIT_RUNTIME
