@@ -199,11 +199,23 @@ FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string
   // [auth] -------------------------------------------------------------------------------------
   // the key file itself and the lcm.url rule are checked by PrepareAuth, after the flag overrides
   const toml::table& auth = Section(root, "auth", origin) ? *Section(root, "auth", origin) : empty;
-  th::CheckKnownKeys(auth, {"required", "key_file", "window_ms", "signed_setpoint_channel", "signed_control_channel"},
+  th::CheckKnownKeys(auth, {"required", "key_file", "window_ms", "command_key_ids", "signed_setpoint_channel",
+                            "signed_control_channel"},
                      origin, "auth.");
   cfg.auth.required = th::GetOptionalBool(auth, "required", origin, "auth.").value_or(false);
   cfg.auth.key_file = GetString(auth, "key_file", cfg.auth.key_file, origin, "auth.");
-  cfg.auth.window_ms = GetInt(auth, "window_ms", 500, 1, 3'600'000, origin, "auth.");
+  cfg.auth.window_ms = GetInt(auth, "window_ms", 500, 1, kMaxAuthWindowMs, origin, "auth.");
+  if (const toml::node* ids = auth.get("command_key_ids")) {
+    const toml::array* a = ids->as_array();
+    if (a == nullptr) th::Fail(origin, "auth.command_key_ids", "must be an array of key ids, e.g. [2, 3]");
+    for (const toml::node& e : *a) {
+      const std::optional<std::int64_t> id = e.value<std::int64_t>();
+      if (!id || *id < 0 || *id > 0xffffffffLL) {
+        th::Fail(origin, "auth.command_key_ids", "every entry must be a key id (unsigned 32-bit integer)");
+      }
+      cfg.auth.command_key_ids.push_back(static_cast<std::uint32_t>(*id));
+    }
+  }
   cfg.auth.signed_setpoint_channel =
       GetString(auth, "signed_setpoint_channel", cfg.auth.signed_setpoint_channel, origin, "auth.");
   cfg.auth.signed_control_channel =

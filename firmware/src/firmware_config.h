@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "controller.h"
 
@@ -32,11 +33,19 @@ struct LcmConfig {
   int status_period_ms{100};
 };
 
+/// Longest auth.window_ms [ms]: a captured message stays valid this long after it was signed
+/// (and again after a restart of the firmware, which forgets the last sequences): seconds.
+inline constexpr int kMaxAuthWindowMs = 10'000;
+
 /// Setpoint authentication (network mode); checked against lcm.url by PrepareAuth (fw_app.h).
 struct AuthConfig {
   bool required{false};  ///< only signed setpoints and signed commands are accepted
   std::string key_file{"/etc/allegro-cdscms/setpoint-keys"};  ///< `<key_id> <hex>` lines, not world-readable
-  int window_ms{500};    ///< accepted |receiver clock - message utime| [ms]; senders need NTP
+  int window_ms{500};    ///< accepted |receiver clock - message utime| [ms], <= kMaxAuthWindowMs
+  /// Key roles: the ids of the operators' keys, which sign commands (arm, hold, ...) and nothing
+  /// else; every other key of the key file is a planner's and signs setpoints only. Required
+  /// with `required`: a planner's key must not arm the hand.
+  std::vector<std::uint32_t> command_key_ids;
   std::string signed_setpoint_channel{"ALLEGRO_SETPOINT_SIGNED"};
   std::string signed_control_channel{"ALLEGRO_CONTROL_SIGNED"};
 };

@@ -9,6 +9,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <atomic>
 #include <cerrno>
@@ -199,6 +200,11 @@ class LcmInput {
         Malformed(LcmInputChannel::kSignedSetpoint, d, rbuf->data_size);
         return Reject(RejectReason::kDecodeError, -1, auth_reject::kMalformedEnvelope);
       }
+      // the payload's type before the verifier: a signed command replayed onto this channel is
+      // refused without advancing this verifier's sequence (which would lock out the planner)
+      if (!PayloadIs<allegro_lcm::lcmt_allegro_setpoint>(env)) {
+        return Reject(RejectReason::kDecodeError, env.sequence, auth_reject::kPayloadNotSetpoint);
+      }
       const auth::Verdict verdict = Verify(*setpoint_verifier_, env);
       if (verdict != auth::Verdict::kAccepted) {
         return Reject(RejectReason::kDecodeError, env.sequence, static_cast<std::int8_t>(verdict));
@@ -237,6 +243,10 @@ class LcmInput {
       allegro_lcm::lcmt_signed_setpoint env;
       const DecodeStatus d = DecodeEnvelope(rbuf, &env);
       if (d != DecodeStatus::kOk) return Malformed(LcmInputChannel::kSignedControl, d, rbuf->data_size);
+      if (!PayloadIs<allegro_lcm::lcmt_allegro_control>(env)) {
+        if (refused_log_.Allow()) Log(LogLevel::kWarning, "signed control payload is not an lcmt_allegro_control");
+        return;
+      }
       const auth::Verdict verdict = Verify(*control_verifier_, env);
       if (verdict != auth::Verdict::kAccepted) {
         if (refused_log_.Allow()) {
@@ -258,6 +268,12 @@ class LcmInput {
  private:
   static std::span<const std::uint8_t> Bytes(const lcm::ReceiveBuffer* rbuf) {
     return {static_cast<const std::uint8_t*>(rbuf->data), rbuf->data_size};
+  }
+
+  template <typename T>
+  static bool PayloadIs(const allegro_lcm::lcmt_signed_setpoint& env) {
+    return env.payload.size() >= kLcmFingerprintBytes &&
+           LoadBigEndian64(env.payload.data()) == static_cast<std::uint64_t>(T::getHash());
   }
 
   static DecodeStatus DecodeEnvelope(const lcm::ReceiveBuffer* rbuf, allegro_lcm::lcmt_signed_setpoint* env) {
@@ -367,13 +383,37 @@ class LcmInput {
 
 // Both verifiers of network mode (setpoints and commands keep separate replay state); nullptr
 // pair without auth.required. Sets *error when a verifier cannot be built.
+// Keys have roles (auth.command_key_ids): the operators' keys go to the command verifier only,
+// every other key to the setpoint verifier only, so that a planner's key cannot arm the hand and
+// an operator's cannot stream setpoints.
 bool MakeVerifiers(const FirmwareConfig& config, const std::vector<auth::Key>& keys,
                    std::unique_ptr<auth::Verifier>* setpoint_verifier, std::unique_ptr<auth::Verifier>* control_verifier,
                    std::string* error) {
   if (!config.auth.required) return true;
+  const std::vector<std::uint32_t>& operators = config.auth.command_key_ids;
+  if (operators.empty()) {
+    *error = "auth.command_key_ids is not set: name the key ids of the operators (they sign commands; the "
+             "other keys sign setpoints only), e.g. command_key_ids = [2]";
+    return false;
+  }
+  std::vector<auth::Key> setpoint_keys, command_keys;
+  for (const auth::Key& k : keys) {
+    const bool op = std::find(operators.begin(), operators.end(), k.key_id) != operators.end();
+    (op ? command_keys : setpoint_keys).push_back(k);
+  }
+  for (const std::uint32_t id : operators) {
+    if (std::none_of(keys.begin(), keys.end(), [&](const auth::Key& k) { return k.key_id == id; })) {
+      *error = "auth.command_key_ids names key " + std::to_string(id) + ", which the key file does not hold";
+      return false;
+    }
+  }
+  if (setpoint_keys.empty()) {
+    *error = "every key is in auth.command_key_ids: none is left to sign setpoints (give the planner its own key)";
+    return false;
+  }
   const auth::Verifier::Options vo{static_cast<std::int64_t>(config.auth.window_ms) * 1000};
-  *setpoint_verifier = auth::Verifier::Create(keys, vo, error);
-  if (*setpoint_verifier) *control_verifier = auth::Verifier::Create(keys, vo, error);
+  *setpoint_verifier = auth::Verifier::Create(setpoint_keys, vo, error);
+  if (*setpoint_verifier) *control_verifier = auth::Verifier::Create(command_keys, vo, error);
   return *setpoint_verifier && *control_verifier;
 }
 
@@ -745,8 +785,9 @@ std::vector<auth::Key> PrepareAuth(const FirmwareConfig& config, const RouteProb
   std::vector<auth::Key> keys;
   std::string text, error;
   if (!auth::ReadKeyFile(a.key_file, &text, &error)) throw std::runtime_error("auth.key_file " + error);
-  if (!auth::ParseKeyFile(text, &keys, &error) ||
-      !auth::Verifier::Create(keys, {static_cast<std::int64_t>(a.window_ms) * 1000}, &error)) {
+  if (!auth::ParseKeyFile(text, &keys, &error)) throw std::runtime_error("auth.key_file " + a.key_file + ": " + error);
+  std::unique_ptr<auth::Verifier> setpoints, commands;
+  if (!MakeVerifiers(config, keys, &setpoints, &commands, &error)) {
     throw std::runtime_error("auth.key_file " + a.key_file + ": " + error);
   }
   return keys;

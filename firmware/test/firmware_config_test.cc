@@ -109,6 +109,10 @@ TEST(FirmwareConfig, BadFilesFailWithTheKey) {
   EXPECT_NE(with("[filter]", "[filtre]").find("filtre"), std::string::npos);
   EXPECT_NE(with("k_q_min_nm_per_rad = 0.0", "k_q_min_nm_per_rad = 20.0").find("k_q_min"), std::string::npos);
   EXPECT_NE(with("window_ms = 500", "window_ms = 0").find("auth.window_ms"), std::string::npos);
+  // a window of an hour would reopen captured messages after a restart: seconds at most
+  EXPECT_NE(with("window_ms = 500", "window_ms = 3600000").find("auth.window_ms"), std::string::npos);
+  EXPECT_NE(with("window_ms = 500", "window_ms = 500\ncommand_key_ids = 2").find("auth.command_key_ids"), std::string::npos);
+  EXPECT_NE(with("window_ms = 500", "window_ms = 500\ncommand_key_ids = [-1]").find("auth.command_key_ids"), std::string::npos);
   EXPECT_NE(with("required = false", "required = \"yes\"").find("auth.required"), std::string::npos);
   EXPECT_NE(with("window_ms = 500", "window_s = 1").find("unknown key"), std::string::npos);
 }

@@ -13,7 +13,10 @@ namespace allegro {
 namespace {
 
 // the public test key of protocol/vectors/auth.json: bytes 0..31
-constexpr const char* kKeyLine = "1 000102030405060708090a0b0c0d0e0f101112131415161718191a1b1c1d1e1f\n";
+// and an operator's key (id 2, auth.command_key_ids = {2}) after it
+constexpr const char* kKeyLine =
+    "1 000102030405060708090a0b0c0d0e0f101112131415161718191a1b1c1d1e1f\n"
+    "2 202122232425262728292a2b2c2d2e2f303132333435363738393a3b3c3d3e3f\n";
 
 class PrepareAuthTest : public ::testing::Test {
  protected:
@@ -36,6 +39,7 @@ class PrepareAuthTest : public ::testing::Test {
     c.lcm.url = url;
     c.auth.required = required;
     c.auth.key_file = key_file_;
+    c.auth.command_key_ids = {2};
     return c;
   }
   // the machine's routes, as PrepareAuth sees them: the group via lo (the rig, a PC set up by
@@ -79,7 +83,7 @@ TEST_F(PrepareAuthTest, NetworkUrlWithoutAuthIsRefused) {
 TEST_F(PrepareAuthTest, NetworkUrlWithKeysIsAccepted) {
   WriteKeys(kKeyLine, 0640);
   const auto keys = PrepareAuth(Config("udpm://239.255.76.67:7667?ttl=1", true), ViaLan);
-  ASSERT_EQ(keys.size(), 1u);
+  ASSERT_EQ(keys.size(), 2u);
   EXPECT_EQ(keys[0].key_id, 1u);
   EXPECT_EQ(keys[0].secret.size(), 32u);
 }
@@ -100,6 +104,19 @@ TEST_F(PrepareAuthTest, KeyFileIsCheckedOnTheOpenedFile) {
   e = ErrorOf(c);
   EXPECT_NE(e.find("is not a regular file"), std::string::npos) << e;
   EXPECT_EQ(ErrorOf(Config("memq://", true)), "");
+}
+
+TEST_F(PrepareAuthTest, KeysHaveRoles) {
+  WriteKeys(kKeyLine, 0600);
+  FirmwareConfig c = Config("memq://", true);
+  c.auth.command_key_ids = {};
+  EXPECT_NE(ErrorOf(c).find("auth.command_key_ids is not set"), std::string::npos) << ErrorOf(c);
+  c.auth.command_key_ids = {1, 2};
+  EXPECT_NE(ErrorOf(c).find("none is left to sign setpoints"), std::string::npos) << ErrorOf(c);
+  c.auth.command_key_ids = {7};
+  EXPECT_NE(ErrorOf(c).find("names key 7, which the key file does not hold"), std::string::npos) << ErrorOf(c);
+  c.auth.command_key_ids = {2};
+  EXPECT_EQ(ErrorOf(c), "");
 }
 
 TEST_F(PrepareAuthTest, BadKeyFilesNameTheFile) {

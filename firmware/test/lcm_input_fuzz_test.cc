@@ -31,12 +31,16 @@ std::int64_t WallUsNow() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000 + ts.tv_nsec / 1000;
 }
 
-// the public test key of protocol/vectors/auth.json: key id 1, bytes 0..31
-auth::Key TestKey() {
-  auth::Key k{1, {}};
-  for (std::uint8_t i = 0; i < 32; ++i) k.secret.push_back(i);
+// the public test key of protocol/vectors/auth.json: key id 1 (bytes 0..31), the planner's; key
+// id 2 (bytes 32..63) the operator's (auth.command_key_ids = {2})
+constexpr std::uint32_t kPlanner = 1;
+constexpr std::uint32_t kOperator = 2;
+auth::Key TestKey(std::uint32_t id = kPlanner) {
+  auth::Key k{id, {}};
+  for (std::uint8_t i = 0; i < 32; ++i) k.secret.push_back(static_cast<std::uint8_t>(32 * (id - 1) + i));
   return k;
 }
+std::vector<auth::Key> TestKeys() { return {TestKey(kPlanner), TestKey(kOperator)}; }
 
 template <typename T>
 Bytes Encode(const T& msg) {
@@ -71,15 +75,20 @@ Bytes Control(std::int8_t command, std::int64_t sequence) {
   return Encode(m);
 }
 
-Bytes Sign(const Bytes& payload, std::int64_t sequence) {
+// signed with the planner's key, or with the operator's for a command
+Bytes Sign(const Bytes& payload, std::int64_t sequence, std::uint32_t key_id = 0) {
+  if (key_id == 0) {
+    key_id = LoadBigEndian64(payload.data()) == static_cast<std::uint64_t>(allegro_lcm::lcmt_allegro_control::getHash())
+                 ? kOperator : kPlanner;
+  }
   allegro_lcm::lcmt_signed_setpoint env;
   env.version = auth::kVersion;
-  env.key_id = 1;
+  env.key_id = static_cast<std::int32_t>(key_id);
   env.sequence = sequence;
   env.utime = WallUsNow();
   env.payload_size = static_cast<std::int32_t>(payload.size());
   env.payload = payload;
-  EXPECT_TRUE(auth::ComputeMac(TestKey().secret, auth::kVersion, 1, env.sequence, env.utime, payload,
+  EXPECT_TRUE(auth::ComputeMac(TestKey(key_id).secret, auth::kVersion, key_id, env.sequence, env.utime, payload,
                                std::span<std::uint8_t, auth::kMacBytes>(env.hmac, auth::kMacBytes)));
   return Encode(env);
 }
@@ -103,7 +112,8 @@ constexpr std::size_t kPayloadSizeOffset = 8 + 1 + 4 + 8 + 8;
 FirmwareConfig Config(bool network) {
   FirmwareConfig c;
   c.auth.required = network;
-  c.auth.window_ms = 10'000;  // a loaded machine signs and verifies far apart
+  c.auth.window_ms = kMaxAuthWindowMs;  // a loaded machine signs and verifies far apart
+  c.auth.command_key_ids = {kOperator};
   return c;
 }
 
@@ -135,7 +145,7 @@ TEST(LcmInputFuzz, ReviewCrashPacketsAreCountedNotFatal) {
   ASSERT_TRUE(local.Deliver("ALLEGRO_SETPOINT", Setpoint(3)));
   EXPECT_EQ(local.counts().setpoints_handed_over, 1);
 
-  LcmInputProbe network(Config(true), {TestKey()}, /*armed=*/true);
+  LcmInputProbe network(Config(true), TestKeys(), /*armed=*/true);
   // payload_size -1, and 2^31 - 1 (which lcm-gen would allocate and zero before its bounds check)
   for (const std::int32_t size : {-1, INT32_MAX, INT32_MIN, 1 << 20}) {
     Bytes e = Sign(Setpoint(10), 10);
@@ -178,7 +188,7 @@ Bytes Mutate(const Bytes& seed, std::mt19937_64& rng) {
 }
 
 void FuzzChannels(bool network, int iterations_per_channel) {
-  LcmInputProbe probe(Config(network), network ? std::vector<auth::Key>{TestKey()} : std::vector<auth::Key>{},
+  LcmInputProbe probe(Config(network), network ? TestKeys() : std::vector<auth::Key>{},
                       /*armed=*/true);
   std::mt19937_64 rng(0x5eedu + (network ? 1u : 0u));
   std::int64_t seq = 1000;
@@ -258,7 +268,7 @@ namespace {
 
 // Network mode, the command channel: only fresh, genuinely signed commands reach the loop.
 TEST(LcmInputCommands, NetworkModeRefusesUnsignedAndReplayedCommands) {
-  LcmInputProbe network(Config(true), {TestKey()}, /*armed=*/true);
+  LcmInputProbe network(Config(true), TestKeys(), /*armed=*/true);
   for (const std::int8_t cmd : {std::int8_t{1}, std::int8_t{2}, std::int8_t{3}, std::int8_t{4}}) {
     ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL", Control(cmd, 1)));
   }
@@ -270,8 +280,27 @@ TEST(LcmInputCommands, NetworkModeRefusesUnsignedAndReplayedCommands) {
   EXPECT_EQ(network.TakeCommands(), 0);
 }
 
+TEST(LcmInputCommands, KeysHaveRolesAndSignedMessagesStayOnTheirChannel) {
+  LcmInputProbe network(Config(true), TestKeys(), /*armed=*/true);
+  // the planner's key cannot arm, the operator's cannot stream setpoints
+  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", Sign(Control(1, 10), 10, kPlanner)));
+  EXPECT_EQ(network.TakeCommands(), 0);
+  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", Sign(Setpoint(10), 10, kOperator)));
+  EXPECT_EQ(network.counts().setpoints_handed_over, 0);
+  // a command signed by the planner's key (same key, same verifier before roles) replayed onto
+  // the setpoint channel with a high sequence: refused by its payload type before the verifier,
+  // so the planner's next setpoint with a lower sequence still gets through
+  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", Sign(Control(1, 1'000'000), 1'000'000, kPlanner)));
+  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", Sign(Setpoint(20), 20, kPlanner)));
+  EXPECT_EQ(network.counts().setpoints_handed_over, 1);
+  // and a signed setpoint replayed onto the command channel is no command
+  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", Sign(Setpoint(21), 2'000'000, kOperator)));
+  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", Sign(Control(2, 30), 30)));
+  EXPECT_EQ(network.TakeCommands(), 1);
+}
+
 TEST(LcmInputCommands, AFloodCannotDropAGenuineSignedArm) {
-  LcmInputProbe network(Config(true), {TestKey()}, /*armed=*/false);
+  LcmInputProbe network(Config(true), TestKeys(), /*armed=*/false);
   // far more than the 16-entry queue: unsigned holds and disarms, forged and replayed signed ones
   const Bytes replayed = Sign(Control(allegro_lcm::lcmt_allegro_control::COMMAND_DISARM, 7), 7);
   ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", replayed));

@@ -121,6 +121,8 @@ def test_bad_arguments_raise():
         auth.Signer(1, KEYS[1]).sign(bytes(4097))
     with pytest.raises(ValueError, match="window_us"):
         auth.Verifier(KEYS, window_us=0)
+    with pytest.raises(ValueError, match="window_us"):
+        auth.Verifier(KEYS, window_us=3_600_000_000)   # an hour: seconds at most
     with pytest.raises(ValueError, match="1..8 keys"):
         auth.Verifier({})
 

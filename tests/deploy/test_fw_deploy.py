@@ -25,7 +25,9 @@ from allegro_tools.deploy.signed_publish import SIGNED_CHANNELS
 REPO = Path(__file__).resolve().parents[2]
 FW = Path(os.environ.get("ALLEGRO_FW_BIN", REPO / "build" / "firmware" / "allegro-fw"))
 MODEL = REPO / "firmware" / "config" / "allegro_v4_right.model.toml"
-KEY = bytes(range(32))  # the public test key of protocol/vectors/auth.json
+KEY = bytes(range(32))  # the public test key of protocol/vectors/auth.json: key 1, the planner's (setpoints)
+OPERATOR_KEY = bytes(range(32, 64))  # key 2, the operator's (commands: auth.command_key_ids = [2])
+AUTH_TABLE = 'required = true\ncommand_key_ids = [2]\nkey_file = "{keys}"\n'
 SETPOINT_CHANNEL_SIGNED = auth.SIGNED_SETPOINT_CHANNEL
 
 
@@ -41,7 +43,7 @@ def fw_help() -> str:
 
 def write_key_file(tmp_path: Path) -> Path:
     path = tmp_path / "setpoint-keys"
-    path.write_text(auth.format_key_line(1, KEY) + "\n")
+    path.write_text(auth.format_key_line(1, KEY) + "\n" + auth.format_key_line(2, OPERATOR_KEY) + "\n")
     path.chmod(0o640)
     return path
 
@@ -59,9 +61,8 @@ def check_config(config: Path) -> subprocess.CompletedProcess:
 def need_auth_support(tmp_path: Path) -> None:
     need_fw()
     keys = write_key_file(tmp_path)
-    r = check_config(minimal_config(tmp_path, f'[auth]\nrequired = true\nkey_file = "{keys}"\n'))
-    if r.returncode != 0:
-        pytest.skip(f"allegro-fw does not take an [auth] table yet: {r.stderr.strip()[:200]}")
+    r = check_config(minimal_config(tmp_path, "[auth]\n" + AUTH_TABLE.format(keys=keys)))
+    assert r.returncode == 0, r.stderr
 
 
 def test_network_lcm_url_without_auth_is_refused(tmp_path):
@@ -71,7 +72,7 @@ def test_network_lcm_url_without_auth_is_refused(tmp_path):
     assert "auth" in r.stderr
     keys = write_key_file(tmp_path)
     ok = check_config(minimal_config(tmp_path, f'[lcm]\nurl = "udpm://239.255.76.67:7667?ttl=1"\n'
-                                               f'[auth]\nrequired = true\nkey_file = "{keys}"\n'))
+                                               "[auth]\n" + AUTH_TABLE.format(keys=keys)))
     assert ok.returncode == 0, ok.stderr
 
 
@@ -79,8 +80,20 @@ def test_world_readable_key_file_is_refused(tmp_path):
     need_auth_support(tmp_path)
     keys = write_key_file(tmp_path)
     keys.chmod(0o644)
-    r = check_config(minimal_config(tmp_path, f'[auth]\nrequired = true\nkey_file = "{keys}"\n'))
+    r = check_config(minimal_config(tmp_path, "[auth]\n" + AUTH_TABLE.format(keys=keys)))
     assert r.returncode == 2 and "setpoint-keys" in r.stderr
+
+
+def test_keys_have_roles(tmp_path):
+    """Network mode names the operators' keys (commands); the others sign setpoints only."""
+    need_auth_support(tmp_path)
+    keys = write_key_file(tmp_path)
+    r = check_config(minimal_config(tmp_path, f'[auth]\nrequired = true\nkey_file = "{keys}"\n'))
+    assert r.returncode == 2 and "auth.command_key_ids is not set" in r.stderr, r.stderr
+    r = check_config(minimal_config(tmp_path, f'[auth]\nrequired = true\ncommand_key_ids = [1, 2]\nkey_file = "{keys}"\n'))
+    assert r.returncode == 2 and "none is left to sign setpoints" in r.stderr, r.stderr
+    r = check_config(minimal_config(tmp_path, '[auth]\nwindow_ms = 3600000\n'))
+    assert r.returncode == 2 and "auth.window_ms" in r.stderr, r.stderr
 
 
 def test_check_rt_reports_every_check_as_json():
@@ -139,8 +152,8 @@ def network_mode_firmware(can_interface, lcm_url, tmp_path):
     need_auth_support(tmp_path)
     fwr = _fw_rig_module()
     keys = write_key_file(tmp_path)
-    config = fwr.write_config(tmp_path, auth__required="true", auth__key_file=f'"{keys}"',
-                              auth__window_ms="60000")  # the guest's clock is the sender's, but slow
+    config = fwr.write_config(tmp_path, auth__required="true", auth__key_file=f'"{keys}"', auth__command_key_ids="[2]",
+                              auth__window_ms="10000")  # the longest allowed: the guest's clock is the sender's, but slow
     hand = fwr.ScriptedHand(can_interface)
     hand.start()
     link = fwr.FwLink(lcm_url)

@@ -31,6 +31,7 @@ MAX_KEYS = 8
 MAX_PAYLOAD_BYTES = 4096
 DOMAIN_TAG = b"ALLEGRO-SETPOINT-AUTH"
 DEFAULT_WINDOW_US = 500_000
+MAX_WINDOW_US = 10_000_000   # the firmware's kMaxAuthWindowMs: a captured message stays valid this long
 _HEADER = struct.Struct(">BIqqI")  # version, key_id, sequence, utime_us, payload_size
 
 #: Channel of the signed envelope (the plain setpoint channel is ALLEGRO_SETPOINT).
@@ -146,8 +147,8 @@ class Verifier:
     def __init__(self, keys: Mapping[int, bytes], window_us: int = DEFAULT_WINDOW_US) -> None:
         if not 1 <= len(keys) <= MAX_KEYS:
             raise ValueError(f"need 1..{MAX_KEYS} keys, got {len(keys)}")
-        if window_us <= 0:
-            raise ValueError(f"window_us must be > 0, got {window_us}")
+        if not 0 < window_us <= MAX_WINDOW_US:
+            raise ValueError(f"window_us must be in (0, {MAX_WINDOW_US}], got {window_us}")
         self._keys = {k: check_secret(v, f"key {k}") for k, v in keys.items()}
         self.window_us = window_us
         self._last_sequence: dict[int, int] = {}
