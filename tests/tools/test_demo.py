@@ -189,3 +189,13 @@ def test_reports_of_a_run_folder_are_written_natively(tmp_path, capsys):
         assert index.exists() and f"report: {index}" in out
     assert demo.main(["--reports", str(tmp_path / "apple1" / "apple1_report")]) == demo.EXIT_USAGE
     assert "no recording" in capsys.readouterr().err
+
+
+def test_listen_counts_hostile_packets(lcm_packets, publish_hostile):
+    from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
+    from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
+
+    lc, obs = demo.listen("memq://")
+    sent = publish_hostile(lc, {demo.CHANNEL_STEP: lcm_packets(lcmt_cdscms_step_report),
+                                demo.CHANNEL_TRUTH: lcm_packets(lcmt_sim_ground_truth)}, 200)
+    assert obs.decode_errors > sent // 4

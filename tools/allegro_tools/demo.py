@@ -34,6 +34,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from allegro_protocol.lcm_route import require_local
+from allegro_protocol.lcm_untrusted import decode_untrusted
 from allegro_protocol.lcm_url import effective_url
 from allegro_protocol.runnable import command
 
@@ -57,6 +59,7 @@ class Observation:
     object_distance_m: float = math.nan
     max_object_distance_m: float = 0.0              # palm frame: the steps carry the object
     max_object_slip_m: float = 0.0                  # relative to the grasping fingertips (the drop test)
+    decode_errors: int = 0                          # packets that were not a whole message of the channel's type
 
 
 def table_row(reports) -> dict:
@@ -217,17 +220,25 @@ def listen(url: str | None):
     from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
     from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
 
-    lc = lcm.LCM(effective_url(url))
+    url = effective_url(url)
+    require_local(url, "allegro-demo")
+    lc = lcm.LCM(url)
     obs = Observation()
 
     def on_step(_ch, data):
-        r = lcmt_cdscms_step_report.decode(data)
+        r = decode_untrusted(lcmt_cdscms_step_report, data)
+        if r is None:
+            obs.decode_errors += 1
+            return
         obs.reports.append(r)
         if r.stop_reason and obs.dropped_at_end is None:
             obs.dropped_at_end = obs.dropped
 
     def on_truth(_ch, data):
-        m = lcmt_sim_ground_truth.decode(data)
+        m = decode_untrusted(lcmt_sim_ground_truth, data)
+        if m is None:
+            obs.decode_errors += 1
+            return
         if not m.has_object:
             return
         obs.truth_seen += 1

@@ -11,6 +11,7 @@ import sys
 
 import numpy as np
 
+from allegro_protocol.lcm_route import NotLocalError, require_local
 from allegro_protocol.lcm_url import effective_url
 
 from .device import DeviceConfig
@@ -206,8 +207,10 @@ def main(argv: list[str] | None = None) -> int:
         import lcm
 
         try:
-            lc = lcm.LCM(effective_url(a.lcm_url))
-        except RuntimeError as exc:
+            url = effective_url(a.lcm_url)
+            require_local(url, "allegro-sim")
+            lc = lcm.LCM(url)
+        except (RuntimeError, NotLocalError) as exc:
             print(f"allegro-sim: cannot open LCM ({effective_url(a.lcm_url)}): {exc}", file=sys.stderr)
             bus.shutdown()
             return EXIT_RUNTIME
