@@ -840,6 +840,7 @@ LcmInputProbe::LcmInputProbe(const FirmwareConfig& config, const std::vector<aut
   if (!MakeVerifiers(config, keys, &sv, &cv, &error)) throw std::runtime_error(error);
   impl_ = std::make_unique<Impl>(config, std::move(sv), std::move(cv));
   impl_->shared.fw_state = static_cast<std::int8_t>(armed ? FwState::kArmed : FwState::kIdle);
+  impl_->shared.session = armed ? kSession : kNoSession;
 }
 
 LcmInputProbe::~LcmInputProbe() = default;

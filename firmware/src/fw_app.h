@@ -65,9 +65,11 @@ class LcmInputProbe {
     std::int64_t commands_handed_over = 0;   ///< commands queued for the loop
     std::int64_t commands_dropped = 0;       ///< commands that found the queue full
   };
+  /// The arm session an armed probe admits setpoints of (setpoints name their session).
+  static constexpr std::int64_t kSession = 1;
   /// `keys`: as from PrepareAuth (used with config.auth.required). `armed`: the firmware state
-  /// the handlers see (setpoints are admitted only while armed). Throws std::runtime_error when
-  /// the verifiers cannot be built.
+  /// the handlers see (setpoints are admitted only while armed, of session kSession). Throws
+  /// std::runtime_error when the verifiers cannot be built.
   LcmInputProbe(const FirmwareConfig& config, const std::vector<auth::Key>& keys, bool armed);
   ~LcmInputProbe();
   /// Delivers one packet on `channel`; false when allegro-fw does not subscribe to it.

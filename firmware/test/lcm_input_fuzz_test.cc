@@ -53,6 +53,7 @@ Bytes Setpoint(std::int64_t sequence) {
   allegro_lcm::lcmt_allegro_setpoint m;
   m.utime = WallUsNow();
   m.sequence = sequence;
+  m.session = LcmInputProbe::kSession;
   m.sender = "fuzz";
   m.num_joints = kNumJoints;
   m.q_d_rad.assign(kNumJoints, 0.0);
@@ -102,10 +103,11 @@ void PutI16(Bytes& b, std::size_t offset, std::int16_t v) {
   b[offset + 1] = static_cast<std::uint8_t>(static_cast<std::uint16_t>(v));
 }
 
-// offsets in an lcmt_allegro_setpoint / lcmt_allegro_control encoding: fingerprint, utime,
-// sequence, then the sender's int32 length (the .lcm's field order)
-constexpr std::size_t kSenderLenOffset = 8 + 8 + 8;
-std::size_t NumJointsOffset(const std::string& sender) { return kSenderLenOffset + 4 + sender.size() + 1; }
+// offsets in an lcmt_allegro_setpoint encoding (fingerprint, utime, session, sequence) and an
+// lcmt_allegro_control one (fingerprint, utime, sequence) of the sender's int32 length (the .lcm's field order)
+constexpr std::size_t kSetpointSenderLenOffset = 8 + 8 + 8 + 8;
+constexpr std::size_t kControlSenderLenOffset = 8 + 8 + 8;
+std::size_t NumJointsOffset(const std::string& sender) { return kSetpointSenderLenOffset + 4 + sender.size() + 1; }
 // lcmt_signed_setpoint: fingerprint, version, key_id, sequence, utime, then payload_size
 constexpr std::size_t kPayloadSizeOffset = 8 + 1 + 4 + 8 + 8;
 
@@ -132,9 +134,9 @@ TEST(LcmInputFuzz, ReviewCrashPacketsAreCountedNotFatal) {
   // sender_len 0 and -1 on both plain channels
   for (const std::int32_t len : {0, -1, INT32_MIN}) {
     Bytes s = Setpoint(2);
-    PutI32(s, kSenderLenOffset, len);
+    PutI32(s, kSetpointSenderLenOffset, len);
     Bytes c = Control(2, 2);
-    PutI32(c, kSenderLenOffset, len);
+    PutI32(c, kControlSenderLenOffset, len);
     ASSERT_TRUE(local.Deliver("ALLEGRO_SETPOINT", s));
     ASSERT_TRUE(local.Deliver("ALLEGRO_CONTROL", c));
   }
