@@ -102,8 +102,6 @@ def build_parser() -> argparse.ArgumentParser:
     _add_experiment_commands(sub)
     from .execute_cli import add_command as _add_execute   # closed loop with the hand
     _add_execute(sub)
-    from .ablation import add_command as _add_ablation   # ablation statistics (native closed loop)
-    _add_ablation(sub)
     return p
 
 

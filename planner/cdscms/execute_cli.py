@@ -43,7 +43,7 @@ def add_command(sub) -> None:
                    help="experiment name (planner/experiments/NAME.toml) or file")
     e.add_argument("--lcm-url", default=None,
                    help="LCM URL (default: $LCM_DEFAULT_URL, else udpm://239.255.76.67:7667?ttl=0, the firmware's default too)")
-    from .ablation import METHOD_HELP, METHODS
+    from .methods import METHOD_HELP, METHODS
     e.add_argument("--method", choices=METHODS, default="full",
                    help="full (default): the method; ablation / ablation-offset: the paper's comparison "
                         "without stabilisation and PCR term - " + METHOD_HELP)
@@ -151,7 +151,7 @@ def _load_source(experiment: str, method: str = "full"):
     """(name, StepSource) of an experiment name or file, optimised with `method` (ablation.py)."""
     import dataclasses
 
-    from .ablation import METHOD_CONFIG
+    from .methods import METHOD_CONFIG
     from .execute_source import OptimiserSource
     from .experiment import load_experiment
 

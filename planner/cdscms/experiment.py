@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from allegro_tools.experiment_setup import EXPERIMENTS_DIR, read_experiment_file
+from .experiment_file import EXPERIMENTS_DIR, read_experiment_file
 
 from . import transforms as tf
 from ._validate import GraspInputError, array, scalar
@@ -51,7 +51,7 @@ class Experiment:
 
 # every key a file may hold, per table ("" = top level); anything else is refused (a typo such
 # as `mass = 0.18` would otherwise silently give a massless object). object.sim_object names the
-# simulated hand's catalogue object (read by the rig, tools/allegro_tools/experiment_setup.py).
+# simulated hand's catalogue object (read by the rig through experiment_file.py).
 KEYS = {
     "": {"name", "title", "table", "gravity_palm_m_s2", "hand", "object", "initial", "target", "optimisation", "paper"},
     "hand": {"model", "contacts"},

@@ -96,7 +96,7 @@ def test_installed_planner_finds_the_builtin_experiments(staged):
     venv_python = root / "usr/local/lib/allegro-cdscms/venv/bin/python"
     # the planner's load_experiment reads files through read_experiment_file (numpy is not in this
     # test venv: it is installed --no-deps)
-    code = ("from allegro_tools.experiment_setup import EXPERIMENTS_DIR as d, read_experiment_file as f; "
+    code = ("from cdscms.experiment_file import EXPERIMENTS_DIR as d, read_experiment_file as f; "
             "print(d); print(f('apple3')[1]['name'])")
     out = subprocess.run([str(venv_python), "-I", "-B", "-c", code], capture_output=True, text=True, cwd="/")
     assert out.returncode == 0, out.stderr

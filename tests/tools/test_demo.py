@@ -7,7 +7,7 @@ import pytest
 from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
 
 from allegro_tools import demo
-from allegro_tools.experiment_setup import experiment_setup
+from cdscms.experiment_file import experiment_setup
 
 
 def report(i, theta1, accepted=True, stop=""):
@@ -53,17 +53,6 @@ def test_verdict():
     assert demo.verdict(0, obs(True, False))[0] is True
     assert "failed (exit status 1)" in demo.verdict(1, obs(False, False))[1]
     assert "no ground truth" in demo.verdict(0, obs(None, seen=0))[1]
-
-
-def test_firmware_config_takes_the_experiment_gravity():
-    import tomllib
-    doc = tomllib.loads(demo.firmware_config_text(demo.FW_MODEL, (-9.81, 0.0, 0.0)))
-    assert doc["format"] == "allegro-fw-config/1"
-    assert doc["hand"]["palm_rpy_rad"] == [0.0, 0.0, 0.0]
-    assert doc["hand"]["gravity_world_m_per_s2"] == [-9.81, 0.0, 0.0]
-    model = Path(doc["hand"]["model_file"])
-    assert model.is_absolute() and model.exists()
-    assert doc["watchdog"]["setpoint_timeout_ms"] > 50      # room for the slow guest
 
 
 def test_commands_wire_the_components_together(tmp_path):

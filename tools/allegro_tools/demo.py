@@ -39,14 +39,16 @@ from allegro_protocol.lcm_untrusted import decode_untrusted
 from allegro_protocol.lcm_url import effective_url
 from allegro_protocol.runnable import command
 
-from .experiment_setup import ALL_EXPERIMENTS, ExperimentSetup, experiment_setup
+from cdscms.experiment_file import ALL_EXPERIMENTS, ExperimentSetup, experiment_setup
+from cdscms.methods import METHODS
+
+from .sim.firmware_config import FW_MODEL, firmware_config_text
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_EXPERIMENT = "apple1"
 CHANNEL_STEP = "CDSCMS_STEP"
 CHANNEL_TRUTH = "ALLEGRO_SIM_TRUTH"
-FW_MODEL = REPO / "firmware" / "config" / "allegro_v4_right.model.toml"   # the firmware's default model
 
 
 @dataclass
@@ -103,28 +105,6 @@ def verdict(execute_rc: int | None, obs: Observation) -> tuple[bool, str]:
     return True, (f"held: the object never left the grasp (ground truth: slipped at most "
                   f"{obs.max_object_slip_m * 1000:.1f} mm relative to the fingertips, carried "
                   f"{obs.max_object_distance_m * 1000:.1f} mm by the hand)")
-
-
-def firmware_config_text(model_path: Path, gravity_palm_m_per_s2) -> str:
-    """allegro-fw configuration for the simulated hand in the emulated rig: the defaults
-    (firmware/config/allegro_v4_right.toml) except for the hand's orientation, given as gravity in
-    the palm frame (palm_rpy 0), so tau_g matches the simulated hand and the planner exactly, and
-    for three wall-clock bounds that only make sense in real time: the simulated hand runs in
-    lockstep, far slower than real time in the emulated guest (a cycle takes tens of ms of wall
-    time), so the cycle deadline, the start-up replies and the setpoint watchdog get room."""
-    g = ", ".join(repr(float(x)) for x in gravity_palm_m_per_s2)
-    return f"""# allegro-fw configuration written by the demo (tools/allegro_tools/demo.py) for allegro-sim
-format = "allegro-fw-config/1"
-[hand]
-model_file = "{Path(model_path).resolve()}"
-palm_rpy_rad = [0.0, 0.0, 0.0]
-gravity_world_m_per_s2 = [{g}]   # the experiment's gravity; palm frame = world frame
-[bus]
-cycle_deadline_us = 1000000       # lockstep in the emulated guest: a cycle takes up to the sim's 0.7 s wait
-startup_reply_timeout_ms = 5000
-[watchdog]
-setpoint_timeout_ms = 2000        # cdscms execute re-sends every 20 ms; the guest can stall for longer
-"""
 
 
 def find_tool(name: str, module: str) -> list[str]:
@@ -261,7 +241,6 @@ def _parser() -> argparse.ArgumentParser:
                    help="experiment names or files (planner/experiments/; default apple1, the paper's first apple "
                         "case), run one after the other in the same rig; `all` = the paper's six cases, followed by "
                         "Tables I/II as measured on the simulated hand")
-    from cdscms.ablation import METHODS   # names only: no numpy
     p.add_argument("--method", choices=METHODS, default="full",
                    help="cdscms execute --method: full (default), or the paper's ablation (no stabilisation "
                         "after the initial one, no PCR term)")

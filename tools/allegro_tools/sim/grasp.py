@@ -314,7 +314,7 @@ def placement(phys: HandPhysics, penetration_m: float = 0.001, posture_rad=None)
 def experiment_postures() -> list[tuple[str, str, np.ndarray]]:
     """(experiment, catalogue object, initial posture) of the planner's built-in experiments,
     whose grasps allegro-demo starts the rig from."""
-    from ..experiment_setup import ALL_EXPERIMENTS, experiment_setup
+    from cdscms.experiment_file import ALL_EXPERIMENTS, experiment_setup
 
     setups = [experiment_setup(name) for name in ALL_EXPERIMENTS]
     return [(e.name, e.object_name, check_posture(e.grasp_posture_rad)) for e in setups if e.grasp_posture_rad]

@@ -1,7 +1,7 @@
-"""experiment_setup.py: the rig's view of a planner experiment file, and its errors."""
+"""experiment_file.py: the rig's view of a planner experiment file, and its errors."""
 import pytest
 
-from allegro_tools.experiment_setup import ALL_EXPERIMENTS, EXPERIMENTS_DIR, experiment_setup
+from cdscms.experiment_file import ALL_EXPERIMENTS, EXPERIMENTS_DIR, experiment_setup
 
 
 def test_experiment_setup_of_the_builtin_apple():

@@ -1,8 +1,10 @@
 """What the rig needs from a planner experiment file (planner/experiments/NAME.toml): the
 simulated object, the hand's orientation, the initial posture and the paper's printed row.
 
-Read with tomllib, not the planner: numpy and scipy take minutes to import in the emulated
-guest, and allegro-demo, `cdscms ablation` and allegro-sim's grasp cache need only these fields.
+The planner's own loader (experiment.py) reads the files through read_experiment_file. This
+module imports nothing but the standard library: numpy and scipy take minutes to import in the
+emulated guest, and allegro-demo, allegro-ablation and allegro-sim's grasp cache need only these
+fields.
 """
 from __future__ import annotations
 

@@ -1,32 +1,28 @@
-"""`cdscms ablation`: the paper's ablation statistics (issue 6; paper section V: 20 repetitions per
+"""allegro-ablation: the paper's ablation statistics (issue 6; paper section V: 20 repetitions per
 case and method, 100 % success with the stabilisation after every step, 0-20 % without).
 
 Each run is the closed loop of `cdscms execute` (execute.Executor: measured initial grasp,
 stabilised, then every accepted step as the 5-waypoint trajectory of (q_r, alpha) over dt, settle)
 on the native hand (native_hand.py: allegro-sim's MuJoCo physics + allegro-fw's own control core,
-333 Hz). Methods: "full" (CDS/CMS with stabilisation after every step and the 1/PCR term) and
+333 Hz). It lives beside the simulator because it drives it; the planner knows nothing of it. Methods: "full" (CDS/CMS with stabilisation after every step and the 1/PCR term) and
 "ablation" (no stabilisation after the initial one, no PCR term: OptimiseConfig.ablation). The
 repetition's seed sets the optimiser's random start, the encoder noise and a sub-millimetre jitter
 of the object's placement. A run fails when the physics says the object left the hand (moved more
 than allegro-sim's drop threshold relative to the grasping fingertips) or the firmware faulted."""
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 import sys
 import textwrap
 from dataclasses import dataclass
 
-METHODS = ("full", "ablation", "ablation-offset")
-DEFAULT_METHODS = ("full", "ablation")
-# OptimiseConfig changes per method (optimise.py, module docstring: the two ablation readings)
-METHOD_CONFIG = {
-    "full": {},
-    "ablation": {"stabilise_each_step": False, "pcr_term": False, "ablation_reference": "optimised"},
-    "ablation-offset": {"stabilise_each_step": False, "pcr_term": False, "ablation_reference": "initial-offset"},
-}
-METHOD_HELP = ("ablation commands the optimised poses as they are (the initial squeeze is given up), "
-               "ablation-offset carries the initial squeeze offset along")
+from cdscms.experiment_file import ALL_EXPERIMENTS, experiment_setup
+from cdscms.methods import DEFAULT_METHODS, METHOD_CONFIG, METHODS
+
+from .firmware_config import FW_MODEL, firmware_config_text
+
 # paper section V: success over 20 repetitions per case
 PAPER_SUCCESS = {"full": "100 %", "ablation": "0-20 %", "ablation-offset": "0-20 %"}
 
@@ -49,7 +45,7 @@ def native_executor(*args, **kw):
     """execute.Executor with the optimiser run in the loop's thread: the native hand's clock only
     moves in poll, so it waits for the optimiser as the lockstep rig's hand does (and the run does
     not depend on the machine's speed). Imported late: `cdscms --help` must not load numpy."""
-    from .execute import Executor
+    from cdscms.execute import Executor
 
     class NativeExecutor(Executor):
         def _compute(self, fn, *args):
@@ -60,13 +56,12 @@ def native_executor(*args, **kw):
 def run_once(case: str, method: str, seed: int, iterations: int | None = None,
              final_hold_cycles: int = 333) -> RunOutcome:
     """One closed-loop run of experiment `case` (name or file) with `method` and `seed`."""
-    from allegro_tools.demo import FW_MODEL, firmware_config_text
-    from allegro_tools.experiment_setup import experiment_setup
+    # late: numpy, scipy and MuJoCo are not needed for --help
+    from cdscms._validate import GraspInputError
+    from cdscms.execute import ExecuteConfig, ExecutionError
+    from cdscms.execute_source import OptimiserSource
+    from cdscms.experiment import load_experiment
 
-    from ._validate import GraspInputError
-    from .execute import ExecuteConfig, ExecutionError
-    from .execute_source import OptimiserSource
-    from .experiment import load_experiment
     from .native_hand import NativeHand, NativeHandConfig
 
     if method not in METHODS:
@@ -155,17 +150,13 @@ ABLATION_HELP = textwrap.dedent("""\
     Needs the bindings: make build (pybind11-dev).""")
 
 
-def add_command(sub) -> None:
-    import argparse
-
-    from .experiment import builtin_experiments
-
-    a = sub.add_parser("ablation", help="success rates with and without the stabilisation (native closed loop)",
-                       description=ABLATION_HELP, formatter_class=argparse.RawDescriptionHelpFormatter,
-                       epilog="Exit codes: 0 done (whatever the rates), 1 a run could not be executed, 2 bad options.")
+def build_parser() -> argparse.ArgumentParser:
+    a = argparse.ArgumentParser(prog="allegro-ablation", description=ABLATION_HELP,
+                                formatter_class=argparse.RawDescriptionHelpFormatter,
+                                epilog="Exit codes: 0 done (whatever the rates), 1 a run could not be executed, 2 bad options.")
     a.add_argument("--repetitions", "-n", type=int, default=20, metavar="N",
                    help="runs per case and method (default 20, the paper's; each takes tens of seconds)")
-    a.add_argument("--cases", nargs="+", default=[p.stem for p in builtin_experiments()], metavar="CASE",
+    a.add_argument("--cases", nargs="+", default=list(ALL_EXPERIMENTS), metavar="CASE",
                    help="experiment names or files (default: the six built-in cases)")
     a.add_argument("--methods", nargs="+", choices=METHODS, default=list(DEFAULT_METHODS),
                    help="default: full ablation")
@@ -174,26 +165,30 @@ def add_command(sub) -> None:
     a.add_argument("--first-seed", type=int, default=0, metavar="S", help="seed of the first repetition (default 0)")
     a.add_argument("--json", action="store_true", help="print runs and summary as one JSON object on stdout")
     a.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    a.set_defaults(func=_cmd_ablation)
+    return a
+
+
+def main(argv=None) -> int:
+    return _cmd_ablation(build_parser().parse_args(argv))
 
 
 def _cmd_ablation(args) -> int:
-    from ._validate import GraspInputError
+    from cdscms._validate import GraspInputError
 
     if args.repetitions < 1 or (args.iterations is not None and args.iterations < 0):
-        print("cdscms ablation: --repetitions must be >= 1 and --iterations >= 0", file=sys.stderr)
+        print("allegro-ablation: --repetitions must be >= 1 and --iterations >= 0", file=sys.stderr)
         return 2
     try:
         import allegro_core_py  # noqa: F401
     except ImportError:
-        print("cdscms ablation: allegro_core_py (the firmware core's bindings) is not built: make build",
+        print("allegro-ablation: allegro_core_py (the firmware core's bindings) is not built: make build",
               file=sys.stderr)
         return 1
     try:
         outcomes = run_ablation(args.cases, args.repetitions, tuple(args.methods), args.iterations,
                                 args.first_seed, progress=not args.no_progress)
     except (GraspInputError, OSError, ValueError) as exc:
-        print(f"cdscms ablation: {exc}", file=sys.stderr)
+        print(f"allegro-ablation: {exc}", file=sys.stderr)
         return 2
     rows = summary(outcomes)
     if args.json:
@@ -205,3 +200,7 @@ def _cmd_ablation(args) -> int:
             if o.error:
                 print(f"{o.case} {o.method} seed {o.seed}: {o.error}", file=sys.stderr)
     return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

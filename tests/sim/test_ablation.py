@@ -1,4 +1,4 @@
-"""`cdscms ablation` end to end, reduced (one case, one repetition per method, two iterations):
+"""allegro-ablation end to end, reduced (one case, one repetition per method, two iterations):
 the native hand (allegro-sim physics + allegro-fw's core) runs the execute loop, and the physics
 decides held or dropped. The full statistics are measured by hand (planner/README.md)."""
 from __future__ import annotations
@@ -10,10 +10,9 @@ import pytest
 
 pytest.importorskip("allegro_core_py", reason="allegro_core_py not built (make build with pybind11-dev)")
 
-from allegro_tools.demo import FW_MODEL, firmware_config_text  # noqa: E402
-from cdscms.ablation import run_once, summary  # noqa: E402
-from cdscms.cli import main  # noqa: E402
-from cdscms.native_hand import NativeHand, NativeHandConfig  # noqa: E402
+from allegro_tools.sim.ablation import main, run_once, summary  # noqa: E402
+from allegro_tools.sim.firmware_config import FW_MODEL, firmware_config_text  # noqa: E402
+from allegro_tools.sim.native_hand import NativeHand, NativeHandConfig  # noqa: E402
 
 G = (-9.81, 0.0, 0.0)
 
@@ -54,7 +53,7 @@ def test_seeds_differ_and_repeat():
 
 
 def test_reduced_ablation_end_to_end(capsys):
-    rc = main(["ablation", "--cases", "apple1", "--repetitions", "1", "--iterations", "2", "--json", "--no-progress"])
+    rc = main(["--cases", "apple1", "--repetitions", "1", "--iterations", "2", "--json", "--no-progress"])
     out = json.loads(capsys.readouterr().out)
     assert rc == 0
     runs = out["runs"]
@@ -75,5 +74,5 @@ def test_run_once_is_reproducible():
 
 
 def test_bad_options_exit_2(capsys):
-    assert main(["ablation", "--repetitions", "0"]) == 2
+    assert main(["--repetitions", "0"]) == 2
     assert "--repetitions" in capsys.readouterr().err

@@ -1,7 +1,7 @@
 """The simulated hand and allegro-fw's own control core in one process, behind HandLink's methods,
 for repeated closed-loop runs outside the rig (the ablation statistics, issue 6).
 
-Same physics as allegro-sim (allegro_tools.sim: HandPhysics, the catalogue object, the solved
+Same physics as allegro-sim (HandPhysics, the catalogue object, the solved
 fingertip grasp, the encoder quantisation, the drop threshold) and the firmware's control cycle
 itself (firmware/src/controller.h Step through the allegro_core_py bindings: state machine,
 setpoint validation and ramp, impedance law, gravity, torque limits, PWM). What the rig adds on
@@ -10,15 +10,23 @@ cycle of hand time: encoders -> firmware cycle -> PWM / pwm_per_nm held over the
 steps. The hand's clock runs only in `poll`, so a run is deterministic for its seed.
 
 Dropped: once released, the object has moved more than allegro-sim's drop threshold (30 mm)
-relative to the grasping fingertips - allegro-sim's own DropMonitor (allegro_tools/sim/drop.py),
+relative to the grasping fingertips - allegro-sim's own DropMonitor (drop.py),
 so the native runs and the rig judge a run the same way."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import allegro_core_py
 import numpy as np
+from allegro_protocol.scaling import RAD_PER_COUNT
+from cdscms.hand_link import FwStatus, HandState
 
-from .hand_link import FwStatus, HandState
+from .drop import DropMonitor, grasp_points_m
+from .encoder import quantise
+from .grasp import placement
+from .physics import HandPhysics, PhysicsConfig
+from .scene import object_from_args
+from .simulator import SimConfig
 
 NS_PER_MS = 1_000_000
 
@@ -39,13 +47,6 @@ class NativeHand:
     publish_report, close) over the in-process simulated hand and firmware core."""
 
     def __init__(self, config: NativeHandConfig, fw_config_text: str, fw_base_dir: str):
-        import allegro_core_py
-        from allegro_tools.sim.drop import DropMonitor, grasp_points_m
-        from allegro_tools.sim.grasp import placement
-        from allegro_tools.sim.physics import HandPhysics, PhysicsConfig
-        from allegro_tools.sim.scene import object_from_args
-        from allegro_tools.sim.simulator import SimConfig
-
         self.cfg = config
         self._core = allegro_core_py
         self.fw = allegro_core_py.Controller.from_text(fw_config_text, fw_base_dir)
@@ -75,9 +76,6 @@ class NativeHand:
         return self.physics.time_ns * 1e-9
 
     def _encoders_rad(self) -> np.ndarray:
-        from allegro_protocol.scaling import RAD_PER_COUNT
-        from allegro_tools.sim.encoder import quantise
-
         noise = self.cfg.encoder_noise_counts if not self.physics.joints_held else 0.0
         return np.asarray(quantise(self.physics.q_rad(), noise, self._noise_rng), float) * RAD_PER_COUNT
 
