@@ -53,6 +53,11 @@ def test_argv_uses_tcg_and_the_two_exports():
     assert "panic=-1" in _after(argv, "-append")[0] and "console=ttyS0" in _after(argv, "-append")[0]
 
 
+def test_cpu_model_is_passed_through():
+    assert _after(qemu.qemu_argv(_spec()), "-cpu") == ["max"]
+    assert _after(qemu.qemu_argv(_spec(cpu_model="Haswell-noTSX-IBRS")), "-cpu") == ["Haswell-noTSX-IBRS"]
+
+
 def test_serial_lines_in_the_order_init_uses():
     argv = qemu.qemu_argv(_spec())
     assert _after(argv, "-serial") == ["chardev:s0", "chardev:s1", "chardev:s2", "chardev:s3"]

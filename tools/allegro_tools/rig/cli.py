@@ -77,6 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "and pytest run in it, from the host's files)")
     g.add_argument("--cpus", type=int, default=2, metavar="N",
                    help="guest CPUs (default: %(default)s; TCG runs one host thread per CPU)")
+    g.add_argument("--cpu-model", default=qemu.DEFAULT_CPU_MODEL, metavar="MODEL",
+                   help="QEMU -cpu of the guest (default: %(default)s; `qemu-system-x86_64 -cpu help` lists them)")
     g.add_argument("--boot-timeout", type=float, default=300.0, metavar="S",
                    help="give up when the command has not started after S seconds (default: "
                         "%(default)s; a TCG boot takes 5-60 s depending on the machine's load)")
@@ -183,7 +185,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                  "directory is not inside a checkout); pass --workdir DIR")
         env = job.guest_environment(os.environ, "qemu", args.can_interface,
                                     sys.stdout.isatty(), args.extra_env)
-        opts = guest.GuestOptions(memory_mib=args.memory_mib, cpus=args.cpus,
+        opts = guest.GuestOptions(memory_mib=args.memory_mib, cpus=args.cpus, cpu_model=args.cpu_model,
                                   boot_timeout_s=args.boot_timeout, timeout_s=args.timeout,
                                   keep_run_dir=args.keep)
         times = guest.RunTimes()

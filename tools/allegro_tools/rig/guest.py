@@ -45,6 +45,7 @@ class RigError(RuntimeError):
 class GuestOptions:
     memory_mib: int = 3072
     cpus: int = 2
+    cpu_model: str = qemu.DEFAULT_CPU_MODEL
     boot_timeout_s: float = 300.0       # TCG on a loaded 2-core machine: a boot takes 5-60 s
     timeout_s: float | None = None      # for the command itself; None = no limit
     keep_run_dir: bool = False          # keep console log & co. for a post-mortem
@@ -97,7 +98,7 @@ def run(image: GuestImage, command: Sequence[str], cwd: str, env: Mapping[str, s
     spec = qemu.GuestSpec(kernel=image.kernel, initrd=initrd, workdir=workdir,
                           console_log=paths["console.log"], stdout_file=paths["stdout"],
                           stderr_file=paths["stderr"], control_file=paths["control"],
-                          memory_mib=opts.memory_mib, cpus=opts.cpus,
+                          memory_mib=opts.memory_mib, cpus=opts.cpus, cpu_model=opts.cpu_model,
                           security_model="passthrough" if os.geteuid() == 0 else "none",
                           qemu=opts.qemu)
     out, err = _Follower(paths["stdout"], stdout), _Follower(paths["stderr"], stderr)

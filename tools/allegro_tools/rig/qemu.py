@@ -25,6 +25,9 @@ def parse_memory_mib(text: str) -> int:
     return mib
 
 
+DEFAULT_CPU_MODEL = "max"
+
+
 @dataclass(frozen=True)
 class GuestSpec:
     """Everything QEMU needs for one run. Paths are host paths."""
@@ -38,6 +41,7 @@ class GuestSpec:
     control_file: Path            # ttyS3: /init's progress and the exit status
     memory_mib: int = 3072
     cpus: int = 2
+    cpu_model: str = DEFAULT_CPU_MODEL    # QEMU -cpu
     security_model: str = "passthrough"   # needs root on the host; "none" otherwise
     qemu: str = "qemu-system-x86_64"
 
@@ -53,7 +57,7 @@ def qemu_argv(spec: GuestSpec) -> list[str]:
         raise ValueError(f"cpus must be >= 1, got {spec.cpus}")
     if spec.security_model not in ("passthrough", "none", "mapped-xattr", "mapped-file"):
         raise ValueError(f"unknown 9p security model {spec.security_model!r}")
-    argv = [spec.qemu, "-accel", "tcg,thread=multi", "-cpu", "max", "-smp", str(spec.cpus),
+    argv = [spec.qemu, "-accel", "tcg,thread=multi", "-cpu", spec.cpu_model, "-smp", str(spec.cpus),
             "-m", str(spec.memory_mib), "-nodefaults", "-display", "none", "-monitor", "none",
             "-no-reboot", "-net", "none",
             "-kernel", str(spec.kernel), "-initrd", str(spec.initrd), "-append", kernel_cmdline(),
