@@ -1,5 +1,5 @@
 # allegro_core_py: Python bindings of the control core (firmware/python), for native repeated
-# closed-loop runs with the simulated hand (planner/cdscms/ablation.py). Built into
+# closed-loop runs with the simulated hand (tools/allegro_tools/sim/ablation.py). Built into
 # <build>/python; `make setup` puts that directory on the venv's sys.path. Skipped when pybind11 or
 # the Python headers are missing (the firmware itself does not need them).
 find_package(Python3 COMPONENTS Interpreter Development.Module QUIET)

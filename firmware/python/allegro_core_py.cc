@@ -1,6 +1,6 @@
 // Python bindings of allegro_core: one allegro-fw control cycle exactly as the firmware runs it
 // (controller.h Step: state machine, setpoint ramp, impedance law, gravity, torque limits), for
-// native repeated closed-loop runs (planner/cdscms/ablation.py). No second implementation of the
+// native repeated closed-loop runs (tools/allegro_tools/sim/ablation.py). No second implementation of the
 // law: everything below only converts arguments and calls the core.
 #include <pybind11/eigen.h>
 #include <pybind11/pybind11.h>

@@ -1,7 +1,7 @@
 // One control cycle of allegro-fw as a pure function: state machine, watchdogs, setpoint ramp,
 // impedance law with gravity compensation and the torque limits. Pinocchio-style split: an
 // immutable ControllerConfig and a preallocated ControllerState; Step() never allocates, locks,
-// logs or throws. The I/O shell (fw_loop.cc) feeds it closed position cycles and sends its output.
+// logs or throws. The I/O shell (fw_app.cc) feeds it closed position cycles and sends its output.
 #pragma once
 
 #include <array>

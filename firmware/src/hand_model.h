@@ -1,5 +1,5 @@
 // Kinematic + mass model of the hand for gravity compensation (shared file format
-// "allegro-hand-model/1", see notes/mass_model_format.md and firmware/README.md).
+// "allegro-hand-model/1", see firmware/README.md, "Hand model file").
 #pragma once
 
 #include <Eigen/Core>

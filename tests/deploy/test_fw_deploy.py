@@ -1,9 +1,8 @@
 """allegro-fw's deployment features: network mode needs authentication, signed setpoints in the rig
 (a forged, a replayed and a correct one), and `--check-rt`.
 
-They exercise the firmware binary, so each one skips (naming what is missing) while allegro-fw does
-not have the feature yet: [auth] in its configuration, `--check-rt` among its flags (integration
-notes: /work/notes/auth_integration.md). The rig test reuses the scripted hand and LCM link of
+They exercise the firmware binary; a binary without one of the features skips naming it, and make
+test fails on any skip (tests/conftest.py). The rig test reuses the scripted hand and LCM link of
 tests/firmware/test_fw_rig.py.
 """
 

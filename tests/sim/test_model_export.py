@@ -26,7 +26,7 @@ def _rot_axis(axis, angle):
 
 
 def gravity_torque_from_file(model: dict, q: np.ndarray, g_palm: np.ndarray) -> np.ndarray:
-    """notes/mass_model_format.md: tau_g_j = -sum_{b distal of j} (z_j x (c_b - o_j)) . (m_b g)."""
+    """firmware/README.md, "Hand model file": tau_g_j = -sum_{b distal of j} (z_j x (c_b - o_j)) . (m_b g)."""
     tau = np.zeros(16)
     for fi, finger in enumerate(model["fingers"]):
         rot, pos = np.eye(3), np.zeros(3)

@@ -1,4 +1,4 @@
-"""The hand model file ("allegro-hand-model/1", notes/mass_model_format.md) of the simulated hand.
+"""The hand model file ("allegro-hand-model/1", firmware/README.md "Hand model file") of the simulated hand.
 
 Read from the compiled MuJoCo model the simulator runs (so the firmware's gravity compensation uses
 exactly the simulated bodies): per joint the body's position and orientation in its parent at
