@@ -45,6 +45,7 @@ def test_report_folder(run_file, tmp_path):
     assert s["timing"]["period_mean_us"] == pytest.approx(3000.0)
     assert s["faults"]["fault_events"][0]["fault_flags"] == 1
     assert s["ground_truth"]["object_drift_max_m"] == pytest.approx(899e-5)
+    assert s["ground_truth"]["other_links_touched"] == "none: only the fingertips"
     assert s["tracking"]["rms_error_rad"] > 0
     html = (out / "index.html").read_text()
     assert "theta1" in html and "ellipsoids.png" in html
@@ -56,6 +57,21 @@ def test_contact_forces_per_finger():
     ch = ChannelData("T", "x.lcmt_sim_ground_truth", "lcm", np.zeros(1, np.int64), np.zeros(1, np.int64),
                      {"contact_finger": np.array([t.contact_finger]), "contact_force_n": np.array([t.contact_force_n])})
     np.testing.assert_allclose(report.contact_force_per_finger(ch)[0], [1 + 5, 2, 3, 4])
+
+
+def test_other_links_touched_counts_samples_per_link_after_the_pin():
+    from allegro_tools.log.load import ChannelData
+    samples = [make_truth(i, n_contacts=3) for i in range(4)]
+    samples[0].object_held = True                               # the start-up pin: not the grasp
+    samples[0].contact_link = [samples[0].LINK_MEDIAL] * 3
+    samples[2].contact_link = [samples[2].LINK_TIP, samples[2].LINK_MEDIAL, samples[2].LINK_PALM]
+    samples[3].contact_link = [samples[3].LINK_TIP, samples[3].LINK_MEDIAL, samples[3].LINK_TIP]
+    fields = {"contact_finger": np.array([t.contact_finger for t in samples]),
+              "contact_link": np.array([t.contact_link for t in samples]),
+              "object_held": np.array([t.object_held for t in samples])}
+    ch = ChannelData("T", "x.lcmt_sim_ground_truth", "lcm", np.zeros(4, np.int64), np.zeros(4, np.int64), fields)
+    # contact k is on finger k % 4: the medial contact of samples 2 and 3 is the middle finger's
+    assert report.other_links_touched(ch) == {"middle medial": 2, "palm": 1}
 
 
 def test_ellipsoid_points_lie_on_the_ellipsoid():

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from allegro_tools.sim.physics import GRAVITY_PRESETS, JointDynamics, HandPhysics, PhysicsConfig
+from allegro_tools.sim.physics import LINKS, GRAVITY_PRESETS, JointDynamics, HandPhysics, PhysicsConfig, link_of_body
 from allegro_tools.sim.scene import CATALOGUE
 
 
@@ -91,7 +91,7 @@ def test_a_dropped_object_comes_to_rest_on_the_floor():
     pos, _ = p.object_pose()
     assert pos[0] == pytest.approx(0.25 - 0.039, abs=2e-3)
     (c,) = p.object_contacts()
-    assert c.finger == -2
+    assert c.finger == -2 and c.link == "floor"
     np.testing.assert_allclose(c.force_n, [-0.150 * 9.81, 0, 0], atol=0.02)   # the floor carries the weight
 
 
@@ -117,3 +117,29 @@ def test_config_validation():
         PhysicsConfig(gravity_palm_m_per_s2=(0.0, float("nan"), 0.0))
     with pytest.raises(ValueError, match="16 values"):
         HandPhysics(PhysicsConfig()).reset(np.zeros(15))
+
+
+def test_link_of_body_names_every_collision_body_of_the_hand(hand):
+    m = hand.model
+    bodies = {m.body(int(m.geom_bodyid[g])).name for g in range(m.ngeom) if m.geom_contype[g] or m.geom_conaffinity[g]}
+    links = {b: link_of_body(b) for b in bodies if b not in ("world", "object")}
+    assert set(links.values()) == set(LINKS) - {"floor"}
+    assert links["th_tip"] == "tip" and links["ff_medial"] == "medial" and links["palm"] == "palm"
+    assert link_of_body("floor") == "floor"
+    for bad in ("object", "ff_knuckle", "xx_tip", ""):
+        with pytest.raises(ValueError, match="not a hand link"):
+            link_of_body(bad)
+
+
+def test_a_link_pressed_into_the_object_is_named():
+    # the object placed on the index finger's medial link: the contact says which link it is
+    p = HandPhysics(PhysicsConfig(), CATALOGUE["apple"])
+    p.reset(np.zeros(16))
+    m, d = p.model, p.data
+    medial = m.body("ff_medial").id
+    p.reset(np.zeros(16), object_pos_m=d.xpos[medial] + np.array([0.039 + 0.005, 0.0, 0.0]))
+    p.hold_object(True)
+    p.step(np.zeros(16))
+    touched = {(c.finger, c.link) for c in p.object_contacts()}
+    assert touched and all(link != "tip" for _, link in touched)
+    assert all(c.link == link_of_body(c.body) for c in p.object_contacts())

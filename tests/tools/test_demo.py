@@ -55,6 +55,13 @@ def test_verdict():
     assert "no ground truth" in demo.verdict(0, obs(None, seen=0))[1]
 
 
+def test_the_summary_says_which_links_touched_the_object():
+    assert demo.contacts_text(demo.Observation(truth_seen=10)) == "only the fingertips touched the object"
+    o = demo.Observation(truth_seen=10, other_link_contacts={"thumb distal": 3, "palm": 1})
+    assert demo.contacts_text(o) == ("links other than the fingertips touched the object: "
+                                     "palm (1 of 10 samples), thumb distal (3 of 10 samples)")
+
+
 def test_commands_wire_the_components_together(tmp_path):
     args = argparse.Namespace(record_can=False, truth_period_ms=30, seed=0, max_iterations=3, final_hold_cycles=50,
                               method="ablation")

@@ -42,6 +42,7 @@ from allegro_protocol.runnable import command
 from cdscms.experiment_file import ALL_EXPERIMENTS, ExperimentSetup, experiment_setup
 from cdscms.methods import METHODS
 
+from .sim.contact_links import other_link_contacts
 from .sim.firmware_config import FW_MODEL, firmware_config_text
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -62,6 +63,17 @@ class Observation:
     max_object_distance_m: float = 0.0              # palm frame: the steps carry the object
     max_object_slip_m: float = 0.0                  # relative to the grasping fingertips (the drop test)
     decode_errors: int = 0                          # packets that were not a whole message of the channel's type
+    # ground-truth samples in which a hand link other than a fingertip touched the object, per
+    # link ("index medial"): the planner's grasp touches with the fingertip spheres only
+    other_link_contacts: dict = field(default_factory=dict)
+
+
+def contacts_text(obs: Observation) -> str:
+    """What the closed-loop summary says about the links that touched the object."""
+    if not obs.other_link_contacts:
+        return "only the fingertips touched the object"
+    links = ", ".join(f"{k} ({n} of {obs.truth_seen} samples)" for k, n in sorted(obs.other_link_contacts.items()))
+    return f"links other than the fingertips touched the object: {links}"
 
 
 def table_row(reports) -> dict:
@@ -228,6 +240,8 @@ def listen(url: str | None):
         if not m.object_held and obs.dropped_at_end is None:
             obs.max_object_distance_m = max(obs.max_object_distance_m, obs.object_distance_m)
             obs.max_object_slip_m = max(obs.max_object_slip_m, float(m.object_slip_m))
+            for name in set(other_link_contacts(m.contact_finger, m.contact_link)):
+                obs.other_link_contacts[name] = obs.other_link_contacts.get(name, 0) + 1
 
     lc.subscribe(CHANNEL_STEP, on_step)
     lc.subscribe(CHANNEL_TRUTH, on_truth)
@@ -341,7 +355,8 @@ def run_experiment(exp: ExperimentSetup, args, run_dir: Path, can: str, fw: Path
             "recording": str(recording), **reported, "run_dir": str(run_dir), "elapsed_s": round(elapsed, 1),
             "execute_rc": rc_exec, "interrupted": interrupted, "failed": failed,
             "max_object_slip_mm": round(obs.max_object_slip_m * 1000, 2),
-            "max_object_travel_mm": round(obs.max_object_distance_m * 1000, 2)}
+            "max_object_travel_mm": round(obs.max_object_distance_m * 1000, 2),
+            "other_link_contacts": dict(obs.other_link_contacts), "contacts": contacts_text(obs)}
 
 
 def write_run_report(recording: Path) -> dict:
@@ -400,7 +415,9 @@ def format_summary(results: list[dict], papers: dict | None = None) -> str:
             continue
         lines.append(f"{r['experiment']:10s} {'yes' if r['ok'] else 'NO':5s} {row['iterations']:3d} "
                      + cells(lambda k: (row[k]["initial"], row[k]["final"]))
-                     + f"  {r['max_object_slip_mm']:5.1f} / {r['max_object_travel_mm']:5.1f}")
+                     + f"  {r['max_object_slip_mm']:5.1f} / {r['max_object_travel_mm']:5.1f}"
+                     + ("" if not r.get("other_link_contacts") else
+                        "  other links touched: " + ", ".join(sorted(r["other_link_contacts"]))))
         paper = (papers or {}).get(r["experiment"], {})
         if all(v in paper for v in PAPER_KEYS.values()):
             lines.append(f"{'  paper':10s} {'':5s} {'':3s} " + cells(lambda k: paper[PAPER_KEYS[k]]))
@@ -460,6 +477,7 @@ def main(argv=None) -> int:
             if res["row"] is not None:
                 print(format_row(res["row"]))
             print(("OK    " if res["ok"] else "FAIL  ") + res["verdict"])
+            print(f"      contacts: {res['contacts']}")
             for line in result_lines(res):
                 print(line)
             print(f"logs: {res['run_dir']}  ({res['elapsed_s']:.0f} s)", flush=True)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..sim.contact_links import other_link_contacts
 from .load import ChannelData, load_run
 
 STATE_FIELDS = ["sequence", "cycle_mono_utime", "fw_state", "q_rad", "q_ref_rad", "tau_cmd_nm"]
@@ -27,7 +28,7 @@ STATUS_FIELDS = ["state", "fault_flags", "fault_reason", "missed_cycles", "rx_dr
                  "setpoints_rejected", "setpoint_timeouts", "state_publishes_skipped", "cycle_compute_max_us",
                  "cycle_compute_p99_us"]
 TRUTH_FIELDS = ["sequence", "object_distance_m", "object_slip_m", "dropped", "num_contacts", "contact_finger", "contact_force_n",
-                "has_object", "object_name"]
+                "contact_link", "object_held", "has_object", "object_name"]
 PAPER_COLUMNS = [("theta1_deg", "theta1 [deg]"), ("theta2_deg", "theta2 [deg]"), ("beta", "beta"),
                  ("alpha_nm_per_rad", "alpha [Nm/rad]"), ("pcr", "PCR")]
 FINGERS = ("index", "middle", "ring", "thumb")
@@ -136,6 +137,22 @@ def contact_force_per_finger(truth: ChannelData):
         mag = np.linalg.norm(np.asarray(forces[i], float).reshape(-1, 3), axis=1)
         for k in range(4):
             out[i, k] = mag[f == k].sum()
+    return out
+
+
+def other_links_touched(truth: ChannelData) -> dict[str, int]:
+    """Ground-truth samples (after the start-up pin) in which a hand link other than a fingertip
+    touched the object, per link; {} for a recording made before contact_link existed."""
+    if "contact_link" not in truth.fields:
+        return {}
+    out: dict[str, int] = {}
+    held = truth["object_held"] if "object_held" in truth.fields else np.zeros(len(truth), bool)
+    for i in range(len(truth)):
+        if held[i]:
+            continue
+        for name in set(other_link_contacts(np.asarray(truth["contact_finger"][i]).reshape(-1),
+                                            np.asarray(truth["contact_link"][i]).reshape(-1))):
+            out[name] = out.get(name, 0) + 1
     return out
 
 
@@ -283,6 +300,10 @@ def write_report(path, out_dir) -> dict:
                  "dropped": bool(np.any(truth["dropped"]))}
         if "object_slip_m" in truth.fields:
             drift["object_slip_max_m"] = float(np.max(truth["object_slip_m"]))
+        if "contact_link" in truth.fields:
+            touched = other_links_touched(truth)
+            drift["other_links_touched"] = (", ".join(f"{k} ({n} samples)" for k, n in sorted(touched.items()))
+                                            or "none: only the fingertips")
     plots = _plots(out, run, state, steps, status, truth, tim)
     span = [c.log_time_ns for c in run.channels.values() if len(c)]
     summary = {

@@ -76,6 +76,7 @@ def make_truth(seq: int, n_contacts: int = 4):
     m.object_position_m, m.object_quat_wxyz = [0.0, 0.0, 0.1], [1.0, 0.0, 0.0, 0.0]
     m.num_contacts = n_contacts
     m.contact_finger = [k % 4 for k in range(n_contacts)]
+    m.contact_link = [m.LINK_TIP] * n_contacts
     m.contact_position_m = [[0.0, 0.0, 0.1]] * n_contacts
     m.contact_normal = [[0.0, 0.0, 1.0]] * n_contacts
     m.contact_force_n = [[0.0, 0.0, 1.0 + k] for k in range(n_contacts)]

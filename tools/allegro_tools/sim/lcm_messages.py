@@ -12,7 +12,7 @@ from allegro_protocol.errors import CODES
 
 from .device import IGNORED_OTHER_DEVICE
 from .faults import FaultState
-from .physics import NUM_JOINTS
+from .physics import LINKS, NUM_JOINTS
 from .simulator import Control, GroundTruth, SimHand
 
 CHANNEL_TRUTH = "ALLEGRO_SIM_TRUTH"
@@ -20,6 +20,19 @@ CHANNEL_STATUS = "ALLEGRO_SIM_STATUS"
 CHANNEL_CONTROL = "ALLEGRO_SIM_CONTROL"
 UNKNOWN_CODES = ("unknown_id", "unsupported_msg")
 MALFORMED_CODES = tuple(c for c in CODES if c not in UNKNOWN_CODES)
+
+
+def link_code(link: str) -> int:
+    """lcmt_sim_ground_truth.LINK_* of a physics.LINKS name."""
+    return int(getattr(lcmt_sim_ground_truth, "LINK_" + link.upper()))
+
+
+def link_name(code: int) -> str:
+    """The physics.LINKS name of a LINK_* code; ValueError for another number."""
+    for link in LINKS:
+        if link_code(link) == code:
+            return link
+    raise ValueError(f"contact_link {code} is not one of lcmt_sim_ground_truth.LINK_*")
 
 
 def ground_truth_message(gt: GroundTruth, sequence: int, utime: int) -> lcmt_sim_ground_truth:
@@ -42,6 +55,7 @@ def ground_truth_message(gt: GroundTruth, sequence: int, utime: int) -> lcmt_sim
     m.object_angular_velocity_rad_per_s = gt.object_angular_velocity_rad_per_s.tolist()
     m.num_contacts = len(gt.contacts)
     m.contact_finger = [c.finger for c in gt.contacts]
+    m.contact_link = [link_code(c.link) for c in gt.contacts]
     m.contact_position_m = [c.pos_m.tolist() for c in gt.contacts]
     m.contact_normal = [c.normal.tolist() for c in gt.contacts]
     m.contact_force_n = [c.force_n.tolist() for c in gt.contacts]

@@ -190,13 +190,29 @@ def _quat_z_to(n: np.ndarray) -> np.ndarray:
 class Contact:
     """One contact of the object, palm frame. `force_n` is the force the other body exerts on the
     object [N] (normal + friction); `finger` is 0..3 (bus order) for a hand link, -1 for the palm,
-    -2 for the floor."""
+    -2 for the floor; `link` names the body: one of LINKS."""
 
     finger: int
     body: str
     pos_m: np.ndarray
     normal: np.ndarray     # unit, pointing from the other body into the object
     force_n: np.ndarray
+    link: str = ""
+
+
+# what can touch the object: a finger's links (the model's bodies ff_base .. ff_tip), the palm, the
+# floor. The planner's grasp touches with the fingertip spheres ("tip") only.
+LINKS = ("base", "proximal", "medial", "distal", "tip", "palm", "floor")
+
+
+def link_of_body(body: str) -> str:
+    """The LINKS name of a model body ("ff_medial" -> "medial", "palm", "floor"); ValueError if none."""
+    if body in ("palm", FLOOR_GEOM):
+        return body
+    prefix, _, link = body.partition("_")
+    if prefix in FINGER_PREFIXES and link in LINKS[:5]:
+        return link
+    raise ValueError(f"body {body!r} is not a hand link, the palm or the floor")
 
 
 class HandPhysics:
@@ -331,8 +347,9 @@ class HandPhysics:
             sign = 1.0 if g2 == og else -1.0
             body = int(m.geom_bodyid[other])
             finger = -2 if other == self.floor_geom_id else int(self._body_finger[body])
-            out.append(Contact(finger, m.body(body).name if other != self.floor_geom_id else FLOOR_GEOM,
-                               c.pos.copy(), sign * frame[0].copy(), sign * f_on_geom2))
+            name = m.body(body).name if other != self.floor_geom_id else FLOOR_GEOM
+            out.append(Contact(finger, name, c.pos.copy(), sign * frame[0].copy(), sign * f_on_geom2,
+                               link_of_body(name)))
         return out
 
     # --- stepping ------------------------------------------------------------------------------
