@@ -23,11 +23,11 @@ LCM_PY     := $(BUILD)/lcm/python
 SETUP_STAMP := $(VENV)/.setup-stamp
 LOCK       := tools/setup/requirements.lock
 
-.PHONY: help setup build test test-unit test-rig test-cxx lint-imports lock clean bench install uninstall deb demo rig-experiments ablation lcm-spy
+.PHONY: help setup build test test-unit test-rig test-cxx lint lock clean bench install uninstall deb demo rig-experiments ablation lcm-spy
 
 help:
 	@echo "make test    set up (Debian packages, .venv), build, run all tests"
-	@echo "make lint-imports  check the architecture: protocol <- planner <- tools, no import cycles"
+	@echo "make lint    ruff, and the architecture: protocol <- planner <- tools, no import cycles"
 	@echo "make demo    set up, build, then in the vcan rig: simulated hand holding the apple, firmware,"
 	@echo "             recorder, first apple experiment closed loop; prints the table row and the recording"
 	@echo "make rig-experiments  the paper's six cases one after the other in one rig boot (about 25 min"
@@ -89,8 +89,9 @@ build: setup
 	cmake --build $(FW_BUILD)
 
 # Every stage of `make test` with its wall time printed at the end (tools/setup/run-stages.sh).
-# The architecture (pyproject.toml [tool.importlinter]): protocol <- planner <- tools, no cycles.
-LINT_IMPORTS := cd $(CURDIR) && $(VENV)/bin/lint-imports --no-cache
+# ruff (pyproject.toml [tool.ruff]) and the architecture (pyproject.toml [tool.importlinter]):
+# protocol <- planner <- tools, no import cycles.
+LINT := cd $(CURDIR) && $(VENV)/bin/ruff check --no-cache . && $(VENV)/bin/lint-imports --no-cache
 CXX_TESTS    := ctest --test-dir $(FW_BUILD) --output-on-failure
 # a skipped test fails make test (tests/conftest.py): on this supported set-up nothing may go untested
 PY_UNIT      := ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig --netns -- $(VPY) -m pytest -q -m 'not rig'
@@ -104,7 +105,7 @@ test:
 	  setup "$(MAKE) --no-print-directory setup" \
 	  build "$(MAKE) --no-print-directory build" \
 	  lock-check "$(VPY) tools/setup/lock.py check" \
-	  lint-imports "$(LINT_IMPORTS)" \
+	  lint "$(LINT)" \
 	  cxx-tests "$(CXX_TESTS)" \
 	  python-unit "$(PY_UNIT)" \
 	  rig "$(PY_RIG)"
@@ -127,8 +128,8 @@ ablation: build
 test-cxx: build
 	$(CXX_TESTS)
 
-lint-imports: setup
-	$(LINT_IMPORTS)
+lint: setup
+	$(LINT)
 
 # lcm-spy (from the lcm wheel, with its lcm.jar) decoding the project's types: lcm-gen --java, javac
 lcm-spy: setup

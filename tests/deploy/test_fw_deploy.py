@@ -70,7 +70,7 @@ def test_network_lcm_url_without_auth_is_refused(tmp_path):
     assert r.returncode == 2, r.stderr
     assert "auth" in r.stderr
     keys = write_key_file(tmp_path)
-    ok = check_config(minimal_config(tmp_path, f'[lcm]\nurl = "udpm://239.255.76.67:7667?ttl=1"\n'
+    ok = check_config(minimal_config(tmp_path, '[lcm]\nurl = "udpm://239.255.76.67:7667?ttl=1"\n'
                                                "[auth]\n" + AUTH_TABLE.format(keys=keys)))
     assert ok.returncode == 0, ok.stderr
 

@@ -8,13 +8,10 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("allegro_lcm", reason="LCM types not generated; run `make build`")
+from allegro_tools.log.sample_messages import make_setpoint, make_state, make_step  # noqa: F401
 
 REPO = Path(__file__).resolve().parents[2]
 ALLEGRO_LOG = [sys.executable, "-m", "allegro_tools.log.cli"]
-
-
-from allegro_tools.log.sample_messages import make_setpoint, make_state, make_step  # noqa: F401
 
 
 class ThreadedRecorder:

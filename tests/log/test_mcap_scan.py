@@ -1,7 +1,6 @@
 """The tolerant reader against the mcap library on good files, and on truncated / corrupt ones."""
 from __future__ import annotations
 
-import io
 
 import numpy as np
 import pytest

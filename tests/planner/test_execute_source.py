@@ -1,7 +1,6 @@
 """The optimiser as the closed loop's step source (planner/cdscms/execute_source.py): the initial
 grasp from measured angles, on the Allegro model."""
 import numpy as np
-import pytest
 
 from cdscms import transforms as tf
 from cdscms.allegro import allegro_v4_right

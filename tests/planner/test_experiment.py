@@ -7,7 +7,6 @@ import pytest
 from cdscms._validate import GraspInputError
 from cdscms.cli import main
 from cdscms.experiment import builtin_experiments, load_experiment
-from cdscms.stabilise import stabilise
 
 NAMES = ["apple1", "apple2", "apple3", "cube", "crackers", "orange"]
 

@@ -1,5 +1,4 @@
 """MJCF loader: the Menagerie Allegro file must give the same hand as the built-in table."""
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -6,7 +6,6 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
-from pathlib import Path
 
 import pytest
 
@@ -98,4 +97,4 @@ def test_installed_types_match(types):
             cls = getattr(il.import_module(f"{module_name}.{name}"), name)
         except ImportError:
             pytest.fail(f"{entry['type']} not importable: run `make build`")
-        assert cls._get_packed_fingerprint().hex() == entry["fingerprint"], f"build/lcm/python is stale: run `make build`"
+        assert cls._get_packed_fingerprint().hex() == entry["fingerprint"], "build/lcm/python is stale: run `make build`"

@@ -115,7 +115,7 @@ def test_lockstep_session_answers_streams_applies_and_publishes():
     assert runner.stats["lockstep_waits_expired"] == 0
     assert len(truth) >= 240 and [m.sequence for m in truth] == list(range(len(truth)))
     last = truth[-1]
-    assert last.has_object and last.object_name == "apple" and not last.object_held is None
+    assert last.has_object and last.object_name == "apple" and last.object_held is not None
     assert last.num_contacts == len(last.contact_force_n) and last.num_joints == 16
     assert status and status[-1].timing_mode == lcmt_sim_status.TIMING_LOCKSTEP
     assert status[-1].servo_on and status[-1].period_position_ms == 3

@@ -8,7 +8,6 @@ import io
 import sys
 import tempfile
 import textwrap
-from pathlib import Path
 
 import pytest
 

@@ -83,7 +83,7 @@ def test_prepare_once_then_reuse(tmp_path, fake_apt, bb):
     assert img.modules[-1] == "vcan" and "can_raw" in img.modules
     entries = {e.path: e for e in cpio.unpack(gzip.decompress(img.base_initrd.read_bytes()))}
     assert entries["bin/busybox"].data == elf(False) and "lib/modules/vcan.ko" in entries
-    assert f"insmod /lib/modules/$m.ko" in entries["init"].data.decode()
+    assert "insmod /lib/modules/$m.ko" in entries["init"].data.decode()
     assert not list((root / "downloads").glob("*.deb"))   # the 70 MB .deb is not kept
 
     again = image.prepare(root, PACKAGE, log=lambda _m: None, busybox_path=bb)
