@@ -34,14 +34,17 @@ def scalar(name: str, value, *, positive: bool = False, nonnegative: bool = Fals
     return v
 
 
-def transform(name: str, value) -> np.ndarray:
-    """A 4x4 homogeneous transform with an orthonormal, right-handed rotation block."""
+def transform(name: str, value, allow_reflection: bool = False) -> np.ndarray:
+    """A 4x4 homogeneous transform with an orthonormal, right-handed rotation block (with
+    `allow_reflection`, a left-handed one, det = -1, too)."""
     T = array(name, value, (4, 4))
     R = T[:3, :3]
     if not np.allclose(T[3], [0, 0, 0, 1], atol=1e-9):
         raise GraspInputError(f"{name}: last row must be [0, 0, 0, 1], got {T[3].tolist()}")
-    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
-        raise GraspInputError(f"{name}: rotation block is not a proper rotation matrix")
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6):
+        raise GraspInputError(f"{name}: rotation block is not orthonormal")
+    if np.linalg.det(R) < 0 and not allow_reflection:
+        raise GraspInputError(f"{name}: rotation block is a reflection (det = -1), not a proper rotation")
     return T
 
 

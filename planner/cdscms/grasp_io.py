@@ -76,7 +76,7 @@ def parse_hand(spec, base_dir: Path = Path(".")) -> Hand:
             raise GraspInputError(f"{where}: give exactly one of 'dh' or 'joints'")
         common = dict(lower_rad=f.get("lower"), upper_rad=f.get("upper"), gamma=f.get("gamma"),
                       tip_radius_m=f.get("tip_radius", 0.012))
-        base = None if "base" not in f else transform(f"{where}.base", f["base"])
+        base = None if "base" not in f else transform(f"{where}.base", f["base"], allow_reflection=True)
         tip = None if "tip" not in f else _pose(f"{where}.tip", f["tip"])
         try:
             if "dh" in f:
@@ -222,6 +222,13 @@ def analyze(spec: GraspSpec) -> dict:
         "newton_iterations": sol.iterations,
         "equilibrium_residual": float(np.abs(st.G @ sol.lam + spec.w).max()),
     }
+    reflected = [f.name for f in spec.hand.fingers if f.reflected]
+    if reflected:
+        out["reflected_fingers"] = reflected
+        out["jacobian_convention"] = (
+            "J is dFK/dq. The fingers in reflected_fingers have a mirrored base (det -1); for them "
+            "SynGrasp's geometric Jacobian z x (c - o) is -dFK/dq (its columns have the opposite "
+            "sign). K, Kt and every force result are the same in both conventions.")
     if hasattr(spec.obj, "signed_distance") and not isinstance(spec.obj, CenterOnly):
         radii = np.array([spec.hand.fingers[f].tip_radius_m for f in spec.contacts.finger])
         pen = radii - spec.obj.signed_distance(st.points)

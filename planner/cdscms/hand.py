@@ -48,7 +48,9 @@ class Finger:
             a = array(f"finger {self.name}: {attr}", getattr(self, attr), shape,
                       finite=attr not in ("lower_rad", "upper_rad"))
             object.__setattr__(self, attr, a)
-        transform(f"finger {self.name}: base", self.base)
+        # a base may be a reflection (SynGrasp's paradigmatic hands mirror a finger that way);
+        # kinematics.py then takes the joint axes with the sign that makes J = dFK/dq
+        transform(f"finger {self.name}: base", self.base, allow_reflection=True)
         transform(f"finger {self.name}: tip", self.tip)
         for j in range(n):
             transform(f"finger {self.name}: joint {j} origin", self.origins[j])
@@ -72,6 +74,11 @@ class Finger:
         object.__setattr__(self, "joint_names", names)
 
     @property
+    def reflected(self) -> bool:
+        """The base is a reflection (det -1): the finger is a mirror image."""
+        return bool(np.linalg.det(self.base[:3, :3]) < 0)
+
+    @property
     def n_joints(self) -> int:
         return len(self.origins)
 
@@ -85,7 +92,7 @@ class Finger:
         n = rows.shape[0]
         if n < 1:
             raise GraspInputError(f"finger {name}: dh needs at least one row")
-        base = np.eye(4) if base is None else transform(f"finger {name}: base", base)
+        base = np.eye(4) if base is None else transform(f"finger {name}: base", base, allow_reflection=True)
         origins, starts, ends = np.empty((n, 4, 4)), np.empty((n, 3)), np.empty((n, 3))
         carry = np.eye(4)
         for j, (alpha, a, theta, d) in enumerate(rows):
@@ -128,6 +135,7 @@ class CompiledHand:
     n_joints: np.ndarray  # nf
     base_R: np.ndarray    # nf x 3 x 3
     base_p: np.ndarray    # nf x 3
+    base_det: np.ndarray  # nf: det(base_R), +1, or -1 for a reflected finger
     MR: np.ndarray        # nf x nmax x 3 x 3 origin rotation
     MRK: np.ndarray       # MR @ skew(axis)
     MRK2: np.ndarray      # MR @ skew(axis)^2
@@ -249,6 +257,7 @@ class Hand:
             n_joints=np.array([f.n_joints for f in self.fingers]),
             base_R=np.array([f.base[:3, :3] for f in self.fingers]),
             base_p=np.array([f.base[:3, 3] for f in self.fingers]),
+            base_det=np.array([-1.0 if f.reflected else 1.0 for f in self.fingers]),
             MR=MR, MRK=MRK, MRK2=MRK2, Mp=Mp, MRa=MRa, axes_local=axes_local,
             tip_R=np.array([f.tip[:3, :3] for f in self.fingers]),
             tip_p=np.array([f.tip[:3, 3] for f in self.fingers]))

@@ -15,8 +15,14 @@ from .hand import Hand
 
 @dataclass(frozen=True, eq=False)
 class Frames:
-    """FK result. Joint j (0-based) of finger f: origin o[f, j], world axis z[f, j]; W[f, j+1] is
-    the rotation of the frame after joint j's rotation (W[f, 0] = base rotation)."""
+    """FK result. Joint j (0-based) of finger f: origin o[f, j], axis z[f, j]; W[f, j+1] is the
+    rotation of the frame after joint j's rotation (W[f, 0] = base rotation).
+
+    z is the axis of the motion: every point p carried by joint j moves with dp/dq_j = z x (p - o).
+    For a proper base it is the frame's joint axis; for a reflected base (det -1) it is that axis
+    negated, because a reflection turns a rotation by q about +a into one by q about -a
+    (M Rot(a, q) M^T = Rot(M a, -q) for det M = -1). SynGrasp's geometric Jacobian keeps the
+    un-negated axis and so is -dFK/dq for such a finger; K = G Kc J Kq^-1 J^T Kc G^T is the same."""
     W: np.ndarray      # nf x (nmax+1) x 3 x 3
     o: np.ndarray      # nf x nmax x 3
     z: np.ndarray      # nf x nmax x 3
@@ -45,7 +51,7 @@ def forward_kinematics(hand: Hand, q) -> Frames:
     Wb = W[:, :nmax]
     d = np.einsum("fjab,fjb->fja", Wb, ch.Mp)
     o = ch.base_p[:, None, :] + np.cumsum(d, axis=1)
-    z = np.einsum("fjab,fjb->fja", Wb, ch.MRa)
+    z = np.einsum("fjab,fjb->fja", Wb, ch.MRa) * ch.base_det[:, None, None]
     Wn = W[:, nmax]
     tip_R = Wn @ ch.tip_R
     tip_p = o[:, -1] + np.einsum("fab,fb->fa", Wn, ch.tip_p)

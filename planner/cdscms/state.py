@@ -108,7 +108,8 @@ class GraspModel:
         # read-out Q_j (4 x 3): [local axis a_j, 0 | origin | contact point (last level only)]
         # so T_{j} @ Q_j gives [z_j | o_j | c]: z_j = R_j a_j (Rot(a_j) leaves a_j fixed)
         Q = np.zeros((nc, L, 4, 3))
-        Q[:, :, :3, 0] = np.where(live[..., None], ch.axes_local[f][:, :L], 0.0)
+        # the axis of the motion: negated for a mirrored finger (kinematics.Frames explains why)
+        Q[:, :, :3, 0] = np.where(live[..., None], ch.axes_local[f][:, :L], 0.0) * ch.base_det[f][:, None, None]
         Q[:, :, 3, 1] = 1.0
         Q[:, L - 1, :3, 2] = contacts.local
         Q[:, L - 1, 3, 2] = 1.0

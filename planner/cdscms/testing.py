@@ -31,13 +31,18 @@ def random_finger(rng: np.random.Generator, name: str, n_joints: int, style: str
 
 
 def random_hand(rng: np.random.Generator, n_fingers: int | None = None, max_joints: int = 5,
-                style: str | None = None) -> Hand:
-    """A hand of 1-5 fingers (bases on a circle of 5 cm, pointing up), 1..max_joints joints each."""
+                style: str | None = None, reflect: bool = False) -> Hand:
+    """A hand of 1-5 fingers (bases on a circle of 5 cm, pointing up), 1..max_joints joints each.
+    With `reflect`, each finger's base is mirrored (det -1) with probability 1/2, and at least one."""
     n_fingers = int(rng.integers(1, 6)) if n_fingers is None else n_fingers
+    mirrored = rng.random(n_fingers) < 0.5 if reflect else np.zeros(n_fingers, bool)
+    if reflect and not mirrored.any():
+        mirrored[int(rng.integers(n_fingers))] = True
     fingers = []
     for i in range(n_fingers):
         ang = 2 * np.pi * i / n_fingers
-        base = tf.make_transform(tf.rot_z(ang), [0.05 * np.cos(ang), 0.05 * np.sin(ang), 0.0])
+        R = tf.rot_z(ang) @ (np.diag([1.0, -1.0, 1.0]) if mirrored[i] else np.eye(3))
+        base = tf.make_transform(R, [0.05 * np.cos(ang), 0.05 * np.sin(ang), 0.0])
         s = style or ("dh" if rng.random() < 0.5 else "joints")
         fingers.append(random_finger(rng, f"f{i}", int(rng.integers(1, max_joints + 1)), s, base))
     return Hand("random", tuple(fingers))

@@ -58,6 +58,35 @@ def test_custom_dh_hand(capsys, tmp_path):
     assert np.array(r["J"]).shape == (9, 9) and r["dim_E"] == 3
 
 
+def test_a_dh_hand_with_mirrored_finger_bases_is_analysed(capsys, tmp_path):
+    """SynGrasp's paradigmatic three-fingered hand mirrors finger bases (det -1). Accepted; the
+    output names the mirrored fingers and says which sign SynGrasp's J would have; J is dFK/dq."""
+    fingers = []
+    for i, ang in enumerate(np.radians([0, 120, 240])):
+        c, s = np.cos(ang), np.sin(ang)
+        R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]]) @ np.diag([1.0, -1.0 if i == 1 else 1.0, 1.0])
+        base = np.eye(4)
+        base[:3, :3], base[:3, 3] = R, [0.04 * c, 0.04 * s, 0.0]
+        fingers.append({"name": f"f{i}", "base": base.tolist(),
+                        "dh": [[np.pi / 2, 0.0, 0.0, 0.0], [0.0, 0.05, 1.2, 0.0], [0.0, 0.04, 0.8, 0.0]]})
+    q = [0.1, 0.3, 0.2] * 3
+    doc = {"hand": {"fingers": fingers}, "q": q, "contacts": [{"finger": i} for i in range(3)],
+           "object": {"center": [0, 0, 0.05]}, "kq": [2.0] * 9, "Cs": 1e-4}
+    rc, out, err = _run(capsys, doc, tmp_path)
+    assert rc == 0, err
+    r = json.loads(out)
+    assert r["reflected_fingers"] == ["f1"] and "-dFK/dq" in r["jacobian_convention"]
+    # J against finite differences of the contact points the program itself reports
+    J = np.array(r["J"])
+    for s in range(9):
+        pts = []
+        for h in (1e-6, -1e-6):
+            d = dict(doc, q=[x + (h if k == s else 0.0) for k, x in enumerate(q)])
+            _, o, _ = _run(capsys, d, tmp_path)
+            pts.append(np.array(json.loads(o)["contact_points"]).ravel())
+        np.testing.assert_allclose(J[:, s], (pts[0] - pts[1]) / 2e-6, atol=1e-7)
+
+
 @pytest.mark.parametrize("mutate, msg", [
     (lambda d: d.pop("q"), "q: required field missing"),
     (lambda d: d.update(q=[0] * 15), "q: expected shape 16, got (15,)"),

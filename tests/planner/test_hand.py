@@ -27,7 +27,8 @@ def test_offsets_and_kq():
     (lambda: _finger(gamma=[1]), "gamma: expected shape 2"),
     (lambda: Finger.from_dh("f", [[0, 1, 0]]), r"dh: expected shape nx4"),
     (lambda: Finger.from_dh("f", [[0, np.nan, 0, 0]]), "NaN"),
-    (lambda: Finger.from_dh("f", np.zeros((1, 4)), base=np.diag([1, 1, -1, 1.0])), "proper rotation"),
+    (lambda: Finger.from_dh("f", np.zeros((1, 4)), base=np.diag([1, 1, 2, 1.0])), "not orthonormal"),
+    (lambda: Finger.from_dh("f", np.zeros((1, 4)), tip=np.diag([1, 1, -1, 1.0])), "reflection"),
     (lambda: Finger.from_joints("f", [np.eye(4)], [[0, 0, 0]], np.eye(4)), "zero joint axis"),
     (lambda: _finger(name=""), "non-empty string"),
 ])

@@ -75,10 +75,11 @@ def _random_contacts(hand, rng):
 
 
 @settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1))
-def test_jacobian_matches_finite_differences(seed):
+@given(seed=st.integers(0, 2**32 - 1), reflect=st.booleans())
+def test_jacobian_matches_finite_differences(seed, reflect):
+    # reflect: mirrored finger bases (det -1), as SynGrasp's paradigmatic hands have
     rng = np.random.default_rng(seed)
-    hand = random_hand(rng)
+    hand = random_hand(rng, reflect=reflect)
     contacts = _random_contacts(hand, rng)
     q = rng.uniform(-2, 2, hand.nq)
     fr = forward_kinematics(hand, q)
@@ -87,10 +88,10 @@ def test_jacobian_matches_finite_differences(seed):
 
 
 @settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1))
-def test_jacobian_derivative_matches_finite_differences(seed):
+@given(seed=st.integers(0, 2**32 - 1), reflect=st.booleans())
+def test_jacobian_derivative_matches_finite_differences(seed, reflect):
     rng = np.random.default_rng(seed)
-    hand = random_hand(rng, max_joints=4)
+    hand = random_hand(rng, max_joints=4, reflect=reflect)
     contacts = _random_contacts(hand, rng)
     q = rng.uniform(-2, 2, hand.nq)
     dJ = hand_jacobian_derivative(hand, forward_kinematics(hand, q), contacts)
@@ -131,3 +132,28 @@ def test_fingertip_contacts_default_set():
     assert cs.labels == ("thumb tip", "index tip", "middle tip")
     pts = contact_points(forward_kinematics(h, np.zeros(16)), cs)
     np.testing.assert_allclose(pts[1], [0, 0.0553, 0.1334], atol=6e-5)
+
+
+def test_a_reflected_finger_has_syngrasps_geometric_jacobian_negated_and_the_same_k():
+    """SynGrasp builds J from z x (c - o) with the frame's own z; for a mirrored base that is
+    -dFK/dq. J here is dFK/dq (finite differences above); K = J Kq^-1 J^T does not see the sign."""
+    rng = np.random.default_rng(7)
+    hand = random_hand(rng, n_fingers=3, max_joints=3, style="dh", reflect=True)
+    contacts = fingertip_contacts(hand)
+    q = rng.uniform(-1, 1, hand.nq)
+    fr = forward_kinematics(hand, q)
+    J = hand_jacobian(hand, fr, contacts)
+    # the geometric axis: the frame's z without the sign of the base's determinant
+    ch = hand.compiled
+    z_geom = np.einsum("fjab,fjb->fja", fr.W[:, :ch.n_max], ch.MRa)
+    pts = contact_points(fr, contacts)
+    for i, f in enumerate(hand.fingers):
+        cols = np.cross(z_geom[i, :f.n_joints], pts[i] - fr.o[i, :f.n_joints]).T
+        J_syn = cols
+        J_here = J[3 * i:3 * i + 3, hand.q_offsets[i]:hand.q_offsets[i + 1]]
+        np.testing.assert_allclose(J_syn, -J_here if f.reflected else J_here, atol=1e-12)
+    kq_inv = np.diag(1.0 / rng.uniform(0.5, 2.0, hand.nq))
+    sign = np.concatenate([np.full(f.n_joints, -1.0 if f.reflected else 1.0) for f in hand.fingers])
+    J_syn = J * sign[None, :]                 # per-column sign: the fingers' own columns only
+    np.testing.assert_allclose(J_syn @ kq_inv @ J_syn.T, J @ kq_inv @ J.T, atol=1e-12)
+    assert any(f.reflected for f in hand.fingers)

@@ -23,10 +23,10 @@ def _reference(hand, contacts, q, kq, center, Cs):
 
 
 @settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1))
-def test_matches_general_path(seed):
+@given(seed=st.integers(0, 2**32 - 1), reflect=st.booleans())
+def test_matches_general_path(seed, reflect):
     rng = np.random.default_rng(seed)
-    hand = random_hand(rng)
+    hand = random_hand(rng, reflect=reflect)      # reflect: mirrored finger bases (det -1)
     specs = [{"finger": i} if rng.random() < 0.5 else
              {"finger": i, "link": int(rng.integers(1, f.n_joints + 1)), "along": float(rng.random())}
              for i, f in enumerate(hand.fingers)]
