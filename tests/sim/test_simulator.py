@@ -161,3 +161,16 @@ def test_external_torque_disturbs_the_joint():
 def test_control_validated(kwargs, match):
     with pytest.raises(ValueError, match=match):
         Control(**kwargs)
+
+
+def test_placement_jitter_is_seeded_bounded_and_off_by_default():
+    exact = SimHand(SimConfig(object=CATALOGUE["apple"]))
+    np.testing.assert_array_equal(exact.object_home_m, exact.placement.object_pos_m)
+    a, b, c = (SimHand(SimConfig(object=CATALOGUE["apple"], seed=s, placement_jitter_m=3e-4)) for s in (4, 4, 5))
+    np.testing.assert_array_equal(a.object_home_m, b.object_home_m)
+    assert not np.array_equal(a.object_home_m, c.object_home_m)
+    assert np.all(np.abs(a.object_home_m - exact.object_home_m) <= 3e-4)
+    pos, _ = a.physics.object_pose()
+    np.testing.assert_allclose(pos, a.object_home_m, atol=1e-12)        # the physics starts there
+    with pytest.raises(ValueError, match="placement_jitter_m"):
+        SimConfig(placement_jitter_m=-1e-3)

@@ -55,6 +55,7 @@ class SimConfig:
     drop_threshold_m: float = 0.03      # "dropped" once the object moved this far relative to the grasping fingertips (drop.py)
     q_initial_rad: tuple[float, ...] | None = None  # start posture without an object (default HOME_RAD)
     grasp_posture_rad: tuple[float, ...] | None = None  # with an object: solve the grasp near this posture (grasp.py)
+    placement_jitter_m: float = 0.0     # the object's start position perturbed by up to this per axis (seeded)
 
     def __post_init__(self) -> None:
         check_noise_counts(self.encoder_noise_counts)
@@ -70,6 +71,8 @@ class SimConfig:
             raise ValueError(f"q_initial_rad must have {NUM_JOINTS} values (bus order)")
         if self.physics.steps_per_ms < 1:
             raise ValueError("physics.steps_per_ms must be >= 1")
+        if not (math.isfinite(self.placement_jitter_m) and 0.0 <= self.placement_jitter_m <= 0.005):
+            raise ValueError(f"placement_jitter_m must be within [0, 0.005] m, got {self.placement_jitter_m!r}")
 
 
 @dataclass(frozen=True)
@@ -127,9 +130,11 @@ class SimHand:
         self.placement: GraspPlacement | None = None
         if cfg.object is not None:
             self.placement = placement(self.physics, posture_rad=cfg.grasp_posture_rad)
-            self.physics.reset(self.placement.q_rad, self.placement.object_pos_m, self.placement.object_quat_wxyz)
+            # its own stream: the jitter never shifts the encoder noise or the fault decisions
+            jitter = np.random.default_rng([cfg.seed, 2]).uniform(-1, 1, 3) * cfg.placement_jitter_m
+            self._object_home = self.placement.object_pos_m + jitter
+            self.physics.reset(self.placement.q_rad, self._object_home, self.placement.object_quat_wxyz)
             self.physics.hold_object(True)
-            self._object_home = self.placement.object_pos_m.copy()
         else:
             self.physics.reset(np.array(cfg.q_initial_rad or HOME_RAD))
             self._object_home = np.zeros(3)
@@ -148,6 +153,11 @@ class SimHand:
     def dropped(self) -> bool:
         """Latched: the released object slipped out of the grasp (drop.py)."""
         return self.drop.dropped
+
+    @property
+    def object_home_m(self) -> np.ndarray:
+        """Where the object started (palm frame) [m]; ground truth's object_distance_m is from here."""
+        return self._object_home.copy()
 
     # --- clock ---------------------------------------------------------------------------------
     @property
