@@ -18,9 +18,13 @@ def all_files() -> list[str]:
     return [f for f in out.split("\n") if f]
 
 
+SELF = str(Path(__file__).resolve().relative_to(ROOT))   # its examples of bad references are data
+
+
 def tracked_files() -> list[str]:
     """The text files to read."""
-    return [f for f in all_files() if Path(f).suffix not in SKIP_SUFFIXES and "node_modules" not in f]
+    return [f for f in all_files()
+            if Path(f).suffix not in SKIP_SUFFIXES and "node_modules" not in f and f != SELF]
 
 
 def resolves(ref: str, where: Path, tracked: list[str]) -> bool:

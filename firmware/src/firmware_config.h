@@ -8,6 +8,7 @@
 #include <string_view>
 #include <vector>
 
+#include "channels.h"
 #include "controller.h"
 
 namespace allegro {
@@ -26,10 +27,10 @@ struct BusConfig {
 
 struct LcmConfig {
   std::string url{"udpm://239.255.76.67:7667?ttl=0"};
-  std::string setpoint_channel{"ALLEGRO_SETPOINT"};
-  std::string control_channel{"ALLEGRO_CONTROL"};
-  std::string state_channel{"ALLEGRO_STATE"};
-  std::string status_channel{"ALLEGRO_STATUS"};
+  std::string setpoint_channel{channels::kSetpoint};
+  std::string control_channel{channels::kControl};
+  std::string state_channel{channels::kState};
+  std::string status_channel{channels::kStatus};
   int status_period_ms{100};
 };
 
@@ -46,8 +47,8 @@ struct AuthConfig {
   /// else; every other key of the key file is a planner's and signs setpoints only. Required
   /// with `required`: a planner's key must not arm the hand.
   std::vector<std::uint32_t> command_key_ids;
-  std::string signed_setpoint_channel{"ALLEGRO_SETPOINT_SIGNED"};
-  std::string signed_control_channel{"ALLEGRO_CONTROL_SIGNED"};
+  std::string signed_setpoint_channel{channels::kSetpointSigned};
+  std::string signed_control_channel{channels::kControlSigned};
 };
 
 struct RealtimeConfig {

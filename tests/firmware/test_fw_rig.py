@@ -248,6 +248,9 @@ class FwLink:
         self._thread.join(5)
 
 
+ENCODER_FAULT_CYCLES = "50"   # tests of the encoder watchdog: the fault comes once the stream stops
+
+
 def write_config(tmp_path: Path, **overrides: str) -> Path:
     """Test configuration: a 20 ms stream, gravity and the rate limit off so that torques are the
     bare law (the unit tests cover both), generous watchdogs for an emulated CPU."""
@@ -258,7 +261,9 @@ def write_config(tmp_path: Path, **overrides: str) -> Path:
         "bus": {"position_period_ms": str(PERIOD_MS), "cycle_deadline_us": str(PERIOD_MS * 4000),
                 "info_poll_period_ms": "0", "startup_reply_timeout_ms": "2000"},
         "torque": {"rate_limit_nm_per_s": "0.0"},
-        "watchdog": {"setpoint_timeout_ms": "1500", "encoder_timeout_cycles": "50"},
+        # the encoder watchdog only where a test is about it (ENCODER_FAULT_CYCLES): a Python hand in a
+        # loaded emulated CPU can stall for seconds, and 2000 deadline-closed cycles are minutes
+        "watchdog": {"setpoint_timeout_ms": "1500", "encoder_timeout_cycles": "2000"},
     }
     for key, value in overrides.items():
         section, name = key.split("__")
@@ -394,7 +399,7 @@ def test_setpoint_watchdog_holds_and_a_fresh_setpoint_resumes(rig):
 
 def test_encoder_watchdog_latches_a_fault_until_clear_fault(rig):
     hand, link, start_fw = rig
-    start_fw("--arm")
+    start_fw("--arm", watchdog__encoder_timeout_cycles=ENCODER_FAULT_CYCLES)
     link.wait_status(lambda s: s.state == STATE["armed"], "armed")
     n_before = hand.event_count()
     hand.streaming = False
@@ -632,7 +637,7 @@ def test_operator_hold_sticks_against_a_streaming_planner_until_a_new_stream(rig
 
 def test_rearm_after_a_fault_refuses_a_stream_started_before_it(rig):
     hand, link, start_fw = rig
-    start_fw("--arm")
+    start_fw("--arm", watchdog__encoder_timeout_cycles=ENCODER_FAULT_CYCLES)
     link.wait_status(lambda s: s.state == STATE["armed"] and s.session != 0, "armed in a session")
     planner = StreamingPlanner(link, [q + 0.05 for q in Q_RAD])
     planner.start()

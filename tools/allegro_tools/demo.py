@@ -34,6 +34,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from allegro_protocol import channels
 from allegro_protocol.lcm_route import require_local
 from allegro_protocol.lcm_untrusted import decode_untrusted
 from allegro_protocol.lcm_url import effective_url
@@ -48,8 +49,8 @@ from .sim.firmware_config import FW_MODEL, firmware_config_text
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_EXPERIMENT = "apple1"
-CHANNEL_STEP = "CDSCMS_STEP"
-CHANNEL_TRUTH = "ALLEGRO_SIM_TRUTH"
+CHANNEL_STEP = channels.STEP
+CHANNEL_TRUTH = channels.SIM_TRUTH
 
 
 @dataclass

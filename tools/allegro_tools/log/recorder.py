@@ -21,18 +21,18 @@ import threading
 import time
 from pathlib import Path
 
+from allegro_protocol import channels
 from allegro_protocol.lcm_route import NotLocalError, require_local
-from mcap.writer import CompressionType, Writer
-
 from allegro_protocol.lcm_url import effective_url
 from allegro_protocol.runnable import command
+from mcap.writer import CompressionType, Writer
 
 from . import can_frames, run_info
 from . import mirrors as mirror_lib
 from .lcm_types import registry
 from .sequence_gaps import GapTracker
 
-STATUS_CHANNEL = "ALLEGRO_RECORDER_STATUS"
+STATUS_CHANNEL = channels.RECORDER_STATUS
 LIBRARY = "allegro-log record (mcap python)"
 MAX_MCAP_TIME_NS = (1 << 64) - 1   # MCAP times are uint64 ns
 STATE_RECORDING, STATE_STOPPING, STATE_FAILED = 1, 2, 3

@@ -8,6 +8,7 @@ from __future__ import annotations
 from allegro_lcm.lcmt_sim_control import lcmt_sim_control
 from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
 from allegro_lcm.lcmt_sim_status import lcmt_sim_status
+from allegro_protocol import channels
 from allegro_protocol.errors import CODES
 
 from .device import IGNORED_OTHER_DEVICE
@@ -15,9 +16,9 @@ from .faults import FaultState
 from .physics import LINKS, NUM_JOINTS
 from .simulator import Control, GroundTruth, SimHand
 
-CHANNEL_TRUTH = "ALLEGRO_SIM_TRUTH"
-CHANNEL_STATUS = "ALLEGRO_SIM_STATUS"
-CHANNEL_CONTROL = "ALLEGRO_SIM_CONTROL"
+CHANNEL_TRUTH = channels.SIM_TRUTH
+CHANNEL_STATUS = channels.SIM_STATUS
+CHANNEL_CONTROL = channels.SIM_CONTROL
 UNKNOWN_CODES = ("unknown_id", "unsupported_msg")
 MALFORMED_CODES = tuple(c for c in CODES if c not in UNKNOWN_CODES)
 
