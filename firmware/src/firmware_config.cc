@@ -205,7 +205,7 @@ FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string
   // [auth] -------------------------------------------------------------------------------------
   // the key file itself and the lcm.url rule are checked by PrepareAuth, after the flag overrides
   const toml::table& auth = Section(root, "auth", origin) ? *Section(root, "auth", origin) : empty;
-  th::CheckKnownKeys(auth, {"required", "key_file", "window_ms", "command_key_ids", "signed_setpoint_channel",
+  th::CheckKnownKeys(auth, {"required", "key_file", "window_ms", "command_key_ids", "hand_id", "signed_setpoint_channel",
                             "signed_control_channel"},
                      origin, "auth.");
   cfg.auth.required = th::GetOptionalBool(auth, "required", origin, "auth.").value_or(false);
@@ -222,6 +222,7 @@ FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string
       cfg.auth.command_key_ids.push_back(static_cast<std::uint32_t>(*id));
     }
   }
+  cfg.auth.hand_id = GetString(auth, "hand_id", "", origin, "auth.");
   cfg.auth.signed_setpoint_channel =
       GetString(auth, "signed_setpoint_channel", cfg.auth.signed_setpoint_channel, origin, "auth.");
   cfg.auth.signed_control_channel =

@@ -46,6 +46,9 @@ struct AuthConfig {
   /// else; every other key of the key file is a planner's and signs setpoints only. Required
   /// with `required`: a planner's key must not arm the hand.
   std::vector<std::uint32_t> command_key_ids;
+  /// This hand's id, bound into every signed message's MAC (envelope v2): a message signed for
+  /// another hand that shares a key is refused. Required with `required`; 1..32 of [A-Za-z0-9._-].
+  std::string hand_id;
   std::string signed_setpoint_channel{"ALLEGRO_SETPOINT_SIGNED"};
   std::string signed_control_channel{"ALLEGRO_CONTROL_SIGNED"};
 };

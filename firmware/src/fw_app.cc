@@ -54,13 +54,25 @@ std::int64_t WallUs() {
 }
 
 // Why the LCM thread dropped a message before validation, beyond RejectReason: authentication.
-// 1..kVerdictCount-1 are auth::Verdict values; the rest are envelope-level reasons.
+// 1..kVerdictCount-1 are auth::Verdict values; the rest are envelope-level reasons. All are the
+// numeric reasons of lcmt_signed_setpoint.lcm (lcmt_allegro_status.auth_last_rejection).
 namespace auth_reject {
-inline constexpr std::int8_t kNone = 0;
-inline constexpr std::int8_t kUnauthenticated = 100;  // plain message while auth.required
-inline constexpr std::int8_t kMalformedEnvelope = 101;
-inline constexpr std::int8_t kPayloadNotSetpoint = 102;
+using Env = allegro_lcm::lcmt_signed_setpoint;
+inline constexpr std::int8_t kNone = Env::VERDICT_ACCEPTED;
+inline constexpr std::int8_t kUnauthenticated = Env::REJECT_UNSIGNED;  // plain message while auth.required
+inline constexpr std::int8_t kMalformedEnvelope = Env::REJECT_MALFORMED_ENVELOPE;
+inline constexpr std::int8_t kPayloadNotSetpoint = Env::REJECT_PAYLOAD_TYPE;
 }  // namespace auth_reject
+static_assert(allegro_lcm::lcmt_signed_setpoint::AUTH_VERSION == auth::kVersion);
+static_assert(static_cast<int>(auth::Verdict::kBadVersion) == allegro_lcm::lcmt_signed_setpoint::VERDICT_BAD_VERSION);
+static_assert(static_cast<int>(auth::Verdict::kUnknownKey) == allegro_lcm::lcmt_signed_setpoint::VERDICT_UNKNOWN_KEY);
+static_assert(static_cast<int>(auth::Verdict::kPayloadTooLarge) == allegro_lcm::lcmt_signed_setpoint::VERDICT_PAYLOAD_TOO_LARGE);
+static_assert(static_cast<int>(auth::Verdict::kStale) == allegro_lcm::lcmt_signed_setpoint::VERDICT_STALE);
+static_assert(static_cast<int>(auth::Verdict::kFromFuture) == allegro_lcm::lcmt_signed_setpoint::VERDICT_FROM_FUTURE);
+static_assert(static_cast<int>(auth::Verdict::kReplayed) == allegro_lcm::lcmt_signed_setpoint::VERDICT_REPLAYED);
+static_assert(static_cast<int>(auth::Verdict::kBadMac) == allegro_lcm::lcmt_signed_setpoint::VERDICT_BAD_MAC);
+static_assert(static_cast<int>(auth::Verdict::kCryptoError) == allegro_lcm::lcmt_signed_setpoint::VERDICT_CRYPTO_ERROR);
+static_assert(auth::kVerdictCount == 9);
 
 std::string AuthRejectName(std::int8_t code) {
   switch (code) {
@@ -88,6 +100,10 @@ struct Shared {
   std::atomic<std::int64_t> lcm_last_reject_ns{0};
   std::atomic<std::int64_t> loop_last_reject_ns{0};
   std::atomic<std::int64_t> commands_dropped{0};
+  // network mode: refused signed (or unsigned) messages per purpose and the newest reason
+  std::atomic<std::int64_t> auth_rejected_setpoint{0};
+  std::atomic<std::int64_t> auth_rejected_control{0};
+  std::atomic<std::int8_t> auth_last_rejection{auth_reject::kNone};
   // packets on each input channel that were not a message of its type (LcmInputChannel order)
   std::array<std::atomic<std::int64_t>, kLcmInputChannels> lcm_malformed{};
   // what the LCM thread handed to the loop (LcmInputProbe's view)
@@ -228,6 +244,7 @@ class LcmInput {
       // off mid-grasp, and a flood of them would fill the command queue before a genuine ARM.
       // LCM does not say where a packet came from, so "only from this machine" cannot be told.
       if (control_verifier_) {
+        RejectCommand(auth_reject::kUnauthenticated);
         if (refused_log_.Allow()) {
           Log(LogLevel::kWarning, "unsigned control command %d from '%.64s' refused (auth.required: sign it on %s; %lld more not logged)",
               msg.command, msg.sender.c_str(), config_.auth.signed_control_channel.c_str(),
@@ -243,13 +260,18 @@ class LcmInput {
     Guarded(LcmInputChannel::kSignedControl, [&] {
       allegro_lcm::lcmt_signed_setpoint env;
       const DecodeStatus d = DecodeEnvelope(rbuf, &env);
-      if (d != DecodeStatus::kOk) return Malformed(LcmInputChannel::kSignedControl, d, rbuf->data_size);
+      if (d != DecodeStatus::kOk) {
+        RejectCommand(auth_reject::kMalformedEnvelope);
+        return Malformed(LcmInputChannel::kSignedControl, d, rbuf->data_size);
+      }
       if (!PayloadIs<allegro_lcm::lcmt_allegro_control>(env)) {
+        RejectCommand(auth_reject::kPayloadNotSetpoint);
         if (refused_log_.Allow()) Log(LogLevel::kWarning, "signed control payload is not an lcmt_allegro_control");
         return;
       }
       const auth::Verdict verdict = Verify(*control_verifier_, env);
       if (verdict != auth::Verdict::kAccepted) {
+        RejectCommand(static_cast<std::int8_t>(verdict));
         if (refused_log_.Allow()) {
           Log(LogLevel::kWarning, "signed control command refused: auth: %s (key %d; %lld more not logged)",
               std::string(auth::VerdictName(verdict)).c_str(), env.key_id,
@@ -259,6 +281,7 @@ class LcmInput {
       }
       allegro_lcm::lcmt_allegro_control msg;
       if (DecodeUntrusted<&allegro_lcm::lcmt_allegro_control::sender>(std::span<const std::uint8_t>(env.payload), kMaxControlBytes, &msg) != DecodeStatus::kOk) {
+        RejectCommand(auth_reject::kPayloadNotSetpoint);
         if (refused_log_.Allow()) Log(LogLevel::kWarning, "signed control payload is not an lcmt_allegro_control");
         return;
       }
@@ -354,7 +377,17 @@ class LcmInput {
     }
   }
 
+  // a command refused in network mode: counted with its numeric reason (reason first, count last)
+  void RejectCommand(std::int8_t auth_code) {
+    shared_.auth_last_rejection = auth_code;
+    ++shared_.auth_rejected_control;
+  }
+
   void Reject(RejectReason reason, std::int64_t sequence, std::int8_t auth_code = auth_reject::kNone) {
+    if (auth_code != auth_reject::kNone) {
+      shared_.auth_last_rejection = auth_code;
+      ++shared_.auth_rejected_setpoint;
+    }
     // reason first, count last: a status that shows the new count also shows its reason
     shared_.lcm_last_reject = static_cast<std::int8_t>(reason);
     shared_.lcm_last_auth_reject = auth_code;
@@ -412,9 +445,28 @@ bool MakeVerifiers(const FirmwareConfig& config, const std::vector<auth::Key>& k
     *error = "every key is in auth.command_key_ids: none is left to sign setpoints (give the planner its own key)";
     return false;
   }
+  if (!auth::CheckHandId(config.auth.hand_id, error)) {
+    *error = "auth.hand_id `" + config.auth.hand_id + "`: " + *error +
+             " (name this hand, e.g. its serial number; every signer is given it with --hand-id)";
+    return false;
+  }
+  if (config.auth.signed_setpoint_channel == config.auth.signed_control_channel) {
+    *error = "auth.signed_setpoint_channel and auth.signed_control_channel must differ";
+    return false;
+  }
+  // each verifier takes only what was signed for its purpose, its channel, its payload type and
+  // this hand (envelope v2): a signed command replayed onto the setpoint channel, or a message
+  // signed for another hand that shares the key, fails the MAC
+  const auth::Binding setpoint_binding{auth::Purpose::kSetpoint, config.auth.signed_setpoint_channel, config.auth.hand_id,
+                                       static_cast<std::uint64_t>(allegro_lcm::lcmt_allegro_setpoint::getHash())};
+  const auth::Binding command_binding{auth::Purpose::kCommand, config.auth.signed_control_channel, config.auth.hand_id,
+                                      static_cast<std::uint64_t>(allegro_lcm::lcmt_allegro_control::getHash())};
   const auth::Verifier::Options vo{static_cast<std::int64_t>(config.auth.window_ms) * 1000};
-  *setpoint_verifier = auth::Verifier::Create(setpoint_keys, vo, error);
-  if (*setpoint_verifier) *control_verifier = auth::Verifier::Create(command_keys, vo, error);
+  *setpoint_verifier = auth::Verifier::Create(setpoint_keys, setpoint_binding, vo, error);
+  if (*setpoint_verifier) *control_verifier = auth::Verifier::Create(command_keys, command_binding, vo, error);
+  if (!*setpoint_verifier || !*control_verifier) {
+    *error = (*setpoint_verifier ? "auth.signed_control_channel: " : "auth.signed_setpoint_channel: ") + *error;
+  }
   return *setpoint_verifier && *control_verifier;
 }
 
@@ -470,6 +522,9 @@ class Publisher {
     msg.malformed_control = shared_.lcm_malformed[static_cast<std::size_t>(LcmInputChannel::kControl)].load();
     msg.malformed_signed_setpoint = shared_.lcm_malformed[static_cast<std::size_t>(LcmInputChannel::kSignedSetpoint)].load();
     msg.malformed_signed_control = shared_.lcm_malformed[static_cast<std::size_t>(LcmInputChannel::kSignedControl)].load();
+    msg.auth_last_rejection = shared_.auth_last_rejection.load();
+    msg.auth_rejected_setpoint = shared_.auth_rejected_setpoint.load();
+    msg.auth_rejected_control = shared_.auth_rejected_control.load();
     const std::int8_t auth_code = shared_.lcm_last_auth_reject.load();
     if (lcm_newer && shared_.lcm_rejected.load() > 0 && auth_code != auth_reject::kNone) {
       msg.last_reject_reason = AuthRejectName(auth_code);
@@ -868,6 +923,9 @@ LcmInputProbe::Counts LcmInputProbe::counts() const {
   c.setpoints_handed_over = impl_->shared.lcm_setpoints_handed_over.load();
   c.commands_handed_over = impl_->shared.lcm_commands_handed_over.load();
   c.commands_dropped = impl_->shared.commands_dropped.load();
+  c.auth_rejected_setpoint = impl_->shared.auth_rejected_setpoint.load();
+  c.auth_rejected_control = impl_->shared.auth_rejected_control.load();
+  c.auth_last_rejection = impl_->shared.auth_last_rejection.load();
   return c;
 }
 
@@ -912,9 +970,9 @@ int RunFirmware(const AppOptions& options) {
   LcmInput input(config, *shared, std::move(setpoint_verifier), std::move(control_verifier));
   for (const LcmInput::Route& r : input.Routes()) lcm.subscribe(r.channel, r.handler, &input);
   if (config.auth.required) {
-    Log(LogLevel::kNotice, "auth: only signed setpoints (%s) and signed commands (%s) are accepted; %zu key(s), window %d ms",
-        config.auth.signed_setpoint_channel.c_str(), config.auth.signed_control_channel.c_str(), options.auth_keys.size(),
-        config.auth.window_ms);
+    Log(LogLevel::kNotice, "auth: only signed setpoints (%s) and signed commands (%s) for hand '%s' are accepted; %zu key(s), window %d ms",
+        config.auth.signed_setpoint_channel.c_str(), config.auth.signed_control_channel.c_str(), config.auth.hand_id.c_str(),
+        options.auth_keys.size(), config.auth.window_ms);
   }
   Publisher publisher(config, *shared, lcm);
   std::thread lcm_thread([&] {

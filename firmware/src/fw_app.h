@@ -64,6 +64,9 @@ class LcmInputProbe {
     std::int64_t setpoints_handed_over = 0;  ///< setpoints written for the loop
     std::int64_t commands_handed_over = 0;   ///< commands queued for the loop
     std::int64_t commands_dropped = 0;       ///< commands that found the queue full
+    std::int64_t auth_rejected_setpoint = 0; ///< network mode: signed setpoints refused
+    std::int64_t auth_rejected_control = 0;  ///< network mode: commands refused (unsigned or signed)
+    std::int8_t auth_last_rejection = 0;     ///< newest reason (lcmt_signed_setpoint VERDICT_* / REJECT_*)
   };
   /// The arm session an armed probe admits setpoints of (setpoints name their session).
   static constexpr std::int64_t kSession = 1;

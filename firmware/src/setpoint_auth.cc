@@ -91,16 +91,56 @@ std::string_view VerdictName(Verdict verdict) {
   return "unknown";
 }
 
-std::array<std::uint8_t, kHeaderBytes> EncodeMacHeader(std::uint8_t version, std::uint32_t key_id,
-                                                       std::int64_t sequence, std::int64_t utime_us,
-                                                       std::uint32_t payload_size) {
-  std::array<std::uint8_t, kHeaderBytes> header{};
-  std::uint8_t* p = std::copy(kDomainTag.begin(), kDomainTag.end(), header.begin());
+std::string_view PurposeTag(Purpose purpose) {
+  switch (purpose) {
+    case Purpose::kSetpoint: return "ALLEGRO-AUTH-SETPOINT";
+    case Purpose::kCommand: return "ALLEGRO-AUTH-COMMAND";
+    case Purpose::kState: return "ALLEGRO-AUTH-STATE";
+    case Purpose::kStatus: return "ALLEGRO-AUTH-STATUS";
+  }
+  return "ALLEGRO-AUTH-UNKNOWN";
+}
+
+bool CheckHandId(std::string_view hand_id, std::string* error) {
+  const bool chars_ok = std::all_of(hand_id.begin(), hand_id.end(), [](char c) {
+    return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '.' || c == '_' || c == '-';
+  });
+  if (hand_id.empty() || hand_id.size() > kMaxHandIdBytes || !chars_ok) {
+    *error = "hand id must be 1.." + std::to_string(kMaxHandIdBytes) + " characters of [A-Za-z0-9._-]";
+    return false;
+  }
+  return true;
+}
+
+bool CheckBinding(const Binding& binding, std::string* error) {
+  if (!CheckHandId(binding.hand_id, error)) return false;
+  if (binding.channel.empty() || binding.channel.size() > kMaxChannelBytes) {
+    *error = "channel `" + binding.channel + "` must be 1.." + std::to_string(kMaxChannelBytes) + " bytes";
+    return false;
+  }
+  return true;
+}
+
+MacHeader EncodeMacHeader(const Binding& binding, std::uint8_t version, std::uint32_t key_id,
+                          std::int64_t sequence, std::int64_t utime_us, std::uint32_t payload_size) {
+  MacHeader header;
+  std::uint8_t* p = header.bytes.data();
+  // a length byte before each string: no two different bindings give the same bytes
+  const auto put_string = [&p](std::string_view text, std::size_t limit) {
+    text = text.substr(0, limit);
+    *p++ = static_cast<std::uint8_t>(text.size());
+    p = std::copy(text.begin(), text.end(), p);
+  };
+  put_string(PurposeTag(binding.purpose), kMaxTagBytes);
   *p++ = version;
   p = PutBigEndian(p, key_id);
   p = PutBigEndian(p, sequence);
   p = PutBigEndian(p, utime_us);
-  PutBigEndian(p, payload_size);
+  put_string(binding.hand_id, kMaxHandIdBytes);
+  put_string(binding.channel, kMaxChannelBytes);
+  p = PutBigEndian(p, binding.payload_type);
+  p = PutBigEndian(p, payload_size);
+  header.size = static_cast<std::size_t>(p - header.bytes.data());
   return header;
 }
 
@@ -113,15 +153,15 @@ bool HmacSha256(std::span<const std::uint8_t> secret, std::span<const std::uint8
   return ok;
 }
 
-bool ComputeMac(std::span<const std::uint8_t> secret, std::uint8_t version, std::uint32_t key_id,
-                std::int64_t sequence, std::int64_t utime_us, std::span<const std::uint8_t> payload,
-                std::span<std::uint8_t, kMacBytes> mac_out) {
+bool ComputeMac(std::span<const std::uint8_t> secret, const Binding& binding, std::uint8_t version,
+                std::uint32_t key_id, std::int64_t sequence, std::int64_t utime_us,
+                std::span<const std::uint8_t> payload, std::span<std::uint8_t, kMacBytes> mac_out) {
   if (payload.size() > UINT32_MAX) return false;
-  const auto header = EncodeMacHeader(version, key_id, sequence, utime_us,
-                                      static_cast<std::uint32_t>(payload.size()));
+  const MacHeader header = EncodeMacHeader(binding, version, key_id, sequence, utime_us,
+                                           static_cast<std::uint32_t>(payload.size()));
   EVP_MAC_CTX* ctx = NewKeyedContext(secret);
   if (ctx == nullptr) return false;
-  const bool ok = MacWithContext(ctx, /*reinit=*/false, header, payload, mac_out);
+  const bool ok = MacWithContext(ctx, /*reinit=*/false, header.view(), payload, mac_out);
   EVP_MAC_CTX_free(ctx);
   return ok;
 }
@@ -259,8 +299,8 @@ std::int64_t Verifier::Counters::rejected() const {
   return std::accumulate(by_verdict.begin() + 1, by_verdict.end(), std::int64_t{0});
 }
 
-std::unique_ptr<Verifier> Verifier::Create(std::span<const Key> keys, Options options,
-                                           std::string* error) {
+std::unique_ptr<Verifier> Verifier::Create(std::span<const Key> keys, const Binding& binding,
+                                           Options options, std::string* error) {
   if (keys.empty() || keys.size() > kMaxKeys) {
     *error = "need 1.." + std::to_string(kMaxKeys) + " keys, got " + std::to_string(keys.size());
     return nullptr;
@@ -269,7 +309,8 @@ std::unique_ptr<Verifier> Verifier::Create(std::span<const Key> keys, Options op
     *error = "auth time window must be > 0 us";
     return nullptr;
   }
-  std::unique_ptr<Verifier> verifier(new Verifier(options));
+  if (!CheckBinding(binding, error)) return nullptr;
+  std::unique_ptr<Verifier> verifier(new Verifier(binding, options));
   for (const Key& key : keys) {
     if (!KeyLengthOk(key.secret.size())) {
       *error = "key " + std::to_string(key.key_id) + ": secret must be " +
@@ -323,11 +364,11 @@ Verdict Verifier::Decide(const SignedMessage& message, std::int64_t now_us) noex
   }
   if (slot->has_last && message.sequence <= slot->last_sequence) return Verdict::kReplayed;
 
-  const auto header = EncodeMacHeader(message.version, message.key_id, message.sequence,
-                                      message.utime_us,
-                                      static_cast<std::uint32_t>(message.payload.size()));
+  // the receiver's own binding, never one the message claims
+  const MacHeader header = EncodeMacHeader(binding_, message.version, message.key_id, message.sequence,
+                                           message.utime_us, static_cast<std::uint32_t>(message.payload.size()));
   std::array<std::uint8_t, kMacBytes> expected{};
-  if (!MacWithContext(slot->ctx, /*reinit=*/true, header, message.payload, expected)) {
+  if (!MacWithContext(slot->ctx, /*reinit=*/true, header.view(), message.payload, expected)) {
     return Verdict::kCryptoError;
   }
   if (CRYPTO_memcmp(expected.data(), message.mac.data(), kMacBytes) != 0) return Verdict::kBadMac;

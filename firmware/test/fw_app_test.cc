@@ -40,6 +40,7 @@ class PrepareAuthTest : public ::testing::Test {
     c.auth.required = required;
     c.auth.key_file = key_file_;
     c.auth.command_key_ids = {2};
+    c.auth.hand_id = "right-0001";
     return c;
   }
   // the machine's routes, as PrepareAuth sees them: the group via lo (the rig, a PC set up by
@@ -117,6 +118,21 @@ TEST_F(PrepareAuthTest, KeysHaveRoles) {
   EXPECT_NE(ErrorOf(c).find("names key 7, which the key file does not hold"), std::string::npos) << ErrorOf(c);
   c.auth.command_key_ids = {2};
   EXPECT_EQ(ErrorOf(c), "");
+}
+
+TEST_F(PrepareAuthTest, NetworkModeNeedsAHandId) {
+  WriteKeys(kKeyLine, 0600);
+  FirmwareConfig c = Config("memq://", true);
+  for (const std::string& bad : {std::string(), std::string("right 0001"), std::string(33, 'h')}) {
+    c.auth.hand_id = bad;
+    EXPECT_NE(ErrorOf(c).find("auth.hand_id"), std::string::npos) << bad << ": " << ErrorOf(c);
+  }
+  c.auth.hand_id = std::string(32, 'h');
+  EXPECT_EQ(ErrorOf(c), "");
+  c.auth.signed_control_channel = c.auth.signed_setpoint_channel;
+  EXPECT_NE(ErrorOf(c).find("must differ"), std::string::npos) << ErrorOf(c);
+  // local mode needs none
+  EXPECT_EQ(ErrorOf(Config("memq://", false)), "");
 }
 
 TEST_F(PrepareAuthTest, BadKeyFilesNameTheFile) {

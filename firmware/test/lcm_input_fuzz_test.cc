@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <random>
 #include <string>
 #include <vector>
@@ -76,12 +77,29 @@ Bytes Control(std::int8_t command, std::int64_t sequence) {
   return Encode(m);
 }
 
-// signed with the planner's key, or with the operator's for a command
-Bytes Sign(const Bytes& payload, std::int64_t sequence, std::uint32_t key_id = 0) {
-  if (key_id == 0) {
-    key_id = LoadBigEndian64(payload.data()) == static_cast<std::uint64_t>(allegro_lcm::lcmt_allegro_control::getHash())
-                 ? kOperator : kPlanner;
-  }
+// the hand the probes are configured as (auth.hand_id), and another one sharing the keys
+constexpr const char* kHand = "right-0001";
+constexpr const char* kOtherHand = "left-0002";
+
+bool IsControl(const Bytes& payload) {
+  return LoadBigEndian64(payload.data()) == static_cast<std::uint64_t>(allegro_lcm::lcmt_allegro_control::getHash());
+}
+
+// what a signer binds a message to: by its payload's type, the setpoint or the command binding
+// for hand `hand` (a test replays it elsewhere by passing another one)
+auth::Binding BindingFor(const Bytes& payload, const std::string& hand = kHand) {
+  return IsControl(payload) ? auth::Binding{auth::Purpose::kCommand, "ALLEGRO_CONTROL_SIGNED", hand,
+                                            static_cast<std::uint64_t>(allegro_lcm::lcmt_allegro_control::getHash())}
+                            : auth::Binding{auth::Purpose::kSetpoint, "ALLEGRO_SETPOINT_SIGNED", hand,
+                                            static_cast<std::uint64_t>(allegro_lcm::lcmt_allegro_setpoint::getHash())};
+}
+
+// signed with the planner's key, or with the operator's for a command; for `binding` (default:
+// the one of the payload's type, for kHand)
+Bytes Sign(const Bytes& payload, std::int64_t sequence, std::uint32_t key_id = 0,
+           const std::optional<auth::Binding>& binding = std::nullopt) {
+  if (key_id == 0) key_id = IsControl(payload) ? kOperator : kPlanner;
+  const auth::Binding b = binding.value_or(BindingFor(payload));
   allegro_lcm::lcmt_signed_setpoint env;
   env.version = auth::kVersion;
   env.key_id = static_cast<std::int32_t>(key_id);
@@ -89,7 +107,7 @@ Bytes Sign(const Bytes& payload, std::int64_t sequence, std::uint32_t key_id = 0
   env.utime = WallUsNow();
   env.payload_size = static_cast<std::int32_t>(payload.size());
   env.payload = payload;
-  EXPECT_TRUE(auth::ComputeMac(TestKey(key_id).secret, auth::kVersion, key_id, env.sequence, env.utime, payload,
+  EXPECT_TRUE(auth::ComputeMac(TestKey(key_id).secret, b, auth::kVersion, key_id, env.sequence, env.utime, payload,
                                std::span<std::uint8_t, auth::kMacBytes>(env.hmac, auth::kMacBytes)));
   return Encode(env);
 }
@@ -111,9 +129,10 @@ std::size_t NumJointsOffset(const std::string& sender) { return kSetpointSenderL
 // lcmt_signed_setpoint: fingerprint, version, key_id, sequence, utime, then payload_size
 constexpr std::size_t kPayloadSizeOffset = 8 + 1 + 4 + 8 + 8;
 
-FirmwareConfig Config(bool network) {
+FirmwareConfig Config(bool network, const std::string& hand = kHand) {
   FirmwareConfig c;
   c.auth.required = network;
+  c.auth.hand_id = hand;
   c.auth.window_ms = kMaxAuthWindowMs;  // a loaded machine signs and verifies far apart
   c.auth.command_key_ids = {kOperator};
   return c;
@@ -317,6 +336,114 @@ TEST(LcmInputCommands, AFloodCannotDropAGenuineSignedArm) {
   ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", Sign(Control(1, 5000), 5000)));
   EXPECT_EQ(network.counts().commands_dropped, 0);
   EXPECT_EQ(network.TakeCommands(), 1) << "exactly the genuine ARM is queued";
+}
+
+// Envelope v2: what a signature was made for is part of it. Every replay below carries a genuine
+// MAC of the right key and a fresh sequence; each is refused (counted with its numeric reason)
+// and none consumes the sequence the genuine sender uses next.
+TEST(LcmInputEnvelopeV2, SignedArmReplayedOntoTheSetpointChannelIsRefused) {
+  LcmInputProbe network(Config(true), TestKeys(), /*armed=*/true);
+  // a genuine signed ARM, captured from the command channel
+  const Bytes arm = Sign(Control(allegro_lcm::lcmt_allegro_control::COMMAND_ARM, 50), 50);
+  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", arm));
+  EXPECT_EQ(network.TakeCommands(), 1);
+  // replayed onto the setpoint channel: not a setpoint (payload type), no hand-over, counted
+  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", arm));
+  EXPECT_EQ(network.counts().setpoints_handed_over, 0);
+  EXPECT_EQ(network.counts().auth_rejected_setpoint, 1);
+  EXPECT_EQ(network.counts().auth_last_rejection, allegro_lcm::lcmt_signed_setpoint::REJECT_PAYLOAD_TYPE);
+  // a setpoint payload the planner's key signed with the command purpose: its MAC fails here
+  const Bytes sp = Setpoint(60);
+  auth::Binding as_command = BindingFor(sp);
+  as_command.purpose = auth::Purpose::kCommand;
+  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", Sign(sp, 60, kPlanner, as_command)));
+  EXPECT_EQ(network.counts().auth_last_rejection, allegro_lcm::lcmt_signed_setpoint::VERDICT_BAD_MAC);
+  // the setpoint purpose but the other channel
+  auth::Binding other_channel = BindingFor(sp);
+  other_channel.channel = "ALLEGRO_CONTROL_SIGNED";
+  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", Sign(sp, 61, kPlanner, other_channel)));
+  EXPECT_EQ(network.counts().auth_rejected_setpoint, 3);
+  EXPECT_EQ(network.counts().setpoints_handed_over, 0);
+  // the planner's genuine setpoint with a lower sequence still gets through
+  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", Sign(sp, 55)));
+  EXPECT_EQ(network.counts().setpoints_handed_over, 1);
+}
+
+TEST(LcmInputEnvelopeV2, CrossTypeReplayOntoTheCommandChannelIsRefused) {
+  LcmInputProbe network(Config(true), TestKeys(), /*armed=*/true);
+  const Bytes hold = Control(allegro_lcm::lcmt_allegro_control::COMMAND_HOLD, 70);
+  // a command payload the operator's key signed with the setpoint purpose and channel
+  auth::Binding as_setpoint = BindingFor(Setpoint(1));
+  as_setpoint.payload_type = static_cast<std::uint64_t>(allegro_lcm::lcmt_allegro_control::getHash());
+  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", Sign(hold, 70, kOperator, as_setpoint)));
+  // a command signed with the setpoint type's fingerprint in its binding
+  auth::Binding wrong_type = BindingFor(hold);
+  wrong_type.payload_type = static_cast<std::uint64_t>(allegro_lcm::lcmt_allegro_setpoint::getHash());
+  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", Sign(hold, 71, kOperator, wrong_type)));
+  EXPECT_EQ(network.TakeCommands(), 0);
+  EXPECT_EQ(network.counts().auth_rejected_control, 2);
+  EXPECT_EQ(network.counts().auth_last_rejection, allegro_lcm::lcmt_signed_setpoint::VERDICT_BAD_MAC);
+  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", Sign(hold, 65)));
+  EXPECT_EQ(network.TakeCommands(), 1);
+}
+
+TEST(LcmInputEnvelopeV2, AMessageSignedForHandAIsRefusedByHandB) {
+  LcmInputProbe hand_a(Config(true, kHand), TestKeys(), /*armed=*/true);
+  LcmInputProbe hand_b(Config(true, kOtherHand), TestKeys(), /*armed=*/true);
+  const Bytes arm = Sign(Control(allegro_lcm::lcmt_allegro_control::COMMAND_ARM, 80), 80);
+  const Bytes sp = Sign(Setpoint(81), 81);
+  for (LcmInputProbe* p : {&hand_a, &hand_b}) {
+    ASSERT_TRUE(p->Deliver("ALLEGRO_CONTROL_SIGNED", arm));
+    ASSERT_TRUE(p->Deliver("ALLEGRO_SETPOINT_SIGNED", sp));
+  }
+  EXPECT_EQ(hand_a.TakeCommands(), 1);
+  EXPECT_EQ(hand_a.counts().setpoints_handed_over, 1);
+  EXPECT_EQ(hand_b.TakeCommands(), 0) << "same key file, other hand: the ARM for hand A must not arm hand B";
+  EXPECT_EQ(hand_b.counts().setpoints_handed_over, 0);
+  EXPECT_EQ(hand_b.counts().auth_rejected_control, 1);
+  EXPECT_EQ(hand_b.counts().auth_rejected_setpoint, 1);
+  EXPECT_EQ(hand_b.counts().auth_last_rejection, allegro_lcm::lcmt_signed_setpoint::VERDICT_BAD_MAC);
+  // hand B takes what was signed for it
+  const Bytes for_b = Setpoint(82);
+  ASSERT_TRUE(hand_b.Deliver("ALLEGRO_SETPOINT_SIGNED", Sign(for_b, 82, kPlanner, BindingFor(for_b, kOtherHand))));
+  EXPECT_EQ(hand_b.counts().setpoints_handed_over, 1);
+}
+
+TEST(LcmInputEnvelopeV2, AVersionOneEnvelopeIsRefused) {
+  LcmInputProbe network(Config(true), TestKeys(), /*armed=*/true);
+  // a version-1 envelope, signed in the version-1 layout: tag | version | key_id | sequence |
+  // utime | payload_size | payload
+  const Bytes payload = Setpoint(90);
+  allegro_lcm::lcmt_signed_setpoint env;
+  env.version = 1;
+  env.key_id = static_cast<std::int32_t>(kPlanner);
+  env.sequence = 90;
+  env.utime = WallUsNow();
+  env.payload_size = static_cast<std::int32_t>(payload.size());
+  env.payload = payload;
+  Bytes v1_input;
+  for (const char ch : std::string_view("ALLEGRO-SETPOINT-AUTH")) v1_input.push_back(static_cast<std::uint8_t>(ch));
+  v1_input.push_back(1);
+  auto put = [&v1_input](std::uint64_t v, int bytes) {
+    for (int i = bytes - 1; i >= 0; --i) v1_input.push_back(static_cast<std::uint8_t>(v >> (8 * i)));
+  };
+  put(kPlanner, 4);
+  put(static_cast<std::uint64_t>(env.sequence), 8);
+  put(static_cast<std::uint64_t>(env.utime), 8);
+  put(payload.size(), 4);
+  v1_input.insert(v1_input.end(), payload.begin(), payload.end());
+  ASSERT_TRUE(auth::HmacSha256(TestKey(kPlanner).secret, v1_input, std::span<std::uint8_t, auth::kMacBytes>(env.hmac, auth::kMacBytes)));
+  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", Encode(env)));
+  EXPECT_EQ(network.counts().setpoints_handed_over, 0);
+  EXPECT_EQ(network.counts().auth_last_rejection, allegro_lcm::lcmt_signed_setpoint::VERDICT_BAD_VERSION);
+}
+
+TEST(LcmInputEnvelopeV2, UnsignedCommandsAreCountedInNetworkMode) {
+  LcmInputProbe network(Config(true), TestKeys(), /*armed=*/true);
+  for (int i = 0; i < 3; ++i) ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL", Control(3, 100 + i)));
+  EXPECT_EQ(network.TakeCommands(), 0);
+  EXPECT_EQ(network.counts().auth_rejected_control, 3);
+  EXPECT_EQ(network.counts().auth_last_rejection, allegro_lcm::lcmt_signed_setpoint::REJECT_UNSIGNED);
 }
 
 }  // namespace

@@ -104,12 +104,38 @@ struct OwnedMessage {
   SignedMessage View() const { return {version, key_id, sequence, utime_us, payload, mac}; }
 };
 
-std::unique_ptr<Verifier> MakeVerifier() {
+Purpose PurposeFromName(const std::string& name) {
+  if (name == "setpoint") return Purpose::kSetpoint;
+  if (name == "command") return Purpose::kCommand;
+  if (name == "state") return Purpose::kState;
+  EXPECT_EQ(name, "status");
+  return Purpose::kStatus;
+}
+
+Binding BindingFromJson(const nlohmann::json& j) {
+  const Bytes type = FromHex(j["payload_type_hex"].get<std::string>());
+  std::uint64_t payload_type = 0;
+  for (const std::uint8_t b : type) payload_type = (payload_type << 8) | b;
+  return {PurposeFromName(j["purpose"].get<std::string>()), j["channel"].get<std::string>(),
+          j["hand_id"].get<std::string>(), payload_type};
+}
+
+Binding VectorBinding() { return BindingFromJson(Vectors()["binding"]); }
+
+std::unique_ptr<Verifier> MakeVerifier(const Binding& binding = VectorBinding()) {
   std::string error;
   const auto keys = VectorKeys();
-  auto verifier = Verifier::Create(keys, {Vectors()["window_us"].get<std::int64_t>()}, &error);
+  auto verifier = Verifier::Create(keys, binding, {Vectors()["window_us"].get<std::int64_t>()}, &error);
   EXPECT_NE(verifier, nullptr) << error;
   return verifier;
+}
+
+TEST(SetpointAuth, VersionAndPurposeTagsMatchVectors) {
+  EXPECT_EQ(kVersion, Vectors()["version"].get<int>());
+  for (const auto& [name, tag] : Vectors()["purpose_tags"].items()) {
+    EXPECT_EQ(PurposeTag(PurposeFromName(name)), tag.get<std::string>()) << name;
+    EXPECT_LE(tag.get<std::string>().size(), kMaxTagBytes);
+  }
 }
 
 TEST(SetpointAuth, HmacMatchesRfc4231) {
@@ -124,19 +150,22 @@ TEST(SetpointAuth, MacInputAndMacMatchVectors) {
   const auto keys = VectorKeys();
   for (const auto& v : Vectors()["mac_vectors"]) {
     const OwnedMessage m = OwnedMessage::FromJson(v);
-    const auto header = EncodeMacHeader(m.version, m.key_id, m.sequence, m.utime_us,
-                                        static_cast<std::uint32_t>(m.payload.size()));
-    EXPECT_EQ(ToHex(header) + ToHex(m.payload), v["mac_input_hex"].get<std::string>()) << v["name"];
+    const Binding binding = BindingFromJson(v["binding"]);
+    std::string error;
+    ASSERT_TRUE(CheckBinding(binding, &error)) << v["name"] << ": " << error;
+    const MacHeader header = EncodeMacHeader(binding, m.version, m.key_id, m.sequence, m.utime_us,
+                                             static_cast<std::uint32_t>(m.payload.size()));
+    EXPECT_EQ(ToHex(header.view()) + ToHex(m.payload), v["mac_input_hex"].get<std::string>()) << v["name"];
     const auto& key = *std::find_if(keys.begin(), keys.end(), [&](const Key& k) { return k.key_id == m.key_id; });
     std::array<std::uint8_t, kMacBytes> mac{};
-    ASSERT_TRUE(ComputeMac(key.secret, m.version, m.key_id, m.sequence, m.utime_us, m.payload, mac));
+    ASSERT_TRUE(ComputeMac(key.secret, binding, m.version, m.key_id, m.sequence, m.utime_us, m.payload, mac));
     EXPECT_EQ(ToHex(mac), v["mac_hex"].get<std::string>()) << v["name"];
   }
 }
 
 TEST(SetpointAuth, SessionsGiveExpectedVerdicts) {
   for (const auto& session : Vectors()["sessions"]) {
-    auto verifier = MakeVerifier();
+    auto verifier = MakeVerifier(session.contains("binding") ? BindingFromJson(session["binding"]) : VectorBinding());
     ASSERT_NE(verifier, nullptr);
     std::int64_t rejected = 0;
     for (const auto& step : session["steps"]) {
@@ -186,6 +215,39 @@ TEST(SetpointAuth, EveryBitFlipIsRejected) {
   OwnedMessage truncated = genuine;
   truncated.payload.pop_back();
   check(truncated, "payload one byte short");
+  OwnedMessage v1 = genuine;
+  v1.version = 1;
+  check(v1, "version 1");
+
+  // the same message at a verifier of any other binding: every bit of the binding counts
+  const Binding own = VectorBinding();
+  auto check_binding = [&](const Binding& b, const std::string& what) {
+    auto verifier = MakeVerifier(b);
+    EXPECT_EQ(verifier->Verify(genuine.View(), now), Verdict::kBadMac) << what;
+  };
+  for (const Purpose p : {Purpose::kCommand, Purpose::kState, Purpose::kStatus}) {
+    Binding b = own;
+    b.purpose = p;
+    check_binding(b, "purpose " + std::string(PurposeTag(p)));
+  }
+  for (std::size_t i = 0; i < own.hand_id.size(); ++i) {
+    Binding b = own;
+    b.hand_id[i] = b.hand_id[i] == 'x' ? 'y' : 'x';
+    check_binding(b, "hand id byte " + std::to_string(i));
+  }
+  Binding longer_hand = own;
+  longer_hand.hand_id += "0";
+  check_binding(longer_hand, "hand id one longer");
+  for (std::size_t i = 0; i < own.channel.size(); ++i) {
+    Binding b = own;
+    b.channel[i] = b.channel[i] == 'X' ? 'Y' : 'X';
+    check_binding(b, "channel byte " + std::to_string(i));
+  }
+  for (int bit = 0; bit < 64; ++bit) {
+    Binding b = own;
+    b.payload_type ^= std::uint64_t{1} << bit;
+    check_binding(b, "payload type bit " + std::to_string(bit));
+  }
 
   auto verifier = MakeVerifier();
   EXPECT_EQ(verifier->Verify(genuine.View(), now), Verdict::kAccepted);
@@ -211,23 +273,46 @@ TEST(SetpointAuth, KeyFiles) {
 
 TEST(SetpointAuth, CreateRejectsBadKeySets) {
   std::string error;
-  EXPECT_EQ(Verifier::Create({}, {}, &error), nullptr);
+  const Binding b = VectorBinding();
+  EXPECT_EQ(Verifier::Create({}, b, {}, &error), nullptr);
   EXPECT_NE(error.find("keys"), std::string::npos);
 
   std::vector<Key> short_key{{1, Bytes(kMinKeyBytes - 1, 0xab)}};
-  EXPECT_EQ(Verifier::Create(short_key, {}, &error), nullptr);
+  EXPECT_EQ(Verifier::Create(short_key, b, {}, &error), nullptr);
   EXPECT_NE(error.find("key 1"), std::string::npos);
 
   std::vector<Key> dup{{2, Bytes(32, 1)}, {2, Bytes(32, 2)}};
-  EXPECT_EQ(Verifier::Create(dup, {}, &error), nullptr);
+  EXPECT_EQ(Verifier::Create(dup, b, {}, &error), nullptr);
   EXPECT_NE(error.find("duplicate"), std::string::npos);
 
   std::vector<Key> many;
   for (std::uint32_t i = 0; i <= kMaxKeys; ++i) many.push_back({i, Bytes(32, 3)});
-  EXPECT_EQ(Verifier::Create(many, {}, &error), nullptr);
+  EXPECT_EQ(Verifier::Create(many, b, {}, &error), nullptr);
 
-  EXPECT_EQ(Verifier::Create(VectorKeys(), {0}, &error), nullptr);
+  EXPECT_EQ(Verifier::Create(VectorKeys(), b, {0}, &error), nullptr);
   EXPECT_NE(error.find("window"), std::string::npos);
+}
+
+TEST(SetpointAuth, CreateRejectsBadBindings) {
+  std::string error;
+  for (const std::string& hand : {std::string(), std::string(kMaxHandIdBytes + 1, 'h'), std::string("right 1"),
+                                 std::string("right\n1"), std::string("r\xc3\xa9")}) {
+    Binding b = VectorBinding();
+    b.hand_id = hand;
+    EXPECT_EQ(Verifier::Create(VectorKeys(), b, {}, &error), nullptr) << hand;
+    EXPECT_NE(error.find("hand id"), std::string::npos) << error;
+  }
+  Binding longest = VectorBinding();
+  longest.hand_id = std::string(kMaxHandIdBytes, 'h');
+  longest.channel = std::string(kMaxChannelBytes, 'C');
+  EXPECT_NE(Verifier::Create(VectorKeys(), longest, {}, &error), nullptr) << error;
+  EXPECT_EQ(EncodeMacHeader(longest, kVersion, 1, 2, 3, 4).size, kMaxHeaderBytes);
+  for (const std::string& channel : {std::string(), std::string(kMaxChannelBytes + 1, 'C')}) {
+    Binding b = VectorBinding();
+    b.channel = channel;
+    EXPECT_EQ(Verifier::Create(VectorKeys(), b, {}, &error), nullptr) << channel;
+    EXPECT_NE(error.find("channel"), std::string::npos) << error;
+  }
 }
 
 // Verify() itself allocates nothing; libcrypto does so only on the MAC path (OpenSSL 3.0

@@ -7,6 +7,7 @@ import sys
 import textwrap
 
 from allegro_protocol.lcm_url import effective_url
+from allegro_protocol.signed_publish import add_key_arguments, signer_from_args
 
 EXECUTE_HELP = textwrap.dedent("""\
     Run one experiment closed loop with the hand through allegro-fw (LCM):
@@ -31,8 +32,6 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 def add_command(sub) -> None:
-    from allegro_tools.deploy.signed_publish import add_key_arguments
-
     import argparse
 
     e = sub.add_parser("execute", help="run one experiment closed loop on the hand (allegro-fw over LCM)",
@@ -94,13 +93,10 @@ def _cmd_execute(args) -> int:
 
     from .hand_link import HandLink
 
-    from allegro_tools.deploy.auth import KeyFileError
-    from allegro_tools.deploy.signed_publish import signer_from_args
-
     try:
         signer = signer_from_args(args)
-    except KeyFileError as exc:
-        print(f"cdscms execute: --key-file: {exc}", file=sys.stderr)
+    except ValueError as exc:   # KeyFileError, or a missing / bad --hand-id
+        print(f"cdscms execute: {exc}", file=sys.stderr)
         return EXIT_USAGE
     try:
         link = HandLink(args.lcm_url, args.sender or f"cdscms execute {name}", signer=signer)

@@ -11,6 +11,7 @@ import numpy as np
 from allegro_protocol.lcm_route import require_local
 from allegro_protocol.lcm_untrusted import decode_untrusted
 from allegro_protocol.lcm_url import effective_url
+from allegro_protocol.signed_publish import SignedPublisher
 
 CHANNEL_STATE = "ALLEGRO_STATE"
 CHANNEL_STATUS = "ALLEGRO_STATUS"
@@ -50,11 +51,10 @@ class HandLink:
     """One LCM instance; `poll` handles what has arrived and returns the new state samples."""
 
     def __init__(self, url: str | None, sender: str, signer=None):
-        """`signer` (allegro_tools.deploy.auth.Signer): sign setpoints and commands, for a firmware
-        in network mode (auth.required); None publishes them plain."""
+        """`signer` (allegro_protocol.auth.Signer): sign setpoints and commands for its hand, for a
+        firmware in network mode (auth.required); None publishes them plain."""
         import lcm
 
-        from allegro_tools.deploy.signed_publish import SignedPublisher
         from allegro_lcm.lcmt_allegro_state import lcmt_allegro_state
         from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status
 

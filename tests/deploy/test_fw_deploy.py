@@ -19,16 +19,18 @@ from pathlib import Path
 
 import pytest
 
-from allegro_tools.deploy import auth
-from allegro_tools.deploy.signed_publish import SIGNED_CHANNELS
+from allegro_protocol import auth
+from allegro_protocol.signed_publish import SIGNED_CHANNELS
 
 REPO = Path(__file__).resolve().parents[2]
 FW = Path(os.environ.get("ALLEGRO_FW_BIN", REPO / "build" / "firmware" / "allegro-fw"))
 MODEL = REPO / "firmware" / "config" / "allegro_v4_right.model.toml"
 KEY = bytes(range(32))  # the public test key of protocol/vectors/auth.json: key 1, the planner's (setpoints)
 OPERATOR_KEY = bytes(range(32, 64))  # key 2, the operator's (commands: auth.command_key_ids = [2])
-AUTH_TABLE = 'required = true\ncommand_key_ids = [2]\nkey_file = "{keys}"\n'
+HAND = "right-0001"      # the firmware's auth.hand_id in these tests
+AUTH_TABLE = 'required = true\ncommand_key_ids = [2]\nhand_id = "right-0001"\nkey_file = "{keys}"\n'
 SETPOINT_CHANNEL_SIGNED = auth.SIGNED_SETPOINT_CHANNEL
+CONTROL_CHANNEL_SIGNED = SIGNED_CHANNELS["ALLEGRO_CONTROL"][0]
 
 
 def need_fw() -> None:
@@ -96,6 +98,17 @@ def test_keys_have_roles(tmp_path):
     assert r.returncode == 2 and "auth.window_ms" in r.stderr, r.stderr
 
 
+def test_network_mode_needs_a_hand_id(tmp_path):
+    """Envelope v2 binds every signature to the hand: network mode names it (auth.hand_id)."""
+    need_auth_support(tmp_path)
+    keys = write_key_file(tmp_path)
+    table = f'[auth]\nrequired = true\ncommand_key_ids = [2]\nkey_file = "{keys}"\n'
+    r = check_config(minimal_config(tmp_path, table))
+    assert r.returncode == 2 and "auth.hand_id" in r.stderr, r.stderr
+    r = check_config(minimal_config(tmp_path, table + 'hand_id = "right 1"\n'))
+    assert r.returncode == 2 and "auth.hand_id" in r.stderr, r.stderr
+
+
 def test_check_rt_reports_every_check_as_json():
     if "--check-rt" not in fw_help():
         pytest.skip("allegro-fw has no --check-rt yet (firmware/src/rt_check.h is ready)")
@@ -142,7 +155,7 @@ def signed_setpoint_bytes(rig, signer: auth.Signer, q_d, sequence: int) -> tuple
     m.has_k_d = False
     m.k_d_nm_s_per_rad = [0.0] * 16
     m.interpolation_cycles = 1
-    signed = signer.sign(m.encode())
+    signed = signer.sign(m.encode(), auth.Purpose.SETPOINT, SETPOINT_CHANNEL_SIGNED)
     return signed.to_lcm().encode(), signed
 
 
@@ -154,6 +167,7 @@ def network_mode_firmware(can_interface, lcm_url, tmp_path):
     fwr = _fw_rig_module()
     keys = write_key_file(tmp_path)
     config = fwr.write_config(tmp_path, auth__required="true", auth__key_file=f'"{keys}"', auth__command_key_ids="[2]",
+                              auth__hand_id=f'"{HAND}"',
                               auth__window_ms="10000")  # the longest allowed: the guest's clock is the sender's, but slow
     hand = fwr.ScriptedHand(can_interface)
     hand.start()
@@ -182,7 +196,7 @@ def test_rig_forged_replayed_unsigned_and_correct_setpoints(can_interface, lcm_u
         rejected = status.setpoints_rejected
 
         # correct: accepted, the firmware tracks it
-        signer = auth.Signer(1, KEY)
+        signer = auth.Signer(1, KEY, HAND)
         data, genuine = signed_setpoint_bytes(link, signer, fwr.Q_RAD, sequence=1)
         link.lc.publish(SETPOINT_CHANNEL_SIGNED, data)
         status = link.wait_status(lambda s: s.setpoints_accepted > accepted, "the signed setpoint accepted")
@@ -215,7 +229,7 @@ def test_rig_envelopes_with_impossible_sizes_are_counted_not_fatal(can_interface
     genuine setpoint."""
     with network_mode_firmware(can_interface, lcm_url, tmp_path) as (fwr, link, fw):
         status = link.wait_status(lambda s: s.state == fwr.STATE["armed"], "armed")
-        signer = auth.Signer(1, KEY)
+        signer = auth.Signer(1, KEY, HAND)
         data, _ = signed_setpoint_bytes(link, signer, fwr.Q_RAD, sequence=1)
         at = 8 + 1 + 4 + 8 + 8     # fingerprint, version, key_id, sequence, utime: then payload_size
         for size in (-1, 2**31 - 1, -2**31):

@@ -29,8 +29,8 @@ from allegro_protocol import lcm_url
 from allegro_protocol.lcm_route import NotLocalError, require_local
 from allegro_protocol.lcm_untrusted import decode_untrusted
 
-from allegro_tools.deploy.auth import KeyFileError
-from allegro_tools.deploy.signed_publish import SignedPublisher, add_key_arguments, signer_from_args
+from allegro_protocol.auth import rejection_name
+from allegro_protocol.signed_publish import SignedPublisher, add_key_arguments, signer_from_args
 
 STATUS_CHANNEL = "ALLEGRO_STATUS"
 CONTROL_CHANNEL = "ALLEGRO_CONTROL"
@@ -68,11 +68,13 @@ def status_to_dict(msg: Any) -> dict[str, Any]:
               "tx_errors", "error_frames", "error_frames_bus_error", "error_frames_lost_arbitration",
               "error_frames_protocol", "setpoints_accepted", "setpoints_rejected", "last_reject_reason",
               "setpoint_timeouts", "state_publishes_skipped", "malformed_setpoint", "malformed_control",
-              "malformed_signed_setpoint", "malformed_signed_control")
+              "malformed_signed_setpoint", "malformed_signed_control", "auth_rejected_setpoint",
+              "auth_rejected_control")
     d: dict[str, Any] = {"state": STATE_NAMES.get(msg.state, f"unknown({msg.state})"),
                          "faults": [n for bit, n in FAULT_NAMES.items() if msg.fault_flags & bit],
                          "fault_flags": msg.fault_flags, "fault_reason": msg.fault_reason}
     d.update({f: getattr(msg, f) for f in fields})
+    d["auth_last_rejection"] = rejection_name(msg.auth_last_rejection) if msg.auth_last_rejection else ""
     d["timing_us"] = {
         "compute_min": round(msg.cycle_compute_min_us, 3), "compute_mean": round(msg.cycle_compute_mean_us, 3),
         "compute_max": round(msg.cycle_compute_max_us, 3), "compute_p99": round(msg.cycle_compute_p99_us, 3),
@@ -125,6 +127,8 @@ def format_status(d: dict[str, Any]) -> str:
         f"{d['error_frames_lost_arbitration']}, protocol {d['error_frames_protocol']})",
         f"lcm in     malformed packets dropped: setpoint {d['malformed_setpoint']}  control {d['malformed_control']}  "
         f"signed setpoint {d['malformed_signed_setpoint']}  signed control {d['malformed_signed_control']}",
+        f"auth       refused (network mode): setpoints {d['auth_rejected_setpoint']}  commands "
+        f"{d['auth_rejected_control']}" + (f" (last: {d['auth_last_rejection']})" if d["auth_last_rejection"] else ""),
         f"setpoints  accepted {d['setpoints_accepted']}  rejected {d['setpoints_rejected']}"
         + (f" (last: {d['last_reject_reason']})" if d["last_reject_reason"] else "")
         + f"  watchdog holds {d['setpoint_timeouts']}",
@@ -317,8 +321,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_NO_FIRMWARE
     try:
         signer = signer_from_args(args)
-    except KeyFileError as e:
-        print(f"allegro-ctl: --key-file: {e}", file=sys.stderr)
+    except ValueError as e:   # KeyFileError, or a missing / bad --hand-id
+        print(f"allegro-ctl: {e}", file=sys.stderr)
         return EXIT_USAGE
     link = Link(lc, sender=f"allegro-ctl pid {os.getpid()}", signer=signer)
     try:

@@ -5,11 +5,14 @@ from __future__ import annotations
 
 import io
 import json
+import os
 
 import lcm
 import pytest
 
-from allegro_lcm import lcmt_allegro_control, lcmt_allegro_status
+from allegro_lcm import lcmt_allegro_control, lcmt_allegro_status, lcmt_signed_setpoint
+from allegro_protocol import auth
+from allegro_protocol.signed_publish import signer_from_args
 from allegro_tools import ctl
 
 
@@ -247,11 +250,6 @@ def test_status_says_when_nothing_records(monkeypatch):
 
 
 def test_key_file_signs_the_command(tmp_path):
-    import os
-
-    from allegro_lcm import lcmt_signed_setpoint
-    from allegro_tools.deploy import auth
-
     secret = bytes(range(32))
     key_file = tmp_path / "keys"
     key_file.write_text(auth.format_key_line(2, secret) + "\n")
@@ -260,14 +258,17 @@ def test_key_file_signs_the_command(tmp_path):
     fw = FakeFirmware(lc)
     signed = []
     lc.subscribe("ALLEGRO_CONTROL_SIGNED", lambda _c, d: signed.append(lcmt_signed_setpoint.decode(d)))
-    args = ctl.build_parser().parse_args(["--timeout", "0.2", "--key-file", str(key_file), "arm"])
-    from allegro_tools.deploy.signed_publish import signer_from_key_file
-    link = PumpingLink(lc, fw, signer_from_key_file(args.key_file))
+    args = ctl.build_parser().parse_args(["--timeout", "0.2", "--key-file", str(key_file), "--hand-id", "right-0001",
+                                          "arm"])
+    link = PumpingLink(lc, fw, signer_from_args(args))
     ctl.run(args, link, io.StringIO(), io.StringIO())
     assert fw.commands == []                     # nothing on the plain channel
     assert len(signed) == 1
     msg = auth.SignedMessage.from_lcm(signed[0])
-    assert auth.Verifier({2: secret}).verify(msg, msg.utime_us) is auth.Verdict.ACCEPTED
+    # signed as a command for hand right-0001 on the signed control channel: only that verifies
+    for hand, verdict in (("right-0001", auth.Verdict.ACCEPTED), ("left-0002", auth.Verdict.BAD_MAC)):
+        binding = auth.Binding.of_type(auth.Purpose.COMMAND, "ALLEGRO_CONTROL_SIGNED", hand, lcmt_allegro_control)
+        assert auth.Verifier({2: secret}, binding).verify(msg, msg.utime_us) is verdict
     assert lcmt_allegro_control.decode(msg.payload).command == 1
 
 
@@ -275,8 +276,11 @@ def test_unsafe_key_file_is_a_usage_error(tmp_path, capsys):
     key_file = tmp_path / "keys"
     key_file.write_text("1 " + "ab" * 32 + "\n")
     key_file.chmod(0o644)
-    assert ctl.main(["--lcm-url", "memq://", "--key-file", str(key_file), "status"]) == ctl.EXIT_USAGE
+    assert ctl.main(["--lcm-url", "memq://", "--key-file", str(key_file), "--hand-id", "h1", "status"]) == ctl.EXIT_USAGE
     assert "readable or writable by others" in capsys.readouterr().err
+    key_file.chmod(0o600)
+    assert ctl.main(["--lcm-url", "memq://", "--key-file", str(key_file), "status"]) == ctl.EXIT_USAGE
+    assert "--hand-id" in capsys.readouterr().err
 
 
 def test_hostile_packets_on_the_status_channels_are_counted(lcm_packets, publish_hostile):

@@ -1,45 +1,60 @@
-"""Setpoint authentication for network mode: signer, verifier, key files (`allegro-auth`).
+"""Signed messages for network mode: signer, verifier, key files (envelope version 2).
 
-HMAC-SHA256 (stdlib ``hmac``) over a fixed big-endian header and the LCM-encoded
-``lcmt_allegro_setpoint``, wrapped in ``lcmt_signed_setpoint``. The byte layout is specified in
-``protocol/lcm/lcmt_signed_setpoint.lcm``; ``protocol/vectors/auth.json`` holds the vectors this
-module and ``firmware/src/setpoint_auth.cc`` (which verifies in ``allegro-fw``) are tested
-against. The verifier here mirrors the firmware's, check for check, for tests and tools.
+HMAC-SHA256 (stdlib ``hmac``) over a big-endian header and the LCM-encoded payload (an
+``lcmt_allegro_setpoint`` or ``lcmt_allegro_control``), wrapped in ``lcmt_signed_setpoint``. The
+header binds a message to its purpose (setpoint / command / state / status, each with its own
+tag), the channel it travels on, its payload type's LCM fingerprint and the target hand's id, so
+that it fails the MAC anywhere else. The byte layout is specified in ``protocol/auth.md``;
+``protocol/vectors/auth.json`` holds the vectors this module and ``firmware/src/setpoint_auth.cc``
+(which verifies in ``allegro-fw``) are tested against. The verifier here mirrors the firmware's,
+check for check, for the planner, tools and tests.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import enum
 import errno
 import hmac
 import os
-import secrets
+import re
 import stat
 import struct
-import sys
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
-VERSION = 1
+VERSION = 2                  # lcmt_signed_setpoint.AUTH_VERSION; version 1 is refused
 MAC_BYTES = 32
 MIN_KEY_BYTES = 32  # RFC 2104: at least the hash output length
 MAX_KEY_BYTES = 64  # SHA-256 block size; HMAC would hash longer keys
 MAX_KEYS = 8
 MAX_PAYLOAD_BYTES = 4096
-DOMAIN_TAG = b"ALLEGRO-SETPOINT-AUTH"
+MAX_HAND_ID_BYTES = 32
+MAX_CHANNEL_BYTES = 63       # LCM's own limit on a channel name
 DEFAULT_WINDOW_US = 500_000
 MAX_WINDOW_US = 10_000_000   # the firmware's kMaxAuthWindowMs: a captured message stays valid this long
-_HEADER = struct.Struct(">BIqqI")  # version, key_id, sequence, utime_us, payload_size
+_FIELDS = struct.Struct(">BIqq")   # version, key_id, sequence, utime_us
+_TAIL = struct.Struct(">QI")       # payload_type, payload_size
+_HAND_ID = re.compile(r"[A-Za-z0-9._-]{1,%d}" % MAX_HAND_ID_BYTES)
 
-#: Channel of the signed envelope (the plain setpoint channel is ALLEGRO_SETPOINT).
+#: Channel of the signed setpoint envelope (the plain setpoint channel is ALLEGRO_SETPOINT).
 SIGNED_SETPOINT_CHANNEL = "ALLEGRO_SETPOINT_SIGNED"
 
 
+class Purpose(enum.Enum):
+    """What a message is signed for; the value is its tag in the MAC input (protocol/auth.md)."""
+
+    SETPOINT = "ALLEGRO-AUTH-SETPOINT"
+    COMMAND = "ALLEGRO-AUTH-COMMAND"
+    STATE = "ALLEGRO-AUTH-STATE"
+    STATUS = "ALLEGRO-AUTH-STATUS"
+
+
 class Verdict(enum.Enum):
-    """Outcome of a verification; the names match the firmware's VerdictName()."""
+    """Outcome of a verification; the names match the firmware's VerdictName() and, upper-cased,
+    the VERDICT_* constants of lcmt_signed_setpoint.lcm. A message signed for another purpose,
+    channel, payload type or hand is BAD_MAC: the MAC is what carries them."""
 
     ACCEPTED = "accepted"
     BAD_VERSION = "bad_version"
@@ -53,6 +68,36 @@ class Verdict(enum.Enum):
 
 class KeyFileError(ValueError):
     """A key file that cannot be used; the message names the line."""
+
+
+def check_hand_id(hand_id: str) -> str:
+    """``hand_id`` if usable (1..32 of [A-Za-z0-9._-], the firmware's auth.hand_id rule), else ValueError."""
+    if not isinstance(hand_id, str) or not _HAND_ID.fullmatch(hand_id):
+        raise ValueError(f"hand id {hand_id!r} must be 1..{MAX_HAND_ID_BYTES} characters of [A-Za-z0-9._-]")
+    return hand_id
+
+
+@dataclasses.dataclass(frozen=True)
+class Binding:
+    """What a message is signed for and a verifier accepts: purpose, channel, payload type
+    (its LCM fingerprint, the first 8 bytes of every encoding) and the target hand."""
+
+    purpose: Purpose
+    channel: str
+    hand_id: str
+    payload_type: int
+
+    def __post_init__(self) -> None:
+        check_hand_id(self.hand_id)
+        if not 1 <= len(self.channel.encode("ascii")) <= MAX_CHANNEL_BYTES:
+            raise ValueError(f"channel {self.channel!r} must be 1..{MAX_CHANNEL_BYTES} bytes")
+        if not 0 <= self.payload_type < 2**64:
+            raise ValueError(f"payload_type must be an unsigned 64-bit fingerprint, got {self.payload_type}")
+
+    @classmethod
+    def of_type(cls, purpose: Purpose, channel: str, hand_id: str, lcm_type) -> Binding:
+        """The binding of an lcm-gen'd type (its fingerprint, as lcm_type._get_packed_fingerprint())."""
+        return cls(purpose, channel, hand_id, struct.unpack(">Q", lcm_type._get_packed_fingerprint())[0])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,15 +131,24 @@ class SignedMessage:
         return cls(msg.version, msg.key_id, msg.sequence, msg.utime, bytes(msg.payload), bytes(msg.hmac))
 
 
-def mac_input(version: int, key_id: int, sequence: int, utime_us: int, payload: bytes) -> bytes:
-    """The bytes the MAC covers: tag | version u8 | key_id u32 | sequence i64 | utime i64 |
-    payload_size u32 | payload, integers big-endian."""
-    return DOMAIN_TAG + _HEADER.pack(version, key_id, sequence, utime_us, len(payload)) + payload
+def _string(text: str) -> bytes:
+    raw = text.encode("ascii")
+    return bytes([len(raw)]) + raw
 
 
-def compute_mac(secret: bytes, version: int, key_id: int, sequence: int, utime_us: int, payload: bytes) -> bytes:
+def mac_input(binding: Binding, version: int, key_id: int, sequence: int, utime_us: int, payload: bytes) -> bytes:
+    """The bytes the MAC covers (protocol/auth.md): tag_len u8 | tag | version u8 | key_id u32 |
+    sequence i64 | utime i64 | hand_id_len u8 | hand_id | channel_len u8 | channel |
+    payload_type u64 | payload_size u32 | payload, integers big-endian."""
+    return (_string(binding.purpose.value) + _FIELDS.pack(version, key_id, sequence, utime_us)
+            + _string(binding.hand_id) + _string(binding.channel)
+            + _TAIL.pack(binding.payload_type, len(payload)) + payload)
+
+
+def compute_mac(secret: bytes, binding: Binding, version: int, key_id: int, sequence: int, utime_us: int,
+                payload: bytes) -> bytes:
     """HMAC-SHA256 of a message, 32 bytes."""
-    return hmac.new(secret, mac_input(version, key_id, sequence, utime_us, payload), "sha256").digest()
+    return hmac.new(secret, mac_input(binding, version, key_id, sequence, utime_us, payload), "sha256").digest()
 
 
 def check_secret(secret: bytes, what: str = "secret") -> bytes:
@@ -105,7 +159,7 @@ def check_secret(secret: bytes, what: str = "secret") -> bytes:
 
 
 class Signer:
-    """Signs payloads for one key id, with a strictly increasing sequence.
+    """Signs payloads for one key id and one target hand, with a strictly increasing sequence.
 
     The sequence is the signing time in microseconds, or the previous sequence + 1 when that is
     not larger, so that it keeps increasing across sender restarts (the firmware remembers the last
@@ -117,6 +171,7 @@ class Signer:
         self,
         key_id: int,
         secret: bytes,
+        hand_id: str,
         *,
         clock_us: Callable[[], int] | None = None,
         start_sequence: int | None = None,
@@ -124,32 +179,39 @@ class Signer:
         if not 0 <= key_id < 2**32:
             raise ValueError(f"key_id must be an unsigned 32-bit integer, got {key_id}")
         self.key_id = key_id
+        self.hand_id = check_hand_id(hand_id)
         self._secret = check_secret(secret)
         self._clock_us = clock_us or (lambda: time.time_ns() // 1000)
         self._next_sequence = self._clock_us() if start_sequence is None else start_sequence
 
-    def sign(self, payload: bytes) -> SignedMessage:
-        """Envelope for one encoded setpoint, stamped with the current time."""
+    def sign(self, payload: bytes, purpose: Purpose, channel: str) -> SignedMessage:
+        """Envelope for one encoded LCM message to be published on ``channel`` for ``purpose``,
+        stamped with the current time; the payload's type is its fingerprint (first 8 bytes)."""
         if len(payload) > MAX_PAYLOAD_BYTES:
             raise ValueError(f"payload is {len(payload)} bytes, at most {MAX_PAYLOAD_BYTES}")
+        if len(payload) < 8:
+            raise ValueError(f"payload is {len(payload)} bytes: not an LCM encoding (no 8-byte fingerprint)")
+        binding = Binding(purpose, channel, self.hand_id, struct.unpack(">Q", payload[:8])[0])
         utime_us = self._clock_us()
-        # never below the clock: two senders sharing a key id (planner, allegro-ctl) then stay in
-        # time order for the firmware's per-key replay check instead of one starving the other
+        # never below the clock: two senders sharing a key id on one machine then stay in time
+        # order for the firmware's per-key replay check instead of one starving the other
         sequence = max(self._next_sequence, utime_us)
         self._next_sequence = sequence + 1
-        mac = compute_mac(self._secret, VERSION, self.key_id, sequence, utime_us, payload)
+        mac = compute_mac(self._secret, binding, VERSION, self.key_id, sequence, utime_us, payload)
         return SignedMessage(VERSION, self.key_id, sequence, utime_us, bytes(payload), mac)
 
 
 class Verifier:
-    """Mirror of the firmware's allegro::auth::Verifier: same checks in the same order."""
+    """Mirror of the firmware's allegro::auth::Verifier: same checks in the same order, for the
+    messages of one binding (the MAC is computed over the verifier's binding, never the sender's)."""
 
-    def __init__(self, keys: Mapping[int, bytes], window_us: int = DEFAULT_WINDOW_US) -> None:
+    def __init__(self, keys: Mapping[int, bytes], binding: Binding, window_us: int = DEFAULT_WINDOW_US) -> None:
         if not 1 <= len(keys) <= MAX_KEYS:
             raise ValueError(f"need 1..{MAX_KEYS} keys, got {len(keys)}")
         if not 0 < window_us <= MAX_WINDOW_US:
             raise ValueError(f"window_us must be in (0, {MAX_WINDOW_US}], got {window_us}")
         self._keys = {k: check_secret(v, f"key {k}") for k, v in keys.items()}
+        self.binding = binding
         self.window_us = window_us
         self._last_sequence: dict[int, int] = {}
         self.counts = {v: 0 for v in Verdict}
@@ -175,11 +237,22 @@ class Verifier:
         last = self._last_sequence.get(msg.key_id)
         if last is not None and msg.sequence <= last:
             return Verdict.REPLAYED
-        expected = compute_mac(secret, msg.version, msg.key_id, msg.sequence, msg.utime_us, msg.payload)
+        expected = compute_mac(secret, self.binding, msg.version, msg.key_id, msg.sequence, msg.utime_us, msg.payload)
         if not hmac.compare_digest(expected, msg.mac):
             return Verdict.BAD_MAC
         self._last_sequence[msg.key_id] = msg.sequence
         return Verdict.ACCEPTED
+
+
+def rejection_name(code: int) -> str:
+    """Name of a numeric reason of lcmt_allegro_status.auth_last_rejection ("bad_mac", "unsigned",
+    ...), from the VERDICT_* / REJECT_* constants of the generated lcmt_signed_setpoint."""
+    from allegro_lcm import lcmt_signed_setpoint  # generated type, only present after make build
+
+    for name, value in vars(lcmt_signed_setpoint).items():
+        if name.startswith(("VERDICT_", "REJECT_")) and value == code:
+            return name.split("_", 1)[1].lower()
+    return f"reason {code}"
 
 
 def parse_key_file(text: str) -> dict[int, bytes]:
@@ -255,38 +328,3 @@ def format_key_line(key_id: int, secret: bytes) -> str:
     if not 0 <= key_id < 2**32:
         raise ValueError(f"key id must be an unsigned 32-bit integer, got {key_id}")
     return f"{key_id} {check_secret(secret).hex()}"
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="allegro-auth",
-        description="Shared keys for authenticated setpoints (network mode). The firmware reads "
-        "the key file named by auth.key_file in its config; every sender holds the line of its "
-        "own key id. Keys never travel over LCM.",
-    )
-    sub = parser.add_subparsers(dest="command", required=True)
-    gen = sub.add_parser("keygen", help="print a new key-file line (32 random bytes from the OS CSPRNG)")
-    gen.add_argument("--key-id", type=int, default=1, help="id of the new key; a new id per sender "
-                     "lets one sender's key be revoked without touching the others (default 1)")
-    chk = sub.add_parser("check", help="validate a key file (format, lengths, duplicate ids, permissions)")
-    chk.add_argument("key_file", type=Path)
-    args = parser.parse_args(argv)
-
-    if args.command == "keygen":
-        try:
-            print(format_key_line(args.key_id, secrets.token_bytes(MIN_KEY_BYTES)))
-        except ValueError as exc:
-            print(f"allegro-auth: {exc}", file=sys.stderr)
-            return 2
-        return 0
-    try:
-        keys = load_key_file(args.key_file)
-    except (OSError, KeyFileError) as exc:
-        print(f"allegro-auth: {exc}", file=sys.stderr)
-        return 1
-    print(f"{args.key_file}: {len(keys)} key(s), ids {', '.join(str(k) for k in sorted(keys))}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
