@@ -235,7 +235,7 @@ def test_rig_envelopes_with_impossible_sizes_are_counted_not_fatal(can_interface
         for size in (-1, 2**31 - 1, -2**31):
             bad = data[:at] + size.to_bytes(4, "big", signed=True) + data[at + 4:]
             link.lc.publish(SETPOINT_CHANNEL_SIGNED, bad)
-            link.lc.publish(SIGNED_CHANNELS["ALLEGRO_CONTROL"], bad)
+            link.lc.publish(CONTROL_CHANNEL_SIGNED, bad)
         link.lc.publish("ALLEGRO_SETPOINT", fwr.crash_setpoint())
         status = link.wait_status(lambda s: s.malformed_signed_setpoint == 3 and s.malformed_signed_control == 3
                                   and s.malformed_setpoint == 1, "each impossible packet counted on its channel")
@@ -243,6 +243,142 @@ def test_rig_envelopes_with_impossible_sizes_are_counted_not_fatal(can_interface
         accepted = status.setpoints_accepted
         link.lc.publish(SETPOINT_CHANNEL_SIGNED, data)
         link.wait_status(lambda s: s.setpoints_accepted > accepted, "the genuine signed setpoint accepted")
+
+
+def signed_command_bytes(signer: auth.Signer, command: int) -> bytes:
+    from allegro_lcm import lcmt_allegro_control
+
+    m = lcmt_allegro_control()
+    m.utime, m.sequence, m.sender, m.command = time.time_ns() // 1000, time.monotonic_ns(), "test_fw_deploy", command
+    return signer.sign(m.encode(), auth.Purpose.COMMAND, CONTROL_CHANNEL_SIGNED).to_lcm().encode()
+
+
+def forged(data: bytes) -> bytes:
+    """An envelope with the last MAC bit flipped: a valid-looking key id and fresh sequence, no key."""
+    return data[:-1] + bytes([data[-1] ^ 1])
+
+
+def flood(link, fwr, bursts, counter: str, what: str) -> int:
+    """Publish every burst (lists of (channel, bytes), made when it is its turn: signed ones stay
+    inside the time window), waiting after each until status counter `counter` has counted it, so
+    that the count is exact however slow the guest (no UDP buffer overrun hides a packet).
+    Returns how many were sent."""
+    base = getattr(link.status, counter)
+    sent = 0
+    for burst in bursts:
+        for channel, data in burst:
+            link.lc.publish(channel, data)
+        sent += len(burst)
+        link.wait_status(lambda s, n=sent: getattr(s, counter) - base >= n, f"{what}: {sent} counted")
+    return sent
+
+
+@pytest.mark.rig
+def test_rig_signed_commands_survive_a_flood_and_a_replayed_disarm_is_refused(can_interface, lcm_url, tmp_path):
+    """Network mode: unsigned holds and disarms from this machine, forged signed ARMs and a
+    captured signed DISARM replayed, in floods far beyond the 16-entry command queue, are all
+    refused and counted; the genuine signed ARM right after them arms the hand."""
+    from allegro_lcm import lcmt_allegro_control, lcmt_signed_setpoint
+
+    C = lcmt_allegro_control
+    with network_mode_firmware(can_interface, lcm_url, tmp_path) as (fwr, link, fw):
+        link.wait_status(lambda s: s.state == fwr.STATE["armed"], "armed (--arm)")
+        operator = auth.Signer(2, OPERATOR_KEY, HAND)
+        disarm = signed_command_bytes(operator, C.COMMAND_DISARM)
+        link.lc.publish(CONTROL_CHANNEL_SIGNED, disarm)
+        link.wait_status(lambda s: s.state == fwr.STATE["idle"], "the signed disarm")
+        unsigned = []
+        for command in (C.COMMAND_HOLD, C.COMMAND_DISARM):
+            m = C()
+            m.utime, m.sequence, m.sender, m.command = time.time_ns() // 1000, 1, "flood", command
+            unsigned.append(m.encode())
+        # forged ARMs: fresh sequences far above the operator's (a forgery must not advance them)
+        forger = auth.Signer(2, OPERATOR_KEY, HAND, start_sequence=2**62)
+
+        def burst():
+            return ([("ALLEGRO_CONTROL", unsigned[i % 2]) for i in range(10)]
+                    + [(CONTROL_CHANNEL_SIGNED, forged(signed_command_bytes(forger, C.COMMAND_ARM))) for _ in range(10)]
+                    + [(CONTROL_CHANNEL_SIGNED, disarm)] * 10)
+        before = link.status.auth_rejected_control
+        sent = flood(link, fwr, (burst() for _ in range(9)), "auth_rejected_control", "the command flood")
+        # the last burst and at once the genuine ARM behind it
+        last = burst()
+        for channel, data in last:
+            link.lc.publish(channel, data)
+        link.lc.publish(CONTROL_CHANNEL_SIGNED, signed_command_bytes(operator, C.COMMAND_ARM))
+        sent += len(last)
+        status = link.wait_status(lambda s: s.state == fwr.STATE["armed"] and s.auth_rejected_control - before == sent,
+                                  "armed by the genuine ARM behind the flood, every flood packet counted")
+        print(f"command flood: {sent} packets refused and counted")
+        # the captured disarm once more, with the hand armed: refused as a replay, the hand stays armed
+        link.lc.publish(CONTROL_CHANNEL_SIGNED, disarm)
+        status = link.wait_status(lambda s: s.auth_rejected_control - before == sent + 1, "the replayed disarm counted")
+        # its sequence was used; once older than the window (10 s here) it is stale as well
+        assert status.auth_last_rejection in (lcmt_signed_setpoint.VERDICT_REPLAYED, lcmt_signed_setpoint.VERDICT_STALE)
+        assert all(s.state == fwr.STATE["armed"] for s in link.next_statuses(3, "still armed"))
+        assert fw.proc.poll() is None
+
+
+@pytest.mark.rig
+def test_rig_forged_flood_leaves_the_watchdog_quiet_and_cross_binding_replays_fail(can_interface, lcm_url, tmp_path):
+    """A genuine planner streams signed setpoints while an attacker floods the signed setpoint
+    channel: forged MACs with a valid key id, setpoints genuinely signed for another hand that
+    shares the key file, and a genuine signed ARM replayed onto the setpoint channel. Every one
+    is refused and counted with its reason, the planner's stream keeps the firmware tracking and
+    the setpoint watchdog (1.5 s here) never engages."""
+    import threading
+
+    from allegro_lcm import lcmt_allegro_control, lcmt_signed_setpoint
+
+    with network_mode_firmware(can_interface, lcm_url, tmp_path) as (fwr, link, fw):
+        link.wait_status(lambda s: s.state == fwr.STATE["armed"], "armed (--arm)")
+        planner = auth.Signer(1, KEY, HAND)
+        halt = threading.Event()
+        streamed = [0]
+
+        def stream() -> None:
+            while not halt.is_set():
+                data, _ = signed_setpoint_bytes(link, planner, fwr.Q_RAD, sequence=streamed[0] + 1)
+                link.lc.publish(SETPOINT_CHANNEL_SIGNED, data)
+                streamed[0] += 1
+                halt.wait(fwr.PERIOD_MS / 1000.0)
+
+        streamer = threading.Thread(target=stream, daemon=True)
+        streamer.start()
+        try:
+            status = link.wait_status(lambda s: s.state == fwr.STATE["tracking"], "tracking the signed stream")
+            timeouts, accepted, before = status.setpoint_timeouts, status.setpoints_accepted, status.auth_rejected_setpoint
+            t0 = status.utime
+            # fresh sequences far above the planner's, so each costs the firmware an HMAC (an old
+            # one would be refused as a replay before it): a forger with the planner's key id, and
+            # the planner's key itself signing for another hand that shares the key file
+            forger = auth.Signer(1, KEY, HAND, start_sequence=2**62)
+            other_hand = auth.Signer(1, KEY, "left-0002", start_sequence=2**62)
+            arm = signed_command_bytes(auth.Signer(2, OPERATOR_KEY, HAND), lcmt_allegro_control.COMMAND_ARM)
+
+            def burst():
+                return ([(SETPOINT_CHANNEL_SIGNED, forged(signed_setpoint_bytes(link, forger, fwr.Q_RAD, 1)[0]))
+                         for _ in range(20)]
+                        + [(SETPOINT_CHANNEL_SIGNED, signed_setpoint_bytes(link, other_hand, fwr.Q_RAD, 1)[0])
+                           for _ in range(4)])
+            sent = flood(link, fwr, (burst() for _ in range(25)), "auth_rejected_setpoint", "the forged flood")
+            status = link.wait_status(lambda s: s.auth_rejected_setpoint - before == sent, "the flood counted")
+            assert status.auth_last_rejection == lcmt_signed_setpoint.VERDICT_BAD_MAC
+            assert "bad_mac" in status.last_reject_reason
+            link.lc.publish(SETPOINT_CHANNEL_SIGNED, arm)
+            status = link.wait_status(lambda s: s.auth_rejected_setpoint - before == sent + 1, "the replayed ARM counted")
+            assert status.auth_last_rejection == lcmt_signed_setpoint.REJECT_PAYLOAD_TYPE
+            seconds = (status.utime - t0) / 1e6
+            print(f"forged flood: {sent + 1} refused in {seconds:.1f} s of firmware time (the pace of the sender, "
+                  f"which waits for each burst to be counted); genuine accepted meanwhile "
+                  f"{status.setpoints_accepted - accepted}")
+            assert status.setpoint_timeouts == timeouts, "the flood starved the genuine stream: the watchdog engaged"
+            assert status.state == fwr.STATE["tracking"]
+            assert status.setpoints_accepted > accepted
+        finally:
+            halt.set()
+            streamer.join(5)
+        assert fw.proc.poll() is None
 
 
 @pytest.mark.rig
