@@ -206,7 +206,7 @@ FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string
   // the key file itself and the lcm.url rule are checked by PrepareAuth, after the flag overrides
   const toml::table& auth = Section(root, "auth", origin) ? *Section(root, "auth", origin) : empty;
   th::CheckKnownKeys(auth, {"required", "key_file", "window_ms", "command_key_ids", "hand_id", "signed_setpoint_channel",
-                            "signed_control_channel"},
+                            "signed_control_channel", "feedback_key_id", "signed_state_channel", "signed_status_channel"},
                      origin, "auth.");
   cfg.auth.required = th::GetOptionalBool(auth, "required", origin, "auth.").value_or(false);
   cfg.auth.key_file = GetString(auth, "key_file", cfg.auth.key_file, origin, "auth.");
@@ -227,6 +227,12 @@ FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string
       GetString(auth, "signed_setpoint_channel", cfg.auth.signed_setpoint_channel, origin, "auth.");
   cfg.auth.signed_control_channel =
       GetString(auth, "signed_control_channel", cfg.auth.signed_control_channel, origin, "auth.");
+  if (const std::optional<std::int64_t> id = th::GetOptionalInt(auth, "feedback_key_id", origin, "auth.")) {
+    if (*id < 0 || *id > 0xffffffffLL) th::Fail(origin, "auth.feedback_key_id", "must be a key id (unsigned 32-bit integer)");
+    cfg.auth.feedback_key_id = *id;
+  }
+  cfg.auth.signed_state_channel = GetString(auth, "signed_state_channel", cfg.auth.signed_state_channel, origin, "auth.");
+  cfg.auth.signed_status_channel = GetString(auth, "signed_status_channel", cfg.auth.signed_status_channel, origin, "auth.");
   return cfg;
 }
 

@@ -51,6 +51,11 @@ struct AuthConfig {
   std::string hand_id;
   std::string signed_setpoint_channel{"ALLEGRO_SETPOINT_SIGNED"};
   std::string signed_control_channel{"ALLEGRO_CONTROL_SIGNED"};
+  /// The key allegro-fw signs its state and status with (a third role: it signs nothing else
+  /// and verifies nothing); -1 = feedback unsigned. The planner and allegro-ctl verify with it.
+  std::int64_t feedback_key_id{-1};
+  std::string signed_state_channel{"ALLEGRO_STATE_SIGNED"};
+  std::string signed_status_channel{"ALLEGRO_STATUS_SIGNED"};
 };
 
 struct RealtimeConfig {

@@ -430,8 +430,14 @@ bool MakeVerifiers(const FirmwareConfig& config, const std::vector<auth::Key>& k
              "other keys sign setpoints only), e.g. command_key_ids = [2]";
     return false;
   }
+  if (std::find(operators.begin(), operators.end(), config.auth.feedback_key_id) != operators.end()) {
+    *error = "auth.feedback_key_id " + std::to_string(config.auth.feedback_key_id) +
+             " is also in auth.command_key_ids: give the firmware a key of its own";
+    return false;
+  }
   std::vector<auth::Key> setpoint_keys, command_keys;
   for (const auth::Key& k : keys) {
+    if (static_cast<std::int64_t>(k.key_id) == config.auth.feedback_key_id) continue;  // signs state/status only
     const bool op = std::find(operators.begin(), operators.end(), k.key_id) != operators.end();
     (op ? command_keys : setpoint_keys).push_back(k);
   }
@@ -470,10 +476,37 @@ bool MakeVerifiers(const FirmwareConfig& config, const std::vector<auth::Key>& k
   return *setpoint_verifier && *control_verifier;
 }
 
+// The signers of the firmware's state and status (network mode with auth.feedback_key_id): both
+// null when feedback is unsigned. Sets *error when the key is missing, has another role, or a
+// signer cannot be built.
+bool MakeFeedbackSigners(const FirmwareConfig& config, const std::vector<auth::Key>& keys,
+                         std::unique_ptr<auth::Signer>* state_signer, std::unique_ptr<auth::Signer>* status_signer,
+                         std::string* error) {
+  const AuthConfig& a = config.auth;
+  if (!a.required || a.feedback_key_id < 0) return true;
+  const auto key = std::find_if(keys.begin(), keys.end(),
+                                [&](const auth::Key& k) { return static_cast<std::int64_t>(k.key_id) == a.feedback_key_id; });
+  if (key == keys.end()) {
+    *error = "auth.feedback_key_id names key " + std::to_string(a.feedback_key_id) + ", which the key file does not hold";
+    return false;
+  }
+  const auth::Binding state{auth::Purpose::kState, a.signed_state_channel, a.hand_id,
+                            static_cast<std::uint64_t>(allegro_lcm::lcmt_allegro_state::getHash())};
+  const auth::Binding status{auth::Purpose::kStatus, a.signed_status_channel, a.hand_id,
+                             static_cast<std::uint64_t>(allegro_lcm::lcmt_allegro_status::getHash())};
+  *state_signer = auth::Signer::Create(*key, state, error);
+  if (*state_signer) *status_signer = auth::Signer::Create(*key, status, error);
+  return *state_signer && *status_signer;
+}
+
 // ---------------------------------------------------------------------------- publisher thread
 class Publisher {
  public:
-  Publisher(const FirmwareConfig& config, Shared& shared, lcm::LCM& lcm) : config_(config), shared_(shared), lcm_(lcm) {
+  /// `state_signer` / `status_signer`: non-null when the feedback is signed (MakeFeedbackSigners).
+  Publisher(const FirmwareConfig& config, Shared& shared, lcm::LCM& lcm, std::unique_ptr<auth::Signer> state_signer,
+            std::unique_ptr<auth::Signer> status_signer)
+      : config_(config), shared_(shared), lcm_(lcm), state_signer_(std::move(state_signer)),
+        status_signer_(std::move(status_signer)) {
     // WATCHDOG_USEC from systemd (WatchdogSec=); 0 when unset: no pings. Ping at a quarter of
     // the period so that one late status tick never costs a restart.
     std::uint64_t watchdog_us = 0;
@@ -501,6 +534,7 @@ class Publisher {
         last_state_sequence_ = state->sequence;
         ToLcm(*state, WallUs(), &state_msg);
         lcm_.publish(config_.lcm.state_channel, &state_msg);
+        if (state_signer_) PublishSigned(*state_signer_, state_msg);
       }
       if (shared_.status_out.Read(*status)) Publish(*status, status_msg);
       FeedWatchdog();
@@ -530,7 +564,30 @@ class Publisher {
       msg.last_reject_reason = AuthRejectName(auth_code);
     }
     lcm_.publish(config_.lcm.status_channel, &msg);
+    if (status_signer_) PublishSigned(*status_signer_, msg);
     LogTransitions(s, msg);
+  }
+
+  // the message again, in the signed envelope on the signer's channel (the plain one stays for
+  // the recorder and the local tools); publisher thread only, so allocating here is fine
+  template <typename T>
+  void PublishSigned(auth::Signer& signer, const T& msg) {
+    payload_.resize(static_cast<std::size_t>(msg.getEncodedSize()));
+    msg.encode(payload_.data(), 0, static_cast<int>(payload_.size()));
+    const std::int64_t utime = WallUs();
+    auth::Signer::Signature sig;
+    if (!signer.Sign(payload_, utime, &sig)) {
+      if (sign_failures_++ == 0) Log(LogLevel::kError, "cannot sign %s (%zu bytes)", signer.binding().channel.c_str(), payload_.size());
+      return;
+    }
+    envelope_.version = static_cast<std::int8_t>(auth::kVersion);
+    envelope_.key_id = static_cast<std::int32_t>(signer.key_id());
+    envelope_.sequence = sig.sequence;
+    envelope_.utime = utime;
+    envelope_.payload_size = static_cast<std::int32_t>(payload_.size());
+    envelope_.payload = payload_;
+    std::copy(sig.mac.begin(), sig.mac.end(), envelope_.hmac);
+    lcm_.publish(signer.binding().channel, &envelope_);
   }
 
   // publisher thread only: sd_notify allocates and makes syscalls, never from the loop
@@ -581,6 +638,11 @@ class Publisher {
   const FirmwareConfig& config_;
   Shared& shared_;
   lcm::LCM& lcm_;
+  std::unique_ptr<auth::Signer> state_signer_;
+  std::unique_ptr<auth::Signer> status_signer_;
+  std::vector<std::uint8_t> payload_;
+  allegro_lcm::lcmt_signed_setpoint envelope_;
+  std::int64_t sign_failures_{0};
   std::int64_t sequence_{0};
   std::int64_t last_state_sequence_{-1};
   std::int64_t state_publishes_skipped_{0};
@@ -877,6 +939,10 @@ std::vector<auth::Key> PrepareAuth(const FirmwareConfig& config, const RouteProb
   if (!MakeVerifiers(config, keys, &setpoints, &commands, &error)) {
     throw std::runtime_error("auth.key_file " + a.key_file + ": " + error);
   }
+  std::unique_ptr<auth::Signer> state_signer, status_signer;
+  if (!MakeFeedbackSigners(config, keys, &state_signer, &status_signer, &error)) {
+    throw std::runtime_error("auth.key_file " + a.key_file + ": " + error);
+  }
   return keys;
 }
 
@@ -974,7 +1040,16 @@ int RunFirmware(const AppOptions& options) {
         config.auth.signed_setpoint_channel.c_str(), config.auth.signed_control_channel.c_str(), config.auth.hand_id.c_str(),
         options.auth_keys.size(), config.auth.window_ms);
   }
-  Publisher publisher(config, *shared, lcm);
+  std::unique_ptr<auth::Signer> state_signer, status_signer;
+  if (!MakeFeedbackSigners(config, options.auth_keys, &state_signer, &status_signer, &error)) {
+    Log(LogLevel::kError, "%s: %s", config.auth.key_file.c_str(), error.c_str());
+    return exit_code::kUsage;
+  }
+  if (state_signer) {
+    Log(LogLevel::kNotice, "auth: state and status signed with key %lld (%s, %s)", static_cast<long long>(config.auth.feedback_key_id),
+        config.auth.signed_state_channel.c_str(), config.auth.signed_status_channel.c_str());
+  }
+  Publisher publisher(config, *shared, lcm, std::move(state_signer), std::move(status_signer));
   std::thread lcm_thread([&] {
     while (!shared->stop.load()) lcm.handleTimeout(100);
   });

@@ -335,6 +335,36 @@ std::unique_ptr<Verifier> Verifier::Create(std::span<const Key> keys, const Bind
   return verifier;
 }
 
+std::unique_ptr<Signer> Signer::Create(const Key& key, const Binding& binding, std::string* error) {
+  if (!KeyLengthOk(key.secret.size())) {
+    *error = "key " + std::to_string(key.key_id) + ": secret must be " + std::to_string(kMinKeyBytes) + ".." +
+             std::to_string(kMaxKeyBytes) + " bytes";
+    return nullptr;
+  }
+  if (!CheckBinding(binding, error)) return nullptr;
+  std::unique_ptr<Signer> signer(new Signer(key.key_id, binding));
+  signer->ctx_ = NewKeyedContext(key.secret);
+  if (signer->ctx_ == nullptr) {
+    *error = "libcrypto: cannot create an HMAC-SHA256 context";
+    return nullptr;
+  }
+  return signer;
+}
+
+Signer::~Signer() { EVP_MAC_CTX_free(ctx_); }
+
+bool Signer::Sign(std::span<const std::uint8_t> payload, std::int64_t utime_us, Signature* out) noexcept {
+  if (payload.size() > kMaxPayloadBytes) return false;
+  const std::int64_t sequence = has_last_ && last_sequence_ >= utime_us ? last_sequence_ + 1 : utime_us;
+  const MacHeader header = EncodeMacHeader(binding_, kVersion, key_id_, sequence, utime_us,
+                                           static_cast<std::uint32_t>(payload.size()));
+  if (!MacWithContext(ctx_, /*reinit=*/true, header.view(), payload, out->mac)) return false;
+  out->sequence = sequence;
+  has_last_ = true;
+  last_sequence_ = sequence;
+  return true;
+}
+
 Verifier::~Verifier() {
   for (std::size_t i = 0; i < slot_count_; ++i) EVP_MAC_CTX_free(slots_[i].ctx);
 }

@@ -151,6 +151,38 @@ bool ReadKeyFile(const std::string& path, std::string* text, std::string* error)
 /// explicitly.
 bool LcmUrlReachesNetwork(std::string_view url);
 
+/// Signs the messages of one binding with one key (allegro-fw signs its state and status with
+/// it in network mode). The sequence is the signing time [us], or the previous sequence + 1 when
+/// that is not larger, as the Python signer does: it keeps increasing across restarts.
+class Signer {
+ public:
+  struct Signature {
+    std::int64_t sequence = 0;
+    std::array<std::uint8_t, kMacBytes> mac{};
+  };
+  /// Returns nullptr and sets *error on a bad key length, a binding CheckBinding refuses or a
+  /// libcrypto failure. Allocates (the keyed libcrypto context).
+  static std::unique_ptr<Signer> Create(const Key& key, const Binding& binding, std::string* error);
+  ~Signer();
+  Signer(const Signer&) = delete;
+  Signer& operator=(const Signer&) = delete;
+
+  /// Signature of `payload` signed at utime_us (CLOCK_REALTIME [us]); false when the payload is
+  /// larger than kMaxPayloadBytes or libcrypto fails. Not thread-safe.
+  bool Sign(std::span<const std::uint8_t> payload, std::int64_t utime_us, Signature* out) noexcept;
+
+  std::uint32_t key_id() const { return key_id_; }
+  const Binding& binding() const { return binding_; }
+
+ private:
+  Signer(std::uint32_t key_id, const Binding& binding) : key_id_(key_id), binding_(binding) {}
+  std::uint32_t key_id_;
+  Binding binding_;
+  EVP_MAC_CTX* ctx_ = nullptr;
+  bool has_last_ = false;
+  std::int64_t last_sequence_ = 0;
+};
+
 /// Verifies signed messages of one binding (purpose, channel, payload type, hand) against a fixed
 /// key set and keeps the replay state.
 ///

@@ -54,6 +54,8 @@ TEST(FirmwareConfig, DefaultFileEqualsBuiltInDefaults) {
   EXPECT_EQ(file.auth.signed_setpoint_channel, "ALLEGRO_SETPOINT_SIGNED");
   EXPECT_EQ(file.auth.signed_control_channel, minimal.auth.signed_control_channel);
   EXPECT_EQ(file.auth.hand_id, "");  // commented out in the shipped file: required only in network mode
+  EXPECT_EQ(file.auth.feedback_key_id, -1);
+  EXPECT_EQ(file.auth.signed_status_channel, minimal.auth.signed_status_channel);
 }
 
 TEST(FirmwareConfig, DerivedValues) {
@@ -121,6 +123,7 @@ TEST(FirmwareConfig, BadFilesFailWithTheKey) {
   EXPECT_NE(with("window_ms = 500", "window_ms = 500\ncommand_key_ids = [-1]").find("auth.command_key_ids"), std::string::npos);
   EXPECT_NE(with("required = false", "required = \"yes\"").find("auth.required"), std::string::npos);
   EXPECT_NE(with("window_ms = 500", "window_ms = 500\nhand_id = 7").find("auth.hand_id"), std::string::npos);
+  EXPECT_NE(with("window_ms = 500", "window_ms = 500\nfeedback_key_id = -3").find("auth.feedback_key_id"), std::string::npos);
   EXPECT_NE(with("window_ms = 500", "window_s = 1").find("unknown key"), std::string::npos);
   EXPECT_NE(with("max_joint_speed_rad_per_s = 20.0", "max_joint_speed_rad_per_s = 0.0")
                 .find("watchdog.max_joint_speed_rad_per_s"),

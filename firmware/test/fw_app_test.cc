@@ -120,6 +120,21 @@ TEST_F(PrepareAuthTest, KeysHaveRoles) {
   EXPECT_EQ(ErrorOf(c), "");
 }
 
+// the firmware's own key (signs state and status) has a role of its own
+TEST_F(PrepareAuthTest, FeedbackKeyHasARoleOfItsOwn) {
+  WriteKeys(kKeyLine, 0600);
+  FirmwareConfig c = Config("memq://", true);
+  c.auth.feedback_key_id = 1;  // the planner's only key: none left for setpoints
+  EXPECT_NE(ErrorOf(c).find("none is left to sign setpoints"), std::string::npos) << ErrorOf(c);
+  WriteKeys(std::string(kKeyLine) + "3 404142434445464748494a4b4c4d4e4f505152535455565758595a5b5c5d5e5f\n", 0600);
+  c.auth.feedback_key_id = 9;
+  EXPECT_NE(ErrorOf(c).find("auth.feedback_key_id names key 9"), std::string::npos) << ErrorOf(c);
+  c.auth.feedback_key_id = 2;
+  EXPECT_NE(ErrorOf(c).find("also in auth.command_key_ids"), std::string::npos) << ErrorOf(c);
+  c.auth.feedback_key_id = 3;
+  EXPECT_EQ(ErrorOf(c), "");
+}
+
 TEST_F(PrepareAuthTest, NetworkModeNeedsAHandId) {
   WriteKeys(kKeyLine, 0600);
   FirmwareConfig c = Config("memq://", true);

@@ -253,6 +253,40 @@ TEST(SetpointAuth, EveryBitFlipIsRejected) {
   EXPECT_EQ(verifier->Verify(genuine.View(), now), Verdict::kAccepted);
 }
 
+// allegro-fw's own signer (state and status): what it signs verifies at a verifier of the same
+// binding only, with strictly increasing sequences, and its MAC is ComputeMac's (vector-tested)
+TEST(SetpointAuth, SignerOutputVerifiesForItsBindingOnly) {
+  const auto keys = VectorKeys();
+  Binding state = VectorBinding();
+  state.purpose = Purpose::kState;
+  state.channel = "ALLEGRO_STATE_SIGNED";
+  std::string error;
+  auto signer = Signer::Create(keys[0], state, &error);
+  ASSERT_NE(signer, nullptr) << error;
+  const Bytes payload = FromHex(Vectors()["mac_vectors"][0]["payload_hex"].get<std::string>());
+  auto own = MakeVerifier(state);
+  auto other = MakeVerifier(VectorBinding());  // the setpoint binding of the same hand and key
+  const std::int64_t t = 1'765'000'000'000'000;
+  std::int64_t last = 0;
+  for (int i = 0; i < 3; ++i) {
+    Signer::Signature sig;
+    ASSERT_TRUE(signer->Sign(payload, t, &sig));  // the same microsecond three times
+    EXPECT_GT(sig.sequence, last);
+    last = sig.sequence;
+    std::array<std::uint8_t, kMacBytes> mac{};
+    ASSERT_TRUE(ComputeMac(keys[0].secret, state, kVersion, keys[0].key_id, sig.sequence, t, payload, mac));
+    EXPECT_EQ(mac, sig.mac);
+    const SignedMessage m{kVersion, keys[0].key_id, sig.sequence, t, payload, sig.mac};
+    EXPECT_EQ(own->Verify(m, t), Verdict::kAccepted);
+    EXPECT_EQ(other->Verify(m, t), Verdict::kBadMac);
+  }
+  Signer::Signature sig;
+  EXPECT_FALSE(signer->Sign(Bytes(kMaxPayloadBytes + 1), t, &sig));
+  state.hand_id = "";
+  EXPECT_EQ(Signer::Create(keys[0], state, &error), nullptr);
+  EXPECT_NE(error.find("hand id"), std::string::npos);
+}
+
 TEST(SetpointAuth, KeyFiles) {
   for (const auto& v : Vectors()["key_files"]) {
     std::vector<Key> keys;

@@ -7,6 +7,7 @@ import sys
 import textwrap
 
 from allegro_protocol.lcm_url import effective_url
+from allegro_protocol.signed_feedback import add_feedback_arguments, feedback_from_args
 from allegro_protocol.signed_publish import add_key_arguments, signer_from_args
 
 EXECUTE_HELP = textwrap.dedent("""\
@@ -70,6 +71,7 @@ def add_command(sub) -> None:
     e.add_argument("--sender", default=None, help="sender name in the setpoints (default 'cdscms execute EXPERIMENT')")
     e.add_argument("--json", action="store_true", help="print the run's result as one JSON object on stdout")
     add_key_arguments(e, "setpoints and commands")
+    add_feedback_arguments(e)
     e.set_defaults(func=_cmd_execute)
 
 
@@ -95,11 +97,12 @@ def _cmd_execute(args) -> int:
 
     try:
         signer = signer_from_args(args)
+        feedback = feedback_from_args(args)
     except ValueError as exc:   # KeyFileError, or a missing / bad --hand-id
         print(f"cdscms execute: {exc}", file=sys.stderr)
         return EXIT_USAGE
     try:
-        link = HandLink(args.lcm_url, args.sender or f"cdscms execute {name}", signer=signer)
+        link = HandLink(args.lcm_url, args.sender or f"cdscms execute {name}", signer=signer, feedback=feedback)
     except NotLocalError as exc:
         print(exc, file=sys.stderr)
         return EXIT_USAGE

@@ -50,9 +50,12 @@ def _utime() -> int:
 class HandLink:
     """One LCM instance; `poll` handles what has arrived and returns the new state samples."""
 
-    def __init__(self, url: str | None, sender: str, signer=None):
+    def __init__(self, url: str | None, sender: str, signer=None, feedback=None):
         """`signer` (allegro_protocol.auth.Signer): sign setpoints and commands for its hand, for a
-        firmware in network mode (auth.required); None publishes them plain."""
+        firmware in network mode (auth.required); None publishes them plain. `feedback`
+        (allegro_protocol.signed_feedback.FeedbackVerifier): read state and status only signed by
+        the firmware (auth.feedback_key_id), dropping (and counting in `decode_errors`) what does
+        not verify; None reads the plain channels."""
         import lcm
 
         from allegro_lcm.lcmt_allegro_state import lcmt_allegro_state
@@ -88,8 +91,20 @@ class HandLink:
             self.status = FwStatus(m.state, m.session, m.fault_flags, m.fault_reason, m.setpoints_rejected,
                                    m.last_reject_reason, m.setpoint_timeouts)
 
-        self._subs = [self._lc.subscribe(CHANNEL_STATE, on_state),
-                      self._lc.subscribe(CHANNEL_STATUS, on_status)]
+        self.feedback = feedback
+        if feedback is None:
+            self._subs = [self._lc.subscribe(CHANNEL_STATE, on_state),
+                          self._lc.subscribe(CHANNEL_STATUS, on_status)]
+        else:
+            def signed(plain, handler):
+                def on_signed(ch, data):
+                    payload = feedback.open(plain, data)
+                    if payload is None:
+                        self.decode_errors += 1
+                        return
+                    handler(ch, payload)
+                return self._lc.subscribe(feedback.channel(plain), on_signed)
+            self._subs = [signed(CHANNEL_STATE, on_state), signed(CHANNEL_STATUS, on_status)]
 
     def _next_seq(self) -> int:
         self._seq += 1

@@ -27,6 +27,7 @@ FW = Path(os.environ.get("ALLEGRO_FW_BIN", REPO / "build" / "firmware" / "allegr
 MODEL = REPO / "firmware" / "config" / "allegro_v4_right.model.toml"
 KEY = bytes(range(32))  # the public test key of protocol/vectors/auth.json: key 1, the planner's (setpoints)
 OPERATOR_KEY = bytes(range(32, 64))  # key 2, the operator's (commands: auth.command_key_ids = [2])
+FEEDBACK_KEY = bytes(range(64, 96))  # key 3: a planner's, or the firmware's own (auth.feedback_key_id = 3)
 HAND = "right-0001"      # the firmware's auth.hand_id in these tests
 AUTH_TABLE = 'required = true\ncommand_key_ids = [2]\nhand_id = "right-0001"\nkey_file = "{keys}"\n'
 SETPOINT_CHANNEL_SIGNED = auth.SIGNED_SETPOINT_CHANNEL
@@ -45,7 +46,8 @@ def fw_help() -> str:
 
 def write_key_file(tmp_path: Path) -> Path:
     path = tmp_path / "setpoint-keys"
-    path.write_text(auth.format_key_line(1, KEY) + "\n" + auth.format_key_line(2, OPERATOR_KEY) + "\n")
+    path.write_text(auth.format_key_line(1, KEY) + "\n" + auth.format_key_line(2, OPERATOR_KEY) + "\n"
+                    + auth.format_key_line(3, FEEDBACK_KEY) + "\n")
     path.chmod(0o640)
     return path
 
@@ -92,7 +94,7 @@ def test_keys_have_roles(tmp_path):
     keys = write_key_file(tmp_path)
     r = check_config(minimal_config(tmp_path, f'[auth]\nrequired = true\nkey_file = "{keys}"\n'))
     assert r.returncode == 2 and "auth.command_key_ids is not set" in r.stderr, r.stderr
-    r = check_config(minimal_config(tmp_path, f'[auth]\nrequired = true\ncommand_key_ids = [1, 2]\nkey_file = "{keys}"\n'))
+    r = check_config(minimal_config(tmp_path, f'[auth]\nrequired = true\ncommand_key_ids = [1, 2, 3]\nkey_file = "{keys}"\n'))
     assert r.returncode == 2 and "none is left to sign setpoints" in r.stderr, r.stderr
     r = check_config(minimal_config(tmp_path, '[auth]\nwindow_ms = 3600000\n'))
     assert r.returncode == 2 and "auth.window_ms" in r.stderr, r.stderr
@@ -160,7 +162,7 @@ def signed_setpoint_bytes(rig, signer: auth.Signer, q_d, sequence: int) -> tuple
 
 
 @contextlib.contextmanager
-def network_mode_firmware(can_interface, lcm_url, tmp_path):
+def network_mode_firmware(can_interface, lcm_url, tmp_path, **overrides: str):
     """(test_fw_rig module, link, firmware) of allegro-fw --arm with auth.required and the test key
     against the scripted hand; stopped at the end, which must be a clean exit."""
     need_auth_support(tmp_path)
@@ -168,7 +170,8 @@ def network_mode_firmware(can_interface, lcm_url, tmp_path):
     keys = write_key_file(tmp_path)
     config = fwr.write_config(tmp_path, auth__required="true", auth__key_file=f'"{keys}"', auth__command_key_ids="[2]",
                               auth__hand_id=f'"{HAND}"',
-                              auth__window_ms="10000")  # the longest allowed: the guest's clock is the sender's, but slow
+                              auth__window_ms="10000",  # the longest allowed: the guest's clock is the sender's, but slow
+                              **overrides)
     hand = fwr.ScriptedHand(can_interface)
     hand.start()
     link = fwr.FwLink(lcm_url)
@@ -379,6 +382,41 @@ def test_rig_forged_flood_leaves_the_watchdog_quiet_and_cross_binding_replays_fa
             halt.set()
             streamer.join(5)
         assert fw.proc.poll() is None
+
+
+@pytest.mark.rig
+def test_rig_signed_state_and_status_verify_in_python_and_allegro_ctl(can_interface, lcm_url, tmp_path):
+    """auth.feedback_key_id: allegro-fw signs every state and status (C++ Signer); the Python
+    FeedbackVerifier (the planner's) opens them, and allegro-ctl --feedback-key-file reads the
+    status from them alone. Signed for this hand only: a verifier of another hand refuses them."""
+    from allegro_lcm import lcmt_allegro_state, lcmt_allegro_status
+    from allegro_protocol.signed_feedback import FeedbackVerifier
+
+    with network_mode_firmware(can_interface, lcm_url, tmp_path, auth__feedback_key_id="3") as (fwr, link, fw):
+        got: dict[str, list[bytes]] = {"ALLEGRO_STATE": [], "ALLEGRO_STATUS": []}
+        for plain in got:
+            link.lc.subscribe(plain + "_SIGNED", lambda _c, d, plain=plain: got[plain].append(d))
+        link.wait_status(lambda s: s.state == fwr.STATE["armed"], "armed (--arm)")
+        fwr.wait_for(lambda: len(got["ALLEGRO_STATE"]) >= 20 and len(got["ALLEGRO_STATUS"]) >= 3, "signed feedback")
+        # the newest ones, within the window (10 s, the longest: the guest is slow, not far)
+        window = auth.MAX_WINDOW_US
+        mine = FeedbackVerifier({3: FEEDBACK_KEY}, HAND, window_us=window)
+        other = FeedbackVerifier({3: FEEDBACK_KEY}, "left-0002", window_us=window)
+        states = [mine.open("ALLEGRO_STATE", d) for d in list(got["ALLEGRO_STATE"])[-20:]]
+        statuses = [mine.open("ALLEGRO_STATUS", d) for d in list(got["ALLEGRO_STATUS"])[-3:]]
+        assert all(p is not None for p in states + statuses), mine.rejected
+        assert [lcmt_allegro_state.decode(p).num_joints for p in states] == [16] * 20
+        assert all(lcmt_allegro_status.decode(p).state == fwr.STATE["armed"] for p in statuses)
+        assert other.open("ALLEGRO_STATUS", got["ALLEGRO_STATUS"][-1]) is None and other.rejected == {"bad_mac": 1}
+        key_file = tmp_path / "feedback.key"
+        key_file.write_text(auth.format_key_line(3, FEEDBACK_KEY) + "\n")
+        key_file.chmod(0o600)
+        r = subprocess.run([str(REPO / ".venv" / "bin" / "allegro-ctl"), "--lcm-url", lcm_url, "--timeout", str(fwr.WAIT_S),
+                            "--feedback-key-file", str(key_file), "--feedback-window-ms", "10000", "--hand-id", HAND,
+                            "--json", "status"],
+                           capture_output=True, text=True, timeout=fwr.WAIT_S * 4)
+        assert r.returncode == 0, r.stderr
+        assert json.loads(r.stdout)["state"] == "armed"
 
 
 @pytest.mark.rig

@@ -30,6 +30,7 @@ from allegro_protocol.lcm_route import NotLocalError, require_local
 from allegro_protocol.lcm_untrusted import decode_untrusted
 
 from allegro_protocol.auth import rejection_name
+from allegro_protocol.signed_feedback import add_feedback_arguments, feedback_from_args
 from allegro_protocol.signed_publish import SignedPublisher, add_key_arguments, signer_from_args
 
 STATUS_CHANNEL = "ALLEGRO_STATUS"
@@ -144,19 +145,25 @@ def format_status(d: dict[str, Any]) -> str:
 class Link:
     """The LCM side of allegro-ctl: receive status, send control. `lc` is an lcm.LCM."""
 
-    def __init__(self, lc: Any, sender: str, signer: Any = None):
+    def __init__(self, lc: Any, sender: str, signer: Any = None, feedback: Any = None):
+        """`feedback` (allegro_protocol.signed_feedback.FeedbackVerifier): take only the firmware's
+        signed status (network mode with auth.feedback_key_id); what does not verify is counted
+        in `decode_errors`."""
         self._lc = lc
+        self._feedback = feedback
         self._publisher = SignedPublisher(lc, signer)   # signer: network mode (firmware auth.required)
         self._sender = sender
         self._latest: Any = None
         self._status_type = lcmt_allegro_status
         self.decode_errors = 0   # packets on the status channels that were not a whole message
-        self._sub = lc.subscribe(STATUS_CHANNEL, self._on_status)
+        self._sub = lc.subscribe(STATUS_CHANNEL if feedback is None else feedback.channel(STATUS_CHANNEL), self._on_status)
         self._recorder: Any = None
         self._recorder_sub = lc.subscribe(RECORDER_STATUS_CHANNEL, self._on_recorder)
 
     def _on_status(self, _channel: str, data: bytes) -> None:
-        m = decode_untrusted(self._status_type, data)
+        if self._feedback is not None:
+            data = self._feedback.open(STATUS_CHANNEL, data)
+        m = None if data is None else decode_untrusted(self._status_type, data)
         if m is None:
             self.decode_errors += 1
             return
@@ -285,6 +292,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="status messages after the effect over which it must stick (default %(default)s)")
     p.add_argument("--json", action="store_true", help="print one JSON object (for scripts)")
     add_key_arguments(p, "commands")
+    add_feedback_arguments(p)
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sub.add_parser("status", help="state, faults, counters and loop timing, and the recorder's state "
                                   f"(allegro-log record on {RECORDER_STATUS_CHANNEL}: file, counts, loss, disk)")
@@ -321,10 +329,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_NO_FIRMWARE
     try:
         signer = signer_from_args(args)
+        feedback = feedback_from_args(args)
     except ValueError as e:   # KeyFileError, or a missing / bad --hand-id
         print(f"allegro-ctl: {e}", file=sys.stderr)
         return EXIT_USAGE
-    link = Link(lc, sender=f"allegro-ctl pid {os.getpid()}", signer=signer)
+    link = Link(lc, sender=f"allegro-ctl pid {os.getpid()}", signer=signer, feedback=feedback)
     try:
         return run(args, link)
     finally:

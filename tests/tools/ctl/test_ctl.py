@@ -12,6 +12,7 @@ import pytest
 
 from allegro_lcm import lcmt_allegro_control, lcmt_allegro_status, lcmt_signed_setpoint
 from allegro_protocol import auth
+from allegro_protocol.signed_feedback import FeedbackVerifier
 from allegro_protocol.signed_publish import signer_from_args
 from allegro_tools import ctl
 
@@ -296,3 +297,22 @@ def test_hostile_packets_on_the_status_channels_are_counted(lcm_packets, publish
     assert link.decode_errors > sent // 4
     fw.publish()
     assert link.next_status(1.0).cycles == 1234
+
+
+def test_with_a_feedback_key_a_spoofed_status_is_not_taken(tmp_path):
+    """allegro-ctl --feedback-key-file: only the firmware's signed status counts; a status anyone
+    publishes on the plain channel is ignored."""
+    key, hand = bytes(range(64, 96)), "right-0001"
+    lc = lcm.LCM("memq://")
+    fw = FakeFirmware(lc)   # publishes plain statuses only: a spoofer, as far as this link knows
+    link = PumpingLink(lc, fw)
+    link_fb = ctl.Link(lc, "test", feedback=FeedbackVerifier({3: key}, hand))
+    assert link.next_status(0.2) is not None
+    assert link_fb.next_status(0.2) is None and link_fb.decode_errors == 0
+    status = lcmt_allegro_status()
+    status.state, status.sequence = lcmt_allegro_status.STATE_IDLE, 42
+    signed = auth.Signer(3, key, hand).sign(status.encode(), auth.Purpose.STATUS, "ALLEGRO_STATUS_SIGNED")
+    lc.publish("ALLEGRO_STATUS_SIGNED", signed.to_lcm().encode())
+    assert link_fb.next_status(0.2).sequence == 42
+    lc.publish("ALLEGRO_STATUS_SIGNED", signed.to_lcm().encode())   # replayed
+    assert link_fb.next_status(0.2) is None and link_fb.decode_errors == 1
