@@ -16,5 +16,9 @@ inline constexpr const char* kStatus = "ALLEGRO_STATUS";
 inline constexpr const char* kSetpointSigned = "ALLEGRO_SETPOINT_SIGNED";
 /// lcmt_signed_setpoint: operator -> allegro-fw: signed command (network mode)
 inline constexpr const char* kControlSigned = "ALLEGRO_CONTROL_SIGNED";
+/// lcmt_signed_setpoint: allegro-fw -> all: signed copy of every state (network mode, auth.feedback_key_id)
+inline constexpr const char* kStateSigned = "ALLEGRO_STATE_SIGNED";
+/// lcmt_signed_setpoint: allegro-fw -> all: signed copy of every status (network mode, auth.feedback_key_id)
+inline constexpr const char* kStatusSigned = "ALLEGRO_STATUS_SIGNED";
 
 }  // namespace allegro::channels

@@ -47,8 +47,16 @@ struct AuthConfig {
   /// else; every other key of the key file is a planner's and signs setpoints only. Required
   /// with `required`: a planner's key must not arm the hand.
   std::vector<std::uint32_t> command_key_ids;
+  /// This hand's id, bound into every signed message's MAC (envelope v2): a message signed for
+  /// another hand that shares a key is refused. Required with `required`; 1..32 of [A-Za-z0-9._-].
+  std::string hand_id;
   std::string signed_setpoint_channel{channels::kSetpointSigned};
   std::string signed_control_channel{channels::kControlSigned};
+  /// The key allegro-fw signs its state and status with (a third role: it signs nothing else
+  /// and verifies nothing); -1 = feedback unsigned. The planner and allegro-ctl verify with it.
+  std::int64_t feedback_key_id{-1};
+  std::string signed_state_channel{channels::kStateSigned};
+  std::string signed_status_channel{channels::kStatusSigned};
 };
 
 struct RealtimeConfig {

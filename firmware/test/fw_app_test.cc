@@ -40,6 +40,7 @@ class PrepareAuthTest : public ::testing::Test {
     c.auth.required = required;
     c.auth.key_file = key_file_;
     c.auth.command_key_ids = {2};
+    c.auth.hand_id = "right-0001";
     return c;
   }
   // the machine's routes, as PrepareAuth sees them: the group via lo (the rig, a PC set up by
@@ -117,6 +118,36 @@ TEST_F(PrepareAuthTest, KeysHaveRoles) {
   EXPECT_NE(ErrorOf(c).find("names key 7, which the key file does not hold"), std::string::npos) << ErrorOf(c);
   c.auth.command_key_ids = {2};
   EXPECT_EQ(ErrorOf(c), "");
+}
+
+// the firmware's own key (signs state and status) has a role of its own
+TEST_F(PrepareAuthTest, FeedbackKeyHasARoleOfItsOwn) {
+  WriteKeys(kKeyLine, 0600);
+  FirmwareConfig c = Config("memq://", true);
+  c.auth.feedback_key_id = 1;  // the planner's only key: none left for setpoints
+  EXPECT_NE(ErrorOf(c).find("none is left to sign setpoints"), std::string::npos) << ErrorOf(c);
+  WriteKeys(std::string(kKeyLine) + "3 404142434445464748494a4b4c4d4e4f505152535455565758595a5b5c5d5e5f\n", 0600);
+  c.auth.feedback_key_id = 9;
+  EXPECT_NE(ErrorOf(c).find("auth.feedback_key_id names key 9"), std::string::npos) << ErrorOf(c);
+  c.auth.feedback_key_id = 2;
+  EXPECT_NE(ErrorOf(c).find("also in auth.command_key_ids"), std::string::npos) << ErrorOf(c);
+  c.auth.feedback_key_id = 3;
+  EXPECT_EQ(ErrorOf(c), "");
+}
+
+TEST_F(PrepareAuthTest, NetworkModeNeedsAHandId) {
+  WriteKeys(kKeyLine, 0600);
+  FirmwareConfig c = Config("memq://", true);
+  for (const std::string& bad : {std::string(), std::string("right 0001"), std::string(33, 'h')}) {
+    c.auth.hand_id = bad;
+    EXPECT_NE(ErrorOf(c).find("auth.hand_id"), std::string::npos) << bad << ": " << ErrorOf(c);
+  }
+  c.auth.hand_id = std::string(32, 'h');
+  EXPECT_EQ(ErrorOf(c), "");
+  c.auth.signed_control_channel = c.auth.signed_setpoint_channel;
+  EXPECT_NE(ErrorOf(c).find("must differ"), std::string::npos) << ErrorOf(c);
+  // local mode needs none
+  EXPECT_EQ(ErrorOf(Config("memq://", false)), "");
 }
 
 TEST_F(PrepareAuthTest, BadKeyFilesNameTheFile) {

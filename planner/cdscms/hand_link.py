@@ -8,16 +8,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from allegro_protocol import channels
 from allegro_protocol.lcm_route import require_local
 from allegro_protocol.lcm_untrusted import decode_untrusted
 from allegro_protocol.lcm_url import effective_url
+from allegro_protocol.signed_publish import SignedPublisher
 
-CHANNEL_STATE = "ALLEGRO_STATE"
-CHANNEL_STATUS = "ALLEGRO_STATUS"
-CHANNEL_SETPOINT = "ALLEGRO_SETPOINT"
-CHANNEL_CONTROL = "ALLEGRO_CONTROL"
-CHANNEL_STEP = "CDSCMS_STEP"
-CHANNEL_SIM_CONTROL = "ALLEGRO_SIM_CONTROL"
+CHANNEL_STATE = channels.STATE
+CHANNEL_STATUS = channels.STATUS
+CHANNEL_SETPOINT = channels.SETPOINT
+CHANNEL_CONTROL = channels.CONTROL
+CHANNEL_STEP = channels.STEP
+CHANNEL_SIM_CONTROL = channels.SIM_CONTROL
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,12 +51,14 @@ def _utime() -> int:
 class HandLink:
     """One LCM instance; `poll` handles what has arrived and returns the new state samples."""
 
-    def __init__(self, url: str | None, sender: str, signer=None):
-        """`signer` (allegro_tools.deploy.auth.Signer): sign setpoints and commands, for a firmware
-        in network mode (auth.required); None publishes them plain."""
+    def __init__(self, url: str | None, sender: str, signer=None, feedback=None):
+        """`signer` (allegro_protocol.auth.Signer): sign setpoints and commands for its hand, for a
+        firmware in network mode (auth.required); None publishes them plain. `feedback`
+        (allegro_protocol.signed_feedback.FeedbackVerifier): read state and status only signed by
+        the firmware (auth.feedback_key_id), dropping (and counting in `decode_errors`) what does
+        not verify; None reads the plain channels."""
         import lcm
 
-        from allegro_tools.deploy.signed_publish import SignedPublisher
         from allegro_lcm.lcmt_allegro_state import lcmt_allegro_state
         from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status
 
@@ -88,8 +92,20 @@ class HandLink:
             self.status = FwStatus(m.state, m.session, m.fault_flags, m.fault_reason, m.setpoints_rejected,
                                    m.last_reject_reason, m.setpoint_timeouts)
 
-        self._subs = [self._lc.subscribe(CHANNEL_STATE, on_state),
-                      self._lc.subscribe(CHANNEL_STATUS, on_status)]
+        self.feedback = feedback
+        if feedback is None:
+            self._subs = [self._lc.subscribe(CHANNEL_STATE, on_state),
+                          self._lc.subscribe(CHANNEL_STATUS, on_status)]
+        else:
+            def signed(plain, handler):
+                def on_signed(ch, data):
+                    payload = feedback.open(plain, data)
+                    if payload is None:
+                        self.decode_errors += 1
+                        return
+                    handler(ch, payload)
+                return self._lc.subscribe(feedback.channel(plain), on_signed)
+            self._subs = [signed(CHANNEL_STATE, on_state), signed(CHANNEL_STATUS, on_status)]
 
     def _next_seq(self) -> int:
         self._seq += 1

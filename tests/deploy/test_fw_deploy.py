@@ -18,16 +18,19 @@ from pathlib import Path
 
 import pytest
 
-from allegro_tools.deploy import auth
-from allegro_tools.deploy.signed_publish import SIGNED_CHANNELS
+from allegro_protocol import auth
+from allegro_protocol.signed_publish import SIGNED_CHANNELS
 
 REPO = Path(__file__).resolve().parents[2]
 FW = Path(os.environ.get("ALLEGRO_FW_BIN", REPO / "build" / "firmware" / "allegro-fw"))
 MODEL = REPO / "firmware" / "config" / "allegro_v4_right.model.toml"
 KEY = bytes(range(32))  # the public test key of protocol/vectors/auth.json: key 1, the planner's (setpoints)
 OPERATOR_KEY = bytes(range(32, 64))  # key 2, the operator's (commands: auth.command_key_ids = [2])
-AUTH_TABLE = 'required = true\ncommand_key_ids = [2]\nkey_file = "{keys}"\n'
+FEEDBACK_KEY = bytes(range(64, 96))  # key 3: a planner's, or the firmware's own (auth.feedback_key_id = 3)
+HAND = "right-0001"      # the firmware's auth.hand_id in these tests
+AUTH_TABLE = 'required = true\ncommand_key_ids = [2]\nhand_id = "right-0001"\nkey_file = "{keys}"\n'
 SETPOINT_CHANNEL_SIGNED = auth.SIGNED_SETPOINT_CHANNEL
+CONTROL_CHANNEL_SIGNED = SIGNED_CHANNELS["ALLEGRO_CONTROL"][0]
 
 
 def need_fw() -> None:
@@ -42,7 +45,8 @@ def fw_help() -> str:
 
 def write_key_file(tmp_path: Path) -> Path:
     path = tmp_path / "setpoint-keys"
-    path.write_text(auth.format_key_line(1, KEY) + "\n" + auth.format_key_line(2, OPERATOR_KEY) + "\n")
+    path.write_text(auth.format_key_line(1, KEY) + "\n" + auth.format_key_line(2, OPERATOR_KEY) + "\n"
+                    + auth.format_key_line(3, FEEDBACK_KEY) + "\n")
     path.chmod(0o640)
     return path
 
@@ -89,10 +93,21 @@ def test_keys_have_roles(tmp_path):
     keys = write_key_file(tmp_path)
     r = check_config(minimal_config(tmp_path, f'[auth]\nrequired = true\nkey_file = "{keys}"\n'))
     assert r.returncode == 2 and "auth.command_key_ids is not set" in r.stderr, r.stderr
-    r = check_config(minimal_config(tmp_path, f'[auth]\nrequired = true\ncommand_key_ids = [1, 2]\nkey_file = "{keys}"\n'))
+    r = check_config(minimal_config(tmp_path, f'[auth]\nrequired = true\ncommand_key_ids = [1, 2, 3]\nkey_file = "{keys}"\n'))
     assert r.returncode == 2 and "none is left to sign setpoints" in r.stderr, r.stderr
     r = check_config(minimal_config(tmp_path, '[auth]\nwindow_ms = 3600000\n'))
     assert r.returncode == 2 and "auth.window_ms" in r.stderr, r.stderr
+
+
+def test_network_mode_needs_a_hand_id(tmp_path):
+    """Envelope v2 binds every signature to the hand: network mode names it (auth.hand_id)."""
+    need_auth_support(tmp_path)
+    keys = write_key_file(tmp_path)
+    table = f'[auth]\nrequired = true\ncommand_key_ids = [2]\nkey_file = "{keys}"\n'
+    r = check_config(minimal_config(tmp_path, table))
+    assert r.returncode == 2 and "auth.hand_id" in r.stderr, r.stderr
+    r = check_config(minimal_config(tmp_path, table + 'hand_id = "right 1"\n'))
+    assert r.returncode == 2 and "auth.hand_id" in r.stderr, r.stderr
 
 
 def test_check_rt_reports_every_check_as_json():
@@ -141,19 +156,21 @@ def signed_setpoint_bytes(rig, signer: auth.Signer, q_d, sequence: int) -> tuple
     m.has_k_d = False
     m.k_d_nm_s_per_rad = [0.0] * 16
     m.interpolation_cycles = 1
-    signed = signer.sign(m.encode())
+    signed = signer.sign(m.encode(), auth.Purpose.SETPOINT, SETPOINT_CHANNEL_SIGNED)
     return signed.to_lcm().encode(), signed
 
 
 @contextlib.contextmanager
-def network_mode_firmware(can_interface, lcm_url, tmp_path):
+def network_mode_firmware(can_interface, lcm_url, tmp_path, **overrides: str):
     """(test_fw_rig module, link, firmware) of allegro-fw --arm with auth.required and the test key
     against the scripted hand; stopped at the end, which must be a clean exit."""
     need_auth_support(tmp_path)
     fwr = _fw_rig_module()
     keys = write_key_file(tmp_path)
     config = fwr.write_config(tmp_path, auth__required="true", auth__key_file=f'"{keys}"', auth__command_key_ids="[2]",
-                              auth__window_ms="10000")  # the longest allowed: the guest's clock is the sender's, but slow
+                              auth__hand_id=f'"{HAND}"',
+                              auth__window_ms="10000",  # the longest allowed: the guest's clock is the sender's, but slow
+                              **overrides)
     hand = fwr.ScriptedHand(can_interface)
     hand.start()
     link = fwr.FwLink(lcm_url)
@@ -181,7 +198,7 @@ def test_rig_forged_replayed_unsigned_and_correct_setpoints(can_interface, lcm_u
         rejected = status.setpoints_rejected
 
         # correct: accepted, the firmware tracks it
-        signer = auth.Signer(1, KEY)
+        signer = auth.Signer(1, KEY, HAND)
         data, genuine = signed_setpoint_bytes(link, signer, fwr.Q_RAD, sequence=1)
         link.lc.publish(SETPOINT_CHANNEL_SIGNED, data)
         status = link.wait_status(lambda s: s.setpoints_accepted > accepted, "the signed setpoint accepted")
@@ -214,13 +231,13 @@ def test_rig_envelopes_with_impossible_sizes_are_counted_not_fatal(can_interface
     genuine setpoint."""
     with network_mode_firmware(can_interface, lcm_url, tmp_path) as (fwr, link, fw):
         status = link.wait_status(lambda s: s.state == fwr.STATE["armed"], "armed")
-        signer = auth.Signer(1, KEY)
+        signer = auth.Signer(1, KEY, HAND)
         data, _ = signed_setpoint_bytes(link, signer, fwr.Q_RAD, sequence=1)
         at = 8 + 1 + 4 + 8 + 8     # fingerprint, version, key_id, sequence, utime: then payload_size
         for size in (-1, 2**31 - 1, -2**31):
             bad = data[:at] + size.to_bytes(4, "big", signed=True) + data[at + 4:]
             link.lc.publish(SETPOINT_CHANNEL_SIGNED, bad)
-            link.lc.publish(SIGNED_CHANNELS["ALLEGRO_CONTROL"], bad)
+            link.lc.publish(CONTROL_CHANNEL_SIGNED, bad)
         link.lc.publish("ALLEGRO_SETPOINT", fwr.crash_setpoint())
         status = link.wait_status(lambda s: s.malformed_signed_setpoint == 3 and s.malformed_signed_control == 3
                                   and s.malformed_setpoint == 1, "each impossible packet counted on its channel")
@@ -228,6 +245,177 @@ def test_rig_envelopes_with_impossible_sizes_are_counted_not_fatal(can_interface
         accepted = status.setpoints_accepted
         link.lc.publish(SETPOINT_CHANNEL_SIGNED, data)
         link.wait_status(lambda s: s.setpoints_accepted > accepted, "the genuine signed setpoint accepted")
+
+
+def signed_command_bytes(signer: auth.Signer, command: int) -> bytes:
+    from allegro_lcm import lcmt_allegro_control
+
+    m = lcmt_allegro_control()
+    m.utime, m.sequence, m.sender, m.command = time.time_ns() // 1000, time.monotonic_ns(), "test_fw_deploy", command
+    return signer.sign(m.encode(), auth.Purpose.COMMAND, CONTROL_CHANNEL_SIGNED).to_lcm().encode()
+
+
+def forged(data: bytes) -> bytes:
+    """An envelope with the last MAC bit flipped: a valid-looking key id and fresh sequence, no key."""
+    return data[:-1] + bytes([data[-1] ^ 1])
+
+
+def flood(link, fwr, bursts, counter: str, what: str) -> int:
+    """Publish every burst (lists of (channel, bytes), made when it is its turn: signed ones stay
+    inside the time window), waiting after each until status counter `counter` has counted it, so
+    that the count is exact however slow the guest (no UDP buffer overrun hides a packet).
+    Returns how many were sent."""
+    base = getattr(link.status, counter)
+    sent = 0
+    for burst in bursts:
+        for channel, data in burst:
+            link.lc.publish(channel, data)
+        sent += len(burst)
+        link.wait_status(lambda s, n=sent: getattr(s, counter) - base >= n, f"{what}: {sent} counted")
+    return sent
+
+
+@pytest.mark.rig
+def test_rig_signed_commands_survive_a_flood_and_a_replayed_disarm_is_refused(can_interface, lcm_url, tmp_path):
+    """Network mode: unsigned holds and disarms from this machine, forged signed ARMs and a
+    captured signed DISARM replayed, in floods far beyond the 16-entry command queue, are all
+    refused and counted; the genuine signed ARM right after them arms the hand."""
+    from allegro_lcm import lcmt_allegro_control, lcmt_signed_setpoint
+
+    C = lcmt_allegro_control
+    with network_mode_firmware(can_interface, lcm_url, tmp_path) as (fwr, link, fw):
+        link.wait_status(lambda s: s.state == fwr.STATE["armed"], "armed (--arm)")
+        operator = auth.Signer(2, OPERATOR_KEY, HAND)
+        disarm = signed_command_bytes(operator, C.COMMAND_DISARM)
+        link.lc.publish(CONTROL_CHANNEL_SIGNED, disarm)
+        link.wait_status(lambda s: s.state == fwr.STATE["idle"], "the signed disarm")
+        unsigned = []
+        for command in (C.COMMAND_HOLD, C.COMMAND_DISARM):
+            m = C()
+            m.utime, m.sequence, m.sender, m.command = time.time_ns() // 1000, 1, "flood", command
+            unsigned.append(m.encode())
+        # forged ARMs: fresh sequences far above the operator's (a forgery must not advance them)
+        forger = auth.Signer(2, OPERATOR_KEY, HAND, start_sequence=2**62)
+
+        def burst():
+            return ([("ALLEGRO_CONTROL", unsigned[i % 2]) for i in range(10)]
+                    + [(CONTROL_CHANNEL_SIGNED, forged(signed_command_bytes(forger, C.COMMAND_ARM))) for _ in range(10)]
+                    + [(CONTROL_CHANNEL_SIGNED, disarm)] * 10)
+        before = link.status.auth_rejected_control
+        sent = flood(link, fwr, (burst() for _ in range(9)), "auth_rejected_control", "the command flood")
+        # the last burst and at once the genuine ARM behind it
+        last = burst()
+        for channel, data in last:
+            link.lc.publish(channel, data)
+        link.lc.publish(CONTROL_CHANNEL_SIGNED, signed_command_bytes(operator, C.COMMAND_ARM))
+        sent += len(last)
+        status = link.wait_status(lambda s: s.state == fwr.STATE["armed"] and s.auth_rejected_control - before == sent,
+                                  "armed by the genuine ARM behind the flood, every flood packet counted")
+        print(f"command flood: {sent} packets refused and counted")
+        # the captured disarm once more, with the hand armed: refused as a replay, the hand stays armed
+        link.lc.publish(CONTROL_CHANNEL_SIGNED, disarm)
+        status = link.wait_status(lambda s: s.auth_rejected_control - before == sent + 1, "the replayed disarm counted")
+        # its sequence was used; once older than the window (10 s here) it is stale as well
+        assert status.auth_last_rejection in (lcmt_signed_setpoint.VERDICT_REPLAYED, lcmt_signed_setpoint.VERDICT_STALE)
+        assert all(s.state == fwr.STATE["armed"] for s in link.next_statuses(3, "still armed"))
+        assert fw.proc.poll() is None
+
+
+@pytest.mark.rig
+def test_rig_forged_flood_leaves_the_watchdog_quiet_and_cross_binding_replays_fail(can_interface, lcm_url, tmp_path):
+    """A genuine planner streams signed setpoints while an attacker floods the signed setpoint
+    channel: forged MACs with a valid key id, setpoints genuinely signed for another hand that
+    shares the key file, and a genuine signed ARM replayed onto the setpoint channel. Every one
+    is refused and counted with its reason, the planner's stream keeps the firmware tracking and
+    the setpoint watchdog (1.5 s here) never engages."""
+    import threading
+
+    from allegro_lcm import lcmt_allegro_control, lcmt_signed_setpoint
+
+    with network_mode_firmware(can_interface, lcm_url, tmp_path) as (fwr, link, fw):
+        link.wait_status(lambda s: s.state == fwr.STATE["armed"], "armed (--arm)")
+        planner = auth.Signer(1, KEY, HAND)
+        halt = threading.Event()
+        streamed = [0]
+
+        def stream() -> None:
+            while not halt.is_set():
+                data, _ = signed_setpoint_bytes(link, planner, fwr.Q_RAD, sequence=streamed[0] + 1)
+                link.lc.publish(SETPOINT_CHANNEL_SIGNED, data)
+                streamed[0] += 1
+                halt.wait(fwr.PERIOD_MS / 1000.0)
+
+        streamer = threading.Thread(target=stream, daemon=True)
+        streamer.start()
+        try:
+            status = link.wait_status(lambda s: s.state == fwr.STATE["tracking"], "tracking the signed stream")
+            timeouts, accepted, before = status.setpoint_timeouts, status.setpoints_accepted, status.auth_rejected_setpoint
+            t0 = status.utime
+            # fresh sequences far above the planner's, so each costs the firmware an HMAC (an old
+            # one would be refused as a replay before it): a forger with the planner's key id, and
+            # the planner's key itself signing for another hand that shares the key file
+            forger = auth.Signer(1, KEY, HAND, start_sequence=2**62)
+            other_hand = auth.Signer(1, KEY, "left-0002", start_sequence=2**62)
+            arm = signed_command_bytes(auth.Signer(2, OPERATOR_KEY, HAND), lcmt_allegro_control.COMMAND_ARM)
+
+            def burst():
+                return ([(SETPOINT_CHANNEL_SIGNED, forged(signed_setpoint_bytes(link, forger, fwr.Q_RAD, 1)[0]))
+                         for _ in range(20)]
+                        + [(SETPOINT_CHANNEL_SIGNED, signed_setpoint_bytes(link, other_hand, fwr.Q_RAD, 1)[0])
+                           for _ in range(4)])
+            sent = flood(link, fwr, (burst() for _ in range(25)), "auth_rejected_setpoint", "the forged flood")
+            status = link.wait_status(lambda s: s.auth_rejected_setpoint - before == sent, "the flood counted")
+            assert status.auth_last_rejection == lcmt_signed_setpoint.VERDICT_BAD_MAC
+            assert "bad_mac" in status.last_reject_reason
+            link.lc.publish(SETPOINT_CHANNEL_SIGNED, arm)
+            status = link.wait_status(lambda s: s.auth_rejected_setpoint - before == sent + 1, "the replayed ARM counted")
+            assert status.auth_last_rejection == lcmt_signed_setpoint.REJECT_PAYLOAD_TYPE
+            seconds = (status.utime - t0) / 1e6
+            print(f"forged flood: {sent + 1} refused in {seconds:.1f} s of firmware time (the pace of the sender, "
+                  f"which waits for each burst to be counted); genuine accepted meanwhile "
+                  f"{status.setpoints_accepted - accepted}")
+            assert status.setpoint_timeouts == timeouts, "the flood starved the genuine stream: the watchdog engaged"
+            assert status.state == fwr.STATE["tracking"]
+            assert status.setpoints_accepted > accepted
+        finally:
+            halt.set()
+            streamer.join(5)
+        assert fw.proc.poll() is None
+
+
+@pytest.mark.rig
+def test_rig_signed_state_and_status_verify_in_python_and_allegro_ctl(can_interface, lcm_url, tmp_path):
+    """auth.feedback_key_id: allegro-fw signs every state and status (C++ Signer); the Python
+    FeedbackVerifier (the planner's) opens them, and allegro-ctl --feedback-key-file reads the
+    status from them alone. Signed for this hand only: a verifier of another hand refuses them."""
+    from allegro_lcm import lcmt_allegro_state, lcmt_allegro_status
+    from allegro_protocol.signed_feedback import FeedbackVerifier
+
+    with network_mode_firmware(can_interface, lcm_url, tmp_path, auth__feedback_key_id="3") as (fwr, link, fw):
+        got: dict[str, list[bytes]] = {"ALLEGRO_STATE": [], "ALLEGRO_STATUS": []}
+        for plain in got:
+            link.lc.subscribe(plain + "_SIGNED", lambda _c, d, plain=plain: got[plain].append(d))
+        link.wait_status(lambda s: s.state == fwr.STATE["armed"], "armed (--arm)")
+        fwr.wait_for(lambda: len(got["ALLEGRO_STATE"]) >= 20 and len(got["ALLEGRO_STATUS"]) >= 3, "signed feedback")
+        # the newest ones, within the window (10 s, the longest: the guest is slow, not far)
+        window = auth.MAX_WINDOW_US
+        mine = FeedbackVerifier({3: FEEDBACK_KEY}, HAND, window_us=window)
+        other = FeedbackVerifier({3: FEEDBACK_KEY}, "left-0002", window_us=window)
+        states = [mine.open("ALLEGRO_STATE", d) for d in list(got["ALLEGRO_STATE"])[-20:]]
+        statuses = [mine.open("ALLEGRO_STATUS", d) for d in list(got["ALLEGRO_STATUS"])[-3:]]
+        assert all(p is not None for p in states + statuses), mine.rejected
+        assert [lcmt_allegro_state.decode(p).num_joints for p in states] == [16] * 20
+        assert all(lcmt_allegro_status.decode(p).state == fwr.STATE["armed"] for p in statuses)
+        assert other.open("ALLEGRO_STATUS", got["ALLEGRO_STATUS"][-1]) is None and other.rejected == {"bad_mac": 1}
+        key_file = tmp_path / "feedback.key"
+        key_file.write_text(auth.format_key_line(3, FEEDBACK_KEY) + "\n")
+        key_file.chmod(0o600)
+        r = subprocess.run([str(REPO / ".venv" / "bin" / "allegro-ctl"), "--lcm-url", lcm_url, "--timeout", str(fwr.WAIT_S),
+                            "--feedback-key-file", str(key_file), "--feedback-window-ms", "10000", "--hand-id", HAND,
+                            "--json", "status"],
+                           capture_output=True, text=True, timeout=fwr.WAIT_S * 4)
+        assert r.returncode == 0, r.stderr
+        assert json.loads(r.stdout)["state"] == "armed"
 
 
 @pytest.mark.rig

@@ -26,6 +26,8 @@ def test_the_firmware_default_configuration_names_the_same_channels():
     assert cfg["lcm"]["status_channel"] == channels.STATUS
     assert cfg["auth"]["signed_setpoint_channel"] == channels.SETPOINT_SIGNED
     assert cfg["auth"]["signed_control_channel"] == channels.CONTROL_SIGNED
+    assert cfg["auth"]["signed_state_channel"] == channels.STATE_SIGNED
+    assert cfg["auth"]["signed_status_channel"] == channels.STATUS_SIGNED
 
 
 def test_every_channel_is_unique_and_has_an_lcm_type():

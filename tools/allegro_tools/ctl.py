@@ -29,12 +29,14 @@ from allegro_protocol import lcm_url
 from allegro_protocol.lcm_route import NotLocalError, require_local
 from allegro_protocol.lcm_untrusted import decode_untrusted
 
-from allegro_tools.deploy.auth import KeyFileError
-from allegro_tools.deploy.signed_publish import SignedPublisher, add_key_arguments, signer_from_args
+from allegro_protocol import channels
+from allegro_protocol.auth import rejection_name
+from allegro_protocol.signed_feedback import add_feedback_arguments, feedback_from_args
+from allegro_protocol.signed_publish import SignedPublisher, add_key_arguments, signer_from_args
 
-STATUS_CHANNEL = "ALLEGRO_STATUS"
-CONTROL_CHANNEL = "ALLEGRO_CONTROL"
-RECORDER_STATUS_CHANNEL = "ALLEGRO_RECORDER_STATUS"  # allegro-log record, 1 Hz
+STATUS_CHANNEL = channels.STATUS
+CONTROL_CHANNEL = channels.CONTROL
+RECORDER_STATUS_CHANNEL = channels.RECORDER_STATUS  # allegro-log record, 1 Hz
 RECORDER_WAIT_S = 1.5  # a little over the recorder's status period
 
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_NO_FIRMWARE = 0, 1, 2, 3
@@ -68,11 +70,13 @@ def status_to_dict(msg: Any) -> dict[str, Any]:
               "tx_errors", "error_frames", "error_frames_bus_error", "error_frames_lost_arbitration",
               "error_frames_protocol", "setpoints_accepted", "setpoints_rejected", "last_reject_reason",
               "setpoint_timeouts", "state_publishes_skipped", "malformed_setpoint", "malformed_control",
-              "malformed_signed_setpoint", "malformed_signed_control")
+              "malformed_signed_setpoint", "malformed_signed_control", "auth_rejected_setpoint",
+              "auth_rejected_control")
     d: dict[str, Any] = {"state": STATE_NAMES.get(msg.state, f"unknown({msg.state})"),
                          "faults": [n for bit, n in FAULT_NAMES.items() if msg.fault_flags & bit],
                          "fault_flags": msg.fault_flags, "fault_reason": msg.fault_reason}
     d.update({f: getattr(msg, f) for f in fields})
+    d["auth_last_rejection"] = rejection_name(msg.auth_last_rejection) if msg.auth_last_rejection else ""
     d["timing_us"] = {
         "compute_min": round(msg.cycle_compute_min_us, 3), "compute_mean": round(msg.cycle_compute_mean_us, 3),
         "compute_max": round(msg.cycle_compute_max_us, 3), "compute_p99": round(msg.cycle_compute_p99_us, 3),
@@ -125,6 +129,8 @@ def format_status(d: dict[str, Any]) -> str:
         f"{d['error_frames_lost_arbitration']}, protocol {d['error_frames_protocol']})",
         f"lcm in     malformed packets dropped: setpoint {d['malformed_setpoint']}  control {d['malformed_control']}  "
         f"signed setpoint {d['malformed_signed_setpoint']}  signed control {d['malformed_signed_control']}",
+        f"auth       refused (network mode): setpoints {d['auth_rejected_setpoint']}  commands "
+        f"{d['auth_rejected_control']}" + (f" (last: {d['auth_last_rejection']})" if d["auth_last_rejection"] else ""),
         f"setpoints  accepted {d['setpoints_accepted']}  rejected {d['setpoints_rejected']}"
         + (f" (last: {d['last_reject_reason']})" if d["last_reject_reason"] else "")
         + f"  watchdog holds {d['setpoint_timeouts']}",
@@ -140,19 +146,25 @@ def format_status(d: dict[str, Any]) -> str:
 class Link:
     """The LCM side of allegro-ctl: receive status, send control. `lc` is an lcm.LCM."""
 
-    def __init__(self, lc: Any, sender: str, signer: Any = None):
+    def __init__(self, lc: Any, sender: str, signer: Any = None, feedback: Any = None):
+        """`feedback` (allegro_protocol.signed_feedback.FeedbackVerifier): take only the firmware's
+        signed status (network mode with auth.feedback_key_id); what does not verify is counted
+        in `decode_errors`."""
         self._lc = lc
+        self._feedback = feedback
         self._publisher = SignedPublisher(lc, signer)   # signer: network mode (firmware auth.required)
         self._sender = sender
         self._latest: Any = None
         self._status_type = lcmt_allegro_status
         self.decode_errors = 0   # packets on the status channels that were not a whole message
-        self._sub = lc.subscribe(STATUS_CHANNEL, self._on_status)
+        self._sub = lc.subscribe(STATUS_CHANNEL if feedback is None else feedback.channel(STATUS_CHANNEL), self._on_status)
         self._recorder: Any = None
         self._recorder_sub = lc.subscribe(RECORDER_STATUS_CHANNEL, self._on_recorder)
 
     def _on_status(self, _channel: str, data: bytes) -> None:
-        m = decode_untrusted(self._status_type, data)
+        if self._feedback is not None:
+            data = self._feedback.open(STATUS_CHANNEL, data)
+        m = None if data is None else decode_untrusted(self._status_type, data)
         if m is None:
             self.decode_errors += 1
             return
@@ -281,6 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="status messages after the effect over which it must stick (default %(default)s)")
     p.add_argument("--json", action="store_true", help="print one JSON object (for scripts)")
     add_key_arguments(p, "commands")
+    add_feedback_arguments(p)
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sub.add_parser("status", help="state, faults, counters and loop timing, and the recorder's state "
                                   f"(allegro-log record on {RECORDER_STATUS_CHANNEL}: file, counts, loss, disk)")
@@ -317,10 +330,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_NO_FIRMWARE
     try:
         signer = signer_from_args(args)
-    except KeyFileError as e:
-        print(f"allegro-ctl: --key-file: {e}", file=sys.stderr)
+        feedback = feedback_from_args(args)
+    except ValueError as e:   # KeyFileError, or a missing / bad --hand-id
+        print(f"allegro-ctl: {e}", file=sys.stderr)
         return EXIT_USAGE
-    link = Link(lc, sender=f"allegro-ctl pid {os.getpid()}", signer=signer)
+    link = Link(lc, sender=f"allegro-ctl pid {os.getpid()}", signer=signer, feedback=feedback)
     try:
         return run(args, link)
     finally:

@@ -14,6 +14,10 @@ CHANNELS = {
                         "planner -> allegro-fw: signed setpoint (network mode)"),
     "CONTROL_SIGNED": ("ALLEGRO_CONTROL_SIGNED", "lcmt_signed_setpoint",
                        "operator -> allegro-fw: signed command (network mode)"),
+    "STATE_SIGNED": ("ALLEGRO_STATE_SIGNED", "lcmt_signed_setpoint",
+                     "allegro-fw -> all: signed copy of every state (network mode, auth.feedback_key_id)"),
+    "STATUS_SIGNED": ("ALLEGRO_STATUS_SIGNED", "lcmt_signed_setpoint",
+                      "allegro-fw -> all: signed copy of every status (network mode, auth.feedback_key_id)"),
     "STEP": ("CDSCMS_STEP", "lcmt_cdscms_step_report", "cdscms execute -> all: one report per CDS/CMS iteration"),
     "SIM_TRUTH": ("ALLEGRO_SIM_TRUTH", "lcmt_sim_ground_truth", "allegro-sim -> all: what the real hand cannot measure"),
     "SIM_STATUS": ("ALLEGRO_SIM_STATUS", "lcmt_sim_status", "allegro-sim -> all: the simulated device's counters"),
@@ -27,6 +31,8 @@ STATE = CHANNELS["STATE"][0]
 STATUS = CHANNELS["STATUS"][0]
 SETPOINT_SIGNED = CHANNELS["SETPOINT_SIGNED"][0]
 CONTROL_SIGNED = CHANNELS["CONTROL_SIGNED"][0]
+STATE_SIGNED = CHANNELS["STATE_SIGNED"][0]
+STATUS_SIGNED = CHANNELS["STATUS_SIGNED"][0]
 STEP = CHANNELS["STEP"][0]
 SIM_TRUTH = CHANNELS["SIM_TRUTH"][0]
 SIM_STATUS = CHANNELS["SIM_STATUS"][0]
@@ -34,4 +40,5 @@ SIM_CONTROL = CHANNELS["SIM_CONTROL"][0]
 RECORDER_STATUS = CHANNELS["RECORDER_STATUS"][0]
 
 # the channels allegro-fw opens (configurable in its [lcm] and [auth] tables)
-FIRMWARE_CHANNELS = ("SETPOINT", "CONTROL", "STATE", "STATUS", "SETPOINT_SIGNED", "CONTROL_SIGNED")
+FIRMWARE_CHANNELS = ("SETPOINT", "CONTROL", "STATE", "STATUS", "SETPOINT_SIGNED", "CONTROL_SIGNED",
+                     "STATE_SIGNED", "STATUS_SIGNED")
