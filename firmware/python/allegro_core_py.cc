@@ -152,6 +152,10 @@ PYBIND11_MODULE(allegro_core_py, m) {
         const RejectReason r = c.state_.last_reject != RejectReason::kNone ? c.state_.last_reject : c.last_reject_;
         return std::string(r == RejectReason::kNone ? "" : RejectReasonName(r));
       })
+      .def_property_readonly("last_reject_code", [](const Controller& c) {  // lcmt_allegro_status.REJECT_*
+        const RejectReason r = c.state_.last_reject != RejectReason::kNone ? c.state_.last_reject : c.last_reject_;
+        return static_cast<int>(r);
+      })
       .def_property_readonly("setpoint_timeouts", [](const Controller& c) { return c.state_.setpoint_timeouts; })
       .def_property_readonly("pwm_per_nm", [](const Controller& c) { return c.config_.controller.torque.pwm_per_nm; })
       .def_property_readonly("period_s", [](const Controller& c) { return c.config_.controller.torque.period_s; })

@@ -562,6 +562,7 @@ class Publisher {
     const std::int8_t auth_code = shared_.lcm_last_auth_reject.load();
     if (lcm_newer && shared_.lcm_rejected.load() > 0 && auth_code != auth_reject::kNone) {
       msg.last_reject_reason = AuthRejectName(auth_code);
+      msg.last_reject_code = allegro_lcm::lcmt_allegro_status::REJECT_AUTH;
     }
     lcm_.publish(config_.lcm.status_channel, &msg);
     if (status_signer_) PublishSigned(*status_signer_, msg);

@@ -4,6 +4,22 @@
 
 namespace allegro {
 
+// The core's reasons are the protocol's numbers (lcmt_allegro_status.REJECT_*), which programs
+// decide on; the core itself does not depend on the LCM types, so the binding is checked here.
+using Status = allegro_lcm::lcmt_allegro_status;
+static_assert(static_cast<int>(RejectReason::kNone) == Status::REJECT_NONE);
+static_assert(static_cast<int>(RejectReason::kWrongSize) == Status::REJECT_WRONG_SIZE);
+static_assert(static_cast<int>(RejectReason::kNonFinite) == Status::REJECT_NON_FINITE);
+static_assert(static_cast<int>(RejectReason::kOutsideJointLimits) == Status::REJECT_OUTSIDE_JOINT_LIMITS);
+static_assert(static_cast<int>(RejectReason::kStiffnessOutOfRange) == Status::REJECT_STIFFNESS_OUT_OF_RANGE);
+static_assert(static_cast<int>(RejectReason::kDampingOutOfRange) == Status::REJECT_DAMPING_OUT_OF_RANGE);
+static_assert(static_cast<int>(RejectReason::kBadStiffnessMode) == Status::REJECT_BAD_STIFFNESS_MODE);
+static_assert(static_cast<int>(RejectReason::kBadInterpolation) == Status::REJECT_BAD_INTERPOLATION);
+static_assert(static_cast<int>(RejectReason::kStaleSequence) == Status::REJECT_STALE_SEQUENCE);
+static_assert(static_cast<int>(RejectReason::kNotArmed) == Status::REJECT_NOT_ARMED);
+static_assert(static_cast<int>(RejectReason::kDecodeError) == Status::REJECT_DECODE_ERROR);
+static_assert(static_cast<int>(RejectReason::kWrongSession) == Status::REJECT_WRONG_SESSION);
+
 namespace {
 
 std::vector<double> ToStd(const JointVector& v) { return {v.data(), v.data() + kNumJoints}; }
@@ -73,6 +89,7 @@ void ToLcm(const StatusSnapshot& s, std::int64_t utime, std::int64_t sequence, s
   m->setpoints_accepted = s.setpoints_accepted;
   m->setpoints_rejected = s.setpoints_rejected + lcm_rejected;
   m->last_reject_reason = RejectReasonName(last_reject);
+  m->last_reject_code = static_cast<std::int8_t>(last_reject);
   m->setpoint_timeouts = s.setpoint_timeouts;
   m->cycle_compute_min_us = s.compute.min_us;
   m->cycle_compute_mean_us = s.compute.mean_us;

@@ -10,7 +10,7 @@
 
 namespace allegro {
 
-/// Why a setpoint was refused. Values match lcmt_allegro_status.REJECT_*.
+/// Why a setpoint was refused. The values are lcmt_allegro_status.REJECT_* (checked in lcm_convert.cc).
 enum class RejectReason : std::int8_t {
   kNone = 0,
   kWrongSize = 1,            ///< num_joints or an array length is not 16

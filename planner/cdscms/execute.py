@@ -83,15 +83,12 @@ def state_problem(state: HandState, status: FwStatus | None, tracking: bool) -> 
     return None
 
 
-# The firmware's reason text for RejectReason::kStaleSequence (firmware/src/setpoint_validation.cc).
-STALE_SEQUENCE_REASON = "stale or repeated sequence"
-
-
-def rejection_is_benign(reason: str) -> bool:
+def rejection_is_benign(code: int) -> bool:
     """A re-send overtaken by a newer setpoint (UDP multicast may reorder datagrams sent from
-    different CPUs) is dropped by the firmware as stale; the newer one is in force, so this is
-    not an error. Any other rejection means a setpoint the firmware refused to follow."""
-    return reason == STALE_SEQUENCE_REASON
+    different CPUs) is dropped by the firmware as stale (lcmt_allegro_status.REJECT_STALE_SEQUENCE);
+    the newer one is in force, so this is not an error. Any other rejection means a setpoint the
+    firmware refused to follow. Decided on the status' code, never on its text."""
+    return code == lcmt_allegro_status.REJECT_STALE_SEQUENCE
 
 
 def step_report_message(experiment: str, step: PlanStep, targets: Targets, accepted: bool,
@@ -167,7 +164,7 @@ class Executor:
                                  "operator held or re-armed the hand, so this run's setpoints are refused; start a "
                                  "new run to continue")
         if st is not None and self._rejects_before is not None and st.setpoints_rejected > self._rejects_before:
-            if not rejection_is_benign(st.last_reject_reason):
+            if not rejection_is_benign(st.last_reject_code):
                 raise ExecutionError(f"allegro-fw rejected a setpoint: {st.last_reject_reason}")
             self.result.stale_rejects += st.setpoints_rejected - self._rejects_before
             self._rejects_before = st.setpoints_rejected

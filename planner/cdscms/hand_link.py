@@ -42,6 +42,7 @@ class FwStatus:
     setpoints_rejected: int
     last_reject_reason: str
     setpoint_timeouts: int
+    last_reject_code: int = 0   # lcmt_allegro_status.REJECT_*: what programs decide on
 
 
 def _utime() -> int:
@@ -90,7 +91,7 @@ class HandLink:
                 self.decode_errors += 1
                 return
             self.status = FwStatus(m.state, m.session, m.fault_flags, m.fault_reason, m.setpoints_rejected,
-                                   m.last_reject_reason, m.setpoint_timeouts)
+                                   m.last_reject_reason, m.setpoint_timeouts, m.last_reject_code)
 
         self.feedback = feedback
         if feedback is None:

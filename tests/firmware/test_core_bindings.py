@@ -96,12 +96,14 @@ def test_gravity_and_rate_limit_come_from_the_configuration():
     assert np.all(np.abs(out["tau_nm"]) <= 0.3 * 2 + 1e-12)
 
 
-def test_the_planner_recognises_the_firmware_stale_sequence_reason():
-    """cdscms execute tells an overtaken re-send (benign) from a real rejection by the reason text
-    allegro-fw puts in its status; that text comes from the firmware's RejectReasonName."""
-    from cdscms.execute import STALE_SEQUENCE_REASON, rejection_is_benign
+def test_the_planner_recognises_the_firmware_stale_sequence_code():
+    """cdscms execute tells an overtaken re-send (benign) from a real rejection by the code
+    allegro-fw puts in its status (lcmt_allegro_status.REJECT_*); the core reports the same code."""
+    from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status as S
+    from cdscms.execute import rejection_is_benign
 
-    stale = 8   # RejectReason::kStaleSequence (firmware/src/setpoint_validation.h)
-    assert core.reject_reason_name(stale) == STALE_SEQUENCE_REASON
-    assert rejection_is_benign(core.reject_reason_name(stale))
-    assert not any(rejection_is_benign(core.reject_reason_name(r)) for r in range(1, 13) if r != stale)
+    assert rejection_is_benign(S.REJECT_STALE_SEQUENCE)
+    codes = [getattr(S, c) for c in dir(S) if c.startswith("REJECT_")]
+    assert not any(rejection_is_benign(c) for c in codes if c != S.REJECT_STALE_SEQUENCE)
+    # every code the core can give has a name there, and the core's names stay its own (text for people)
+    assert all(core.reject_reason_name(c) for c in codes if 0 < c < 100)

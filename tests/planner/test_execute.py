@@ -4,6 +4,7 @@ semantics (interpolation_cycles from the current reference) and its state machin
 firmware, CAN and simulated hand are exercised by tests/integration/test_closed_loop.py."""
 import numpy as np
 import pytest
+from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status as S
 
 from cdscms.execute import (COMMAND_ARM, COMMAND_HOLD, STATE_ARMED, STATE_FAULT, STATE_HOLD, STATE_IDLE,
                             STATE_TRACKING, ExecuteConfig, ExecutionError, Executor, state_problem)
@@ -32,6 +33,7 @@ class FakeFirmware:
         self.rejected = 0
         self.reject_next = False
         self.reject_reason = "q_d out of range"
+        self.reject_code = S.REJECT_OUTSIDE_JOINT_LIMITS
         self.fault_at = None
         self.watchdog = watchdog_cycles
         self.last_setpoint_cycle = None
@@ -63,7 +65,8 @@ class FakeFirmware:
             out.append(HandState(self.seq, self.state, self.q.copy(), qdot, self.q_ref.copy(), -1))
         self.status = FwStatus(self.state, self.session, 4 if self.state == STATE_FAULT else 0,
                                "encoder timeout" if self.state == STATE_FAULT else "", self.rejected,
-                               self.reject_reason if self.rejected else "", 0)
+                               self.reject_reason if self.rejected else "", 0,
+                               self.reject_code if self.rejected else S.REJECT_NONE)
         return out
 
     def send_setpoint(self, session, q, alpha, gamma, cycles):
@@ -73,6 +76,7 @@ class FakeFirmware:
         if session != self.session:
             self.rejected += 1
             self.reject_reason = "not from the current arm session (restart the stream after arm or hold)"
+            self.reject_code = S.REJECT_WRONG_SESSION
             return 0
         assert len(gamma) == N and cycles >= 1
         self.setpoints.append((np.array(q), alpha, cycles, self.seq))
@@ -263,7 +267,8 @@ def test_stale_rejections_of_overtaken_resends_are_counted_not_fatal():
                 return 0
             return super().send_setpoint(session, q, alpha, gamma, cycles)
     fw = Reordering(np.zeros(N), cycles_per_poll=1)
-    fw.reject_reason = "stale or repeated sequence"
+    fw.reject_reason = "a text the planner must not read"   # the decision is on the code
+    fw.reject_code = S.REJECT_STALE_SEQUENCE
     _, res = run(fw, ScriptedSource(plan_step(i, q) for i, q in enumerate(q_path(3))))
     assert len(res.steps) == 3 and res.stale_rejects == fw.rejected > 0
 

@@ -121,7 +121,8 @@ class NativeHand:
                                fault_reason="",
                                setpoints_rejected=self.fw.setpoints_rejected,
                                last_reject_reason=self.fw.last_reject_reason,
-                               setpoint_timeouts=self.fw.setpoint_timeouts)
+                               setpoint_timeouts=self.fw.setpoint_timeouts,
+                               last_reject_code=self.fw.last_reject_code)
         st = HandState(sequence=self.cycle, fw_state=self.fw.state, q_rad=q,
                        qdot_rad_per_s=np.asarray(self.fw.qdot_rad_per_s), q_ref_rad=np.asarray(self.fw.q_ref_rad),
                        setpoint_sequence=self._seq)
