@@ -51,6 +51,7 @@ def test_apple1_closed_loop_holds_the_object_and_turns_the_stiffness_axis(tmp_pa
                   "/viz/CDSCMS_STEP/stiffness_ellipsoids", "/viz/CDSCMS_STEP/step_report",
                   "/viz/ALLEGRO_SIM_TRUTH/object_pose", "/viz/ALLEGRO_STATUS/message"):
         assert checked.get(topic, 0) > 0, (topic, sorted(checked))
+    _assert_the_hand_is_in_the_recording(rec)
     # the report is left to the native step (make demo: allegro-demo --reports RUN_DIR, tested in
     # tests/tools/test_demo.py): drawing its figures takes minutes in the emulated guest
     assert res["report"] is None and "--reports" in res["report_error"], res
@@ -74,3 +75,30 @@ def test_apple1_ablation_drops_the_object_through_the_rig(tmp_path):
     assert not res["ok"] and "DROPPED" in res["verdict"], detail                # ground truth: it fell
     assert res["max_object_slip_mm"] > 30, detail
     assert proc.returncode == 1
+
+
+def _assert_the_hand_is_in_the_recording(rec):
+    """The recorded hand frames are the MuJoCo model's poses at the angles the same state message
+    measured (recorded beside them with the same log time), and the meshes of all 21 bodies came too."""
+    import numpy as np
+
+    from allegro_tools.log import cat, glb, hand_scene
+    q_at, frames, meshes = {}, None, None
+    for r in cat.iter_records(rec, ["/viz/ALLEGRO_STATE/joint_states", "/viz/ALLEGRO_STATE/hand_frames",
+                                    "/viz/ALLEGRO_STATE/hand"]):
+        if r["topic"].endswith("/joint_states"):
+            q_at[r["log_time_ns"]] = r["data"]["q_rad"]
+        elif r["topic"].endswith("/hand"):
+            meshes = meshes or r["data"]
+        elif frames is None and r["log_time_ns"] in q_at:
+            frames = r["data"]["transforms"]
+            q = q_at[r["log_time_ns"]]
+        if frames is not None and meshes is not None:
+            break
+    assert frames is not None and meshes is not None
+    expected = hand_scene.hand_scene().relative_poses(np.asarray(q, float))
+    assert [(t["parent_frame_id"], t["child_frame_id"]) for t in frames] == [(p, c) for p, c, _x, _q in expected]
+    for t, (_p, _c, xyz, _wxyz) in zip(frames, expected):
+        np.testing.assert_allclose([t["translation"][k] for k in "xyz"], xyz, atol=1e-12)
+    assert len(meshes["entities"]) == 21
+    assert all(m["media_type"] == glb.MEDIA_TYPE and m["data"] for e in meshes["entities"] for m in e["models"])

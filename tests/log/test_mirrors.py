@@ -93,24 +93,17 @@ def test_ground_truth_gives_the_true_object_pose():
 
 
 def test_hand_view_follows_the_measured_angles():
-    from cdscms.allegro import allegro_v4_right
-    from cdscms.kinematics import forward_kinematics
     m = make_state(5)
     m.q_rad = [0.3] * 16
-    frames_m, hand_m = mirrors.hand_view(m, 7, "ALLEGRO_STATE")
-    assert (frames_m.schema_name, hand_m.schema_name) == ("foxglove.FrameTransforms", "foxglove.SceneUpdate")
+    (frames_m,) = mirrors.hand_view(m, 7, "ALLEGRO_STATE")
+    assert frames_m.schema_name == "foxglove.FrameTransforms" and frames_m.topic == "/viz/ALLEGRO_STATE/hand_frames"
     tfs = {t["child_frame_id"]: t for t in _decoded(frames_m)["transforms"]}
-    assert len(tfs) == 4 * 5 and {t["parent_frame_id"] for t in tfs.values()} == {"palm"}
-    fk = forward_kinematics(allegro_v4_right(), np.full(16, 0.3))
-    tip = tfs["thumb_tip"]["translation"]
-    np.testing.assert_allclose([tip["x"], tip["y"], tip["z"]], fk.tip_p[3], atol=1e-12)
-    link = tfs["index_link_2"]["rotation"]
-    np.testing.assert_allclose(Rotation.from_quat([link[k] for k in "xyzw"]).as_matrix(), fk.W[0, 3], atol=1e-9)
-    scene = _decoded(hand_m)
-    assert [e["id"] for e in scene["entities"]] == ["hand_index", "hand_middle", "hand_ring", "hand_thumb"]
-    assert len(scene["entities"][0]["lines"][0]["points"]) == 5      # 4 joints and the tip
+    assert len(tfs) == 4 * 5 and tfs["th_base"]["parent_frame_id"] == mirrors.PALM_FRAME == "palm"
+    assert tfs["ff_tip"]["parent_frame_id"] == "ff_distal"
+    frames_m, hand_m = mirrors.hand_view(m, 7, "ALLEGRO_STATE_RIGHT", with_model=True)
+    assert hand_m.schema_name == "foxglove.SceneUpdate" and hand_m.topic == "/viz/ALLEGRO_STATE_RIGHT/hand"
     m.q_rad = [float("nan")] * 16
-    assert mirrors.hand_view(m, 7) == []
+    assert mirrors.hand_view(m, 7, with_model=True) == []
 
 
 def test_can_frames_are_not_mirrored():

@@ -125,8 +125,9 @@ def test_every_mirror_passes_the_official_schemas(recorder_factory, check_mirror
     assert checked["/viz/CDSCMS_STEP/stiffness_ellipsoids"] == 3 and checked["/viz/CDSCMS_STEP/object_pose"] == 3
     assert checked["/viz/ALLEGRO_SIM_TRUTH/object_pose"] == 5 and checked["/viz/ALLEGRO_SIM_TRUTH/message"] == 5
     assert checked["/viz/ALLEGRO_STATUS/message"] == 3 and checked["/viz/ALLEGRO_SETPOINT_SIGNED/setpoint"] == 1
-    assert checked["/viz/ALLEGRO_STATE/hand_frames"] == checked["/viz/ALLEGRO_STATE/hand"] == 20
-    assert checked["/viz/ALLEGRO_STATE_RIGHT/hand_frames"] == 7
+    assert checked["/viz/ALLEGRO_STATE/hand_frames"] == 20 and checked["/viz/ALLEGRO_STATE_RIGHT/hand_frames"] == 7
+    # the meshes with each hand's first view (then every 10 s: these messages come within a second)
+    assert checked["/viz/ALLEGRO_STATE/hand"] == checked["/viz/ALLEGRO_STATE_RIGHT/hand"] == 1
     status = next(x for x in cat.iter_records(r.rec.path, ["/viz/ALLEGRO_STATUS/message"]))["data"]
     assert status["state_name"] == "FAULT" and status["faults"] == ["ENCODER_TIMEOUT", "BUS_OFF"]
 
@@ -141,6 +142,15 @@ def test_hand_view_is_paced_per_channel(recorder_factory):
     off = recorder_factory(hand_view_period_s=0.0)
     assert not off.rec._hand_view_due("ALLEGRO_STATE", 0)
     off.stop()
+
+
+def test_hand_meshes_come_first_then_paced():
+    from allegro_tools.log.recorder import _due
+    last = {}
+    assert _due(last, "A", 5, 10.0, first=True) and not _due(last, "A", 9_000_000_000, 10.0, first=True)
+    assert _due(last, "A", 10_000_000_005, 10.0, first=True) and _due(last, "B", 6, 10.0, first=True)
+    once = {}
+    assert _due(once, "A", 0, 0.0, first=True) and not _due(once, "A", 100_000_000_000, 0.0, first=True)
 
 
 def test_the_mirror_check_catches_what_the_issue_found(official_foxglove_schemas):

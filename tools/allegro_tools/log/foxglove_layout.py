@@ -3,7 +3,7 @@
     python -m allegro_tools.log.foxglove_layout          # rewrite tools/foxglove/allegro-cdscms.json
     python -m allegro_tools.log.foxglove_layout --check  # exit 1 if the committed file is stale
 
-Panels: a 3D view in the palm frame (the hand from its measured angles, the stiffness ellipsoids initial / target / current, the
+Panels: a 3D view in the palm frame (the hand's meshes on its frames from the measured angles, the stiffness ellipsoids initial / target / current, the
 planner's object estimate and the simulator's true object), theta1 / theta2 and alpha / PCR per
 iteration, joint tracking (reference against measured angle of each finger's first joints), the
 firmware state over time and its latest status. Topics are the recorder's mirrors
@@ -42,6 +42,9 @@ def _per_iteration(title: str, fields: tuple[str, ...]) -> fl.PlotPanel:
 def layout() -> fl.Layout:
     scene = fl.ThreeDeePanel(title="palm frame: the hand, stiffness ellipsoids, object estimate and truth",
                              config=fl.ThreeDeeConfig(follow_tf=mirrors.PALM_FRAME,
+                                                      # the hand's 21 frames as small axes without labels
+                                                      scene=fl.BaseRendererSceneSettings(transforms=fl.BaseRendererTransforms(
+                                                          show_label=False, axis_size=0.01)),
                                                       topics={
         HAND: fl.BaseRendererSceneUpdateTopicSettings(visible=True),
         ELLIPSOIDS: fl.BaseRendererSceneUpdateTopicSettings(visible=True),

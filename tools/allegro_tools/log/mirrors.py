@@ -22,12 +22,13 @@ import math
 import foxglove.messages as fm
 import numpy as np
 
+from . import hand_scene
 from .lcm_types import json_schema as lcm_json_schema
 from .lcm_types import registry, to_jsonable
 
 FINGERS = ("index", "middle", "ring", "thumb")
 JOINT_NAMES = tuple(f"{f}_{j}" for f in FINGERS for j in range(4))  # bus order, 4 * finger + joint
-PALM_FRAME = "palm"
+PALM_FRAME = hand_scene.ROOT_BODY   # the palm body of the MuJoCo model: the frame everything is drawn in
 # Ellipsoid drawing scale: a stiffness eigenvalue of 1000 N/m is drawn as a 2 cm semi-axis.
 DEFAULT_ELLIPSOID_M_PER_N_PER_M = 2e-5
 ELLIPSOID_COLORS = {"initial": (0.6, 0.6, 0.6, 0.35), "target": (0.1, 0.7, 0.2, 0.35),
@@ -291,51 +292,18 @@ def sim_ground_truth(msg, t_ns: int, channel: str = "ALLEGRO_SIM_TRUTH") -> list
     return out
 
 
-@functools.lru_cache(maxsize=1)
-def _hand_model():
-    from cdscms.allegro import TIP_RADIUS_M, allegro_v4_right
-    return allegro_v4_right(), TIP_RADIUS_M
-
-
-HAND_COLOR = (0.75, 0.75, 0.8, 1.0)
-
-
-def hand_view(msg, t_ns: int, channel: str = "ALLEGRO_STATE") -> list[Mirror]:
-    """The hand from its measured joint angles, by the planner's kinematic model of the V4 right
-    hand: foxglove.FrameTransforms of every link (`<finger>_link_<j>`, the frame after joint j)
-    and fingertip (`<finger>_tip`) in frame palm, and a foxglove.SceneUpdate drawing each finger
-    as a line through its joints with a sphere at the tip. Nothing for non-finite angles."""
-    from scipy.spatial.transform import Rotation
-
-    from cdscms.kinematics import forward_kinematics
-    hand, tip_radius_m = _hand_model()
-    q = np.asarray(msg.q_rad, float)
-    if len(q) != sum(f.n_joints for f in hand.fingers) or not np.all(np.isfinite(q)):
+def hand_view(msg, t_ns: int, channel: str = "ALLEGRO_STATE", with_model: bool = False) -> list[Mirror]:
+    """The hand from its measured joint angles by the simulator's MuJoCo model (hand_scene): the
+    foxglove.FrameTransforms of every body from its parent, rooted at frame palm; with
+    `with_model` also the foxglove.SceneUpdate of its meshes (embedded glTF, locked to those
+    frames: sent now and then, it lasts until replaced). Nothing for non-finite angles."""
+    tfs = hand_scene.frame_transforms(msg.q_rad, t_ns)
+    if tfs is None:
         return []
-    fr = forward_kinematics(hand, q)
-    nf, nj = fr.o.shape[:2]
-    quats = Rotation.from_matrix(np.concatenate([fr.W[:, 1:].reshape(-1, 3, 3), fr.tip_R])).as_quat()
-    ts = _sdk_time(t_ns)
-    transforms, entities = [], []
-    for f, finger in enumerate(hand.finger_names):
-        frames = [(f"{finger}_link_{j}", fr.o[f, j], quats[f * nj + j]) for j in range(nj)]
-        frames.append((f"{finger}_tip", fr.tip_p[f], quats[nf * nj + f]))
-        for child, p, qx in frames:
-            transforms.append(fm.FrameTransform(
-                timestamp=ts, parent_frame_id=PALM_FRAME, child_frame_id=child,
-                translation=fm.Vector3(**dict(zip("xyz", map(float, p)))),
-                rotation=fm.Quaternion(**dict(zip("xyzw", map(float, qx))))))
-        color = fm.Color(**dict(zip("rgba", HAND_COLOR)))
-        points = [fm.Point3(**dict(zip("xyz", map(float, p)))) for p in (*fr.o[f], fr.tip_p[f])]
-        entities.append(fm.SceneEntity(
-            timestamp=ts, frame_id=PALM_FRAME, id=f"hand_{finger}", lifetime=fm.Duration(sec=0, nsec=0),
-            lines=[fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineStrip, pose=sdk_pose((0, 0, 0), (0, 0, 0, 1)),
-                                    thickness=0.008, points=points, color=color)],
-            spheres=[fm.SpherePrimitive(pose=sdk_pose(fr.tip_p[f], (0, 0, 0, 1)),
-                                        size=fm.Vector3(x=2 * tip_radius_m, y=2 * tip_radius_m, z=2 * tip_radius_m),
-                                        color=color)]))
-    return [_sdk_mirror(topic(channel, "hand_frames"), fm.FrameTransforms(transforms=transforms)),
-            _sdk_mirror(topic(channel, "hand"), fm.SceneUpdate(entities=entities))]
+    out = [_sdk_mirror(topic(channel, "hand_frames"), tfs)]
+    if with_model:
+        out.append(_sdk_mirror(topic(channel, "hand"), hand_scene.hand_model(t_ns)))
+    return out
 
 
 def signed_setpoint(msg, t_ns: int, channel: str) -> list[Mirror]:

@@ -67,7 +67,8 @@ class RecorderConfig:
     chunk_size_bytes: int = 4 << 20
     mirrors: bool = True
     ellipsoid_m_per_n_per_m: float = mirror_lib.DEFAULT_ELLIPSOID_M_PER_N_PER_M
-    hand_view_period_s: float = 0.1          # hand frames + skeleton from the hand state (~1 ms each); 0 = off
+    hand_view_period_s: float = 0.1          # hand frames from the hand state (MuJoCo kinematics); 0 = off
+    hand_model_period_s: float = 10.0        # the hand's meshes again (~0.3 MB; a live client joining gets them)
     live: bool = False                       # serve the mirrors on Foxglove's WebSocket protocol too
     live_host: str = "127.0.0.1"
     live_port: int = 8765                    # 0 = any free port (Recorder.live_port says which)
@@ -129,6 +130,7 @@ class Recorder:
         self._channels: dict[tuple, int] = {}
         self._channel_seq: dict[int, int] = {}
         self._hand_view_ns: dict[str, int] = {}   # LCM channel -> log time of its last hand view
+        self._hand_model_ns: dict[str, int] = {}  # LCM channel -> log time of its last hand meshes
         self._file = self._open_file()
         self._own_can = can_bus is None and bool(cfg.can_interface)
         self.can_bus = None
@@ -306,7 +308,8 @@ class Recorder:
             msg = t.decode(data)
             ms = mirror_lib.mirrors_for(t.short_name, msg, t_ns, channel, self.cfg.ellipsoid_m_per_n_per_m)
             if t.short_name == "lcmt_allegro_state" and self._hand_view_due(channel, t_ns):
-                ms += mirror_lib.hand_view(msg, t_ns, channel)
+                ms += mirror_lib.hand_view(msg, t_ns, channel, with_model=_due(
+                    self._hand_model_ns, channel, t_ns, self.cfg.hand_model_period_s, first=True))
             encoded = [m.encode() for m in ms]
         except Exception as e:  # lcm-gen decode raises ValueError/struct.error; a bad message must not stop recording
             self.counters.decode_errors += 1
@@ -323,14 +326,7 @@ class Recorder:
                 self._live.publish(m, payload, t_ns)
 
     def _hand_view_due(self, channel: str, t_ns: int) -> bool:
-        period_ns = int(self.cfg.hand_view_period_s * 1e9)
-        if period_ns <= 0:
-            return False
-        last = self._hand_view_ns.get(channel)
-        if last is not None and t_ns - last < period_ns:
-            return False
-        self._hand_view_ns[channel] = t_ns
-        return True
+        return _due(self._hand_view_ns, channel, t_ns, self.cfg.hand_view_period_s)
 
     def _write_can(self, t_ns: int, msg):
         frame_t = self.types.for_schema_name("allegro_lcm.lcmt_can_frame")
@@ -501,3 +497,17 @@ class Recorder:
             self._file.close()
         except OSError:
             pass  # the data that made it to disk is what is left; nothing more can be written
+
+
+def _due(last_ns: dict[str, int], channel: str, t_ns: int, period_s: float, first: bool = False) -> bool:
+    """Pacing per channel: True (and noted) when `period_s` has passed since the last True; a
+    period <= 0 is never due, except for the first time when `first`."""
+    last = last_ns.get(channel)
+    period_ns = int(period_s * 1e9)
+    if last is None:
+        if period_ns <= 0 and not first:
+            return False
+    elif period_ns <= 0 or t_ns - last < period_ns:
+        return False
+    last_ns[channel] = t_ns
+    return True
