@@ -52,8 +52,9 @@ setup: $(SETUP_STAMP)
 
 $(SETUP_STAMP): pyproject.toml tools/setup/debian-packages.txt $(LOCK) tools/setup/sync-venv.sh tools/foxglove-schemas/package-lock.json
 	tools/setup/install-debian-packages.sh
-	# the official Foxglove JSON Schemas (npm @foxglove/schemas, pinned by the lock file) the tests
-	# check the recorder's Foxglove mirrors against; gitignored node_modules
+	# the official Foxglove JSON Schemas (npm @foxglove/schemas) and the Khronos glTF validator (npm
+	# gltf-validator), pinned by the lock file, the tests check the recorder's Foxglove mirrors and
+	# the hand's embedded meshes against; gitignored node_modules
 	npm ci --prefix tools/foxglove-schemas --no-audit --no-fund --loglevel=error
 	tools/setup/sync-venv.sh $(VENV) $(PYTHON)
 	# lcm-gen'd Python types live in build/ (generated, never committed); make them importable
