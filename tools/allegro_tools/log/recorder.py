@@ -27,6 +27,7 @@ from mcap.writer import CompressionType, Writer
 from allegro_protocol.lcm_url import effective_url
 from allegro_protocol.runnable import command
 
+from .. import sd_notify
 from . import can_frames, run_info
 from . import mirrors as mirror_lib
 from .lcm_types import registry
@@ -413,15 +414,24 @@ class Recorder:
             self._threads.append(threading.Thread(target=self._can_loop, name="can-rx", daemon=True))
         for th in self._threads:
             th.start()
+        # under systemd (allegro-recorder.service, Type=notify): ready once subscribed with the file
+        # open; the watchdog is pinged by this writer loop only, so a writer that stops writing
+        # (a hung disk, a deadlock) is restarted
+        sd_notify.notify(f"READY=1\nSTATUS=recording to {self.path}")
+        watchdog_s = sd_notify.watchdog_period_s()
         t0 = time.monotonic()
         next_flush = t0 + self.cfg.flush_interval_s
         next_status = t0
+        next_ping = t0
         deadline = t0 + self.cfg.duration_s if self.cfg.duration_s else None
         try:
             while not (stop.is_set() or self._threads_stop.is_set() or self._source_ended.is_set()):
                 now = time.monotonic()
                 if deadline is not None and now >= deadline:
                     break
+                if watchdog_s is not None and now >= next_ping:
+                    sd_notify.notify("WATCHDOG=1")
+                    next_ping = now + watchdog_s / 4
                 timeout = max(0.0, min(next_flush, next_status) - now)
                 try:
                     item = self._q.get(timeout=min(timeout, 0.2))
@@ -440,6 +450,7 @@ class Recorder:
                     if shutil.disk_usage(self.path.parent).free < self.cfg.min_free_bytes:
                         self._fail(f"free space on {self.path.parent} fell below "
                                    f"{self.cfg.min_free_bytes / 1e6:.0f} MB; stopped and finished the file")
+            sd_notify.notify("STOPPING=1")
             return self._finish()
         except OSError as e:  # disk full or I/O error while writing: what was flushed stays readable
             self._fail(f"writing {self.path} failed: {e.strerror or e}; everything up to the last flush "
