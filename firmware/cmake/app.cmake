@@ -15,7 +15,8 @@ add_library(allegro_shell STATIC
   src/lcm_route.cc
   src/realtime.cc)
 target_link_libraries(allegro_shell PUBLIC allegro_core allegro_codec allegro_lcm_types Threads::Threads PkgConfig::SYSTEMD
-  allegro_auth)  # auth.cmake: setpoint authentication (network mode)
+  allegro_auth   # auth.cmake: setpoint authentication (network mode)
+  allegro_rt_check)  # rt_check.cmake: ResolveLoopCpu, ParseCpuList for realtime.cpu = "auto"
 # lcm-gen's headers do not pass -Wconversion; -isystem (which wins over the plain -I from
 # allegro_lcm_types) keeps -Werror for our code only
 target_include_directories(allegro_shell SYSTEM PUBLIC "${ALLEGRO_LCM_GEN_DIR}")
@@ -27,7 +28,7 @@ target_compile_definitions(allegro-fw PRIVATE
   ALLEGRO_DEFAULT_CONFIG="${CMAKE_CURRENT_SOURCE_DIR}/config/allegro_v4_right.toml")
 
 add_executable(allegro_shell_test test/fw_app_test.cc test/lcm_convert_test.cc test/lcm_input_fuzz_test.cc
-  test/lcm_route_test.cc test/lcm_untrusted_test.cc test/lcm_url_test.cc test/spsc_queue_test.cc)
+  test/lcm_route_test.cc test/lcm_untrusted_test.cc test/lcm_url_test.cc test/realtime_test.cc test/spsc_queue_test.cc)
 target_link_libraries(allegro_shell_test PRIVATE allegro_shell GTest::gtest_main)
 target_compile_definitions(allegro_shell_test PRIVATE ALLEGRO_CONFIG_DIR="${CMAKE_CURRENT_SOURCE_DIR}/config")
 gtest_discover_tests(allegro_shell_test DISCOVERY_MODE PRE_TEST)

@@ -198,7 +198,13 @@ FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string
   // capped at 90 like drake-iiwa-driver: above that the loop starves the IRQ threads that
   // deliver the CAN frames it waits for
   cfg.realtime.sched_fifo_priority = GetInt(rt, "sched_fifo_priority", 0, 0, 90, origin, "realtime.");
-  cfg.realtime.cpu = GetInt(rt, "cpu", -1, -1, 1023, origin, "realtime.");
+  if (const toml::node* cpu = rt.get("cpu"); cpu != nullptr && cpu->is_string()) {
+    const std::string v = cpu->value<std::string>().value_or("");
+    if (v != "auto") th::Fail(origin, "realtime.cpu", "must be an integer in [-1, 1023] or \"auto\", got \"" + v + "\"");
+    cfg.realtime.cpu = RealtimeConfig::kCpuAuto;
+  } else {
+    cfg.realtime.cpu = GetInt(rt, "cpu", -1, -1, 1023, origin, "realtime.");
+  }
   cfg.realtime.lock_memory = th::GetOptionalBool(rt, "lock_memory", origin, "realtime.").value_or(true);
   cfg.realtime.require = th::GetOptionalBool(rt, "require", origin, "realtime.").value_or(false);
 

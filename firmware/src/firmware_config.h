@@ -52,7 +52,8 @@ struct AuthConfig {
 
 struct RealtimeConfig {
   int sched_fifo_priority{0};  ///< 0 = normal scheduling; 1..90 = SCHED_FIFO
-  int cpu{-1};                 ///< pin the loop thread to this CPU, -1 = no pinning
+  static constexpr int kCpuAuto = -2;  ///< realtime.cpu = "auto" (rt::ResolveLoopCpu at start)
+  int cpu{-1};                 ///< pin the loop thread to this CPU, -1 = no pinning, kCpuAuto = choose
   bool lock_memory{true};      ///< mlockall(MCL_CURRENT | MCL_FUTURE)
   bool require{false};         ///< exit if a requested real-time setting is not granted
 };

@@ -945,7 +945,7 @@ int RunFirmware(const AppOptions& options) {
   // mlockall can take seconds on a large or slow machine; before, frames piled up meanwhile and
   // ran as a burst of stale cycles (or were dropped by the socket).
   auto loop = std::make_unique<Loop>(options, *shared, *socket);
-  const RealtimeReport rt = ApplyRealtime(config.realtime);
+  const RealtimeReport rt = ApplyRealtime(config.realtime, {lcm_thread.native_handle(), publisher_thread.native_handle()});
   for (const std::string& g : rt.granted) Log(LogLevel::kInfo, "real-time: granted %s", g.c_str());
   for (const std::string& r : rt.refused) Log(LogLevel::kWarning, "real-time: NOT granted %s", r.c_str());
   Log(rt.kernel_preempt_rt ? LogLevel::kInfo : LogLevel::kWarning, "real-time: kernel %s PREEMPT_RT",

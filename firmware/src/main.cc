@@ -4,10 +4,12 @@
 #include <cstdio>
 #include <cstdlib>
 #include <iostream>
+#include <string>
 
 #include "fw_app.h"
 #include "lcm_url.h"
 #include "log.h"
+#include "realtime.h"
 #include "rt_check.h"
 
 #ifndef ALLEGRO_DEFAULT_CONFIG
@@ -45,9 +47,10 @@ void PrintConfig(const allegro::AppOptions& o) {
   std::printf("watchdogs         setpoint %lld ms, encoder %d cycles, tx %d cycles, deadline %lld us\n",
               static_cast<long long>(cc.setpoint_timeout_ns / 1'000'000), cc.encoder_timeout_cycles, cc.tx_failure_cycles,
               static_cast<long long>(c.bus.cycle_deadline_ns / 1000));
-  std::printf("lcm               %s\nrealtime          priority %d, cpu %d, mlockall %s, require %s\n", c.lcm.url.c_str(),
-              c.realtime.sched_fifo_priority, c.realtime.cpu, c.realtime.lock_memory ? "yes" : "no",
-              c.realtime.require ? "yes" : "no");
+  std::printf("lcm               %s\nrealtime          priority %d, cpu %s, mlockall %s, require %s\n", c.lcm.url.c_str(),
+              c.realtime.sched_fifo_priority,
+              c.realtime.cpu == allegro::RealtimeConfig::kCpuAuto ? "auto" : std::to_string(c.realtime.cpu).c_str(),
+              c.realtime.lock_memory ? "yes" : "no", c.realtime.require ? "yes" : "no");
   std::printf("auth              %s\n", c.auth.required ? ("required, keys " + c.auth.key_file + ", window " +
                                                           std::to_string(c.auth.window_ms) + " ms, channels " +
                                                           c.auth.signed_setpoint_channel + " / " +
@@ -70,7 +73,8 @@ int main(int argc, char** argv) {
   allegro::AppOptions options;
   std::string config_path = ALLEGRO_DEFAULT_CONFIG;
   std::string lcm_url;
-  int device_id = -1, rt_priority = -1, cpu = -2;
+  int device_id = -1, rt_priority = -1;
+  std::string cpu;
   bool print_config = false, check_config = false, check_rt = false, json = false;
   app.add_option("--can", options.can_interface,
                  "SocketCAN interface of the hand (can0 on the robot PC, vcan0 in the test rig). The firmware "
@@ -94,8 +98,10 @@ int main(int argc, char** argv) {
                  "Override realtime.sched_fifo_priority (0 = normal scheduling). Capped at 90 so the CAN interrupt "
                  "threads the loop waits for are never starved.")
       ->check(CLI::Range(0, 90));
-  app.add_option("--cpu", cpu, "Override realtime.cpu: pin the loop to this CPU (-1 = no pinning), ideally an isolated one.")
-      ->check(CLI::Range(-1, 1023));
+  app.add_option("--cpu", cpu,
+                 "Override realtime.cpu: pin the loop to this CPU (-1 = no pinning), ideally an isolated one; \"auto\": "
+                 "the lowest isolated CPU, else the highest CPU the process may use (the other threads keep the rest).")
+      ->check(CLI::IsMember({"auto"}) | CLI::Range(-1, 1023));
   app.add_flag("--print-config", print_config, "Print the resolved configuration and exit: check what will run before it runs.");
   app.add_flag("--check-config", check_config, "Only load and validate the configuration and model file (exit 0 or 2).");
   app.add_flag("--check-rt", check_rt,
@@ -126,7 +132,7 @@ int main(int argc, char** argv) {
   options.config.lcm.url = allegro::EffectiveLcmUrl(lcm_url, std::getenv(allegro::kLcmUrlEnv), options.config.lcm.url);
   if (device_id >= 0) options.config.bus.device_id = device_id;
   if (rt_priority >= 0) options.config.realtime.sched_fifo_priority = rt_priority;
-  if (cpu >= -1) options.config.realtime.cpu = cpu;
+  if (!cpu.empty()) options.config.realtime.cpu = cpu == "auto" ? allegro::RealtimeConfig::kCpuAuto : std::stoi(cpu);
   if (print_config) {
     PrintConfig(options);
     return allegro::exit_code::kOk;
@@ -135,7 +141,8 @@ int main(int argc, char** argv) {
     allegro::rt::RtRequirements req;
     req.can_interface = options.can_interface;
     req.sched_fifo_priority = options.config.realtime.sched_fifo_priority;
-    req.cpu = options.config.realtime.cpu;
+    req.cpu = options.config.realtime.cpu == allegro::RealtimeConfig::kCpuAuto ? allegro::AutoLoopCpu()
+                                                                                  : options.config.realtime.cpu;
     req.lock_memory = options.config.realtime.lock_memory;
     const auto findings = allegro::rt::EvaluateRt(allegro::rt::ReadRtFacts("/", req), req);
     std::fputs((json ? allegro::rt::FormatRtJson(findings) + "\n" : allegro::rt::FormatRtText(findings)).c_str(), stdout);

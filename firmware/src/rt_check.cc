@@ -200,6 +200,13 @@ std::string_view StatusName(RtStatus s) {
 
 }  // namespace
 
+int ResolveLoopCpu(const std::set<int>& isolated, const std::set<int>& online, const std::set<int>& allowed) {
+  for (const int cpu : isolated) {
+    if (online.contains(cpu)) return cpu;
+  }
+  return allowed.size() >= 2 ? *allowed.rbegin() : -1;
+}
+
 std::optional<std::set<int>> ParseCpuList(std::string_view text) {
   std::set<int> cpus;
   text = Trim(text);

@@ -75,6 +75,12 @@ std::string FormatRtJson(const std::vector<RtFinding>& findings);
 /// Exit code of --check-rt: 0 no failure (warnings allowed), 1 at least one failure.
 int RtExitCode(const std::vector<RtFinding>& findings);
 
+/// The loop's own CPU for realtime.cpu = "auto" (pure): the lowest isolated CPU that is online
+/// (isolcpus=: the kernel keeps other work off it); else, with at least two CPUs `allowed` (the
+/// process's affinity, e.g. the unit's CPUAffinity=), the highest of them - the others keep the
+/// rest; else -1 (one CPU: nothing to own, the loop is not pinned).
+int ResolveLoopCpu(const std::set<int>& isolated, const std::set<int>& online, const std::set<int>& allowed);
+
 // Parsers, exposed for tests (pure).
 /// CPU list as in sysfs and isolcpus= ("0-2,5"); nullopt when malformed.
 std::optional<std::set<int>> ParseCpuList(std::string_view text);

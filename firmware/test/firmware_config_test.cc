@@ -87,6 +87,13 @@ TEST(FirmwareConfig, ScalarOrPerJointVectors) {
   EXPECT_EQ(c.controller.torque.pwm_limit, JointVector::Constant(300));
 }
 
+TEST(FirmwareConfig, LoopCpuAuto) {
+  const std::string base = "format = \"allegro-fw-config/1\"\n[hand]\nmodel_file = \"allegro_v4_right.model.toml\"\n";
+  EXPECT_EQ(ParseFirmwareConfig(base + "[realtime]\ncpu = \"auto\"\n", "fw.toml", kDir).realtime.cpu,
+            RealtimeConfig::kCpuAuto);
+  EXPECT_EQ(ParseFirmwareConfig(base + "[realtime]\ncpu = 3\n", "fw.toml", kDir).realtime.cpu, 3);
+}
+
 TEST(FirmwareConfig, BadFilesFailWithTheKey) {
   const std::string t = DefaultText();
   auto with = [&](const std::string& from, const std::string& to) {
@@ -109,6 +116,8 @@ TEST(FirmwareConfig, BadFilesFailWithTheKey) {
   EXPECT_NE(with("c_f = [963,", "c_f = [").find("gains.c_f"), std::string::npos);  // 15 values
   EXPECT_NE(with("sched_fifo_priority = 0", "sched_fifo_priority = 99").find("realtime.sched_fifo_priority"),
             std::string::npos);
+  EXPECT_NE(with("cpu = -1", "cpu = \"any\"").find("realtime.cpu"), std::string::npos);
+  EXPECT_NE(with("cpu = -1", "cpu = 1024").find("realtime.cpu"), std::string::npos);
   EXPECT_NE(with("cycle_deadline_us = 4500", "cycle_deadline_us = 1000").find("bus.cycle_deadline_us"),
             std::string::npos);
   EXPECT_NE(with("[filter]", "[filtre]").find("filtre"), std::string::npos);

@@ -182,6 +182,18 @@ TEST(RtCheckParse, CpuList) {
   EXPECT_FALSE(ParseCpuList("1,,2"));
 }
 
+TEST(RtCheckLoopCpu, IsolatedFirstElseTheHighestAllowedElseNone) {
+  // an isolated CPU wins, the lowest online one; an offline isolated CPU does not count
+  EXPECT_EQ(ResolveLoopCpu({3, 2}, {0, 1, 2, 3}, {0, 1}), 2);
+  EXPECT_EQ(ResolveLoopCpu({7}, {0, 1, 2, 3}, {0, 1, 2, 3}), 3);
+  // no isolation: the highest CPU the service may use, the others keep the rest
+  EXPECT_EQ(ResolveLoopCpu({}, {0, 1, 2, 3}, {0, 1, 2, 3}), 3);
+  EXPECT_EQ(ResolveLoopCpu({}, {0, 1, 2, 3}, {0, 2}), 2);
+  // one CPU: nothing to own
+  EXPECT_EQ(ResolveLoopCpu({}, {0}, {0}), -1);
+  EXPECT_EQ(ResolveLoopCpu({}, {0, 1, 2, 3}, {1}), -1);
+}
+
 TEST(RtCheckParse, CapsLimitsCmdline) {
   EXPECT_EQ(ParseCapEff("CapPrm:\t1\nCapEff:\t0000000000804000\n"), 0x804000u);
   EXPECT_FALSE(ParseCapEff("Name: x\n"));
