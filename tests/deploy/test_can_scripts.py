@@ -28,6 +28,28 @@ def run(*argv: str, env: dict | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([*map(str, argv)], capture_output=True, text=True, timeout=WAIT_S, env=os.environ | (env or {}))
 
 
+def test_one_txqueuelen_everywhere():
+    """can.env's CAN_TXQUEUELEN is the one value: the set-up script's own default, the docs and the
+    rig's vcan say the same."""
+    import re
+
+    from allegro_tools.rig import initramfs, native
+    env = dict(line.split("=", 1) for line in (REPO / "tools/deploy/config/can.env").read_text().splitlines()
+               if line and not line.startswith("#"))
+    n = int(env["CAN_TXQUEUELEN"])
+    assert f"TXQUEUELEN=${{CAN_TXQUEUELEN:-{n}}}" in SETUP.read_text()
+    for doc in ("firmware/README.md", "tools/deploy/README.md"):
+        said = [int(x) for x in re.findall(r"txqueuelen[` ]+(\d+)|CAN_TXQUEUELEN` \| `(\d+)", (REPO / doc).read_text())
+                for x in x if x]
+        assert said and set(said) == {n}, (doc, said)
+    assert native.VCAN_TXQUEUELEN == initramfs.GuestNet().txqueuelen == n
+
+
+def test_unit_interface_and_can_env_must_agree():
+    r = run(SETUP, "--interface", "can1", "--check", env={"CAN_UNIT_INTERFACE": "can0"})
+    assert r.returncode == 2 and "make install CAN_INTERFACE=can1" in r.stderr
+
+
 def test_usage_errors_exit_2():
     for args in (["--bitrate", "fast"], ["--interface", "bad name!"], ["--lcm-route", "maybe"], ["--nope"]):
         r = run(SETUP, *args)

@@ -122,10 +122,39 @@ def test_units_have_install_paths(staged):
     assert ("Type=notify\n" in unit and "WatchdogSec=1s\n" in unit) == notifies
     assert ("Type=exec\n" in unit and "WatchdogSec=0\n" in unit) == (not notifies)
     for key in ["User=allegro", "LimitMEMLOCK=infinity", "CPUSchedulingPolicy=fifo",
-                "CPUAffinity=", "ExecStopPost=-/usr/local/bin/allegro-hand-safe-stop --interface ${CAN_INTERFACE}",
+                "OOMScoreAdjust=-900", "Environment=CAN_INTERFACE=can0 ",
+                "ExecStopPost=-/usr/local/bin/allegro-hand-safe-stop --interface ${CAN_INTERFACE}",
                 "Restart=on-failure", "NoNewPrivileges=yes", "CapabilityBoundingSet=\n"]:
         assert key in unit, key
     assert "--arm" not in unit  # a (re)start never arms the hand
+    assert "\nCPUAffinity=" not in unit   # the loop picks its own CPU and moves the other threads off it
+    units = root / "usr/local/lib/systemd/system"
+    recorder = (units / "allegro-recorder.service").read_text()
+    for key in ["Type=notify\n", "NotifyAccess=main\n", "WatchdogSec=30s\n"]:
+        assert key in recorder, key
+    can = (units / "allegro-can-setup.service").read_text()
+    for key in ["BindsTo=sys-subsystem-net-devices-can0.device\n", "After=network-pre.target sys-subsystem-net-devices-can0.device\n",
+                "WantedBy=allegro-cdscms.target sys-subsystem-net-devices-can0.device\n", "CAN_UNIT_INTERFACE=can0\n"]:
+        assert key in can, key
+    assert "Also=allegro-can-setup.service allegro-fw.service\n" in (units / "allegro-cdscms.target").read_text()
+    assert "CAN_INTERFACE=can0\n" in (root / "etc/allegro-cdscms/can.env").read_text()
+
+
+def test_installed_firmware_config_gives_the_loop_its_own_cpu(staged):
+    """As installed: SCHED_FIFO 80 and realtime.cpu = "auto", otherwise the documented default;
+    allegro-fw reads it so."""
+    _, root, _ = staged
+    installed = (root / "etc/allegro-cdscms/allegro-fw.toml").read_text()
+    default = (REPO / "firmware/config/allegro_v4_right.toml").read_text()
+    changed = [(a, b) for a, b in zip(default.splitlines(), installed.splitlines()) if a != b]
+    assert len(default.splitlines()) == len(installed.splitlines()) and len(changed) == 3, changed
+    assert re.search(r'^sched_fifo_priority = 80 ', installed, re.M) and re.search(r'^cpu = "auto" ', installed, re.M)
+    if not FW_BUILT:
+        pytest.fail("needs the built firmware: make build")
+    out = subprocess.run([str(BUILD / "firmware" / "allegro-fw"), "--config", str(root / "etc/allegro-cdscms/allegro-fw.toml"),
+                          "--print-config"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert "realtime          priority 80, cpu auto, mlockall yes" in out.stdout
 
 
 def test_installed_venv_runs_the_tools(staged, prefixed):
@@ -186,7 +215,8 @@ def test_config_edits_survive_reinstall_and_uninstall(staged, tmp_path):
     again = run_install(tmp_path, "install", DESTDIR=str(root), WHEEL=wheel_of(staged))
     assert again.returncode == 0 and "kept your /etc/allegro-cdscms/can.env" in again.stderr
     assert (conf / "can.env").read_text() == "CAN_INTERFACE=can1\n"
-    assert (conf / "can.env.dist").read_text() == (REPO / "tools/deploy/config/can.env").read_text()
+    assert (conf / "can.env.dist").read_text() == (REPO / "tools/deploy/config/can.env").read_text().replace(
+        "@CAN_INTERFACE@", "can0")
     assert 'command = ["/usr/local/bin/cdscms", "execute"]' in (conf / "planner.toml").read_text()
 
     gone = run_install(tmp_path, "uninstall", DESTDIR=str(root))

@@ -22,7 +22,12 @@
 #   PIP_ARGS=              extra pip arguments (e.g. --no-index --find-links wheels/)
 #   BUILD_PYTHON=.venv/bin/python  builds the wheel without build isolation (the checkout's venv
 #                          has setuptools/wheel from make setup), so a build needs no network
-#   FW_CPU_AFFINITY=0      CPUAffinity= of allegro-fw.service (the non-loop threads)
+#   FW_RT_PRIORITY=80      realtime.sched_fifo_priority of the installed allegro-fw.toml (0..90)
+#   FW_LOOP_CPU=auto       realtime.cpu of the installed allegro-fw.toml: auto = the lowest isolated
+#                          CPU, else the highest the service may use, chosen at each start on the
+#                          machine it runs on (allegro-fw moves its other threads off it); N; -1 none
+#   CAN_INTERFACE=can0     the hand's SocketCAN interface: allegro-can-setup.service is bound to
+#                          its device (follows the adapter), and can.env names it
 #   FW_NOTIFY=auto         yes: Type=notify + WatchdogSec=1s; no: Type=exec, no watchdog; auto: yes
 #                          when the built allegro-fw sends READY=1 (sd_notify)
 #   REQUIRE_FW=0           1: fail when BUILD/firmware/allegro-fw is missing (deb: default 1)
@@ -53,7 +58,14 @@ PYTHON=${PYTHON:-python3}
 VENV_DEPS=${VENV_DEPS:-1}
 PIP_ARGS=${PIP_ARGS:-}
 BUILD_PYTHON=${BUILD_PYTHON:-$ROOT/.venv/bin/python}
-FW_CPU_AFFINITY=${FW_CPU_AFFINITY:-0}
+FW_RT_PRIORITY=${FW_RT_PRIORITY:-80}
+FW_LOOP_CPU=${FW_LOOP_CPU:-auto}
+[[ "$FW_RT_PRIORITY" =~ ^[0-9]+$ ]] && (( FW_RT_PRIORITY <= 90 )) \
+  || { echo "install.sh: FW_RT_PRIORITY must be 0..90, got $FW_RT_PRIORITY" >&2; exit 2; }
+[[ "$FW_LOOP_CPU" == auto || "$FW_LOOP_CPU" =~ ^(-1|[0-9]+)$ ]] \
+  || { echo "install.sh: FW_LOOP_CPU must be auto, -1 or a CPU number, got $FW_LOOP_CPU" >&2; exit 2; }
+CAN_INTERFACE=${CAN_INTERFACE:-can0}
+[[ "$CAN_INTERFACE" =~ ^[A-Za-z0-9_.-]{1,15}$ ]] || { echo "install.sh: bad CAN_INTERFACE: $CAN_INTERFACE" >&2; exit 2; }
 REQUIRE_FW=${REQUIRE_FW:-}
 
 [[ "$BUILD" = /* ]] || BUILD="$ROOT/$BUILD"
@@ -104,8 +116,9 @@ put_unit() {
   local src=$1 dest=$2 tmp
   tmp=$(mktemp)
   sed -e "s|@BINDIR@|$BINDIR|g" -e "s|@LIBEXECDIR@|$LIBEXECDIR|g" -e "s|@SYSCONFDIR@|$SYSCONFDIR|g" \
-      -e "s|@DOCDIR@|$DOCDIR|g" -e "s|@FW_CPU_AFFINITY@|$FW_CPU_AFFINITY|g" \
-      -e "s|@FW_SERVICE_TYPE@|$FW_SERVICE_TYPE|g" -e "s|@FW_WATCHDOG_SEC@|$FW_WATCHDOG_SEC|g" "$src" >"$tmp"
+      -e "s|@DOCDIR@|$DOCDIR|g" \
+      -e "s|@FW_SERVICE_TYPE@|$FW_SERVICE_TYPE|g" -e "s|@FW_WATCHDOG_SEC@|$FW_WATCHDOG_SEC|g" \
+      -e "s|@CAN_INTERFACE@|$CAN_INTERFACE|g" "$src" >"$tmp"
   if grep -q '@[A-Z_]*@' "$tmp"; then rm -f "$tmp"; die "unfilled placeholder in $src"; fi
   put "$tmp" "$dest" 0644
   rm -f "$tmp"
@@ -221,7 +234,18 @@ EOF
   # configuration: the firmware's documented default, its hand model, and the deployment files
   local fw_config=$ROOT/firmware/config/allegro_v4_right.toml
   if [[ -f "$fw_config" ]]; then
-    put_config "$fw_config" "$CONFDIR/allegro-fw.toml"
+    # the documented default with the robot PC's real-time settings: the loop thread on its own
+    # CPU at SCHED_FIFO priority FW_RT_PRIORITY (the unit grants up to 90)
+    local fw_filled cpu_value=$FW_LOOP_CPU
+    [[ "$cpu_value" == auto ]] && cpu_value='"auto"'
+    fw_filled=$(mktemp)
+    sed -e "s|^\[realtime\]\$|[realtime]  # as installed (install.sh FW_RT_PRIORITY=$FW_RT_PRIORITY FW_LOOP_CPU=$FW_LOOP_CPU)|" \
+        -e "s|^sched_fifo_priority = 0 |sched_fifo_priority = $FW_RT_PRIORITY |" \
+        -e "s|^cpu = -1 |cpu = $cpu_value |" "$fw_config" >"$fw_filled"
+    grep -q "^sched_fifo_priority = $FW_RT_PRIORITY " "$fw_filled" && grep -q -F "cpu = $cpu_value " "$fw_filled" \
+      || { rm -f "$fw_filled"; die "cannot set [realtime] in the installed allegro-fw.toml (did the default's lines change?)"; }
+    put_config "$fw_filled" "$CONFDIR/allegro-fw.toml"
+    rm -f "$fw_filled"
     local model
     model=$(sed -n 's/^model_file *= *"\([^"]*\)".*/\1/p' "$fw_config" | head -n1)
     [[ -n "$model" && -f "$ROOT/firmware/config/$model" ]] && put_config "$ROOT/firmware/config/$model" "$CONFDIR/$model"
@@ -231,7 +255,7 @@ EOF
   local filled
   filled=$(mktemp)
   for f in can.env recorder.toml planner.toml; do
-    sed -e "s|@BINDIR@|$BINDIR|g" "$ROOT/tools/deploy/config/$f" >"$filled"
+    sed -e "s|@BINDIR@|$BINDIR|g" -e "s|@CAN_INTERFACE@|$CAN_INTERFACE|g" "$ROOT/tools/deploy/config/$f" >"$filled"
     put_config "$filled" "$CONFDIR/$f"
   done
   rm -f "$filled"
@@ -246,7 +270,7 @@ EOF
   fi
   log "installed into ${DESTDIR:-/} (PREFIX=$PREFIX). Next:"
   log "  usermod -aG allegro \$USER            # operators: submit experiments, read recordings"
-  log "  edit $CONFDIR/allegro-fw.toml ([realtime] cpu, sched_fifo_priority) and can.env"
+  log "  check $CONFDIR/allegro-fw.toml ([realtime]: loop on its own CPU, SCHED_FIFO $FW_RT_PRIORITY) and can.env"
   log "  allegro-fw --check-rt --config $CONFDIR/allegro-fw.toml"
   log "  systemctl enable --now allegro-cdscms.target"
 }
@@ -287,7 +311,8 @@ do_deb() {
   rm -rf "$OUTDIR/deb"
   PREFIX=/usr SYSCONFDIR=/etc SYSTEMD_UNITDIR=/usr/lib/systemd/system DESTDIR=$stage \
     PYTHON=${DEB_PYTHON:-/usr/bin/python3} REQUIRE_FW=${REQUIRE_FW:-1} SYSTEM_ACTIVATE=0 BUILD=$BUILD \
-    OUTDIR=$OUTDIR VENV_DEPS=$VENV_DEPS PIP_ARGS=$PIP_ARGS WHEEL=${WHEEL:-} FW_NOTIFY=${FW_NOTIFY:-auto} FW_CPU_AFFINITY=$FW_CPU_AFFINITY "$0" install
+    OUTDIR=$OUTDIR VENV_DEPS=$VENV_DEPS PIP_ARGS=$PIP_ARGS WHEEL=${WHEEL:-} FW_NOTIFY=${FW_NOTIFY:-auto} FW_RT_PRIORITY=$FW_RT_PRIORITY FW_LOOP_CPU=$FW_LOOP_CPU \
+    CAN_INTERFACE=$CAN_INTERFACE "$0" install
   mkdir -p "$stage/DEBIAN"
   cat >"$stage/DEBIAN/control" <<CONTROL
 Package: allegro-cdscms
