@@ -61,6 +61,33 @@ def test_live_view_serves_the_mirrors(recorder_factory):
         assert in_file[msg["sequence"]]["data"] == msg and in_file[msg["sequence"]]["log_time_ns"] == t_ns
 
 
+def test_a_late_subscriber_gets_the_hand_meshes(recorder_factory):
+    """The meshes go out once per hand; a client subscribing afterwards is sent them again."""
+    r = recorder_factory(experiment="live", live=True, live_port=0)
+    r.lc.publish("ALLEGRO_STATE", make_state(0).encode())
+    r.wait_written(1)
+    with websockets_client.connect(f"ws://127.0.0.1:{r.rec.live_port}", subprotocols=["foxglove.sdk.v1"]) as ws:
+        channels = {}
+        while "/viz/ALLEGRO_STATE/hand" not in channels:
+            channels.update({c["topic"]: c for c in _recv_json(ws, "advertise")["channels"]})
+        hand = channels["/viz/ALLEGRO_STATE/hand"]
+        assert hand["schemaName"] == "foxglove.SceneUpdate"
+        ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 3, "channelId": hand["id"]}]}))
+        payload = None
+        t_end = time.monotonic() + 60
+        while payload is None and time.monotonic() < t_end:
+            try:
+                m = ws.recv(timeout=1)
+            except TimeoutError:
+                continue
+            if isinstance(m, bytes) and m[0] == 0x01 and struct.unpack_from("<I", m, 1)[0] == 3:
+                payload = m[13:]
+    r.stop()
+    assert payload is not None, "no hand meshes for the late subscriber"
+    [in_file] = [rec for rec in cat.iter_records(r.rec.path, ["/viz/ALLEGRO_STATE/hand"])]
+    assert len(in_file["data"]["entities"]) == 21 and len(payload) > 300_000
+
+
 def test_live_needs_the_mirrors(tmp_path):
     from allegro_tools.log.recorder import Recorder, RecorderConfig, RecorderError
     with pytest.raises(RecorderError, match="--no-mirrors"):

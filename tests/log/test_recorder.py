@@ -126,7 +126,7 @@ def test_every_mirror_passes_the_official_schemas(recorder_factory, check_mirror
     assert checked["/viz/ALLEGRO_SIM_TRUTH/object_pose"] == 5 and checked["/viz/ALLEGRO_SIM_TRUTH/message"] == 5
     assert checked["/viz/ALLEGRO_STATUS/message"] == 3 and checked["/viz/ALLEGRO_SETPOINT_SIGNED/setpoint"] == 1
     assert checked["/viz/ALLEGRO_STATE/hand_frames"] == 20 and checked["/viz/ALLEGRO_STATE_RIGHT/hand_frames"] == 7
-    # the meshes with each hand's first view (then every 10 s: these messages come within a second)
+    # the meshes once, with each hand's first view
     assert checked["/viz/ALLEGRO_STATE/hand"] == checked["/viz/ALLEGRO_STATE_RIGHT/hand"] == 1
     status = next(x for x in cat.iter_records(r.rec.path, ["/viz/ALLEGRO_STATUS/message"]))["data"]
     assert status["state_name"] == "FAULT" and status["faults"] == ["ENCODER_TIMEOUT", "BUS_OFF"]

@@ -77,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--live-port", type=int, default=8765, help="port of the live view (default 8765; 0 = any free port)")
     r.add_argument("--hand-view-hz", type=float, default=10.0,
                    help="rate of the hand's frames for Foxglove's 3D panel, from the measured joint angles by the "
-                        "simulator's MuJoCo model [Hz] (default 10; 0 = none; its meshes go with the first and every 10 s)")
+                        "simulator's MuJoCo model [Hz] (default 10; 0 = none; its meshes go once, with the first)")
     r.add_argument("-q", "--quiet", action="store_true", help="no status line on stderr")
 
     i = sub.add_parser("info", help="channels, counts, rates, duration, gaps and problems of a recording")

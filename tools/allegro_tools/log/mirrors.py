@@ -50,6 +50,7 @@ class Mirror:
     schema_encoding: str    # "jsonschema" (project types) or "protobuf" (foxglove-sdk types)
     schema_data: bytes
     message: object         # JSON-ready dict, or a foxglove-sdk message
+    latched: bool = False   # valid until replaced (the hand's meshes): the live view resends it to new subscribers
 
     @property
     def message_encoding(self) -> str:
@@ -79,9 +80,9 @@ def _sdk_schema(cls) -> tuple[str, str, bytes]:
     return s.name, s.encoding, bytes(s.data)
 
 
-def _sdk_mirror(topic_name: str, message) -> Mirror:
+def _sdk_mirror(topic_name: str, message, latched: bool = False) -> Mirror:
     name, encoding, data = _sdk_schema(type(message))
-    return Mirror(topic_name, name, encoding, data, message)
+    return Mirror(topic_name, name, encoding, data, message, latched)
 
 
 # -- JSON Schemas of the project's views (every field required, nothing else allowed) ----------
@@ -296,13 +297,13 @@ def hand_view(msg, t_ns: int, channel: str = "ALLEGRO_STATE", with_model: bool =
     """The hand from its measured joint angles by the simulator's MuJoCo model (hand_scene): the
     foxglove.FrameTransforms of every body from its parent, rooted at frame palm; with
     `with_model` also the foxglove.SceneUpdate of its meshes (embedded glTF, locked to those
-    frames: sent now and then, it lasts until replaced). Nothing for non-finite angles."""
+    frames; latched: it lasts until replaced). Nothing for non-finite angles."""
     tfs = hand_scene.frame_transforms(msg.q_rad, t_ns)
     if tfs is None:
         return []
     out = [_sdk_mirror(topic(channel, "hand_frames"), tfs)]
     if with_model:
-        out.append(_sdk_mirror(topic(channel, "hand"), hand_scene.hand_model(t_ns)))
+        out.append(_sdk_mirror(topic(channel, "hand"), hand_scene.hand_model(t_ns), latched=True))
     return out
 
 

@@ -69,7 +69,8 @@ class RecorderConfig:
     mirrors: bool = True
     ellipsoid_m_per_n_per_m: float = mirror_lib.DEFAULT_ELLIPSOID_M_PER_N_PER_M
     hand_view_period_s: float = 0.1          # hand frames from the hand state (MuJoCo kinematics); 0 = off
-    hand_model_period_s: float = 10.0        # the hand's meshes again (~0.3 MB; a live client joining gets them)
+    hand_model_period_s: float = 0.0         # the hand's meshes (~0.35 MB, 0.15 MB in zstd) again after this; 0 = once per
+                                             # channel: Foxglove shows the latest when seeking, the live view resends them
     live: bool = False                       # serve the mirrors on Foxglove's WebSocket protocol too
     live_host: str = "127.0.0.1"
     live_port: int = 8765                    # 0 = any free port (Recorder.live_port says which)
