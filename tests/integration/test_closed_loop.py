@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -26,7 +27,7 @@ pytestmark = pytest.mark.rig
 def test_apple1_closed_loop_holds_the_object_and_turns_the_stiffness_axis(tmp_path, check_mirrors):
     if not os.environ.get("ALLEGRO_RIG_CAN"):
         pytest.fail("needs vcan0 and cross-process LCM: run it through `make test-rig`", pytrace=False)
-    run_dir = REPO / "logs" / f"test-closed-loop-{os.getpid()}"
+    run_dir = REPO / "logs" / f"test-closed-loop-{time.time_ns()}-{os.getpid()}"   # a guest boot repeats its pids
     proc = subprocess.run([sys.executable, "-m", "allegro_tools.demo", "apple1", "--json", "--no-report",
                            "--max-iterations", str(ITERATIONS), "--run-dir", str(run_dir)],
                           cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=TIMEOUT_S)
@@ -64,7 +65,7 @@ def test_apple1_ablation_drops_the_object_through_the_rig(tmp_path):
     natively 20 of 20 runs (planner/README.md); here the same through CAN, firmware and LCM."""
     if not os.environ.get("ALLEGRO_RIG_CAN"):
         pytest.fail("needs vcan0 and cross-process LCM: run it through `make test-rig`", pytrace=False)
-    run_dir = REPO / "logs" / f"test-closed-loop-ablation-{os.getpid()}"
+    run_dir = REPO / "logs" / f"test-closed-loop-ablation-{time.time_ns()}-{os.getpid()}"
     proc = subprocess.run([sys.executable, "-m", "allegro_tools.demo", "apple1", "--json", "--method", "ablation",
                            "--max-iterations", "1", "--run-dir", str(run_dir)],
                           cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=TIMEOUT_S)

@@ -39,7 +39,7 @@ def test_every_path_of_the_layout_is_in_the_mirrors():
                                     ("lcmt_sim_ground_truth", make_truth(1), "ALLEGRO_SIM_TRUTH")):
         for m in mirrors.mirrors_for(type_name, msg, 0, channel):
             produced[m.topic] = m.message if m.schema_encoding == "jsonschema" else None
-    for m in mirrors.hand_view(make_state(1), 0, "ALLEGRO_STATE", with_model=True):
+    for m in [*mirrors.hand_view(make_state(1), 0, "ALLEGRO_STATE"), mirrors.hand_model(0, "ALLEGRO_STATE")]:
         produced[m.topic] = None
     paths = _paths(json.loads(foxglove_layout.LAYOUT_PATH.read_text()), [])
     assert len(paths) >= 10

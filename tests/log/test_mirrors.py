@@ -100,10 +100,11 @@ def test_hand_view_follows_the_measured_angles():
     tfs = {t["child_frame_id"]: t for t in _decoded(frames_m)["transforms"]}
     assert len(tfs) == 4 * 5 and tfs["th_base"]["parent_frame_id"] == mirrors.PALM_FRAME == "palm"
     assert tfs["ff_tip"]["parent_frame_id"] == "ff_distal"
-    frames_m, hand_m = mirrors.hand_view(m, 7, "ALLEGRO_STATE_RIGHT", with_model=True)
+    hand_m = mirrors.hand_model(7, "ALLEGRO_STATE_RIGHT")
     assert hand_m.schema_name == "foxglove.SceneUpdate" and hand_m.topic == "/viz/ALLEGRO_STATE_RIGHT/hand"
+    assert hand_m.latched and not frames_m.latched
     m.q_rad = [float("nan")] * 16
-    assert mirrors.hand_view(m, 7, with_model=True) == []
+    assert mirrors.hand_view(m, 7) == []
 
 
 def test_can_frames_are_not_mirrored():

@@ -109,7 +109,9 @@ def test_every_mirror_passes_the_official_schemas(recorder_factory, check_mirror
     env = allegro_lcm.lcmt_signed_setpoint()
     env.payload = make_setpoint(9, sender="signed").encode()
     env.payload_size, env.hmac = len(env.payload), bytes(32)
-    msgs = [("ALLEGRO_STATE", make_state(i)) for i in range(20)] + \
+    nan_state = make_state(0)
+    nan_state.q_rad = [float("nan")] * 16           # no frames, and so no meshes yet: they come with the next
+    msgs = [("ALLEGRO_STATE", nan_state)] + [("ALLEGRO_STATE", make_state(i)) for i in range(1, 21)] + \
            [("ALLEGRO_STATE_RIGHT", make_state(i)) for i in range(7)] + \
            [("ALLEGRO_SETPOINT", make_setpoint(i, mode=i % 2)) for i in range(4)] + \
            [("CDSCMS_STEP", make_step(k)) for k in range(3)] + \
@@ -121,7 +123,7 @@ def test_every_mirror_passes_the_official_schemas(recorder_factory, check_mirror
     r.stop()
     checked, problems = check_mirrors(r.rec.path)
     assert problems == []
-    assert checked["/viz/ALLEGRO_STATE/joint_states"] == 20 and checked["/viz/ALLEGRO_STATE_RIGHT/joint_states"] == 7
+    assert checked["/viz/ALLEGRO_STATE/joint_states"] == 21 and checked["/viz/ALLEGRO_STATE_RIGHT/joint_states"] == 7
     assert checked["/viz/CDSCMS_STEP/stiffness_ellipsoids"] == 3 and checked["/viz/CDSCMS_STEP/object_pose"] == 3
     assert checked["/viz/ALLEGRO_SIM_TRUTH/object_pose"] == 5 and checked["/viz/ALLEGRO_SIM_TRUTH/message"] == 5
     assert checked["/viz/ALLEGRO_STATUS/message"] == 3 and checked["/viz/ALLEGRO_SETPOINT_SIGNED/setpoint"] == 1

@@ -293,18 +293,18 @@ def sim_ground_truth(msg, t_ns: int, channel: str = "ALLEGRO_SIM_TRUTH") -> list
     return out
 
 
-def hand_view(msg, t_ns: int, channel: str = "ALLEGRO_STATE", with_model: bool = False) -> list[Mirror]:
+def hand_view(msg, t_ns: int, channel: str = "ALLEGRO_STATE") -> list[Mirror]:
     """The hand from its measured joint angles by the simulator's MuJoCo model (hand_scene): the
-    foxglove.FrameTransforms of every body from its parent, rooted at frame palm; with
-    `with_model` also the foxglove.SceneUpdate of its meshes (embedded glTF, locked to those
-    frames; latched: it lasts until replaced). Nothing for non-finite angles."""
+    foxglove.FrameTransforms of every body from its parent, rooted at frame palm. Nothing for
+    non-finite angles."""
     tfs = hand_scene.frame_transforms(msg.q_rad, t_ns)
-    if tfs is None:
-        return []
-    out = [_sdk_mirror(topic(channel, "hand_frames"), tfs)]
-    if with_model:
-        out.append(_sdk_mirror(topic(channel, "hand"), hand_scene.hand_model(t_ns), latched=True))
-    return out
+    return [] if tfs is None else [_sdk_mirror(topic(channel, "hand_frames"), tfs)]
+
+
+def hand_model(t_ns: int, channel: str = "ALLEGRO_STATE") -> Mirror:
+    """The foxglove.SceneUpdate of the hand's meshes (embedded glTF), locked to hand_view's frames;
+    latched: it lasts until replaced."""
+    return _sdk_mirror(topic(channel, "hand"), hand_scene.hand_model(t_ns), latched=True)
 
 
 def signed_setpoint(msg, t_ns: int, channel: str) -> list[Mirror]:

@@ -310,8 +310,11 @@ class Recorder:
             msg = t.decode(data)
             ms = mirror_lib.mirrors_for(t.short_name, msg, t_ns, channel, self.cfg.ellipsoid_m_per_n_per_m)
             if t.short_name == "lcmt_allegro_state" and self._hand_view_due(channel, t_ns):
-                ms += mirror_lib.hand_view(msg, t_ns, channel, with_model=_due(
-                    self._hand_model_ns, channel, t_ns, self.cfg.hand_model_period_s, first=True))
+                view = mirror_lib.hand_view(msg, t_ns, channel)
+                # the meshes with the first frames there are (not with a state of non-finite angles)
+                if view and _due(self._hand_model_ns, channel, t_ns, self.cfg.hand_model_period_s, first=True):
+                    view.append(mirror_lib.hand_model(t_ns, channel))
+                ms += view
             encoded = [m.encode() for m in ms]
         except Exception as e:  # lcm-gen decode raises ValueError/struct.error; a bad message must not stop recording
             self.counters.decode_errors += 1
