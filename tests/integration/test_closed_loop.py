@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -26,7 +27,7 @@ pytestmark = pytest.mark.rig
 def test_apple1_closed_loop_holds_the_object_and_turns_the_stiffness_axis(tmp_path, check_mirrors):
     if not os.environ.get("ALLEGRO_RIG_CAN"):
         pytest.fail("needs vcan0 and cross-process LCM: run it through `make test-rig`", pytrace=False)
-    run_dir = REPO / "logs" / f"test-closed-loop-{os.getpid()}"
+    run_dir = REPO / "logs" / f"test-closed-loop-{time.time_ns()}-{os.getpid()}"   # a guest boot repeats its pids
     proc = subprocess.run([sys.executable, "-m", "allegro_tools.demo", "apple1", "--json", "--no-report",
                            "--max-iterations", str(ITERATIONS), "--run-dir", str(run_dir)],
                           cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=TIMEOUT_S)
@@ -51,6 +52,7 @@ def test_apple1_closed_loop_holds_the_object_and_turns_the_stiffness_axis(tmp_pa
                   "/viz/CDSCMS_STEP/stiffness_ellipsoids", "/viz/CDSCMS_STEP/step_report",
                   "/viz/ALLEGRO_SIM_TRUTH/object_pose", "/viz/ALLEGRO_STATUS/message"):
         assert checked.get(topic, 0) > 0, (topic, sorted(checked))
+    _assert_the_hand_is_in_the_recording(rec)
     # the report is left to the native step (make demo: allegro-demo --reports RUN_DIR, tested in
     # tests/tools/test_demo.py): drawing its figures takes minutes in the emulated guest
     assert res["report"] is None and "--reports" in res["report_error"], res
@@ -63,7 +65,7 @@ def test_apple1_ablation_drops_the_object_through_the_rig(tmp_path):
     natively 20 of 20 runs (planner/README.md); here the same through CAN, firmware and LCM."""
     if not os.environ.get("ALLEGRO_RIG_CAN"):
         pytest.fail("needs vcan0 and cross-process LCM: run it through `make test-rig`", pytrace=False)
-    run_dir = REPO / "logs" / f"test-closed-loop-ablation-{os.getpid()}"
+    run_dir = REPO / "logs" / f"test-closed-loop-ablation-{time.time_ns()}-{os.getpid()}"
     proc = subprocess.run([sys.executable, "-m", "allegro_tools.demo", "apple1", "--json", "--method", "ablation",
                            "--max-iterations", "1", "--run-dir", str(run_dir)],
                           cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=TIMEOUT_S)
@@ -74,3 +76,30 @@ def test_apple1_ablation_drops_the_object_through_the_rig(tmp_path):
     assert not res["ok"] and "DROPPED" in res["verdict"], detail                # ground truth: it fell
     assert res["max_object_slip_mm"] > 30, detail
     assert proc.returncode == 1
+
+
+def _assert_the_hand_is_in_the_recording(rec):
+    """The recorded hand frames are the MuJoCo model's poses at the angles the same state message
+    measured (recorded beside them with the same log time), and the meshes of all 21 bodies came too."""
+    import numpy as np
+
+    from allegro_tools.log import cat, glb, hand_scene
+    q_at, frames, meshes = {}, None, None
+    for r in cat.iter_records(rec, ["/viz/ALLEGRO_STATE/joint_states", "/viz/ALLEGRO_STATE/hand_frames",
+                                    "/viz/ALLEGRO_STATE/hand"]):
+        if r["topic"].endswith("/joint_states"):
+            q_at[r["log_time_ns"]] = r["data"]["q_rad"]
+        elif r["topic"].endswith("/hand"):
+            meshes = meshes or r["data"]
+        elif frames is None and r["log_time_ns"] in q_at:
+            frames = r["data"]["transforms"]
+            q = q_at[r["log_time_ns"]]
+        if frames is not None and meshes is not None:
+            break
+    assert frames is not None and meshes is not None
+    expected = hand_scene.hand_scene().relative_poses(np.asarray(q, float))
+    assert [(t["parent_frame_id"], t["child_frame_id"]) for t in frames] == [(p, c) for p, c, _x, _q in expected]
+    for t, (_p, _c, xyz, _wxyz) in zip(frames, expected):
+        np.testing.assert_allclose([t["translation"][k] for k in "xyz"], xyz, atol=1e-12)
+    assert len(meshes["entities"]) == 21
+    assert all(m["media_type"] == glb.MEDIA_TYPE and m["data"] for e in meshes["entities"] for m in e["models"])

@@ -27,6 +27,7 @@ from allegro_protocol.lcm_url import effective_url
 from allegro_protocol.runnable import command
 from mcap.writer import CompressionType, Writer
 
+from .. import sd_notify
 from . import can_frames, run_info
 from . import mirrors as mirror_lib
 from .lcm_types import registry
@@ -67,7 +68,9 @@ class RecorderConfig:
     chunk_size_bytes: int = 4 << 20
     mirrors: bool = True
     ellipsoid_m_per_n_per_m: float = mirror_lib.DEFAULT_ELLIPSOID_M_PER_N_PER_M
-    hand_view_period_s: float = 0.1          # hand frames + skeleton from the hand state (~1 ms each); 0 = off
+    hand_view_period_s: float = 0.1          # hand frames from the hand state (MuJoCo kinematics); 0 = off
+    hand_model_period_s: float = 0.0         # the hand's meshes (~0.35 MB, 0.15 MB in zstd) again after this; 0 = once per
+                                             # channel: Foxglove shows the latest when seeking, the live view resends them
     live: bool = False                       # serve the mirrors on Foxglove's WebSocket protocol too
     live_host: str = "127.0.0.1"
     live_port: int = 8765                    # 0 = any free port (Recorder.live_port says which)
@@ -129,6 +132,7 @@ class Recorder:
         self._channels: dict[tuple, int] = {}
         self._channel_seq: dict[int, int] = {}
         self._hand_view_ns: dict[str, int] = {}   # LCM channel -> log time of its last hand view
+        self._hand_model_ns: dict[str, int] = {}  # LCM channel -> log time of its last hand meshes
         self._file = self._open_file()
         self._own_can = can_bus is None and bool(cfg.can_interface)
         self.can_bus = None
@@ -306,7 +310,11 @@ class Recorder:
             msg = t.decode(data)
             ms = mirror_lib.mirrors_for(t.short_name, msg, t_ns, channel, self.cfg.ellipsoid_m_per_n_per_m)
             if t.short_name == "lcmt_allegro_state" and self._hand_view_due(channel, t_ns):
-                ms += mirror_lib.hand_view(msg, t_ns, channel)
+                view = mirror_lib.hand_view(msg, t_ns, channel)
+                # the meshes with the first frames there are (not with a state of non-finite angles)
+                if view and _due(self._hand_model_ns, channel, t_ns, self.cfg.hand_model_period_s, first=True):
+                    view.append(mirror_lib.hand_model(t_ns, channel))
+                ms += view
             encoded = [m.encode() for m in ms]
         except Exception as e:  # lcm-gen decode raises ValueError/struct.error; a bad message must not stop recording
             self.counters.decode_errors += 1
@@ -323,14 +331,7 @@ class Recorder:
                 self._live.publish(m, payload, t_ns)
 
     def _hand_view_due(self, channel: str, t_ns: int) -> bool:
-        period_ns = int(self.cfg.hand_view_period_s * 1e9)
-        if period_ns <= 0:
-            return False
-        last = self._hand_view_ns.get(channel)
-        if last is not None and t_ns - last < period_ns:
-            return False
-        self._hand_view_ns[channel] = t_ns
-        return True
+        return _due(self._hand_view_ns, channel, t_ns, self.cfg.hand_view_period_s)
 
     def _write_can(self, t_ns: int, msg):
         frame_t = self.types.for_schema_name("allegro_lcm.lcmt_can_frame")
@@ -417,15 +418,24 @@ class Recorder:
             self._threads.append(threading.Thread(target=self._can_loop, name="can-rx", daemon=True))
         for th in self._threads:
             th.start()
+        # under systemd (allegro-recorder.service, Type=notify): ready once subscribed with the file
+        # open; the watchdog is pinged by this writer loop only, so a writer that stops writing
+        # (a hung disk, a deadlock) is restarted
+        sd_notify.notify(f"READY=1\nSTATUS=recording to {self.path}")
+        watchdog_s = sd_notify.watchdog_period_s()
         t0 = time.monotonic()
         next_flush = t0 + self.cfg.flush_interval_s
         next_status = t0
+        next_ping = t0
         deadline = t0 + self.cfg.duration_s if self.cfg.duration_s else None
         try:
             while not (stop.is_set() or self._threads_stop.is_set() or self._source_ended.is_set()):
                 now = time.monotonic()
                 if deadline is not None and now >= deadline:
                     break
+                if watchdog_s is not None and now >= next_ping:
+                    sd_notify.notify("WATCHDOG=1")
+                    next_ping = now + watchdog_s / 4
                 timeout = max(0.0, min(next_flush, next_status) - now)
                 try:
                     item = self._q.get(timeout=min(timeout, 0.2))
@@ -444,6 +454,7 @@ class Recorder:
                     if shutil.disk_usage(self.path.parent).free < self.cfg.min_free_bytes:
                         self._fail(f"free space on {self.path.parent} fell below "
                                    f"{self.cfg.min_free_bytes / 1e6:.0f} MB; stopped and finished the file")
+            sd_notify.notify("STOPPING=1")
             return self._finish()
         except OSError as e:  # disk full or I/O error while writing: what was flushed stays readable
             self._fail(f"writing {self.path} failed: {e.strerror or e}; everything up to the last flush "
@@ -501,3 +512,17 @@ class Recorder:
             self._file.close()
         except OSError:
             pass  # the data that made it to disk is what is left; nothing more can be written
+
+
+def _due(last_ns: dict[str, int], channel: str, t_ns: int, period_s: float, first: bool = False) -> bool:
+    """Pacing per channel: True (and noted) when `period_s` has passed since the last True; a
+    period <= 0 is never due, except for the first time when `first`."""
+    last = last_ns.get(channel)
+    period_ns = int(period_s * 1e9)
+    if last is None:
+        if period_ns <= 0 and not first:
+            return False
+    elif period_ns <= 0 or t_ns - last < period_ns:
+        return False
+    last_ns[channel] = t_ns
+    return True
