@@ -18,6 +18,21 @@ from .objects import Cuboid, Sphere, gravity_wrench
 from .optimise import CdsCmsOptimiser, OptimiseConfig, Run
 
 AXES = {"X": (1.0, 0, 0), "Y": (0, 1.0, 0), "Z": (0, 0, 1.0)}
+
+# Frames a target may be written in: each the rotation palm <- frame (columns = the frame's X, Y,
+# Z in palm coordinates). method.md section 8 derives the paper's: Z along the extended fingers
+# (vertical, up, in the paper's mount), Y across the fingers (towards the index), X the palm
+# normal (palmar) - the palm frame's own axes. The SynGrasp Allegro example's world frame (its
+# base Rz(pi/2) Rx(pi/2) Ry(pi/2)) also has Z along the fingers but X across them and Y the palm
+# normal (dorsal); kept as a named alternative because the paper's initial errors rule it out for
+# this hand (method.md section 8).
+R_PALM_PAPER = np.eye(3)
+R_PALM_SYNGRASP_EXAMPLE = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+TARGET_FRAMES = {"palm": np.eye(3), "paper": R_PALM_PAPER, "syngrasp-example": R_PALM_SYNGRASP_EXAMPLE}
+# A target stated for a left hand acts on this right hand through the mirror across the
+# sagittal plane (the paper frame's Y flips): M R M for rotations, M D M (= D) for diagonals.
+MIRROR_LEFT = np.diag([1.0, -1.0, 1.0])
+PAPER_HANDS = ("right", "left")
 TABLE_KEYS = ("theta1", "theta2", "beta", "alpha", "pcr")
 
 
@@ -59,7 +74,7 @@ KEYS = {
     "object.sphere": {"radius_m"},
     "object.cuboid": {"half_extents_m", "rpy_rad"},
     "initial": {"posture", "q_rad", "pregrasp_rad", "closed_rad"},
-    "target": {"rotate", "diag_n_per_m"},
+    "target": {"rotate", "diag_n_per_m", "frame", "paper_hand"},
     "target.rotate": {"axis", "angle_deg"},
     "paper": set(TABLE_KEYS),
 }
@@ -138,6 +153,14 @@ def _parse(doc, path) -> Experiment:
         bad = [hand.joint_names[i] for i in np.nonzero(~hand.within_limits(q0))[0]]
         raise GraspInputError(f"initial.q_rad: outside the joint limits at {bad}")
     t = _section(doc, "target")
+    frame = t.get("frame", "palm")
+    if frame not in TARGET_FRAMES:
+        raise GraspInputError(f"target.frame: expected one of {sorted(TARGET_FRAMES)}, got {frame!r}")
+    side = t.get("paper_hand", "right")
+    if side not in PAPER_HANDS:
+        raise GraspInputError(f"target.paper_hand: expected 'right' or 'left', got {side!r}")
+    # palm <- target frame, through the mirror when the target was stated for a left hand
+    F = TARGET_FRAMES[frame] @ (MIRROR_LEFT if side == "left" else np.eye(3))
     if "rotate" in t and "diag_n_per_m" in t:
         raise GraspInputError("target: give 'rotate' or 'diag_n_per_m', not both")
     if "rotate" in t:
@@ -150,19 +173,21 @@ def _parse(doc, path) -> Experiment:
         if axis is None:
             raise GraspInputError(f"target.rotate.axis: expected X, Y, Z or a vector, got {ax!r}")
         ang = scalar("target.rotate.angle_deg", _required(r, "angle_deg", "target.rotate"))
-        target = ("rotate", tf.rot_axis(axis, np.radians(ang)))
+        target = ("rotate", F @ tf.rot_axis(axis, np.radians(ang)) @ F.T)
         label = f"Rot({ax}, {ang:g} deg)"
     elif "diag_n_per_m" in t:
         d = array("target.diag_n_per_m", t["diag_n_per_m"], (3,))
         if np.any(d <= 0):
             raise GraspInputError("target.diag_n_per_m: must be > 0")
-        target, label = np.diag(d), "diag(" + ", ".join(f"{v:g}" for v in d) + ")"
+        target, label = F @ np.diag(d) @ F.T, "diag(" + ", ".join(f"{v:g}" for v in d) + ")"
     else:
         raise GraspInputError("target: give 'rotate' = {axis, angle_deg} or 'diag_n_per_m'")
+    if frame != "palm" or side != "right":
+        label += f" in the {frame} frame" + (" (left hand, mirrored)" if side == "left" else "")
     opt = doc.get("optimisation", {})
     if not isinstance(opt, dict):
         raise GraspInputError("[optimisation]: expected a table")
-    allowed = set(OptimiseConfig.__dataclass_fields__) - {"pcr_params", "stab_params"}
+    allowed = set(OptimiseConfig.__dataclass_fields__) - {"pcr", "pcr_report", "stab_params"}
     unknown = set(opt) - allowed
     if unknown:
         raise GraspInputError(f"optimisation: unknown keys {sorted(unknown)}")
@@ -186,8 +211,10 @@ def builtin_experiments() -> list[Path]:
 
 
 def table_row(run: Run) -> dict:
-    """The paper's table entries: theta1, theta2, beta, alpha (optimiser's), PCR, initial/final."""
+    """The paper's table entries: theta1, theta2, beta, alpha (optimiser's), PCR (the objective's
+    index; pcr_report: the PCR authors' beside it), initial/final."""
     a, b = run.initial, run.final
     return {"theta1": (a.theta1_deg, b.theta1_deg), "theta2": (a.theta2_deg, b.theta2_deg),
             "beta": (a.beta, b.beta), "alpha": (a.alpha, b.alpha), "pcr": (a.pcr, b.pcr),
+            "pcr_report": (a.pcr_report, b.pcr_report),
             "iterations": b.iteration, "stop_reason": run.stop_reason}

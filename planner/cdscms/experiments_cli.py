@@ -16,12 +16,15 @@ alpha in Nm/rad, PCR; initial and final) next to the paper's numbers.
 
 EXPERIMENT is a built-in name (apple1, apple2, apple3, cube, orange, crackers: the files in
 planner/experiments/) or a path to a TOML file of the same form. Same file and seed, same
-trajectory. The PCR column uses the PCR authors' barrier (f_min 1 N, f_max 30 N, k 0.001), so its
-scale differs from the paper's printed values; the axis errors are directly comparable."""
+trajectory. PCR is the objective's index, the paper's scale (the stabilisation's 2-5 N bounds,
+mu 0.8, PCR = 1 / V); "PCR authors" beside it is the PCR authors' own set (1-30 N, nc / V).
+Targets are written in the paper's frame (method.md section 8)."""
 
 TABLE_HELP = """\
 Run all six experiments and print Tables I and II in the paper's layout, each measured row next to
-the paper's. Takes a few minutes (each step is a constrained optimisation)."""
+the paper's. Takes a few minutes (each step is a constrained optimisation). --markdown prints the
+same as the markdown table of planner/README.md; --markdown FILE rewrites that table in FILE
+between its marker lines (the README's is generated this way, and a test reruns it)."""
 
 
 def _config_overrides(exp, args):
@@ -73,20 +76,25 @@ def _fmt_row(label, vals):
 
 def print_rows(exp, row, out=None):
     out = sys.stdout if out is None else out
-    keys = ("theta1", "theta2", "beta", "alpha", "pcr")
-    print(f"{exp.name}: {exp.title}", file=out)
-    print(f"  {'':<28s}" + "".join(f"{k:>10s}" for k in ("theta1", "theta2", "beta", "alpha", "PCR")), file=out)
+    keys = ("theta1", "theta2", "beta", "alpha", "pcr", "pcr_report")
+    print(f"{exp.name}: {exp.title}; target {exp.target_label}", file=out)
+    print(f"  {'':<28s}" + "".join(f"{k:>10s}" for k in ("theta1", "theta2", "beta", "alpha", "PCR", "PCR auth")), file=out)
     print(_fmt_row("init (measured)", [row[k][0] for k in keys]), file=out)
     print(_fmt_row(f"final (measured, it {row['iterations']})", [row[k][1] for k in keys]), file=out)
     if exp.paper:
-        print(_fmt_row("init (paper)", [exp.paper.get(k, (float('nan'),) * 2)[0] for k in keys]), file=out)
-        print(_fmt_row("final (paper)", [exp.paper.get(k, (float('nan'),) * 2)[1] for k in keys]), file=out)
+        print(_fmt_row("init (paper)", [exp.paper.get(k, (float('nan'),) * 2)[0] for k in keys[:5]]), file=out)
+        print(_fmt_row("final (paper)", [exp.paper.get(k, (float('nan'),) * 2)[1] for k in keys[:5]]), file=out)
     print(f"  stop: {row['stop_reason']}; {row['seconds_per_iteration']:.2f} s per iteration", file=out)
+
+
+def pcr_names(cfg) -> str:
+    return f"PCR: {cfg.pcr.name}; PCR auth: {cfg.pcr_report.name}"
 
 
 def _row_json(exp, run, row):
     return {"experiment": exp.name, "title": exp.title, "target": exp.target_label,
-            **{k: list(row[k]) for k in ("theta1", "theta2", "beta", "alpha", "pcr")},
+            **{k: list(row[k]) for k in ("theta1", "theta2", "beta", "alpha", "pcr", "pcr_report")},
+            "pcr_index": run_cfg_names(exp)[0], "pcr_report_index": run_cfg_names(exp)[1],
             "alpha_commanded_final": run.final.alpha_cmd, "iterations": row["iterations"],
             "stop_reason": row["stop_reason"], "rejected": run.rejected,
             "stable_throughout": all(bool(s.stable.all()) for s in run.steps),
@@ -96,6 +104,10 @@ def _row_json(exp, run, row):
             "max_finger_overlap_mm": max(s.link_overlap_m for s in run.steps) * 1e3,
             "seconds": row["seconds"], "seconds_per_iteration": row["seconds_per_iteration"],
             "paper": {k: list(v) for k, v in exp.paper.items()}}
+
+
+def run_cfg_names(exp) -> tuple[str, str]:
+    return exp.config.pcr.name, exp.config.pcr_report.name
 
 
 def plot_run(exp, run, path) -> None:
@@ -157,7 +169,8 @@ def _cmd_run(args) -> int:
     if args.json:
         d = _row_json(exp, run, row)
         d["steps"] = [{"iteration": s.iteration, "theta1": s.theta1_deg, "theta2": s.theta2_deg, "beta": s.beta,
-                       "Ke": s.Ke, "alpha": s.alpha, "alpha_cmd": s.alpha_cmd, "pcr": s.pcr, "cost": s.cost,
+                       "Ke": s.Ke, "alpha": s.alpha, "alpha_cmd": s.alpha_cmd, "pcr": s.pcr,
+                       "pcr_report": s.pcr_report, "cost": s.cost,
                        "q": s.q.tolist(), "q_r": s.q_r.tolist(), "object_pose": s.object_pose.tolist(),
                        "drift_mm": (s.drift_m * 1e3).tolist(), "link_depth_mm": s.link_depth_m * 1e3,
                        "finger_overlap_mm": s.link_overlap_m * 1e3} for s in run.steps]
@@ -165,12 +178,22 @@ def _cmd_run(args) -> int:
         print()
     else:
         print_rows(exp, row)
+        print("  " + pcr_names(cfg))
     return 0
 
 
 def _cmd_table(args) -> int:
     from .experiment import builtin_experiments, load_experiment
     exps = [load_experiment(p) for p in builtin_experiments()]
+    if args.markdown not in (None, "-"):         # a bad FILE is refused before minutes of runs
+        from pathlib import Path
+
+        from . import tables
+        try:
+            tables.splice(Path(args.markdown).read_text(), "")
+        except (OSError, ValueError) as exc:
+            print(f"cdscms table: --markdown {args.markdown}: {exc}", file=sys.stderr)
+            return 2
     order = {"apple1": 0, "apple2": 1, "apple3": 2, "cube": 3, "orange": 4, "crackers": 5}
     exps.sort(key=lambda e: order.get(e.name, 99))
     results = []
@@ -181,12 +204,29 @@ def _cmd_table(args) -> int:
         json.dump([_row_json(e, r, row) for e, r, row in results], sys.stdout, indent=1)
         print()
         return 0
+    if args.markdown is not None:
+        from . import tables
+        cfg = results[0][0].config
+        text = tables.render([_row_json(e, r, row) for e, r, row in results], cfg.pcr.name, cfg.pcr_report.name)
+        if args.markdown == "-":
+            sys.stdout.write(text)
+            return 0
+        from pathlib import Path
+        path = Path(args.markdown)
+        try:
+            path.write_text(tables.splice(path.read_text(), text))
+        except (OSError, ValueError) as exc:
+            print(f"cdscms table: --markdown {path}: {exc}", file=sys.stderr)
+            return 2
+        print(f"cdscms table: the table in {path} rewritten", file=sys.stderr)
+        return 0
     for table, title in (("I", "TABLE I: apple"), ("II", "TABLE II: cube, orange, crackers pack")):
         print(title + (" (ablation: no stabilisation after the initial one, no PCR term)" if args.ablation else ""))
         for e, r, row in results:
             if e.table == table:
                 print_rows(e, row)
         print()
+    print(pcr_names(results[0][0].config))
     return 0
 
 
@@ -207,4 +247,7 @@ def add_commands(sub) -> None:
                        help="the paper's comparison: no stabilisation after the initial one, no PCR term")
         p.add_argument("--json", action="store_true", help="machine-readable output (run: with every step)")
         p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+        if name == "table":
+            p.add_argument("--markdown", nargs="?", const="-", metavar="FILE",
+                           help="the markdown table (stdout), or rewrite it in FILE between its markers")
         p.set_defaults(func=fn)

@@ -78,6 +78,24 @@ PCR_PARAMS = ForceParams()
 STABILISATION_PARAMS = ForceParams(mu=0.8, f_min=2.0, f_max=5.0, k=1e-3)
 
 
+@dataclass(frozen=True)
+class PcrIndex:
+    """One definition of PCR: the barrier's force set and its normalisation, named for output."""
+    name: str
+    params: ForceParams
+    per_contact: bool        # True: nc / V (the PCR authors' code); False: 1 / V
+
+    def value(self, cost: float, nc: int) -> float:
+        return (nc if self.per_contact else 1.0) / cost
+
+
+# The paper's printed scale (0.067-0.178, moving by up to 2.5x in a run; method.md section 4):
+# the stabilisation's own 2-5 N bounds and 1 / V. The PCR authors' set saturates on the sphere
+# grasps (every force mid-band: the term carries no information); reported beside it.
+PAPER_PCR = PcrIndex("paper (2-5 N, mu 0.8, 1/V)", STABILISATION_PARAMS, per_contact=False)
+AUTHORS_PCR = PcrIndex("PCR authors (1-30 N, mu 0.8, nc/V)", PCR_PARAMS, per_contact=True)
+
+
 def barrier(sigma, k: float):
     """V(sigma), V', V'' elementwise: 1/(2 s^2) for s < -k, else a s^2 + b s + c (C1 at -k)."""
     s = np.asarray(sigma, dtype=float)

@@ -1,6 +1,8 @@
 """Initial grasps (method.md 5.1): automated closing of the chosen fingers from a pre-grasp
 posture until their fingertip spheres touch the object, and the synthesis of a touching posture
-near a named pre-shape (used to write the experiment files' initial joint angles)."""
+near a named pre-shape (used to write the experiment files' initial joint angles), optionally one
+whose initial stiffness errors are the paper's (the paper does not publish its initial postures,
+only the errors they gave: Tables I and II)."""
 from __future__ import annotations
 
 import numpy as np
@@ -8,8 +10,11 @@ from scipy.optimize import least_squares
 
 from ._validate import GraspInputError, array
 from .contacts import ContactSet
+from .grasp import StiffnessTarget, rotated_target
 from .hand import Hand
 from .kinematics import contact_points, forward_kinematics
+from .objects import Cuboid
+from .state import GraspModel
 
 
 def _penetration(hand, contacts, obj, q):
@@ -51,11 +56,30 @@ def close_fingers(hand: Hand, contacts: ContactSet, obj, q_pre, q_closed, *, tol
     return q
 
 
+def initial_errors(hand: Hand, contacts: ContactSet, q, target, alpha: float = 4.0, Cs: float = 1e-4):
+    """(theta1, theta2, beta) of the grasp stiffness at q (joint stiffness alpha Gamma) against
+    `target`: ('rotate', R) = R Kt0 R^T of its own Kt0, or an explicit 3x3 Kt_d (palm frame)."""
+    Kt = GraspModel(hand, contacts, Cs).kt_and_contacts(hand.check_q(q, "q"), alpha * hand.gamma)[0]
+    Kt_d = rotated_target(Kt, target[1]) if isinstance(target, tuple) else array("Kt_d", target, (3, 3))
+    e = StiffnessTarget(Kt_d).error(Kt)
+    return e.theta1_deg, e.theta2_deg, e.beta
+
+
 def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_center: bool = True,
-                     regularisation: float = 0.01, center_weight: float = 10.0):
+                     regularisation: float = 0.01, center_weight: float = 10.0, errors=(),
+                     error_weight: float = 0.05, alpha: float = 4.0):
     """A posture near the pre-shape q_shape whose fingertip spheres touch the object surface,
-    with the object centre free (moved to centre the fingertips) or fixed. Returns (q, centre)."""
+    with the object centre free (moved to centre the fingertips) or fixed. Returns (q, centre).
+
+    `errors`: (target, theta1_deg, theta2_deg) triples (target as in `initial_errors`) that the
+    posture's initial stiffness should give - several for one posture shared by several
+    experiments (the paper's apple1 and apple2 start from one grasp). Each degree of error weighs
+    `error_weight` (a 1 mm gap weighs 0.1)."""
     q_shape = hand.check_q(q_shape, "q_shape")
+    errors = [(t, float(a), float(b)) for t, a, b in errors]
+    if errors and hand.gamma is None:
+        raise GraspInputError("synthesise_grasp: matching stiffness errors needs the hand's gamma")
+    model = GraspModel(hand, contacts, 1e-4) if errors else None
     idx = np.concatenate([np.arange(hand.q_offsets[f], hand.q_offsets[f + 1]) for f in contacts.finger])
     radii = np.array([hand.fingers[f].tip_radius_m for f in contacts.finger])
     pose0 = obj.pose.copy()
@@ -74,6 +98,12 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
         r = [100.0 * (o.signed_distance(c) - radii), regularisation * (z[:len(idx)] - q_shape[idx])]
         if free_center:
             r.append(center_weight * (c - o.center).sum(axis=0))
+        if errors:
+            Kt = model.kt_and_contacts(q, alpha * hand.gamma)[0]
+            for t, th1, th2 in errors:
+                Kt_d = rotated_target(Kt, t[1]) if isinstance(t, tuple) else np.asarray(t, dtype=float)
+                e = StiffnessTarget(Kt_d).error(Kt)
+                r.append(error_weight * np.array([e.theta1_deg - th1, e.theta2_deg - th2]))
         return np.concatenate(r)
 
     lo = hand.lower_rad[idx]
@@ -89,3 +119,25 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
     if np.abs(gap).max() > 1e-4:
         raise GraspInputError(f"synthesise_grasp: no touching posture near q_shape (gaps {np.round(gap * 1e3, 2)} mm)")
     return q, array("center", o.center, (3,))
+
+
+def fit_experiments(names) -> tuple[np.ndarray, np.ndarray]:
+    """The posture (and object centre) near the first named built-in experiment's initial one
+    whose initial axis errors are the paper's for every named experiment (they share the grasp);
+    how the experiment files' q_rad were written."""
+    from .experiment import EXPERIMENTS_DIR, load_experiment
+    exps = [load_experiment(EXPERIMENTS_DIR / f"{n}.toml") for n in names]
+    e = exps[0]
+    errors = [(x.target, x.paper["theta1"][0], x.paper["theta2"][0]) for x in exps]
+    # cuboids: the face residuals and the centring compete with the angles; weigh them less
+    weight = 0.005 if isinstance(e.obj, Cuboid) else 0.05
+    return synthesise_grasp(e.hand, e.contacts, e.obj, e.q0, errors=errors, error_weight=weight)
+
+
+if __name__ == "__main__":
+    import sys
+    if len(sys.argv) != 2:
+        sys.exit("usage: python -m cdscms.initial EXPERIMENT[,EXPERIMENT...]  (built-in names sharing one grasp)")
+    q, centre = fit_experiments(sys.argv[1].split(","))
+    print("q_rad = [" + ", ".join(f"{v:.6f}" for v in q) + "]")
+    print("center_m = [" + ", ".join(f"{v:.6f}" for v in centre) + "]")

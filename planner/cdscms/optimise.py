@@ -37,7 +37,7 @@ from scipy.optimize import minimize
 
 from ._validate import GraspInputError, array, scalar
 from .contacts import ContactSet
-from .forces import (PCR_PARAMS, STABILISATION_PARAMS, ForceParams, internal_force_basis,
+from .forces import (AUTHORS_PCR, PAPER_PCR, STABILISATION_PARAMS, ForceParams, PcrIndex, internal_force_basis,
                      optimise_forces, particular_forces)
 from .grasp import StiffnessTarget
 from .hand import Hand
@@ -72,7 +72,8 @@ class OptimiseConfig:
     ablation_reference: str = "optimised"     # without stabilisation: "optimised" q or "initial-offset" q + dq0
     ablation_contact_gap_m: float = 1e-3      # without stabilisation: tip sphere within this of the object
     allow_lower_alpha: bool = False           # command the optimiser's alpha even below alpha0
-    pcr_params: ForceParams = PCR_PARAMS
+    pcr: PcrIndex = PAPER_PCR                 # the objective's 1/PCR term and the tables' PCR
+    pcr_report: PcrIndex = AUTHORS_PCR        # reported beside it (Step.pcr_report)
     stab_params: ForceParams = STABILISATION_PARAMS
     stability_margin: float = -0.01
     seed: int = 0
@@ -142,6 +143,7 @@ class Step:
     tips_in_object_m: np.ndarray  # nc x 3 fingertip positions in the object frame
     link_depth_m: float = 0.0     # deepest watched link inside the object beyond its initial depth (m)
     link_overlap_m: float = 0.0   # deepest overlap of two fingers (or finger and palm) beyond the initial
+    pcr_report: float = float("nan")  # PCR of OptimiseConfig.pcr_report (the PCR authors' set), beside pcr
 
 
 @dataclass(eq=False)
@@ -217,19 +219,23 @@ class CdsCmsOptimiser:
         oP = (c - To[:3, 3]) @ To[:3, :3]               # fingertips in the object frame
         return st, obj, To, oP
 
-    def _pcr(self, st: GraspState, warm: bool = True):
+    def _pcr(self, st: GraspState, warm: bool = True, index: PcrIndex | None = None) -> float:
+        """PCR of `index` (default the objective's) at st; the objective's warm-starts its Newton
+        solve from the previous optimum."""
+        index = self.cfg.pcr if index is None else index
         if self._Ks is None:
             self._Ks = np.linalg.inv(self.model.Cs)
         E = internal_force_basis(st.G, st.J, st.kq, self.model.Cs, Ks=self._Ks)
         lam_p = particular_forces(st.G, self.w)
+        warm = warm and index is self.cfg.pcr
         y0 = self._y_warm if (warm and self._y_warm is not None and self._y_warm.shape == (E.shape[1],)) else None
         try:
-            sol = optimise_forces(E, lam_p, st.normals, self.cfg.pcr_params, y0=y0)
+            sol = optimise_forces(E, lam_p, st.normals, index.params, y0=y0)
         except RuntimeError:
-            sol = optimise_forces(E, lam_p, st.normals, self.cfg.pcr_params)
+            sol = optimise_forces(E, lam_p, st.normals, index.params)
         if warm:
             self._y_warm = sol.y          # neighbouring evaluations start from this optimum
-        return sol
+        return index.value(sol.cost, self.contacts.nc)
 
     def _fast_value(self, q, phi, alpha) -> float:
         """h1 Ke + h2 sum |drift| (the terms whose gradient matters; scaled by 1/h1 outside)."""
@@ -247,7 +253,7 @@ class CdsCmsOptimiser:
         st, obj, To, oP = self._grasp(q, phi, alpha)
         err = self.target.error(st.K[:3, :3])
         drift = np.linalg.norm(oP - self.oP0, axis=1)
-        pcr = self._pcr(st).pcr if self.cfg.pcr_term else np.inf
+        pcr = self._pcr(st) if self.cfg.pcr_term else np.inf
         f = self.cfg.h1 * err.Ke + self.cfg.h2 * float(drift.sum()) + (1.0 / pcr if self.cfg.pcr_term else 0.0)
         return f, err, drift, pcr, st, obj, To, oP
 
@@ -279,12 +285,13 @@ class CdsCmsOptimiser:
         self.Kt0 = st.K[:3, :3].copy()
         self._dq0 = s.dq
         err = self.target.error(st.K[:3, :3])
-        sol = self._pcr(st, warm=False)
-        self._y_warm = sol.y
-        f = cfg.h1 * err.Ke + (1.0 / sol.pcr if cfg.pcr_term else 0.0)
+        self._y_warm = None
+        pcr = self._pcr(st)
+        f = cfg.h1 * err.Ke + (1.0 / pcr if cfg.pcr_term else 0.0)
         step = Step(0, q0, s.q_r, self._vo.phi0.copy(), cfg.alpha0, cfg.alpha0, To, self.Kt0, err.theta1_deg,
-                    err.theta2_deg, err.beta, err.Ke, sol.pcr, f, np.zeros(self.contacts.nc), s.stable,
-                    s.in_contact, s.forces.lam, self.oP0.copy())
+                    err.theta2_deg, err.beta, err.Ke, pcr, f, np.zeros(self.contacts.nc), s.stable,
+                    s.in_contact, s.forces.lam, self.oP0.copy(),
+                    pcr_report=self._pcr(st, warm=False, index=cfg.pcr_report))
         self.run_state = Run(steps=[step])
         self._x_prev = None
         self._B = None
@@ -378,7 +385,7 @@ class CdsCmsOptimiser:
             val, g = an.value_grad(qn, pn, a)
             if cfg.pcr_term:
                 st = self.model.evaluate(qn, a * self._gamma, self.obj0.moved(an.last_pose))
-                val += 1.0 / self._pcr(st).pcr
+                val += 1.0 / self._pcr(st)
             gx = g.copy()
             gx[:nv] *= dt                      # d(q + qdot dt)/d qdot = dt
             return val / scale, gx / scale
@@ -576,8 +583,9 @@ class CdsCmsOptimiser:
             return None
         self._x_prev = x
         step = Step(prev.iteration + 1, q, q_r, phi, alpha, alpha_cmd, To, st.K[:3, :3].copy(), err.theta1_deg,
-                    err.theta2_deg, err.beta, err.Ke, pcr if cfg.pcr_term else self._pcr(st).pcr, f, drift,
-                    stable, in_contact, lam, oP, max(depth, 0.0), max(overlap, 0.0))
+                    err.theta2_deg, err.beta, err.Ke, pcr if cfg.pcr_term else self._pcr(st), f, drift,
+                    stable, in_contact, lam, oP, max(depth, 0.0), max(overlap, 0.0),
+                    pcr_report=self._pcr(st, warm=False, index=cfg.pcr_report))
         run.steps.append(step)
         return step
 

@@ -20,7 +20,11 @@ def test_six_experiments_load_and_hold():
         opt = e.optimiser()
         s = opt.initial(e.q0)
         assert s.in_contact.all() and s.stable.all()
-        assert 15 <= s.theta1_deg <= 70     # the targets start far from the grasp (cube: 19 deg)
+        # the paper's problems: every initial axis error within 5 deg of its Table I / II value
+        assert abs(s.theta1_deg - e.paper["theta1"][0]) <= 5.0, (n, s.theta1_deg)
+        assert abs(s.theta2_deg - e.paper["theta2"][0]) <= 5.0, (n, s.theta2_deg)
+        # the paper's vertical mount: fingers up, gravity along -z of the palm
+        np.testing.assert_allclose(e.gravity_palm, [0.0, 0.0, -9.81])
     # apple1 and apple2 start from the same grasp, apple3 from another
     a1, a2, a3 = (load_experiment(n) for n in ("apple1", "apple2", "apple3"))
     np.testing.assert_array_equal(a1.q0, a2.q0)
@@ -30,7 +34,10 @@ def test_six_experiments_load_and_hold():
 @pytest.mark.parametrize("edit, msg", [
     (lambda s: s.replace('shape = "sphere"', 'shape = "cone"'), "object.shape"),
     (lambda s: s.replace("[target]", "[targets]"), "top level: unknown keys ['targets']"),
-    (lambda s: s.replace('[target]\nrotate = { axis = "Y", angle_deg = 45.0 }\n', ""), "[target]: required table missing"),
+    (lambda s: re.sub(r'\[target\][^\n]*\nframe = "paper"\nrotate = \{ axis = "Y", angle_deg = 45.0 \}\n', "", s),
+     "[target]: required table missing"),
+    (lambda s: s.replace('frame = "paper"', 'frame = "world"'), "target.frame: expected one of"),
+    (lambda s: s.replace('frame = "paper"', 'frame = "paper"\npaper_hand = "both"'), "target.paper_hand"),
     (lambda s: s.replace("seed = 0", "seeds = 0"), "optimisation: unknown keys ['seeds']"),
     (lambda s: s.replace('axis = "Y"', 'axis = "W"'), "target.rotate.axis"),
     (lambda s: s.replace("radius_m = 0.039", "radius_m = -1"), "object.radius_m: must be > 0"),
@@ -45,7 +52,7 @@ def test_six_experiments_load_and_hold():
     (lambda s: s.replace('rotate = { axis = "Y", angle_deg = 45.0 }', 'rotate = { axis = "Y", angle = 45.0 }'),
      "[target.rotate]: unknown keys ['angle']"),
     (lambda s: s.replace("radius_m = 0.039\n", ""), "object.radius_m: required key missing"),
-    (lambda s: s.replace("center_m = [0.093810, 0.025785, 0.048476]\n", ""), "object.center_m: required key missing"),
+    (lambda s: re.sub(r"center_m = \[[^\]]*\]\n", "", s), "object.center_m: required key missing"),
     (lambda s: s.replace('shape = "sphere"\n', ""), "object.shape: required key missing"),
     (lambda s: s.replace('rotate = { axis = "Y", angle_deg = 45.0 }', 'rotate = { axis = "Y" }'),
      "target.rotate.angle_deg: required key missing"),
@@ -69,7 +76,7 @@ def test_cli_run_json(capsys):
     assert main(["run", "apple2", "--iterations", "1", "--json", "--no-progress"]) == 0
     r = json.loads(capsys.readouterr().out)
     assert r["experiment"] == "apple2" and r["iterations"] == 1 and len(r["steps"]) == 2
-    assert r["theta1"][1] < r["theta1"][0] and r["stable_throughout"]
+    assert r["steps"][1]["Ke"] < r["steps"][0]["Ke"] and r["stable_throughout"]    # eq. (3) falls
     assert r["paper"]["theta1"] == [38.25, 18.5]
 
 
@@ -115,3 +122,32 @@ def test_a_path_without_toml_suffix_is_a_path(tmp_path):
     assert e.name == "my_apple" and e.path == p
     with pytest.raises(GraspInputError, match="not found"):
         load_experiment(str(tmp_path / "no_such_file"))
+
+
+def _with_target(tmp_path, name, lines):
+    src = load_experiment(name).path.read_text()
+    p = tmp_path / f"{name}_t.toml"
+    p.write_text(re.sub(r'frame = "paper"\n', lines, src))
+    return load_experiment(p)
+
+
+def test_target_frames(tmp_path):
+    """The paper's frame is the palm's axes; the SynGrasp example's world frame turns X and Y
+    by 90 deg about the fingers; a left-hand target is mirrored across the sagittal plane."""
+    from cdscms import transforms as tf
+    cube = load_experiment("cube")
+    np.testing.assert_allclose(cube.target, np.diag([2000.0, 100.0, 200.0]))
+    sg = _with_target(tmp_path, "cube", 'frame = "syngrasp-example"\n')
+    np.testing.assert_allclose(sg.target, np.diag([100.0, 2000.0, 200.0]), atol=1e-9)
+    assert "syngrasp-example frame" in sg.target_label
+    # Rot(Z) of a left hand is Rot(Z, -angle) of this right hand; Rot(Y) is its own mirror image
+    a2 = load_experiment("apple2")
+    left = _with_target(tmp_path, "apple2", 'frame = "paper"\npaper_hand = "left"\n')
+    np.testing.assert_allclose(a2.target[1], tf.rot_z(np.radians(45.0)), atol=1e-12)
+    np.testing.assert_allclose(left.target[1], tf.rot_z(np.radians(-45.0)), atol=1e-12)
+    assert "left hand, mirrored" in left.target_label
+    a1l = _with_target(tmp_path, "apple1", 'frame = "paper"\npaper_hand = "left"\n')
+    np.testing.assert_allclose(a1l.target[1], load_experiment("apple1").target[1], atol=1e-12)
+    # the initial errors do not see the mirror (|angle| between an axis and its image)
+    e0, e1 = a2.optimiser().initial(a2.q0), left.optimiser().initial(left.q0)
+    assert abs(e0.theta1_deg - e1.theta1_deg) < 1e-9 and abs(e0.theta2_deg - e1.theta2_deg) < 1e-9

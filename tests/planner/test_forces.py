@@ -147,3 +147,25 @@ def test_stability_check():
 def test_bad_inputs(call, msg):
     with pytest.raises(GraspInputError, match=msg):
         call()
+
+
+def test_paper_pcr_index_scale_and_ceiling(apple):
+    """The paper's PCR (2-5 N, 1/V) and the PCR authors' (1-30 N, nc/V) of one optimum: both from
+    the same kind of solve, different force sets and normalisation. 1/V of three contacts can
+    never exceed the set's ceiling: every force normal (a tangential part only raises |l| and the
+    cone term) at the per-contact minimum of the three barrier terms."""
+    from scipy.optimize import minimize_scalar
+    from cdscms.forces import AUTHORS_PCR, PAPER_PCR
+    m, s, E = apple
+    lam_p = particular_forces(s.G, gravity_wrench(0.15, [0, 0, -9.81]))
+    sol_p = optimise_forces(E, lam_p, s.normals, PAPER_PCR.params)
+    sol_a = optimise_forces(E, lam_p, s.normals, AUTHORS_PCR.params)
+    assert PAPER_PCR.value(sol_p.cost, 3) == pytest.approx(1.0 / sol_p.cost)
+    assert AUTHORS_PCR.value(sol_a.cost, 3) == pytest.approx(sol_a.pcr)
+    p = PAPER_PCR.params
+    v_normal = minimize_scalar(lambda ln: float(barrier(np.array([p.f_min - ln, ln - p.f_max, (p.eps - 1) * ln]), p.k)[0].sum()),
+                               bounds=(p.f_min + 1e-3, p.f_max - 1e-3), method="bounded").fun
+    pcr = PAPER_PCR.value(sol_p.cost, 3)
+    assert 0.05 < pcr <= 1.0 / (3 * v_normal) + 1e-9        # the paper's order (0.067-0.178)
+    assert AUTHORS_PCR.value(sol_a.cost, 3) > 10            # the authors' set: another scale
+    assert PAPER_PCR.name != AUTHORS_PCR.name

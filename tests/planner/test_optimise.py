@@ -162,11 +162,11 @@ def test_numerical_failure_stops_cleanly(apple1, monkeypatch):
 
 def test_joint_limit_check_stops_a_run(capsys):
     """The velocity box is the paper's plain one, so a step can carry q past a joint stop; the
-    joint-limit check then stops the run (crackers with L-BFGS-B: the thumb's rotation at
-    iteration 3) and cdscms prints the reason as it prints the paper's other stops."""
+    joint-limit check then stops the run (apple3 with L-BFGS-B, at iteration 8) and cdscms prints
+    the reason as it prints the paper's other stops."""
     from cdscms.cli import main
-    e = load_experiment("crackers")
-    cfg = dataclasses.replace(e.config, iterations=6, solver="lbfgsb")
+    e = load_experiment("apple3")
+    cfg = dataclasses.replace(e.config, iterations=10, solver="lbfgsb")
     run = e.run(cfg)
     assert run.rejected is not None and "joint limits" in run.rejected["failed"]
     assert run.stop_reason == f"check failed at iteration {run.rejected['iteration']}: joint limits"
@@ -175,5 +175,5 @@ def test_joint_limit_check_stops_a_run(capsys):
         np.array(e.hand.joint_names) == n, v, run.final.q)).all() for n, v in beyond.items())
     # every accepted step before it stayed in range, the commanded reference too
     assert all(e.hand.within_limits(s.q).all() and e.hand.within_limits(s.q_r).all() for s in run.steps)
-    assert main(["run", "crackers", "--iterations", "6", "--solver", "lbfgsb"]) == 0
+    assert main(["run", "apple3", "--iterations", "10", "--solver", "lbfgsb"]) == 0
     assert f"stop: check failed at iteration {run.rejected['iteration']}: joint limits" in capsys.readouterr().out

@@ -82,7 +82,7 @@ def test_commands_wire_the_components_together(tmp_path):
     assert sim[sim.index("--object-hold-ms") + 1] == "-1"     # released by the planner, after its grasp
     assert sim[sim.index("--object") + 1] == "apple"
     g = sim.index("--gravity-palm")
-    assert [float(x) for x in sim[g + 1:g + 4]] == [-9.81, 0.0, 0.0]   # the experiment's, as the firmware's
+    assert [float(x) for x in sim[g + 1:g + 4]] == [0.0, 0.0, -9.81]   # the experiment's, as the firmware's
     p = sim.index("--grasp-posture-rad")                               # the experiment's initial posture
     assert tuple(float(x) for x in sim[p + 1:p + 17]) == exp.grasp_posture_rad
     assert cmds["firmware"] == [str(fw), "--can", "vcan0", "--config", str(tmp_path / "fw.toml")]
