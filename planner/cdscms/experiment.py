@@ -73,7 +73,7 @@ KEYS = {
     "object": {"shape", "center_m", "mass_kg", "sim_object"},
     "object.sphere": {"radius_m"},
     "object.cuboid": {"half_extents_m", "rpy_rad"},
-    "initial": {"posture", "q_rad", "pregrasp_rad", "closed_rad"},
+    "initial": {"posture", "q_rad", "pregrasp_rad", "closed_rad", "faces"},   # faces: how q_rad was fitted
     "target": {"rotate", "diag_n_per_m", "frame", "paper_hand"},
     "target.rotate": {"axis", "angle_deg"},
     "paper": set(TABLE_KEYS),

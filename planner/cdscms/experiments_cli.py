@@ -110,50 +110,6 @@ def run_cfg_names(exp) -> tuple[str, str]:
     return exp.config.pcr.name, exp.config.pcr_report.name
 
 
-def plot_run(exp, run, path) -> None:
-    """Errors, alpha and PCR per iteration, and the initial / target / final Kt ellipsoids seen
-    along the palm axes (what a person checks first)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-    it = [s.iteration for s in run.steps]
-    fig, ax = plt.subplots(2, 3, figsize=(13, 7))
-    ax[0, 0].plot(it, [s.theta1_deg for s in run.steps], "o-", label="theta1")
-    ax[0, 0].plot(it, [s.theta2_deg for s in run.steps], "s-", label="theta2")
-    if exp.paper:
-        ax[0, 0].axhline(exp.paper["theta1"][1], color="C0", ls=":", label="paper final theta1")
-        ax[0, 0].axhline(exp.paper["theta2"][1], color="C1", ls=":", label="paper final theta2")
-    ax[0, 0].set(xlabel="iteration", ylabel="axis error (deg)", title="eq. (3) axis errors")
-    ax[0, 0].legend(fontsize=8)
-    ax[0, 1].plot(it, [s.beta for s in run.steps], "o-")
-    ax[0, 1].set(xlabel="iteration", ylabel="beta", title="ratio error beta")
-    ax[0, 2].plot(it, [s.alpha for s in run.steps], "o-", label="optimiser")
-    ax[0, 2].plot(it, [s.alpha_cmd for s in run.steps], "x--", label="commanded")
-    ax[0, 2].set(xlabel="iteration", ylabel="alpha (Nm/rad)", title="CMS alpha")
-    ax[0, 2].legend(fontsize=8)
-    t = np.linspace(0, 2 * np.pi, 200)
-    # the target as the optimiser used it: a rotation of the initial Kt, or given directly
-    R = exp.target[1] if isinstance(exp.target, tuple) else None
-    Ks = {"initial": run.initial.Kt, "final": run.final.Kt,
-          "target": R @ run.initial.Kt @ R.T if R is not None else exp.target}
-    for k, (i, j, lab) in enumerate(((0, 1, "x-y"), (0, 2, "x-z"), (1, 2, "y-z"))):
-        a = ax[1, k]
-        for name, K, st in (("initial", Ks["initial"], "C0-"), ("target", Ks["target"], "k--"), ("final", Ks["final"], "C3-")):
-            A = np.asarray(K)[np.ix_([i, j], [i, j])]
-            w, V = np.linalg.eigh(A)
-            scale = 1.0 / np.sqrt(np.abs(np.asarray(K)).max())     # each ellipse at its own scale: shape
-            pts = V @ (np.sqrt(np.maximum(w, 0))[:, None] * np.vstack([np.cos(t), np.sin(t)])) * scale
-            a.plot(pts[0], pts[1], st, label=name)
-        a.set_aspect("equal")
-        a.set(title=f"Kt section {lab} (normalised)")
-        a.legend(fontsize=8)
-    fig.suptitle(f"{exp.name}: {exp.title}\n{run.stop_reason}", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def _cmd_run(args) -> int:
     from .experiment import load_experiment
     try:
@@ -164,6 +120,7 @@ def _cmd_run(args) -> int:
         print(f"cdscms run: {exc}", file=sys.stderr)
         return 2
     if getattr(args, "plot", None):
+        from .figures import plot_run
         plot_run(exp, run, args.plot)
         print(f"cdscms run: plot written to {args.plot}", file=sys.stderr)
     if args.json:
@@ -236,8 +193,10 @@ def add_commands(sub) -> None:
         p = sub.add_parser(name, help=help_, description=desc, formatter_class=argparse.RawDescriptionHelpFormatter)
         if name == "run":
             p.add_argument("experiment", metavar="EXPERIMENT", help="built-in name or TOML path")
-            p.add_argument("--plot", metavar="PNG", help="also write the errors per iteration and the Kt "
-                                                          "ellipsoid sections (initial, target, final)")
+            p.add_argument("--plot", metavar="PNG", help="also write the paper's figure of the run: errors "
+                                                          "per iteration, the stabilised hand and object initial "
+                                                          "and final, the Kt ellipsoids initial / target / final "
+                                                          "(3D, palm frame)")
         p.add_argument("--iterations", type=int, help="override the iteration limit (paper: 25)")
         p.add_argument("--seed", type=int, help="override the seed of the random initial velocities")
         p.add_argument("--solver", choices=("sqp", "lbfgsb"),

@@ -56,6 +56,9 @@ def close_fingers(hand: Hand, contacts: ContactSet, obj, q_pre, q_closed, *, tol
     return q
 
 
+_FACES = {f"{s}{a}": (k, 1.0 if s == "+" else -1.0) for k, a in enumerate("xyz") for s in "+-"}
+
+
 def initial_errors(hand: Hand, contacts: ContactSet, q, target, alpha: float = 4.0, Cs: float = 1e-4):
     """(theta1, theta2, beta) of the grasp stiffness at q (joint stiffness alpha Gamma) against
     `target`: ('rotate', R) = R Kt0 R^T of its own Kt0, or an explicit 3x3 Kt_d (palm frame)."""
@@ -67,19 +70,32 @@ def initial_errors(hand: Hand, contacts: ContactSet, q, target, alpha: float = 4
 
 def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_center: bool = True,
                      regularisation: float = 0.01, center_weight: float = 10.0, errors=(),
-                     error_weight: float = 0.05, alpha: float = 4.0):
+                     error_weight: float = 0.05, alpha: float = 4.0, faces=None,
+                     face_margin_m: float = 0.005):
     """A posture near the pre-shape q_shape whose fingertip spheres touch the object surface,
     with the object centre free (moved to centre the fingertips) or fixed. Returns (q, centre).
 
     `errors`: (target, theta1_deg, theta2_deg) triples (target as in `initial_errors`) that the
     posture's initial stiffness should give - several for one posture shared by several
     experiments (the paper's apple1 and apple2 start from one grasp). Each degree of error weighs
-    `error_weight` (a 1 mm gap weighs 0.1)."""
+    `error_weight` (a 1 mm gap weighs 0.1).
+
+    `faces` (cuboids): the face each contact touches, one of "+x", "-x", "+y", "-y", "+z", "-z"
+    in the cuboid's axes, the tip inside the face by `face_margin_m` (without it a tip may touch
+    any face, e.g. index and middle pinching a cube from two sides)."""
     q_shape = hand.check_q(q_shape, "q_shape")
     errors = [(t, float(a), float(b)) for t, a, b in errors]
     if errors and hand.gamma is None:
         raise GraspInputError("synthesise_grasp: matching stiffness errors needs the hand's gamma")
     model = GraspModel(hand, contacts, 1e-4) if errors else None
+    gap_weight = 1000.0 if (errors or faces is not None) else 100.0
+    face_axes = None
+    if faces is not None:
+        if not isinstance(obj, Cuboid):
+            raise GraspInputError("synthesise_grasp: faces are for a cuboid object")
+        if len(faces) != contacts.nc or any(f not in _FACES for f in faces):
+            raise GraspInputError(f"faces: expected {contacts.nc} of {sorted(_FACES)}, got {faces!r}")
+        face_axes = [_FACES[f] for f in faces]
     idx = np.concatenate([np.arange(hand.q_offsets[f], hand.q_offsets[f + 1]) for f in contacts.finger])
     radii = np.array([hand.fingers[f].tip_radius_m for f in contacts.finger])
     pose0 = obj.pose.copy()
@@ -95,9 +111,17 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
     def res(z):
         q, o = unpack(z)
         c = contact_points(forward_kinematics(hand, q), contacts)
-        r = [100.0 * (o.signed_distance(c) - radii), regularisation * (z[:len(idx)] - q_shape[idx])]
+        # touching outweighs everything else (1 mm = 1 with errors to match, 0.1 without)
+        r = [gap_weight * (o.signed_distance(c) - radii), regularisation * (z[:len(idx)] - q_shape[idx])]
         if free_center:
             r.append(center_weight * (c - o.center).sum(axis=0))
+        if face_axes is not None:
+            pl = (c - o.pose[:3, 3]) @ o.pose[:3, :3]          # tip centres in the cuboid's axes
+            h = o.half_extents_m
+            for i, (k, sgn) in enumerate(face_axes):
+                others = [j for j in range(3) if j != k]
+                r.append(100.0 * np.array([pl[i, k] - sgn * (h[k] + radii[i])]))
+                r.append(100.0 * np.maximum(np.abs(pl[i, others]) - (h[others] - face_margin_m), 0.0))
         if errors:
             Kt = model.kt_and_contacts(q, alpha * hand.gamma)[0]
             for t, th1, th2 in errors:
@@ -121,17 +145,21 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
     return q, array("center", o.center, (3,))
 
 
-def fit_experiments(names) -> tuple[np.ndarray, np.ndarray]:
-    """The posture (and object centre) near the first named built-in experiment's initial one
-    whose initial axis errors are the paper's for every named experiment (they share the grasp);
-    how the experiment files' q_rad were written."""
+def fit_experiments(names, q_start=None) -> tuple[np.ndarray, np.ndarray]:
+    """The posture (and object centre) near `q_start` (default: the first named built-in
+    experiment's initial one) whose initial axis errors are the paper's for every named
+    experiment (they share the grasp); how the experiment files' q_rad were written. A cuboid
+    file's `[initial] faces` names the face each contact touches (see synthesise_grasp)."""
+    from allegro_tools.experiment_setup import read_experiment_file
     from .experiment import EXPERIMENTS_DIR, load_experiment
     exps = [load_experiment(EXPERIMENTS_DIR / f"{n}.toml") for n in names]
     e = exps[0]
     errors = [(x.target, x.paper["theta1"][0], x.paper["theta2"][0]) for x in exps]
     # cuboids: the face residuals and the centring compete with the angles; weigh them less
-    weight = 0.005 if isinstance(e.obj, Cuboid) else 0.05
-    return synthesise_grasp(e.hand, e.contacts, e.obj, e.q0, errors=errors, error_weight=weight)
+    cuboid = isinstance(e.obj, Cuboid)
+    faces = read_experiment_file(e.path)[1]["initial"].get("faces")
+    return synthesise_grasp(e.hand, e.contacts, e.obj, e.q0 if q_start is None else q_start, errors=errors,
+                            error_weight=0.005 if cuboid else 0.05, faces=faces)
 
 
 if __name__ == "__main__":

@@ -47,3 +47,50 @@ def test_close_errors(setup):
     inside = Sphere([0.0, 0.0, 0.13], 0.2)
     with pytest.raises(GraspInputError, match="already penetrates"):
         close_fingers(h, cs, inside, np.clip(np.zeros(16), h.lower_rad, h.upper_rad), np.clip(np.ones(16), h.lower_rad, h.upper_rad))
+
+
+def test_synthesise_to_the_papers_initial_errors(setup):
+    """A touching posture whose initial axis errors are given ones: the paper publishes its
+    initial errors, not its postures; one posture can serve two targets (apple1 and apple2)."""
+    from cdscms.initial import initial_errors
+    from cdscms import transforms as tf
+    h, cs = setup
+    shape = np.zeros(16)
+    shape[0:4] = [0.2, 0.6, 0.5, 0.4]
+    shape[4:8] = [-0.2, 0.6, 0.5, 0.4]
+    shape[12:16] = [1.3, 0.3, 0.6, 0.4]
+    ry, rz = ("rotate", tf.rot_y(np.pi / 4)), ("rotate", tf.rot_z(np.pi / 4))
+    q0, _ = synthesise_grasp(h, cs, Sphere([0.09, 0.03, 0.04], 0.039), shape)
+    before = initial_errors(h, cs, q0, rz)[:2]
+    want = [(ry, 44.81, 44.94), (rz, 38.25, 23.16)]
+    q, centre = synthesise_grasp(h, cs, Sphere([0.09, 0.03, 0.04], 0.039), shape, errors=want)
+    np.testing.assert_allclose(_gaps(h, cs, Sphere(centre, 0.039), q), 0, atol=1e-4)
+    for t, th1, th2 in want:
+        e = initial_errors(h, cs, q, t)
+        assert abs(e[0] - th1) < 0.5 and abs(e[1] - th2) < 0.5, (e, th1, th2)
+    assert max(abs(before[0] - 38.25), abs(before[1] - 23.16)) > 1.0     # the fit moved it there
+    assert h.within_limits(q).all()
+
+
+def test_synthesise_on_named_cuboid_faces(setup):
+    """`faces` puts each fingertip on the named face of a cuboid (here the thumb under it,
+    index and middle on top); a bad face name is refused."""
+    from cdscms import transforms as tf
+    from cdscms.objects import Cuboid
+    h, cs = setup
+    shape = np.zeros(16)
+    shape[0:4] = [0.1, 0.5, 0.6, 0.7]
+    shape[4:8] = [-0.1, 0.5, 0.6, 0.7]
+    shape[12:16] = [1.3, 0.2, 0.9, 0.6]
+    box = Cuboid(tf.make_transform(np.eye(3), [0.08, 0.02, 0.04]), [0.03, 0.03, 0.03])
+    q, centre = synthesise_grasp(h, cs, box, shape, faces=["-z", "+z", "+z"])
+    moved = box.moved(tf.make_transform(np.eye(3), centre))
+    tips = contact_points(forward_kinematics(h, q), cs)
+    local = tips - centre
+    np.testing.assert_allclose(moved.signed_distance(tips) - 0.012, 0, atol=1e-4)
+    assert local[0, 2] < -0.03 and (local[1:, 2] > 0.03).all()
+    assert (np.abs(local[:, :2]) <= 0.03 - 0.005 + 1e-4).all()
+    with pytest.raises(GraspInputError, match="faces"):
+        synthesise_grasp(h, cs, box, shape, faces=["-z", "+z", "top"])
+    with pytest.raises(GraspInputError, match="cuboid"):
+        synthesise_grasp(h, cs, Sphere([0.08, 0.02, 0.08], 0.039), shape, faces=["-z", "+z", "+z"])

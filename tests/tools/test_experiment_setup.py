@@ -9,7 +9,7 @@ def test_experiment_setup_of_the_builtin_apple():
     assert exp.path == EXPERIMENTS_DIR / "apple1.toml" and exp.name == "apple1"
     assert exp.object_name == "apple"
     assert exp.gravity_palm_m_per_s2 == (0.0, 0.0, -9.81)          # the paper's vertical mount
-    assert len(exp.grasp_posture_rad) == 16 and exp.grasp_posture_rad[12] == pytest.approx(1.362305)
+    assert len(exp.grasp_posture_rad) == 16 and exp.grasp_posture_rad[12] == pytest.approx(1.362068)
 
 
 def test_experiment_setup_errors(tmp_path):
