@@ -64,6 +64,9 @@ def cuboid_pose_from_tips(tip_centers_m, tip_radius_m, cuboid, prior_weight: flo
     Three or four tip points do not fix a box's six pose parameters, so the answer is the pose
     nearest the nominal one that touches all tips (least squares, the nominal pose as a weak
     prior: `prior_weight` per metre of translation and per 10 cm-equivalent radian of rotation).
+    If that pose puts the tips on faces no squeeze can balance (every normal force >= 1 in
+    equilibrium without friction), the balanced pose nearest the nominal one is taken instead,
+    found from turned starts, if one explains the tips within 1 mm.
     Returns (pose 4x4, worst |residual| [m] of the tips)."""
     from scipy.optimize import least_squares
     from scipy.spatial.transform import Rotation
@@ -84,6 +87,39 @@ def cuboid_pose_from_tips(tip_centers_m, tip_radius_m, cuboid, prior_weight: flo
         d = cuboid.moved(pose_of(x)).signed_distance(p) - r
         return np.concatenate([d, w * 0.1 * x[:3], w * x[3:]])
 
-    sol = least_squares(residuals, np.zeros(6), xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
-    pose = pose_of(sol.x)
-    return pose, float(np.abs(cuboid.moved(pose).signed_distance(p) - r).max())
+    def fit(x0):
+        sol = least_squares(residuals, x0, xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+        pose = pose_of(sol.x)
+        return pose, float(np.abs(cuboid.moved(pose).signed_distance(p) - r).max()), sol.x
+
+    pose, worst, x = fit(np.zeros(6))
+    if _unbalance(cuboid.moved(pose), p) > _BALANCED:
+        # the pose nearest the nominal one explains the tips with faces no squeeze can balance
+        # (e.g. a finger on a side face of a box turned far from the nominal orientation): the
+        # balanced explanation nearest the nominal pose, if the tips admit one within 1 mm (the
+        # simulated and the real fingertips are not the model's spheres; the stabilisation's
+        # contact check decides), is the grasp
+        found = []
+        for rv in _START_ROTVECS:
+            cand, w, xc = fit(np.concatenate([rv, np.zeros(3)]))
+            if w <= max(worst, _BALANCED_FIT_M) and _unbalance(cuboid.moved(cand), p) <= _BALANCED:
+                found.append((float(np.linalg.norm(xc[:3])), cand, w))
+        if found:
+            _, pose, worst = min(found, key=lambda f: f[0])
+    return pose, worst
+
+
+_BALANCED = 1e-9
+_BALANCED_FIT_M = 1e-3
+# start orientations for the search above: turns of 30-90 deg about the axes and the diagonals
+_START_ROTVECS = [np.radians(a) * np.asarray(ax, float) / np.linalg.norm(ax)
+                  for ax in ((1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 1), (1, 1, -1), (1, -1, 1), (-1, 1, 1))
+                  for a in (30, -30, 60, -60, 90, -90)]
+
+
+def _unbalance(box, tips) -> float:
+    """How far the inward face normals at the tips are from balancing with every normal force
+    >= 1 (0: a squeeze in equilibrium without friction exists): min |sum w_i n_i|^2, w_i >= 1."""
+    from scipy.optimize import lsq_linear
+    N = box.inward_normals(tips)
+    return float(2 * lsq_linear(N.T, np.zeros(3), bounds=(1.0, np.inf)).cost)

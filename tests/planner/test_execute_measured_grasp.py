@@ -70,3 +70,30 @@ def test_cuboid_pose_from_tips_touches_every_tip_near_the_nominal_pose():
     pose0, worst0 = cuboid_pose_from_tips(tips0, r_tip, nominal)
     assert worst0 < 1e-9
     np.testing.assert_allclose(pose0, nominal.pose, atol=1e-9)
+
+
+def test_cuboid_pose_from_tips_prefers_a_balanced_explanation():
+    """A box turned far from its nominal orientation (allegro-sim solves the box's orientation
+    freely): the pose nearest the nominal one can put a finger on a side face, where no squeeze
+    balances; the estimate is then the balanced explanation - thumb opposite index and middle."""
+    from cdscms import transforms as tf
+    from cdscms.measured_grasp import _unbalance, cuboid_pose_from_tips
+    from cdscms.objects import Cuboid
+
+    nominal = Cuboid(tf.make_transform(np.eye(3), [0.07, 0.02, 0.05]), [0.03, 0.03, 0.03], 0.08)
+    true = nominal.moved(tf.make_transform(tf.rot_axis([-0.368, 0.248, 0.896], np.radians(38.1)), [0.073, 0.018, 0.047]))
+    r_tip, h = 0.012, 0.03
+    local = np.array([[-h - r_tip, 0.004, -0.002], [h + r_tip, 0.012, 0.008], [h + r_tip, -0.011, -0.006]])
+    tips = local @ true.pose[:3, :3].T + true.pose[:3, 3]
+    pose, worst = cuboid_pose_from_tips(tips, r_tip, nominal)
+    assert worst < 1e-5
+    est = nominal.moved(pose)
+    n = est.inward_normals(tips)
+    assert _unbalance(est, tips) < 1e-9
+    np.testing.assert_allclose(n[1], n[2], atol=1e-9)
+    np.testing.assert_allclose(n[0], -n[1], atol=1e-9)
+    # (the least-squares pose nearest the nominal one, the first candidate, is unbalanced here:
+    # one finger on a side face; checked when this case was chosen)
+    # near the truth's own grip line (three tips do not fix a box's pose: within 10 deg)
+    nt = true.inward_normals(tips)
+    assert abs(n[0] @ nt[0]) > np.cos(np.radians(10))
