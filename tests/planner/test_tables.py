@@ -64,3 +64,13 @@ def test_readme_table_equals_a_fresh_run(tmp_path):
     bad = [(n, w, k, committed[n][w][k], fresh[n][w][k]) for n in fresh for w in ("init", "final")
            for k in tables.KEYS if not _close(committed[n][w][k], fresh[n][w][k], k)]
     assert not bad, f"planner/README.md's table is stale (case, row, key, committed, fresh): {bad}"
+
+
+def test_markdown_file_without_markers_is_refused_before_any_run(tmp_path, capsys):
+    from cdscms.cli import main
+    bad = tmp_path / "notes.md"
+    bad.write_text("no table markers here\n")
+    assert main(["table", "--no-progress", "--markdown", str(bad)]) == 2
+    assert "markers" in capsys.readouterr().err
+    assert bad.read_text() == "no table markers here\n"          # nothing changed
+    assert main(["table", "--no-progress", "--markdown", str(tmp_path / "missing.md")]) == 2
