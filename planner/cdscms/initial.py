@@ -143,29 +143,3 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
     if np.abs(gap).max() > 1e-4:
         raise GraspInputError(f"synthesise_grasp: no touching posture near q_shape (gaps {np.round(gap * 1e3, 2)} mm)")
     return q, array("center", o.center, (3,))
-
-
-def fit_experiments(names, q_start=None) -> tuple[np.ndarray, np.ndarray]:
-    """The posture (and object centre) near `q_start` (default: the first named built-in
-    experiment's initial one) whose initial axis errors are the paper's for every named
-    experiment (they share the grasp); how the experiment files' q_rad were written. A cuboid
-    file's `[initial] faces` names the face each contact touches (see synthesise_grasp)."""
-    from allegro_tools.experiment_setup import read_experiment_file
-    from .experiment import EXPERIMENTS_DIR, load_experiment
-    exps = [load_experiment(EXPERIMENTS_DIR / f"{n}.toml") for n in names]
-    e = exps[0]
-    errors = [(x.target, x.paper["theta1"][0], x.paper["theta2"][0]) for x in exps]
-    # cuboids: the face residuals and the centring compete with the angles; weigh them less
-    cuboid = isinstance(e.obj, Cuboid)
-    faces = read_experiment_file(e.path)[1]["initial"].get("faces")
-    return synthesise_grasp(e.hand, e.contacts, e.obj, e.q0 if q_start is None else q_start, errors=errors,
-                            error_weight=0.005 if cuboid else 0.05, faces=faces)
-
-
-if __name__ == "__main__":
-    import sys
-    if len(sys.argv) != 2:
-        sys.exit("usage: python -m cdscms.initial EXPERIMENT[,EXPERIMENT...]  (built-in names sharing one grasp)")
-    q, centre = fit_experiments(sys.argv[1].split(","))
-    print("q_rad = [" + ", ".join(f"{v:.6f}" for v in q) + "]")
-    print("center_m = [" + ", ".join(f"{v:.6f}" for v in centre) + "]")
