@@ -34,8 +34,8 @@ def test_report_folder(run_file, tmp_path):
     out = tmp_path / "rep"
     s = report.write_report(run_file, out)
     assert (out / "index.html").exists() and json.loads((out / "summary.json").read_text())["experiment"] == "apple1"
-    assert set(s["plots"]) == {"ellipsoids.png", "iterations.png", "joints.png", "torques.png", "timing.png",
-                               "faults.png", "ground_truth.png"}
+    assert set(s["plots"]) == {"ellipsoids.png", "paper_figure.png", "iterations.png", "joints.png", "torques.png",
+                               "timing.png", "faults.png", "ground_truth.png"}
     for p in s["plots"]:
         assert (out / p).stat().st_size > 1000
     (row,) = s["paper_table"]
@@ -49,6 +49,37 @@ def test_report_folder(run_file, tmp_path):
     assert s["tracking"]["rms_error_rad"] > 0
     html = (out / "index.html").read_text()
     assert "theta1" in html and "ellipsoids.png" in html
+
+
+def test_paper_run_is_the_accepted_steps_from_iteration_0():
+    from allegro_tools.log.load import ChannelData
+    msgs = [make_step(i) for i in range(4)]
+    msgs[2].accepted = False
+    msgs[3].stop_reason = "iteration limit (3)"
+    names = ["iteration", "accepted", "stop_reason", "theta1_deg", "theta2_deg", "beta", "alpha_nm_per_rad",
+             "alpha_commanded_nm_per_rad", "q_r_rad", "object_position_m", "object_quat_wxyz", "kt_n_per_m"]
+    fields = {n: np.array([getattr(m, n) for m in msgs]) for n in names}
+    ch = ChannelData("S", "x.lcmt_cdscms_step_report", "lcm", np.zeros(4, np.int64), np.zeros(4, np.int64), fields)
+    run = report.paper_run(ch)
+    assert [st.iteration for st in run.steps] == [0, 1, 3] and run.final.iteration == 3
+    assert run.stop_reason == "iteration limit (3)"
+    np.testing.assert_allclose(run.final.object_pose[:3, 3], [0.0, 0.03, 0.1])
+    np.testing.assert_allclose(run.initial.Kt, np.diag([2000.0, 300.0, 100.0]))
+    fields["accepted"][0] = False                            # no accepted initial step: no figure
+    assert report.paper_run(ch) is None
+
+
+def test_a_channel_whose_type_changed_since_the_recording_is_named_not_analysed():
+    from types import SimpleNamespace
+
+    from allegro_tools.log.load import ChannelData
+    raw = ChannelData("ALLEGRO_SIM_TRUTH", "allegro_lcm.lcmt_sim_ground_truth", "lcm", np.zeros(2, np.int64),
+                      np.zeros(2, np.int64), {"raw": np.array([b"x", b"y"], dtype=object)})
+    run = SimpleNamespace(channels={"ALLEGRO_SIM_TRUTH": raw}, problems=[])
+    assert report.by_type(run, "lcmt_sim_ground_truth") is None
+    assert len(run.problems) == 1 and "has changed since the recording" in run.problems[0]
+    report.by_type(run, "lcmt_sim_ground_truth")
+    assert len(run.problems) == 1                          # said once
 
 
 def test_contact_forces_per_finger():

@@ -4,7 +4,9 @@ What is in it, when the run has the data for it:
 - the paper-style table: theta1, theta2, beta, alpha, PCR initial and final, per experiment
   (from the planner's lcmt_cdscms_step_report);
 - stiffness ellipsoids initial / target / final (paper Fig. 3c) and theta1/theta2/beta/alpha/PCR
-  per iteration;
+  per iteration; the paper's figure (Figs. 3-8: the stabilised hand and the object initial and
+  final, the Kt ellipsoids with their axes in 3D) drawn by the planner's own cdscms.figures from
+  the recorded steps and the experiment file the run names;
 - joint positions against their references, commanded torques, the control-loop period
   histogram (firmware's CLOCK_MONOTONIC cycle stamps), faults and counters from the status;
 - from the simulator's ground truth: object drift and contact forces.
@@ -16,8 +18,13 @@ import html
 import json
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
+from cdscms import transforms as tf
+from cdscms._validate import GraspInputError
+from cdscms.experiment import load_experiment
+from cdscms.figures import figure as paper_figure
 
 from ..sim.contact_links import other_link_contacts
 from .load import ChannelData, load_run
@@ -37,9 +44,17 @@ STATUS_FAULT_STATE = 5
 
 
 def by_type(run, short_name: str) -> ChannelData | None:
-    """The first channel of a given lcm type (channel names are configurable, types are not)."""
+    """The first channel of a given lcm type (channel names are configurable, types are not).
+    A channel whose type changed since the recording (load.py keeps its messages as raw bytes) is
+    not analysed; run.problems says so."""
     for c in run.channels.values():
         if c.type_name.endswith("." + short_name) and len(c):
+            if set(c.fields) == {"raw"}:
+                note = (f"channel {c.topic}: its type {short_name} has changed since the recording (another "
+                        f"LCM fingerprint); its {len(c)} messages are kept as bytes, not analysed")
+                if note not in run.problems:
+                    run.problems.append(note)
+                continue
             return c
     return None
 
@@ -156,15 +171,58 @@ def other_links_touched(truth: ChannelData) -> dict[str, int]:
     return out
 
 
+PAPER_FIGURE_FIELDS = ["q_r_rad", "object_position_m", "object_quat_wxyz", "alpha_commanded_nm_per_rad"]
+
+
+def paper_run(steps: ChannelData):
+    """The recorded steps as the planner's figure reads a run (cdscms.figures): the accepted ones,
+    iteration 0 first; None without them. Kt is the recorded one; the virtual object's pose too."""
+    ok = [i for i in range(len(steps)) if bool(steps["accepted"][i])]
+    if not ok or int(steps["iteration"][ok[0]]) != 0:
+        return None
+
+    def step(i):
+        pose = tf.make_transform(tf.quat_to_matrix(steps["object_quat_wxyz"][i]), steps["object_position_m"][i])
+        return SimpleNamespace(iteration=int(steps["iteration"][i]), theta1_deg=float(steps["theta1_deg"][i]),
+                               theta2_deg=float(steps["theta2_deg"][i]), beta=float(steps["beta"][i]),
+                               alpha=float(steps["alpha_nm_per_rad"][i]),
+                               alpha_cmd=float(steps["alpha_commanded_nm_per_rad"][i]),
+                               q_r=np.asarray(steps["q_r_rad"][i], float), object_pose=pose,
+                               Kt=np.asarray(steps["kt_n_per_m"][i], float))
+    seq = [step(i) for i in ok]
+    reasons = [r for r in steps["stop_reason"] if r]
+    return SimpleNamespace(steps=seq, initial=seq[0], final=seq[-1], stop_reason=reasons[-1] if reasons else "")
+
+
+def _paper_figure(out: Path, steps: ChannelData, save) -> str | None:
+    """The paper's Figs. 3-8 of the recorded run (cdscms.figures, as `cdscms run --plot` draws them)
+    into paper_figure.png; the reason when it cannot be drawn."""
+    missing = [f for f in PAPER_FIGURE_FIELDS if f not in steps.fields]
+    if missing:
+        return f"paper figure: the step reports lack {missing} (a recording of an older version)"
+    run = paper_run(steps)
+    if run is None:
+        return "paper figure: no accepted initial step (iteration 0) in the step reports"
+    name = str(steps["experiment"][0])
+    try:
+        exp = load_experiment(name)
+    except (GraspInputError, ValueError) as exc:
+        return f"paper figure: experiment {name!r} not readable here: {exc}"
+    save(paper_figure(exp, run), "paper_figure.png", "The paper's figure: hand, object and Kt ellipsoids, initial and final",
+         margins=False)            # laid out by the planner's figure itself
+    return None
+
+
 def _plots(out: Path, run, state, steps, status, truth, tim) -> list[tuple[str, str]]:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     made = []
 
-    def save(fig, name, title):
+    def save(fig, name, title, margins=True):
         # fixed margins: tight_layout costs seconds on the 4x4 grids and changes nothing here
-        fig.subplots_adjust(left=0.08, right=0.98, bottom=0.08, top=0.93, wspace=0.3, hspace=0.35)
+        if margins:
+            fig.subplots_adjust(left=0.08, right=0.98, bottom=0.08, top=0.93, wspace=0.3, hspace=0.35)
         fig.savefig(out / name, dpi=90)
         plt.close(fig)
         made.append((name, title))
@@ -190,6 +248,9 @@ def _plots(out: Path, run, state, steps, status, truth, tim) -> list[tuple[str, 
         ax.legend()
         ax.set_title("translational grasp stiffness Kt (palm frame)")
         save(fig, "ellipsoids.png", "Stiffness ellipsoids: initial, target, final")
+        problem = _paper_figure(out, steps, save)
+        if problem:
+            run.problems.append(problem)
 
         fig, axs = plt.subplots(len(PAPER_COLUMNS), 1, figsize=(7, 9), sharex=True)
         for ax, (f, label) in zip(axs, PAPER_COLUMNS):
@@ -279,7 +340,8 @@ def write_report(path, out_dir) -> dict:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     wanted = set(STATE_FIELDS + STATUS_FIELDS + TRUTH_FIELDS + ["experiment", "iteration", "stop_reason",
-                 "kt_n_per_m", "kt_d_n_per_m", "kt_0_n_per_m", "accepted"] + [f for f, _ in PAPER_COLUMNS])
+                 "kt_n_per_m", "kt_d_n_per_m", "kt_0_n_per_m", "accepted"] + [f for f, _ in PAPER_COLUMNS]
+                 + PAPER_FIGURE_FIELDS)
     run = load_run(path, fields=wanted, types={"lcmt_allegro_state", "lcmt_cdscms_step_report",
                                                "lcmt_allegro_status", "lcmt_sim_ground_truth"})
     state = by_type(run, "lcmt_allegro_state")
