@@ -17,6 +17,7 @@ import os
 import signal
 import socket
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -760,3 +761,46 @@ def test_startup_sets_up_the_loop_before_the_hand_streams(rig):
     hand_line = next(i for i, line in enumerate(fw.log) if "hand: hardware" in line)
     assert rt < hand_line, "".join(fw.log)
     assert st.rx_dropped == 0
+
+
+def _lcm_route_tests():
+    """tests/protocol/test_lcm_route.py, for its LAN host (a veth pair into a second namespace)."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("_lcm_route_tests", Path(__file__).parents[1] / "protocol" / "test_lcm_route.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+_ROUTE = _lcm_route_tests()
+lan = _ROUTE.lan    # the fixture
+
+
+@pytest.mark.rig
+def test_a_lan_host_cannot_arm_the_hand_in_local_mode(rig, lan):
+    """allegro-fw in local mode (ttl=0, the group routed via lo as allegro-rig and allegro-can-setup
+    set it up); a host on the LAN (a second network namespace behind a veth pair, its multicast
+    routed onto that link) sends 200 ARM commands to the firmware's group and port: none reaches it.
+    The same command from this machine arms it."""
+    hand, link, start_fw = rig
+    pid, _inside = lan
+    start_fw()
+    link.wait_status(lambda s: s.state == STATE["idle"], "idle")
+    rx = Path("/sys/class/net/lanveth0/statistics/rx_packets")
+    rx_before = int(rx.read_text())
+    attacker = subprocess.run(["nsenter", "-t", str(pid), "-n", sys.executable, "-c", _ROUTE.SENDER,
+                               LAN_URL, "200"], capture_output=True, text=True, timeout=WAIT_S * 4)
+    assert attacker.returncode == 0, attacker.stderr
+    # the packets did reach this machine's side of the link: the attack was made, and refused
+    assert int(rx.read_text()) - rx_before >= 200
+    seq = link.status.sequence
+    st = link.wait_status(lambda s: s.sequence >= seq + 5, "five more status messages after the attack")
+    assert st.state == STATE["idle"] and not hand.seen(ServoOn)
+    assert st.malformed_control == 0          # nothing arrived at all, not even as garbage
+    link.command(lcmt_allegro_control.COMMAND_ARM)
+    link.wait_status(lambda s: s.state == STATE["armed"], "armed by the local command")
+    wait_for(lambda: hand.seen(ServoOn), "Servo ON after the local arm")
+
+
+# the firmware's group and port, as a LAN host would address them (ttl 1 leaves its machine)
+LAN_URL = "udpm://239.255.76.67:7667?ttl=1"

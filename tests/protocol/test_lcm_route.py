@@ -62,8 +62,9 @@ def sh(*args: str, check: bool = True) -> subprocess.CompletedProcess:
 def lan():
     """A veth pair: lanveth0 (10.77.0.1) here, lanveth1 (10.77.0.2) in a second network namespace
     with its own multicast route, i.e. a host on the LAN. Yields (pid of that namespace, run-in-it)."""
-    if os.environ.get("ALLEGRO_RIG") != "netns" or os.geteuid() != 0 or not shutil.which("ip"):
-        pytest.skip("needs allegro-rig --netns as root (a private network namespace to add a veth pair to)")
+    # every rig mode gives a network namespace of its own (the guest's, or unshare's) to add it to
+    if os.environ.get("ALLEGRO_RIG") not in ("netns", "native", "qemu") or os.geteuid() != 0 or not shutil.which("ip"):
+        pytest.skip("needs allegro-rig as root (a private network namespace to add a veth pair to)")
     holder = subprocess.Popen(["unshare", "-n", "sleep", "600"])
     try:
         time.sleep(0.2)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gzip
+import json
 import struct
 import sys
 from pathlib import Path
@@ -80,7 +81,7 @@ def test_prepare_once_then_reuse(tmp_path, fake_apt, bb):
     root = tmp_path / "cache"
     img = image.prepare(root, PACKAGE, log=lambda _m: None, busybox_path=bb)
     assert (img.version, img.package, img.kernel.read_bytes()) == (VERSION, PACKAGE, b"KERNEL")
-    assert img.modules[-1] == "vcan" and "can_raw" in img.modules
+    assert img.modules[-2:] == ("vcan", "veth") and "can_raw" in img.modules
     entries = {e.path: e for e in cpio.unpack(gzip.decompress(img.base_initrd.read_bytes()))}
     assert entries["bin/busybox"].data == elf(False) and "lib/modules/vcan.ko" in entries
     assert "insmod /lib/modules/$m.ko" in entries["init"].data.decode()
@@ -108,3 +109,16 @@ def test_an_interrupted_entry_is_not_used(tmp_path, fake_apt, bb):
     assert image.cached_versions(root) == []
     image.prepare(root, PACKAGE, log=lambda _m: None, busybox_path=bb)
     assert image.cached_versions(root) == [VERSION] and fake_apt == [PACKAGE]
+
+
+def test_an_entry_made_for_fewer_modules_is_unpacked_again(tmp_path, fake_apt, bb):
+    # a cache from before the rig needed veth: the kernel is fetched again, once
+    root = tmp_path / "cache"
+    image.prepare(root, PACKAGE, log=lambda _m: None, busybox_path=bb)
+    manifest = root / VERSION / image.MANIFEST
+    doc = json.loads(manifest.read_text())
+    doc["modules"] = [m for m in doc["modules"] if m != "veth"]
+    manifest.write_text(json.dumps(doc))
+    assert image.cached_versions(root) == []
+    img = image.prepare(root, PACKAGE, log=lambda _m: None, busybox_path=bb)
+    assert "veth" in img.modules and image.cached_versions(root) == [VERSION] and fake_apt == [PACKAGE] * 2

@@ -15,7 +15,7 @@ MEASURED = {
     "virtio_pci": ("virtio_ring", "virtio_pci_modern_dev", "virtio_pci_legacy_dev", "virtio"),
     "netfs": (), "fscache": ("netfs",), "9pnet": (), "9pnet_virtio": ("virtio", "9pnet", "virtio_ring"),
     "9p": ("9pnet", "fscache", "netfs"), "can": (), "can_raw": ("can",), "can_dev": (),
-    "vcan": ("can_dev",),
+    "vcan": ("can_dev",), "veth": (),
 }
 
 

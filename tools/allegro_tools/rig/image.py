@@ -18,7 +18,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import initramfs, kernel
+from . import initramfs, kernel, modules
 
 BUSYBOX = Path("/bin/busybox")  # busybox-static's binary; the guest runs it before any libc exists
 MANIFEST = "kernel.json"
@@ -80,10 +80,15 @@ def _locked(root: Path):
 
 
 def _complete(entry: Path) -> dict | None:
+    """The manifest of a complete entry that holds every module the rig needs now; None otherwise
+    (an entry made for a smaller module set is unpacked again)."""
     try:
-        return json.loads((entry / MANIFEST).read_text())
+        manifest = json.loads((entry / MANIFEST).read_text())
     except (OSError, ValueError):
         return None
+    if not set(modules.ROOT_MODULES) <= set(manifest.get("modules", ())):
+        return None
+    return manifest
 
 
 def cached_versions(root: Path) -> list[str]:

@@ -11,14 +11,15 @@ from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 
 # What the guest needs; dependencies are added by `load_order`. virtio_pci + 9pnet_virtio + 9p
-# mount the host's root; can_raw + vcan give SocketCAN on vcan0.
-ROOT_MODULES: tuple[str, ...] = ("virtio_pci", "9pnet_virtio", "9p", "can_raw", "vcan")
+# mount the host's root; can_raw + vcan give SocketCAN on vcan0; veth lets a test put a second
+# network namespace (a "LAN host") beside the firmware's.
+ROOT_MODULES: tuple[str, ...] = ("virtio_pci", "9pnet_virtio", "9p", "can_raw", "vcan", "veth")
 
 # Order measured on Debian's 6.1.0-N-amd64 (reference/vcan-rig.md); the tests check that
 # `load_order` reproduces a valid order for the measured `depends=` strings.
 REFERENCE_ORDER: tuple[str, ...] = (
     "virtio_ring", "virtio", "virtio_pci_legacy_dev", "virtio_pci_modern_dev", "virtio_pci",
-    "netfs", "fscache", "9pnet", "9pnet_virtio", "9p", "can", "can_raw", "can_dev", "vcan",
+    "netfs", "fscache", "9pnet", "9pnet_virtio", "9p", "can", "can_raw", "can_dev", "vcan", "veth",
 )
 
 
