@@ -54,8 +54,10 @@ def native_executor(*args, **kw):
 
 
 def run_once(case: str, method: str, seed: int, iterations: int | None = None,
-             final_hold_cycles: int = 333) -> RunOutcome:
-    """One closed-loop run of experiment `case` (name or file) with `method` and `seed`."""
+             final_hold_cycles: int = 333, perturb: bool = False) -> RunOutcome:
+    """One closed-loop run of experiment `case` (name or file) with `method` and `seed`; `perturb`:
+    the object's size, mass, friction and the encoder offsets drawn from the seed
+    (perturbation.REALISTIC)."""
     # late: numpy, scipy and MuJoCo are not needed for --help
     from cdscms._validate import GraspInputError
     from cdscms.execute import ExecuteConfig, ExecutionError
@@ -63,6 +65,7 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
     from cdscms.experiment import load_experiment
 
     from .native_hand import NativeHand, NativeHandConfig
+    from .perturbation import REALISTIC, Perturbation
 
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -72,7 +75,8 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
     if iterations is not None:
         opt_cfg = dataclasses.replace(opt_cfg, iterations=iterations)
     hand = NativeHand(NativeHandConfig(setup.object_name, setup.gravity_palm_m_per_s2, seed=seed,
-                                       grasp_posture_rad=setup.grasp_posture_rad),
+                                       grasp_posture_rad=setup.grasp_posture_rad,
+                                       perturbation=REALISTIC if perturb else Perturbation()),
                       firmware_config_text(FW_MODEL, setup.gravity_palm_m_per_s2), str(FW_MODEL.parent))
     ex = native_executor(hand, OptimiserSource(exp.optimiser(opt_cfg)), exp.name,
                         ExecuteConfig(release_object=True, final_hold_cycles=final_hold_cycles),
@@ -92,7 +96,7 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
 
 
 def run_ablation(cases, repetitions: int, methods=DEFAULT_METHODS, iterations: int | None = None,
-                 first_seed: int = 0, progress: bool = True) -> list[RunOutcome]:
+                 first_seed: int = 0, progress: bool = True, perturb: bool = False) -> list[RunOutcome]:
     """Every case x method x repetition (seeds first_seed, first_seed + 1, ...)."""
     from tqdm import tqdm
 
@@ -101,7 +105,7 @@ def run_ablation(cases, repetitions: int, methods=DEFAULT_METHODS, iterations: i
     with tqdm(jobs, desc="ablation", unit="run", disable=not progress, file=sys.stderr) as bar:
         for case, method, seed in bar:
             bar.set_postfix_str(f"{case} {method} seed {seed}")
-            out.append(run_once(case, method, seed, iterations))
+            out.append(run_once(case, method, seed, iterations, perturb=perturb))
     return out
 
 
@@ -163,6 +167,9 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--iterations", type=int, default=None, metavar="K",
                    help="optimisation iterations per run (default: the experiment's, 25)")
     a.add_argument("--first-seed", type=int, default=0, metavar="S", help="seed of the first repetition (default 0)")
+    a.add_argument("--perturb", action="store_true",
+                   help="a hand that varies like a real one: each run's object size (2 %%), mass (10 %%), friction "
+                        "(15 %%) and encoder offsets (5 mrad) drawn from its seed (standard deviations)")
     a.add_argument("--json", action="store_true", help="print runs and summary as one JSON object on stdout")
     a.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return a
@@ -186,7 +193,7 @@ def _cmd_ablation(args) -> int:
         return 1
     try:
         outcomes = run_ablation(args.cases, args.repetitions, tuple(args.methods), args.iterations,
-                                args.first_seed, progress=not args.no_progress)
+                                args.first_seed, progress=not args.no_progress, perturb=args.perturb)
     except (GraspInputError, OSError, ValueError) as exc:
         print(f"allegro-ablation: {exc}", file=sys.stderr)
         return 2

@@ -12,7 +12,7 @@ transport, not control. One `poll` = one 3 ms position cycle of hand time; the h
 only in `poll`, so a run is deterministic for its seed."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import allegro_core_py
 import numpy as np
@@ -20,6 +20,7 @@ from allegro_protocol import codec
 from allegro_protocol.scaling import RAD_PER_COUNT
 from cdscms.hand_link import FwStatus, HandState
 
+from .perturbation import Perturbation
 from .physics import NUM_JOINTS, PhysicsConfig
 from .scene import object_from_args
 from .simulator import OBJECT_RELEASE, Control, SimConfig, SimHand
@@ -36,6 +37,7 @@ class NativeHandConfig:
     placement_jitter_m: float = 3e-4       # object position perturbation at start (uniform per axis)
     steps_per_ms: int = 1                  # physics steps per ms (allegro-sim's default)
     grasp_posture_rad: tuple | None = None # the grasp is solved near this posture (allegro-sim --grasp-posture-rad)
+    perturbation: Perturbation = field(default_factory=Perturbation)  # this run's object and encoders (seeded)
 
 
 class NativeHand:
@@ -53,7 +55,8 @@ class NativeHand:
         self.sim = SimHand(SimConfig(physics=pcfg, object=object_from_args(config.object_name),
                                      encoder_noise_counts=config.encoder_noise_counts, seed=config.seed,
                                      object_hold_ms=-1, grasp_posture_rad=config.grasp_posture_rad,
-                                     placement_jitter_m=config.placement_jitter_m))
+                                     placement_jitter_m=config.placement_jitter_m,
+                                     perturbation=config.perturbation))
         # allegro-fw's start-up on the bus (hand_session.cc): servo off, identify, position period
         for frame in (codec.encode_servo_off(), codec.encode_request_information(), codec.encode_request_serial(),
                       codec.encode_set_period(period_ms)):

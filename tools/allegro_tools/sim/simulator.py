@@ -35,6 +35,7 @@ from .drop import DropMonitor, grasp_points_m
 from .faults import FaultInjector, FaultState
 from .grasp import GraspPlacement, check_posture, placement
 from .physics import NUM_JOINTS, Contact, HandPhysics, PhysicsConfig
+from .perturbation import Perturbation, encoder_offsets_rad, perturbed_object
 from .scene import ObjectSpec
 
 # Vendor home posture (R1 initial_position.yaml, allegro-v4.md 4.1) [deg], bus order.
@@ -56,6 +57,7 @@ class SimConfig:
     q_initial_rad: tuple[float, ...] | None = None  # start posture without an object (default HOME_RAD)
     grasp_posture_rad: tuple[float, ...] | None = None  # with an object: solve the grasp near this posture (grasp.py)
     placement_jitter_m: float = 0.0     # the object's start position perturbed by up to this per axis (seeded)
+    perturbation: Perturbation = field(default_factory=Perturbation)  # object and encoders of this run (seeded)
 
     def __post_init__(self) -> None:
         check_noise_counts(self.encoder_noise_counts)
@@ -124,7 +126,12 @@ class SimHand:
         # starts at the first Servo ON: before it the hand is pinned and reports its exact pose, so
         # a run does not depend on how many cycles the host's start-up took.
         self._noise_rng: np.random.Generator | None = None
-        self.physics = HandPhysics(cfg.physics, cfg.object)
+        # the run's own object and encoder offsets, from a stream of their own
+        vary = np.random.default_rng([cfg.seed, 3])
+        self.object = (perturbed_object(cfg.object, cfg.perturbation, vary)
+                       if cfg.object is not None and cfg.perturbation.any else cfg.object)
+        self.encoder_offset_rad = encoder_offsets_rad(cfg.perturbation, vary)
+        self.physics = HandPhysics(cfg.physics, self.object)
         self.device = HandDevice(cfg.device)
         self.faults = FaultInjector(np.random.default_rng([cfg.seed, 1]))
         self.placement: GraspPlacement | None = None
@@ -169,9 +176,10 @@ class SimHand:
         return self.cfg.physics.timestep_ns
 
     def _counts(self) -> list[int]:
+        q = self.physics.q_rad() + self.encoder_offset_rad     # what the encoders read: calibration offset too
         if self._noise_rng is None:
-            return quantise(self.physics.q_rad())
-        return quantise(self.physics.q_rad(), self.cfg.encoder_noise_counts, self._noise_rng)
+            return quantise(q)
+        return quantise(q, self.cfg.encoder_noise_counts, self._noise_rng)
 
     # --- input ---------------------------------------------------------------------------------
     def handle_frame(self, frame: Frame) -> None:
