@@ -206,6 +206,12 @@ class Executor:
                     return det.status
 
     def _move(self, q_from, a_from, step: PlanStep) -> None:
+        # The first move starts at the measured angles, and a joint held against its mechanical
+        # stop can read a little beyond its limit (an encoder offset): the trajectory starts from
+        # the nearest angle in the range, so no waypoint leaves it (the targets are within it).
+        t = self.source.targets
+        if t is not None and t.q_lower_rad is not None:
+            q_from = np.clip(q_from, t.q_lower_rad, t.q_upper_rad)
         for wp in linear_trajectory(q_from, a_from, step.q_r_rad, step.alpha_commanded_nm_per_rad, self.cfg.steps):
             self._command(wp, self.cfg.waypoint_cycles)
             self._wait_cycles(self.cfg.waypoint_cycles)

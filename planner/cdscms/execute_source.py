@@ -52,7 +52,9 @@ class OptimiserSource:
         s = self.opt.initial(np.asarray(q_measured_rad, float), pose)
         self.targets = Targets(kt_d_n_per_m=np.asarray(self.opt.target.Kt_d, float),
                                kt_0_n_per_m=np.asarray(self.opt.Kt0, float),
-                               gamma=np.asarray(self.opt.hand.gamma, float))
+                               gamma=np.asarray(self.opt.hand.gamma, float),
+                               q_lower_rad=np.asarray(self.opt.hand.lower_rad, float),
+                               q_upper_rad=np.asarray(self.opt.hand.upper_rad, float))
         return plan_step(s)
 
     def next(self, q_measured_rad) -> PlanStep | None:

@@ -33,6 +33,9 @@ class Targets:
     kt_d_n_per_m: np.ndarray
     kt_0_n_per_m: np.ndarray
     gamma: np.ndarray                   # 16 stiffness synergy, k_q = alpha * gamma
+    # the hand's joint range: every commanded reference lies in it (the firmware refuses one outside)
+    q_lower_rad: np.ndarray | None = None
+    q_upper_rad: np.ndarray | None = None
 
 
 class StepSource(Protocol):

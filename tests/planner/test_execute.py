@@ -147,6 +147,24 @@ def run(fw, src, cfg=FAST):
     return ex, ex.run()
 
 
+def test_a_measured_angle_beyond_a_joint_limit_is_never_commanded():
+    # a joint at its mechanical stop reads 2 mrad past the limit (an encoder offset): the move to
+    # the stabilised grasp starts inside the range, so the firmware never sees a q_d outside it
+    upper = np.full(N, 0.5)
+    q_meas = np.zeros(N)
+    q_meas[3] = 0.502
+    fw = FakeFirmware(q_meas)
+    path = q_path(2)
+    for q in path:
+        q[3] = 0.499                  # the grasp keeps that joint near its stop
+    src = ScriptedSource(plan_step(i, q) for i, q in enumerate(path))
+    src.targets = Targets(np.eye(3), 2 * np.eye(3), np.ones(N), q_lower_rad=-upper, q_upper_rad=upper)
+    _, res = run(fw, src)
+    assert len(res.steps) == 2
+    q_d = np.array([q for q, *_ in fw.setpoints])
+    assert np.all(q_d <= upper + 1e-15) and np.all(q_d >= -upper - 1e-15)
+
+
 def test_full_run_arms_commands_every_step_and_reports():
     fw = FakeFirmware(np.zeros(N))
     qs = q_path(4)
