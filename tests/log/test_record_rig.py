@@ -72,7 +72,15 @@ def _record_frames(out, recorder_process, frames):
         time.sleep(0.002)
     time.sleep(0.5)
     p.send_signal(signal.SIGTERM)
-    p.communicate(timeout=120)
+    try:
+        p.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        # once in a CI run the recorder did not stop: leave the stacks of its threads in the failure
+        p.send_signal(signal.SIGUSR1)
+        time.sleep(2)
+        p.kill()
+        _o, err = p.communicate()
+        pytest.fail(f"allegro-log record did not stop within 120 s of SIGTERM; its threads:\n{err.decode()[-6000:]}")
     return bus
 
 

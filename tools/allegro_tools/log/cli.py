@@ -6,6 +6,7 @@ setup error (bad arguments, unwritable directory, file not found).
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import json
 import re
 import signal
@@ -323,6 +324,9 @@ COMMANDS = {"record": cmd_record, "info": cmd_info, "cat": cmd_cat, "recover": c
 
 def main(argv=None) -> int:
     a = build_parser().parse_args(argv)
+    # `kill -USR1 <pid>` prints every thread's stack to stderr: how to see where a recorder that
+    # does not stop is waiting, without stopping it
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     return COMMANDS[a.command](a)
 
 
