@@ -326,7 +326,9 @@ def main(argv=None) -> int:
     a = build_parser().parse_args(argv)
     # `kill -USR1 <pid>` prints every thread's stack to stderr: how to see where a recorder that
     # does not stop is waiting, without stopping it
-    faulthandler.register(signal.SIGUSR1, all_threads=True)
+    # (onto the process's own stderr, also when a caller has replaced sys.stderr)
+    if sys.__stderr__ is not None:
+        faulthandler.register(signal.SIGUSR1, file=sys.__stderr__, all_threads=True)
     return COMMANDS[a.command](a)
 
 
