@@ -95,12 +95,14 @@ build: setup
 LINT := cd $(CURDIR) && $(VENV)/bin/ruff check --no-cache . && $(VENV)/bin/lint-imports --no-cache
 CXX_TESTS    := ctest --test-dir $(FW_BUILD) --output-on-failure
 # a skipped test fails make test (tests/conftest.py): on this supported set-up nothing may go untested
-PY_UNIT      := ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig --netns -- $(VPY) -m pytest -q -m 'not rig'
+PY_UNIT      := ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig --netns -- $(VPY) -m pytest -q -m 'not rig and not split'
 # The guest is slow at importing Python: the files holding rig tests are found natively (a
 # collection, no test run) and only those are imported in the guest, not the whole suite.
 RIG_FILES    := $(BUILD)/rig-test-files.txt
 PY_RIG       := $(VPY) -m pytest --collect-only -q -m rig | sed -n 's/::.*//p' | sort -u > $(RIG_FILES) && \
                 ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig -- $(VPY) -m pytest -q -m rig @$(RIG_FILES)
+# Tests that start the firmware in the split rig's guest and run everything else natively
+PY_SPLIT     := ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig --split -- $(VPY) -m pytest -q -m split
 test:
 	tools/setup/run-stages.sh \
 	  setup "$(MAKE) --no-print-directory setup" \
@@ -109,19 +111,20 @@ test:
 	  lint "$(LINT)" \
 	  cxx-tests "$(CXX_TESTS)" \
 	  python-unit "$(PY_UNIT)" \
-	  rig "$(PY_RIG)"
+	  rig "$(PY_RIG)" \
+	  rig-split "$(PY_SPLIT)"
 
-# the project's main job on its default set-up (tools/allegro_tools/demo.py), one guest boot
-# The run in the rig, then its reports natively (their figures take minutes in the emulated guest).
+# the project's main job on its default set-up (tools/allegro_tools/demo.py). --split: where the
+# kernel has no CAN only the firmware and vcan0 run in the emulated guest, everything else natively
+# (tools/allegro_tools/rig/split.py); where it has CAN, everything runs natively.
 DEMO_DIR = logs/demo-$(shell date -u +%Y%m%dT%H%M%SZ)
-DEMO_RUN = d=$(DEMO_DIR); rc=0; $(VENV)/bin/allegro-rig -- $(VPY) -m allegro_tools.demo --no-report --run-dir $$d
-DEMO_REPORTS = || rc=$$?; $(VPY) -m allegro_tools.demo --reports $$d || true; exit $$rc
+DEMO_RUN = $(VENV)/bin/allegro-rig --split -- $(VPY) -m allegro_tools.demo --run-dir $(DEMO_DIR)
 demo: build
-	@$(DEMO_RUN) $(DEMO_REPORTS)
+	@$(DEMO_RUN)
 
 METHOD ?= full
 rig-experiments: build
-	@$(DEMO_RUN) --method $(METHOD) all $(DEMO_REPORTS)
+	@$(DEMO_RUN) --method $(METHOD) all
 
 ablation: build
 	$(VENV)/bin/allegro-ablation
@@ -143,6 +146,7 @@ test-unit: build
 
 test-rig: build
 	$(PY_RIG)
+	$(PY_SPLIT)
 
 # One recipe line per part of the system; each prints its own numbers against its targets.
 bench: build

@@ -125,6 +125,7 @@ class RunResult:
     settle_timeouts: int = 0
     watchdog_holds: int = 0                        # times the firmware fell back to hold
     stale_rejects: int = 0                         # re-sends the firmware dropped as overtaken
+    compute_s: float = 0.0                         # wall time spent planning (steps, stabilisation)
     q_measured_initial: np.ndarray | None = None
 
 
@@ -233,10 +234,12 @@ class Executor:
             except BaseException as exc:  # re-raised in the loop's thread
                 box["error"] = exc
         t = threading.Thread(target=work, name="cdscms-optimiser", daemon=True)
+        t0 = self.clock()
         t.start()
         while t.is_alive():
             self._pump(self.cfg.resend_period_s / 2)
             t.join(0)
+        self.result.compute_s += self.clock() - t0
         if "error" in box:
             raise box["error"]
         return box["value"]

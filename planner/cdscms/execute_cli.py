@@ -8,7 +8,12 @@ import textwrap
 
 from allegro_protocol.lcm_url import effective_url
 from allegro_protocol.signed_feedback import add_feedback_arguments, feedback_from_args
-from allegro_protocol.signed_publish import add_key_arguments, signer_from_args
+from allegro_protocol.signed_publish import (
+    add_command_key_argument,
+    add_key_arguments,
+    command_signer_from_args,
+    signer_from_args,
+)
 
 EXECUTE_HELP = textwrap.dedent("""\
     Run one experiment closed loop with the hand through allegro-fw (LCM):
@@ -71,6 +76,7 @@ def add_command(sub) -> None:
     e.add_argument("--sender", default=None, help="sender name in the setpoints (default 'cdscms execute EXPERIMENT')")
     e.add_argument("--json", action="store_true", help="print the run's result as one JSON object on stdout")
     add_key_arguments(e, "setpoints and commands")
+    add_command_key_argument(e)
     add_feedback_arguments(e)
     e.set_defaults(func=_cmd_execute)
 
@@ -97,12 +103,16 @@ def _cmd_execute(args) -> int:
 
     try:
         signer = signer_from_args(args)
+        command_signer = command_signer_from_args(args)
+        if command_signer is not None and signer is None:
+            raise ValueError("--command-key-file goes with --key-file (the planner's key signs the setpoints)")
         feedback = feedback_from_args(args)
     except ValueError as exc:   # KeyFileError, or a missing / bad --hand-id
         print(f"cdscms execute: {exc}", file=sys.stderr)
         return EXIT_USAGE
     try:
-        link = HandLink(args.lcm_url, args.sender or f"cdscms execute {name}", signer=signer, feedback=feedback)
+        link = HandLink(args.lcm_url, args.sender or f"cdscms execute {name}", signer=signer, feedback=feedback,
+                        command_signer=command_signer)
     except NotLocalError as exc:
         print(exc, file=sys.stderr)
         return EXIT_USAGE
@@ -118,7 +128,8 @@ def _cmd_execute(args) -> int:
     try:
         res = ex.run()
         log(f"done: {res.stop_reason}; {len(res.steps) - 1} accepted steps, {res.settle_timeouts} settle timeouts, "
-            f"{res.watchdog_holds} watchdog holds, {res.stale_rejects} overtaken re-sends")
+            f"{res.watchdog_holds} watchdog holds, {res.stale_rejects} overtaken re-sends; "
+            f"{res.compute_s:.1f} s of it planning")
     except KeyboardInterrupt:
         log("interrupted: leaving the hand holding")
         rc = EXIT_INTERRUPTED

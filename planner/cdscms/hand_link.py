@@ -52,12 +52,13 @@ def _utime() -> int:
 class HandLink:
     """One LCM instance; `poll` handles what has arrived and returns the new state samples."""
 
-    def __init__(self, url: str | None, sender: str, signer=None, feedback=None):
+    def __init__(self, url: str | None, sender: str, signer=None, feedback=None, command_signer=None):
         """`signer` (allegro_protocol.auth.Signer): sign setpoints and commands for its hand, for a
         firmware in network mode (auth.required); None publishes them plain. `feedback`
         (allegro_protocol.signed_feedback.FeedbackVerifier): read state and status only signed by
         the firmware (auth.feedback_key_id), dropping (and counting in `decode_errors`) what does
-        not verify; None reads the plain channels."""
+        not verify; None reads the plain channels. `command_signer`: an operator's Signer for the
+        commands (arm, hold), when the firmware takes commands only from operators' keys."""
         import lcm
 
         from allegro_lcm.lcmt_allegro_state import lcmt_allegro_state
@@ -66,7 +67,7 @@ class HandLink:
         self.url = effective_url(url)
         require_local(self.url, "cdscms execute")   # NotLocalError: the LAN could feed it states
         self._lc = lcm.LCM(self.url)
-        self._publisher = SignedPublisher(self._lc, signer)
+        self._publisher = SignedPublisher(self._lc, signer, command_signer=command_signer)
         self.sender = sender
         # Strictly increasing across runs too (the firmware rejects repeats): start at the clock.
         self._seq = _utime()

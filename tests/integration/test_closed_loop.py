@@ -1,8 +1,9 @@
-"""One experiment closed loop, end to end, in the vcan rig: allegro-sim (MuJoCo hand holding the
-apple, lockstep) <- SocketCAN vcan0 -> allegro-fw <- LCM -> cdscms execute, recorded by
-allegro-log, orchestrated exactly as `make demo` does (tools/allegro_tools/demo.py). The run is
-reduced to a few optimisation steps: the emulated guest is slow (tools/allegro_tools/rig/README.md).
-The simulator's ground truth, which the planner never sees, says whether the object was held."""
+"""One experiment closed loop, end to end, in the split rig: allegro-sim (MuJoCo hand holding the
+apple, lockstep, on the host) <- slcan line <- SocketCAN vcan0 -> allegro-fw (in the guest) <- LCM
+across the tap link (network mode, signed) -> cdscms execute, recorded by allegro-log with every
+CAN frame, orchestrated exactly as `make demo` does (tools/allegro_tools/demo.py). Where the kernel
+has CAN all of it runs natively. The simulator's ground truth, which the planner never sees, says
+whether the object was held."""
 import json
 import os
 import subprocess
@@ -12,11 +13,16 @@ from pathlib import Path
 
 import pytest
 
+from allegro_protocol import codec
+from allegro_protocol.frame import Frame
+from allegro_protocol.messages import Position, Torque
+from allegro_tools.log import cat
+
 REPO = Path(__file__).resolve().parents[2]
 ITERATIONS = 3
-TIMEOUT_S = 3600      # bounds a hung run; not a speed check (TCG guest on a shared machine)
+TIMEOUT_S = 3600      # bounds a hung run; not a speed check (the firmware's guest is emulated)
 
-pytestmark = pytest.mark.rig
+pytestmark = pytest.mark.split
 
 # History: until allegro-sim's lockstep drained the torque frames queued behind a complete set
 # (d425188), surplus sets from cycles that allegro-fw closed by its deadline while a loaded guest
@@ -25,10 +31,8 @@ pytestmark = pytest.mark.rig
 
 
 def test_apple1_closed_loop_holds_the_object_and_turns_the_stiffness_axis(tmp_path, check_mirrors):
-    if not os.environ.get("ALLEGRO_RIG_CAN"):
-        pytest.fail("needs vcan0 and cross-process LCM: run it through `make test-rig`", pytrace=False)
-    run_dir = REPO / "logs" / f"test-closed-loop-{time.time_ns()}-{os.getpid()}"   # a guest boot repeats its pids
-    proc = subprocess.run([sys.executable, "-m", "allegro_tools.demo", "apple1", "--json", "--no-report",
+    run_dir = REPO / "logs" / f"test-closed-loop-{time.time_ns()}-{os.getpid()}"
+    proc = subprocess.run([sys.executable, "-m", "allegro_tools.demo", "apple1", "--json",
                            "--max-iterations", str(ITERATIONS), "--run-dir", str(run_dir)],
                           cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=TIMEOUT_S)
     assert proc.stdout.strip(), f"no result from the demo (exit {proc.returncode}):\n{proc.stderr[-4000:]}"
@@ -44,18 +48,17 @@ def test_apple1_closed_loop_holds_the_object_and_turns_the_stiffness_axis(tmp_pa
     rec = Path(res["recording"])
     assert rec.exists() and rec.stat().st_size > 0
     # every Foxglove mirror topic of the recorded run passes the official schemas (or its own,
-    # strict one): the first 50 messages of each (all of them take minutes in the emulated guest;
-    # the recorder's own tests check every message)
-    checked, problems = check_mirrors(rec, per_topic=50)
+    # strict one): the first 200 messages of each (the recorder's own tests check every message)
+    checked, problems = check_mirrors(rec, per_topic=200)
     assert problems == [], problems[:5]
     for topic in ("/viz/ALLEGRO_STATE/joint_states", "/viz/ALLEGRO_STATE/hand_frames", "/viz/ALLEGRO_STATE/hand",
                   "/viz/CDSCMS_STEP/stiffness_ellipsoids", "/viz/CDSCMS_STEP/step_report",
                   "/viz/ALLEGRO_SIM_TRUTH/object_pose", "/viz/ALLEGRO_STATUS/message"):
         assert checked.get(topic, 0) > 0, (topic, sorted(checked))
     _assert_the_hand_is_in_the_recording(rec)
-    # the report is left to the native step (make demo: allegro-demo --reports RUN_DIR, tested in
-    # tests/tools/test_demo.py): drawing its figures takes minutes in the emulated guest
-    assert res["report"] is None and "--reports" in res["report_error"], res
+    _assert_every_can_frame_is_in_the_recording(rec)
+    assert res["report"] and Path(res["report"]).exists(), res     # written natively beside the recording
+    assert "position cycles" in res["hand_timing"], res
     assert proc.returncode == 0
 
 
@@ -63,11 +66,9 @@ def test_apple1_ablation_drops_the_object_through_the_rig(tmp_path):
     """The other side of the ground truth: the paper's ablation (no stabilisation after the
     initial grasp) lets the squeeze go with its first step and the apple falls out of the hand -
     natively 20 of 20 runs (planner/README.md); here the same through CAN, firmware and LCM."""
-    if not os.environ.get("ALLEGRO_RIG_CAN"):
-        pytest.fail("needs vcan0 and cross-process LCM: run it through `make test-rig`", pytrace=False)
     run_dir = REPO / "logs" / f"test-closed-loop-ablation-{time.time_ns()}-{os.getpid()}"
     proc = subprocess.run([sys.executable, "-m", "allegro_tools.demo", "apple1", "--json", "--method", "ablation",
-                           "--max-iterations", "1", "--run-dir", str(run_dir)],
+                           "--max-iterations", "1", "--no-report", "--run-dir", str(run_dir)],
                           cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=TIMEOUT_S)
     assert proc.stdout.strip(), f"no result from the demo (exit {proc.returncode}):\n{proc.stderr[-4000:]}"
     res = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -78,12 +79,34 @@ def test_apple1_ablation_drops_the_object_through_the_rig(tmp_path):
     assert proc.returncode == 1
 
 
+def _assert_every_can_frame_is_in_the_recording(rec):
+    """The demo records vcan0 as the robot PC would: every cycle's 4 torque frames (one per finger)
+    and the hand's position reports, decodable by the project's codec - as many as the firmware's
+    cycles during the recording (its state sequence numbers, one per cycle), up to the cycles in
+    flight when the recording started and stopped."""
+    kinds = {"position": 0, "torque": 0}
+    for r in cat.iter_records(rec, ["can/vcan0"]):
+        d = r["data"]
+        payload = bytes(d["data"])
+        msg = codec.decode(Frame(d["can_id"], d["length"], b"" if d["is_remote"] else payload,
+                                 is_remote=d["is_remote"], is_extended=d["is_extended"]))
+        if isinstance(msg, Position):
+            kinds["position"] += 1
+        elif isinstance(msg, Torque):
+            kinds["torque"] += 1
+    seqs = [r["data"]["sequence"] for r in cat.iter_records(rec, ["ALLEGRO_STATE"])]
+    cycles = max(seqs) - min(seqs) + 1
+    assert cycles > 100, cycles
+    assert abs(kinds["torque"] - 4 * cycles) <= 4 * 4, (kinds, cycles)
+    assert abs(kinds["position"] - kinds["torque"]) <= 4 * 4, (kinds, cycles)
+
+
 def _assert_the_hand_is_in_the_recording(rec):
     """The recorded hand frames are the MuJoCo model's poses at the angles the same state message
     measured (recorded beside them with the same log time), and the meshes of all 21 bodies came too."""
     import numpy as np
 
-    from allegro_tools.log import cat, glb, hand_scene
+    from allegro_tools.log import glb, hand_scene
     q_at, frames, meshes = {}, None, None
     for r in cat.iter_records(rec, ["/viz/ALLEGRO_STATE/joint_states", "/viz/ALLEGRO_STATE/hand_frames",
                                     "/viz/ALLEGRO_STATE/hand"]):

@@ -9,7 +9,15 @@ import pytest
 
 from allegro_lcm import lcmt_signed_setpoint
 from allegro_protocol import auth
-from allegro_protocol.signed_publish import SIGNED_CHANNELS, SignedPublisher, add_key_arguments, signer_from_args, signer_from_key_file
+from allegro_protocol.signed_publish import (
+    SIGNED_CHANNELS,
+    SignedPublisher,
+    add_command_key_argument,
+    add_key_arguments,
+    command_signer_from_args,
+    signer_from_args,
+    signer_from_key_file,
+)
 
 SECRET = bytes(range(32))
 HAND = "right-0001"
@@ -84,3 +92,37 @@ def test_signer_from_args_needs_a_hand_id(tmp_path):
     with pytest.raises(ValueError, match="--hand-id"):
         signer_from_args(parser.parse_args(["--key-file", str(f)]))
     assert signer_from_args(parser.parse_args(["--key-file", str(f), "--hand-id", HAND])).hand_id == HAND
+
+
+def test_a_command_signer_signs_the_commands_and_the_setpoint_signer_the_setpoints(tmp_path):
+    """Network mode: the firmware takes commands only from operators' keys (auth.command_key_ids),
+    so a planner that also arms the hand signs each kind with its own key."""
+    lc = lcm.LCM("memq://")
+    got = _capture(lc, ["ALLEGRO_SETPOINT_SIGNED", "ALLEGRO_CONTROL_SIGNED"])
+    operator = SECRET[::-1]
+    pub = SignedPublisher(lc, auth.Signer(1, SECRET, HAND), command_signer=auth.Signer(2, operator, HAND))
+    pub.publish("ALLEGRO_SETPOINT", SETPOINT)
+    pub.publish("ALLEGRO_CONTROL", CONTROL)
+    while lc.handle_timeout(10):
+        pass
+    setpoint, command = (auth.SignedMessage.from_lcm(lcmt_signed_setpoint.decode(d)) for _, d in got)
+    assert (setpoint.key_id, command.key_id) == (1, 2)
+    cmd_binding = auth.Binding(auth.Purpose.COMMAND, "ALLEGRO_CONTROL_SIGNED", HAND, 0x2222222222222222)
+    assert auth.Verifier({2: operator}, cmd_binding).verify(command, command.utime_us) is auth.Verdict.ACCEPTED
+    assert auth.Verifier({1: SECRET}, cmd_binding).verify(command, command.utime_us) is not auth.Verdict.ACCEPTED
+    with pytest.raises(ValueError, match="needs a setpoint signer"):
+        SignedPublisher(lc, None, command_signer=auth.Signer(2, operator, HAND))
+
+
+def test_command_key_file_argument(tmp_path):
+    f = tmp_path / "operator.key"
+    f.write_text(auth.format_key_line(2, SECRET) + "\n")
+    f.chmod(0o600)
+    parser = argparse.ArgumentParser()
+    add_key_arguments(parser, "tests")
+    add_command_key_argument(parser)
+    assert command_signer_from_args(parser.parse_args([])) is None
+    with pytest.raises(ValueError, match="needs --hand-id"):
+        command_signer_from_args(parser.parse_args(["--command-key-file", str(f)]))
+    s = command_signer_from_args(parser.parse_args(["--command-key-file", str(f), "--hand-id", HAND]))
+    assert (s.key_id, s.hand_id) == (2, HAND)

@@ -34,10 +34,23 @@ STARTUP_TIMEOUT_S = 240.0
 RECEIVE_TIMEOUT_S = 120.0
 
 
+SPLIT_HOW = ("run it through the split rig: `make test-rig`, or "
+             "`.venv/bin/allegro-rig --split -- .venv/bin/python -m pytest -m split`")
+
+
 def pytest_runtest_setup(item: pytest.Item) -> None:
-    if item.get_closest_marker("rig") and not os.environ.get("ALLEGRO_RIG_CAN"):
-        pytest.fail(f"{item.nodeid} needs a real SocketCAN interface and cross-process LCM, but "
-                    f"ALLEGRO_RIG_CAN is not set (not inside allegro-rig); {HOW}", pytrace=False)
+    where = os.environ.get("ALLEGRO_RIG")
+    if item.get_closest_marker("split"):
+        if where not in ("split", "native"):
+            pytest.fail(f"{item.nodeid} runs on the host beside the split rig's guest (or natively where the "
+                        f"kernel has CAN), but ALLEGRO_RIG is {where!r}; {SPLIT_HOW}", pytrace=False)
+    elif item.get_closest_marker("rig"):
+        if not os.environ.get("ALLEGRO_RIG_CAN"):
+            pytest.fail(f"{item.nodeid} needs a real SocketCAN interface and cross-process LCM, but "
+                        f"ALLEGRO_RIG_CAN is not set (not inside allegro-rig); {HOW}", pytrace=False)
+        if where == "split":
+            pytest.fail(f"{item.nodeid} opens SocketCAN itself; in the split rig only the guest has it; {HOW}",
+                        pytrace=False)
 
 
 @pytest.fixture
@@ -51,7 +64,10 @@ def can_interface() -> str:
 @pytest.fixture
 def lcm_url() -> str:
     """udpm only where multicast cannot leak onto a real network: inside the rig."""
-    if os.environ.get("ALLEGRO_RIG") not in ("native", "qemu", "netns"):
+    where = os.environ.get("ALLEGRO_RIG")
+    if where == "split":   # across the tap link to the guest: network mode (ttl=1), set by the rig
+        return os.environ["LCM_DEFAULT_URL"]
+    if where not in ("native", "qemu", "netns"):
         pytest.fail(f"LCM udpm outside allegro-rig would join a multicast group on the host's "
                     f"real network; {HOW}", pytrace=False)
     return LCM_UDPM_URL

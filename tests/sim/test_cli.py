@@ -43,7 +43,12 @@ def test_bad_options_exit_2_with_a_clear_message(argv, message, capsys):
 
 def test_unopenable_bus_exits_1(capsys):
     assert cli.main(["--no-lcm", "--channel", "nonexistent-can9"]) == 1
-    assert "cannot open SocketCAN interface nonexistent-can9" in capsys.readouterr().err
+    assert "cannot open CAN bus nonexistent-can9" in capsys.readouterr().err
+
+
+def test_a_bad_bus_spec_is_named(capsys):
+    assert cli.main(["--no-lcm", "--channel", "pcan:USB1"]) == 1
+    assert "unknown CAN interface 'pcan'" in capsys.readouterr().err
 
 
 def test_unknown_option_is_a_usage_error():

@@ -1,11 +1,13 @@
 """The pure parts of `make demo` (tools/allegro_tools/demo.py): the table row from step reports,
 the held/dropped verdict from ground truth, the component command lines."""
 import argparse
+import tomllib
 from pathlib import Path
 
 import pytest
 from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
 
+from allegro_protocol import auth
 from allegro_tools import demo
 from cdscms.experiment_file import experiment_setup
 
@@ -67,7 +69,8 @@ def test_commands_wire_the_components_together(tmp_path):
                               method="ablation")
     fw = Path("/x/allegro-fw")
     exp = experiment_setup("apple1")
-    cmds = demo.commands(tmp_path, tmp_path / "a.mcap", exp, "vcan0", fw, tmp_path / "fw.toml", args)
+    cmds = demo.commands(tmp_path, tmp_path / "a.mcap", exp, demo.Rig("vcan0", "vcan0", "vcan0"), fw,
+                         tmp_path / "fw.toml", args)
     assert list(cmds) == ["recorder", "sim", "firmware", "execute"]
     rec = cmds["recorder"]
     assert rec[rec.index("record") + 1:rec.index("record") + 3] == ["-o", str(tmp_path / "a.mcap")]
@@ -87,6 +90,38 @@ def test_commands_wire_the_components_together(tmp_path):
     assert ex[ex.index("--max-iterations") + 1] == "3"
     assert ex[ex.index("--final-hold-cycles") + 1] == "50"
     assert ex[ex.index("--method") + 1] == "ablation"
+
+
+def test_in_the_split_rig_the_hand_and_recorder_use_the_host_lines_and_the_planner_signs(tmp_path):
+    """allegro-rig --split: the firmware keeps vcan0 (in the guest), the simulated hand and the recorder
+    take the slcan lines, every frame is recorded as vcan0, and the planner signs (network mode)."""
+    env = {"ALLEGRO_RIG_CAN": "vcan0", "ALLEGRO_RIG_CAN_HOST": "slcan:socket://127.0.0.1:7010",
+           "ALLEGRO_RIG_CAN_MONITOR": "slcan:socket://127.0.0.1:7011", "ALLEGRO_RIG_GUEST_AGENT": str(tmp_path / "a.sock")}
+    rig = demo.Rig.from_environment(env)
+    assert rig.split and demo.Rig.from_environment({"ALLEGRO_RIG_CAN": "vcan0"}) == demo.Rig("vcan0", "vcan0", "vcan0")
+    assert demo.Rig.from_environment({}) is None
+    args = argparse.Namespace(record_can=True, truth_period_ms=30, seed=0, max_iterations=None, final_hold_cycles=50,
+                              method="full")
+    net = demo.NetworkAuth.create(tmp_path)
+    cmds = demo.commands(tmp_path, tmp_path / "a.mcap", experiment_setup("apple1"), rig, Path("/x/allegro-fw"),
+                         tmp_path / "fw.toml", args, net)
+    rec, sim, ex = cmds["recorder"], cmds["sim"], cmds["execute"]
+    assert rec[rec.index("--can") + 1] == "slcan:socket://127.0.0.1:7011" and rec[rec.index("--can-name") + 1] == "vcan0"
+    assert sim[sim.index("--channel") + 1] == "slcan:socket://127.0.0.1:7010"
+    assert cmds["firmware"][cmds["firmware"].index("--can") + 1] == "vcan0"
+    assert ex[ex.index("--key-file") + 1] == str(net.planner_key)
+    assert ex[ex.index("--command-key-file") + 1] == str(net.operator_key)
+    assert ex[ex.index("--hand-id") + 1] == demo.HAND_ID
+    # the keys: the firmware's file holds both, each sender only its own; none readable by others
+    fw_keys = auth.load_key_file(net.firmware_keys)
+    assert sorted(fw_keys) == [demo.PLANNER_KEY_ID, demo.OPERATOR_KEY_ID]
+    assert auth.load_key_file(net.planner_key) == {demo.PLANNER_KEY_ID: fw_keys[demo.PLANNER_KEY_ID]}
+    assert auth.load_key_file(net.operator_key) == {demo.OPERATOR_KEY_ID: fw_keys[demo.OPERATOR_KEY_ID]}
+    assert all(p.stat().st_mode & 0o007 == 0 for p in (net.firmware_keys, net.planner_key, net.operator_key))
+    toml = tomllib.loads(net.firmware_toml())
+    assert toml["auth"] == {"required": True, "key_file": str(net.firmware_keys),
+                            "command_key_ids": [demo.OPERATOR_KEY_ID], "hand_id": demo.HAND_ID}
+    assert toml["lcm"]["url"].endswith("ttl=1")
 
 
 def test_outside_the_rig_it_says_how_to_run(monkeypatch, capsys):

@@ -27,6 +27,7 @@ import datetime as dt
 import json
 import math
 import os
+import secrets
 import signal
 import subprocess
 import sys
@@ -34,7 +35,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from allegro_protocol import channels
+from allegro_protocol import auth, channels
 from allegro_protocol.lcm_route import require_local
 from allegro_protocol.lcm_untrusted import decode_untrusted
 from allegro_protocol.lcm_url import effective_url
@@ -43,6 +44,8 @@ from allegro_protocol.runnable import command
 from cdscms.experiment_file import ALL_EXPERIMENTS, ExperimentSetup, experiment_setup
 from cdscms.methods import METHODS
 
+from .rig import guest_agent
+from .rig.split import LCM_URL as SPLIT_LCM_URL
 from .sim.contact_links import other_link_contacts
 from .sim.firmware_config import FW_MODEL, firmware_config_text
 
@@ -120,6 +123,59 @@ def verdict(execute_rc: int | None, obs: Observation) -> tuple[bool, str]:
                   f"{obs.max_object_distance_m * 1000:.1f} mm by the hand)")
 
 
+@dataclass(frozen=True)
+class Rig:
+    """Where the components run and how they reach the bus (allegro-rig's environment).
+
+    Native and all-guest rigs: everything on one kernel, on `can`. The split rig (allegro-rig
+    --split): the firmware in the guest on `can` (started through the guest agent), the simulated
+    hand on the host on `hand_bus`, the recorder on `monitor_bus` (every frame of `can`), and LCM
+    across the tap link in network mode - so the firmware takes signed setpoints and commands only."""
+    can: str
+    hand_bus: str
+    monitor_bus: str
+    split: bool = False
+
+    @classmethod
+    def from_environment(cls, environ=os.environ) -> Rig | None:
+        can = environ.get("ALLEGRO_RIG_CAN")
+        if not can:
+            return None
+        if guest_agent.socket_path(environ) is None:
+            return cls(can, can, can)
+        return cls(can, environ["ALLEGRO_RIG_CAN_HOST"], environ["ALLEGRO_RIG_CAN_MONITOR"], split=True)
+
+
+HAND_ID = "sim-rig"                      # auth.hand_id of the simulated hand's firmware (split rig)
+PLANNER_KEY_ID, OPERATOR_KEY_ID = 1, 2   # the planner signs setpoints, the operator's key the commands
+
+
+@dataclass(frozen=True)
+class NetworkAuth:
+    """The split rig's keys: the firmware's key file (both), the planner's and the operator's own."""
+    firmware_keys: Path
+    planner_key: Path
+    operator_key: Path
+
+    @classmethod
+    def create(cls, run_dir: Path) -> NetworkAuth:
+        keys = {PLANNER_KEY_ID: secrets.token_bytes(32), OPERATOR_KEY_ID: secrets.token_bytes(32)}
+        out = cls(run_dir / "allegro-fw.keys", run_dir / "planner.key", run_dir / "operator.key")
+        for path, ids, mode in ((out.firmware_keys, sorted(keys), 0o640), (out.planner_key, [PLANNER_KEY_ID], 0o600),
+                                (out.operator_key, [OPERATOR_KEY_ID], 0o600)):
+            path.write_text("".join(auth.format_key_line(i, keys[i]) + "\n" for i in ids))
+            path.chmod(mode)
+        return out
+
+    def firmware_toml(self) -> str:
+        return (f'[lcm]\nurl = "{SPLIT_LCM_URL}"   # across the rig\'s tap link: network mode\n'
+                f'[auth]\nrequired = true\nkey_file = "{self.firmware_keys}"\n'
+                f'command_key_ids = [{OPERATOR_KEY_ID}]\nhand_id = "{HAND_ID}"\n')
+
+    def execute_args(self) -> list[str]:
+        return ["--key-file", str(self.planner_key), "--command-key-file", str(self.operator_key), "--hand-id", HAND_ID]
+
+
 def find_tool(name: str, module: str) -> list[str]:
     """The venv's console script beside this interpreter, else `python -m module`."""
     exe = Path(sys.executable).parent / name
@@ -130,15 +186,16 @@ def find_firmware() -> Path | None:
     p = REPO / "build" / "firmware" / "allegro-fw"
     return p if p.exists() and os.access(p, os.X_OK) else None
 
-def commands(run_dir: Path, recording: Path, exp: ExperimentSetup, can: str, fw: Path, fw_config: Path,
-             args) -> dict:
+def commands(run_dir: Path, recording: Path, exp: ExperimentSetup, rig: Rig, fw: Path, fw_config: Path,
+             args, net: NetworkAuth | None = None) -> dict:
     """argv of every component, in start order."""
     experiment = exp.name
     rec = find_tool("allegro-log", "allegro_tools.log.cli") + [
         "record", "-o", str(recording), "-e", experiment, "-q",
         "--meta", f"demo=make demo {experiment}", "--meta", "hand=allegro-sim (MuJoCo, lockstep)"]
     if args.record_can:
-        rec += ["--can", can]
+        rec += ["--can", rig.monitor_bus] + (["--can-name", rig.can] if rig.monitor_bus != rig.can else [])
+    can = rig.hand_bus
     sim = find_tool("allegro-sim", "allegro_tools.sim.cli") + [
         # lockstep waits for the firmware's torques even when the loaded guest starves it: every
         # expired wait would leave the hand one cycle behind its commands for the rest of the run
@@ -147,7 +204,7 @@ def commands(run_dir: Path, recording: Path, exp: ExperimentSetup, can: str, fw:
         *(["--grasp-posture-rad", *(repr(x) for x in exp.grasp_posture_rad)] if exp.grasp_posture_rad else []),
         "--gravity-palm", *(repr(x) for x in exp.gravity_palm_m_per_s2),
         "--truth-period-ms", str(args.truth_period_ms), "--seed", str(args.seed)]
-    firmware = [str(fw), "--can", can, "--config", str(fw_config)]
+    firmware = [str(fw), "--can", rig.can, "--config", str(fw_config)]
     execute = find_tool("cdscms", "cdscms.cli") + [
         "execute", str(exp.path), "--method", args.method, "--release-object", "--connect-timeout-s", "600",
         # counted in hand cycles; in the emulated guest a cycle takes ~0.1-0.3 s of wall time
@@ -156,6 +213,8 @@ def commands(run_dir: Path, recording: Path, exp: ExperimentSetup, can: str, fw:
         "--final-hold-cycles", str(args.final_hold_cycles)]
     if args.max_iterations is not None:
         execute += ["--max-iterations", str(args.max_iterations)]
+    if net is not None:
+        execute += net.execute_args()
     return {"recorder": rec, "sim": sim, "firmware": firmware, "execute": execute}
 
 
@@ -167,9 +226,14 @@ class Components:
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
 
-    def start(self, name: str, argv: list[str], inherit_stderr: bool = False) -> subprocess.Popen:
+    def start(self, name: str, argv: list[str], inherit_stderr: bool = False, in_guest: bool = False):
+        """A subprocess.Popen, or with `in_guest` a guest_agent.GuestProcess (the split rig's guest)."""
         log = self.run_dir / f"{name}.log"
         self.logs[name] = log
+        if in_guest:
+            p = guest_agent.GuestProcess(argv, log, cwd=REPO)
+            self.procs[name] = p
+            return p
         fh = open(log, "wb")
         p = subprocess.Popen(argv, stdout=fh, stderr=None if inherit_stderr else subprocess.STDOUT,
                              stdin=subprocess.DEVNULL, start_new_session=True)
@@ -261,8 +325,9 @@ def _parser() -> argparse.ArgumentParser:
                         "after the initial one, no PCR term)")
     p.add_argument("--max-iterations", type=int, default=None,
                    help="stop the optimisation after N accepted steps (default: the method's own stop, at most 25)")
-    p.add_argument("--record-can", action="store_true",
-                   help="also record every CAN frame (heavy in the emulated rig: about 2700 frames/s)")
+    p.add_argument("--record-can", action=argparse.BooleanOptionalAction, default=True,
+                   help="record every CAN frame of the bus, as the robot PC does (default; about 2700 frames/s "
+                        "of hand time); --no-record-can leaves them out")
     p.add_argument("--truth-period-ms", type=int, default=30,
                    help="ground-truth period of the simulated hand [ms of hand time] (default 30: the dropped "
                         "flag is latched, so nothing is missed, and the slow guest decodes 10x fewer messages)")
@@ -281,15 +346,17 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def run_experiment(exp: ExperimentSetup, args, run_dir: Path, can: str, fw: Path, say) -> dict:
+def run_experiment(exp: ExperimentSetup, args, run_dir: Path, rig: Rig, fw: Path, say) -> dict:
     """One experiment closed loop in the rig: start the components, run `cdscms execute`, stop
     everything. The result: ok, verdict, row (table_row), recording, run_dir, elapsed_s,
     execute_rc, interrupted, failed (the component that failed, if any)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     fw_config = run_dir / "allegro-fw.toml"
-    fw_config.write_text(firmware_config_text(FW_MODEL, exp.gravity_palm_m_per_s2))
+    net = NetworkAuth.create(run_dir) if rig.split else None
+    fw_config.write_text(firmware_config_text(FW_MODEL, exp.gravity_palm_m_per_s2)
+                         + (net.firmware_toml() if net else ""))
     recording = run_dir / f"{exp.name}.mcap"
-    argv_of = commands(run_dir, recording, exp, can, fw, fw_config, args)
+    argv_of = commands(run_dir, recording, exp, rig, fw, fw_config, args, net)
     (run_dir / "commands.json").write_text(json.dumps(argv_of, indent=1))
     comps = Components(run_dir)
     lc, obs = listen(None)
@@ -302,18 +369,23 @@ def run_experiment(exp: ExperimentSetup, args, run_dir: Path, can: str, fw: Path
         say(f"recording to {recording}")
         comps.start("recorder", argv_of["recorder"])
         say(f"starting the simulated hand ({exp.object_name}, lockstep, gravity {exp.gravity_palm_m_per_s2} m/s^2 "
-            f"in the palm frame) on {can}")
+            f"in the palm frame) on {rig.hand_bus}")
         comps.start("sim", argv_of["sim"])
         if not comps.wait_for_line("sim", "ready", 900):
             failed = "sim"
             raise RuntimeError("allegro-sim did not start")
-        say("starting allegro-fw")
-        comps.start("firmware", argv_of["firmware"])
+        say(f"starting allegro-fw on {rig.can}" + (" in the rig's guest (network mode, signed setpoints)"
+                                                   if rig.split else ""))
+        comps.start("firmware", argv_of["firmware"], in_guest=rig.split)
         say(f"running `cdscms execute {exp.name}{'' if args.method == 'full' else ' --method ' + args.method}` "
             "closed loop")
         ex = comps.start("execute", argv_of["execute"], inherit_stderr=True)
+        checked = 0.0
         while ex.poll() is None:
             lc.handle_timeout(100)
+            if time.monotonic() - checked < 1.0:   # a guest process's poll is a guest-agent call
+                continue
+            checked = time.monotonic()
             for name in ("sim", "firmware", "recorder"):
                 if comps.procs[name].poll() is not None:
                     failed = name
@@ -335,6 +407,8 @@ def run_experiment(exp: ExperimentSetup, args, run_dir: Path, can: str, fw: Path
         comps.stop("sim")
         signal.signal(signal.SIGINT, old_int)
     elapsed = time.monotonic() - t0
+    hand_timing = next((ln.removeprefix("allegro-sim: ") for ln in reversed(_lines(comps.logs.get("sim")))
+                        if ln.startswith("allegro-sim: wall time")), "")
     if failed:
         print(f"allegro-demo: last lines of {comps.logs[failed]}:\n{comps.tail(failed)}", file=sys.stderr)
     ok, text = verdict(rc_exec, obs)
@@ -357,7 +431,15 @@ def run_experiment(exp: ExperimentSetup, args, run_dir: Path, can: str, fw: Path
             "execute_rc": rc_exec, "interrupted": interrupted, "failed": failed,
             "max_object_slip_mm": round(obs.max_object_slip_m * 1000, 2),
             "max_object_travel_mm": round(obs.max_object_distance_m * 1000, 2),
-            "other_link_contacts": dict(obs.other_link_contacts), "contacts": contacts_text(obs)}
+            "other_link_contacts": dict(obs.other_link_contacts), "contacts": contacts_text(obs),
+            "hand_timing": hand_timing}
+
+
+def _lines(path: Path | None) -> list[str]:
+    try:
+        return path.read_text(errors="replace").splitlines() if path else []
+    except OSError:
+        return []
 
 
 def write_run_report(recording: Path) -> dict:
@@ -445,10 +527,10 @@ def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     if args.reports is not None:
         return write_reports(args.reports)
-    can = os.environ.get("ALLEGRO_RIG_CAN")
-    if not can:
+    rig = Rig.from_environment()
+    if rig is None:
         print("allegro-demo: run inside the vcan rig: `make demo`, or "
-              "`.venv/bin/allegro-rig -- .venv/bin/python -m allegro_tools.demo`", file=sys.stderr)
+              "`.venv/bin/allegro-rig --split -- .venv/bin/python -m allegro_tools.demo`", file=sys.stderr)
         return EXIT_USAGE
     fw = find_firmware()
     if fw is None:
@@ -470,7 +552,7 @@ def main(argv=None) -> int:
         if len(setups) > 1:
             say(f"experiment {i + 1}/{len(setups)}: {exp.name}")
         try:
-            res = run_experiment(exp, args, base if len(setups) == 1 else base / exp.name, can, fw, say)
+            res = run_experiment(exp, args, base if len(setups) == 1 else base / exp.name, rig, fw, say)
         except KeyboardInterrupt:          # between two runs: nothing is running
             return EXIT_INTERRUPTED
         results.append(res)
@@ -479,6 +561,8 @@ def main(argv=None) -> int:
                 print(format_row(res["row"]))
             print(("OK    " if res["ok"] else "FAIL  ") + res["verdict"])
             print(f"      contacts: {res['contacts']}")
+            if res["hand_timing"]:
+                print(f"      simulated hand: {res['hand_timing']}")
             for line in result_lines(res):
                 print(line)
             print(f"logs: {res['run_dir']}  ({res['elapsed_s']:.0f} s)", flush=True)

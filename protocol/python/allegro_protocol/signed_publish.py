@@ -22,6 +22,7 @@ SIGNED_CHANNELS: Mapping[str, tuple[str, Purpose]] = {
     channels.CONTROL: (channels.CONTROL_SIGNED, Purpose.COMMAND),
 }
 KEY_FILE_ENV = "ALLEGRO_KEY_FILE"
+COMMAND_KEY_FILE_ENV = "ALLEGRO_COMMAND_KEY_FILE"
 HAND_ID_ENV = "ALLEGRO_HAND_ID"
 
 
@@ -68,14 +69,39 @@ def signer_from_args(args: Any) -> Signer | None:
         raise KeyFileError(f"{args.key_file}: {e.strerror or e}") from None
 
 
+def add_command_key_argument(parser: Any) -> None:
+    """--command-key-file for a sender that streams setpoints and also arms the hand itself."""
+    parser.add_argument("--command-key-file", default=os.environ.get(COMMAND_KEY_FILE_ENV), metavar="PATH",
+                        help=f"sign the commands (arm, hold) with this operator's key file instead of --key-file's "
+                             f"(default: ${COMMAND_KEY_FILE_ENV}): in network mode the firmware takes commands only "
+                             "from the keys in its auth.command_key_ids and setpoints only from the others")
+
+
+def command_signer_from_args(args: Any) -> Signer | None:
+    """The Signer of --command-key-file (for the hand of --hand-id), None without it."""
+    if not getattr(args, "command_key_file", None):
+        return None
+    if not args.hand_id:
+        raise ValueError(f"--command-key-file needs --hand-id (or ${HAND_ID_ENV}): the auth.hand_id of the hand signed for")
+    try:
+        return signer_from_key_file(args.command_key_file, args.hand_id)
+    except OSError as e:
+        raise KeyFileError(f"{args.command_key_file}: {e.strerror or e}") from None
+
+
 class SignedPublisher:
     """`publish(channel, encoded)` as lcm.LCM.publish, signing the protected channels when a signer
-    is given. `signed_channels` maps plain -> (signed channel, purpose) (the firmware's [auth] keys)."""
+    is given. `signed_channels` maps plain -> (signed channel, purpose) (the firmware's [auth] keys).
+    `command_signer`, when given, signs the commands instead of `signer` (an operator's key)."""
 
     def __init__(self, lc: Any, signer: Signer | None,
-                 signed_channels: Mapping[str, tuple[str, Purpose]] = SIGNED_CHANNELS):
+                 signed_channels: Mapping[str, tuple[str, Purpose]] = SIGNED_CHANNELS,
+                 command_signer: Signer | None = None):
+        if command_signer is not None and signer is None:
+            raise ValueError("a command signer needs a setpoint signer too (network mode signs both)")
         self._lc = lc
         self._signer = signer
+        self._command_signer = command_signer
         self._signed = dict(signed_channels)
 
     @property
@@ -88,4 +114,5 @@ class SignedPublisher:
             self._lc.publish(channel, encoded)
         else:
             signed_channel, purpose = target
-            self._lc.publish(signed_channel, self._signer.sign(encoded, purpose, signed_channel).to_lcm().encode())
+            signer = self._command_signer if purpose is Purpose.COMMAND and self._command_signer else self._signer
+            self._lc.publish(signed_channel, signer.sign(encoded, purpose, signed_channel).to_lcm().encode())

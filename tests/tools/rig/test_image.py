@@ -81,7 +81,7 @@ def test_prepare_once_then_reuse(tmp_path, fake_apt, bb):
     root = tmp_path / "cache"
     img = image.prepare(root, PACKAGE, log=lambda _m: None, busybox_path=bb)
     assert (img.version, img.package, img.kernel.read_bytes()) == (VERSION, PACKAGE, b"KERNEL")
-    assert img.modules[-2:] == ("vcan", "veth") and "can_raw" in img.modules
+    assert img.modules[-1] == "can_gw" and {"can_raw", "vcan", "veth", "slcan"} <= set(img.modules)
     entries = {e.path: e for e in cpio.unpack(gzip.decompress(img.base_initrd.read_bytes()))}
     assert entries["bin/busybox"].data == elf(False) and "lib/modules/vcan.ko" in entries
     assert "insmod /lib/modules/$m.ko" in entries["init"].data.decode()

@@ -42,7 +42,10 @@ def make_fake_deb(tmp: Path, version: str, drop: str | None = None) -> Path:
             "drivers/virtio/virtio_pci": "virtio_ring,virtio", "net/9p/9pnet": "",
             "net/9p/9pnet_virtio": "virtio,9pnet,virtio_ring", "fs/9p/9p": "9pnet,netfs",
             "net/can/can": "", "net/can/can-raw": "can", "drivers/net/can/vcan": "can-dev",
-            "drivers/net/can/dev/can-dev": "", "drivers/net/veth": ""}
+            "drivers/net/can/dev/can-dev": "", "drivers/net/veth": "", "net/core/failover": "",
+            "drivers/net/net_failover": "failover", "drivers/net/virtio_net": "virtio_ring,virtio,net_failover",
+            "drivers/char/virtio_console": "virtio,virtio_ring", "drivers/net/can/slcan/slcan": "can-dev",
+            "net/can/can-gw": "can"}
     for rel, dep in deps.items():
         if rel.endswith(f"/{drop}"):
             continue
@@ -73,7 +76,8 @@ def test_unpack_keeps_vmlinuz_and_the_needed_modules_in_load_order(tmp_path):
     names = [p.name for p in files.modules]
     assert names == ["00-virtio_ring.ko", "01-virtio.ko", "02-virtio_pci.ko", "03-9pnet.ko",
                      "04-9pnet_virtio.ko", "05-9p.ko", "06-can.ko", "07-can_raw.ko",
-                     "08-can_dev.ko", "09-vcan.ko", "10-veth.ko"]  # netfs is builtin here: skipped
+                     "08-can_dev.ko", "09-vcan.ko", "10-veth.ko", "11-failover.ko", "12-net_failover.ko",
+                     "13-virtio_net.ko", "14-virtio_console.ko", "15-slcan.ko", "16-can_gw.ko"]  # netfs is builtin here: skipped
     assert sorted(p.name for p in (tmp_path / "cache").iterdir()) == ["9.9.9-1-amd64"]  # no scratch left
 
 

@@ -15,7 +15,9 @@ MEASURED = {
     "virtio_pci": ("virtio_ring", "virtio_pci_modern_dev", "virtio_pci_legacy_dev", "virtio"),
     "netfs": (), "fscache": ("netfs",), "9pnet": (), "9pnet_virtio": ("virtio", "9pnet", "virtio_ring"),
     "9p": ("9pnet", "fscache", "netfs"), "can": (), "can_raw": ("can",), "can_dev": (),
-    "vcan": ("can_dev",), "veth": (),
+    "vcan": ("can_dev",), "veth": (), "failover": (), "net_failover": ("failover",),
+    "virtio_net": ("virtio_ring", "virtio", "net_failover"), "virtio_console": ("virtio", "virtio_ring"),
+    "slcan": ("can_dev",), "can_gw": ("can",),
 }
 
 

@@ -9,6 +9,12 @@ from __future__ import annotations
 import socket
 from pathlib import Path
 
+import can
+
+from .. import can_bus
+
+CanError = can.CanError
+
 CAN_EFF_MASK = 0x1FFFFFFF
 TOPIC_PREFIX = "can/"
 # The kernel drops frames when a socket's receive queue is full; a larger buffer rides out the
@@ -56,15 +62,26 @@ def interface_rx_dropped(interface: str) -> int:
         return -1
 
 
-def open_socketcan(interface: str):
-    """A python-can SocketCAN bus that receives every frame, error frames included.
+def bus_name(spec: str) -> str:
+    """The name frames of bus `spec` are recorded under: a SocketCAN interface's own name, else
+    the python-can interface ("slcan"); give the recorder --can-name for the bus it carries."""
+    s = can_bus.parse(spec)
+    return s.channel if s.is_socketcan else s.interface
 
-    Kernel receive timestamps (SO_TIMESTAMPNS) are what python-can puts in Message.timestamp;
-    ignore_rx_error_frames=False makes python-can set the error mask to receive all error classes.
+
+def open_recording_bus(spec: str):
+    """A python-can bus that receives every frame of `spec` (allegro_tools.can_bus), error frames
+    included. ValueError for a bad spec, OSError/CanError when it cannot be opened.
+
+    SocketCAN: kernel receive timestamps (SO_TIMESTAMPNS) are what python-can puts in
+    Message.timestamp; ignore_rx_error_frames=False makes python-can set the error mask to receive
+    all error classes. Other interfaces (the split rig's slcan line) time-stamp on arrival.
     """
-    import can
-    bus = can.Bus(interface="socketcan", channel=interface, receive_own_messages=False,
-                  local_loopback=True, fd=True, ignore_rx_error_frames=False)
+    s = can_bus.parse(spec)
+    if not s.is_socketcan:
+        return can_bus.open_bus(s)
+    bus = can_bus.open_bus(s, receive_own_messages=False, local_loopback=True, fd=True,
+                           ignore_rx_error_frames=False)
     try:
         bus.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, CAN_RCVBUF_BYTES)
     except OSError:

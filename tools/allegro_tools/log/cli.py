@@ -49,8 +49,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--lcm-url", default="", help="LCM URL (default $LCM_DEFAULT_URL or udpm://239.255.76.67:7667?ttl=0); "
                    "file:///x.lcmlog converts an lcm-logger log and stops at its end")
     r.add_argument("--channels", default=".*", help="regex of LCM channels to record (default: all)")
-    r.add_argument("--can", metavar="IFACE", default=None,
-                   help="also record every frame of this SocketCAN interface (kernel timestamps, error frames)")
+    r.add_argument("--can", metavar="BUS", default=None,
+                   help="also record every frame of this CAN bus: a SocketCAN interface (kernel timestamps, "
+                        "error frames) or slcan:<url> (the split rig's monitor line, $ALLEGRO_RIG_CAN_MONITOR)")
+    r.add_argument("--can-name", metavar="NAME", default=None,
+                   help="record the frames as bus NAME (topic can/NAME; default: the SocketCAN interface's name; "
+                        "the split rig's monitor line carries vcan0)")
     r.add_argument("--duration", type=_positive, default=None, help="stop after this many seconds")
     r.add_argument("--no-mirrors", action="store_true",
                    help="skip the JSON mirror channels for Foxglove (the raw LCM channels are always recorded)")
@@ -137,7 +141,7 @@ def cmd_record(a) -> int:
     from . import recorder as rec
     cfg_kwargs = dict(
         experiment=a.experiment, out_path=a.output, lcm_url=a.lcm_url, channels=a.channels,
-        can_interface=a.can, queue_capacity=a.queue_capacity, recv_buf_bytes=int(a.recv_buf_mb * (1 << 20)),
+        can_interface=a.can, can_name=a.can_name, queue_capacity=a.queue_capacity, recv_buf_bytes=int(a.recv_buf_mb * (1 << 20)),
         max_backlog=a.max_backlog, flush_interval_s=a.flush_interval, fsync=not a.no_fsync,
         mirrors=not a.no_mirrors, live=a.live, live_host=a.live_host, live_port=a.live_port,
         min_free_bytes=int(a.min_free_mb * 1e6), duration_s=a.duration,
@@ -259,8 +263,8 @@ def cmd_replay(a) -> int:
     if a.can:
         from . import can_frames
         try:
-            bus = can_frames.open_socketcan(a.can)
-        except OSError as e:
+            bus = can_frames.open_recording_bus(a.can)
+        except (OSError, ValueError, can_frames.CanError) as e:
             _err(f"cannot open CAN interface {a.can}: {e}")
             return 2
     stop = threading.Event()

@@ -59,7 +59,8 @@ class RecorderConfig:
     out_path: Path | None = None             # explicit file instead of out_dir/<time>_<experiment>.mcap
     lcm_url: str = ""                        # "" = $LCM_DEFAULT_URL or the LCM default udpm group
     channels: str = ".*"                     # LCM channel regex
-    can_interface: str | None = None
+    can_interface: str | None = None         # a bus spec (allegro_tools.can_bus): vcan0, slcan:socket://...
+    can_name: str | None = None              # recorded as can/<name>; default: the SocketCAN interface
     queue_capacity: int = 200_000            # per LCM subscription [messages]; liblcm default is 30
     recv_buf_bytes: int = 8 << 20            # udpm SO_RCVBUF request [bytes]; Linux keeps 208 KiB otherwise
     max_backlog: int = 5_000_000             # messages received but not yet written, before dropping
@@ -199,15 +200,23 @@ class Recorder:
         except Exception as e:  # the SDK raises its own error types (address in use, bad host)
             raise RecorderError(f"cannot serve the live view on {self.cfg.live_host}:{self.cfg.live_port}: {e}") from None
 
+    @property
+    def can_name(self) -> str:
+        """The bus the frames are recorded under (topic can/<name>, metadata can_interface)."""
+        return self.cfg.can_name or can_frames.bus_name(self.cfg.can_interface or "")
+
     def _open_can(self):
         try:
-            return can_frames.open_socketcan(self.cfg.can_interface)
-        except OSError as e:
+            return can_frames.open_recording_bus(self.cfg.can_interface)
+        except (OSError, ValueError, can_frames.CanError) as e:
             raise RecorderError(f"cannot open CAN interface {self.cfg.can_interface!r}: {e}") from None
 
     def _write_start_metadata(self):
         run = run_info.run_metadata(self.cfg.experiment, list(self.cfg.argv) or sys.argv, self.started)
-        run.update({"lcm_url": self.url, "can_interface": self.cfg.can_interface or "", "file": self.path.name})
+        run.update({"lcm_url": self.url, "can_interface": self.can_name if self.cfg.can_interface else "",
+                    "file": self.path.name})
+        if self.cfg.can_interface and self.cfg.can_interface != self.can_name:
+            run["can_bus"] = self.cfg.can_interface   # how vcan0 reached the recorder (the split rig's line)
         run.update(dict(self.cfg.metadata))
         self._writer.add_metadata("run", run)
         self._writer.add_metadata("versions", run_info.versions())
@@ -339,10 +348,11 @@ class Recorder:
             raise RecorderError("allegro_lcm.lcmt_can_frame is missing; run `make build`")
         frame = can_frames.to_lcm(msg, frame_t.cls)
         sid = self._schema_id(frame_t.name, "lcm", frame_t.schema_text.encode())
-        topic = can_frames.TOPIC_PREFIX + (self.cfg.can_interface or str(msg.channel or "can"))
+        name = self.can_name if self.cfg.can_interface else str(msg.channel or "can")
+        topic = can_frames.TOPIC_PREFIX + name
         cid = self._channel_id(("can", topic), topic, "lcm", sid,
                                {"lcm_fingerprint": frame_t.fingerprint_hex, "lcm_type": frame_t.name,
-                                "can_interface": self.cfg.can_interface or ""})
+                                "can_interface": name})
         self._add(cid, t_ns, t_ns, frame.encode())
         self.counters.can_frames += 1
         self.counters.can_error_frames += int(frame.is_error)

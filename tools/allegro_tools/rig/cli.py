@@ -21,7 +21,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from . import guest, image, job, kernel, native, qemu
+from . import agent, guest, image, job, kernel, native, qemu, split
 
 EXIT_RIG_FAILED = 125  # like `env`/`docker run`: the runner failed, not the command
 PROG = "allegro-rig"
@@ -52,6 +52,12 @@ def build_parser() -> argparse.ArgumentParser:
                        help="auto (default): native when this kernel can open a CAN socket, else "
                             "qemu. native fails if the kernel has no CAN; qemu always boots the "
                             "guest (to check the guest path on a robot PC)")
+    where.add_argument("--split", action="store_true",
+                       help="where the guest is needed, run COMMAND on the host (native speed, in a "
+                            "private network namespace) and only SocketCAN in the guest: COMMAND "
+                            "starts the firmware there through the guest agent, the simulated hand "
+                            "and the recorder reach vcan0 over slcan lines, LCM crosses a tap link "
+                            "(network mode). Where the kernel has CAN this is the native rig")
     where.add_argument("--netns", action="store_true",
                        help="no CAN, only a fresh network namespace with lo up and a multicast "
                             "route, natively: for multi-process LCM tests, which must never use "
@@ -111,6 +117,8 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         parser.error("no command given (usage: allegro-rig [options] -- COMMAND...)")
     if args.netns and args.mode == "qemu":
         parser.error("--netns runs natively; it cannot be combined with --mode qemu")
+    if args.netns and args.split:
+        parser.error("--netns has no guest to split; use one or the other")
     if args.kernel_package and not args.prepare:
         parser.error("--kernel-package goes with --prepare")
     return args
@@ -146,8 +154,12 @@ def run_native(command: Sequence[str], can_interface: str | None, mode: str,
         proc = subprocess.Popen(argv, env=env)
     except FileNotFoundError:
         raise guest.RigError("unshare not found: install util-linux") from None
-    # The child shares our terminal's process group, so Ctrl-C reaches it directly; we wait for
-    # it to finish and pass SIGTERM/SIGHUP on.
+    return _wait_forwarding_signals(proc)
+
+
+def _wait_forwarding_signals(proc: subprocess.Popen) -> int:
+    """The child's exit status (128+N for signal N). The child shares our terminal's process
+    group, so Ctrl-C reaches it directly; we wait for it to finish and pass SIGTERM/SIGHUP on."""
     def forward(signum, _frame):
         proc.send_signal(signum)
     old = {s: signal.signal(s, forward) for s in (signal.SIGTERM, signal.SIGHUP)}
@@ -177,6 +189,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if mode in ("native", "netns"):
             return run_native(args.command, None if mode == "netns" else args.can_interface,
                               mode, args.extra_env)
+        if args.split:
+            return _run_split(args, root, log)
         img = image.image_for_run(root, log=_say)
         cwd = os.getcwd()
         workdir = (args.workdir or job.find_workdir(Path(cwd))).resolve()
@@ -205,12 +219,34 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 128 + exc.signum
 
 
+def _run_split(args: argparse.Namespace, root: Path, log) -> int:
+    """The split rig (split.py): first re-run allegro-rig inside a fresh network namespace, then
+    boot the guest there and run the command on the host."""
+    if os.environ.get(split.INSIDE_ENV) != "1":
+        env = dict(os.environ, **{split.INSIDE_ENV: "1"})
+        try:
+            proc = subprocess.Popen(split.reexec_argv(sys.argv[1:], as_root=os.geteuid() == 0), env=env)
+        except FileNotFoundError:
+            raise guest.RigError("unshare not found: install util-linux") from None
+        return _wait_forwarding_signals(proc)
+    img = image.image_for_run(root, log=_say)
+    agent_binary = agent.prepare(root, log=_say)
+    workdir = (args.workdir or job.find_workdir(Path(os.getcwd()))).resolve()
+    env = dict(os.environ)
+    env.update(args.extra_env)
+    opts = guest.GuestOptions(memory_mib=args.memory_mib, cpus=args.cpus, cpu_model=args.cpu_model,
+                              boot_timeout_s=args.boot_timeout, timeout_s=args.timeout, keep_run_dir=args.keep)
+    return split.run(img, agent_binary, args.command, env, workdir, opts, args.can_interface,
+                     log=log, stderr=sys.stderr.buffer)
+
+
 def _prepare(args: argparse.Namespace, mode: str, root: Path) -> int:
     if mode == "native" and args.mode == "auto":
         msg = "this kernel has CAN: the native rig needs no guest kernel (nothing to prepare)"
         print(json.dumps({"mode": "native"}) if args.json else f"{PROG}: {msg}")
         return 0
     img = image.prepare(root, args.kernel_package, log=_say)
+    agent.prepare(root, log=_say)   # the split rig's guest agent (small; nothing installed)
     if args.json:
         print(json.dumps({"mode": "qemu", "version": img.version, "package": img.package,
                           "kernel": str(img.kernel), "initrd": str(img.base_initrd),

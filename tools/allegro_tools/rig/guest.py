@@ -82,19 +82,25 @@ class _Follower:
         self._f.close()
 
 
-def run(image: GuestImage, command: Sequence[str], cwd: str, env: Mapping[str, str],
-        workdir: Path | None, opts: GuestOptions, stdout: BinaryIO, stderr: BinaryIO,
-        log: Callable[[str], None] = lambda _m: None, times: RunTimes | None = None) -> int:
-    """The command's exit status (0-255); RigError when it did not run to its end."""
-    times = times if times is not None else RunTimes()
-    run_dir = Path(tempfile.mkdtemp(prefix="allegro-rig-"))
+def make_run_dir(image: GuestImage, job_sh: str, workdir: Path | None, prefix: str):
+    """A fresh run folder: the serial capture files (empty) and the initrd with this run's job.
+    Returns (run_dir, paths by name, initrd)."""
+    run_dir = Path(tempfile.mkdtemp(prefix=prefix))
     paths = {name: run_dir / name for name in ("console.log", "stdout", "stderr", "control", "qemu.err")}
     for p in paths.values():
         p.touch()
     initrd = run_dir / "initrd.cpio.gz"
     initramfs.write_initrd(initrd, image.base_initrd.read_bytes(),
-                           initramfs.job_archive(job.job_script(command, cwd, env),
-                                                 str(workdir) if workdir else ""))
+                           initramfs.job_archive(job_sh, str(workdir) if workdir else ""))
+    return run_dir, paths, initrd
+
+
+def run(image: GuestImage, command: Sequence[str], cwd: str, env: Mapping[str, str],
+        workdir: Path | None, opts: GuestOptions, stdout: BinaryIO, stderr: BinaryIO,
+        log: Callable[[str], None] = lambda _m: None, times: RunTimes | None = None) -> int:
+    """The command's exit status (0-255); RigError when it did not run to its end."""
+    times = times if times is not None else RunTimes()
+    run_dir, paths, initrd = make_run_dir(image, job.job_script(command, cwd, env), workdir, "allegro-rig-")
     spec = qemu.GuestSpec(kernel=image.kernel, initrd=initrd, workdir=workdir,
                           console_log=paths["console.log"], stdout_file=paths["stdout"],
                           stderr_file=paths["stderr"], control_file=paths["control"],

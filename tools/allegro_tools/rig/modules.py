@@ -12,14 +12,22 @@ from pathlib import Path
 
 # What the guest needs; dependencies are added by `load_order`. virtio_pci + 9pnet_virtio + 9p
 # mount the host's root; can_raw + vcan give SocketCAN on vcan0; veth lets a test put a second
-# network namespace (a "LAN host") beside the firmware's.
-ROOT_MODULES: tuple[str, ...] = ("virtio_pci", "9pnet_virtio", "9p", "can_raw", "vcan", "veth")
+# network namespace (a "LAN host") beside the firmware's. The split rig (split.py) adds a NIC
+# (virtio_net, on the host's tap), virtio serial lines (virtio_console) that carry vcan0's frames to
+# the host as slcan text (slcan), and the kernel's CAN gateway (can_gw) between vcan0 and them.
+ROOT_MODULES: tuple[str, ...] = ("virtio_pci", "9pnet_virtio", "9p", "can_raw", "vcan", "veth",
+                                 "virtio_net", "virtio_console", "slcan", "can_gw")
+
+# insmod parameters. can_gw: a frame routed once (host -> vcan0) must still reach the monitor line
+# (vcan0 -> slcan1), a second hop; the default of one hop would drop it there.
+MODULE_PARAMS: dict[str, str] = {"can_gw": "max_hops=2"}
 
 # Order measured on Debian's 6.1.0-N-amd64 (reference/vcan-rig.md); the tests check that
 # `load_order` reproduces a valid order for the measured `depends=` strings.
 REFERENCE_ORDER: tuple[str, ...] = (
     "virtio_ring", "virtio", "virtio_pci_legacy_dev", "virtio_pci_modern_dev", "virtio_pci",
     "netfs", "fscache", "9pnet", "9pnet_virtio", "9p", "can", "can_raw", "can_dev", "vcan", "veth",
+    "failover", "net_failover", "virtio_net", "virtio_console", "slcan", "can_gw",
 )
 
 

@@ -44,6 +44,20 @@ class GuestSpec:
     cpu_model: str = DEFAULT_CPU_MODEL    # QEMU -cpu
     security_model: str = "passthrough"   # needs root on the host; "none" otherwise
     qemu: str = "qemu-system-x86_64"
+    split: SplitLinks | None = None       # the split rig's NIC, CAN lines and agent (split.py)
+
+
+@dataclass(frozen=True)
+class SplitLinks:
+    """What joins the split rig's guest to the host: a NIC on the host's tap device (LCM),
+    virtio consoles (hvc0, hvc1, ... in this order) served as TCP sockets on the host's loopback
+    (the CAN lines), and the guest agent's virtio serial port as a unix socket."""
+
+    tap: str
+    mac: str
+    can_ports: tuple[int, ...]
+    agent_socket: Path
+    agent_port_name: str = "org.qemu.guest_agent.0"
 
 
 def kernel_cmdline() -> str:
@@ -59,13 +73,26 @@ def qemu_argv(spec: GuestSpec) -> list[str]:
         raise ValueError(f"unknown 9p security model {spec.security_model!r}")
     argv = [spec.qemu, "-accel", "tcg,thread=multi", "-cpu", spec.cpu_model, "-smp", str(spec.cpus),
             "-m", str(spec.memory_mib), "-nodefaults", "-display", "none", "-monitor", "none",
-            "-no-reboot", "-net", "none",
+            "-no-reboot", *(_split_devices(spec.split) if spec.split else ["-net", "none"]),
             "-kernel", str(spec.kernel), "-initrd", str(spec.initrd), "-append", kernel_cmdline(),
             "-virtfs", _virtfs(Path("/"), HOST_ROOT_TAG, spec.security_model, readonly=True)]
     if spec.workdir is not None:
         argv += ["-virtfs", _virtfs(spec.workdir, WORK_TAG, spec.security_model, readonly=False)]
     for i, path in enumerate((spec.console_log, spec.stdout_file, spec.stderr_file, spec.control_file)):
         argv += ["-chardev", f"file,id=s{i},path={_escape(str(path))}", "-serial", f"chardev:s{i}"]
+    return argv
+
+
+def _split_devices(links: SplitLinks) -> list[str]:
+    argv = ["-netdev", f"tap,id=n0,ifname={_escape(links.tap)},script=no,downscript=no",
+            "-device", f"virtio-net-pci,netdev=n0,mac={links.mac}",
+            "-device", "virtio-serial-pci,max_ports=8"]
+    for i, port in enumerate(links.can_ports):
+        # nodelay: a frame is one short write; Nagle would hold it for the peer's delayed ACK
+        argv += ["-chardev", f"socket,id=can{i},host=127.0.0.1,port={port},server=on,wait=off,nodelay=on",
+                 "-device", f"virtconsole,chardev=can{i}"]
+    argv += ["-chardev", f"socket,id=agent,path={_escape(str(links.agent_socket))},server=on,wait=off",
+             "-device", f"virtserialport,chardev=agent,name={links.agent_port_name}"]
     return argv
 
 

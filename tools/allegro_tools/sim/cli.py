@@ -14,6 +14,7 @@ import numpy as np
 from allegro_protocol.lcm_route import NotLocalError, require_local
 from allegro_protocol.lcm_url import effective_url
 
+from .. import can_bus
 from .device import DeviceConfig
 from .physics import GRAVITY_PRESETS, JointDynamics, PhysicsConfig
 from .scene import CATALOGUE, object_from_args
@@ -80,7 +81,9 @@ def _parser() -> argparse.ArgumentParser:
                                        f"{'radius' if o.shape == 'sphere' else 'half-extents'}, {o.mass_kg * 1000:g} g, "
                                        f"mu {o.friction:g})" for o in CATALOGUE.values()))
     bus = p.add_argument_group("bus and device")
-    bus.add_argument("--channel", default="vcan0", help="SocketCAN interface (default vcan0)")
+    bus.add_argument("--channel", default="vcan0",
+                     help="the CAN bus: a SocketCAN interface (default vcan0) or slcan:<url> (the split rig's "
+                          "hand line, $ALLEGRO_RIG_CAN_HOST)")
     bus.add_argument("--device-id", type=int, default=0, help="the hand's device ID 0..3 (low 2 ID bits; default 0)")
     bus.add_argument("--serial", default="SIM4R001", help="serial number answered to a serial request (8 ASCII chars)")
     bus.add_argument("--pwm-per-nm", type=float, default=1200.0,
@@ -198,9 +201,10 @@ def main(argv: list[str] | None = None) -> int:
     import can
 
     try:
-        bus = can.Bus(interface="socketcan", channel=a.channel, receive_own_messages=False)
+        spec = can_bus.parse(a.channel)
+        bus = can_bus.open_bus(spec, receive_own_messages=False) if spec.is_socketcan else can_bus.open_bus(spec)
     except (OSError, can.CanError, ValueError) as exc:
-        print(f"allegro-sim: cannot open SocketCAN interface {a.channel}: {exc}", file=sys.stderr)
+        print(f"allegro-sim: cannot open CAN bus {a.channel}: {exc}", file=sys.stderr)
         return EXIT_RUNTIME
     lc = None
     if not a.no_lcm:
@@ -232,6 +236,11 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print("allegro-sim: stopped at t = {sim_time_s:.3f} s; rx {frames_rx}, tx {frames_tx}, torque frames "
               "{torque_frames}, ignored {ignored}".format(**summary), file=sys.stderr)
+    if a.lockstep:
+        w = summary["wall_s"]
+        print(f"allegro-sim: wall time {w['total']:.1f} s for {summary['position_cycles']} position cycles: physics "
+              f"{w['physics']:.1f} s, waiting for the host's torques {w['waiting_for_host']:.1f} s, "
+              f"the rest {w['total'] - w['physics'] - w['waiting_for_host']:.1f} s", file=sys.stderr)
     return EXIT_OK
 
 

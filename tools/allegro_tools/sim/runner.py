@@ -65,6 +65,9 @@ class SimRunner:
         self.sim, self.bus, self.lc, self.cfg = sim, bus, lc, cfg
         self.stats = {"tx_errors": 0, "lockstep_waits_expired": 0, "lockstep_drained": 0, "realtime_overruns": 0,
                       "control_accepted": 0, "control_rejected": 0}
+        # where the wall time goes (lockstep): stepping the physics, waiting for the host's torque
+        # set (bus round trip + the firmware's cycle), everything else (LCM, frame handling)
+        self.wall_ns = {"physics": 0, "waiting_for_host": 0, "total": 0}
         self.last_control_error = ""
         self._control_seq: dict[str, int] = {}
         self._truth_seq = 0
@@ -193,23 +196,30 @@ class SimRunner:
 
     def _run_lockstep(self) -> None:
         sim, dev = self.sim, self.sim.device
+        wall = self.wall_ns
+        t_run = time.monotonic_ns()
         while not self._finished():
             streaming = dev.streaming
             due = sim.next_report_ns() if streaming else None
             target = due if due is not None and due > sim.time_ns else sim.time_ns + IDLE_CYCLE_NS
+            t0 = time.monotonic_ns()
             while sim.time_ns < target:
                 sim.advance_to(sim.time_ns + sim.step_ns)
                 self._send_outgoing()
+            start = time.monotonic_ns()
+            wall["physics"] += start - t0
             self._publish()
             start = time.monotonic_ns()
             if streaming and dev.streaming:
                 self._receive_until(start + int(self.cfg.lockstep_wait_s * 1e9), dev.torque_set_complete)
+                wall["waiting_for_host"] += time.monotonic_ns() - start
                 if not dev.torque_set_complete() and not self._stop:
                     self.stats["lockstep_waits_expired"] += 1
                 self._drain_queued()
             else:
                 self._receive_until(start + IDLE_CYCLE_NS)
             self._poll_lcm()
+        wall["total"] += time.monotonic_ns() - t_run
 
     def summary(self) -> dict:
         """Final counters (JSON-ready)."""
@@ -218,4 +228,5 @@ class SimRunner:
                 "torque_frames": c.torque_frames, "requests": c.requests, "ignored": c.ignored_total,
                 "ignored_by_reason": dict(c.ignored), "torque_timeouts": c.torque_timeouts,
                 "position_cycles": sim.position_cycles, "servo_on": sim.device.servo_on,
-                "dropped": sim.dropped, "faults": vars(sim.faults.counters).copy(), **self.stats}
+                "dropped": sim.dropped, "faults": vars(sim.faults.counters).copy(), **self.stats,
+                "wall_s": {k: round(v / 1e9, 3) for k, v in self.wall_ns.items()}}

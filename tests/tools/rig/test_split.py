@@ -1,0 +1,76 @@
+"""The split rig's pure parts: the guest's job script, the host's namespace set-up, what the
+command is told, and QEMU's devices (the rig itself runs for real in tests/rig/test_split.py)."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+from allegro_tools.rig import qemu, split
+
+
+def test_the_guest_job_is_valid_sh_and_wires_vcan0_to_both_lines_then_runs_the_agent(tmp_path):
+    text = split.guest_job_script(Path("/cache/agent/qemu-ga"), "vcan0")
+    (tmp_path / "job.sh").write_text(text)
+    subprocess.run(["/bin/sh", "-n", str(tmp_path / "job.sh")], check=True)
+    assert "ip route replace 224.0.0.0/4 dev eth0" in text
+    assert "slcand -F /dev/hvc0 slcan0 &" in text and "slcand -F /dev/hvc1 slcan1 &" in text
+    # host -> vcan0 echoed to local sockets (the firmware); vcan0 -> both lines
+    assert "cangw -A -s slcan0 -d vcan0 -e " in text
+    assert "cangw -A -s vcan0 -d slcan0 " in text and "cangw -A -s vcan0 -d slcan1 " in text
+    assert text.rstrip().endswith('exec /cache/agent/qemu-ga -m virtio-serial -p "$port"')
+    assert text.index("cangw") < text.index("exec /cache")
+
+
+def test_a_failing_step_of_the_guest_job_names_itself(tmp_path):
+    """Run for real with stub tools on PATH: the first failing step is named, exit 125."""
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    for tool, rc in (("ip", 0), ("slcand", 0), ("cangw", 1)):
+        (bin_dir / tool).write_text(f"#!/bin/sh\nexit {rc}\n")
+        (bin_dir / tool).chmod(0o755)
+    text = split.guest_job_script(Path("/x/qemu-ga"), "vcan0").replace(
+        "export PATH=/usr/sbin:/usr/bin:/sbin:/bin", f"export PATH={bin_dir}:/usr/bin:/bin").replace(
+        "until [ -e /sys/class/net/slcan0 ] && [ -e /sys/class/net/slcan1 ]", "until true")
+    r = subprocess.run(["/bin/sh", "-c", text], capture_output=True, text=True)
+    assert r.returncode == 125 and "cangw slcan0 -> vcan0" in r.stderr, r.stderr
+
+
+def test_the_namespace_gets_lo_the_tap_and_the_multicast_route():
+    argv = split.host_setup_argv()
+    assert argv[0] == ["ip", "link", "set", "lo", "up"]
+    assert ["ip", "tuntap", "add", "dev", split.TAP, "mode", "tap"] in argv
+    assert argv[-1] == ["ip", "route", "add", "224.0.0.0/4", "dev", split.TAP]
+
+
+def test_the_command_is_told_where_everything_is(tmp_path):
+    env = split.Endpoints("vcan0", tmp_path / "agent.sock", tmp_path).environment()
+    assert env["ALLEGRO_RIG"] == "split" and env["ALLEGRO_RIG_CAN"] == "vcan0"
+    assert env["ALLEGRO_RIG_CAN_HOST"] == f"slcan:socket://127.0.0.1:{split.HAND_PORT}"
+    assert env["ALLEGRO_RIG_CAN_MONITOR"] == f"slcan:socket://127.0.0.1:{split.MONITOR_PORT}"
+    assert env["ALLEGRO_RIG_GUEST_AGENT"] == str(tmp_path / "agent.sock")
+    assert env["ALLEGRO_RIG_WORKDIR"] == str(tmp_path)
+    assert env["LCM_DEFAULT_URL"].endswith("?ttl=1")   # crosses the tap link: network mode
+
+
+def test_reexec_enters_a_fresh_network_namespace():
+    argv = split.reexec_argv(["--split", "--", "true"], as_root=True)
+    assert argv[:3] == ["unshare", "--net", "--"] and argv[-3:] == ["--split", "--", "true"]
+    assert "--map-root-user" in split.reexec_argv(["--", "true"], as_root=False)
+
+
+def test_qemu_gets_the_tap_nic_the_can_consoles_in_order_and_the_agent_port(tmp_path):
+    links = qemu.SplitLinks("rig0", split.GUEST_MAC, (7010, 7011), tmp_path / "a,b.sock")
+    spec = qemu.GuestSpec(kernel=tmp_path / "k", initrd=tmp_path / "i", workdir=None, console_log=tmp_path / "c",
+                          stdout_file=tmp_path / "o", stderr_file=tmp_path / "e", control_file=tmp_path / "x",
+                          split=links)
+    argv = qemu.qemu_argv(spec)
+    assert "none" not in [argv[i + 1] for i, a in enumerate(argv) if a == "-net"]
+    assert "tap,id=n0,ifname=rig0,script=no,downscript=no" in argv
+    consoles = [a for a in argv if a.startswith("socket,id=can")]
+    assert [c.split(",")[1] for c in consoles] == ["id=can0", "id=can1"]
+    assert all("port=701" in c and "nodelay=on" in c for c in consoles)
+    assert argv.index("virtconsole,chardev=can0") < argv.index("virtconsole,chardev=can1")  # hvc0, hvc1
+    assert f"socket,id=agent,path={tmp_path}/a,,b.sock,server=on,wait=off" in argv     # commas escaped
+    assert "virtserialport,chardev=agent,name=org.qemu.guest_agent.0" in argv
+    assert "-net" in qemu.qemu_argv(qemu.GuestSpec(**{**spec.__dict__, "split": None}))
