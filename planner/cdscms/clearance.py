@@ -30,6 +30,7 @@ from .link_geometry import BOX, CAPSULE, PALM, SPHERE, LinkGeometry
 from .objects import Cuboid, Sphere
 
 NEAR_M = 0.015      # pairs further apart than this by a cheap lower bound: the bound only, no witness
+_FAR = Sphere(np.array([1e3, 0.0, 0.0]), 1e-3)    # the placeholder object of link-only distances
 
 
 def _box_edges(h):
@@ -74,6 +75,7 @@ def _subset_signs():
 
 
 _SUBSETS = _subset_signs()
+_SAMPLES = np.linspace(0.0, 1.0, 5)     # along a segment, for the bound that prunes segments
 
 
 def _div(n, d):
@@ -122,6 +124,25 @@ def _bounding_radius(kind, size):
                     np.where(kind == CAPSULE, size[..., 0] + size[..., 1], size[..., 0]))
 
 
+def _sdf_value(kind, size, L):
+    """The value of _sdf_local alone (the same numbers, no gradient: where only the minimum
+    is wanted, the gradient is taken at it afterwards)."""
+    if (kind == BOX).all():
+        return _box_sdf_value(L, size[:, None, :])
+    d = np.empty(L.shape[:2])
+    m = kind == BOX
+    if m.any():
+        d[m] = _box_sdf_value(L[m], size[m][:, None, :])
+    m = ~m
+    if m.any():
+        hl = size[m, 1][:, None]
+        v = L[m].copy()
+        v[..., 2] -= np.clip(v[..., 2], -hl, hl)
+        v *= v
+        d[m] = np.sqrt(v[..., 0] + v[..., 1] + v[..., 2]) - size[m, 0][:, None]
+    return d
+
+
 def _sdf_local(kind, size, L):
     """Signed distance and unit local gradient of P bodies (kind P, size P x 3) at their local
     points L (P x N x 3)."""
@@ -143,39 +164,67 @@ def _sdf_local(kind, size, L):
     return d, g
 
 
-def segment_distance(seg_w, radius, kind, size, R, p):
-    """Minimum over P sets of world segments (P x E x 2 x 3, swept by radius P) of the signed
-    distance of P bodies (kind, size, pose R, p): value (P), witness point on the segments
-    (P x 3, world) and the body's unit gradient there (P x 3, world)."""
+def segment_distance(seg_w, radius, kind, size, R, p, valid=None):
+    """Minimum over P sets of world segments (P x E x 2 x 3, swept by radius P; `valid` P x E:
+    the segments that count, default all - padding repeats a segment) of the signed distance of
+    P bodies (kind, size, pose R, p): value (P), witness point on the segments (P x 3, world)
+    and the body's unit gradient there (P x 3, world)."""
     a = (seg_w[:, :, 0] - p[:, None, :]) @ R
     u = (seg_w[:, :, 1] - seg_w[:, :, 0]) @ R
-    P, E = a.shape[:2]
-    if not u.any():
+    pts = ~u.any(axis=(1, 2))
+    if pts.any():
         # points (sphere centres): the distance function at the point itself
-        d, g = _sdf_local(kind, size, a[:, :1])
-        return d[:, 0] - radius, seg_w[:, 0, 0], np.einsum("pab,pb->pa", R, g[:, 0])
+        d, g = _sdf_local(kind[pts], size[pts], a[pts, :1])
+        out = (d[:, 0] - radius[pts], seg_w[pts, 0, 0], np.einsum("pab,pb->pa", R[pts], g[:, 0]))
+        if pts.all():
+            return out
+        rest = segment_distance(seg_w[~pts], radius[~pts], kind[~pts], size[~pts], R[~pts], p[~pts],
+                                None if valid is None else valid[~pts])
+        return tuple(_merge(pts, x, y) for x, y in zip(out, rest))
+    P, E = a.shape[:2]
     # only segments that can hold the minimum: the distance function is 1-Lipschitz, so along a
-    # segment it is >= its least value at the ends and middle less a quarter of the length
-    f3 = _sdf_local(kind, size, (a[:, :, None, :] + np.array([0.0, 0.5, 1.0])[:, None] * u[:, :, None, :])
-                    .reshape(P, -1, 3))[0].reshape(P, E, 3)
-    lb = f3.min(axis=2) - 0.25 * np.sqrt((u * u).sum(axis=2))
-    keep = lb <= f3.min(axis=(1, 2))[:, None]
-    k = int(keep.sum(axis=1).max())
-    if k < E:
-        order = np.argsort(lb, axis=1)[:, :k]
-        a, u = np.take_along_axis(a, order[..., None], axis=1), np.take_along_axis(u, order[..., None], axis=1)
-    box = kind == BOX
-    hb = np.broadcast_to(size[:, None, :], a.shape)
-    tb = _box_candidates(a, u, hb)
-    tc = _core_candidates(a, u, np.broadcast_to(size[:, None, 1], a.shape[:2]))
-    tc = np.concatenate([tc, np.zeros(tc.shape[:-1] + (tb.shape[-1] - tc.shape[-1],))], axis=-1)
-    t = np.where(box[:, None, None], tb, tc)                       # P x E x K
-    L = a[:, :, None, :] + t[..., None] * u[:, :, None, :]
-    d, g = _sdf_local(kind, size, L.reshape(P, -1, 3))
-    i = d.argmin(axis=1)
-    r = np.arange(P)
-    Lb, gb = L.reshape(P, -1, 3)[r, i], g[r, i]
-    return d[r, i] - radius, p + np.einsum("pab,pb->pa", R, Lb), np.einsum("pab,pb->pa", R, gb)
+    # segment it is >= its least value at the samples less half their spacing
+    f = _sdf_value(kind, size, (a[:, :, None, :] + _SAMPLES[:, None] * u[:, :, None, :])
+                   .reshape(P, -1, 3)).reshape(P, E, len(_SAMPLES))
+    lb = f.min(axis=2) - (0.5 / (len(_SAMPLES) - 1)) * np.sqrt((u * u).sum(axis=2))
+    if valid is not None:
+        lb = np.where(valid, lb, np.inf)
+    keep = lb <= f.min(axis=(1, 2))[:, None]
+    # the kept segments of each row in the order of their bound, packed (row, slot) -> entry
+    order = np.argsort(lb, axis=1)
+    cnt = keep.sum(axis=1)
+    k = int(cnt.max())
+    rows, slot = np.nonzero(np.arange(k)[None, :] < cnt[:, None])
+    edge = order[rows, slot]
+    ae, ue = a[rows, edge], u[rows, edge]
+    de, Le, ge = np.empty(len(rows)), np.empty((len(rows), 3)), np.empty((len(rows), 3))
+    box = kind[rows] == BOX
+    # each entry's minimum among its closed-form candidates (the first one where tied)
+    for m, cand in ((box, lambda am, um, sm: _box_candidates(am, um, sm)),
+                    (~box, lambda am, um, sm: _core_candidates(am, um, sm[:, 1]))):
+        if not m.any():
+            continue
+        am, um, sm = ae[m], ue[m], size[rows[m]]
+        t = cand(am, um, sm)                                        # N x K
+        L = am[:, None, :] + t[..., None] * um[:, None, :]
+        d = _sdf_value(kind[rows[m]], sm, L)
+        i = d.argmin(axis=1)
+        r = np.arange(len(i))
+        de[m], Le[m] = d[r, i], L[r, i]
+        ge[m] = _sdf_local(kind[rows[m]], sm, Le[m][:, None, :])[1][:, 0]
+    D = np.full((P, k), np.inf)
+    D[rows, slot] = de
+    j = D.argmin(axis=1)
+    ent = np.full((P, k), -1)
+    ent[rows, slot] = np.arange(len(rows))
+    e = ent[np.arange(P), j]
+    return D[np.arange(P), j] - radius, p + np.einsum("pab,pb->pa", R, Le[e]), np.einsum("pab,pb->pa", R, ge[e])
+
+
+def _merge(m, x_m, x_rest):
+    out = np.empty((len(m),) + x_m.shape[1:])
+    out[m], out[~m] = x_m, x_rest
+    return out
 
 
 def box_box_penetration(RA, cA, hA, RB, cB, hB):
@@ -226,6 +275,17 @@ def box_box_penetration(RA, cA, hA, RB, cB, hB):
     return depth, n_own, p_own, p_other, own_is_A
 
 
+def _box_sdf_value(L, h):
+    """The value of _box_sdf alone (the same numbers)."""
+    qd = np.abs(L) - h
+    o = np.maximum(qd, 0.0)
+    o *= o
+    q0, q1, q2 = qd[..., 0], qd[..., 1], qd[..., 2]
+    # sums and maxima over the 3 coordinates written out (numpy's reduce over a short last axis
+    # is several times slower), in the order of .sum()/.max()
+    return np.sqrt(o[..., 0] + o[..., 1] + o[..., 2]) + np.minimum(np.maximum(np.maximum(q0, q1), q2), 0.0)
+
+
 def _box_sdf(L, h):
     """Box distance function and its local gradient at local points L (.. x 3), half-extents h."""
     qd = np.abs(L) - h
@@ -252,7 +312,12 @@ class Distances:
 class LinkClearance:
     """The pairs to watch for a grasp: every link geom against the object except `exempt` geoms
     (the contacting fingertips), and every geom pair on different fingers or finger/palm that at
-    least one `moving` finger can change (not parent-child, not excluded in the file)."""
+    least one `moving` finger can change (not parent-child, not excluded in the file).
+
+    All pairs are computed in one batch (`distances`): the object is body G after the G link
+    geoms, the object pairs come first (in `object_geoms` order), then the link pairs; each pair
+    is bounded cheaply, and only the near ones get exact distances, both directions (A's segments
+    in B's distance function and the reverse) in a single call of segment_distance."""
 
     def __init__(self, geom: LinkGeometry, hand, moving_fingers, exempt_geoms=()):
         self.geom, self.hand = geom, hand
@@ -262,7 +327,7 @@ class LinkClearance:
         self._radius = np.array(radii)
         self._bound = _bounding_radius(geom.kind, geom.size)
         moving = np.isin(geom.finger, list(moving_fingers))
-        self.object_geoms = np.array([g for g in range(G) if g not in set(exempt_geoms)])
+        self.object_geoms = np.array([g for g in range(G) if g not in set(exempt_geoms)], dtype=int)
         pairs = [(a, b) for a in range(G) for b in range(a + 1, G)
                  if geom.finger[a] != geom.finger[b] and (moving[a] or moving[b]) and not geom.skipped(a, b)]
         self.pairs = np.array(pairs, dtype=int).reshape(-1, 2)
@@ -270,6 +335,15 @@ class LinkClearance:
         ch = hand.compiled
         self._qi = ch.q_index                      # finger x level -> q index (nq = padding)
         self._obj_cache = None
+        # every pair as bodies (A, B); body G is the object
+        No = len(self.object_geoms)
+        self._n_obj = No
+        self._pa = np.concatenate([self.object_geoms, self.pairs[:, 0]])
+        self._pb = np.concatenate([np.full(No, G), self.pairs[:, 1]])
+        self._finger_all = np.append(geom.finger, PALM)     # the object moves with no joint
+        self._level_all = np.append(geom.level, -1)
+        self._valid = np.zeros((G + 1, 12), dtype=bool)     # a capsule or sphere: one segment
+        self._valid[:G] = np.where((geom.kind == BOX)[:, None], True, np.arange(12) == 0)
 
     def pair_names(self):
         n = self.geom.body
@@ -305,23 +379,20 @@ class LinkClearance:
             return BOX, obj.half_extents_m, obj.pose[:3, :3], obj.pose[:3, 3], self._obj_cache[1], 0.0
         raise TypeError("link clearance: the object needs a surface (sphere or cuboid)")
 
-    def _world_segments(self, g, R, p):
-        return np.einsum("gab,gesb->gesa", R[g], self._segments[g]) + p[g][:, None, None, :]
-
     @staticmethod
     def _lower_bound(ka, sa, Ra, pa, ba, kb, sb, Rb, pb, bb):
         """A lower bound of the distance of bodies A and B (P pairs): each one's distance function
         at the other's centre less the other's bounding radius (distance functions are
         1-Lipschitz), the larger of the two."""
-        da = _sdf_local(ka, sa, ((pb - pa)[:, None, :] @ Ra))[0][:, 0] - bb
-        db = _sdf_local(kb, sb, ((pa - pb)[:, None, :] @ Rb))[0][:, 0] - ba
+        da = _sdf_value(ka, sa, ((pb - pa)[:, None, :] @ Ra))[:, 0] - bb
+        db = _sdf_value(kb, sb, ((pa - pb)[:, None, :] @ Rb))[:, 0] - ba
         return np.maximum(da, db)
 
     def _point_grad_q(self, fr: Frames, g, pts):
-        """P x 3 x nq velocity Jacobian of world points rigidly on geoms g (palm: 0)."""
+        """P x 3 x nq velocity Jacobian of world points rigidly on bodies g (palm, object: 0)."""
         P = len(g)
         Jp = np.zeros((P, 3, self.nq + 1))
-        f, lev = self.geom.finger[g], self.geom.level[g]
+        f, lev = self._finger_all[g], self._level_all[g]
         nl = self._qi.shape[1]
         for s in range(nl):
             m = (f != PALM) & (lev >= s)
@@ -332,94 +403,83 @@ class LinkClearance:
             Jp[np.nonzero(m)[0], :, self._qi[f[m], s]] = col
         return Jp[:, :, :self.nq]
 
-    def object_distances(self, fr: Frames, obj, poses=None) -> Distances:
-        """Every watched link geom against the object (pairs further apart than NEAR_M by their
-        bounding spheres: the bound itself, no derivative)."""
+    def distances(self, fr: Frames, obj, poses=None) -> Distances:
+        """Every watched pair: the object pairs (`object_geoms` order), then the link pairs
+        (`pairs` order). Pairs further apart than NEAR_M by the cheap bound: the bound itself, no
+        derivative. Exact: the smaller of the two directions (A's segments in B's distance
+        function, ties to it, and the reverse; a sphere object only its centre in each link's,
+        which is exact); overlapping boxes the separating-axis depth, as MuJoCo measures.
+        obj None: the link pairs only (the object rows are +inf)."""
         R, p = poses if poses is not None else self.geom_poses(fr)
-        gall = self.object_geoms
-        ok, osz, oR, op, osamp, orad = self._object_body(obj)
-        Pall = len(gall)
-        bound = self._lower_bound(self.geom.kind[gall], self.geom.size[gall], R[gall], p[gall], self._bound[gall],
-                                  np.full(len(gall), ok), np.tile(osz, (len(gall), 1)), np.tile(oR, (len(gall), 1, 1)),
-                                  np.tile(op, (len(gall), 1)), np.full(len(gall), _bounding_radius(ok, osz)))
-        out = Distances(bound.copy(), np.zeros((Pall, self.nq)), np.zeros((Pall, 3)), np.zeros((Pall, 3)))
-        near = np.nonzero(bound < NEAR_M)[0]
-        if len(near) == 0:
-            return out
-        g = gall[near]
-        P = len(g)
-        # A = link segments in the object's distance function, B = the object's in each link's
-        oseg = np.broadcast_to(np.einsum("ab,esb->esa", oR, osamp) + op, (P,) + osamp.shape)
-        db, wb, nb = segment_distance(oseg, np.full(P, orad), self.geom.kind[g], self.geom.size[g], R[g], p[g])
-        if ok == SPHERE:
-            # a sphere: its centre in each link's distance function is the exact distance
-            da, wa, na = np.full(P, np.inf), wb, nb
-        else:
-            da, wa, na = segment_distance(self._world_segments(g, R, p), self._radius[g], np.full(P, ok),
-                                          np.tile(osz, (P, 1)), np.tile(oR, (P, 1, 1)), np.tile(op, (P, 1)))
-        use_a = da <= db
-        d = np.where(use_a, da, db)
-        w_link = w_obj = np.where(use_a[:, None], wa, wb)
-        n = np.where(use_a[:, None], na, nb)           # outward of the body the point is not on
-        s = np.where(use_a, 1.0, -1.0)                  # +1: the point is on the link
-        if ok == BOX:
-            # overlapping boxes: the minimum translation (separating axes), as MuJoCo measures
-            bb = np.nonzero((self.geom.kind[g] == BOX) & (d < 0))[0]
-            if len(bb):
-                gb = g[bb]
-                dep, n2, po_, pt_, own_link = box_box_penetration(R[gb], p[gb], self.geom.size[gb], oR[None].repeat(len(bb), 0),
-                                                                  np.tile(op, (len(bb), 1)), np.tile(osz, (len(bb), 1)))
-                d, n, s = d.copy(), n.copy(), s.copy()
-                w_link, w_obj = w_link.copy(), w_obj.copy()
-                d[bb], n[bb], s[bb] = -dep, n2, np.where(own_link, 1.0, -1.0)
-                w_link[bb] = np.where(own_link[:, None], po_, pt_)
-                w_obj[bb] = np.where(own_link[:, None], pt_, po_)
-        Jp = self._point_grad_q(fr, g, w_link)
-        # d' = n.(v_own(p_own) - v_other(p_other)): link own -> n.J_link - n.v_obj; object own -> reverse
-        out.d[near] = d
-        out.grad_q[near] = s[:, None] * np.einsum("pa,pak->pk", n, Jp)
-        out.obj_lin[near] = -s[:, None] * n
-        # v_obj(w) = v_o + w_o x (w - po): c . (w_o x r) = w_o . (r x c)
-        out.obj_ang[near] = _cross(w_obj - op, out.obj_lin[near])
-        return out
-
-    def link_distances(self, fr: Frames, poses=None) -> Distances:
-        """Every watched pair of geoms on different fingers (or finger and palm); pairs further
-        apart than NEAR_M by their bounding spheres: the bound, no derivative."""
-        R, p = poses if poses is not None else self.geom_poses(fr)
-        Pall = len(self.pairs)
-        out = Distances(np.zeros(Pall), np.zeros((Pall, self.nq)), np.zeros((Pall, 3)), np.zeros((Pall, 3)))
-        if Pall == 0:
-            return out
-        a, b = self.pairs[:, 0], self.pairs[:, 1]
-        g = self.geom
-        out.d[:] = self._lower_bound(g.kind[a], g.size[a], R[a], p[a], self._bound[a],
-                                     g.kind[b], g.size[b], R[b], p[b], self._bound[b])
+        geom, G, No = self.geom, self.geom.n, self._n_obj
+        ok, osz, oR, op, osamp, orad = self._object_body(_FAR if obj is None else obj)
+        kind = np.append(geom.kind, ok)
+        size = np.vstack([geom.size, osz])
+        Rall = np.concatenate([R, oR[None]])
+        pall = np.vstack([p, op])
+        radius = np.append(self._radius, orad)
+        bound = np.append(self._bound, _bounding_radius(ok, osz))
+        A, B = self._pa, self._pb
+        Pall = len(A)
+        out = Distances(self._lower_bound(kind[A], size[A], Rall[A], pall[A], bound[A],
+                                          kind[B], size[B], Rall[B], pall[B], bound[B]),
+                        np.zeros((Pall, self.nq)), np.zeros((Pall, 3)), np.zeros((Pall, 3)))
+        if obj is None:
+            out.d[:No] = np.inf
         near = np.nonzero(out.d < NEAR_M)[0]
         if len(near) == 0:
             return out
-        self._pairs_exact(fr, R, p, a[near], b[near], near, out)
-        return out
-
-    def _pairs_exact(self, fr, R, p, a, b, rows, out):
-        kind, size = self.geom.kind, self.geom.size
-        d1, w1, n1 = segment_distance(self._world_segments(a, R, p), self._radius[a], kind[b], size[b], R[b], p[b])
-        d2, w2, n2 = segment_distance(self._world_segments(b, R, p), self._radius[b], kind[a], size[a], R[a], p[a])
+        a, b = A[near], B[near]
+        P = len(near)
+        segs = np.concatenate([self._segments, osamp[None]])
+        seg_w = np.einsum("gab,gesb->gesa", Rall, segs) + pall[:, None, None, :]
+        valid = self._valid.copy()
+        valid[G] = True if ok == BOX else (np.arange(12) == 0)
+        # direction 1 (A's segments in B's function) and 2 (the reverse), in one batch; a sphere
+        # object has no direction 1 (its centre in each link's function is the exact distance)
+        d1rows = np.nonzero(~((b == G) & (ok == SPHERE)))[0]
+        own = np.concatenate([a[d1rows], b])
+        other = np.concatenate([b[d1rows], a])
+        dd, ww, nn = segment_distance(seg_w[own], radius[own], kind[other], size[other], Rall[other], pall[other],
+                                      valid[own])
+        n1 = len(d1rows)
+        d1 = np.full(P, np.inf)
+        d1[d1rows] = dd[:n1]
+        d2 = dd[n1:]
         use1 = d1 <= d2
-        d = np.where(use1, d1, d2)
-        w_own = w_other = np.where(use1[:, None], w1, w2)
-        n = np.where(use1[:, None], n1, n2)
-        own = np.where(use1, a, b)          # the body the witness point is on
-        other = np.where(use1, b, a)
+        i_dir = np.where(use1, np.searchsorted(d1rows, np.arange(P)), n1 + np.arange(P))
+        d = dd[i_dir]
+        w_own = ww[i_dir]
+        w_other = w_own.copy()
+        n = nn[i_dir]
+        own_b, other_b = own[i_dir], other[i_dir]
         bb = np.nonzero((kind[a] == BOX) & (kind[b] == BOX) & (d < 0))[0]
         if len(bb):
             # overlapping boxes: the minimum translation (separating axes), as MuJoCo measures
-            dep, n2, po_, pt_, own_a = box_box_penetration(R[a[bb]], p[a[bb]], size[a[bb]], R[b[bb]], p[b[bb]], size[b[bb]])
-            d, n, own, other = d.copy(), n.copy(), own.copy(), other.copy()
-            w_own, w_other = w_own.copy(), w_other.copy()
+            ab, bb_ = a[bb], b[bb]
+            dep, n2, po_, pt_, own_a = box_box_penetration(Rall[ab], pall[ab], size[ab], Rall[bb_], pall[bb_], size[bb_])
             d[bb], n[bb], w_own[bb], w_other[bb] = -dep, n2, po_, pt_
-            own[bb] = np.where(own_a, a[bb], b[bb])
-            other[bb] = np.where(own_a, b[bb], a[bb])
-        out.d[rows] = d
-        out.grad_q[rows] = np.einsum("pa,pak->pk", n, self._point_grad_q(fr, own, w_own)
-                                     - self._point_grad_q(fr, other, w_other))
+            own_b[bb] = np.where(own_a, ab, bb_)
+            other_b[bb] = np.where(own_a, bb_, ab)
+        # d' = n . (v_own(w_own) - v_other(w_other)); the object's points move with (v_o, w_o)
+        Jp = self._point_grad_q(fr, np.concatenate([own_b, other_b]), np.concatenate([w_own, w_other]))
+        out.d[near] = d
+        out.grad_q[near] = np.einsum("pa,pak->pk", n, Jp[:P] - Jp[P:])
+        so = (own_b == G).astype(float) - (other_b == G)
+        out.obj_lin[near] = so[:, None] * n
+        w_obj = np.where((own_b == G)[:, None], w_own, w_other)
+        out.obj_ang[near] = _cross(w_obj - op, out.obj_lin[near])
+        return out
+
+    def object_distances(self, fr: Frames, obj, poses=None) -> Distances:
+        """Every watched link geom against the object (the first rows of `distances`)."""
+        return self._rows(self.distances(fr, obj, poses), slice(0, self._n_obj))
+
+    def link_distances(self, fr: Frames, poses=None) -> Distances:
+        """Every watched pair of geoms on different fingers (or finger and palm): the last rows
+        of `distances`, computed with no object."""
+        return self._rows(self.distances(fr, None, poses), slice(self._n_obj, None))
+
+    @staticmethod
+    def _rows(dist: Distances, rows) -> Distances:
+        return Distances(dist.d[rows], dist.grad_q[rows], dist.obj_lin[rows], dist.obj_ang[rows])

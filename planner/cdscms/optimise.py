@@ -309,19 +309,16 @@ class CdsCmsOptimiser:
         fingers = [int(f) for f in self.contacts.finger]
         tips = [i for i in range(g.n) if g.leaf[i] and g.finger[i] in fingers]
         self._clear = LinkClearance(g, self.hand, fingers, exempt_geoms=tips)
-        fr = forward_kinematics(self.hand, q0)
-        self._floor_obj = np.minimum(self._clear.object_distances(fr, obj).d, 0.0)
-        self._floor_link = np.minimum(self._clear.link_distances(fr).d, 0.0)
+        self._floor = np.minimum(self._clear.distances(forward_kinematics(self.hand, q0), obj).d, 0.0)
 
     def link_excess(self, q, obj):
         """(deepest link inside obj beyond its initial depth, deepest finger overlap beyond the
         initial), in m (<= 0: none), and the names of the worst pairs."""
         if self._clear is None:
             return 0.0, 0.0, "", ""
-        fr = forward_kinematics(self.hand, q)
-        poses = self._clear.geom_poses(fr)
-        eo = self._floor_obj - self._clear.object_distances(fr, obj, poses).d
-        el = self._floor_link - self._clear.link_distances(fr, poses).d
+        cl = self._clear
+        e = self._floor - cl.distances(forward_kinematics(self.hand, q), obj).d
+        eo, el = e[:len(cl.object_geoms)], e[len(cl.object_geoms):]
         io = int(eo.argmax())
         il = int(el.argmax()) if len(el) else 0
         return (float(eo[io]), float(el[il]) if len(el) else 0.0, self._clear.object_names()[io],
@@ -331,18 +328,13 @@ class CdsCmsOptimiser:
         """Linearised clearance constraints c + C dx >= 0 (x = the optimiser's variables) for the
         pairs within clearance_active_m of their floor: c = d - floor + qp margin."""
         cl, cfg = self._clear, self.cfg
-        fr = forward_kinematics(self.hand, q_new)
-        poses = cl.geom_poses(fr)
-        do = cl.object_distances(fr, obj, poses)
-        dl = cl.link_distances(fr, poses)
-        c = np.concatenate([do.d - self._floor_obj, dl.d - self._floor_link]) + cfg.clearance_qp_margin_m
+        dist = cl.distances(forward_kinematics(self.hand, q_new), obj)
+        c = dist.d - self._floor + cfg.clearance_qp_margin_m
         viol = float(np.maximum(-c, 0.0).sum())
         act = c < cfg.clearance_active_m + cfg.clearance_qp_margin_m
         nj = len(self.joint_idx)
         dpo_x, wo_x = self._analytic.last_object_motion
-        gq = np.vstack([do.grad_q, dl.grad_q])[act]
-        lin = np.vstack([do.obj_lin, dl.obj_lin])[act]
-        ang = np.vstack([do.obj_ang, dl.obj_ang])[act]
+        gq, lin, ang = dist.grad_q[act], dist.obj_lin[act], dist.obj_ang[act]
         C = np.zeros((int(act.sum()), self.nx))
         C[:, :nj] = gq[:, self.joint_idx]
         C[:, :-1] += lin @ dpo_x.T + ang @ wo_x.T

@@ -1,5 +1,7 @@
 """Signed distances link-object and link-link (cdscms.clearance): against MuJoCo's own
 geom distances of the same MJCF, and their derivatives against finite differences."""
+import itertools
+
 import numpy as np
 import pytest
 
@@ -8,7 +10,8 @@ from cdscms.allegro import allegro_v4_right
 from cdscms.clearance import NEAR_M, LinkClearance
 from cdscms.experiment import load_experiment
 from cdscms.kinematics import forward_kinematics
-from cdscms.link_geometry import allegro_link_geometry
+from cdscms.link_geometry import BOX, CAPSULE, SPHERE, allegro_link_geometry
+from cdscms.objects import Sphere
 
 
 def _clearance(exp):
@@ -100,3 +103,87 @@ def test_fingers_pressed_together_overlap():
     q[0:4] = [0.0, 1.2, 1.0, 1.0]
     d = lc.link_distances(forward_kinematics(hand, q)).d
     assert d.min() < 0
+
+
+def _sdf_scalar(kind, size, x):
+    """Signed distance of one body at one local point (the textbook formulas)."""
+    if kind == BOX:
+        q = np.abs(x) - size
+        return float(np.linalg.norm(np.maximum(q, 0.0)) + min(q.max(), 0.0))
+    hl = size[1] if kind == CAPSULE else 0.0
+    return float(np.linalg.norm(x - np.array([0.0, 0.0, np.clip(x[2], -hl, hl)])) - size[0])
+
+
+def _segments_scalar(kind, size):
+    """A body's core: a box's 12 edges (radius 0), a capsule's axis, a sphere's centre."""
+    if kind == BOX:
+        corners = [np.array(c) * size for c in itertools.product((-1, 1), repeat=3)]
+        segs = [(c, d) for c, d in itertools.combinations(corners, 2) if np.sum(c != d) == 1]
+        return segs, 0.0
+    hl = size[1] if kind == CAPSULE else 0.0
+    return [(np.array([0.0, 0.0, -hl]), np.array([0.0, 0.0, hl]))], size[0]
+
+
+def _min_along(f, n=80):
+    """Minimum of a convex function on [0, 1] by golden-section search."""
+    lo, hi = 0.0, 1.0
+    g = (np.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(n):
+        a, b = hi - g * (hi - lo), lo + g * (hi - lo)
+        if f(a) <= f(b):
+            hi = b
+        else:
+            lo = a
+    return min(f(lo), f(hi), f(0.0), f(1.0))
+
+
+def _pair_scalar(bodies, i, j):
+    """The pair's distance one point at a time: the smaller over both directions of the least
+    distance function of one body along the other's core segments, less that core's radius."""
+    best = np.inf
+    for s, t in ((i, j), (j, i)):
+        ks, ss, Rs, ps = bodies[s]
+        kt, st, Rt, pt = bodies[t]
+        segs, r = _segments_scalar(ks, ss)
+        for e0, e1 in segs:
+            w0, w1 = Rs @ e0 + ps, Rs @ e1 + ps
+            best = min(best, _min_along(lambda u: _sdf_scalar(kt, st, Rt.T @ (w0 + u * (w1 - w0) - pt))) - r)
+    return best
+
+
+@pytest.mark.parametrize("name", ["apple1", "cube", "crackers"])
+def test_batched_distances_equal_the_scalar_reference(name):
+    """Every pair computed in the one batch (pruned segments, packed candidates) has the distance
+    a point-by-point minimisation gives, within 1e-9 m, at random joint angles and object poses
+    (apart, or a capsule or sphere inside; two overlapping boxes take the separating-axis depth,
+    compared with MuJoCo above)."""
+    e = load_experiment(name)
+    g = allegro_link_geometry()
+    fingers = [int(f) for f in e.contacts.finger]
+    lc = LinkClearance(g, e.hand, fingers)
+    rng = np.random.default_rng(11)
+    compared = 0
+    for _ in range(6):
+        q = np.clip(e.q0 + rng.uniform(-0.25, 0.25, 16), e.hand.lower_rad, e.hand.upper_rad)
+        To = e.obj.pose.copy()
+        To[:3, :3] = tf.rot_axis(rng.normal(size=3), rng.uniform(0, 0.5))
+        To[:3, 3] += rng.uniform(-0.005, 0.005, 3)
+        obj = e.obj.moved(To)
+        fr = forward_kinematics(e.hand, q)
+        dist = lc.distances(fr, obj)
+        R, p = lc.geom_poses(fr)
+        bodies = [(g.kind[k], g.size[k], R[k], p[k]) for k in range(g.n)]
+        if isinstance(obj, Sphere):
+            bodies.append((SPHERE, np.array([obj.radius_m, 0.0, 0.0]), np.eye(3), obj.center))
+        else:
+            bodies.append((BOX, obj.half_extents_m, obj.pose[:3, :3], obj.pose[:3, 3]))
+        pairs = [(k, g.n) for k in lc.object_geoms] + [tuple(ab) for ab in lc.pairs]
+        for row, (i, j) in enumerate(pairs):
+            if dist.d[row] >= NEAR_M:
+                continue
+            ref = _pair_scalar(bodies, i, j)
+            if ref < 0 and bodies[i][0] == BOX and bodies[j][0] == BOX:
+                continue
+            assert abs(dist.d[row] - ref) < 1e-9, (row, dist.d[row], ref)
+            compared += 1
+    assert compared > 20
