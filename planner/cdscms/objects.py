@@ -10,6 +10,14 @@ import numpy as np
 from ._validate import GraspInputError, array, scalar, transform
 
 
+def _unchecked(cls, **fields):
+    """An instance of the frozen dataclass cls with fields already checked (no __post_init__)."""
+    obj = object.__new__(cls)
+    for k, v in fields.items():
+        object.__setattr__(obj, k, v)
+    return obj
+
+
 @dataclass(frozen=True, eq=False)
 class Sphere:
     center: np.ndarray        # 3, palm frame (m)
@@ -29,6 +37,12 @@ class Sphere:
 
     def moved(self, pose) -> "Sphere":
         return Sphere(array("pose", pose, (4, 4))[:3, 3], self.radius_m, self.mass_kg)
+
+    def moved_fast(self, pose: np.ndarray) -> "Sphere":
+        """moved() without argument checks, for a pose the planner computed itself (the
+        optimiser's inner loop, where the checks cost as much as a distance evaluation)."""
+        return _unchecked(Sphere, center=np.array(pose[:3, 3], dtype=float), radius_m=self.radius_m,
+                          mass_kg=self.mass_kg)
 
     def signed_distance(self, points) -> np.ndarray:
         p = array("points", points, (None, 3))
@@ -66,6 +80,11 @@ class Cuboid:
 
     def moved(self, pose) -> "Cuboid":
         return Cuboid(pose, self.half_extents_m, self.mass_kg)
+
+    def moved_fast(self, pose: np.ndarray) -> "Cuboid":
+        """moved() without argument checks (see Sphere.moved_fast)."""
+        return _unchecked(Cuboid, pose=np.array(pose, dtype=float), half_extents_m=self.half_extents_m,
+                          mass_kg=self.mass_kg)
 
     def _local(self, points):
         p = array("points", points, (None, 3))
@@ -122,6 +141,10 @@ class CenterOnly:
 
     def moved(self, pose) -> "CenterOnly":
         return CenterOnly(array("pose", pose, (4, 4))[:3, 3], self.mass_kg)
+
+    def moved_fast(self, pose: np.ndarray) -> "CenterOnly":
+        """moved() without argument checks (see Sphere.moved_fast)."""
+        return _unchecked(CenterOnly, center=np.array(pose[:3, 3], dtype=float), mass_kg=self.mass_kg)
 
     def inward_normals(self, points) -> np.ndarray:
         return _radial(self.center, points)

@@ -29,6 +29,7 @@ h1 Ke + h2 drift in closed form (_AnalyticObjective)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import osqp
@@ -420,7 +421,7 @@ class CdsCmsOptimiser:
         def evaluate(x):
             qn, pn, a = self._unpack(x, q, phi)
             val, g = an.value_grad(qn, pn, a)
-            obj = self.obj0.moved(an.last_pose)
+            obj = self.obj0.moved_fast(an.last_pose)
             gx = g / scale
             gx[:nv] *= dt
             if self._clear is not None:
@@ -593,12 +594,19 @@ class CdsCmsOptimiser:
         return self.run_state
 
 
+@lru_cache(maxsize=1)
+def _osqp_algebra() -> str:
+    """osqp's default linear-algebra backend, looked up once: OSQP() without `algebra` tries to
+    import the optional backends (cuda, mkl) on every construction, ~0.5 ms each time."""
+    return osqp.default_algebra()
+
+
 def _solve_qp(P, q, A, l, u):
     """osqp on a small dense QP: a coarse ADMM solve whose active set the polishing step then
     solves exactly (the QP is ill-conditioned for ADMM alone: thousands of iterations to 1e-6);
     if polishing fails, the same solver continues warm-started to 1e-5 (a step direction needs
     no more: the step is clipped into the box and the joint range afterwards)."""
-    solver = osqp.OSQP()
+    solver = osqp.OSQP(algebra=_osqp_algebra())
     solver.setup(sp.csc_matrix(np.triu(P)), q, sp.csc_matrix(A), l, u, verbose=False, eps_abs=1e-2,
                  eps_rel=1e-2, polishing=True, max_iter=4000)
     res = solver.solve(raise_error=False)

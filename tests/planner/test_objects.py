@@ -46,3 +46,21 @@ def test_bad_objects():
 
 def test_gravity_wrench():
     np.testing.assert_allclose(gravity_wrench(0.2), [0, 0, -1.962, 0, 0, 0])
+
+
+@pytest.mark.parametrize("obj", [Sphere(np.array([0.1, 0.0, 0.02]), 0.03, 0.2),
+                                 Cuboid(np.eye(4), np.array([0.03, 0.02, 0.01]), 0.1),
+                                 CenterOnly(np.array([0.0, 0.1, 0.0]), 0.05)])
+def test_moved_fast_is_moved(obj):
+    """The optimiser's unchecked move gives the same object as the checked one, and does not
+    share the caller's pose array."""
+    T = np.eye(4)
+    T[:3, :3] = tf.rot_axis([1.0, -2.0, 0.5], 0.7)
+    T[:3, 3] = [0.01, -0.02, 0.03]
+    a, b = obj.moved(T), obj.moved_fast(T)
+    assert type(a) is type(b)
+    np.testing.assert_array_equal(a.pose, b.pose)
+    np.testing.assert_array_equal(a.center, b.center)
+    assert a.mass_kg == b.mass_kg
+    T[0, 3] = 9.0
+    assert b.center[0] != 9.0
