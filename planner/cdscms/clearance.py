@@ -319,8 +319,11 @@ class LinkClearance:
     is bounded cheaply, and only the near ones get exact distances, both directions (A's segments
     in B's distance function and the reverse) in a single call of segment_distance."""
 
-    def __init__(self, geom: LinkGeometry, hand, moving_fingers, exempt_geoms=()):
+    def __init__(self, geom: LinkGeometry, hand, moving_fingers, exempt_geoms=(), near_m: float = NEAR_M):
+        """near_m: pairs whose cheap bound is at least this far apart are not computed exactly
+        (a user that only needs the pairs closer than a distance passes that distance)."""
         self.geom, self.hand = geom, hand
+        self.near_m = float(near_m)
         G = geom.n
         segs, radii = zip(*(_local_segments(k, s) for k, s in zip(geom.kind, geom.size)))
         self._segments = np.array(segs)            # G x 12 x 2 x 3 local
@@ -405,7 +408,7 @@ class LinkClearance:
 
     def distances(self, fr: Frames, obj, poses=None) -> Distances:
         """Every watched pair: the object pairs (`object_geoms` order), then the link pairs
-        (`pairs` order). Pairs further apart than NEAR_M by the cheap bound: the bound itself, no
+        (`pairs` order). Pairs further apart than `near_m` by the cheap bound: the bound itself, no
         derivative. Exact: the smaller of the two directions (A's segments in B's distance
         function, ties to it, and the reverse; a sphere object only its centre in each link's,
         which is exact); overlapping boxes the separating-axis depth, as MuJoCo measures.
@@ -426,7 +429,7 @@ class LinkClearance:
                         np.zeros((Pall, self.nq)), np.zeros((Pall, 3)), np.zeros((Pall, 3)))
         if obj is None:
             out.d[:No] = np.inf
-        near = np.nonzero(out.d < NEAR_M)[0]
+        near = np.nonzero(out.d < self.near_m)[0]
         if len(near) == 0:
             return out
         a, b = A[near], B[near]

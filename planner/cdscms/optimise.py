@@ -309,7 +309,10 @@ class CdsCmsOptimiser:
         g = self.link_geometry
         fingers = [int(f) for f in self.contacts.finger]
         tips = [i for i in range(g.n) if g.leaf[i] and g.finger[i] in fingers]
-        self._clear = LinkClearance(g, self.hand, fingers, exempt_geoms=tips)
+        # exact distances where they can matter: a pair enters the QP when d - floor < active
+        # (floor <= 0), and the check fails only at d < floor - margin < 0
+        self._clear = LinkClearance(g, self.hand, fingers, exempt_geoms=tips,
+                                    near_m=max(self.cfg.clearance_active_m, self.cfg.clearance_margin_m))
         self._floor = np.minimum(self._clear.distances(forward_kinematics(self.hand, q0), obj).d, 0.0)
 
     def link_excess(self, q, obj):
