@@ -14,6 +14,7 @@ from ._validate import GraspInputError, array, scalar
 from .allegro import builtin_hand
 from .contacts import ContactSet, make_contacts
 from .hand import Hand
+from .initial import CUBOID_FACES
 from .objects import Cuboid, Sphere, gravity_wrench
 from .optimise import CdsCmsOptimiser, OptimiseConfig, Run
 
@@ -116,12 +117,24 @@ def load_experiment(path) -> Experiment:
         raise GraspInputError(where + str(exc)) from None
 
 
+def _text(doc, key, where, default):
+    v = doc.get(key, default)
+    if not isinstance(v, str):
+        raise GraspInputError(f"{where}{key}: expected a string, got {v!r}")
+    return v
+
+
 def _parse(doc, path) -> Experiment:
     _known(doc, "", KEYS[""])
-    name = doc.get("name", path.stem)
+    name = _text(doc, "name", "", path.stem)
+    title = _text(doc, "title", "", name)
+    table = _text(doc, "table", "", "")
     hs = _section(doc, "hand")
-    hand = builtin_hand(hs.get("model", "allegro_v4_right"))
-    contacts = make_contacts(hand, [{"finger": f} for f in hs.get("contacts", list(hand.default_contacts))])
+    hand = builtin_hand(_text(hs, "model", "hand.", "allegro_v4_right"))
+    fingers = hs.get("contacts", list(hand.default_contacts))
+    if not (isinstance(fingers, list) and fingers and all(isinstance(f, str) for f in fingers)):
+        raise GraspInputError(f"hand.contacts: expected a list of finger names, got {fingers!r}")
+    contacts = make_contacts(hand, [{"finger": f} for f in fingers])
     o = _section(doc, "object")
     mass = scalar("object.mass_kg", o.get("mass_kg", 0.0), nonnegative=True)
     shape = _required(o, "shape", "object")
@@ -136,6 +149,11 @@ def _parse(doc, path) -> Experiment:
         obj = Cuboid(tf.make_transform(R, center),
                      array("object.half_extents_m", _required(o, "half_extents_m", "object"), (3,)), mass)
     ini = _section(doc, "initial")
+    posture = _text(ini, "posture", "initial.", "measured")
+    faces = ini.get("faces")
+    if faces is not None and not (isinstance(faces, list) and len(faces) == contacts.nc
+                                  and all(f in CUBOID_FACES for f in faces)):
+        raise GraspInputError(f"initial.faces: expected {contacts.nc} of {list(CUBOID_FACES)}, got {faces!r}")
     if "q_rad" in ini and ("pregrasp_rad" in ini or "closed_rad" in ini):
         raise GraspInputError("initial: give q_rad (measured angles) or pregrasp_rad + closed_rad (automated), not both")
     if "q_rad" in ini:
@@ -187,10 +205,14 @@ def _parse(doc, path) -> Experiment:
     opt = doc.get("optimisation", {})
     if not isinstance(opt, dict):
         raise GraspInputError("[optimisation]: expected a table")
-    allowed = set(OptimiseConfig.__dataclass_fields__) - {"pcr", "pcr_report", "stab_params"}
-    unknown = set(opt) - allowed
-    if unknown:
-        raise GraspInputError(f"optimisation: unknown keys {sorted(unknown)}")
+    fields = OptimiseConfig.__dataclass_fields__
+    allowed = set(fields) - {"pcr", "pcr_report", "stab_params"}
+    _known(opt, "optimisation", allowed)
+    for k, v in opt.items():
+        # TOML's types against the field's: a bool is no number here, an integer is a float
+        want = {"float": (int, float), "int": (int,), "bool": (bool,), "str": (str,)}.get(str(fields[k].type))
+        if want is not None and (not isinstance(v, want) or (isinstance(v, bool) and bool not in want)):
+            raise GraspInputError(f"optimisation.{k}: expected {fields[k].type}, got {v!r}")
     config = OptimiseConfig(**opt)
     paper = {}
     pp = doc.get("paper", {})
@@ -199,8 +221,8 @@ def _parse(doc, path) -> Experiment:
     _known(pp, "paper", KEYS["paper"])
     for k, v in pp.items():
         paper[k] = tuple(array(f"paper.{k}", v, (2,)).tolist())
-    return Experiment(name=name, title=doc.get("title", name), table=str(doc.get("table", "")), hand=hand,
-                      contacts=contacts, obj=obj, q0=q0, posture=str(ini.get("posture", "measured")),
+    return Experiment(name=name, title=title, table=table, hand=hand,
+                      contacts=contacts, obj=obj, q0=q0, posture=posture,
                       target=target, target_label=label,
                       gravity_palm=array("gravity_palm_m_s2", doc.get("gravity_palm_m_s2", [-9.81, 0, 0]), (3,)),
                       config=config, paper=paper, path=path)

@@ -6,6 +6,7 @@ import dataclasses
 import json
 import sys
 import time
+from pathlib import Path
 
 from ._validate import GraspInputError
 
@@ -187,7 +188,126 @@ def _cmd_table(args) -> int:
     return 0
 
 
+EXPERIMENT_NEW_HELP = """\
+Write a new experiment file (the form of planner/experiments/*.toml) for `cdscms run`: the
+object, the posture the grasp starts near, the contacting fingers and the target. The initial
+grasp is synthesised - the joint angles near the chosen posture whose fingertip spheres touch the
+object, the object centre moved to centre the fingertips - and checked: the file loads, and the
+stabilised initial grasp holds the object. Nothing is written otherwise.
+
+  object    --shape sphere --radius-m R | --shape cuboid --half-extents-m HX,HY,HZ; --mass-kg M
+            (cuboid: --faces=F1,F2,... names the face each finger touches, in the cuboid's
+            axes, e.g. --faces=-x,+x,+x - with "=", as the value starts with "-"; default the
+            thumb on -x, the others on +x: gripped across the x extent)
+  posture   --posture NAME (a pre-shape of the built-in files: extended, middle, folded) or
+            --q-rad Q1,...,Q16 (joint angles, index middle ring thumb, 4 each)
+  fingers   --fingers thumb,index,middle (the default)
+  target    --rotate AXIS:DEG (Kt_d = R Kt0 R^T of the initial Kt, AXIS one of X, Y, Z) or
+            --kt-diag-n-per-m K1,K2,K3 (Kt_d = diag); in --frame paper (default; the palm axes)
+
+Example:
+  cdscms experiment new plum.toml --shape sphere --radius-m 0.03 --mass-kg 0.1 \\
+      --posture folded --rotate Y:-30
+  cdscms run plum.toml
+
+Exit codes: 0 written, 2 bad arguments (the message names the one) or OUT exists (--force
+overwrites), 1 no touching posture near the start, or a grasp the hand would not hold."""
+
+
+def _floats(text, what):
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise GraspInputError(f"--{what}: expected comma-separated numbers, got {text!r}") from None
+
+
+def _spec_from_args(args):
+    from .experiment_new import NewExperiment
+    rotate = None
+    if args.rotate is not None:
+        axis, sep, deg = args.rotate.partition(":")
+        if not sep:
+            raise GraspInputError(f"--rotate: expected AXIS:DEG (e.g. Y:45), got {args.rotate!r}")
+        rotate = (axis.strip().upper(), _floats(deg, "rotate")[0])
+    if args.shape == "sphere":
+        if args.radius_m is None or args.half_extents_m is not None:
+            raise GraspInputError("--shape sphere: give --radius-m (and no --half-extents-m)")
+        size = (args.radius_m,)
+    else:
+        if args.half_extents_m is None or args.radius_m is not None:
+            raise GraspInputError("--shape cuboid: give --half-extents-m HX,HY,HZ (and no --radius-m)")
+        size = _floats(args.half_extents_m, "half-extents-m")
+    name = args.name or Path(args.out).stem
+    return NewExperiment(
+        name=name, shape=args.shape, size_m=size, mass_kg=args.mass_kg, posture=args.posture,
+        q_rad=_floats(args.q_rad, "q-rad") if args.q_rad is not None else None,
+        fingers=tuple(f.strip() for f in args.fingers.split(",")) if args.fingers else None,
+        rotate=rotate, kt_diag_n_per_m=_floats(args.kt_diag_n_per_m, "kt-diag-n-per-m") if args.kt_diag_n_per_m else None,
+        frame=args.frame, title=args.title,
+        faces=tuple(f.strip() for f in args.faces.split(",")) if args.faces else None,
+        center_m=_floats(args.center_m, "center-m") if args.center_m else None,
+        gravity_palm_m_s2=_floats(args.gravity_palm_m_s2, "gravity-palm-m-s2") if args.gravity_palm_m_s2
+        else (0.0, 0.0, -9.81),
+        seed=args.seed, iterations=args.iterations)
+
+
+def _cmd_experiment_new(args) -> int:
+    from .experiment_new import SynthesisError, new_experiment
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        print(f"cdscms experiment new: {out} exists (--force overwrites it)", file=sys.stderr)
+        return 2
+    try:
+        text = new_experiment(_spec_from_args(args))
+    except GraspInputError as exc:
+        print(f"cdscms experiment new: {exc}", file=sys.stderr)
+        return 2
+    except SynthesisError as exc:
+        print(f"cdscms experiment new: {exc}", file=sys.stderr)
+        return 1
+    try:
+        out.write_text(text)
+    except OSError as exc:
+        print(f"cdscms experiment new: cannot write {out}: {exc.strerror}", file=sys.stderr)
+        return 1
+    print(f"cdscms experiment new: {out} written (cdscms run {out})", file=sys.stderr)
+    return 0
+
+
+def _add_experiment_new(sub) -> None:
+    e = sub.add_parser("experiment", help="experiment files: `experiment new` writes one",
+                       description="Experiment files (planner/experiments/*.toml and your own).")
+    esub = e.add_subparsers(dest="experiment_command", metavar="SUBCOMMAND", required=True)
+    p = esub.add_parser("new", help="write a new experiment file with a synthesised initial grasp",
+                        description=EXPERIMENT_NEW_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("out", metavar="OUT.toml", help="the file to write")
+    p.add_argument("--shape", choices=("sphere", "cuboid"), required=True, help="the object's shape")
+    p.add_argument("--radius-m", type=float, help="sphere radius (m)")
+    p.add_argument("--half-extents-m", metavar="HX,HY,HZ", help="cuboid half extents (m), in its axes")
+    p.add_argument("--mass-kg", type=float, required=True, help="object mass (kg)")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--posture", help="a named pre-shape of the built-in files (extended, middle, folded)")
+    g.add_argument("--q-rad", metavar="Q1,...,Q16", help="joint angles to start near (rad)")
+    p.add_argument("--fingers", metavar="F1,F2,...", help="contacting fingers (default thumb,index,middle)")
+    t = p.add_mutually_exclusive_group(required=True)
+    t.add_argument("--rotate", metavar="AXIS:DEG", help="target Kt_d = R Kt0 R^T, R about X, Y or Z by DEG")
+    t.add_argument("--kt-diag-n-per-m", metavar="K1,K2,K3", help="target Kt_d = diag(K1, K2, K3) (N/m)")
+    p.add_argument("--frame", default="paper", help="the target's frame: paper (default), palm, syngrasp-example")
+    p.add_argument("--faces", metavar="F1,F2,...", help="cuboid: the face each finger touches (+x, -x, +y, ...)")
+    p.add_argument("--center-m", metavar="X,Y,Z", help="where the object centre starts (default: among the "
+                                                       "fingertips of the posture)")
+    p.add_argument("--gravity-palm-m-s2", metavar="GX,GY,GZ",
+                   help="gravity in the palm frame (default 0,0,-9.81: fingers up, the built-in files')")
+    p.add_argument("--name", help="the experiment's name (default: OUT's stem)")
+    p.add_argument("--title", help="its title (default: from the choices)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random initial velocities (0)")
+    p.add_argument("--iterations", type=int, default=25, help="iteration limit (25)")
+    p.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
+    p.set_defaults(func=_cmd_experiment_new)
+
+
 def add_commands(sub) -> None:
+    _add_experiment_new(sub)
     for name, help_, desc, fn in (("run", "run one experiment offline and print its table row", RUN_HELP, _cmd_run),
                                   ("table", "run all six experiments; print Tables I and II", TABLE_HELP, _cmd_table)):
         p = sub.add_parser(name, help=help_, description=desc, formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -57,6 +57,7 @@ def close_fingers(hand: Hand, contacts: ContactSet, obj, q_pre, q_closed, *, tol
 
 
 _FACES = {f"{s}{a}": (k, 1.0 if s == "+" else -1.0) for k, a in enumerate("xyz") for s in "+-"}
+CUBOID_FACES = tuple(_FACES)        # the face names synthesise_grasp's `faces` takes
 
 
 def initial_errors(hand: Hand, contacts: ContactSet, q, target, alpha: float = 4.0, Cs: float = 1e-4):

@@ -37,7 +37,16 @@ def test_six_experiments_load_and_hold():
      "[target]: required table missing"),
     (lambda s: s.replace('frame = "paper"', 'frame = "world"'), "target.frame: expected one of"),
     (lambda s: s.replace('frame = "paper"', 'frame = "paper"\npaper_hand = "both"'), "target.paper_hand"),
-    (lambda s: s.replace("seed = 0", "seeds = 0"), "optimisation: unknown keys ['seeds']"),
+    (lambda s: s.replace("seed = 0", "seeds = 0"), "[optimisation]: unknown keys ['seeds']"),
+    (lambda s: s.replace("iterations = 25", "iterations = 2.5"), "optimisation.iterations: expected int, got 2.5"),
+    (lambda s: s.replace("iterations = 25", "iterations = 25\nclearance = 1"),
+     "optimisation.clearance: expected bool, got 1"),
+    (lambda s: s.replace('name = "apple1"', "name = 3"), "name: expected a string, got 3"),
+    (lambda s: s.replace('posture = "extended"', "posture = 1"), "initial.posture: expected a string, got 1"),
+    (lambda s: s.replace('contacts = ["thumb", "index", "middle"]', 'contacts = "thumb"'),
+     "hand.contacts: expected a list of finger names"),
+    (lambda s: s.replace('posture = "extended"', 'posture = "extended"\nfaces = ["+x", "+q", "-x"]'),
+     "initial.faces: expected 3 of"),
     (lambda s: s.replace('axis = "Y"', 'axis = "W"'), "target.rotate.axis"),
     (lambda s: s.replace("radius_m = 0.039", "radius_m = -1"), "object.radius_m: must be > 0"),
     (lambda s: s.replace("q_rad = [0.2", "q_rad = [3.2"), "outside the joint limits"),
@@ -59,11 +68,13 @@ def test_six_experiments_load_and_hold():
      "[object (sphere)]: unknown keys ['half_extents_m']"),
 ])
 def test_bad_files(tmp_path, edit, msg):
+    """Each mistake is refused with a message naming the file and the key (or value)."""
     src = load_experiment("apple1").path.read_text()
     p = tmp_path / "x.toml"
     p.write_text(edit(src))
-    with pytest.raises(GraspInputError, match=re.escape(msg)):
+    with pytest.raises(GraspInputError, match=re.escape(msg)) as exc:
         load_experiment(p)
+    assert "x.toml" in str(exc.value)
 
 
 def test_unknown_name():
