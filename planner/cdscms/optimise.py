@@ -42,7 +42,7 @@ from .forces import (AUTHORS_PCR, PAPER_PCR, STABILISATION_PARAMS, ForceParams, 
                      optimise_forces, particular_forces)
 from .grasp import StiffnessTarget
 from .hand import Hand
-from .kinematics import contact_points, forward_kinematics
+from .kinematics import _cross, contact_points, forward_kinematics
 from .clearance import LinkClearance
 from .link_geometry import allegro_link_geometry
 from .objects import Cuboid, Sphere, penetration_depth
@@ -622,13 +622,6 @@ def _solve_qp(P, q, A, l, u):
 def tf_rotate(Kt0, R):
     from .grasp import rotated_target
     return rotated_target(Kt0, R)
-
-
-def _cross(a, b):
-    """a x b over the last axis with broadcasting (np.cross costs ~15 us of set-up per call)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
 
 
 def _skew_vee(A):
