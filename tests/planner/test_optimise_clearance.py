@@ -1,13 +1,15 @@
 """Poses the real hand can take: measured with MuJoCo's own collision geometry of the in-tree
 MJCF (not the planner's model), no planned pose of the constrained optimisation has a link
 further inside the object than at the initial grasp by more than 1 mm - for every built-in
-experiment and for five of our own (other sizes, postures and targets)."""
+experiment, for five of our own (other sizes, postures and targets) and for three that
+`cdscms experiment new` writes (a four-finger grasp among them)."""
 import numpy as np
 import pytest
 
 from cdscms.allegro import allegro_v4_right
 from cdscms.contacts import make_contacts
 from cdscms.experiment import load_experiment
+from cdscms.experiment_new import NewExperiment, new_experiment
 from cdscms.initial import synthesise_grasp
 from cdscms.objects import Cuboid, Sphere
 
@@ -108,3 +110,21 @@ def test_unconstrained_steps_do_enter_the_object(mujoco_hand_scene):
     run = e.run(dataclasses.replace(e.config, clearance=False))
     worst = max(_deepest_beyond_initial(e, run, mujoco_hand_scene(e.obj)))
     assert worst[0] > 5e-3, worst
+
+
+# written by `cdscms experiment new` (experiment_new.py): other objects, postures, fingers, targets
+NEW = {
+    "plum_folded_new": NewExperiment("plum_folded_new", "sphere", (0.03,), 0.1, posture="folded", rotate=("Y", -30.0)),
+    "box_middle_new": NewExperiment("box_middle_new", "cuboid", (0.02, 0.035, 0.025), 0.12, posture="middle",
+                                    kt_diag_n_per_m=(2000.0, 200.0, 100.0)),
+    "four_fingers_new": NewExperiment("four_fingers_new", "sphere", (0.035,), 0.15, posture="folded",
+                                      fingers=("thumb", "index", "middle", "ring"), rotate=("Z", 45.0)),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(NEW))
+def test_written_experiments_planned_poses_stay_out_of_the_object(name, tmp_path, mujoco_hand_scene):
+    p = tmp_path / f"{name}.toml"
+    p.write_text(new_experiment(NEW[name]))
+    _check(load_experiment(p), mujoco_hand_scene)
