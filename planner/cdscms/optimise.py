@@ -29,6 +29,7 @@ h1 Ke + h2 drift in closed form (_AnalyticObjective)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import osqp
@@ -41,7 +42,7 @@ from .forces import (AUTHORS_PCR, PAPER_PCR, STABILISATION_PARAMS, ForceParams, 
                      optimise_forces, particular_forces)
 from .grasp import StiffnessTarget
 from .hand import Hand
-from .kinematics import contact_points, forward_kinematics
+from .kinematics import _cross, contact_points, forward_kinematics
 from .clearance import LinkClearance
 from .link_geometry import allegro_link_geometry
 from .objects import Cuboid, Sphere, penetration_depth
@@ -308,20 +309,20 @@ class CdsCmsOptimiser:
         g = self.link_geometry
         fingers = [int(f) for f in self.contacts.finger]
         tips = [i for i in range(g.n) if g.leaf[i] and g.finger[i] in fingers]
-        self._clear = LinkClearance(g, self.hand, fingers, exempt_geoms=tips)
-        fr = forward_kinematics(self.hand, q0)
-        self._floor_obj = np.minimum(self._clear.object_distances(fr, obj).d, 0.0)
-        self._floor_link = np.minimum(self._clear.link_distances(fr).d, 0.0)
+        # exact distances where they can matter: a pair enters the QP when d - floor < active
+        # (floor <= 0), and the check fails only at d < floor - margin < 0
+        self._clear = LinkClearance(g, self.hand, fingers, exempt_geoms=tips,
+                                    near_m=max(self.cfg.clearance_active_m, self.cfg.clearance_margin_m))
+        self._floor = np.minimum(self._clear.distances(forward_kinematics(self.hand, q0), obj).d, 0.0)
 
     def link_excess(self, q, obj):
         """(deepest link inside obj beyond its initial depth, deepest finger overlap beyond the
         initial), in m (<= 0: none), and the names of the worst pairs."""
         if self._clear is None:
             return 0.0, 0.0, "", ""
-        fr = forward_kinematics(self.hand, q)
-        poses = self._clear.geom_poses(fr)
-        eo = self._floor_obj - self._clear.object_distances(fr, obj, poses).d
-        el = self._floor_link - self._clear.link_distances(fr, poses).d
+        cl = self._clear
+        e = self._floor - cl.distances(forward_kinematics(self.hand, q), obj).d
+        eo, el = e[:len(cl.object_geoms)], e[len(cl.object_geoms):]
         io = int(eo.argmax())
         il = int(el.argmax()) if len(el) else 0
         return (float(eo[io]), float(el[il]) if len(el) else 0.0, self._clear.object_names()[io],
@@ -331,18 +332,13 @@ class CdsCmsOptimiser:
         """Linearised clearance constraints c + C dx >= 0 (x = the optimiser's variables) for the
         pairs within clearance_active_m of their floor: c = d - floor + qp margin."""
         cl, cfg = self._clear, self.cfg
-        fr = forward_kinematics(self.hand, q_new)
-        poses = cl.geom_poses(fr)
-        do = cl.object_distances(fr, obj, poses)
-        dl = cl.link_distances(fr, poses)
-        c = np.concatenate([do.d - self._floor_obj, dl.d - self._floor_link]) + cfg.clearance_qp_margin_m
+        dist = cl.distances(forward_kinematics(self.hand, q_new), obj)
+        c = dist.d - self._floor + cfg.clearance_qp_margin_m
         viol = float(np.maximum(-c, 0.0).sum())
         act = c < cfg.clearance_active_m + cfg.clearance_qp_margin_m
         nj = len(self.joint_idx)
         dpo_x, wo_x = self._analytic.last_object_motion
-        gq = np.vstack([do.grad_q, dl.grad_q])[act]
-        lin = np.vstack([do.obj_lin, dl.obj_lin])[act]
-        ang = np.vstack([do.obj_ang, dl.obj_ang])[act]
+        gq, lin, ang = dist.grad_q[act], dist.obj_lin[act], dist.obj_ang[act]
         C = np.zeros((int(act.sum()), self.nx))
         C[:, :nj] = gq[:, self.joint_idx]
         C[:, :-1] += lin @ dpo_x.T + ang @ wo_x.T
@@ -428,7 +424,7 @@ class CdsCmsOptimiser:
         def evaluate(x):
             qn, pn, a = self._unpack(x, q, phi)
             val, g = an.value_grad(qn, pn, a)
-            obj = self.obj0.moved(an.last_pose)
+            obj = self.obj0.moved_fast(an.last_pose)
             gx = g / scale
             gx[:nv] *= dt
             if self._clear is not None:
@@ -601,12 +597,19 @@ class CdsCmsOptimiser:
         return self.run_state
 
 
+@lru_cache(maxsize=1)
+def _osqp_algebra() -> str:
+    """osqp's default linear-algebra backend, looked up once: OSQP() without `algebra` tries to
+    import the optional backends (cuda, mkl) on every construction, ~0.5 ms each time."""
+    return osqp.default_algebra()
+
+
 def _solve_qp(P, q, A, l, u):
     """osqp on a small dense QP: a coarse ADMM solve whose active set the polishing step then
     solves exactly (the QP is ill-conditioned for ADMM alone: thousands of iterations to 1e-6);
     if polishing fails, the same solver continues warm-started to 1e-5 (a step direction needs
     no more: the step is clipped into the box and the joint range afterwards)."""
-    solver = osqp.OSQP()
+    solver = osqp.OSQP(algebra=_osqp_algebra())
     solver.setup(sp.csc_matrix(np.triu(P)), q, sp.csc_matrix(A), l, u, verbose=False, eps_abs=1e-2,
                  eps_rel=1e-2, polishing=True, max_iter=4000)
     res = solver.solve(raise_error=False)
@@ -619,13 +622,6 @@ def _solve_qp(P, q, A, l, u):
 def tf_rotate(Kt0, R):
     from .grasp import rotated_target
     return rotated_target(Kt0, R)
-
-
-def _cross(a, b):
-    """a x b over the last axis with broadcasting (np.cross costs ~15 us of set-up per call)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
 
 
 def _skew_vee(A):
