@@ -155,6 +155,7 @@ bench: build
 	$(VPY) planner/bench/bench_optimise.py --solver lbfgsb
 	$(VENV)/bin/allegro-rig --netns -- $(VPY) -m allegro_tools.log.bench
 	$(VPY) -m allegro_tools.sim.bench
+	$(VENV)/bin/allegro-rig --split -- $(VPY) -m allegro_tools.rig.bench
 	$(FW_BUILD)/allegro_cycle_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 
 # Deployment (tools/deploy/install.sh). install does not build: `make build`, then `sudo make install`.

@@ -4,6 +4,7 @@ thread speaking CAN frames through python-can like the firmware does."""
 from __future__ import annotations
 
 import threading
+import socket
 import uuid
 
 import can
@@ -212,3 +213,44 @@ def test_hostile_control_packets_are_counted_and_change_nothing(lcm_packets):
     bus.shutdown()
     assert runner.stats["control_rejected"] > seen["n"] // 4
     assert runner.stats["control_rejected"] + runner.stats["control_accepted"] == seen["n"]
+
+
+class _DescriptorBus(can.BusABC):
+    """A bus with a real descriptor (a socket pair) that counts how often it is asked."""
+
+    def __init__(self):
+        self._a, self._b = socket.socketpair()
+        self.recv_calls = 0
+        super().__init__(channel="pair")
+
+    def fileno(self):
+        return self._a.fileno()
+
+    def _recv_internal(self, timeout):
+        self.recv_calls += 1
+        if self._a.recv(1, socket.MSG_DONTWAIT if timeout == 0 else 0):
+            return can.Message(arbitration_id=0x7FF, is_extended_id=False), False
+        return None, False
+
+    def send(self, msg, timeout=None):
+        pass
+
+    def shutdown(self):
+        self._a.close()
+        self._b.close()
+        super().shutdown()
+
+
+def test_draining_asks_the_bus_only_when_its_descriptor_is_readable():
+    """An slcan line's recv(timeout=0) waits its serial timeout even when nothing is there: the
+    drain after each complete set looks at the descriptor first."""
+    bus = _DescriptorBus()
+    try:
+        runner = SimRunner(SimHand(SimConfig()), bus, None, RunnerConfig(lockstep=True))
+        runner._drain_queued()
+        assert bus.recv_calls == 0
+        bus._b.send(b"xx")
+        runner._drain_queued()
+        assert bus.recv_calls == 2 and runner.stats["lockstep_drained"] == 2
+    finally:
+        bus.shutdown()

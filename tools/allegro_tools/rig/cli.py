@@ -81,8 +81,10 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--memory", default="3G", metavar="SIZE",
                    help="guest memory, e.g. 3G or 2048M (default: %(default)s; numpy, MuJoCo "
                         "and pytest run in it, from the host's files)")
-    g.add_argument("--cpus", type=int, default=2, metavar="N",
-                   help="guest CPUs (default: %(default)s; TCG runs one host thread per CPU)")
+    g.add_argument("--cpus", type=int, default=None, metavar="N",
+                   help="guest CPUs (default: 2, with --split 1: the guest then runs only the firmware, "
+                        "and the host's cores are left to the simulated hand and the planner; TCG runs one "
+                        "host thread per CPU)")
     g.add_argument("--cpu-model", default=qemu.DEFAULT_CPU_MODEL, metavar="MODEL",
                    help="QEMU -cpu of the guest (default: %(default)s; `qemu-system-x86_64 -cpu help` lists them)")
     g.add_argument("--boot-timeout", type=float, default=300.0, metavar="S",
@@ -109,6 +111,8 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         args.extra_env = job.parse_env_assignments(args.env)
     except ValueError as exc:
         parser.error(str(exc))
+    if args.cpus is None:
+        args.cpus = 1 if args.split else 2
     if args.cpus < 1:
         parser.error("--cpus must be at least 1")
     if args.prepare and args.command:

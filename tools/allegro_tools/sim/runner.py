@@ -22,6 +22,7 @@ Ground truth is published every `truth_period_ms` of hand time, the status every
 
 from __future__ import annotations
 
+import select
 import time
 from dataclasses import dataclass
 
@@ -75,6 +76,10 @@ class SimRunner:
         self._next_truth_ns = 0
         self._next_status_ns = 0
         self._stop = False
+        try:
+            self._fd = bus.fileno()
+        except (NotImplementedError, AttributeError, OSError):
+            self._fd = None
         if lc is not None:
             lc.subscribe(lm.CHANNEL_CONTROL, self._on_control)
 
@@ -157,10 +162,20 @@ class SimRunner:
             if remaining <= 0:
                 return
 
+    def _frames_waiting(self) -> bool:
+        """Whether the bus has something to read (select on its descriptor). An slcan line's
+        recv(timeout=0) still waits its serial timeout (1 ms), once per cycle, when nothing is
+        there; buses without a descriptor are simply asked."""
+        if self._fd is None:
+            return True
+        return bool(select.select([self._fd], [], [], 0)[0])
+
     def _drain_queued(self) -> None:
         """Handle the frames already waiting (at most DRAIN_MAX, so a flood cannot stop the clock):
         late or surplus torque sets are applied now, newest last, instead of a cycle later."""
         for _ in range(DRAIN_MAX):
+            if not self._frames_waiting():
+                return
             msg = self.bus.recv(timeout=0.0)
             if msg is None:
                 return
