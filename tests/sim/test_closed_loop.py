@@ -1,5 +1,8 @@
 """Closed loop on vcan0: the firmware (allegro-fw) against the simulated hand (allegro-sim, lockstep),
-setpoints and observations over cross-process LCM. Marker rig: runs inside `allegro-rig`.
+setpoints and observations over cross-process LCM. Marker split: in the split rig (`allegro-rig
+--split`) the firmware runs in the guest on vcan0 and the simulated hand natively on the hand's
+slcan line; LCM then crosses the rig's network link, so the firmware runs in network mode and the
+test signs its setpoints. Where the kernel has CAN everything runs natively.
 
 Measured numbers (tracking errors, identified stiffness, run time) are printed (pytest -s shows
 them) and asserted against the stated bounds below.
@@ -8,8 +11,11 @@ them) and asserted against the stated bounds below.
 from __future__ import annotations
 
 import os
+import secrets
+import shutil
 import signal
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -17,16 +23,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from allegro_protocol import auth
+from allegro_protocol.signed_publish import SignedPublisher
+from allegro_tools.rig.guest_agent import GuestProcess
 from allegro_tools.sim.model_export import model_toml
 from allegro_tools.sim.physics import GRAVITY_PRESETS, HandPhysics, PhysicsConfig
 from allegro_tools.sim.simulator import HOME_RAD
 
-pytestmark = pytest.mark.rig
+pytestmark = pytest.mark.split
 
 ROOT = Path(__file__).resolve().parents[2]
 FW = Path(os.environ.get("ALLEGRO_FW_BIN", ROOT / "build" / "firmware" / "allegro-fw"))
-LCM_URL = "udpm://239.255.76.67:7667?ttl=0"   # the rig's lcm_url fixture checks that udpm is safe here
-CAN = os.environ.get("ALLEGRO_RIG_CAN", "vcan0")
+SPLIT = os.environ.get("ALLEGRO_RIG") == "split"
+# the rig's (the split rig: ttl=1 across its tap link); the rig's conftest refuses udpm elsewhere
+LCM_URL = os.environ.get("LCM_DEFAULT_URL", "udpm://239.255.76.67:7667?ttl=0") if SPLIT else "udpm://239.255.76.67:7667?ttl=0"
+CAN = os.environ.get("ALLEGRO_RIG_CAN", "vcan0")                          # the firmware's
+SIM_CAN = os.environ.get("ALLEGRO_RIG_CAN_HOST", CAN) if SPLIT else CAN    # the simulated hand's
+HAND_ID = "sim-test"
+PLANNER_KEY, OPERATOR_KEY = secrets.token_bytes(32), secrets.token_bytes(32)
 STATE_ARMED, STATE_TRACKING, STATE_HOLD, STATE_FAULT = 2, 3, 4, 5
 FAULT_ENCODER_TIMEOUT, FAULT_HAND_TEMPERATURE = 1, 8
 HOLD_TOL_RAD = 0.02            # every joint within this of the setpoint with gravity compensation
@@ -48,6 +62,8 @@ class Observer:
         from allegro_lcm.lcmt_sim_status import lcmt_sim_status
 
         self.lc = lcm.LCM(LCM_URL)
+        # network mode (the split rig): setpoints signed with the planner's key
+        self.publisher = SignedPublisher(self.lc, auth.Signer(1, PLANNER_KEY, HAND_ID) if SPLIT else None)
         self.lock = threading.Lock()
         self.truth, self.status, self.state, self.sim_status = [], [], [], []
         for ch, t, sink in (("ALLEGRO_SIM_TRUTH", lcmt_sim_ground_truth, self.truth),
@@ -121,7 +137,7 @@ class Observer:
         m.has_k_d = False
         m.k_d_nm_s_per_rad = [0.0] * 16
         m.interpolation_cycles = interpolation_cycles
-        self.lc.publish("ALLEGRO_SETPOINT", m.encode())
+        self.publisher.publish("ALLEGRO_SETPOINT", m.encode())
 
     def control(self, **fields):
         from allegro_tools.sim import lcm_messages as lm
@@ -155,21 +171,45 @@ setpoint_timeout_ms = {setpoint_timeout_ms}
 encoder_timeout_cycles = 3
 [lcm]
 url = "{LCM_URL}"
-""")
+""" + (_network_mode(tmp_path) if SPLIT else ""))
     return cfg
 
 
+def _network_mode(folder: Path) -> str:
+    """[auth] of a firmware reached across the split rig's network link: signed setpoints only."""
+    keys = folder / "fw.keys"
+    keys.write_text(f"{auth.format_key_line(1, PLANNER_KEY)}\n{auth.format_key_line(2, OPERATOR_KEY)}\n")
+    keys.chmod(0o600)
+    return f'[auth]\nrequired = true\nkey_file = "{keys}"\ncommand_key_ids = [2]\nhand_id = "{HAND_ID}"\n'
+
+
 class Procs:
-    def __init__(self):
-        self.procs: list[subprocess.Popen] = []
+    """The test's processes: the simulated hand natively, the firmware in the split rig's guest
+    (through its guest agent, output in a log on the shared folder) or natively."""
+
+    def __init__(self, folder: Path):
+        self.folder = folder
+        self.procs: list = []
 
     def start(self, cmd, **kw):
         p = subprocess.Popen([str(c) for c in cmd], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
         self.procs.append(p)
         return p
 
+    def start_firmware(self, cmd):
+        if not SPLIT:
+            return self.start(cmd)
+        log = self.folder / f"fw-{len(self.procs)}.log"
+        p = GuestProcess([str(c) for c in cmd], log, cwd=ROOT)
+        p.log = log
+        self.procs.append(p)
+        return p
+
     def stop(self, p, timeout=60):
         p.send_signal(signal.SIGTERM)
+        if isinstance(p, GuestProcess):
+            p.wait(timeout)
+            return p.returncode, p.log.read_text(errors="replace")
         out, _ = p.communicate(timeout=timeout)
         return p.returncode, out
 
@@ -177,28 +217,30 @@ class Procs:
         for p in self.procs:
             if p.poll() is None:
                 p.kill()
-                p.wait()
+                p.wait(60)
 
 
 @pytest.fixture
-def rig(can_interface, lcm_url, tmp_path):
+def rig(can_interface, lcm_url, request):
     if not FW.exists():
         pytest.fail(f"{FW} is missing: run `make build` first")
-    obs, procs = Observer(), Procs()
+    # the firmware's configuration and log: in the work folder, which the split rig's guest shares
+    folder = ROOT / "build" / "split-tests" / f"{request.node.name}-{os.getpid()}-{time.time_ns()}"
+    folder.mkdir(parents=True)
+    obs, procs = Observer(), Procs(folder)
     t0 = time.monotonic()
-    yield obs, procs, tmp_path
+    yield obs, procs, folder
     st = obs.last(obs.sim_status)
     if st is not None:   # how the lockstep went: cycles that advanced without the firmware's torques
         print(f"\nsim: {st.cycles} cycles, {st.lockstep_waits_expired} lockstep waits expired, "
               f"{st.torque_frames} torque frames, {st.ignored} ignored; wall {time.monotonic() - t0:.0f} s")
     procs.close()
     obs.close()
+    shutil.rmtree(folder, ignore_errors=True)
 
 
 def start_sim(procs, obs, *args):
-    import sys
-
-    p = procs.start([sys.executable, "-m", "allegro_tools.sim.cli", "--channel", CAN, "--lcm-url", LCM_URL,
+    p = procs.start([sys.executable, "-m", "allegro_tools.sim.cli", "--channel", SIM_CAN, "--lcm-url", LCM_URL,
                      "--lockstep", "--lockstep-wait-ms", "2000", "--truth-period-ms", "9", *args])
     obs.wait("truth", lambda m: True, timeout_s=240)
     return p
@@ -206,7 +248,7 @@ def start_sim(procs, obs, *args):
 
 def start_fw(procs, obs, cfg):
     obs.forget_firmware()   # a previous firmware's last status must not count as this one's
-    p = procs.start([FW, "--can", CAN, "--config", cfg, "--arm"])
+    p = procs.start_firmware([FW, "--can", CAN, "--config", cfg, "--arm"])
     obs.wait("status", lambda m: m.state in (STATE_ARMED, STATE_TRACKING), timeout_s=120)
     return p
 

@@ -2,23 +2,27 @@
 
     python -m allegro_tools.demo [EXPERIMENT ...|all]   (inside allegro-rig; `make demo` does that)
 
-Starts the recorder (one MCAP under logs/), the simulated hand holding the apple (allegro-sim,
-lockstep, on vcan0), the firmware (allegro-fw on vcan0, its default configuration turned to the
-experiment's hand orientation, so that sim, firmware and planner share one gravity vector, with
-wall-clock bounds for the slow emulated guest) and
-runs the first apple experiment closed loop (`cdscms execute`). Then it prints the paper's table row as
-measured on the simulated hand (theta1, theta2, beta, alpha, PCR, initial and final, from the
-planner's step reports on CDSCMS_STEP), whether the object was dropped (the simulator's ground
-truth on ALLEGRO_SIM_TRUTH, which the planner never sees) and where the recording is; then it
-stops everything and writes the run's report beside the recording (`allegro-log report`:
-<experiment>_report/index.html), printing its path and how to open the recording in Foxglove. Exit status: 0 the run finished and the object was held, 1 it was dropped or a
-component failed (the last lines of its log are shown), 2 usage (e.g. not inside the rig),
-130 interrupted (the hand is left holding). Several experiments (or `all`) run one after the
-other, each with fresh components and its own folder and recording, then a summary table
-(`make rig-experiments`); the exit status is 0 only if every one held its object.
+Starts the recorder (one MCAP under logs/, every CAN frame of the bus included), the simulated hand
+holding the apple (allegro-sim, lockstep), the firmware (allegro-fw on vcan0, its default
+configuration turned to the experiment's hand orientation, so that sim, firmware and planner share
+one gravity vector, with wall-clock bounds for a hand slower than real time) and runs the first
+apple experiment closed loop (`cdscms execute`). In the split rig (`allegro-rig --split`, what
+`make demo` uses where the kernel has no CAN) the firmware runs in the rig's guest and everything
+else natively; LCM then crosses a network link, so the firmware runs in network mode with keys
+made for the run (the planner signs its setpoints, an operator's key its commands). Then it prints
+the paper's table row as measured on the simulated hand (theta1, theta2, beta, alpha, PCR, initial
+and final, from the planner's step reports on CDSCMS_STEP), whether the object was dropped (the
+simulator's ground truth on ALLEGRO_SIM_TRUTH, which the planner never sees), where the simulated
+hand's wall time went, and where the recording is; then it stops everything and writes the run's
+report beside the recording (`allegro-log report`: <experiment>_report/index.html), printing its
+path and how to open the recording in Foxglove. Exit status: 0 the run finished and the object was
+held, 1 it was dropped or a component failed (the last lines of its log are shown), 2 usage (e.g.
+not inside the rig), 130 interrupted (the hand is left holding). Several experiments (or `all`)
+run one after the other, each with fresh components and its own folder and recording, then a
+summary table (`make rig-experiments`); the exit status is 0 only if every one held its object.
 
-The report's figures take minutes to draw in the emulated guest and seconds natively, so `make demo`
-runs the experiments in the rig with --no-report and then, natively, `allegro-demo --reports
+Inside the all-guest rig (`allegro-rig` without --split) the report's figures take minutes to
+draw: pass --no-report there and write the reports natively afterwards with `allegro-demo --reports
 RUN_DIR`, which writes the report of every recording in RUN_DIR and prints where they are."""
 from __future__ import annotations
 
