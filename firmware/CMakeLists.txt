@@ -55,12 +55,13 @@ target_link_libraries(allegro_lcm_types INTERFACE lcm)
 enable_testing()
 include(GoogleTest)
 
-# Each part adds its targets in its own file, so that parts can grow independently.
-include(cmake/protocol.cmake OPTIONAL)   # allegro_codec: the V4 CAN codec (pure, no allocation)
-include(cmake/core.cmake OPTIONAL)       # allegro_core: control law, filters, limits, gravity
-include(cmake/app.cmake OPTIONAL)        # allegro-fw executable (SocketCAN + LCM shell)
-include(cmake/bench.cmake OPTIONAL)      # benchmarks (make bench)
-include(cmake/auth.cmake OPTIONAL)       # allegro_auth: setpoint HMAC + replay protection (network mode)
-include(cmake/rt_check.cmake OPTIONAL)   # allegro_rt_check: `allegro-fw --check-rt` (kernel, rights, CPUs, CAN)
-include(cmake/rig.cmake OPTIONAL)        # can_probe: C++ decode half of the rig tests (tests/rig)
-include(cmake/python.cmake OPTIONAL)     # allegro_core_py: Python bindings of allegro_core (native closed-loop runs)
+# Each part adds its targets in its own file, so that parts can grow independently. Every part is
+# required: a missing file stops the configure step instead of building a firmware without it.
+include(cmake/protocol.cmake)   # allegro_codec: the V4 CAN codec (pure, no allocation)
+include(cmake/core.cmake)       # allegro_core: control law, filters, limits, gravity
+include(cmake/app.cmake)        # allegro-fw executable (SocketCAN + LCM shell)
+include(cmake/bench.cmake)      # benchmarks (make bench)
+include(cmake/auth.cmake)       # allegro_auth: setpoint HMAC + replay protection (network mode)
+include(cmake/rt_check.cmake)   # allegro_rt_check: `allegro-fw --check-rt` (kernel, rights, CPUs, CAN)
+include(cmake/rig.cmake)        # can_probe: C++ decode half of the rig tests (tests/rig)
+include(cmake/python.cmake)     # allegro_core_py: Python bindings of allegro_core (native closed-loop runs)

@@ -8,12 +8,16 @@ pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 
 add_library(allegro_shell STATIC
   src/can_socket.cc
+  src/auth_reject.cc
+  src/control_loop.cc
   src/fw_app.cc
   src/hand_session.cc
   src/lcm_convert.cc
+  src/lcm_input.cc
   src/lcm_url.cc
   src/lcm_route.cc
-  src/realtime.cc)
+  src/realtime.cc
+  src/status_publisher.cc)
 target_link_libraries(allegro_shell PUBLIC allegro_core allegro_codec allegro_lcm_types Threads::Threads PkgConfig::SYSTEMD
   allegro_auth   # auth.cmake: setpoint authentication (network mode)
   allegro_rt_check)  # rt_check.cmake: ResolveLoopCpu, ParseCpuList for realtime.cpu = "auto"
@@ -27,7 +31,7 @@ target_link_libraries(allegro-fw PRIVATE allegro_shell allegro_rt_check CLI11::C
 target_compile_definitions(allegro-fw PRIVATE
   ALLEGRO_DEFAULT_CONFIG="${CMAKE_CURRENT_SOURCE_DIR}/config/allegro_v4_right.toml")
 
-add_executable(allegro_shell_test test/fw_app_test.cc test/lcm_convert_test.cc test/lcm_input_fuzz_test.cc
+add_executable(allegro_shell_test test/control_loop_test.cc test/fw_app_test.cc test/hand_session_test.cc test/lcm_convert_test.cc test/lcm_input_fuzz_test.cc
   test/lcm_route_test.cc test/lcm_untrusted_test.cc test/lcm_url_test.cc test/realtime_test.cc test/spsc_queue_test.cc)
 target_link_libraries(allegro_shell_test PRIVATE allegro_shell GTest::gtest_main)
 target_compile_definitions(allegro_shell_test PRIVATE ALLEGRO_CONFIG_DIR="${CMAKE_CURRENT_SOURCE_DIR}/config")

@@ -25,7 +25,7 @@ can::Frame Encoded(const can::Message& m) {
   return f;
 }
 
-void MustSend(CanSocket& socket, const can::Message& m, const char* what) {
+void MustSend(CanBus& socket, const can::Message& m, const char* what) {
   if (SendBlocking(socket, Encoded(m), 200) != TxResult::kOk) {
     throw std::runtime_error(std::string("CAN ") + socket.interface() + ": cannot send " + what + ": " +
                              std::strerror(socket.last_errno()));
@@ -34,7 +34,7 @@ void MustSend(CanSocket& socket, const can::Message& m, const char* what) {
 
 // waits for a reply whose payload holds type T; other frames are read and dropped
 template <typename T>
-std::optional<T> AwaitReply(CanSocket& socket, int timeout_ms) {
+std::optional<T> AwaitReply(CanBus& socket, int timeout_ms) {
   const std::int64_t end = MonoMs() + timeout_ms;
   for (;;) {
     can::Frame frame;
@@ -54,7 +54,7 @@ std::optional<T> AwaitReply(CanSocket& socket, int timeout_ms) {
 }
 
 template <typename T>
-std::optional<T> Request(CanSocket& socket, const BusConfig& bus, std::uint8_t dev, can::RequestTarget target,
+std::optional<T> Request(CanBus& socket, const BusConfig& bus, std::uint8_t dev, can::RequestTarget target,
                          const char* what) {
   for (int attempt = 0; attempt <= bus.startup_retries; ++attempt) {
     MustSend(socket, {dev, can::Request{target, 0}}, what);
@@ -67,7 +67,7 @@ std::optional<T> Request(CanSocket& socket, const BusConfig& bus, std::uint8_t d
 
 }  // namespace
 
-TxResult SendBlocking(CanSocket& socket, const can::Frame& frame, int timeout_ms) {
+TxResult SendBlocking(CanBus& socket, const can::Frame& frame, int timeout_ms) {
   const std::int64_t end = MonoMs() + timeout_ms;
   for (;;) {
     const TxResult r = socket.Send(frame);
@@ -77,7 +77,7 @@ TxResult SendBlocking(CanSocket& socket, const can::Frame& frame, int timeout_ms
   }
 }
 
-HandIdentity StartHandSession(CanSocket& socket, const BusConfig& bus) {
+HandIdentity StartHandSession(CanBus& socket, const BusConfig& bus) {
   const auto dev = static_cast<std::uint8_t>(bus.device_id);
   // frames queued before we came (a previous session's stream) say nothing about now
   can::Frame frame;
@@ -109,7 +109,7 @@ HandIdentity StartHandSession(CanSocket& socket, const BusConfig& bus) {
   return id;
 }
 
-bool StopHandSession(CanSocket& socket, const BusConfig& bus) {
+bool StopHandSession(CanBus& socket, const BusConfig& bus) {
   const auto dev = static_cast<std::uint8_t>(bus.device_id);
   bool ok = true;
   auto send = [&](const can::Message& m, const char* what) {

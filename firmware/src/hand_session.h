@@ -10,9 +10,10 @@
 
 #include <cstdint>
 #include <optional>
+#include <stdexcept>
 #include <string>
 
-#include "can_socket.h"
+#include "can_bus.h"
 #include "firmware_config.h"
 
 namespace allegro {
@@ -29,13 +30,13 @@ struct HandMismatch : std::runtime_error {
 
 /// Runs the start-up sequence. Throws HandMismatch if `require_v4` and the information reply
 /// names another hardware version; std::runtime_error if a frame cannot be sent at all.
-HandIdentity StartHandSession(CanSocket& socket, const BusConfig& bus);
+HandIdentity StartHandSession(CanBus& socket, const BusConfig& bus);
 
 /// Runs the shut-down sequence; returns false if a frame could not be sent (logged).
-bool StopHandSession(CanSocket& socket, const BusConfig& bus);
+bool StopHandSession(CanBus& socket, const BusConfig& bus);
 
 /// Sends one frame outside the loop, retrying back-pressure for up to `timeout_ms`.
-TxResult SendBlocking(CanSocket& socket, const can::Frame& frame, int timeout_ms);
+TxResult SendBlocking(CanBus& socket, const can::Frame& frame, int timeout_ms);
 
 /// "SAH040" + serial, or "unknown".
 std::string SerialText(const HandIdentity& id);

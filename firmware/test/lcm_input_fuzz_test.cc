@@ -16,7 +16,7 @@
 #include "allegro_lcm/lcmt_allegro_control.hpp"
 #include "allegro_lcm/lcmt_allegro_setpoint.hpp"
 #include "allegro_lcm/lcmt_signed_setpoint.hpp"
-#include "fw_app.h"
+#include "lcm_input.h"
 #include "joint_vector.h"
 #include "lcm_untrusted.h"
 #include "setpoint_auth.h"
