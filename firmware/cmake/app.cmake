@@ -31,7 +31,8 @@ target_link_libraries(allegro-fw PRIVATE allegro_shell allegro_rt_check CLI11::C
 target_compile_definitions(allegro-fw PRIVATE
   ALLEGRO_DEFAULT_CONFIG="${CMAKE_CURRENT_SOURCE_DIR}/config/allegro_v4_right.toml")
 
-add_executable(allegro_shell_test test/control_loop_test.cc test/fw_app_test.cc test/hand_session_test.cc test/lcm_convert_test.cc test/lcm_input_fuzz_test.cc
+add_executable(allegro_shell_test test/control_loop_test.cc test/fw_app_test.cc test/hand_session_test.cc test/log_budget_test.cc
+  test/setpoint_rejects_test.cc test/status_publisher_test.cc test/lcm_convert_test.cc test/lcm_input_fuzz_test.cc
   test/lcm_route_test.cc test/lcm_untrusted_test.cc test/lcm_url_test.cc test/realtime_test.cc test/spsc_queue_test.cc)
 target_link_libraries(allegro_shell_test PRIVATE allegro_shell GTest::gtest_main)
 target_compile_definitions(allegro_shell_test PRIVATE ALLEGRO_CONFIG_DIR="${CMAKE_CURRENT_SOURCE_DIR}/config")

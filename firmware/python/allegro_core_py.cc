@@ -29,7 +29,7 @@ JointVector ToJoints(const std::vector<double>& v, const char* what) {
 }
 
 // The firmware's loop and the admission of a setpoint its LCM thread makes (AdmitSetpoint, as
-// fw_app.cc LcmInput::HandleSetpoint), with the hand's clock supplied by the caller.
+// lcm_input.cc LcmInput::HandleSetpoint), with the hand's clock supplied by the caller.
 class Controller {
  public:
   explicit Controller(FirmwareConfig config) : config_(std::move(config)) { ResetController(state_); }
@@ -76,6 +76,7 @@ class Controller {
     in.setpoint = pending_ ? &*pending_ : nullptr;
     const CycleOutput out = Step(config_.controller, state_, in);
     pending_.reset();
+    if (out.setpoint_reject != RejectReason::kNone) Reject(out.setpoint_reject);  // its session ended
     py::dict d;
     d["pwm"] = Eigen::Matrix<int, kNumJoints, 1>(out.pwm.cast<int>());
     d["tau_nm"] = JointVector(state_.tau_cmd_nm);
@@ -91,7 +92,7 @@ class Controller {
   }
 
   int Reject(RejectReason r) {
-    ++lcm_rejected_;
+    ++rejected_;
     last_reject_ = r;
     return static_cast<int>(r);
   }
@@ -100,7 +101,7 @@ class Controller {
   ControllerState state_;
   std::optional<Setpoint> pending_;
   SetpointAdmission admission_;
-  std::int64_t lcm_rejected_{0};
+  std::int64_t rejected_{0};  // by Submit and by Step, as SetpointRejects counts allegro-fw's
   RejectReason last_reject_{RejectReason::kNone};
   std::vector<double> zeros_ = std::vector<double>(kNumJoints, 0.0);
 };
@@ -147,13 +148,13 @@ PYBIND11_MODULE(allegro_core_py, m) {
                              [](const Controller& c) { return JointVector(c.state_.interpolator.current.k_q_nm_per_rad); })
       .def_property_readonly("tau_g_nm", [](const Controller& c) { return JointVector(c.state_.tau_g_nm); })
       .def_property_readonly("setpoints_rejected",
-                             [](const Controller& c) { return c.lcm_rejected_ + c.state_.setpoints_rejected; })
+                             [](const Controller& c) { return c.rejected_; })
       .def_property_readonly("last_reject_reason", [](const Controller& c) {
-        const RejectReason r = c.state_.last_reject != RejectReason::kNone ? c.state_.last_reject : c.last_reject_;
+        const RejectReason r = c.last_reject_;
         return std::string(r == RejectReason::kNone ? "" : RejectReasonName(r));
       })
       .def_property_readonly("last_reject_code", [](const Controller& c) {  // lcmt_allegro_status.REJECT_*
-        const RejectReason r = c.state_.last_reject != RejectReason::kNone ? c.state_.last_reject : c.last_reject_;
+        const RejectReason r = c.last_reject_;
         return static_cast<int>(r);
       })
       .def_property_readonly("setpoint_timeouts", [](const Controller& c) { return c.state_.setpoint_timeouts; })

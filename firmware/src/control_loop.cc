@@ -175,7 +175,6 @@ void ControlLoop::RunCycle(const ClosedCycle& closed, std::int64_t t_close, std:
   in.hand_status_bits = status_bits_;
   const FwState before = controller_.state;
   const std::int64_t session_before = controller_.session;
-  const std::int64_t rejected_before = controller_.setpoints_rejected;
 
   const CycleOutput out = Step(config_.controller, controller_, in);
   std::array<can::Frame, kNumFingers> torque{};
@@ -198,7 +197,8 @@ void ControlLoop::RunCycle(const ClosedCycle& closed, std::int64_t t_close, std:
   if (last_close_ns_ != 0) period_window_.Add(static_cast<float>(t_close - last_close_ns_) * 1e-3f);
   last_close_ns_ = t_close;
   if (out.command_refused) ++commands_refused_;
-  if (controller_.setpoints_rejected != rejected_before) shared_.loop_last_reject_ns = t_close;
+  // the hand-over guard refused it (its session ended in flight): counted with the LCM input's
+  if (out.setpoint_reject != RejectReason::kNone) shared_.setpoint_rejects.Record(out.setpoint_reject);
   shared_.fw_state = static_cast<std::int8_t>(controller_.state);
   shared_.session = controller_.session;
 

@@ -130,8 +130,6 @@ void TakeSetpoint(ControllerState& s, const CycleInput& in, CycleOutput& out) {
   }
   if (reject != RejectReason::kNone) {
     out.setpoint_reject = reject;
-    s.last_reject = reject;
-    ++s.setpoints_rejected;
     return;
   }
   const ImpedanceTarget& goal = s.interpolator.goal;

@@ -1,7 +1,7 @@
 // One control cycle of allegro-fw as a pure function: state machine, watchdogs, setpoint ramp,
 // impedance law with gravity compensation and the torque limits. Pinocchio-style split: an
 // immutable ControllerConfig and a preallocated ControllerState; Step() never allocates, locks,
-// logs or throws. The I/O shell (fw_app.cc) feeds it closed position cycles and sends its output.
+// logs or throws. The I/O shell (control_loop.cc) feeds it closed position cycles and sends its output.
 #pragma once
 
 #include <array>
@@ -56,7 +56,7 @@ struct CycleOutput {
   PwmVector pwm{PwmVector::Zero()};
   bool servo_on{false};      ///< send Servo ON now (idle -> armed)
   bool servo_off{false};     ///< send Servo OFF now (-> idle, -> fault)
-  RejectReason setpoint_reject{RejectReason::kNone};  ///< the loop refused input.setpoint
+  RejectReason setpoint_reject{RejectReason::kNone};  ///< refused input.setpoint (the shell counts it)
   bool setpoint_accepted{false};
   bool command_refused{false};  ///< input.command not valid in this state (e.g. arm while fault)
   bool fault_latched{false};    ///< a fault was latched in this cycle (log the history)
@@ -116,8 +116,6 @@ struct ControllerState {
   std::int64_t setpoint_timeouts{0};
   std::int64_t encoder_zeroed_cycles{0};  ///< active cycles with a finger zeroed for a missing frame
   std::int64_t setpoints_accepted{0};
-  std::int64_t setpoints_rejected{0};  ///< by the loop (not armed, stale); the LCM side counts its own
-  RejectReason last_reject{RejectReason::kNone};
   std::array<CycleRecord, kHistoryLength> history{};  ///< ring, index cycles % kHistoryLength
 };
 

@@ -63,7 +63,7 @@ void ToLcm(const StateSnapshot& s, std::int64_t utime, allegro_lcm::lcmt_allegro
   m->setpoint_sequence = s.setpoint_sequence;
 }
 
-void ToLcm(const StatusSnapshot& s, std::int64_t utime, std::int64_t sequence, std::int64_t lcm_rejected,
+void ToLcm(const StatusSnapshot& s, std::int64_t utime, std::int64_t sequence, std::int64_t setpoints_rejected,
            RejectReason last_reject, allegro_lcm::lcmt_allegro_status* m) {
   m->utime = utime;
   m->sequence = sequence;
@@ -87,7 +87,7 @@ void ToLcm(const StatusSnapshot& s, std::int64_t utime, std::int64_t sequence, s
   m->rx_drain_limited = s.rx_drain_limited;
   m->encoder_zeroed_cycles = s.encoder_zeroed_cycles;
   m->setpoints_accepted = s.setpoints_accepted;
-  m->setpoints_rejected = s.setpoints_rejected + lcm_rejected;
+  m->setpoints_rejected = setpoints_rejected;
   m->last_reject_reason = RejectReasonName(last_reject);
   m->last_reject_code = static_cast<std::int8_t>(last_reject);
   m->setpoint_timeouts = s.setpoint_timeouts;
@@ -173,8 +173,6 @@ void Capture(const ControllerState& c, StatusSnapshot* s) {
   s->cycles = c.cycles;
   s->missed_cycles = c.missed_cycles;
   s->setpoints_accepted = c.setpoints_accepted;
-  s->setpoints_rejected = c.setpoints_rejected;
-  s->last_reject = c.last_reject;
   s->setpoint_timeouts = c.setpoint_timeouts;
   s->encoder_zeroed_cycles = c.encoder_zeroed_cycles;
   s->session = c.session;

@@ -56,8 +56,6 @@ struct StatusSnapshot {
   std::int64_t encoder_zeroed_cycles{0};
   std::int64_t session{kNoSession};
   std::int64_t setpoints_accepted{0};
-  std::int64_t setpoints_rejected{0};  ///< by the loop
-  RejectReason last_reject{RejectReason::kNone};
   std::int64_t setpoint_timeouts{0};
   std::int64_t commands_refused{0};
   TimingSummary compute;
@@ -72,8 +70,9 @@ SetpointRequest RequestFromLcm(const allegro_lcm::lcmt_allegro_setpoint& msg);
 /// Fills a state message (allocates the vectors: publisher thread only).
 void ToLcm(const StateSnapshot& s, std::int64_t utime, allegro_lcm::lcmt_allegro_state* msg);
 
-/// Fills a status message; rejections counted before the loop (LCM side) are added in.
-void ToLcm(const StatusSnapshot& s, std::int64_t utime, std::int64_t sequence, std::int64_t lcm_rejected,
+/// Fills a status message; `setpoints_rejected` and `last_reject` from SetpointRejects (the loop
+/// and the LCM input both refuse setpoints, and count them there).
+void ToLcm(const StatusSnapshot& s, std::int64_t utime, std::int64_t sequence, std::int64_t setpoints_rejected,
            RejectReason last_reject, allegro_lcm::lcmt_allegro_status* msg);
 
 /// Human-readable reason of a latched fault ("" when none), e.g. for the status and the log.

@@ -249,18 +249,14 @@ void LcmInput::Reject(RejectReason reason, std::int64_t sequence, std::int8_t au
     shared_.auth_last_rejection = auth_code;
     ++shared_.auth_rejected_setpoint;
   }
-  // reason first, count last: a status that shows the new count also shows its reason
-  shared_.lcm_last_reject = static_cast<std::int8_t>(reason);
-  shared_.lcm_last_auth_reject = auth_code;
-  shared_.lcm_last_reject_ns = MonoNs();
-  ++shared_.lcm_rejected;
+  shared_.setpoint_rejects.Record(reason, auth_code);
   // throttled: a stale planner streaming at 333 Hz must not flood the journal
   const std::int64_t now = MonoNs();
   if (now - last_log_ns_ > 1'000'000'000) {
     last_log_ns_ = now;
     const std::string why = auth_code != auth_reject::kNone ? auth_reject::Name(auth_code) : RejectReasonName(reason);
     Log(LogLevel::kWarning, "setpoint %lld rejected: %s (%lld rejected so far)", static_cast<long long>(sequence),
-        why.c_str(), static_cast<long long>(shared_.lcm_rejected.load()));
+        why.c_str(), static_cast<long long>(shared_.setpoint_rejects.Read().count));
   }
 }
 
@@ -359,7 +355,7 @@ std::vector<std::string> LcmInputProbe::Channels() const {
 LcmInputProbe::Counts LcmInputProbe::counts() const {
   Counts c;
   for (std::size_t i = 0; i < kLcmInputChannels; ++i) c.malformed[i] = impl_->shared.lcm_malformed[i].load();
-  c.rejected = impl_->shared.lcm_rejected.load();
+  c.rejected = impl_->shared.setpoint_rejects.Read().count;
   c.setpoints_handed_over = impl_->shared.lcm_setpoints_handed_over.load();
   c.commands_handed_over = impl_->shared.lcm_commands_handed_over.load();
   c.commands_dropped = impl_->shared.commands_dropped.load();

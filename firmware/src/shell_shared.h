@@ -14,6 +14,7 @@
 #include "fw_state.h"
 #include "latest_slot.h"
 #include "lcm_convert.h"
+#include "setpoint_rejects.h"
 #include "spsc_queue.h"
 
 namespace allegro {
@@ -36,12 +37,8 @@ struct ShellShared {
   LatestSlot<StateSnapshot> state_out;
   LatestSlot<StatusSnapshot> status_out;
   sem_t wake_publisher{};  // posted by the loop with every snapshot
-  // rejections before the loop (decode, validation, not armed), by the LCM thread
-  std::atomic<std::int64_t> lcm_rejected{0};
-  std::atomic<std::int8_t> lcm_last_reject{0};
-  std::atomic<std::int8_t> lcm_last_auth_reject{auth_reject::kNone};  // set with lcm_last_reject
-  std::atomic<std::int64_t> lcm_last_reject_ns{0};
-  std::atomic<std::int64_t> loop_last_reject_ns{0};
+  // every refused setpoint, by the LCM input and by the loop, and the newest reason
+  SetpointRejects setpoint_rejects;
   std::atomic<std::int64_t> commands_dropped{0};
   // network mode: refused signed (or unsigned) messages per purpose and the newest reason
   std::atomic<std::int64_t> auth_rejected_setpoint{0};

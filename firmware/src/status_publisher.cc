@@ -73,12 +73,8 @@ void StatusPublisher::Run() {
 }
 
 void StatusPublisher::Publish(const StatusSnapshot& s, allegro_lcm::lcmt_allegro_status& msg) {
-  // the newer of the two last rejections (LCM side, loop side) names the reason
-  const bool lcm_newer = shared_.lcm_last_reject_ns.load() >= shared_.loop_last_reject_ns.load();
-  const RejectReason last = lcm_newer && shared_.lcm_rejected.load() > 0
-                                ? static_cast<RejectReason>(shared_.lcm_last_reject.load())
-                                : s.last_reject;
-  ToLcm(s, WallUs(), sequence_++, shared_.lcm_rejected.load(), last, &msg);
+  const SetpointRejects::View rejects = shared_.setpoint_rejects.Read();
+  ToLcm(s, WallUs(), sequence_++, rejects.count, rejects.reason, &msg);
   msg.state_publishes_skipped = state_publishes_skipped_;
   msg.malformed_setpoint = shared_.lcm_malformed[static_cast<std::size_t>(LcmInputChannel::kSetpoint)].load();
   msg.malformed_control = shared_.lcm_malformed[static_cast<std::size_t>(LcmInputChannel::kControl)].load();
@@ -87,9 +83,8 @@ void StatusPublisher::Publish(const StatusSnapshot& s, allegro_lcm::lcmt_allegro
   msg.auth_last_rejection = shared_.auth_last_rejection.load();
   msg.auth_rejected_setpoint = shared_.auth_rejected_setpoint.load();
   msg.auth_rejected_control = shared_.auth_rejected_control.load();
-  const std::int8_t auth_code = shared_.lcm_last_auth_reject.load();
-  if (lcm_newer && shared_.lcm_rejected.load() > 0 && auth_code != auth_reject::kNone) {
-    msg.last_reject_reason = auth_reject::Name(auth_code);
+  if (rejects.auth_code != auth_reject::kNone) {
+    msg.last_reject_reason = auth_reject::Name(rejects.auth_code);
     msg.last_reject_code = allegro_lcm::lcmt_allegro_status::REJECT_AUTH;
   }
   lcm_.publish(config_.lcm.status_channel, &msg);

@@ -180,7 +180,7 @@ TEST_F(ControlLoopTest, ArmSendsServoOnThenHoldsAndASetpointPullsTheJoint) {
   const StatusSnapshot s = Status();
   EXPECT_GE(s.setpoints_accepted, 1);
   EXPECT_GE(s.setpoint_timeouts, 1);
-  EXPECT_EQ(shared_.lcm_rejected.load(), 0);
+  EXPECT_EQ(shared_.setpoint_rejects.Read().count, 0);
 }
 
 TEST_F(ControlLoopTest, ArmAtStartArmsOnTheFirstPositions) {
@@ -199,12 +199,13 @@ TEST_F(ControlLoopTest, ANonFiniteOrMalformedSetpointIsRefusedAndChangesNothing)
   std::array<double, 16> q_d = q_mid_rad_;
   q_d[5] = std::numeric_limits<double>::quiet_NaN();
   DeliverSetpoint(input, 1, q_d, 1.0);
-  EXPECT_EQ(shared_.lcm_rejected.load(), 1);
-  EXPECT_EQ(shared_.lcm_last_reject.load(), static_cast<std::int8_t>(RejectReason::kNonFinite));
+  EXPECT_EQ(shared_.setpoint_rejects.Read().count, 1);
+  EXPECT_EQ(shared_.setpoint_rejects.Read().reason, RejectReason::kNonFinite);
   const std::uint8_t garbage[] = {0xde, 0xad, 0xbe, 0xef, 1, 2, 3};
   lcm::ReceiveBuffer rbuf{const_cast<std::uint8_t*>(garbage), sizeof(garbage), 0};
   input.OnSetpoint(&rbuf, config_.lcm.setpoint_channel);
-  EXPECT_EQ(shared_.lcm_rejected.load(), 2);
+  EXPECT_EQ(shared_.setpoint_rejects.Read().count, 2);
+  EXPECT_EQ(shared_.setpoint_rejects.Read().reason, RejectReason::kDecodeError);
   EXPECT_EQ(shared_.lcm_malformed[static_cast<std::size_t>(LcmInputChannel::kSetpoint)].load(), 1);
   EXPECT_EQ(shared_.lcm_setpoints_handed_over.load(), 0);
 

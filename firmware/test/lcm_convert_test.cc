@@ -91,12 +91,11 @@ TEST(LcmConvert, StateAndStatusMessages) {
   c.fault_flags = fault::kEncoderTimeout | fault::kBusOff;
   c.fault_detail.flag = fault::kEncoderTimeout;
   c.fault_detail.fresh_fingers = 0x7;
-  c.setpoints_rejected = 2;
   StatusSnapshot st;
   Capture(c, &st);
   EXPECT_EQ(st.history_length, 10);
   allegro_lcm::lcmt_allegro_status sm;
-  ToLcm(st, 1, 4, 3, RejectReason::kNotArmed, &sm);
+  ToLcm(st, 1, 4, 5, RejectReason::kNotArmed, &sm);
   EXPECT_EQ(sm.state, allegro_lcm::lcmt_allegro_status::STATE_FAULT);
   EXPECT_EQ(sm.setpoints_rejected, 5);
   EXPECT_EQ(sm.last_reject_reason, "firmware not armed");
