@@ -58,7 +58,7 @@ include(GoogleTest)
 # Each part adds its targets in its own file, so that parts can grow independently. Every part is
 # required: a missing file stops the configure step instead of building a firmware without it.
 include(cmake/protocol.cmake)   # allegro_codec: the V4 CAN codec (pure, no allocation)
-include(cmake/core.cmake)       # allegro_core: control law, filters, limits, gravity
+include(cmake/core.cmake)       # allegro_core: control law, filters, limits, gravity; allegro_config: TOML files
 include(cmake/app.cmake)        # allegro-fw executable (SocketCAN + LCM shell)
 include(cmake/bench.cmake)      # benchmarks (make bench)
 include(cmake/auth.cmake)       # allegro_auth: setpoint HMAC + replay protection (network mode)

@@ -18,7 +18,7 @@ add_library(allegro_shell STATIC
   src/lcm_route.cc
   src/realtime.cc
   src/status_publisher.cc)
-target_link_libraries(allegro_shell PUBLIC allegro_core allegro_codec allegro_lcm_types Threads::Threads PkgConfig::SYSTEMD
+target_link_libraries(allegro_shell PUBLIC allegro_core allegro_config allegro_codec allegro_lcm_types Threads::Threads PkgConfig::SYSTEMD
   allegro_auth   # auth.cmake: setpoint authentication (network mode)
   allegro_rt_check)  # rt_check.cmake: ResolveLoopCpu, ParseCpuList for realtime.cpu = "auto"
 # lcm-gen's headers do not pass -Wconversion; -isystem (which wins over the plain -I from

@@ -1,27 +1,34 @@
-# allegro_core: the pure control core (no sockets, no threads, no LCM) and its unit tests.
+# allegro_core: the pure control core (no sockets, no threads, no LCM, no file parsing) and its
+# unit tests; allegro_config: the TOML configuration and hand model files read into the core's
+# types (config depends on core, never the other way).
 add_library(allegro_core STATIC
   src/controller.cc
   src/cycle_assembler.cc
-  src/firmware_config.cc
   src/fw_state.cc
   src/gravity.cc
   src/hand_model.cc
   src/setpoint_interpolator.cc
   src/setpoint_validation.cc
   src/timing_stats.cc
-  src/toml_helpers.cc
   src/torque_limits.cc
   src/velocity_filter.cc)
 target_include_directories(allegro_core PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/src")
-target_link_libraries(allegro_core PUBLIC Eigen3::Eigen PkgConfig::TOMLPP)
+target_link_libraries(allegro_core PUBLIC Eigen3::Eigen)
 set_target_properties(allegro_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+add_library(allegro_config STATIC
+  src/firmware_config.cc
+  src/hand_model_file.cc
+  src/toml_helpers.cc)
+target_link_libraries(allegro_config PUBLIC allegro_core PRIVATE PkgConfig::TOMLPP)
+set_target_properties(allegro_config PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 set(ALLEGRO_CONFIG_DIR "${CMAKE_CURRENT_SOURCE_DIR}/config")
 
+# the core's tests read the default configuration and model file (allegro_config) for their numbers
 add_executable(allegro_core_test
   test/controller_test.cc
   test/cycle_assembler_test.cc
-  test/firmware_config_test.cc
   test/gravity_test.cc
   test/hand_model_test.cc
   test/impedance_law_test.cc
@@ -31,12 +38,19 @@ add_executable(allegro_core_test
   test/timing_stats_test.cc
   test/torque_limits_test.cc
   test/velocity_filter_test.cc)
-target_link_libraries(allegro_core_test PRIVATE allegro_core GTest::gtest_main)
+target_link_libraries(allegro_core_test PRIVATE allegro_core allegro_config GTest::gtest_main)
 target_compile_definitions(allegro_core_test PRIVATE ALLEGRO_CONFIG_DIR="${ALLEGRO_CONFIG_DIR}")
 gtest_discover_tests(allegro_core_test DISCOVERY_MODE PRE_TEST)
 
+add_executable(allegro_config_test
+  test/firmware_config_test.cc
+  test/hand_model_file_test.cc)
+target_link_libraries(allegro_config_test PRIVATE allegro_config GTest::gtest_main)
+target_compile_definitions(allegro_config_test PRIVATE ALLEGRO_CONFIG_DIR="${ALLEGRO_CONFIG_DIR}")
+gtest_discover_tests(allegro_config_test DISCOVERY_MODE PRE_TEST)
+
 # "no heap allocation in the cycle": its own binary, because it replaces malloc and operator new
 add_executable(allegro_no_alloc_test test/no_alloc_test.cc)
-target_link_libraries(allegro_no_alloc_test PRIVATE allegro_core GTest::gtest)
+target_link_libraries(allegro_no_alloc_test PRIVATE allegro_core allegro_config GTest::gtest)
 target_compile_definitions(allegro_no_alloc_test PRIVATE ALLEGRO_CONFIG_DIR="${ALLEGRO_CONFIG_DIR}")
 gtest_discover_tests(allegro_no_alloc_test DISCOVERY_MODE PRE_TEST)

@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <stdexcept>
 
+#include "hand_model_file.h"
 #include "toml_helpers.h"
 
 namespace allegro {

@@ -1,5 +1,5 @@
-// Kinematic + mass model of the hand for gravity compensation (shared file format
-// "allegro-hand-model/1", see firmware/README.md, "Hand model file").
+// Kinematic + mass model of the hand for gravity compensation. Read from its file (format
+// "allegro-hand-model/1", see firmware/README.md, "Hand model file") by hand_model_file.h.
 #pragma once
 
 #include <Eigen/Core>
@@ -47,11 +47,5 @@ struct HandModel {
   /// Total mass of all bodies carried by joints [kg] (the palm is not in the model).
   double TotalMass() const;
 };
-
-/// Parses a model file. Throws std::runtime_error naming the file, the key and what is wrong
-/// (unknown format, missing key, wrong array length, non-unit axis, bad quaternion, ...).
-HandModel ReadHandModel(const std::string& path);
-/// Same, from TOML text (`origin` names the source in error messages).
-HandModel ParseHandModel(std::string_view toml_text, const std::string& origin);
 
 }  // namespace allegro

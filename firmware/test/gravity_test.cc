@@ -5,6 +5,8 @@
 #include <Eigen/Geometry>
 #include <numbers>
 
+#include "hand_model_file.h"
+
 namespace allegro {
 namespace {
 
