@@ -34,7 +34,7 @@ def resolves(ref: str, where: Path, tracked: list[str]) -> bool:
     for base in (ROOT, where.parent):
         if (base / ref).exists():
             return True
-    return any(f.startswith(ref) for f in tracked)   # a stem: "firmware/src/setpoint_auth"
+    return any(f.startswith(ref) for f in tracked)   # a stem: "firmware/src/auth/setpoint_auth"
 
 
 def test_every_path_named_in_the_tree_exists():
@@ -69,6 +69,6 @@ def test_the_check_finds_a_dangling_path():
     # the rule itself: a missing file is found, an existing one, a pattern and a stem are not
     tracked = all_files()
     assert not resolves("firmware/src/no_such_file.cc", ROOT / "README.md", tracked)
-    assert resolves("firmware/src/controller.h", ROOT / "README.md", tracked)
+    assert resolves("firmware/src/core/controller.h", ROOT / "README.md", tracked)
     assert resolves("planner/experiments/NAME.toml", ROOT / "README.md", tracked)
-    assert resolves("firmware/src/setpoint_auth", ROOT / "README.md", tracked)
+    assert resolves("firmware/src/auth/setpoint_auth", ROOT / "README.md", tracked)

@@ -7,25 +7,26 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 
 add_library(allegro_shell STATIC
-  src/can_socket.cc
-  src/auth_reject.cc
-  src/control_loop.cc
-  src/fw_app.cc
-  src/hand_session.cc
-  src/lcm_convert.cc
-  src/lcm_input.cc
-  src/lcm_url.cc
-  src/lcm_route.cc
-  src/realtime.cc
-  src/status_publisher.cc)
+  src/shell/auth_reject.cc
+  src/shell/can_socket.cc
+  src/shell/control_loop.cc
+  src/shell/fw_app.cc
+  src/shell/hand_session.cc
+  src/shell/lcm_convert.cc
+  src/shell/lcm_input.cc
+  src/shell/lcm_url.cc
+  src/shell/lcm_route.cc
+  src/shell/realtime.cc
+  src/shell/status_publisher.cc)
 target_link_libraries(allegro_shell PUBLIC allegro_core allegro_config allegro_codec allegro_lcm_types Threads::Threads PkgConfig::SYSTEMD
   allegro_auth   # auth.cmake: setpoint authentication (network mode)
   allegro_rt_check)  # rt_check.cmake: ResolveLoopCpu, ParseCpuList for realtime.cpu = "auto"
 # lcm-gen's headers do not pass -Wconversion; -isystem (which wins over the plain -I from
 # allegro_lcm_types) keeps -Werror for our code only
+target_include_directories(allegro_shell PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/src/shell")
 target_include_directories(allegro_shell SYSTEM PUBLIC "${ALLEGRO_LCM_GEN_DIR}")
 
-add_executable(allegro-fw src/main.cc)
+add_executable(allegro-fw src/shell/main.cc)
 # allegro_rt_check: firmware/cmake/rt_check.cmake (`--check-rt`)
 target_link_libraries(allegro-fw PRIVATE allegro_shell allegro_rt_check CLI11::CLI11)
 target_compile_definitions(allegro-fw PRIVATE

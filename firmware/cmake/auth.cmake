@@ -2,8 +2,8 @@
 # allegro-fw links allegro_auth; see tools/deploy/README.md.
 find_package(OpenSSL 3.0 REQUIRED COMPONENTS Crypto)
 
-add_library(allegro_auth STATIC src/setpoint_auth.cc)
-target_include_directories(allegro_auth PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/src")
+add_library(allegro_auth STATIC src/auth/setpoint_auth.cc)
+target_include_directories(allegro_auth PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/src/auth")
 target_link_libraries(allegro_auth PUBLIC OpenSSL::Crypto)
 
 add_executable(setpoint_auth_test test/setpoint_auth_test.cc)

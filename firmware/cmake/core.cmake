@@ -2,24 +2,25 @@
 # unit tests; allegro_config: the TOML configuration and hand model files read into the core's
 # types (config depends on core, never the other way).
 add_library(allegro_core STATIC
-  src/controller.cc
-  src/cycle_assembler.cc
-  src/fw_state.cc
-  src/gravity.cc
-  src/hand_model.cc
-  src/setpoint_interpolator.cc
-  src/setpoint_validation.cc
-  src/timing_stats.cc
-  src/torque_limits.cc
-  src/velocity_filter.cc)
-target_include_directories(allegro_core PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/src")
+  src/core/controller.cc
+  src/core/cycle_assembler.cc
+  src/core/fw_state.cc
+  src/core/gravity.cc
+  src/core/hand_model.cc
+  src/core/setpoint_interpolator.cc
+  src/core/setpoint_validation.cc
+  src/core/timing_stats.cc
+  src/core/torque_limits.cc
+  src/core/velocity_filter.cc)
+target_include_directories(allegro_core PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/src/core")
 target_link_libraries(allegro_core PUBLIC Eigen3::Eigen)
 set_target_properties(allegro_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 add_library(allegro_config STATIC
-  src/firmware_config.cc
-  src/hand_model_file.cc
-  src/toml_helpers.cc)
+  src/config/firmware_config.cc
+  src/config/hand_model_file.cc
+  src/config/toml_helpers.cc)
+target_include_directories(allegro_config PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/src/config")
 target_link_libraries(allegro_config PUBLIC allegro_core PRIVATE PkgConfig::TOMLPP)
 set_target_properties(allegro_config PROPERTIES POSITION_INDEPENDENT_CODE ON)
 

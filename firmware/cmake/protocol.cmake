@@ -1,7 +1,7 @@
 # allegro_codec: the Allegro V4 CAN codec (pure: no allocation, no exceptions, no I/O).
 # Spec: protocol/allegro_v4_can.md; vectors: protocol/vectors/*.json (shared with the Python codec).
-add_library(allegro_codec STATIC src/can_codec.cc)
-target_include_directories(allegro_codec PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/src")
+add_library(allegro_codec STATIC src/codec/can_codec.cc)
+target_include_directories(allegro_codec PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/src/codec")
 target_compile_features(allegro_codec PUBLIC cxx_std_20)
 
 add_executable(can_codec_test test/can_codec_test.cc)
@@ -40,5 +40,5 @@ target_link_libraries(can_codec_no_alloc_test PRIVATE allegro_codec GTest::gtest
 gtest_discover_tests(can_codec_no_alloc_test DISCOVERY_TIMEOUT 30)
 
 # The codec builds without exception support and RTTI (real-time code uses status codes only).
-add_library(allegro_codec_noexcept_check OBJECT src/can_codec.cc)
+add_library(allegro_codec_noexcept_check OBJECT src/codec/can_codec.cc)
 target_compile_options(allegro_codec_noexcept_check PRIVATE -fno-exceptions -fno-rtti)

@@ -1,7 +1,7 @@
 # `allegro-fw --check-rt`: kernel, scheduling/memory-locking rights, CPU isolation, CAN interface.
 # Pure evaluation + a file-reading shell, tested against fake sysfs/procfs roots.
-add_library(allegro_rt_check STATIC src/rt_check.cc)
-target_include_directories(allegro_rt_check PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/src")
+add_library(allegro_rt_check STATIC src/rt_check/rt_check.cc)
+target_include_directories(allegro_rt_check PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/src/rt_check")
 target_link_libraries(allegro_rt_check PRIVATE nlohmann_json::nlohmann_json)
 
 add_executable(rt_check_test test/rt_check_test.cc)

@@ -109,7 +109,7 @@ class Controller {
 }  // namespace
 
 PYBIND11_MODULE(allegro_core_py, m) {
-  m.doc() = "allegro-fw's control core (firmware/src/controller.h) for native closed-loop runs";
+  m.doc() = "allegro-fw's control core (firmware/src/core/controller.h) for native closed-loop runs";
   m.attr("NUM_JOINTS") = kNumJoints;
   m.attr("COMMAND_NONE") = 0;
   m.attr("COMMAND_ARM") = static_cast<int>(Command::kArm);

@@ -2,7 +2,7 @@
 """Write protocol/vectors/auth.json: the vectors of the signed envelope (protocol/auth.md).
 
 The MAC input is laid out here from the specification, independently of the two
-implementations (firmware/src/setpoint_auth.cc, protocol/python/allegro_protocol/auth.py), and
+implementations (firmware/src/auth/setpoint_auth.cc, protocol/python/allegro_protocol/auth.py), and
 every MAC is computed by the openssl command-line tool (`openssl mac -digest SHA256 -macopt
 hexkey:<key> HMAC`), so the vectors check both implementations against a third. Payloads are
 opaque bytes to the MAC; the setpoint payload is a fixed example encoding.

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Write firmware/src/channels.h: allegro-fw's default LCM channel names, from
+"""Write firmware/src/config/channels.h: allegro-fw's default LCM channel names, from
 allegro_protocol/channels.py (the one place they are written).
 
     .venv/bin/python protocol/tools/make_channels_header.py          # rewrite the header
@@ -14,7 +14,7 @@ from pathlib import Path
 from allegro_protocol.channels import CHANNELS, FIRMWARE_CHANNELS
 from allegro_protocol.generated_file import write_or_check
 
-HEADER = Path(__file__).resolve().parents[2] / "firmware" / "src" / "channels.h"
+HEADER = Path(__file__).resolve().parents[2] / "firmware" / "src" / "config" / "channels.h"
 
 
 def render() -> str:

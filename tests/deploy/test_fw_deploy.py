@@ -112,7 +112,7 @@ def test_network_mode_needs_a_hand_id(tmp_path):
 
 def test_check_rt_reports_every_check_as_json():
     if "--check-rt" not in fw_help():
-        pytest.skip("allegro-fw has no --check-rt yet (firmware/src/rt_check.h is ready)")
+        pytest.skip("allegro-fw has no --check-rt yet (firmware/src/rt_check/rt_check.h is ready)")
     r = subprocess.run([str(FW), "--check-rt", "--json", "--can", "nosuchcan0"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 1, r.stderr  # no such CAN interface here: a failure
     report = json.loads(r.stdout)

@@ -1,5 +1,5 @@
 """FeedbackVerifier: allegro-fw's signed state and status are taken only when they verify for
-their channel, purpose, type and hand (the firmware's side: firmware/src/setpoint_auth.h Signer,
+their channel, purpose, type and hand (the firmware's side: firmware/src/auth/setpoint_auth.h Signer,
 tests/deploy/test_fw_deploy.py in the rig)."""
 from __future__ import annotations
 

@@ -5,7 +5,7 @@ HMAC-SHA256 (stdlib ``hmac``) over a big-endian header and the LCM-encoded paylo
 header binds a message to its purpose (setpoint / command / state / status, each with its own
 tag), the channel it travels on, its payload type's LCM fingerprint and the target hand's id, so
 that it fails the MAC anywhere else. The byte layout is specified in ``protocol/auth.md``;
-``protocol/vectors/auth.json`` holds the vectors this module and ``firmware/src/setpoint_auth.cc``
+``protocol/vectors/auth.json`` holds the vectors this module and ``firmware/src/auth/setpoint_auth.cc``
 (which verifies in ``allegro-fw``) are tested against. The verifier here mirrors the firmware's,
 check for check, for the planner, tools and tests.
 """

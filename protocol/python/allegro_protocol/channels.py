@@ -1,6 +1,6 @@
 """The project's LCM channels: the one place their default names are written. Every program
 takes these as defaults (allegro-fw's configuration can rename its channels; the firmware's
-defaults come from this table through the generated firmware/src/channels.h, which
+defaults come from this table through the generated firmware/src/config/channels.h, which
 protocol/tools/make_channels_header.py writes and a test keeps current)."""
 from __future__ import annotations
 

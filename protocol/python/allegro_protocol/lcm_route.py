@@ -1,4 +1,4 @@
-"""Where LCM udpm traffic goes on this machine (the twin of firmware/src/lcm_route.h).
+"""Where LCM udpm traffic goes on this machine (the twin of firmware/src/shell/lcm_route.h).
 
 ttl=0 only limits what LCM sends: a receiver joins its multicast group on the interface the
 kernel's route to the group picks, so on a PC with a default route the group is joined on the LAN

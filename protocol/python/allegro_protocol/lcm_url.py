@@ -5,7 +5,7 @@
 3. (allegro-fw only) `lcm.url` of its configuration file;
 4. DEFAULT_URL, LCM's default group with ttl=0: the messages never leave the machine.
 
-The firmware applies the same order in C++ (firmware/src/lcm_url.h).
+The firmware applies the same order in C++ (firmware/src/shell/lcm_url.h).
 """
 from __future__ import annotations
 

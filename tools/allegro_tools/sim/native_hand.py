@@ -3,7 +3,7 @@ for repeated closed-loop runs outside the rig (the ablation statistics).
 
 The hand is allegro-sim's SimHand itself (device state machine, MuJoCo physics, the catalogue
 object in its solved grasp, encoder quantisation and noise, the drop test), and the controller is
-the firmware's control cycle itself (firmware/src/controller.h Step through the allegro_core_py
+the firmware's control cycle itself (firmware/src/core/controller.h Step through the allegro_core_py
 bindings: state machine, setpoint validation and ramp, impedance law, gravity, torque limits,
 PWM). The two speak the V4's CAN frames through the protocol's codec, as allegro-fw and the hand
 do on the bus: the start-up requests, the periodic position reports, servo on/off and the four
