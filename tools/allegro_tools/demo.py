@@ -56,6 +56,7 @@ from .sim.firmware_config import FW_MODEL, firmware_config_text
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_EXPERIMENT = "apple1"
+FINAL_REPORT_WAIT_S = 10.0   # after cdscms execute ended, for its last step report to arrive
 CHANNEL_STEP = channels.STEP
 CHANNEL_TRUTH = channels.SIM_TRUTH
 
@@ -395,8 +396,11 @@ def run_experiment(exp: ExperimentSetup, args, run_dir: Path, rig: Rig, fw: Path
                     failed = name
                     raise RuntimeError(f"{name} exited early (status {comps.procs[name].returncode})")
         rc_exec = ex.returncode
-        while lc.handle_timeout(200) > 0:       # reports still in flight
-            pass
+        # the final report may still be in flight; the hand's ground truth keeps arriving, so
+        # "until nothing comes" would never end while the simulator runs
+        end = time.monotonic() + FINAL_REPORT_WAIT_S
+        while not any(r.stop_reason for r in obs.reports) and time.monotonic() < end:
+            lc.handle_timeout(100)
     except KeyboardInterrupt:
         interrupted = True
         say("interrupted: stopping the planner (the hand is left holding)")
