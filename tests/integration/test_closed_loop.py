@@ -82,8 +82,9 @@ def test_apple1_ablation_drops_the_object_through_the_rig(tmp_path):
 def _assert_every_can_frame_is_in_the_recording(rec):
     """The demo records vcan0 as the robot PC would: every cycle's 4 torque frames (one per finger)
     and the hand's position reports, decodable by the project's codec - as many as the firmware's
-    cycles during the recording (its state sequence numbers, one per cycle), up to the cycles in
-    flight when the recording started and stopped."""
+    cycles during the recording (its state sequence numbers, one per cycle), up to the cycles at the
+    edges: the firmware idles (no torque frames) until it is armed, and when the recording stops the
+    frames still on their way through the monitor line are not in it, while the LCM states are."""
     kinds = {"position": 0, "torque": 0}
     for r in cat.iter_records(rec, ["can/vcan0"]):
         d = r["data"]
@@ -97,7 +98,7 @@ def _assert_every_can_frame_is_in_the_recording(rec):
     seqs = [r["data"]["sequence"] for r in cat.iter_records(rec, ["ALLEGRO_STATE"])]
     cycles = max(seqs) - min(seqs) + 1
     assert cycles > 100, cycles
-    assert abs(kinds["torque"] - 4 * cycles) <= 4 * 4, (kinds, cycles)
+    assert 0.9 * 4 * cycles <= kinds["torque"] <= 4 * cycles, (kinds, cycles)
     assert abs(kinds["position"] - kinds["torque"]) <= 4 * 4, (kinds, cycles)
 
 

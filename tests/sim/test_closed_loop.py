@@ -180,7 +180,8 @@ def _network_mode(folder: Path) -> str:
     keys = folder / "fw.keys"
     keys.write_text(f"{auth.format_key_line(1, PLANNER_KEY)}\n{auth.format_key_line(2, OPERATOR_KEY)}\n")
     keys.chmod(0o600)
-    return f'[auth]\nrequired = true\nkey_file = "{keys}"\ncommand_key_ids = [2]\nhand_id = "{HAND_ID}"\n'
+    return (f'[auth]\nrequired = true\nkey_file = "{keys}"\ncommand_key_ids = [2]\nhand_id = "{HAND_ID}"\n'
+            f"window_ms = {auth.MAX_WINDOW_US // 1000}\n")   # the emulated guest can fall behind
 
 
 class Procs:

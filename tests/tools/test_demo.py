@@ -120,7 +120,8 @@ def test_in_the_split_rig_the_hand_and_recorder_use_the_host_lines_and_the_plann
     assert all(p.stat().st_mode & 0o007 == 0 for p in (net.firmware_keys, net.planner_key, net.operator_key))
     toml = tomllib.loads(net.firmware_toml())
     assert toml["auth"] == {"required": True, "key_file": str(net.firmware_keys),
-                            "command_key_ids": [demo.OPERATOR_KEY_ID], "hand_id": demo.HAND_ID}
+                            "command_key_ids": [demo.OPERATOR_KEY_ID], "hand_id": demo.HAND_ID,
+                            "window_ms": 10000}
     assert toml["lcm"]["url"].endswith("ttl=1")
 
 

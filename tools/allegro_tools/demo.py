@@ -153,6 +153,7 @@ class Rig:
 
 HAND_ID = "sim-rig"                      # auth.hand_id of the simulated hand's firmware (split rig)
 PLANNER_KEY_ID, OPERATOR_KEY_ID = 1, 2   # the planner signs setpoints, the operator's key the commands
+AUTH_WINDOW_MS = auth.MAX_WINDOW_US // 1000
 
 
 @dataclass(frozen=True)
@@ -175,7 +176,10 @@ class NetworkAuth:
     def firmware_toml(self) -> str:
         return (f'[lcm]\nurl = "{SPLIT_LCM_URL}"   # across the rig\'s tap link: network mode\n'
                 f'[auth]\nrequired = true\nkey_file = "{self.firmware_keys}"\n'
-                f'command_key_ids = [{OPERATOR_KEY_ID}]\nhand_id = "{HAND_ID}"\n')
+                f'command_key_ids = [{OPERATOR_KEY_ID}]\nhand_id = "{HAND_ID}"\n'
+                # the widest window: the emulated guest's LCM thread can fall far behind on a loaded
+                # machine, and a setpoint refused as stale ends the run (the clocks agree to ms)
+                f'window_ms = {AUTH_WINDOW_MS}\n')
 
     def execute_args(self) -> list[str]:
         return ["--key-file", str(self.planner_key), "--command-key-file", str(self.operator_key), "--hand-id", HAND_ID]
