@@ -129,6 +129,12 @@ class Recorder:
         self._source_ended = threading.Event()
         self._threads: list[threading.Thread] = []
         self._can_dropped_at_start = can_frames.interface_rx_dropped(cfg.can_interface) if cfg.can_interface else -1
+        # the bus the frames are recorded under (topic can/<name>, metadata can_interface); once,
+        # not per frame. A bad spec is named when the bus is opened.
+        try:
+            self.can_name = (cfg.can_name or can_frames.bus_name(cfg.can_interface)) if cfg.can_interface else ""
+        except ValueError:
+            self.can_name = cfg.can_interface or ""
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple, int] = {}
         self._channel_seq: dict[int, int] = {}
@@ -200,11 +206,6 @@ class Recorder:
         except Exception as e:  # the SDK raises its own error types (address in use, bad host)
             raise RecorderError(f"cannot serve the live view on {self.cfg.live_host}:{self.cfg.live_port}: {e}") from None
 
-    @property
-    def can_name(self) -> str:
-        """The bus the frames are recorded under (topic can/<name>, metadata can_interface)."""
-        return self.cfg.can_name or can_frames.bus_name(self.cfg.can_interface or "")
-
     def _open_can(self):
         try:
             return can_frames.open_recording_bus(self.cfg.can_interface)
@@ -213,8 +214,7 @@ class Recorder:
 
     def _write_start_metadata(self):
         run = run_info.run_metadata(self.cfg.experiment, list(self.cfg.argv) or sys.argv, self.started)
-        run.update({"lcm_url": self.url, "can_interface": self.can_name if self.cfg.can_interface else "",
-                    "file": self.path.name})
+        run.update({"lcm_url": self.url, "can_interface": self.can_name, "file": self.path.name})
         if self.cfg.can_interface and self.cfg.can_interface != self.can_name:
             run["can_bus"] = self.cfg.can_interface   # how vcan0 reached the recorder (the split rig's line)
         run.update(dict(self.cfg.metadata))
@@ -348,7 +348,7 @@ class Recorder:
             raise RecorderError("allegro_lcm.lcmt_can_frame is missing; run `make build`")
         frame = can_frames.to_lcm(msg, frame_t.cls)
         sid = self._schema_id(frame_t.name, "lcm", frame_t.schema_text.encode())
-        name = self.can_name if self.cfg.can_interface else str(msg.channel or "can")
+        name = self.can_name or str(msg.channel or "can")
         topic = can_frames.TOPIC_PREFIX + name
         cid = self._channel_id(("can", topic), topic, "lcm", sid,
                                {"lcm_fingerprint": frame_t.fingerprint_hex, "lcm_type": frame_t.name,

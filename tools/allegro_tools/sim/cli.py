@@ -201,8 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     import can
 
     try:
-        spec = can_bus.parse(a.channel)
-        bus = can_bus.open_bus(spec, receive_own_messages=False) if spec.is_socketcan else can_bus.open_bus(spec)
+        bus = can_bus.open_bus(a.channel, receive_own_messages=False)   # a SocketCAN option only
     except (OSError, can.CanError, ValueError) as exc:
         print(f"allegro-sim: cannot open CAN bus {a.channel}: {exc}", file=sys.stderr)
         return EXIT_RUNTIME
