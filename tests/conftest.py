@@ -12,13 +12,16 @@ settings.register_profile("allegro", deadline=None, print_blob=True)
 settings.load_profile("allegro")
 
 # The rig's fixtures and its fail-loudly-outside-the-rig hook (tests/rig/conftest.py:
-# can_interface, lcm_url, socketcan_bus, json_process, can_probe) for every test directory,
+# can_interface, lcm_url, socketcan_bus, json_process, can_probe, can_lines, peer_bus, shared_tmp,
+# kernel_process) for every test directory,
 # loaded from that file once here rather than by a loader in each directory.
 import importlib.util as _importlib_util  # noqa: E402
+import sys as _sys  # noqa: E402
 from pathlib import Path as _Path  # noqa: E402
 
 _spec = _importlib_util.spec_from_file_location("_allegro_rig_fixtures", _Path(__file__).parent / "rig" / "conftest.py")
 _rig = _importlib_util.module_from_spec(_spec)
+_sys.modules[_spec.name] = _rig   # dataclasses look their module up there
 _spec.loader.exec_module(_rig)
 
 can_interface = _rig.can_interface
@@ -26,6 +29,10 @@ lcm_url = _rig.lcm_url
 socketcan_bus = _rig.socketcan_bus
 json_process = _rig.json_process
 can_probe = _rig.can_probe
+can_lines = _rig.can_lines
+peer_bus = _rig.peer_bus
+shared_tmp = _rig.shared_tmp
+kernel_process = _rig.kernel_process
 pytest_runtest_setup = _rig.pytest_runtest_setup
 
 

@@ -1,8 +1,9 @@
 """tools/deploy/allegro-can-setup and allegro-hand-safe-stop (tools/allegro_tools/deploy/safe_stop.py).
 
 Natively (no CAN in this kernel): usage errors, the missing-adapter message, a non-CAN interface.
-Marker rig (real SocketCAN in the guest): a vcan interface brought up and checked, and the exact
-frames of the safe stop, decoded with the protocol codec.
+Marker split (the kernel's half in the split rig's guest, or natively where the kernel has CAN): a
+vcan interface brought up and checked, and the exact frames of the safe stop, decoded with the
+protocol codec.
 """
 
 from __future__ import annotations
@@ -116,41 +117,44 @@ def test_interface_up_reads_iff_up(tmp_path):
     assert not safe_stop.interface_up("nope", tmp_path)
 
 
-@pytest.mark.rig
-def test_rig_vcan_setup_and_check():
+def _kernel_run(kernel_process, *argv: str) -> tuple[int, str]:
+    """Run a program on the kernel's side of the rig (the guest in the split rig): exit status, output."""
+    p = kernel_process([*map(str, argv)])
+    return p.wait(WAIT_S), p.output()
+
+
+@pytest.mark.split
+def test_rig_vcan_setup_and_check(kernel_process):
     name = "vcan7"
+    sys_net = Path("/sys/class/net") / name
     try:
-        r = run(SETUP, "--vcan", "--interface", name, "--txqueuelen", "500", "--wait-s", "1", "--lcm-route", "no")
-        assert r.returncode == 0, r.stderr
-        assert f"{name} up: virtual (vcan), txqueuelen 500" in r.stderr
-        sys_net = Path("/sys/class/net") / name
-        assert int((sys_net / "flags").read_text(), 16) & 1
-        assert (sys_net / "tx_queue_len").read_text().strip() == "500"
-        assert run(SETUP, "--interface", name, "--check", "--wait-s", "0").returncode == 0
-        subprocess.run(["ip", "link", "set", "dev", name, "down"], check=True)
-        r = run(SETUP, "--interface", name, "--check", "--wait-s", "0")
-        assert r.returncode == 1 and f"{name} is down" in r.stderr
+        rc, out = _kernel_run(kernel_process, SETUP, "--vcan", "--interface", name, "--txqueuelen", "500",
+                              "--wait-s", "1", "--lcm-route", "no")
+        assert rc == 0, out
+        assert f"{name} up: virtual (vcan), txqueuelen 500" in out
+        rc, out = _kernel_run(kernel_process, "cat", sys_net / "flags", sys_net / "tx_queue_len")
+        flags, txqueuelen = out.split()
+        assert rc == 0 and int(flags, 16) & 1 and txqueuelen == "500", out
+        assert _kernel_run(kernel_process, SETUP, "--interface", name, "--check", "--wait-s", "0")[0] == 0
+        assert _kernel_run(kernel_process, "ip", "link", "set", "dev", name, "down")[0] == 0
+        rc, out = _kernel_run(kernel_process, SETUP, "--interface", name, "--check", "--wait-s", "0")
+        assert rc == 1 and f"{name} is down" in out
     finally:
-        subprocess.run(["ip", "link", "del", "dev", name], capture_output=True)
+        _kernel_run(kernel_process, "ip", "link", "del", "dev", name)
 
 
-@pytest.mark.rig
-def test_rig_safe_stop_sends_zero_torque_then_servo_off(can_interface):
-    import can
-
+@pytest.mark.split
+def test_rig_safe_stop_sends_zero_torque_then_servo_off(can_lines, peer_bus, kernel_process):
     from allegro_protocol.pycan import from_can_message
 
-    bus = can.Bus(interface="socketcan", channel=can_interface, receive_own_messages=False)
-    try:
-        r = subprocess.run([sys.executable, "-m", "allegro_tools.deploy.safe_stop", "--interface", can_interface, "--device", "2"],
-                           capture_output=True, text=True, timeout=WAIT_S)
-        assert r.returncode == 0, r.stderr
-        frames = []
-        deadline = time.monotonic() + WAIT_S
-        while len(frames) < 5 and time.monotonic() < deadline:
-            msg = bus.recv(timeout=1.0)
-            if msg is not None:
-                frames.append(from_can_message(msg))
-    finally:
-        bus.shutdown()
+    bus = peer_bus(receive_own_messages=False)
+    rc, out = _kernel_run(kernel_process, sys.executable, "-m", "allegro_tools.deploy.safe_stop",
+                          "--interface", can_lines.kernel, "--device", "2")
+    assert rc == 0, out
+    frames = []
+    deadline = time.monotonic() + WAIT_S
+    while len(frames) < 5 and time.monotonic() < deadline:
+        msg = bus.recv(timeout=1.0)
+        if msg is not None:
+            frames.append(from_can_message(msg))
     assert frames == safe_stop.safe_stop_frames(device_id=2)

@@ -63,19 +63,17 @@ def recorder_factory(tmp_path):
             r.stop()
 
 
-UDPM_URL = "udpm://239.255.76.67:7667?ttl=0"
-
-
-def start_recorder_process(out, *extra, timeout_s: float = 180.0):
-    """`allegro-log record` on udpm as its own process; returns (process, LCM) once its first
-    status message arrived, i.e. once it is subscribed. Only inside a private network namespace."""
+def start_recorder_process(out, url, *extra, timeout_s: float = 180.0):
+    """`allegro-log record` on the udpm `url` as its own process; returns (process, LCM) once its
+    first status message arrived, i.e. once it is subscribed. Only inside a private network
+    namespace (the rig's `lcm_url`)."""
     import subprocess
 
     import lcm
-    lc = lcm.LCM(UDPM_URL)
+    lc = lcm.LCM(url)
     seen = []
     sub = lc.subscribe("ALLEGRO_RECORDER_STATUS", lambda ch, d: seen.append(d))
-    p = subprocess.Popen(ALLEGRO_LOG + ["record", "-q", "--lcm-url", UDPM_URL, "-o", str(out), *extra],
+    p = subprocess.Popen(ALLEGRO_LOG + ["record", "-q", "--lcm-url", url, "-o", str(out), *extra],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     t_end = time.monotonic() + timeout_s
     while not seen and time.monotonic() < t_end and p.poll() is None:
@@ -89,11 +87,11 @@ def start_recorder_process(out, *extra, timeout_s: float = 180.0):
 
 
 @pytest.fixture
-def recorder_process():
+def recorder_process(lcm_url):
     procs = []
 
     def start(out, *extra, timeout_s: float = 180.0):
-        p, lc = start_recorder_process(out, *extra, timeout_s=timeout_s)
+        p, lc = start_recorder_process(out, lcm_url, *extra, timeout_s=timeout_s)
         procs.append(p)
         return p, lc
     yield start

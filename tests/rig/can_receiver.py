@@ -1,8 +1,11 @@
-"""Python half of test_vcan_codecs: receive COUNT frames on a SocketCAN interface and print each,
-decoded by allegro_protocol, as one JSON line in the schema of firmware/test/rig/can_probe.cc
-(fields named as in protocol/vectors, derived q_rad / tau_nm for positions and torques).
+"""Python half of test_vcan_codecs: receive COUNT frames on a bus and print each, decoded by
+allegro_protocol, as one JSON line in the schema of firmware/test/rig/can_probe.cc (fields named
+as in protocol/vectors, derived q_rad / tau_nm for positions and torques).
 
-    python can_receiver.py INTERFACE COUNT [TIMEOUT_S]
+    python can_receiver.py BUS COUNT [TIMEOUT_S]
+
+BUS is a SocketCAN interface (vcan0) or another bus spec of allegro_tools.can_bus (the split
+rig's monitor line).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import sys
 import can
 
 from allegro_protocol import codec, pycan
+from allegro_tools import can_bus
 from allegro_protocol.errors import DecodeError
 from allegro_protocol.frame import format_cansend
 
@@ -47,10 +51,11 @@ def describe(msg: can.Message) -> dict:
 
 
 def main(argv: list[str]) -> int:
-    interface, count = argv[0], int(argv[1])
+    spec, count = can_bus.parse(argv[0]), int(argv[1])
     timeout_s = float(argv[2]) if len(argv) > 2 else 120.0
-    with can.Bus(interface="socketcan", channel=interface) as bus:
-        bus.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+    with can_bus.open_bus(spec) as bus:
+        if spec.is_socketcan:
+            bus.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         print(json.dumps({"ready": True}), flush=True)
         for n in range(count):
             msg = bus.recv(timeout_s)

@@ -8,6 +8,15 @@ path is how such tests rot. Fixtures other helpers can use:
 - `socketcan_bus`: factory for python-can SocketCAN buses on it, closed after the test
 - `json_process`: factory for helper processes that print one JSON object per line
 - `can_probe`: path of the C++ decoder probe (firmware/test/rig/can_probe.cc)
+
+Tests marked `split` run on the host beside the split rig's guest (or natively where the kernel
+has CAN, where `allegro-rig --split` is the native rig). Their fixtures name where each party is:
+- `can_lines`: the bus spec for the hand's side, a second peer and a listener (all the rig's vcan
+  natively; the split rig's hand, peer and monitor lines otherwise)
+- `peer_bus`: factory for python-can buses on the peer line, closed after the test
+- `shared_tmp`: a folder the guest can write (the guest's /tmp is its own)
+- `kernel_process`: factory for programs that need the kernel's SocketCAN: natively a subprocess,
+  in the split rig a guest process (rig/guest_agent.GuestProcess); output in a log in shared_tmp
 """
 
 from __future__ import annotations
@@ -15,14 +24,19 @@ from __future__ import annotations
 import json
 import os
 import selectors
+import shutil
 import socket
 import subprocess
 import sys
 import time
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+
+from allegro_tools import can_bus
+from allegro_tools.rig.guest_agent import GuestProcess
 
 REPO = Path(__file__).resolve().parents[2]
 HOW = ("run it through the rig: `make test-rig`, or "
@@ -77,13 +91,18 @@ def lcm_url() -> str:
 def socketcan_bus(can_interface):
     """`socketcan_bus(**kw)` -> python-can Bus on the rig's interface, with a receive buffer
     big enough for a burst of frames; all closed at teardown."""
-    import can
+    yield from _bus_factory(can_interface)
 
+
+def _bus_factory(spec_text: str) -> Iterator:
+    """`make(**socketcan_options)` buses on one spec; closed when the generator finishes."""
+    spec = can_bus.parse(spec_text)
     buses = []
 
     def make(**kw):
-        bus = can.Bus(interface="socketcan", channel=can_interface, **kw)
-        bus.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        bus = can_bus.open_bus(spec, **kw)
+        if spec.is_socketcan:   # room for a burst of frames
+            bus.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         buses.append(bus)
         return bus
     yield make
@@ -175,3 +194,134 @@ def can_probe() -> Path:
         pytest.fail(f"{path} is missing: run `make build` (firmware/cmake/rig.cmake builds it)",
                     pytrace=False)
     return path
+
+
+@dataclass(frozen=True)
+class CanLines:
+    """Bus specs (allegro_tools.can_bus) of a test's parties on the rig's vcan."""
+
+    kernel: str    # the interface programs in the kernel's half open (the firmware's --can)
+    hand: str      # the (simulated) hand's side
+    peer: str      # a second read-write party (a test playing the firmware's part)
+    monitor: str   # a listener that sees every frame; read-only in the split rig
+
+
+def in_split_rig() -> bool:
+    return os.environ.get("ALLEGRO_RIG") == "split"
+
+
+@pytest.fixture
+def can_lines(can_interface) -> CanLines:
+    if not in_split_rig():
+        return CanLines(can_interface, can_interface, can_interface, can_interface)
+    return CanLines(can_interface, *(os.environ[k] for k in
+                                     ("ALLEGRO_RIG_CAN_HOST", "ALLEGRO_RIG_CAN_PEER", "ALLEGRO_RIG_CAN_MONITOR")))
+
+
+@pytest.fixture
+def peer_bus(can_lines):
+    """`peer_bus(**socketcan_options)` -> python-can bus on the peer line (SocketCAN options apply
+    where it is SocketCAN, with a receive buffer for bursts); all closed at teardown."""
+    yield from _bus_factory(can_lines.peer)
+
+
+@pytest.fixture
+def shared_tmp(request) -> Iterator[Path]:
+    """A folder inside the work folder, which the split rig's guest shares (its /tmp is its own)."""
+    path = REPO / "build" / "split-tests" / f"{request.node.name}-{os.getpid()}-{time.time_ns()}"
+    path.mkdir(parents=True)
+    yield path
+    shutil.rmtree(path, ignore_errors=True)
+
+
+class KernelProcess:
+    """A program on the kernel's side of the rig, its stdout and stderr in `log`: Popen-like
+    (poll, wait, send_signal, terminate, kill, returncode) in both places."""
+
+    def __init__(self, argv: Sequence[str], log: Path, cwd: Path = REPO):
+        self.log = log
+        self.args = [str(a) for a in argv]
+        if in_split_rig():
+            self._p = GuestProcess(self.args, log, cwd=cwd)
+        else:
+            with open(log, "wb") as out:
+                self._p = subprocess.Popen(self.args, stdout=out, stderr=subprocess.STDOUT, cwd=cwd)
+
+    @property
+    def returncode(self) -> int | None:
+        return self._p.returncode
+
+    def poll(self) -> int | None:
+        return self._p.poll()
+
+    def wait(self, timeout: float | None = None) -> int:
+        return self._p.wait(timeout)
+
+    def send_signal(self, sig: int) -> None:
+        self._p.send_signal(sig)
+
+    def terminate(self) -> None:
+        self._p.terminate()
+
+    def kill(self) -> None:
+        self._p.kill()
+
+    def output(self) -> str:
+        return self.log.read_text(errors="replace")
+
+    def lines(self) -> LogLines:
+        return LogLines(self)
+
+
+class LogLines:
+    """The lines a KernelProcess writes to its log, read as they come."""
+
+    def __init__(self, proc: KernelProcess):
+        self.proc = proc
+        self._pos = 0
+        self._buf = b""
+
+    def next(self, timeout_s: float = RECEIVE_TIMEOUT_S) -> str:
+        deadline = time.monotonic() + timeout_s
+        while b"\n" not in self._buf:
+            with open(self.proc.log, "rb") as f:
+                f.seek(self._pos)
+                chunk = f.read()
+            self._pos += len(chunk)
+            self._buf += chunk
+            if b"\n" in self._buf:
+                break
+            if self.proc.poll() is not None and not chunk:
+                self._fail("exited early")
+            if time.monotonic() > deadline:
+                self._fail(f"no output for {timeout_s:.0f} s")
+            time.sleep(0.05)
+        line, _, self._buf = self._buf.partition(b"\n")
+        return line.decode(errors="replace")
+
+    def next_json(self, timeout_s: float = RECEIVE_TIMEOUT_S) -> dict:
+        return json.loads(self.next(timeout_s))
+
+    def _fail(self, what: str):
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(60)
+        pytest.fail(f"{Path(self.proc.args[0]).name} {what} (exit status {self.proc.returncode}); its log:\n"
+                    f"{self.proc.output()[-4000:]}", pytrace=False)
+
+
+@pytest.fixture
+def kernel_process(shared_tmp) -> Iterator:
+    """`kernel_process(argv, name)` -> KernelProcess logging to shared_tmp/name.log; all stopped
+    (SIGKILL if still running) at teardown."""
+    started: list[KernelProcess] = []
+
+    def start(argv: Sequence[str], name: str | None = None) -> KernelProcess:
+        p = KernelProcess(argv, shared_tmp / f"{name or Path(str(argv[0])).name}-{len(started)}.log")
+        started.append(p)
+        return p
+    yield start
+    for p in started:
+        if p.poll() is None:
+            p.kill()
+            p.wait(60)

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import os
 import signal
-import shutil
 import time
 from pathlib import Path
 
@@ -19,15 +18,6 @@ from allegro_tools.rig.guest_agent import GuestProcess
 pytestmark = pytest.mark.split
 WAIT_S = 120.0   # bounds a hung guest; not a speed check (the guest is emulated)
 REPO = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture
-def shared_tmp(request):
-    """A folder the guest writes too: inside the work folder (the guest's /tmp is its own)."""
-    path = REPO / "build" / "split-tests" / f"{request.node.name}-{os.getpid()}-{time.time_ns()}"
-    path.mkdir(parents=True)
-    yield path
-    shutil.rmtree(path, ignore_errors=True)
 
 
 def _in_split_rig():

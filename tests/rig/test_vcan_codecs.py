@@ -1,7 +1,11 @@
 """Frames sent on vcan0 by one process are received by two others - the Python codec
 (allegro_protocol) and the C++ codec (allegro_codec, through can_probe) - and both decode every
 vector of protocol/vectors/ exactly as the vectors say, including the invalid frames that
-SocketCAN can carry, each with its error code."""
+SocketCAN can carry, each with its error code.
+
+Marker split for the vectors: can_probe opens vcan0 through SocketCAN (in the split rig's guest),
+the sender and the Python receiver are on the host's peer and monitor lines (all on vcan0
+natively). Marker rig for SocketCAN's own loopback semantics, which need SocketCAN in both."""
 
 from __future__ import annotations
 
@@ -10,9 +14,7 @@ import json
 import can
 import pytest
 
-from .conftest import REPO, python_helper
-
-pytestmark = pytest.mark.rig
+from .conftest import RECEIVE_TIMEOUT_S, REPO, STARTUP_TIMEOUT_S, python_helper
 
 VECTORS = REPO / "protocol" / "vectors"
 
@@ -61,18 +63,21 @@ def test_vectors_cover_every_kind_of_frame():
     assert len(cases()) > 200
 
 
-def test_every_vector_crosses_vcan_and_both_codecs_decode_it(socketcan_bus, can_interface,
-                                                               json_process, can_probe):
+@pytest.mark.split
+def test_every_vector_crosses_vcan_and_both_codecs_decode_it(can_lines, peer_bus, json_process, kernel_process,
+                                                               can_probe):
     todo = cases()
     n = str(len(todo))
-    receivers = [json_process(python_helper("can_receiver.py", can_interface, n), "can_receiver.py"),
-                 json_process([str(can_probe), can_interface, n], "can_probe")]
-    for r in receivers:
-        r.wait_ready()
-    tx = socketcan_bus()
+    py_rx = json_process(python_helper("can_receiver.py", can_lines.monitor, n), "can_receiver.py")
+    cxx = kernel_process([str(can_probe), can_lines.kernel, n], "can_probe")
+    cxx_rx = cxx.lines()
+    py_rx.wait_ready()
+    assert cxx_rx.next_json(STARTUP_TIMEOUT_S) == {"ready": True}
+    tx = peer_bus()
     for case in todo:
         tx.send(to_message(case["frame"]))
-    got = {r.name: r.read_many(len(todo)) for r in receivers}
+    got = {"can_receiver.py": py_rx.read_many(len(todo)),
+           "can_probe": [cxx_rx.next_json() for _ in todo]}
     problems = []
     for name, lines in got.items():
         for case, line in zip(todo, lines):
@@ -83,9 +88,10 @@ def test_every_vector_crosses_vcan_and_both_codecs_decode_it(socketcan_bus, can_
                 problems.append(f"{name}: {case['name']} ({case['frame']['cansend']}): decoded {line}, "
                                 f"vector says {case['expect']}")
     assert not problems, f"{len(problems)} mismatches:\n" + "\n".join(problems[:30])
-    assert [r.finish() for r in receivers] == [0, 0]
+    assert py_rx.finish() == 0 and cxx.wait(RECEIVE_TIMEOUT_S) == 0, cxx.output()
 
 
+@pytest.mark.rig
 def test_a_process_sees_only_the_frames_others_send(socketcan_bus, can_interface, json_process):
     """SocketCAN loopback semantics the firmware relies on: a sender's own socket does not
     receive its frames (receive_own_messages=False), every other socket does, in order."""

@@ -1,5 +1,7 @@
-"""The simulated hand as a separate process on a real SocketCAN vcan0, against a python-can client,
-with cross-process LCM (ground truth, status, control). Marker rig: runs inside `allegro-rig`."""
+"""The simulated hand as a separate process on the rig's vcan0, against a python-can client that
+plays the firmware's part, with cross-process LCM (ground truth, status, control). Marker split:
+natively both on vcan0 (SocketCAN) where the kernel has CAN; in the split rig the hand on the
+hand's line and the client on the peer line, both carried through the guest's vcan0."""
 
 from __future__ import annotations
 
@@ -19,9 +21,9 @@ from allegro_protocol.frame import Frame
 from allegro_protocol.pycan import from_can_message, to_can_message
 from allegro_protocol.scaling import RAD_PER_COUNT
 
-pytestmark = pytest.mark.rig
+pytestmark = pytest.mark.split
 
-START_TIMEOUT_S = 600.0   # importing numpy + MuJoCo in the emulated guest: 10-30 s, minutes on a loaded host
+START_TIMEOUT_S = 600.0   # importing numpy + MuJoCo: seconds natively, minutes on a loaded machine
 
 
 class SimProcess:
@@ -93,12 +95,8 @@ class Lcm:
 
 
 @pytest.fixture
-def bus(can_interface):
-    import can
-
-    b = can.Bus(interface="socketcan", channel=can_interface, receive_own_messages=False)
-    yield b
-    b.shutdown()
+def bus(peer_bus):
+    return peer_bus(receive_own_messages=False)
 
 
 @pytest.fixture
@@ -109,11 +107,11 @@ def lcm_io(lcm_url):
 
 
 @pytest.fixture
-def sim(can_interface, lcm_url):
+def sim(can_lines, lcm_url):
     procs = []
 
     def start(*args):
-        procs.append(SimProcess(can_interface, lcm_url, *args))
+        procs.append(SimProcess(can_lines.hand, lcm_url, *args))
         return procs[-1]
 
     yield start

@@ -9,15 +9,17 @@ from pathlib import Path
 from allegro_tools.rig import qemu, split
 
 
-def test_the_guest_job_is_valid_sh_and_wires_vcan0_to_both_lines_then_runs_the_agent(tmp_path):
+def test_the_guest_job_is_valid_sh_and_wires_vcan0_to_every_line_then_runs_the_agent(tmp_path):
     text = split.guest_job_script(Path("/cache/agent/qemu-ga"), "vcan0")
     (tmp_path / "job.sh").write_text(text)
     subprocess.run(["/bin/sh", "-n", str(tmp_path / "job.sh")], check=True)
     assert "ip route replace 224.0.0.0/4 dev eth0" in text
-    assert "slcand -F /dev/hvc0 slcan0 &" in text and "slcand -F /dev/hvc1 slcan1 &" in text
-    # host -> vcan0 echoed to local sockets (the firmware); vcan0 -> both lines
-    assert "cangw -A -s slcan0 -d vcan0 -e " in text
-    assert "cangw -A -s vcan0 -d slcan0 " in text and "cangw -A -s vcan0 -d slcan1 " in text
+    for i, name in enumerate(("slcan0", "slcan1", "slcan2")):   # hand, monitor, peer: hvc0..hvc2
+        assert f"slcand -F /dev/hvc{i} {name} &" in text
+        assert f"cangw -A -s vcan0 -d {name} " in text           # vcan0 -> every line
+    # host -> vcan0 echoed to local sockets (the firmware), from the two writable lines only
+    assert "cangw -A -s slcan0 -d vcan0 -e " in text and "cangw -A -s slcan2 -d vcan0 -e " in text
+    assert "-s slcan1 -d" not in text
     assert text.rstrip().endswith('exec /cache/agent/qemu-ga -m virtio-serial -p "$port"')
     assert text.index("cangw") < text.index("exec /cache")
 
@@ -31,7 +33,8 @@ def test_a_failing_step_of_the_guest_job_names_itself(tmp_path):
         (bin_dir / tool).chmod(0o755)
     text = split.guest_job_script(Path("/x/qemu-ga"), "vcan0").replace(
         "export PATH=/usr/sbin:/usr/bin:/sbin:/bin", f"export PATH={bin_dir}:/usr/bin:/bin").replace(
-        "until [ -e /sys/class/net/slcan0 ] && [ -e /sys/class/net/slcan1 ]", "until true")
+        "until [ -e /sys/class/net/slcan0 ] && [ -e /sys/class/net/slcan1 ] && [ -e /sys/class/net/slcan2 ]",
+        "until true")
     r = subprocess.run(["/bin/sh", "-c", text], capture_output=True, text=True)
     assert r.returncode == 125 and "cangw slcan0 -> vcan0" in r.stderr, r.stderr
 
@@ -48,6 +51,8 @@ def test_the_command_is_told_where_everything_is(tmp_path):
     assert env["ALLEGRO_RIG"] == "split" and env["ALLEGRO_RIG_CAN"] == "vcan0"
     assert env["ALLEGRO_RIG_CAN_HOST"] == f"slcan:socket://127.0.0.1:{split.HAND_PORT}"
     assert env["ALLEGRO_RIG_CAN_MONITOR"] == f"slcan:socket://127.0.0.1:{split.MONITOR_PORT}"
+    assert env["ALLEGRO_RIG_CAN_PEER"] == f"slcan:socket://127.0.0.1:{split.PEER_PORT}"
+    assert len({split.HAND_PORT, split.MONITOR_PORT, split.PEER_PORT}) == 3
     assert env["ALLEGRO_RIG_GUEST_AGENT"] == str(tmp_path / "agent.sock")
     assert env["ALLEGRO_RIG_WORKDIR"] == str(tmp_path)
     assert env["LCM_DEFAULT_URL"].endswith("?ttl=1")   # crosses the tap link: network mode

@@ -11,6 +11,7 @@ slower under emulation.
     rig0 (tap, 10.77.0.1) <== LCM udpm, ttl=1 ==>         eth0 (10.77.0.2)         allegro-fw
     127.0.0.1:7010  slcan text  <== virtio console ==>    hvc0 - slcan0 <-can-gw-> vcan0 <-'
     127.0.0.1:7011  slcan text  <== virtio console ==     hvc1 - slcan1 <-can-gw-- vcan0 (every frame)
+    127.0.0.1:7012  slcan text  <== virtio console ==>    hvc2 - slcan2 <-can-gw-> vcan0 (a second peer)
     agent socket    JSON lines  <== virtio serial ==>     qemu-ga (guest-exec, guest-set-time)
 
 The firmware's side is exactly the robot PC's: allegro-fw opens vcan0 through SocketCAN. The hand's
@@ -18,7 +19,8 @@ side of the bus reaches the host through well-kept parts: the kernel's slcan lin
 (slcand) turns the frames of slcan0 into slcan text on a virtio console, the kernel's CAN gateway
 (cangw) routes vcan0 <-> slcan0, and python-can's `slcan` interface speaks the same text on the host
 (`slcan:socket://127.0.0.1:7010`, see allegro_tools.can_bus). A second, read-only line carries every
-frame of vcan0 (both directions) for the recorder. LCM crosses the tap link as it would cross a lab
+frame of vcan0 (both directions) for the recorder; a third, read-write like the hand's, is for a
+second peer on the bus (a test playing the firmware's part, a tool that injects frames). LCM crosses the tap link as it would cross a lab
 network, so LCM runs in network mode there (ttl=1; the firmware then takes only signed setpoints).
 Signed messages carry wall-clock times, so the rig sets the guest's clock from the host's.
 """
@@ -44,10 +46,28 @@ TAP = "rig0"
 HOST_ADDR, GUEST_ADDR, PREFIX_LEN = "10.77.0.1", "10.77.0.2", 24
 GUEST_MAC = "52:54:00:77:00:02"
 MULTICAST_ROUTE = "224.0.0.0/4"
-HAND_PORT, MONITOR_PORT = 7010, 7011     # TCP on the namespace's loopback: hvc0, hvc1
 LCM_URL = "udpm://239.255.76.67:7667?ttl=1"   # LCM's default group; ttl=1 crosses the tap link
-GUEST_SLCAN = ("slcan0", "slcan1")
-SLCAN_TXQUEUELEN = 1000
+
+
+@dataclass(frozen=True)
+class Line:
+    """One CAN line between vcan0 and the host: a virtio console (hvcN, in this order) carrying
+    slcan text, served by QEMU as TCP on the namespace's loopback, and its cangw routes."""
+
+    env: str          # the variable that hands `slcan:socket://127.0.0.1:PORT` to COMMAND
+    port: int
+    slcan: str        # the guest's interface on the console
+    writable: bool    # frames from the host reach vcan0 (and, through it, the other lines)
+
+
+LINES = (Line("ALLEGRO_RIG_CAN_HOST", 7010, "slcan0", True),      # the (simulated) hand's side
+         Line("ALLEGRO_RIG_CAN_MONITOR", 7011, "slcan1", False),  # every frame, for the recorder
+         Line("ALLEGRO_RIG_CAN_PEER", 7012, "slcan2", True))      # a second peer: tests, tools
+HAND_PORT, MONITOR_PORT, PEER_PORT = (line.port for line in LINES)
+# Writing one frame to a virtio console costs the emulated CPU a synchronous round trip to QEMU:
+# the lines carry ~1400 frames/s in all (measured; the hand's bus at 333 Hz is 2667/s). A deep
+# queue turns a burst beyond that into latency instead of frames dropped in the rig's plumbing.
+SLCAN_TXQUEUELEN = 10000
 INSIDE_ENV = "ALLEGRO_RIG_SPLIT_NETNS"  # set when allegro-rig has re-executed itself inside the namespace
 
 
@@ -62,8 +82,7 @@ class Endpoints:
     def environment(self) -> dict[str, str]:
         return {"ALLEGRO_RIG": "split", "ALLEGRO_RIG_CAN": self.can_interface,
                 guest_agent.WORKDIR_ENV: str(self.workdir or ""),
-                "ALLEGRO_RIG_CAN_HOST": f"slcan:socket://127.0.0.1:{HAND_PORT}",
-                "ALLEGRO_RIG_CAN_MONITOR": f"slcan:socket://127.0.0.1:{MONITOR_PORT}",
+                **{line.env: f"slcan:socket://127.0.0.1:{line.port}" for line in LINES},
                 guest_agent.AGENT_ENV: str(self.agent_socket), "LCM_DEFAULT_URL": LCM_URL}
 
 
@@ -77,12 +96,21 @@ def host_setup_argv() -> list[list[str]]:
 
 
 def guest_job_script(agent_binary: Path, can_interface: str) -> str:
-    """sh text the guest runs (chrooted into the host's root) once vcan0 is up: the NIC, the two
-    slcan lines and the gateway routes, then the guest agent in the foreground. Each step names
-    itself when it fails (exit 125: the rig's own failure)."""
+    """sh text the guest runs (chrooted into the host's root) once vcan0 is up: the NIC, the slcan
+    lines and the gateway routes, then the guest agent in the foreground. Each step names itself
+    when it fails (exit 125: the rig's own failure)."""
     q = shlex.quote
     can = q(can_interface)
-    hand, monitor = GUEST_SLCAN
+    slcands = "\n".join(f"slcand -F /dev/hvc{i} {line.slcan} &" for i, line in enumerate(LINES))
+    all_up = " && ".join(f"[ -e /sys/class/net/{line.slcan} ]" for line in LINES)
+    names = " ".join(line.slcan for line in LINES)
+    routes = []
+    for line in LINES:   # from a line into vcan0, echoed (-e) to vcan0's own sockets: the firmware
+        if line.writable:
+            routes.append(f'cangw -A -s {line.slcan} -d {can} -e || fail "cangw {line.slcan} -> {can_interface}"')
+    for line in LINES:   # the gateway never returns a frame to the line it came from
+        routes.append(f'cangw -A -s {can} -d {line.slcan} || fail "cangw {can_interface} -> {line.slcan}"')
+    routes_text = "\n".join(routes)
     return f"""# allegro-rig split guest: network, CAN lines to the host, guest agent
 export PATH=/usr/sbin:/usr/bin:/sbin:/bin
 fail() {{ echo "allegro-rig guest: $*" >&2; exit 125; }}
@@ -90,19 +118,16 @@ ip link set dev eth0 up || fail "cannot bring eth0 up (virtio_net)"
 ip addr add {GUEST_ADDR}/{PREFIX_LEN} dev eth0 || fail "cannot address eth0"
 ip route replace {MULTICAST_ROUTE} dev eth0 || fail "cannot route multicast via eth0"
 command -v slcand >/dev/null && command -v cangw >/dev/null || fail "slcand/cangw not found: install can-utils (make setup)"
-slcand -F /dev/hvc0 {hand} &
-slcand -F /dev/hvc1 {monitor} &
+{slcands}
 i=0
-until [ -e /sys/class/net/{hand} ] && [ -e /sys/class/net/{monitor} ]; do
-  i=$((i + 1)); [ $i -gt 600 ] && fail "slcand did not create {hand} and {monitor} on hvc0/hvc1"
+until {all_up}; do
+  i=$((i + 1)); [ $i -gt 600 ] && fail "slcand did not create {names} on the virtio consoles"
   sleep 0.1
 done
-for d in {hand} {monitor}; do
+for d in {names}; do
   ip link set dev $d txqueuelen {SLCAN_TXQUEUELEN} up || fail "cannot bring $d up"
 done
-cangw -A -s {hand} -d {can} -e || fail "cangw {hand} -> {can_interface}"
-cangw -A -s {can} -d {hand} || fail "cangw {can_interface} -> {hand}"
-cangw -A -s {can} -d {monitor} || fail "cangw {can_interface} -> {monitor}"
+{routes_text}
 port=
 for p in /sys/class/virtio-ports/*; do
   [ "$(cat "$p/name" 2>/dev/null)" = org.qemu.guest_agent.0 ] && port=/dev/${{p##*/}}
@@ -138,7 +163,7 @@ def run(image: GuestImage, agent_binary: Path, command: Sequence[str], env: Mapp
                           stderr_file=paths["stderr"], control_file=paths["control"],
                           memory_mib=opts.memory_mib, cpus=opts.cpus, cpu_model=opts.cpu_model,
                           security_model="passthrough" if os.geteuid() == 0 else "none", qemu=opts.qemu,
-                          split=qemu.SplitLinks(TAP, GUEST_MAC, (HAND_PORT, MONITOR_PORT), ends.agent_socket))
+                          split=qemu.SplitLinks(TAP, GUEST_MAC, tuple(line.port for line in LINES), ends.agent_socket))
     ctl = _Follower(paths["control"], None)
     control = console.Control()
     t0 = time.monotonic()
