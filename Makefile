@@ -102,7 +102,8 @@ PY_UNIT      := ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig --netns -- $(VPY)
 RIG_FILES    := $(BUILD)/rig-test-files.txt
 PY_RIG       := $(VPY) -m pytest --collect-only -q -m rig | sed -n 's/::.*//p' | sort -u > $(RIG_FILES) && \
                 ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig -- $(VPY) -m pytest -q -m rig @$(RIG_FILES)
-# Tests that start the firmware in the split rig's guest and run everything else natively
+# Tests whose SocketCAN half (the firmware, can_probe, canplayer, allegro-can-setup) runs in the
+# split rig's guest and everything else natively, on the rig's CAN lines (tests/rig/conftest.py)
 PY_SPLIT     := ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig --split -- $(VPY) -m pytest -q -m split
 test:
 	tools/setup/run-stages.sh \

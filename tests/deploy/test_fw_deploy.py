@@ -2,8 +2,11 @@
 (a forged, a replayed and a correct one), and `--check-rt`.
 
 They exercise the firmware binary; a binary without one of the features skips naming it, and make
-test fails on any skip (tests/conftest.py). The rig test reuses the scripted hand and LCM link of
-tests/firmware/test_fw_rig.py.
+test fails on any skip (tests/conftest.py). The rig tests reuse the scripted hand and LCM link of
+tests/firmware/test_fw_rig.py. Marker split for the network-mode tests: the firmware in the split
+rig's guest on vcan0, the scripted hand on the hand's line and LCM across the rig's network link,
+as a lab network carries it (natively all on vcan0 where the kernel has CAN). The sd_notify test
+stays in the guest (marker rig): its socket is a local one.
 """
 
 from __future__ import annotations
@@ -122,12 +125,15 @@ def test_check_rt_reports_every_check_as_json():
     assert checks["can"]["status"] == "fail" and "peak_usb" in checks["can"]["fix"]
 
 
-@pytest.mark.rig
-def test_rig_check_rt_on_the_rig_interface(can_interface):
+@pytest.mark.split
+def test_rig_check_rt_on_the_rig_interface(can_lines, kernel_process, shared_tmp):
     if "--check-rt" not in fw_help():
         pytest.skip("allegro-fw has no --check-rt yet")
-    r = subprocess.run([str(FW), "--check-rt", "--json", "--can", can_interface], capture_output=True, text=True, timeout=240)
-    checks = {f["check"]: f for f in json.loads(r.stdout)["findings"]}
+    out = shared_tmp / "check-rt.json"
+    p = kernel_process(["sh", "-c", 'exec "$@" >"$0"', str(out), str(FW), "--check-rt", "--json", "--can", can_lines.kernel],
+                       "check-rt")
+    p.wait(240)
+    checks = {f["check"]: f for f in json.loads(out.read_text())["findings"]}
     assert checks["can"]["status"] == "ok", checks["can"]
     assert "vcan" in checks["can"]["detail"]
 
@@ -160,21 +166,29 @@ def signed_setpoint_bytes(rig, signer: auth.Signer, q_d, sequence: int) -> tuple
     return signed.to_lcm().encode(), signed
 
 
+@pytest.fixture
+def network_rig(can_lines, lcm_url, shared_tmp, kernel_process):
+    """What network_mode_firmware needs: the bus lines, LCM (across the split rig's link: network
+    mode, as on a lab network) and a folder and launcher for the firmware's side of the rig."""
+    return can_lines, lcm_url, shared_tmp, kernel_process
+
+
 @contextlib.contextmanager
-def network_mode_firmware(can_interface, lcm_url, tmp_path, **overrides: str):
+def network_mode_firmware(network_rig, **overrides: str):
     """(test_fw_rig module, link, firmware) of allegro-fw --arm with auth.required and the test key
     against the scripted hand; stopped at the end, which must be a clean exit."""
-    need_auth_support(tmp_path)
+    can_lines, lcm_url, folder, kernel_process = network_rig
+    need_auth_support(folder)
     fwr = _fw_rig_module()
-    keys = write_key_file(tmp_path)
-    config = fwr.write_config(tmp_path, auth__required="true", auth__key_file=f'"{keys}"', auth__command_key_ids="[2]",
+    keys = write_key_file(folder)
+    config = fwr.write_config(folder, auth__required="true", auth__key_file=f'"{keys}"', auth__command_key_ids="[2]",
                               auth__hand_id=f'"{HAND}"',
                               auth__window_ms="10000",  # the longest allowed: the guest's clock is the sender's, but slow
                               **overrides)
-    hand = fwr.ScriptedHand(can_interface)
+    hand = fwr.ScriptedHand(can_lines.hand)
     hand.start()
     link = fwr.FwLink(lcm_url)
-    fw = fwr.Firmware(can_interface, lcm_url, config, "--arm")
+    fw = fwr.Firmware(can_lines.kernel, lcm_url, config, "--arm", launcher=kernel_process)
     try:
         yield fwr, link, fw
     finally:
@@ -185,9 +199,9 @@ def network_mode_firmware(can_interface, lcm_url, tmp_path, **overrides: str):
     assert code == 0
 
 
-@pytest.mark.rig
-def test_rig_forged_replayed_unsigned_and_correct_setpoints(can_interface, lcm_url, tmp_path):
-    with network_mode_firmware(can_interface, lcm_url, tmp_path) as (fwr, link, fw):
+@pytest.mark.split
+def test_rig_forged_replayed_unsigned_and_correct_setpoints(network_rig):
+    with network_mode_firmware(network_rig) as (fwr, link, fw):
         status = link.wait_status(lambda s: s.state == fwr.STATE["armed"], "armed")
         accepted, rejected = status.setpoints_accepted, status.setpoints_rejected
 
@@ -224,12 +238,12 @@ def test_rig_forged_replayed_unsigned_and_correct_setpoints(can_interface, lcm_u
         link.wait_status(lambda s: s.setpoints_accepted > accepted, "the next genuine setpoint accepted")
 
 
-@pytest.mark.rig
-def test_rig_envelopes_with_impossible_sizes_are_counted_not_fatal(can_interface, lcm_url, tmp_path):
+@pytest.mark.split
+def test_rig_envelopes_with_impossible_sizes_are_counted_not_fatal(network_rig):
     """payload_size -1 and 2^31 - 1 on both signed channels (lcm-gen's decoder threw, or allocated
     2 GiB before its bounds check): counted per channel, the firmware runs on and takes the next
     genuine setpoint."""
-    with network_mode_firmware(can_interface, lcm_url, tmp_path) as (fwr, link, fw):
+    with network_mode_firmware(network_rig) as (fwr, link, fw):
         status = link.wait_status(lambda s: s.state == fwr.STATE["armed"], "armed")
         signer = auth.Signer(1, KEY, HAND)
         data, _ = signed_setpoint_bytes(link, signer, fwr.Q_RAD, sequence=1)
@@ -275,15 +289,15 @@ def flood(link, fwr, bursts, counter: str, what: str) -> int:
     return sent
 
 
-@pytest.mark.rig
-def test_rig_signed_commands_survive_a_flood_and_a_replayed_disarm_is_refused(can_interface, lcm_url, tmp_path):
+@pytest.mark.split
+def test_rig_signed_commands_survive_a_flood_and_a_replayed_disarm_is_refused(network_rig):
     """Network mode: unsigned holds and disarms from this machine, forged signed ARMs and a
     captured signed DISARM replayed, in floods far beyond the 16-entry command queue, are all
     refused and counted; the genuine signed ARM right after them arms the hand."""
     from allegro_lcm import lcmt_allegro_control, lcmt_signed_setpoint
 
     C = lcmt_allegro_control
-    with network_mode_firmware(can_interface, lcm_url, tmp_path) as (fwr, link, fw):
+    with network_mode_firmware(network_rig) as (fwr, link, fw):
         link.wait_status(lambda s: s.state == fwr.STATE["armed"], "armed (--arm)")
         operator = auth.Signer(2, OPERATOR_KEY, HAND)
         disarm = signed_command_bytes(operator, C.COMMAND_DISARM)
@@ -321,8 +335,8 @@ def test_rig_signed_commands_survive_a_flood_and_a_replayed_disarm_is_refused(ca
         assert fw.proc.poll() is None
 
 
-@pytest.mark.rig
-def test_rig_forged_flood_leaves_the_watchdog_quiet_and_cross_binding_replays_fail(can_interface, lcm_url, tmp_path):
+@pytest.mark.split
+def test_rig_forged_flood_leaves_the_watchdog_quiet_and_cross_binding_replays_fail(network_rig):
     """A genuine planner streams signed setpoints while an attacker floods the signed setpoint
     channel: forged MACs with a valid key id, setpoints genuinely signed for another hand that
     shares the key file, and a genuine signed ARM replayed onto the setpoint channel. Every one
@@ -332,7 +346,7 @@ def test_rig_forged_flood_leaves_the_watchdog_quiet_and_cross_binding_replays_fa
 
     from allegro_lcm import lcmt_allegro_control, lcmt_signed_setpoint
 
-    with network_mode_firmware(can_interface, lcm_url, tmp_path) as (fwr, link, fw):
+    with network_mode_firmware(network_rig) as (fwr, link, fw):
         link.wait_status(lambda s: s.state == fwr.STATE["armed"], "armed (--arm)")
         planner = auth.Signer(1, KEY, HAND)
         halt = threading.Event()
@@ -383,15 +397,15 @@ def test_rig_forged_flood_leaves_the_watchdog_quiet_and_cross_binding_replays_fa
         assert fw.proc.poll() is None
 
 
-@pytest.mark.rig
-def test_rig_signed_state_and_status_verify_in_python_and_allegro_ctl(can_interface, lcm_url, tmp_path):
+@pytest.mark.split
+def test_rig_signed_state_and_status_verify_in_python_and_allegro_ctl(network_rig):
     """auth.feedback_key_id: allegro-fw signs every state and status (C++ Signer); the Python
     FeedbackVerifier (the planner's) opens them, and allegro-ctl --feedback-key-file reads the
     status from them alone. Signed for this hand only: a verifier of another hand refuses them."""
     from allegro_lcm import lcmt_allegro_state, lcmt_allegro_status
     from allegro_protocol.signed_feedback import FeedbackVerifier
 
-    with network_mode_firmware(can_interface, lcm_url, tmp_path, auth__feedback_key_id="3") as (fwr, link, fw):
+    with network_mode_firmware(network_rig, auth__feedback_key_id="3") as (fwr, link, fw):
         got: dict[str, list[bytes]] = {"ALLEGRO_STATE": [], "ALLEGRO_STATUS": []}
         for plain in got:
             link.lc.subscribe(plain + "_SIGNED", lambda _c, d, plain=plain: got[plain].append(d))
@@ -407,7 +421,8 @@ def test_rig_signed_state_and_status_verify_in_python_and_allegro_ctl(can_interf
         assert [lcmt_allegro_state.decode(p).num_joints for p in states] == [16] * 20
         assert all(lcmt_allegro_status.decode(p).state == fwr.STATE["armed"] for p in statuses)
         assert other.open("ALLEGRO_STATUS", got["ALLEGRO_STATUS"][-1]) is None and other.rejected == {"bad_mac": 1}
-        key_file = tmp_path / "feedback.key"
+        lcm_url, folder = network_rig[1], network_rig[2]
+        key_file = folder / "feedback.key"
         key_file.write_text(auth.format_key_line(3, FEEDBACK_KEY) + "\n")
         key_file.chmod(0o600)
         r = subprocess.run([str(REPO / ".venv" / "bin" / "allegro-ctl"), "--lcm-url", lcm_url, "--timeout", str(fwr.WAIT_S),

@@ -67,7 +67,12 @@ def lan():
         pytest.skip("needs allegro-rig as root (a private network namespace to add a veth pair to)")
     holder = subprocess.Popen(["unshare", "-n", "sleep", "600"])
     try:
-        time.sleep(0.2)
+        # until unshare has its own namespace (a fixed pause lost this race in a loaded guest, and
+        # the veth went into this namespace instead)
+        ours, deadline = os.readlink("/proc/self/ns/net"), time.monotonic() + 120
+        while os.readlink(f"/proc/{holder.pid}/ns/net") == ours:
+            assert holder.poll() is None and time.monotonic() < deadline, "unshare -n did not start"
+            time.sleep(0.02)
         sh("ip", "link", "add", "lanveth0", "type", "veth", "peer", "name", "lanveth1")
         sh("ip", "link", "set", "lanveth1", "netns", str(holder.pid))
         sh("ip", "addr", "add", "10.77.0.1/24", "dev", "lanveth0")

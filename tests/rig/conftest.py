@@ -267,7 +267,11 @@ class KernelProcess:
         self._p.kill()
 
     def output(self) -> str:
-        return self.log.read_text(errors="replace")
+        """Everything it wrote so far ("" before its log exists: a guest process creates it itself)."""
+        try:
+            return self.log.read_text(errors="replace")
+        except FileNotFoundError:
+            return ""
 
     def lines(self) -> LogLines:
         return LogLines(self)
@@ -284,9 +288,12 @@ class LogLines:
     def next(self, timeout_s: float = RECEIVE_TIMEOUT_S) -> str:
         deadline = time.monotonic() + timeout_s
         while b"\n" not in self._buf:
-            with open(self.proc.log, "rb") as f:
-                f.seek(self._pos)
-                chunk = f.read()
+            try:
+                with open(self.proc.log, "rb") as f:
+                    f.seek(self._pos)
+                    chunk = f.read()
+            except FileNotFoundError:   # not yet created by the guest
+                chunk = b""
             self._pos += len(chunk)
             self._buf += chunk
             if b"\n" in self._buf:

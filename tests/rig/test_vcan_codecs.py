@@ -92,10 +92,11 @@ def test_every_vector_crosses_vcan_and_both_codecs_decode_it(can_lines, peer_bus
 
 
 @pytest.mark.rig
-def test_a_process_sees_only_the_frames_others_send(socketcan_bus, can_interface, json_process):
+def test_a_process_sees_only_the_frames_others_send(socketcan_bus, can_interface, json_process, can_probe):
     """SocketCAN loopback semantics the firmware relies on: a sender's own socket does not
-    receive its frames (receive_own_messages=False), every other socket does, in order."""
-    rx = json_process(python_helper("can_receiver.py", can_interface, "3"), "can_receiver.py")
+    receive its frames (receive_own_messages=False), every other socket does, in order. (The
+    other socket is can_probe's: a C program starts in the emulated guest in milliseconds.)"""
+    rx = json_process([str(can_probe), can_interface, "3"], "can_probe")
     rx.wait_ready()
     tx = socketcan_bus(receive_own_messages=False)
     for i in range(3):

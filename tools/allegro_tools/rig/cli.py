@@ -189,7 +189,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.prepare:
             return _prepare(args, mode, root)
-        log(f"mode {mode}")
+        if os.environ.get(split.INSIDE_ENV) != "1":   # once, not again by the split rig's re-run
+            log(f"mode {mode}" + (" (split)" if args.split and mode == "qemu" else ""))
         if mode in ("native", "netns"):
             return run_native(args.command, None if mode == "netns" else args.can_interface,
                               mode, args.extra_env)
