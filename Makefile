@@ -104,7 +104,7 @@ PY_RIG       := $(VPY) -m pytest --collect-only -q -m rig | sed -n 's/::.*//p' |
                 ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig -- $(VPY) -m pytest -q -m rig @$(RIG_FILES)
 # Tests whose SocketCAN half (the firmware, can_probe, canplayer, allegro-can-setup) runs in the
 # split rig's guest and everything else natively, on the rig's CAN lines (tests/rig/conftest.py)
-PY_SPLIT     := ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig --split -- $(VPY) -m pytest -q -m split
+PY_SPLIT     := ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig --split --peer-line -- $(VPY) -m pytest -q -m split
 test:
 	tools/setup/run-stages.sh \
 	  setup "$(MAKE) --no-print-directory setup" \

@@ -49,7 +49,7 @@ RECEIVE_TIMEOUT_S = 120.0
 
 
 SPLIT_HOW = ("run it through the split rig: `make test-rig`, or "
-             "`.venv/bin/allegro-rig --split -- .venv/bin/python -m pytest -m split`")
+             "`.venv/bin/allegro-rig --split --peer-line -- .venv/bin/python -m pytest -m split`")
 
 
 def pytest_runtest_setup(item: pytest.Item) -> None:
@@ -214,6 +214,8 @@ def in_split_rig() -> bool:
 def can_lines(can_interface) -> CanLines:
     if not in_split_rig():
         return CanLines(can_interface, can_interface, can_interface, can_interface)
+    if not os.environ.get("ALLEGRO_RIG_CAN_PEER"):
+        pytest.fail(f"the split rig runs without its peer line; {SPLIT_HOW}", pytrace=False)
     return CanLines(can_interface, *(os.environ[k] for k in
                                      ("ALLEGRO_RIG_CAN_HOST", "ALLEGRO_RIG_CAN_PEER", "ALLEGRO_RIG_CAN_MONITOR")))
 

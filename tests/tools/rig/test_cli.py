@@ -25,7 +25,7 @@ def test_command_after_double_dash():
     (["--memory", "1T", "--", "x"], "look like"), (["--cpus", "0", "--", "x"], "at least 1"),
     (["--netns", "--mode", "qemu", "--", "x"], "runs natively"),
     (["--kernel-package", "p", "--", "x"], "goes with --prepare"),
-    (["--env", "oops", "--", "x"], "NAME=VALUE")])
+    (["--env", "oops", "--", "x"], "NAME=VALUE"), (["--peer-line", "--", "x"], "give --split too")])
 def test_usage_errors_exit_2_and_say_why(argv, message, capsys):
     with pytest.raises(SystemExit) as exc:
         cli.parse_args(argv)

@@ -79,3 +79,13 @@ def test_qemu_gets_the_tap_nic_the_can_consoles_in_order_and_the_agent_port(tmp_
     assert f"socket,id=agent,path={tmp_path}/a,,b.sock,server=on,wait=off" in argv     # commas escaped
     assert "virtserialport,chardev=agent,name=org.qemu.guest_agent.0" in argv
     assert "-net" in qemu.qemu_argv(qemu.GuestSpec(**{**spec.__dict__, "split": None}))
+
+
+def test_the_peer_line_is_there_only_when_asked_for(tmp_path):
+    """Every line costs the emulated CPU a console write per frame: two lines unless --peer-line."""
+    assert [line.slcan for line in split.lines(False)] == ["slcan0", "slcan1"]
+    assert [line.slcan for line in split.lines(True)] == ["slcan0", "slcan1", "slcan2"]
+    text = split.guest_job_script(Path("/a/qemu-ga"), "vcan0", split.lines(False))
+    assert "slcan2" not in text and "hvc2" not in text
+    env = split.Endpoints("vcan0", tmp_path / "a.sock", tmp_path, split.lines(False)).environment()
+    assert "ALLEGRO_RIG_CAN_PEER" not in env and "ALLEGRO_RIG_CAN_MONITOR" in env

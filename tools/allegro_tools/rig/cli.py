@@ -58,6 +58,10 @@ def build_parser() -> argparse.ArgumentParser:
                             "starts the firmware there through the guest agent, the simulated hand "
                             "and the recorder reach vcan0 over slcan lines, LCM crosses a tap link "
                             "(network mode). Where the kernel has CAN this is the native rig")
+    where.add_argument("--peer-line", action="store_true",
+                       help="with --split: a third CAN line onto vcan0 ($ALLEGRO_RIG_CAN_PEER) for a second "
+                            "host process on the bus (a test playing the firmware's part). Off by default: "
+                            "the emulated guest pays a console write per frame and line")
     where.add_argument("--netns", action="store_true",
                        help="no CAN, only a fresh network namespace with lo up and a multicast "
                             "route, natively: for multi-process LCM tests, which must never use "
@@ -123,6 +127,8 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         parser.error("--netns runs natively; it cannot be combined with --mode qemu")
     if args.netns and args.split:
         parser.error("--netns has no guest to split; use one or the other")
+    if args.peer_line and not args.split:
+        parser.error("--peer-line is a line of the split rig: give --split too")
     if args.kernel_package and not args.prepare:
         parser.error("--kernel-package goes with --prepare")
     return args
@@ -242,7 +248,7 @@ def _run_split(args: argparse.Namespace, root: Path, log) -> int:
     opts = guest.GuestOptions(memory_mib=args.memory_mib, cpus=args.cpus, cpu_model=args.cpu_model,
                               boot_timeout_s=args.boot_timeout, timeout_s=args.timeout, keep_run_dir=args.keep)
     return split.run(img, agent_binary, args.command, env, workdir, opts, args.can_interface,
-                     log=log, stderr=sys.stderr.buffer)
+                     log=log, stderr=sys.stderr.buffer, peer_line=args.peer_line)
 
 
 def _prepare(args: argparse.Namespace, mode: str, root: Path) -> int:

@@ -11,7 +11,7 @@ slower under emulation.
     rig0 (tap, 10.77.0.1) <== LCM udpm, ttl=1 ==>         eth0 (10.77.0.2)         allegro-fw
     127.0.0.1:7010  slcan text  <== virtio console ==>    hvc0 - slcan0 <-can-gw-> vcan0 <-'
     127.0.0.1:7011  slcan text  <== virtio console ==     hvc1 - slcan1 <-can-gw-- vcan0 (every frame)
-    127.0.0.1:7012  slcan text  <== virtio console ==>    hvc2 - slcan2 <-can-gw-> vcan0 (a second peer)
+    127.0.0.1:7012  slcan text  <== virtio console ==>    hvc2 - slcan2 <-can-gw-> vcan0 (--peer-line)
     agent socket    JSON lines  <== virtio serial ==>     qemu-ga (guest-exec, guest-set-time)
 
 The firmware's side is exactly the robot PC's: allegro-fw opens vcan0 through SocketCAN. The hand's
@@ -20,7 +20,8 @@ side of the bus reaches the host through well-kept parts: the kernel's slcan lin
 (cangw) routes vcan0 <-> slcan0, and python-can's `slcan` interface speaks the same text on the host
 (`slcan:socket://127.0.0.1:7010`, see allegro_tools.can_bus). A second, read-only line carries every
 frame of vcan0 (both directions) for the recorder; a third, read-write like the hand's, is for a
-second peer on the bus (a test playing the firmware's part, a tool that injects frames). LCM crosses the tap link as it would cross a lab
+second peer on the bus (a test playing the firmware's part, a tool that injects frames; only with
+--peer-line). LCM crosses the tap link as it would cross a lab
 network, so LCM runs in network mode there (ttl=1; the firmware then takes only signed setpoints).
 Signed messages carry wall-clock times, so the rig sets the guest's clock from the host's.
 """
@@ -64,6 +65,12 @@ LINES = (Line("ALLEGRO_RIG_CAN_HOST", 7010, "slcan0", True),      # the (simulat
          Line("ALLEGRO_RIG_CAN_MONITOR", 7011, "slcan1", False),  # every frame, for the recorder
          Line("ALLEGRO_RIG_CAN_PEER", 7012, "slcan2", True))      # a second peer: tests, tools
 HAND_PORT, MONITOR_PORT, PEER_PORT = (line.port for line in LINES)
+
+
+def lines(peer_line: bool) -> tuple[Line, ...]:
+    """The lines of a run. The peer line only when asked for (--peer-line): every line costs the
+    emulated CPU a console write per frame of vcan0, listened to or not."""
+    return LINES if peer_line else LINES[:2]
 # Writing one frame to a virtio console costs the emulated CPU a synchronous round trip to QEMU:
 # the lines carry ~1400 frames/s in all (measured; the hand's bus at 333 Hz is 2667/s). A deep
 # queue turns a burst beyond that into latency instead of frames dropped in the rig's plumbing.
@@ -78,11 +85,12 @@ class Endpoints:
     can_interface: str                     # the guest's vcan (the firmware's --can)
     agent_socket: Path
     workdir: Path | None = None            # shared read-write with the guest, at the same path
+    lines: tuple[Line, ...] = LINES
 
     def environment(self) -> dict[str, str]:
         return {"ALLEGRO_RIG": "split", "ALLEGRO_RIG_CAN": self.can_interface,
                 guest_agent.WORKDIR_ENV: str(self.workdir or ""),
-                **{line.env: f"slcan:socket://127.0.0.1:{line.port}" for line in LINES},
+                **{line.env: f"slcan:socket://127.0.0.1:{line.port}" for line in self.lines},
                 guest_agent.AGENT_ENV: str(self.agent_socket), "LCM_DEFAULT_URL": LCM_URL}
 
 
@@ -95,20 +103,20 @@ def host_setup_argv() -> list[list[str]]:
             ["ip", "route", "add", MULTICAST_ROUTE, "dev", TAP]]
 
 
-def guest_job_script(agent_binary: Path, can_interface: str) -> str:
+def guest_job_script(agent_binary: Path, can_interface: str, run_lines: tuple[Line, ...] = LINES) -> str:
     """sh text the guest runs (chrooted into the host's root) once vcan0 is up: the NIC, the slcan
     lines and the gateway routes, then the guest agent in the foreground. Each step names itself
     when it fails (exit 125: the rig's own failure)."""
     q = shlex.quote
     can = q(can_interface)
-    slcands = "\n".join(f"slcand -F /dev/hvc{i} {line.slcan} &" for i, line in enumerate(LINES))
-    all_up = " && ".join(f"[ -e /sys/class/net/{line.slcan} ]" for line in LINES)
-    names = " ".join(line.slcan for line in LINES)
+    slcands = "\n".join(f"slcand -F /dev/hvc{i} {line.slcan} &" for i, line in enumerate(run_lines))
+    all_up = " && ".join(f"[ -e /sys/class/net/{line.slcan} ]" for line in run_lines)
+    names = " ".join(line.slcan for line in run_lines)
     routes = []
-    for line in LINES:   # from a line into vcan0, echoed (-e) to vcan0's own sockets: the firmware
+    for line in run_lines:   # from a line into vcan0, echoed (-e) to vcan0's own sockets: the firmware
         if line.writable:
             routes.append(f'cangw -A -s {line.slcan} -d {can} -e || fail "cangw {line.slcan} -> {can_interface}"')
-    for line in LINES:   # the gateway never returns a frame to the line it came from
+    for line in run_lines:   # the gateway never returns a frame to the line it came from
         routes.append(f'cangw -A -s {can} -d {line.slcan} || fail "cangw {can_interface} -> {line.slcan}"')
     routes_text = "\n".join(routes)
     return f"""# allegro-rig split guest: network, CAN lines to the host, guest agent
@@ -146,7 +154,7 @@ def reexec_argv(argv: Sequence[str], as_root: bool) -> list[str]:
 def run(image: GuestImage, agent_binary: Path, command: Sequence[str], env: Mapping[str, str],
         workdir: Path | None, opts: GuestOptions, can_interface: str,
         log: Callable[[str], None] = lambda _m: None, times: RunTimes | None = None,
-        stderr: BinaryIO | None = None) -> int:
+        stderr: BinaryIO | None = None, peer_line: bool = False) -> int:
     """Boot the guest, run `command` on the host with the rig's environment, stop the guest.
     The command's exit status; RigError when the rig could not be set up (its reason and the
     guest's console lines); Interrupted on SIGINT/SIGTERM/SIGHUP."""
@@ -155,15 +163,16 @@ def run(image: GuestImage, agent_binary: Path, command: Sequence[str], env: Mapp
         r = subprocess.run(argv, capture_output=True, text=True)
         if r.returncode != 0:
             raise RigError(f"cannot set up the rig's namespace: {' '.join(argv)}: {r.stderr.strip()}")
-    run_dir, paths, initrd = make_run_dir(image, guest_job_script(agent_binary, can_interface), workdir,
+    run_lines = lines(peer_line)
+    run_dir, paths, initrd = make_run_dir(image, guest_job_script(agent_binary, can_interface, run_lines), workdir,
                                           "allegro-rig-split-")
-    ends = Endpoints(can_interface, run_dir / "agent.sock", workdir)
+    ends = Endpoints(can_interface, run_dir / "agent.sock", workdir, run_lines)
     spec = qemu.GuestSpec(kernel=image.kernel, initrd=initrd, workdir=workdir,
                           console_log=paths["console.log"], stdout_file=paths["stdout"],
                           stderr_file=paths["stderr"], control_file=paths["control"],
                           memory_mib=opts.memory_mib, cpus=opts.cpus, cpu_model=opts.cpu_model,
                           security_model="passthrough" if os.geteuid() == 0 else "none", qemu=opts.qemu,
-                          split=qemu.SplitLinks(TAP, GUEST_MAC, tuple(line.port for line in LINES), ends.agent_socket))
+                          split=qemu.SplitLinks(TAP, GUEST_MAC, tuple(line.port for line in run_lines), ends.agent_socket))
     ctl = _Follower(paths["control"], None)
     control = console.Control()
     t0 = time.monotonic()
