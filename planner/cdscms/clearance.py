@@ -307,6 +307,14 @@ class Distances:
     grad_q: np.ndarray      # P x nq: d' from the joints, the object held still
     obj_lin: np.ndarray     # P x 3: d' per unit object velocity (palm frame)
     obj_ang: np.ndarray     # P x 3: d' per unit object angular velocity, about the object centre
+    _finish: object = None  # computes the three derivatives above when they were deferred
+
+    def complete(self) -> "Distances":
+        """The derivatives filled in (when `distances` was asked for the values alone)."""
+        if self._finish is not None:
+            self._finish()
+            self._finish = None
+        return self
 
 
 class LinkClearance:
@@ -406,13 +414,14 @@ class LinkClearance:
             Jp[np.nonzero(m)[0], :, self._qi[f[m], s]] = col
         return Jp[:, :, :self.nq]
 
-    def distances(self, fr: Frames, obj, poses=None) -> Distances:
+    def distances(self, fr: Frames, obj, poses=None, derivatives: bool = True) -> Distances:
         """Every watched pair: the object pairs (`object_geoms` order), then the link pairs
         (`pairs` order). Pairs further apart than `near_m` by the cheap bound: the bound itself, no
         derivative. Exact: the smaller of the two directions (A's segments in B's distance
         function, ties to it, and the reverse; a sphere object only its centre in each link's,
         which is exact); overlapping boxes the separating-axis depth, as MuJoCo measures.
-        obj None: the link pairs only (the object rows are +inf)."""
+        obj None: the link pairs only (the object rows are +inf). derivatives False: the
+        derivative rows stay zero until `complete()` (the same numbers, computed only if asked)."""
         R, p = poses if poses is not None else self.geom_poses(fr)
         geom, G, No = self.geom, self.geom.n, self._n_obj
         ok, osz, oR, op, osamp, orad = self._object_body(_FAR if obj is None else obj)
@@ -464,14 +473,21 @@ class LinkClearance:
             d[bb], n[bb], w_own[bb], w_other[bb] = -dep, n2, po_, pt_
             own_b[bb] = np.where(own_a, ab, bb_)
             other_b[bb] = np.where(own_a, bb_, ab)
-        # d' = n . (v_own(w_own) - v_other(w_other)); the object's points move with (v_o, w_o)
-        Jp = self._point_grad_q(fr, np.concatenate([own_b, other_b]), np.concatenate([w_own, w_other]))
         out.d[near] = d
-        out.grad_q[near] = np.einsum("pa,pak->pk", n, Jp[:P] - Jp[P:])
-        so = (own_b == G).astype(float) - (other_b == G)
-        out.obj_lin[near] = so[:, None] * n
-        w_obj = np.where((own_b == G)[:, None], w_own, w_other)
-        out.obj_ang[near] = _cross(w_obj - op, out.obj_lin[near])
+
+        def finish():
+            # d' = n . (v_own(w_own) - v_other(w_other)); the object's points move with (v_o, w_o)
+            Jp = self._point_grad_q(fr, np.concatenate([own_b, other_b]), np.concatenate([w_own, w_other]))
+            out.grad_q[near] = np.einsum("pa,pak->pk", n, Jp[:P] - Jp[P:])
+            so = (own_b == G).astype(float) - (other_b == G)
+            out.obj_lin[near] = so[:, None] * n
+            w_obj = np.where((own_b == G)[:, None], w_own, w_other)
+            out.obj_ang[near] = _cross(w_obj - op, out.obj_lin[near])
+
+        if derivatives:
+            finish()
+        else:
+            out._finish = finish
         return out
 
     def object_distances(self, fr: Frames, obj, poses=None) -> Distances:

@@ -328,22 +328,28 @@ class CdsCmsOptimiser:
         return (float(eo[io]), float(el[il]) if len(el) else 0.0, self._clear.object_names()[io],
                 self._clear.pair_names()[il] if len(el) else "")
 
-    def _clearance_rows(self, q_new, obj, dt):
+    def _clearance_values(self, q_new, obj):
+        """The clearance margins c = d - floor + qp margin of every watched pair at q_new (their
+        derivatives deferred: Distances.complete) and the total violation sum max(0, -c)."""
+        dist = self._clear.distances(forward_kinematics(self.hand, q_new), obj, derivatives=False)
+        c = dist.d - self._floor + self.cfg.clearance_qp_margin_m
+        return dist, c, float(np.maximum(-c, 0.0).sum())
+
+    def _clearance_rows(self, dist, c, dt):
         """Linearised clearance constraints c + C dx >= 0 (x = the optimiser's variables) for the
-        pairs within clearance_active_m of their floor: c = d - floor + qp margin."""
-        cl, cfg = self._clear, self.cfg
-        dist = cl.distances(forward_kinematics(self.hand, q_new), obj)
-        c = dist.d - self._floor + cfg.clearance_qp_margin_m
-        viol = float(np.maximum(-c, 0.0).sum())
+        pairs within clearance_active_m of their floor (the object estimate's motion from the
+        analytic objective's last gradient, at the same point)."""
+        cfg = self.cfg
         act = c < cfg.clearance_active_m + cfg.clearance_qp_margin_m
         nj = len(self.joint_idx)
         dpo_x, wo_x = self._analytic.last_object_motion
+        dist.complete()
         gq, lin, ang = dist.grad_q[act], dist.obj_lin[act], dist.obj_ang[act]
         C = np.zeros((int(act.sum()), self.nx))
         C[:, :nj] = gq[:, self.joint_idx]
         C[:, :-1] += lin @ dpo_x.T + ang @ wo_x.T
         C[:, :-1] *= dt                         # d(q, phi)/dx = dt
-        return c, c[act], C, viol
+        return c[act], C
 
     def _bounds(self):
         c = self.cfg
@@ -422,21 +428,35 @@ class CdsCmsOptimiser:
         mu = cfg.clearance_penalty
 
         def evaluate(x):
+            """f / h1 at x, and `clearance` for the clearance violation there and `finish`, the
+            gradient and the linearised clearance rows: a line search's rejected points need no
+            gradient, and one whose f alone fails the test no clearance. Both are valid until
+            the next evaluate (the analytic objective keeps one point)."""
             qn, pn, a = self._unpack(x, q, phi)
-            val, g = an.value_grad(qn, pn, a)
-            obj = self.obj0.moved_fast(an.last_pose)
-            gx = g / scale
-            gx[:nv] *= dt
-            if self._clear is not None:
-                _, c_act, C, viol = self._clearance_rows(qn, obj, dt)
-            else:
-                c_act, C, viol = np.zeros(0), np.zeros((0, nx)), 0.0
-            return val / scale, gx, c_act, C, viol
+            val = an.value(qn, pn, a)
+            pose = an.last_pose
+
+            def clearance():
+                if self._clear is not None:
+                    dist, c_all, viol = self._clearance_values(qn, self.obj0.moved_fast(pose))
+                else:
+                    viol = 0.0
+
+                def finish():
+                    gx = an.grad() / scale
+                    gx[:nv] *= dt
+                    if self._clear is not None:
+                        return (gx, *self._clearance_rows(dist, c_all, dt))
+                    return gx, np.zeros(0), np.zeros((0, nx))
+                return viol, finish
+            return val / scale, clearance
 
         x0 = np.clip(self._start(), lo, hi)
         x0[:nj] = np.clip(x0[:nj], jl_lo, jl_hi)
         x = x0.copy()
-        f, g, c, C, viol = evaluate(x)
+        f, clearance = evaluate(x)
+        viol, finish = clearance()
+        g, c, C = finish()
         merit0 = merit = f + mu * viol
         gn = cfg.sqp_hessian == "gauss-newton"
         H = an.gauss_newton(dt) if gn else None
@@ -446,7 +466,12 @@ class CdsCmsOptimiser:
             B = np.eye(nx) * max(np.abs(g).max(), 1.0) / (0.5 * cfg.qdot_max_rad_s)
         nfev, nit, message = 1, 0, "iteration limit"
         maxiter = cfg.sqp_first_maxiter if self._x_prev is None else cfg.sqp_maxiter
+        pending = None                               # the accepted point's finish, if not yet called
         for nit in range(1, maxiter + 1):
+            if pending is not None:
+                g, c, C = pending()
+                H = an.gauss_newton(dt)                    # at the accepted point
+                pending = None
             if gn:
                 B = H + np.eye(nx) * (lam * float(np.diag(H).max()) + 1e-9)
             m = len(c)
@@ -476,12 +501,17 @@ class CdsCmsOptimiser:
             for _ in range(3):
                 xn = np.clip(x + t * p, lo, hi)
                 xn[:nj] = np.clip(xn[:nj], jl_lo, jl_hi)
-                fn, gn_, cn, Cn, violn = evaluate(xn)
+                fn, clearance = evaluate(xn)
                 nfev += 1
-                meritn = fn + mu * violn
-                if meritn <= merit + 1e-4 * t * min(pred, 0.0):
-                    accepted = True
-                    break
+                bound = merit + 1e-4 * t * min(pred, 0.0)
+                # the merit fn + mu viol is >= fn (viol >= 0): where fn alone exceeds the bound the
+                # point fails whatever its clearance, which is then not computed
+                if fn <= bound:
+                    violn, finish = clearance()
+                    meritn = fn + mu * violn
+                    if meritn <= bound:
+                        accepted = True
+                        break
                 t *= 0.5
             if not accepted:
                 if gn and lam < 1e2:
@@ -490,10 +520,13 @@ class CdsCmsOptimiser:
                 message = "no descent along the QP step"
                 break
             if gn:
-                H = an.gauss_newton(dt)                    # at xn, the last point evaluated
+                # its gradient, rows and model Hessian when the next iteration needs them (not
+                # after the last one)
+                pending = finish
                 lam = max(lam / 10.0, 1e-6) if t == 1.0 else lam
             else:
                 # damped BFGS (Powell) on the objective gradient
+                gn_, c, C = finish()
                 sv, yv = xn - x, gn_ - g
                 Bs = B @ sv
                 sBs, sy = float(sv @ Bs), float(sv @ yv)
@@ -501,7 +534,8 @@ class CdsCmsOptimiser:
                     theta = 1.0 if sy >= 0.2 * sBs else 0.8 * sBs / (sBs - sy)
                     r = theta * yv + (1 - theta) * Bs
                     B = B - np.outer(Bs, Bs) / sBs + np.outer(r, r) / float(sv @ r)
-            x, f, g, c, C, viol, merit = xn, fn, gn_, cn, Cn, violn, meritn
+                g = gn_
+            x, f, viol, merit = xn, fn, violn, meritn
         if not gn:
             self._B = B
         self.last_solver = {"nit": nit, "nfev": nfev, "message": message}
@@ -654,16 +688,55 @@ class _AnalyticObjective:
         self.s_lt_r = (np.arange(L)[:, None] < np.arange(L)[None, :])[None, :, :, None]
 
     def value_grad(self, q, phi, alpha):
+        val = self.value(q, phi, alpha)
+        return val, self.grad()
+
+    def value(self, q, phi, alpha) -> float:
+        """h1 Ke + h2 sum_i s(d_i) alone, and the object estimate's pose (last_pose); `grad` then
+        gives the gradient at this point from what it keeps (a line search's rejected points
+        need no gradient)."""
         opt, cfg = self.opt, self.opt.cfg
-        nc, L, nj = self.nc, self.L, self.nj
         kq = alpha * opt._gamma
         Kt, Kc, J, z, o, c, Rc = self.model.kt_pieces(q, kq)
-        # --- stiffness part ---
         lam, U = np.linalg.eigh(Kt)
         lam, U = lam[::-1], U[:, ::-1]
         tgt = opt.target
         ud = np.array([tgt.u1, tgt.u2])                       # 2 x 3
         cdot = np.einsum("ka,ak->k", ud, U[:, :2])              # signed cosines
+        ratio = lam[0] / lam[1]
+        th1 = np.degrees(np.arccos(min(abs(cdot[0]), 1.0)))
+        th2 = np.degrees(np.arccos(min(abs(cdot[1]), 1.0)))
+        Ke = th1 + 0.5 * th2 + 0.01 * abs(tgt.ratio - ratio)
+        vo = opt._vo
+        Rphi = _rpy_mats(phi)
+        Ri = Rc @ Rphi                                          # nc x 3 x 3
+        a_i = (Ri @ vo.links[:, :, None])[:, :, 0]              # R_i l_i
+        ctr = c + a_i
+        po = ctr.mean(axis=0)
+        Msum = Ri.sum(axis=0)
+        Uo, S, Vt = np.linalg.svd(Msum)
+        Dfix = np.diag([1.0, 1.0, np.sign(np.linalg.det(Uo @ Vt))])
+        Ro = Uo @ Dfix @ Vt
+        e = cfg.drift_smoothing_m
+        loc = (c - po) @ Ro                                     # Ro^T (c_i - po)
+        d = loc - opt.oP0
+        nd = np.sqrt((d * d).sum(axis=1) + e * e)
+        drift = float((nd - e).sum())
+        To = np.eye(4)
+        To[:3, :3], To[:3, 3] = Ro, po
+        self.last_pose = To
+        self._at = (phi, alpha, kq, Kc, J, z, o, c, Rc, lam, U, tgt, ud, cdot, ratio, th1, th2,
+                    Ri, a_i, S, Vt, Dfix, Ro, po, loc, d, nd)
+        return cfg.h1 * Ke + cfg.h2 * drift
+
+    def grad(self) -> np.ndarray:
+        """The gradient at the last `value` point (sets last_object_motion and the Gauss-Newton
+        pieces there)."""
+        opt, cfg = self.opt, self.opt.cfg
+        nc, L, nj = self.nc, self.L, self.nj
+        (phi, alpha, kq, Kc, J, z, o, c, Rc, lam, U, tgt, ud, cdot, ratio, th1, th2,
+         Ri, a_i, S, Vt, Dfix, Ro, po, loc, d, nd) = self._at
+        # --- stiffness part ---
         B = Kc.reshape(nc, 3, nc, 3).sum(axis=0).reshape(3, 3 * nc)   # T Kc
         Cq = (J / kq).T @ B.T                                  # nq x 3
         Cext = np.vstack([Cq, np.zeros((1, 3))])
@@ -688,13 +761,9 @@ class _AnalyticObjective:
             dc = (P[:, :, k] * (ujd / gap[k])[None, :]).sum(axis=1)
             s_ = np.sqrt(max(1.0 - cdot[k] ** 2, 0.0))
             dtheta.append(np.degrees(-np.sign(cdot[k]) * dc / s_) if s_ > 1e-9 else np.zeros(len(P)))
-        ratio = lam[0] / lam[1]
         dratio = (P[:, 0, 0] * lam[1] - lam[0] * P[:, 1, 1]) / lam[1] ** 2
         bsign = np.sign(tgt.ratio - ratio)
         dbeta = -bsign * dratio
-        th1 = np.degrees(np.arccos(min(abs(cdot[0]), 1.0)))
-        th2 = np.degrees(np.arccos(min(abs(cdot[1]), 1.0)))
-        Ke = th1 + 0.5 * th2 + 0.01 * abs(tgt.ratio - ratio)
         dKe = dtheta[0] + 0.5 * dtheta[1] + 0.01 * dbeta        # (nc*L + 1)
         gq = np.zeros(nj)
         flat_var = self.var.ravel()
@@ -702,23 +771,8 @@ class _AnalyticObjective:
         np.add.at(gq, flat_var[ok], dKe[:-1][ok])
         g_alpha = dKe[-1]
         # --- drift part ---
-        vo = opt._vo
-        Rphi = _rpy_mats(phi)
-        Ri = Rc @ Rphi                                          # nc x 3 x 3
-        a_i = (Ri @ vo.links[:, :, None])[:, :, 0]              # R_i l_i
-        ctr = c + a_i
-        po = ctr.mean(axis=0)
-        Msum = Ri.sum(axis=0)
-        Uo, S, Vt = np.linalg.svd(Msum)
-        Dfix = np.diag([1.0, 1.0, np.sign(np.linalg.det(Uo @ Vt))])
-        Ro = Uo @ Dfix @ Vt
         Pm = Vt.T @ Dfix @ np.diag(S) @ Vt                      # Msum = Ro Pm
         Hinv = np.linalg.inv(np.trace(Pm) * np.eye(3) - Pm)
-        e = cfg.drift_smoothing_m
-        loc = (c - po) @ Ro                                     # Ro^T (c_i - po)
-        d = loc - opt.oP0
-        nd = np.sqrt((d * d).sum(axis=1) + e * e)
-        drift = float((nd - e).sum())
         # variables: joint levels (i, s) and spherical angles (i, j)
         # angular velocity of chain i and tip velocity per variable
         nvar = nc * L + 3 * nc
@@ -746,11 +800,7 @@ class _AnalyticObjective:
         gq_d = np.zeros(nj)
         np.add.at(gq_d, flat_var[ok], ddrift[:nc * L][ok])
         g_phi = ddrift[nc * L:]
-        val = cfg.h1 * Ke + cfg.h2 * drift
         grad = np.concatenate([cfg.h1 * gq + cfg.h2 * gq_d, cfg.h2 * g_phi, [cfg.h1 * g_alpha]])
-        To = np.eye(4)
-        To[:3, :3], To[:3, 3] = Ro, po
-        self.last_pose = To
         # the object estimate's motion per optimiser variable (joints of the contacting fingers,
         # then phi): centre velocity and angular velocity, both in the palm frame (w_o above is
         # in the object frame)
@@ -772,7 +822,7 @@ class _AnalyticObjective:
         np.add.at(Jd, flat_var[ok], dloc[:nc * L][ok])
         Jd[nj:nj + 3 * nc] = dloc[nc * L:]
         self.last_gn = (np.array([th1, th2, abs(tgt.ratio - ratio)]), gk, d, nd, Jd.transpose(1, 2, 0))
-        return val, grad
+        return grad
 
     def gauss_newton(self, dt: float, theta_floor: float = 1e-3) -> np.ndarray:
         """A positive semi-definite model Hessian of (h1 Ke + h2 drift) / h1 in the optimiser's

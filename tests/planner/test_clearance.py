@@ -187,3 +187,25 @@ def test_batched_distances_equal_the_scalar_reference(name):
             assert abs(dist.d[row] - ref) < 1e-9, (row, dist.d[row], ref)
             compared += 1
     assert compared > 20
+
+
+@pytest.mark.parametrize("name", ["apple1", "crackers"])
+def test_deferred_derivatives_are_the_same_numbers(name):
+    """distances(..., derivatives=False) gives the same distances at once and, after complete(),
+    the same derivatives as computing them with the values (the SQP's line search asks for values
+    alone and completes only the accepted points)."""
+    e = load_experiment(name)
+    lc = _clearance(e)
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        q = np.clip(e.q0 + rng.uniform(-0.1, 0.1, 16), e.hand.lower_rad, e.hand.upper_rad)
+        fr = forward_kinematics(e.hand, q)
+        full = lc.distances(fr, e.obj)
+        lazy = lc.distances(fr, e.obj, derivatives=False)
+        np.testing.assert_array_equal(lazy.d, full.d)
+        near = full.d < lc.near_m
+        assert np.abs(full.grad_q[near]).max() > 0
+        assert not lazy.grad_q.any()                   # deferred: nothing computed yet
+        lazy.complete()
+        for k in ("grad_q", "obj_lin", "obj_ang"):
+            np.testing.assert_array_equal(getattr(lazy, k), getattr(full, k))
