@@ -732,7 +732,7 @@ class _AnalyticObjective:
     def grad(self) -> np.ndarray:
         """The gradient at the last `value` point (sets last_object_motion and the Gauss-Newton
         pieces there)."""
-        opt, cfg = self.opt, self.opt.cfg
+        cfg = self.opt.cfg
         nc, L, nj = self.nc, self.L, self.nj
         (phi, alpha, kq, Kc, J, z, o, c, Rc, lam, U, tgt, ud, cdot, ratio, th1, th2,
          Ri, a_i, S, Vt, Dfix, Ro, po, loc, d, nd) = self._at
