@@ -33,6 +33,9 @@ def test_help_documents_every_option(capsys):
     (["--pwm-per-nm", "0"], "pwm_per_nm"),
     (["--lockstep-wait-ms", "0"], "lockstep_wait_s"),
     (["--device-id", "7"], "device_id"),
+    (["--experiment", "apple1", "--object", "apple"], "not with --object"),
+    (["--experiment", "apple1", "--palm", "palm-up"], "not with --palm"),
+    (["--experiment", "nonexistent-experiment9"], "nonexistent-experiment9"),
 ])
 def test_bad_options_exit_2_with_a_clear_message(argv, message, capsys):
     assert cli.main(argv + ["--no-lcm", "--channel", "nonexistent-can9"]) == 2

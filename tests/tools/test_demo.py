@@ -9,6 +9,8 @@ from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
 
 from allegro_protocol import auth
 from allegro_tools import demo
+from allegro_tools.sim import cli as sim_cli
+from allegro_tools.sim.scene import CATALOGUE
 from cdscms.experiment_file import experiment_setup
 
 
@@ -79,11 +81,12 @@ def test_commands_wire_the_components_together(tmp_path):
     assert sim[sim.index("--channel") + 1] == "vcan0" and "--lockstep" in sim
     assert 500 <= int(sim[sim.index("--lockstep-wait-ms") + 1]) < 1000   # < the firmware deadline
     assert sim[sim.index("--object-hold-ms") + 1] == "-1"     # released by the planner, after its grasp
-    assert sim[sim.index("--object") + 1] == "apple"
-    g = sim.index("--gravity-palm")
-    assert [float(x) for x in sim[g + 1:g + 4]] == [0.0, 0.0, -9.81]   # the experiment's, as the firmware's
-    p = sim.index("--grasp-posture-rad")                               # the experiment's initial posture
-    assert tuple(float(x) for x in sim[p + 1:p + 17]) == exp.grasp_posture_rad
+    # the simulated hand builds the scene of the file the planner executes
+    assert sim[sim.index("--experiment") + 1] == str(exp.path)
+    sim_cfg = sim_cli._configs(sim_cli._parser().parse_args(sim[sim.index("--channel"):]))
+    assert sim_cfg.object == CATALOGUE["apple"]
+    assert sim_cfg.physics.gravity_palm_m_per_s2 == (0.0, 0.0, -9.81)   # the experiment's, as the firmware's
+    assert sim_cfg.grasp_posture_rad == exp.grasp_posture_rad           # the experiment's initial posture
     assert cmds["firmware"] == [str(fw), "--can", "vcan0", "--config", str(tmp_path / "fw.toml")]
     ex = cmds["execute"]
     assert ex[ex.index("execute") + 1] == str(exp.path) and "--release-object" in ex

@@ -209,9 +209,8 @@ def commands(run_dir: Path, recording: Path, exp: ExperimentSetup, rig: Rig, fw:
         # lockstep waits for the firmware's torques even when the loaded guest starves it: every
         # expired wait would leave the hand one cycle behind its commands for the rest of the run
         "--channel", can, "--lockstep", "--lockstep-wait-ms", "700",
-        "--object", exp.object_name, "--object-hold-ms", "-1",
-        *(["--grasp-posture-rad", *(repr(x) for x in exp.grasp_posture_rad)] if exp.grasp_posture_rad else []),
-        "--gravity-palm", *(repr(x) for x in exp.gravity_palm_m_per_s2),
+        # the experiment file's scene: its object, initial posture and gravity (experiment_scene.py)
+        "--experiment", str(exp.path), "--object-hold-ms", "-1",
         "--truth-period-ms", str(args.truth_period_ms), "--seed", str(args.seed)]
     firmware = [str(fw), "--can", rig.can, "--config", str(fw_config)]
     execute = find_tool("cdscms", "cdscms.cli") + [
@@ -377,7 +376,7 @@ def run_experiment(exp: ExperimentSetup, args, run_dir: Path, rig: Rig, fw: Path
     try:
         say(f"recording to {recording}")
         comps.start("recorder", argv_of["recorder"])
-        say(f"starting the simulated hand ({exp.object_name}, lockstep, gravity {exp.gravity_palm_m_per_s2} m/s^2 "
+        say(f"starting the simulated hand ({exp.name}'s scene, lockstep, gravity {exp.gravity_palm_m_per_s2} m/s^2 "
             f"in the palm frame) on {rig.hand_bus}")
         comps.start("sim", argv_of["sim"])
         if not comps.wait_for_line("sim", "ready", 900):

@@ -18,7 +18,7 @@ import sys
 import textwrap
 from dataclasses import dataclass
 
-from cdscms.experiment_file import ALL_EXPERIMENTS, experiment_setup
+from cdscms.experiment_file import ALL_EXPERIMENTS
 from cdscms.methods import DEFAULT_METHODS, METHOD_CONFIG, METHODS
 
 from .firmware_config import FW_MODEL, firmware_config_text
@@ -64,20 +64,21 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
     from cdscms.execute_source import OptimiserSource
     from cdscms.experiment import load_experiment
 
+    from .experiment_scene import experiment_scene
     from .native_hand import NativeHand, NativeHandConfig
     from .perturbation import REALISTIC, Perturbation
 
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     exp = load_experiment(case)
-    setup = experiment_setup(str(exp.path))
+    scene = experiment_scene(exp.path)
     opt_cfg = dataclasses.replace(exp.config, seed=seed, **METHOD_CONFIG[method])
     if iterations is not None:
         opt_cfg = dataclasses.replace(opt_cfg, iterations=iterations)
-    hand = NativeHand(NativeHandConfig(setup.object_name, setup.gravity_palm_m_per_s2, seed=seed,
-                                       grasp_posture_rad=setup.grasp_posture_rad,
+    hand = NativeHand(NativeHandConfig(scene.object, scene.gravity_palm_m_per_s2, seed=seed,
+                                       grasp_posture_rad=scene.posture_rad,
                                        perturbation=REALISTIC if perturb else Perturbation()),
-                      firmware_config_text(FW_MODEL, setup.gravity_palm_m_per_s2), str(FW_MODEL.parent))
+                      firmware_config_text(FW_MODEL, scene.gravity_palm_m_per_s2), str(FW_MODEL.parent))
     ex = native_executor(hand, OptimiserSource(exp.optimiser(opt_cfg)), exp.name,
                         ExecuteConfig(release_object=True, final_hold_cycles=final_hold_cycles),
                         clock=lambda: hand.time_s)

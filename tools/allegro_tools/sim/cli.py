@@ -121,6 +121,11 @@ def _parser() -> argparse.ArgumentParser:
     ph.add_argument("--encoder-noise-counts", type=float, default=0.0,
                     help="standard deviation of encoder noise [counts of 8.876e-5 rad] (default 0: quantisation only)")
     ob = p.add_argument_group("object")
+    ob.add_argument("--experiment", metavar="NAME|FILE",
+                    help="the scene of a planner experiment (a built-in name or a file, e.g. one `cdscms experiment "
+                         "new` wrote): its object (sphere or cuboid, size, mass; friction the catalogue object's it "
+                         "names, else 0.8), its initial posture to solve the grasp near, and its gravity. Not with "
+                         "--object, --object-shape/-size/-mass, --grasp-posture-rad or the palm orientation options")
     ob.add_argument("--object", default="none", choices=["none", "custom", *CATALOGUE],
                     help="object placed in a three-fingertip grasp at start (default none)")
     ob.add_argument("--object-shape", choices=["sphere", "box"], help="custom object shape (or override)")
@@ -149,17 +154,35 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _experiment_options(a: argparse.Namespace):
+    """--experiment: the object, the grasp posture and gravity from the file (one source for each;
+    the options that would give them again are refused)."""
+    from .experiment_scene import experiment_scene
+
+    given = [name for name, v in (("--object", a.object != "none"), ("--object-shape", a.object_shape),
+                                  ("--object-size", a.object_size), ("--object-mass", a.object_mass),
+                                  ("--grasp-posture-rad", a.grasp_posture_rad), ("--palm", a.palm),
+                                  ("--palm-rpy-deg", a.palm_rpy_deg), ("--gravity-palm", a.gravity_palm)) if v]
+    if given:
+        raise ValueError(f"--experiment gives the object, the posture and gravity: not with {', '.join(given)}")
+    scene = experiment_scene(a.experiment)
+    a.gravity_palm = list(scene.gravity_palm_m_per_s2)
+    a.grasp_posture_rad = list(scene.posture_rad)
+    return scene.object if a.object_friction is None else scene.object.with_(friction=a.object_friction)
+
+
 def _configs(a: argparse.Namespace):
     from .simulator import SimConfig
 
+    scene_object = _experiment_options(a) if a.experiment is not None else None
     g_palm = gravity_palm(a.palm, a.palm_rpy_deg, a.gravity_palm)
     physics = PhysicsConfig(steps_per_ms=a.steps_per_ms, gravity_palm_m_per_s2=g_palm,
                             joint=JointDynamics(armature_kg_m2=a.armature, damping_nm_s_per_rad=a.damping,
                                                 frictionloss_nm=a.frictionloss))
     device = DeviceConfig(device_id=a.device_id, serial=a.serial, pwm_per_nm=a.pwm_per_nm,
                           torque_timeout_ms=a.torque_timeout_ms, imu_quat_raw=imu_quat_raw(a.palm_rpy_deg, g_palm))
-    obj = object_from_args(a.object, a.object_shape, tuple(a.object_size) if a.object_size else None,
-                           a.object_mass, a.object_friction)
+    obj = scene_object or object_from_args(a.object, a.object_shape, tuple(a.object_size) if a.object_size else None,
+                                           a.object_mass, a.object_friction)
     return SimConfig(device=device, physics=physics, object=obj, encoder_noise_counts=a.encoder_noise_counts,
                      seed=a.seed, object_hold_ms=a.object_hold_ms, drop_threshold_m=a.drop_threshold_m,
                      grasp_posture_rad=tuple(a.grasp_posture_rad) if a.grasp_posture_rad else None)

@@ -2,7 +2,7 @@
 for repeated closed-loop runs outside the rig (the ablation statistics).
 
 The hand is allegro-sim's SimHand itself (device state machine, MuJoCo physics, the catalogue
-object in its solved grasp, encoder quantisation and noise, the drop test), and the controller is
+object or an experiment file's in its solved grasp, encoder quantisation and noise, the drop test), and the controller is
 the firmware's control cycle itself (firmware/src/core/controller.h Step through the allegro_core_py
 bindings: state machine, setpoint validation and ramp, impedance law, gravity, torque limits,
 PWM). The two speak the V4's CAN frames through the protocol's codec, as allegro-fw and the hand
@@ -22,7 +22,7 @@ from cdscms.hand_link import FwStatus, HandState
 
 from .perturbation import Perturbation
 from .physics import NUM_JOINTS, PhysicsConfig
-from .scene import object_from_args
+from .scene import ObjectSpec, object_from_args
 from .simulator import OBJECT_RELEASE, Control, SimConfig, SimHand
 
 NS_PER_MS = 1_000_000
@@ -30,7 +30,8 @@ NS_PER_MS = 1_000_000
 
 @dataclass(frozen=True)
 class NativeHandConfig:
-    object_name: str                       # allegro-sim catalogue object (apple, cube, orange, crackers)
+    object: str | ObjectSpec               # a catalogue object's name (apple, cube, orange, crackers) or any
+                                           # object (an experiment file's: experiment_scene.py)
     gravity_palm_m_per_s2: tuple           # the experiment's gravity in the palm frame
     seed: int = 0                          # encoder noise and placement jitter
     encoder_noise_counts: float = 1.0      # standard deviation [counts] (1 count = 8.9e-5 rad)
@@ -52,7 +53,8 @@ class NativeHand:
                              gravity_palm_m_per_s2=tuple(float(x) for x in config.gravity_palm_m_per_s2))
         # the object stays pinned until release_sim_object (object_hold_ms -1), as the demo's
         # start-up releases it only once the grasp is squeezed
-        self.sim = SimHand(SimConfig(physics=pcfg, object=object_from_args(config.object_name),
+        obj = object_from_args(config.object) if isinstance(config.object, str) else config.object
+        self.sim = SimHand(SimConfig(physics=pcfg, object=obj,
                                      encoder_noise_counts=config.encoder_noise_counts, seed=config.seed,
                                      object_hold_ms=-1, grasp_posture_rad=config.grasp_posture_rad,
                                      placement_jitter_m=config.placement_jitter_m,
