@@ -33,7 +33,8 @@ help:
 	@echo "             firmware, recorder, first apple experiment closed loop; prints the table row and the recording"
 	@echo "make rig-experiments  the paper's six cases one after the other in one rig boot:"
 	@echo "             Tables I/II measured on the simulated hand, logs/demo-<time>/"
-	@echo "             METHOD=ablation for the paper's ablation instead of the method"
+	@echo "             METHOD=ablation for the paper's ablation instead of the method;"
+	@echo "             MARKDOWN=planner/README.md also writes the table there (between its markers)"
 	@echo "make ablation  the paper's ablation statistics natively (20 runs per case and method; ~15 min)"
 	@echo "make setup   install missing Debian packages (tools/setup/debian-packages.txt), create .venv"
 	@echo "             with exactly the versions of tools/setup/requirements.lock"
@@ -124,8 +125,9 @@ demo: build
 	@$(DEMO_RUN)
 
 METHOD ?= full
+# MARKDOWN=planner/README.md: also write the measured table there, between its marker lines
 rig-experiments: build
-	@$(DEMO_RUN) --method $(METHOD) all
+	@$(DEMO_RUN) --method $(METHOD) $(if $(MARKDOWN),--markdown $(MARKDOWN)) all
 
 ablation: build
 	$(VENV)/bin/allegro-ablation

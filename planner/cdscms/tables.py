@@ -33,13 +33,14 @@ def render(rows, pcr_name: str, report_name: str) -> str:
     return "\n".join(out) + "\n"
 
 
-def splice(text: str, table: str) -> str:
-    """text with everything between the BEGIN and END lines replaced by table; ValueError if the
-    markers are missing or out of order (nothing changed)."""
-    b, e = text.find(BEGIN), text.find(END)
+def splice(text: str, table: str, begin: str = BEGIN, end: str = END) -> str:
+    """text with everything between the `begin` and `end` lines (default this table's markers;
+    the rig's table has its own) replaced by table; ValueError if the markers are missing or out
+    of order (nothing changed)."""
+    b, e = text.find(begin), text.find(end)
     if b < 0 or e < 0 or e < b:
-        raise ValueError(f"markers not found in order: {BEGIN!r} ... {END!r}")
-    return text[:b + len(BEGIN)] + "\n" + table + text[e:]
+        raise ValueError(f"markers not found in order: {begin!r} ... {end!r}")
+    return text[:b + len(begin)] + "\n" + table + text[e:]
 
 
 _ROW = re.compile(r"^\| (\w*) \| (init|final) (measured|paper) \|(.*)\|\s*$")

@@ -234,3 +234,25 @@ def test_listen_counts_hostile_packets(lcm_packets, publish_hostile):
     sent = publish_hostile(lc, {demo.CHANNEL_STEP: lcm_packets(lcmt_cdscms_step_report),
                                 demo.CHANNEL_TRUTH: lcm_packets(lcmt_sim_ground_truth)}, 200)
     assert obs.decode_errors > sent // 4
+
+
+def test_markdown_writes_the_rig_table_between_its_markers_dated_with_the_command(tmp_path):
+    when = demo.dt.datetime(2026, 12, 18, 6, 30, tzinfo=demo.dt.timezone.utc)
+    block = demo.markdown_block("case  held\napple1 yes", when, "allegro-demo --markdown README.md all", True)
+    assert block.startswith("Measured 2026-12-18 06:30 UTC by `allegro-demo --markdown README.md all` "
+                            "(inside `allegro-rig --split`")
+    assert "```\ncase  held\napple1 yes\n```" in block
+    text = f"intro\n{demo.RIG_TABLE_BEGIN}\nold table\n{demo.RIG_TABLE_END}\nafter\n"
+    out = demo.tables.splice(text, block, demo.RIG_TABLE_BEGIN, demo.RIG_TABLE_END)
+    assert "old table" not in out and block in out and out.startswith("intro\n") and out.endswith("after\n")
+    # the offline table's markers are not the rig's: the offline table is left alone
+    assert demo.tables.BEGIN not in out
+
+
+def test_markdown_file_without_markers_is_refused_before_anything_runs(tmp_path, capsys, monkeypatch):
+    f = tmp_path / "notes.md"
+    f.write_text("no markers here\n")
+    monkeypatch.setattr(demo.Rig, "from_environment", classmethod(lambda cls, environ=None: pytest.fail("ran")))
+    assert demo.main(["--markdown", str(f), "all"]) == demo.EXIT_USAGE
+    assert f"--markdown {f}: markers not found" in capsys.readouterr().err
+    assert f.read_text() == "no markers here\n"

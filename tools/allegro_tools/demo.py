@@ -45,6 +45,7 @@ from allegro_protocol.lcm_untrusted import decode_untrusted
 from allegro_protocol.lcm_url import effective_url
 from allegro_protocol.runnable import command
 
+from cdscms import tables
 from cdscms.experiment_file import ALL_EXPERIMENTS, ExperimentSetup, experiment_setup
 from cdscms.methods import METHODS
 
@@ -57,6 +58,9 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_EXPERIMENT = "apple1"
 FINAL_REPORT_WAIT_S = 10.0   # after cdscms execute ended, for its last step report to arrive
+# the marker lines between which --markdown writes the rig's table (planner/README.md)
+RIG_TABLE_BEGIN = "<!-- allegro-demo --markdown: begin (generated; do not edit by hand) -->"
+RIG_TABLE_END = "<!-- allegro-demo --markdown: end -->"
 CHANNEL_STEP = channels.STEP
 CHANNEL_TRUTH = channels.SIM_TRUTH
 
@@ -345,6 +349,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--run-dir", type=Path, default=None, help="folder for the recording and the component logs "
                                                                "(default logs/demo-<UTC time>/)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object on stdout")
+    p.add_argument("--markdown", type=Path, metavar="FILE", default=None,
+                   help="also write the summary table (Tables I/II measured on the simulated hand, beside the "
+                        "paper's), dated and with the command, into FILE between its two marker lines "
+                        f"({RIG_TABLE_BEGIN} ... {RIG_TABLE_END}; planner/README.md has them); a FILE without them is "
+                        "refused before anything runs")
     p.add_argument("--no-report", action="store_true",
                    help="do not write the run's report (make demo writes it natively after the rig run: "
                         "drawing the figures takes minutes in the emulated guest)")
@@ -518,6 +527,13 @@ def format_summary(results: list[dict], papers: dict | None = None) -> str:
     return "\n".join(lines)
 
 
+def markdown_block(summary_text: str, when: dt.datetime, command_line: str, split: bool) -> str:
+    """The rig's table as --markdown writes it: dated, with the command that produced it."""
+    where = "allegro-rig --split" if split else "allegro-rig"
+    return (f"Measured {when.strftime('%Y-%m-%d %H:%M')} UTC by `{command_line}` (inside `{where}`; "
+            "`make rig-experiments MARKDOWN=planner/README.md` runs it):\n\n```\n" + summary_text + "\n```\n")
+
+
 def write_reports(run_dir: Path) -> int:
     """--reports: the report of every recording in a demo's run folder, natively."""
     recordings = sorted(run_dir.rglob("*.mcap"))
@@ -538,6 +554,12 @@ def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     if args.reports is not None:
         return write_reports(args.reports)
+    if args.markdown is not None:              # a bad FILE is refused before minutes of runs
+        try:
+            tables.splice(args.markdown.read_text(), "", RIG_TABLE_BEGIN, RIG_TABLE_END)
+        except (OSError, ValueError) as exc:
+            print(f"allegro-demo: --markdown {args.markdown}: {exc}", file=sys.stderr)
+            return EXIT_USAGE
     rig = Rig.from_environment()
     if rig is None:
         print("allegro-demo: run inside the vcan rig: `make demo`, or "
@@ -580,7 +602,7 @@ def main(argv=None) -> int:
         if res["interrupted"]:
             break
     ok = all(r["ok"] for r in results) and len(results) == len(setups)
-    if len(setups) > 1:
+    if len(setups) > 1 or args.markdown is not None:
         summary_text = format_summary(results, {e.name: e.paper for e in setups})
         (base / "summary.json").write_text(json.dumps({"ok": ok, "runs": results}, indent=1))
         (base / "summary.txt").write_text(summary_text + "\n")
@@ -588,6 +610,20 @@ def main(argv=None) -> int:
             print(f"\n{len(results)} experiments on the simulated hand through the rig "
                   f"(method {args.method}; summary in {_rel(base)}/summary.txt):")
             print(summary_text)
+        if args.markdown is not None:
+            argv_shown = list(sys.argv[1:] if argv is None else argv)
+            if "--run-dir" in argv_shown:          # the folder differs per run: not part of the command
+                i = argv_shown.index("--run-dir")
+                del argv_shown[i:i + 2]
+            block = markdown_block(summary_text, dt.datetime.now(dt.timezone.utc),
+                                   " ".join(["allegro-demo", *argv_shown]), rig.split)
+            try:
+                args.markdown.write_text(tables.splice(args.markdown.read_text(), block,
+                                                       RIG_TABLE_BEGIN, RIG_TABLE_END))
+                say(f"the table in {args.markdown} rewritten")
+            except (OSError, ValueError) as exc:
+                print(f"allegro-demo: --markdown {args.markdown}: {exc}", file=sys.stderr)
+                ok = False
     if args.json:
         print(json.dumps(results[0] if len(setups) == 1 else {"ok": ok, "runs": results}))
     if any(r["interrupted"] for r in results):
