@@ -488,11 +488,11 @@ class CdsCmsOptimiser:
             A[-1, nx] = 1.0
             l = np.concatenate([lo - x, jl_lo - x[:nj], -1e3 * c, [0.0]])
             u = np.concatenate([hi - x, jl_hi - x[:nj], np.full(m, np.inf), [np.inf]])
-            res = _solve_qp(P, qv, A, l, u)
-            if res.info.status_val not in (1, 2):            # solved, solved inaccurate
-                message = f"osqp: {res.info.status}"
+            x_qp, info = _solve_qp(P, qv, A, l, u)
+            if info.status_val not in (1, 2):                # solved, solved inaccurate
+                message = f"osqp: {info.status}"
                 break
-            p = res.x[:nx]
+            p = x_qp[:nx]
             if np.abs(p).max() < cfg.sqp_step_tol:
                 message = "step below tolerance"
                 break
@@ -638,19 +638,39 @@ def _osqp_algebra() -> str:
     return osqp.default_algebra()
 
 
+@lru_cache(maxsize=1)
+def _osqp_ext():
+    """The extension module of osqp's default algebra (what osqp.OSQP drives), looked up once."""
+    return osqp.OSQP(algebra=_osqp_algebra()).ext
+
+
 def _solve_qp(P, q, A, l, u):
     """osqp on a small dense QP: a coarse ADMM solve whose active set the polishing step then
     solves exactly (the QP is ill-conditioned for ADMM alone: thousands of iterations to 1e-6);
     if polishing fails, the same solver continues warm-started to 1e-5 (a step direction needs
-    no more: the step is clipped into the box and the joint range afterwards)."""
-    solver = osqp.OSQP(algebra=_osqp_algebra())
-    solver.setup(sp.csc_matrix(np.triu(P)), q, sp.csc_matrix(A), l, u, verbose=False, eps_abs=1e-2,
-                 eps_rel=1e-2, polishing=True, max_iter=4000)
-    res = solver.solve(raise_error=False)
-    if res.info.status_polish != 1:
-        solver.update_settings(eps_abs=1e-5, eps_rel=1e-5, max_iter=20000)
-        res = solver.solve(raise_error=False)
-    return res
+    no more: the step is clipped into the box and the joint range afterwards).
+
+    The solver is set up through osqp's extension module directly, with what osqp.OSQP.setup
+    would pass it (P's upper triangle and A in CSC form, the bounds clipped to OSQP_INFTY, the
+    default settings with these changed): its Python checks and conversions of the matrices
+    cost as much as solving these 23-variable problems. Returns (x, info)."""
+    ext = _osqp_ext()
+    inf = ext.OSQP_INFTY
+    settings = ext.OSQPSettings()
+    ext.osqp_set_default_settings(settings)
+    settings.verbose, settings.polishing = False, True
+    settings.eps_abs, settings.eps_rel, settings.max_iter = 1e-2, 1e-2, 4000
+    try:
+        solver = ext.OSQPSolver(ext.CSC(sp.csc_matrix(np.triu(P))), q, ext.CSC(sp.csc_matrix(A)),
+                                np.maximum(l, -inf), np.minimum(u, inf), A.shape[0], A.shape[1], settings)
+    except ValueError as exc:                    # osqp's set-up error code
+        raise RuntimeError(f"osqp: the subproblem's set-up failed (error {exc})") from None
+    solver.solve()
+    if solver.info.status_polish != 1:
+        settings.eps_abs, settings.eps_rel, settings.max_iter = 1e-5, 1e-5, 20000
+        solver.update_settings(settings)
+        solver.solve()
+    return solver.solution.x, solver.info
 
 
 def tf_rotate(Kt0, R):
