@@ -2,8 +2,11 @@
 import dataclasses
 
 import numpy as np
+import osqp
 import pytest
+import scipy.sparse as sp
 
+from cdscms import optimise
 from cdscms._validate import GraspInputError
 from cdscms.experiment import load_experiment
 from cdscms.optimise import CdsCmsOptimiser, OptimiseConfig, _AnalyticObjective
@@ -177,3 +180,41 @@ def test_joint_limit_check_stops_a_run(capsys):
     assert all(e.hand.within_limits(s.q).all() and e.hand.within_limits(s.q_r).all() for s in run.steps)
     assert main(["run", "apple3", "--iterations", "10", "--solver", "lbfgsb"]) == 0
     assert f"stop: check failed at iteration {run.rejected['iteration']}: joint limits" in capsys.readouterr().out
+
+
+def _solve_through_osqps_interface(P, q, A, l, u):
+    """The subproblem solve as osqp.OSQP's documented interface does it (the reference)."""
+    s = osqp.OSQP()
+    s.setup(sp.csc_matrix(np.triu(P)), q, sp.csc_matrix(A), l, u, verbose=False, eps_abs=1e-2, eps_rel=1e-2,
+            polishing=True, max_iter=4000)
+    r = s.solve(raise_error=False)
+    if r.info.status_polish != 1:
+        s.update_settings(eps_abs=1e-5, eps_rel=1e-5, max_iter=20000)
+        r = s.solve(raise_error=False)
+    return r.x, r.info
+
+
+def test_subproblems_solved_directly_are_osqps_own_solutions(monkeypatch):
+    """optimise._solve_qp sets osqp up through its extension module: on the subproblems of a run
+    (the crackers pack: some fail to polish and are solved again) the solution and status are
+    exactly the interface's."""
+    seen = []
+    real = optimise._solve_qp
+
+    def record(*qp):
+        seen.append([np.array(a, copy=True) for a in qp])
+        return real(*qp)
+    monkeypatch.setattr(optimise, "_solve_qp", record)
+    exp = load_experiment("crackers")
+    exp.optimiser(dataclasses.replace(exp.config, iterations=3)).run(exp.q0)
+    assert len(seen) > 40
+    polish_failed = 0
+    for qp in seen:
+        x, info = real(*qp)
+        x_ref, info_ref = _solve_through_osqps_interface(*qp)
+        assert (info.status_val, info.status_polish, info.iter) == (info_ref.status_val, info_ref.status_polish,
+                                                                     info_ref.iter)
+        np.testing.assert_array_equal(x, x_ref)
+        polish_failed += info.status_polish != 1
+    assert polish_failed >= 1                 # the second, tighter solve was compared too
+    assert np.isinf(seen[0][4]).any()        # the clearance rows' open upper bounds (clipped to OSQP_INFTY)
