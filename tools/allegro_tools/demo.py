@@ -45,6 +45,7 @@ from allegro_protocol.lcm_untrusted import decode_untrusted
 from allegro_protocol.lcm_url import effective_url
 from allegro_protocol.runnable import command
 
+from cdscms import tables
 from cdscms.experiment_file import ALL_EXPERIMENTS, ExperimentSetup, experiment_setup
 from cdscms.methods import METHODS
 
@@ -57,6 +58,9 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_EXPERIMENT = "apple1"
 FINAL_REPORT_WAIT_S = 10.0   # after cdscms execute ended, for its last step report to arrive
+# the marker lines between which --markdown writes the rig's table (planner/README.md)
+RIG_TABLE_BEGIN = "<!-- allegro-demo --markdown: begin (generated; do not edit by hand) -->"
+RIG_TABLE_END = "<!-- allegro-demo --markdown: end -->"
 CHANNEL_STEP = channels.STEP
 CHANNEL_TRUTH = channels.SIM_TRUTH
 
@@ -209,9 +213,8 @@ def commands(run_dir: Path, recording: Path, exp: ExperimentSetup, rig: Rig, fw:
         # lockstep waits for the firmware's torques even when the loaded guest starves it: every
         # expired wait would leave the hand one cycle behind its commands for the rest of the run
         "--channel", can, "--lockstep", "--lockstep-wait-ms", "700",
-        "--object", exp.object_name, "--object-hold-ms", "-1",
-        *(["--grasp-posture-rad", *(repr(x) for x in exp.grasp_posture_rad)] if exp.grasp_posture_rad else []),
-        "--gravity-palm", *(repr(x) for x in exp.gravity_palm_m_per_s2),
+        # the experiment file's scene: its object, initial posture and gravity (experiment_scene.py)
+        "--experiment", str(exp.path), "--object-hold-ms", "-1",
         "--truth-period-ms", str(args.truth_period_ms), "--seed", str(args.seed)]
     firmware = [str(fw), "--can", rig.can, "--config", str(fw_config)]
     execute = find_tool("cdscms", "cdscms.cli") + [
@@ -346,6 +349,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--run-dir", type=Path, default=None, help="folder for the recording and the component logs "
                                                                "(default logs/demo-<UTC time>/)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object on stdout")
+    p.add_argument("--markdown", type=Path, metavar="FILE", default=None,
+                   help="also write the summary table (Tables I/II measured on the simulated hand, beside the "
+                        "paper's), dated and with the command, into FILE between its two marker lines "
+                        f"({RIG_TABLE_BEGIN} ... {RIG_TABLE_END}; planner/README.md has them); a FILE without them is "
+                        "refused before anything runs")
     p.add_argument("--no-report", action="store_true",
                    help="do not write the run's report (make demo writes it natively after the rig run: "
                         "drawing the figures takes minutes in the emulated guest)")
@@ -377,7 +385,7 @@ def run_experiment(exp: ExperimentSetup, args, run_dir: Path, rig: Rig, fw: Path
     try:
         say(f"recording to {recording}")
         comps.start("recorder", argv_of["recorder"])
-        say(f"starting the simulated hand ({exp.object_name}, lockstep, gravity {exp.gravity_palm_m_per_s2} m/s^2 "
+        say(f"starting the simulated hand ({exp.name}'s scene, lockstep, gravity {exp.gravity_palm_m_per_s2} m/s^2 "
             f"in the palm frame) on {rig.hand_bus}")
         comps.start("sim", argv_of["sim"])
         if not comps.wait_for_line("sim", "ready", 900):
@@ -519,6 +527,13 @@ def format_summary(results: list[dict], papers: dict | None = None) -> str:
     return "\n".join(lines)
 
 
+def markdown_block(summary_text: str, when: dt.datetime, command_line: str, split: bool) -> str:
+    """The rig's table as --markdown writes it: dated, with the command that produced it."""
+    where = "allegro-rig --split" if split else "allegro-rig"
+    return (f"Measured {when.strftime('%Y-%m-%d %H:%M')} UTC by `{command_line}` (inside `{where}`; "
+            "`make rig-experiments MARKDOWN=planner/README.md` runs it):\n\n```\n" + summary_text + "\n```\n")
+
+
 def write_reports(run_dir: Path) -> int:
     """--reports: the report of every recording in a demo's run folder, natively."""
     recordings = sorted(run_dir.rglob("*.mcap"))
@@ -539,6 +554,12 @@ def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     if args.reports is not None:
         return write_reports(args.reports)
+    if args.markdown is not None:              # a bad FILE is refused before minutes of runs
+        try:
+            tables.splice(args.markdown.read_text(), "", RIG_TABLE_BEGIN, RIG_TABLE_END)
+        except (OSError, ValueError) as exc:
+            print(f"allegro-demo: --markdown {args.markdown}: {exc}", file=sys.stderr)
+            return EXIT_USAGE
     rig = Rig.from_environment()
     if rig is None:
         print("allegro-demo: run inside the vcan rig: `make demo`, or "
@@ -581,7 +602,7 @@ def main(argv=None) -> int:
         if res["interrupted"]:
             break
     ok = all(r["ok"] for r in results) and len(results) == len(setups)
-    if len(setups) > 1:
+    if len(setups) > 1 or args.markdown is not None:
         summary_text = format_summary(results, {e.name: e.paper for e in setups})
         (base / "summary.json").write_text(json.dumps({"ok": ok, "runs": results}, indent=1))
         (base / "summary.txt").write_text(summary_text + "\n")
@@ -589,6 +610,20 @@ def main(argv=None) -> int:
             print(f"\n{len(results)} experiments on the simulated hand through the rig "
                   f"(method {args.method}; summary in {_rel(base)}/summary.txt):")
             print(summary_text)
+        if args.markdown is not None:
+            argv_shown = list(sys.argv[1:] if argv is None else argv)
+            if "--run-dir" in argv_shown:          # the folder differs per run: not part of the command
+                i = argv_shown.index("--run-dir")
+                del argv_shown[i:i + 2]
+            block = markdown_block(summary_text, dt.datetime.now(dt.timezone.utc),
+                                   " ".join(["allegro-demo", *argv_shown]), rig.split)
+            try:
+                args.markdown.write_text(tables.splice(args.markdown.read_text(), block,
+                                                       RIG_TABLE_BEGIN, RIG_TABLE_END))
+                say(f"the table in {args.markdown} rewritten")
+            except (OSError, ValueError) as exc:
+                print(f"allegro-demo: --markdown {args.markdown}: {exc}", file=sys.stderr)
+                ok = False
     if args.json:
         print(json.dumps(results[0] if len(setups) == 1 else {"ok": ok, "runs": results}))
     if any(r["interrupted"] for r in results):
