@@ -273,10 +273,16 @@ class CdsCmsOptimiser:
         kq = self.hand.kq(cfg.alpha0)
         st = self.model.evaluate(q0, kq, obj)
         s = stabilise(self.model, q0, kq, obj, self.w, cfg.stab_params, state=st, margin=cfg.stability_margin)
-        if not s.ok:
+        # as for every later step: a joint near its stop (a thumb placed against it) can need a
+        # reference beyond it, which the hand cannot be sent; contact and stability are checked
+        # on the reference clamped to the range, the one that is sent
+        cmd = commanded_reference(self.model, s, obj, cfg.stab_params.mu, cfg.stability_margin)
+        if not (cmd.in_contact.all() and cmd.stable.all()):
             raise GraspInputError(
                 "initial grasp: the stabilised hand does not hold the object "
-                f"(in contact {s.in_contact.tolist()}, stable {s.stable.tolist()}); check q0 and the object pose")
+                f"(in contact {cmd.in_contact.tolist()}, stable {cmd.stable.tolist()}"
+                + (f", clamped at a joint stop {np.nonzero(cmd.clamped)[0].tolist()}" if cmd.clamped.any() else "")
+                + "); check q0 and the object pose")
         tip_T = st.contact_transforms()
         self._vo = VirtualObject.from_grasp(tip_T, To)
         self.oP0 = (st.points - To[:3, 3]) @ To[:3, :3]
@@ -289,9 +295,9 @@ class CdsCmsOptimiser:
         self._y_warm = None
         pcr = self._pcr(st)
         f = cfg.h1 * err.Ke + (1.0 / pcr if cfg.pcr_term else 0.0)
-        step = Step(0, q0, s.q_r, self._vo.phi0.copy(), cfg.alpha0, cfg.alpha0, To, self.Kt0, err.theta1_deg,
-                    err.theta2_deg, err.beta, err.Ke, pcr, f, np.zeros(self.contacts.nc), s.stable,
-                    s.in_contact, s.forces.lam, self.oP0.copy(),
+        step = Step(0, q0, cmd.q_r, self._vo.phi0.copy(), cfg.alpha0, cfg.alpha0, To, self.Kt0, err.theta1_deg,
+                    err.theta2_deg, err.beta, err.Ke, pcr, f, np.zeros(self.contacts.nc), cmd.stable,
+                    cmd.in_contact, cmd.lam, self.oP0.copy(),
                     pcr_report=self._pcr(st, warm=False, index=cfg.pcr_report))
         self.run_state = Run(steps=[step])
         self._x_prev = None

@@ -121,6 +121,21 @@ def test_initial_grasp_must_hold(apple1):
         opt.initial(apple1.q0)
 
 
+def test_the_initial_reference_stays_in_the_joint_range():
+    """A thumb measured 1.1 mrad below its stop (a perturbed simulated hand's cube grasp): the
+    stabilisation's squeeze would need a reference beyond the stop, which allegro-fw refuses; the
+    reference sent is clamped to it, and the grasp is checked (and holds) there."""
+    from cdscms.execute_source import measured_object_pose
+
+    exp = load_experiment("cube")
+    opt = exp.optimiser(exp.config)
+    q = np.array([0.1725, 0.2979, 0.67, 0.7817, -0.1156, 0.264, 0.5912, 0.725, 0.0277, 0.0098, -0.0141, 0.0119,
+                  1.3959, 0.2604, 0.855, 0.7736])
+    s = opt.initial(q, measured_object_pose(opt, q)[0])
+    assert s.q_r[12] == opt.hand.upper_rad[12] > q[12]                 # at the stop, not past it
+    assert opt.hand.within_limits(s.q_r).all() and s.in_contact.all() and s.stable.all()
+
+
 @pytest.mark.parametrize("kw, msg", [
     ({"alpha0": 7.0}, "alpha0"), ({"dt_s": 0.0}, "dt_s"), ({"iterations": -1}, "iterations"),
 ])
