@@ -33,6 +33,7 @@ def test_help_documents_every_option(capsys):
     (["--pwm-per-nm", "0"], "pwm_per_nm"),
     (["--lockstep-wait-ms", "0"], "lockstep_wait_s"),
     (["--device-id", "7"], "device_id"),
+    (["--perturb-seed", "-1"], "perturbation_seed"),
 ])
 def test_bad_options_exit_2_with_a_clear_message(argv, message, capsys):
     assert cli.main(argv + ["--no-lcm", "--channel", "nonexistent-can9"]) == 2
@@ -49,6 +50,16 @@ def test_unopenable_bus_exits_1(capsys):
 def test_a_bad_bus_spec_is_named(capsys):
     assert cli.main(["--no-lcm", "--channel", "pcan:USB1"]) == 1
     assert "unknown CAN interface 'pcan'" in capsys.readouterr().err
+
+
+def test_a_perturbed_hand_says_what_it_drew(capsys):
+    """--perturb-seed: the hand varies (perturbation.REALISTIC) and says how before it opens the bus."""
+    assert cli.main(["--object", "cube", "--perturb-seed", "4", "--no-lcm", "--channel", "nonexistent-can9"]) == 1
+    err = capsys.readouterr().err
+    assert "perturbed hand (seed 4): object size x" in err and "initial posture moved up to" in err
+    cfg = cli._configs(cli._parser().parse_args(["--object", "cube", "--perturb-seed", "4"]))
+    assert cfg.perturbation.initial_posture_rad > 0 and cfg.perturbation_seed == 4
+    assert not cli._configs(cli._parser().parse_args([])).perturbation.any
 
 
 def test_unknown_option_is_a_usage_error():

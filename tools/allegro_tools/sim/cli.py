@@ -16,6 +16,7 @@ from allegro_protocol.lcm_url import effective_url
 
 from .. import can_bus
 from .device import DeviceConfig
+from .perturbation import REALISTIC, Perturbation, describe
 from .physics import GRAVITY_PRESETS, JointDynamics, PhysicsConfig
 from .scene import CATALOGUE, object_from_args
 
@@ -135,6 +136,11 @@ def _parser() -> argparse.ArgumentParser:
                     help="16 joint angles [rad], bus order: the initial grasp is solved near this posture (an "
                          "experiment's extended, folded or middle grasp: allegro-demo passes the experiment's "
                          "[initial] q_rad) instead of the default one; cached in grasps.json for the built-in ones")
+    ob.add_argument("--perturb-seed", type=int, default=None, metavar="N",
+                    help="a hand that varies like a real one, drawn from seed N (allegro-ablation --perturb's): the "
+                         "object's size, mass and friction scaled by 1 + sd * normal (sd 2 %%, 10 %%, 15 %%), "
+                         "each encoder offset by sd 5 mrad, each joint of the initial posture (the one the grasp is "
+                         "solved near) by sd 0.03 rad; printed at start. Default: the nominal hand")
     ob.add_argument("--drop-threshold-m", type=float, default=0.03,
                     help="the object counts as dropped once its centre has moved this far relative to the grasping fingertips (th, ff, mf), not the palm: the planner moves a held object on purpose (default 0.03)")
     out = p.add_argument_group("output")
@@ -162,7 +168,9 @@ def _configs(a: argparse.Namespace):
                            a.object_mass, a.object_friction)
     return SimConfig(device=device, physics=physics, object=obj, encoder_noise_counts=a.encoder_noise_counts,
                      seed=a.seed, object_hold_ms=a.object_hold_ms, drop_threshold_m=a.drop_threshold_m,
-                     grasp_posture_rad=tuple(a.grasp_posture_rad) if a.grasp_posture_rad else None)
+                     grasp_posture_rad=tuple(a.grasp_posture_rad) if a.grasp_posture_rad else None,
+                     perturbation=REALISTIC if a.perturb_seed is not None else Perturbation(),
+                     perturbation_seed=a.perturb_seed)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -198,6 +206,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:  # e.g. no initial grasp for this object
         print(f"allegro-sim: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    if a.perturb_seed is not None:
+        print(f"allegro-sim: perturbed hand (seed {a.perturb_seed}): "
+              f"{describe(cfg.object, sim.object, sim.encoder_offset_rad, sim.posture_shift_rad)}", file=sys.stderr)
     import can
 
     try:

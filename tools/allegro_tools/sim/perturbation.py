@@ -1,6 +1,6 @@
 """How one simulated hand and its object differ from the nominal ones, as real runs do: the
-object's size, mass and friction, and each joint's encoder offset (calibration), drawn once per run
-from the run's seed. Without them every simulated run is the same up to an encoder count, and the
+object's size, mass and friction, each joint's encoder offset (calibration), and the initial
+posture the hand closes on the object from, drawn once per run from the run's seed. Without them every simulated run is the same up to an encoder count, and the
 ablation statistics have no spread (the paper's real runs do). Off by default: the rig's runs and
 tests stay the nominal hand."""
 from __future__ import annotations
@@ -24,8 +24,10 @@ class Perturbation:
     object_mass_rel: float = 0.0
     friction_rel: float = 0.0
     encoder_offset_rad: float = 0.0
+    initial_posture_rad: float = 0.0   # every joint of the posture the grasp is solved near (grasp.py)
 
-    LIMITS = {"object_size_rel": 0.2, "object_mass_rel": 0.5, "friction_rel": 0.5, "encoder_offset_rad": 0.05}
+    LIMITS = {"object_size_rel": 0.2, "object_mass_rel": 0.5, "friction_rel": 0.5, "encoder_offset_rad": 0.05,
+              "initial_posture_rad": 0.2}
 
     def __post_init__(self) -> None:
         for name, top in self.LIMITS.items():
@@ -38,9 +40,12 @@ class Perturbation:
         return any(getattr(self, n) > 0 for n in self.LIMITS)
 
 
-# what `allegro-ablation --perturb` uses: an object as a scale, a hand of the same type
-# measures it (2 % size, 10 % mass, 15 % friction), encoders within ~5 mrad of their calibration
-REALISTIC = Perturbation(object_size_rel=0.02, object_mass_rel=0.10, friction_rel=0.15, encoder_offset_rad=0.005)
+# what `allegro-ablation --perturb` and `allegro-sim --perturb-seed` use: an object as a scale, a
+# hand of the same type measures it (2 % size, 10 % mass, 15 % friction), encoders within ~5 mrad
+# of their calibration, and a start posture placed by hand within a few degrees (0.03 rad = 1.7 deg
+# per joint; the grasping fingers then close on the object, so their contacts stay on it)
+REALISTIC = Perturbation(object_size_rel=0.02, object_mass_rel=0.10, friction_rel=0.15, encoder_offset_rad=0.005,
+                         initial_posture_rad=0.03)
 
 
 def _factor(rng: np.random.Generator, sd: float) -> float:
@@ -59,3 +64,21 @@ def perturbed_object(obj: ObjectSpec, p: Perturbation, rng: np.random.Generator)
 def encoder_offsets_rad(p: Perturbation, rng: np.random.Generator) -> np.ndarray:
     """Each joint's constant encoder offset of one run [rad] (bus order)."""
     return p.encoder_offset_rad * rng.standard_normal(NUM_JOINTS)
+
+
+def perturbed_posture_rad(q_rad, p: Perturbation, rng: np.random.Generator, lo_rad, hi_rad) -> np.ndarray:
+    """The initial posture of one run: every joint moved by its own draw, kept within the joint's
+    range [lo_rad, hi_rad] (bus order)."""
+    q = np.asarray(q_rad, float) + p.initial_posture_rad * rng.standard_normal(NUM_JOINTS)
+    return np.clip(q, lo_rad, hi_rad)
+
+
+def describe(nominal: ObjectSpec | None, run: ObjectSpec | None, encoder_offset_rad, posture_shift_rad) -> str:
+    """One line: what one run's hand draws differ by from the nominal one."""
+    parts = []
+    if nominal is not None and run is not None:
+        parts.append(f"object size x{run.size_m[0] / nominal.size_m[0]:.3f}, mass x{run.mass_kg / nominal.mass_kg:.3f}, "
+                     f"friction x{run.friction / nominal.friction:.3f}")
+    parts.append(f"encoder offsets up to {np.max(np.abs(encoder_offset_rad)) * 1000:.1f} mrad")
+    parts.append(f"initial posture moved up to {math.degrees(np.max(np.abs(posture_shift_rad))):.1f} deg")
+    return "; ".join(parts)

@@ -33,9 +33,9 @@ from .device import NS_PER_MS, DeviceConfig, HandDevice
 from .encoder import check_noise_counts, quantise
 from .drop import DropMonitor, grasp_points_m
 from .faults import FaultInjector, FaultState
-from .grasp import GraspPlacement, check_posture, placement
-from .physics import NUM_JOINTS, Contact, HandPhysics, PhysicsConfig
-from .perturbation import Perturbation, encoder_offsets_rad, perturbed_object
+from .grasp import Q_NOMINAL, GraspPlacement, check_posture, placement
+from .physics import JOINT_NAMES, NUM_JOINTS, Contact, HandPhysics, PhysicsConfig
+from .perturbation import Perturbation, encoder_offsets_rad, perturbed_object, perturbed_posture_rad
 from .scene import ObjectSpec
 
 # Vendor home posture (R1 initial_position.yaml, allegro-v4.md 4.1) [deg], bus order.
@@ -57,12 +57,15 @@ class SimConfig:
     q_initial_rad: tuple[float, ...] | None = None  # start posture without an object (default HOME_RAD)
     grasp_posture_rad: tuple[float, ...] | None = None  # with an object: solve the grasp near this posture (grasp.py)
     placement_jitter_m: float = 0.0     # the object's start position perturbed by up to this per axis (seeded)
-    perturbation: Perturbation = field(default_factory=Perturbation)  # object and encoders of this run (seeded)
+    perturbation: Perturbation = field(default_factory=Perturbation)  # object, encoders, posture of this run (seeded)
+    perturbation_seed: int | None = None  # the perturbation's draws from this seed (default: seed)
 
     def __post_init__(self) -> None:
         check_noise_counts(self.encoder_noise_counts)
         if not (isinstance(self.seed, int) and self.seed >= 0):
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if self.perturbation_seed is not None and not (isinstance(self.perturbation_seed, int) and self.perturbation_seed >= 0):
+            raise ValueError(f"perturbation_seed must be an integer >= 0, got {self.perturbation_seed!r}")
         if not (isinstance(self.object_hold_ms, int) and self.object_hold_ms >= -1):
             raise ValueError(f"object_hold_ms must be an integer >= 0, or -1 (until released), got {self.object_hold_ms!r}")
         if not (math.isfinite(self.drop_threshold_m) and self.drop_threshold_m > 0):
@@ -127,23 +130,32 @@ class SimHand:
         # a run does not depend on how many cycles the host's start-up took.
         self._noise_rng: np.random.Generator | None = None
         # the run's own object and encoder offsets, from a stream of their own
-        vary = np.random.default_rng([cfg.seed, 3])
+        vary = np.random.default_rng([cfg.seed if cfg.perturbation_seed is None else cfg.perturbation_seed, 3])
         self.object = (perturbed_object(cfg.object, cfg.perturbation, vary)
                        if cfg.object is not None and cfg.perturbation.any else cfg.object)
         self.encoder_offset_rad = encoder_offsets_rad(cfg.perturbation, vary)
         self.physics = HandPhysics(cfg.physics, self.object)
+        # the posture the hand starts from (with an object: the one its grasp is solved near)
+        posture = cfg.grasp_posture_rad if cfg.object is not None else (cfg.q_initial_rad or HOME_RAD)
+        self.posture_shift_rad = np.zeros(NUM_JOINTS)      # the perturbation's change of it
+        if cfg.perturbation.initial_posture_rad > 0:
+            m = self.physics.model
+            lo, hi = m.jnt_range[[m.joint(n).id for n in JOINT_NAMES]].T
+            base = np.asarray(Q_NOMINAL if posture is None else posture, float)
+            posture = tuple(perturbed_posture_rad(base, cfg.perturbation, vary, lo, hi))
+            self.posture_shift_rad = np.asarray(posture) - base
         self.device = HandDevice(cfg.device)
         self.faults = FaultInjector(np.random.default_rng([cfg.seed, 1]))
         self.placement: GraspPlacement | None = None
         if cfg.object is not None:
-            self.placement = placement(self.physics, posture_rad=cfg.grasp_posture_rad)
+            self.placement = placement(self.physics, posture_rad=posture)
             # its own stream: the jitter never shifts the encoder noise or the fault decisions
             jitter = np.random.default_rng([cfg.seed, 2]).uniform(-1, 1, 3) * cfg.placement_jitter_m
             self._object_home = self.placement.object_pos_m + jitter
             self.physics.reset(self.placement.q_rad, self._object_home, self.placement.object_quat_wxyz)
             self.physics.hold_object(True)
         else:
-            self.physics.reset(np.array(cfg.q_initial_rad or HOME_RAD))
+            self.physics.reset(np.array(posture))
             self._object_home = np.zeros(3)
         self.physics.hold_joints(True)
         self.tau_external_nm = np.zeros(NUM_JOINTS)
