@@ -34,7 +34,8 @@ help:
 	@echo "make rig-experiments  the paper's six cases one after the other in one rig boot:"
 	@echo "             Tables I/II measured on the simulated hand, logs/demo-<time>/"
 	@echo "             METHOD=ablation for the paper's ablation instead of the method"
-	@echo "make ablation  the paper's ablation statistics natively (20 runs per case and method; ~15 min)"
+	@echo "make ablation  the paper's ablation statistics natively on the perturbed hand (20 runs per case and"
+	@echo "             method) on a Dask LocalCluster (WORKERS=N processes; default one per core), runs in logs/*.csv"
 	@echo "make setup   install missing Debian packages (tools/setup/debian-packages.txt), create .venv"
 	@echo "             with exactly the versions of tools/setup/requirements.lock"
 	@echo "make lock    re-resolve the lock from pyproject.toml and regenerate what depends on the"
@@ -127,8 +128,14 @@ METHOD ?= full
 rig-experiments: build
 	@$(DEMO_RUN) --method $(METHOD) all
 
+# the paper's ablation: 20 runs per case and method on the perturbed hand, on a Dask LocalCluster
+# (one worker process per core; WORKERS=N for another count), every run in logs/ablation-<time>.csv
+WORKERS ?=
+ABLATION_CSV := logs/ablation-$(shell date -u +%Y%m%dT%H%M%SZ).csv
 ablation: build
-	$(VENV)/bin/allegro-ablation
+	@mkdir -p logs
+	$(VENV)/bin/allegro-ablation --perturb $(if $(WORKERS),--workers $(WORKERS)) --csv $(ABLATION_CSV)
+	@echo "runs: $(ABLATION_CSV)"
 
 test-cxx: build
 	$(CXX_TESTS)

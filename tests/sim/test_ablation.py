@@ -1,6 +1,7 @@
-"""allegro-ablation end to end, reduced (one case, one repetition per method, two iterations):
-the native hand (allegro-sim physics + allegro-fw's core) runs the execute loop, and the physics
-decides held or dropped. The full statistics are measured by hand (planner/README.md)."""
+"""allegro-ablation end to end, reduced (one case, one or two repetitions per method, one or two
+iterations): the native hand (allegro-sim physics + allegro-fw's core) runs the execute loop, and
+the physics decides held or dropped; the sweep on a 2-worker Dask LocalCluster gives the serial
+run's outcomes. The full statistics are measured by hand (planner/README.md)."""
 from __future__ import annotations
 
 import json
@@ -10,7 +11,7 @@ import pytest
 
 pytest.importorskip("allegro_core_py", reason="allegro_core_py not built (make build with pybind11-dev)")
 
-from allegro_tools.sim.ablation import main, run_once, summary  # noqa: E402
+from allegro_tools.sim.ablation import RunOutcome, main, read_csv, run_ablation, run_once, summary, wilson_interval_pct  # noqa: E402
 from allegro_tools.sim.firmware_config import FW_MODEL, firmware_config_text  # noqa: E402
 from allegro_tools.sim.native_hand import NativeHand, NativeHandConfig  # noqa: E402
 
@@ -52,8 +53,10 @@ def test_seeds_differ_and_repeat():
     assert not np.array_equal(a.object_home_m, c.object_home_m)
 
 
-def test_reduced_ablation_end_to_end(capsys):
-    rc = main(["--cases", "apple1", "--repetitions", "1", "--iterations", "2", "--json", "--no-progress"])
+def test_reduced_ablation_end_to_end(capsys, tmp_path):
+    runs_csv = tmp_path / "runs.csv"
+    rc = main(["--cases", "apple1", "--repetitions", "1", "--iterations", "2", "--json", "--no-progress",
+               "--workers", "2", "--csv", str(runs_csv)])
     out = json.loads(capsys.readouterr().out)
     assert rc == 0
     runs = out["runs"]
@@ -62,8 +65,42 @@ def test_reduced_ablation_end_to_end(capsys):
         assert r["error"] == "" and r["accepted_steps"] <= 2 and r["stop_reason"]
         assert r["held"] == (not r["dropped"])
         assert 0.0 <= r["max_object_slip_mm"] <= r["max_object_travel_mm"] + 200
+        assert (r["object_size_factor"], r["max_encoder_offset_mrad"], r["max_posture_shift_deg"]) == (1.0, 0.0, 0.0)
     assert [(s["method"], s["runs"], s["paper_success"]) for s in out["summary"]] == [
         ("full", 1, "100 %"), ("ablation", 1, "0-20 %")]
+    # the CSV holds the same runs, and the table can be made again from it
+    assert read_csv(str(runs_csv)) == [RunOutcome(**r) for r in runs]
+    assert main(["--from-csv", str(runs_csv), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == out
+
+
+def test_a_dask_sweep_gives_the_serial_runs():
+    """Same seeds, same outcomes: on a 2-worker LocalCluster (processes) and one after the other here;
+    the perturbed hand, so that the seeds really differ."""
+    kw = dict(cases=["apple1"], repetitions=2, methods=("full", "ablation"), iterations=1, final_hold_cycles=30,
+              progress=False, perturb=True, first_seed=5)
+    serial = run_ablation(serial=True, **kw)
+    on_dask = run_ablation(workers=2, **kw)
+    assert [(o.case, o.method, o.seed) for o in on_dask] == [
+        ("apple1", "full", 5), ("apple1", "full", 6), ("apple1", "ablation", 5), ("apple1", "ablation", 6)]
+    for a, b in zip(serial, on_dask):
+        assert (a.case, a.method, a.seed, a.held, a.dropped, a.accepted_steps, a.stop_reason, a.error) == \
+               (b.case, b.method, b.seed, b.held, b.dropped, b.accepted_steps, b.stop_reason, b.error)
+        for f in ("max_object_slip_mm", "max_object_travel_mm"):   # BLAS threads may differ between processes
+            assert getattr(a, f) == pytest.approx(getattr(b, f), rel=1e-3, abs=0.05), f
+        for f in ("object_size_factor", "object_mass_factor", "friction_factor", "max_encoder_offset_mrad",
+                  "max_posture_shift_deg"):
+            assert getattr(a, f) == getattr(b, f), f
+    assert serial[0].object_size_factor != serial[1].object_size_factor         # each seed its own hand
+    assert serial[0].object_size_factor == serial[2].object_size_factor         # the same hand for both methods
+    assert 0 < serial[0].max_posture_shift_deg < 20
+
+
+def test_wilson_interval():
+    assert wilson_interval_pct(20, 20) == pytest.approx((83.9, 100.0), abs=0.1)
+    assert wilson_interval_pct(0, 20) == pytest.approx((0.0, 16.1), abs=0.1)
+    lo, hi = wilson_interval_pct(4, 20)
+    assert lo < 20 < hi and hi - lo > 25
 
 
 def test_run_once_is_reproducible():
@@ -73,6 +110,13 @@ def test_run_once_is_reproducible():
     assert summary([a])[0]["held"] == int(a.held)
 
 
-def test_bad_options_exit_2(capsys):
-    assert main(["--repetitions", "0"]) == 2
-    assert "--repetitions" in capsys.readouterr().err
+@pytest.mark.parametrize("argv, message", [
+    (["--repetitions", "0"], "--repetitions"),
+    (["--workers", "0"], "--workers"),
+    (["--workers", "2", "--serial"], "--workers"),
+    (["--scheduler", "tcp://127.0.0.1:1", "--serial"], "exclude each other"),
+    (["--from-csv", "/nonexistent/runs.csv"], "not a run file"),
+])
+def test_bad_options_exit_2(argv, message, capsys):
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err

@@ -8,12 +8,19 @@ on the native hand (native_hand.py: allegro-sim's MuJoCo physics + allegro-fw's 
 "ablation" (no stabilisation after the initial one, no PCR term: OptimiseConfig.ablation). The
 repetition's seed sets the optimiser's random start, the encoder noise and a sub-millimetre jitter
 of the object's placement. A run fails when the physics says the object left the hand (moved more
-than allegro-sim's drop threshold relative to the grasping fingertips) or the firmware faulted."""
+than allegro-sim's drop threshold relative to the grasping fingertips) or the firmware faulted.
+
+The runs are independent, so the sweep (cases x methods x seeds, perturbed or not) runs on Dask
+(sweep.py): a LocalCluster of one worker process per core by default, or an existing cluster;
+each run depends only on its arguments, so the outcomes are those of a serial run."""
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import csv
 import json
+import math
+import statistics
 import sys
 import textwrap
 from dataclasses import dataclass
@@ -22,6 +29,7 @@ from cdscms.experiment_file import ALL_EXPERIMENTS, experiment_setup
 from cdscms.methods import DEFAULT_METHODS, METHOD_CONFIG, METHODS
 
 from .firmware_config import FW_MODEL, firmware_config_text
+from .sweep import SweepError, dask_client, run_sweep
 
 # paper section V: success over 20 repetitions per case
 PAPER_SUCCESS = {"full": "100 %", "ablation": "0-20 %", "ablation-offset": "0-20 %"}
@@ -39,6 +47,12 @@ class RunOutcome:
     accepted_steps: int
     stop_reason: str
     error: str = ""                # firmware fault / executor error, "" if none
+    # this run's hand against the nominal one (perturbation.py; 1, 1, 1, 0, 0 without --perturb)
+    object_size_factor: float = 1.0
+    object_mass_factor: float = 1.0
+    friction_factor: float = 1.0
+    max_encoder_offset_mrad: float = 0.0
+    max_posture_shift_deg: float = 0.0
 
 
 def native_executor(*args, **kw):
@@ -64,8 +78,11 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
     from cdscms.execute_source import OptimiserSource
     from cdscms.experiment import load_experiment
 
+    import numpy as np
+
     from .native_hand import NativeHand, NativeHandConfig
     from .perturbation import REALISTIC, Perturbation
+    from .scene import object_from_args
 
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -89,24 +106,47 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
     finally:
         ex.hold()
     res = ex.result
+    nominal, obj = object_from_args(setup.object_name), hand.sim.object
     return RunOutcome(case=exp.name, method=method, seed=seed, held=not hand.dropped and not error,
                       dropped=hand.dropped, max_object_slip_mm=hand.max_object_slip_m * 1000,
                       max_object_travel_mm=hand.max_object_distance_m * 1000,
-                      accepted_steps=max(0, len(res.steps) - 1), stop_reason=res.stop_reason, error=error)
+                      accepted_steps=max(0, len(res.steps) - 1), stop_reason=res.stop_reason, error=error,
+                      object_size_factor=obj.size_m[0] / nominal.size_m[0], object_mass_factor=obj.mass_kg / nominal.mass_kg,
+                      friction_factor=obj.friction / nominal.friction,
+                      max_encoder_offset_mrad=float(np.max(np.abs(hand.sim.encoder_offset_rad))) * 1000,
+                      max_posture_shift_deg=math.degrees(float(np.max(np.abs(hand.sim.posture_shift_rad)))))
 
 
 def run_ablation(cases, repetitions: int, methods=DEFAULT_METHODS, iterations: int | None = None,
-                 first_seed: int = 0, progress: bool = True, perturb: bool = False) -> list[RunOutcome]:
-    """Every case x method x repetition (seeds first_seed, first_seed + 1, ...)."""
+                 first_seed: int = 0, progress: bool = True, perturb: bool = False, final_hold_cycles: int = 333,
+                 serial: bool = False, scheduler: str | None = None, workers: int | None = None) -> list[RunOutcome]:
+    """Every case x method x repetition (seeds first_seed, first_seed + 1, ...), in that order: on
+    Dask (sweep.py: a LocalCluster of `workers` processes, default one per core, or the cluster of
+    `scheduler`), or one after the other in this process (`serial`). Each run depends only on its
+    arguments, so both give the same outcomes."""
     from tqdm import tqdm
 
-    jobs = [(c, m, first_seed + r) for c in cases for m in methods for r in range(repetitions)]
+    jobs = [(c, m, first_seed + r, iterations, final_hold_cycles, perturb)
+            for c in cases for m in methods for r in range(repetitions)]
+    label = lambda job: f"{job[0]} {job[1]} seed {job[2]}"
+    if not serial:
+        with dask_client(scheduler, workers) as client:
+            return run_sweep(run_once, jobs, client, progress=progress, desc="ablation", label=label)
     out = []
     with tqdm(jobs, desc="ablation", unit="run", disable=not progress, file=sys.stderr) as bar:
-        for case, method, seed in bar:
-            bar.set_postfix_str(f"{case} {method} seed {seed}")
-            out.append(run_once(case, method, seed, iterations, perturb=perturb))
+        for job in bar:
+            bar.set_postfix_str(label(job))
+            out.append(run_once(*job))
     return out
+
+
+def wilson_interval_pct(successes: int, runs: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % (z 1.96) Wilson score interval of a success rate [%]: the spread of a rate measured
+    over few runs (20 runs at 100 % -> 84-100 %), defined at 0 % and 100 % too."""
+    p = successes / runs
+    centre = (p + z * z / (2 * runs)) / (1 + z * z / runs)
+    half = z / (1 + z * z / runs) * math.sqrt(p * (1 - p) / runs + z * z / (4 * runs * runs))
+    return 100.0 * max(0.0, centre - half), 100.0 * min(1.0, centre + half)
 
 
 def summary(outcomes: list[RunOutcome]) -> list[dict]:
@@ -117,21 +157,43 @@ def summary(outcomes: list[RunOutcome]) -> list[dict]:
             runs = [o for o in outcomes if o.case == case and o.method == method]
             if runs:
                 held = sum(o.held for o in runs)
+                lo, hi = wilson_interval_pct(held, len(runs))
                 rows.append({"case": case, "method": method, "runs": len(runs), "held": held,
                              "dropped": sum(o.dropped for o in runs), "errors": sum(bool(o.error) for o in runs),
-                             "success_pct": 100.0 * held / len(runs), "paper_success": PAPER_SUCCESS[method],
+                             "success_pct": 100.0 * held / len(runs),
+                             "success_ci95_pct": (round(lo, 1), round(hi, 1)), "paper_success": PAPER_SUCCESS[method],
+                             "median_object_slip_mm": statistics.median(o.max_object_slip_mm for o in runs),
                              "max_object_slip_mm": max(o.max_object_slip_mm for o in runs)})
     return rows
 
 
 def format_table(rows: list[dict]) -> str:
     lines = [f"{'case':10s} {'method':9s} {'held/runs':>9s} {'dropped':>7s} {'errors':>6s} {'success':>8s} "
-             f"{'paper':>8s} {'max slip':>10s}"]
+             f"{'95 % interval':>13s} {'paper':>8s} {'median slip':>11s} {'max slip':>10s}"]
     for r in rows:
+        lo, hi = r["success_ci95_pct"]
         lines.append(f"{r['case']:10s} {r['method']:9s} {r['held']:>4d}/{r['runs']:<4d} {r['dropped']:7d} {r['errors']:6d} "
-                     f"{r['success_pct']:7.0f}% "
-                     f"{r['paper_success']:>8s} {r['max_object_slip_mm']:7.1f} mm")
+                     f"{r['success_pct']:7.0f}% {f'{lo:.0f}-{hi:.0f} %':>13s} "
+                     f"{r['paper_success']:>8s} {r['median_object_slip_mm']:8.1f} mm {r['max_object_slip_mm']:7.1f} mm")
     return "\n".join(lines)
+
+
+def write_csv(outcomes: list[RunOutcome], path: str) -> None:
+    """One row per run, the columns RunOutcome's fields (stdlib csv; opens in any spreadsheet or pandas)."""
+    names = [f.name for f in dataclasses.fields(RunOutcome)]
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=names)
+        w.writeheader()
+        for o in outcomes:
+            w.writerow(dataclasses.asdict(o))
+
+
+def read_csv(path: str) -> list[RunOutcome]:
+    """The runs of a file write_csv wrote (the summary and table can be made again from it)."""
+    types = {f.name: f.type for f in dataclasses.fields(RunOutcome)}
+    conv = {"bool": lambda v: v == "True", "int": int, "float": float, "str": str}
+    with open(path, newline="") as fh:
+        return [RunOutcome(**{k: conv[types[k]](v) for k, v in row.items()}) for row in csv.DictReader(fh)]
 
 
 ABLATION_HELP = textwrap.dedent("""\
@@ -151,6 +213,9 @@ ABLATION_HELP = textwrap.dedent("""\
                        (a milder reading of the paper's sentence; not run unless asked).
     The seed sets the optimiser's
     random start, the encoder noise (1 count) and a 0.3 mm jitter of the object placement.
+    The runs go to dask.distributed: a LocalCluster of one single-threaded worker process per
+    core (--workers N), or an existing cluster (--scheduler ADDRESS); the table is the same as
+    a serial run's (--serial), in the order case, method, seed.
     Needs the bindings: make build (pybind11-dev).""")
 
 
@@ -169,7 +234,19 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--first-seed", type=int, default=0, metavar="S", help="seed of the first repetition (default 0)")
     a.add_argument("--perturb", action="store_true",
                    help="a hand that varies like a real one: each run's object size (2 %%), mass (10 %%), friction "
-                        "(15 %%) and encoder offsets (5 mrad) drawn from its seed (standard deviations)")
+                        "(15 %%), encoder offsets (5 mrad) and initial posture (0.03 rad per joint) drawn from its "
+                        "seed (standard deviations; allegro-sim --perturb-seed's)")
+    eng = a.add_argument_group("where the runs run (dask.distributed)")
+    eng.add_argument("--workers", type=int, default=None, metavar="N",
+                     help="processes of the LocalCluster (default: one per core of this machine)")
+    eng.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="run on an existing Dask cluster instead (tcp://host:8786; its workers need this project "
+                          "installed, with make build's allegro_core_py)")
+    eng.add_argument("--serial", action="store_true",
+                     help="one run after the other in this process, no Dask (the same outcomes)")
+    a.add_argument("--csv", metavar="FILE", help="also write every run as one row of FILE (CSV)")
+    a.add_argument("--from-csv", metavar="FILE",
+                   help="run nothing: print the table (or --json) of the runs a --csv FILE recorded")
     a.add_argument("--json", action="store_true", help="print runs and summary as one JSON object on stdout")
     a.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return a
@@ -185,6 +262,20 @@ def _cmd_ablation(args) -> int:
     if args.repetitions < 1 or (args.iterations is not None and args.iterations < 0):
         print("allegro-ablation: --repetitions must be >= 1 and --iterations >= 0", file=sys.stderr)
         return 2
+    if args.workers is not None and (args.workers < 1 or args.scheduler or args.serial):
+        print("allegro-ablation: --workers must be >= 1, and is for the LocalCluster (not with --scheduler or --serial)",
+              file=sys.stderr)
+        return 2
+    if args.scheduler and args.serial:
+        print("allegro-ablation: --scheduler and --serial exclude each other", file=sys.stderr)
+        return 2
+    if args.from_csv:
+        try:
+            outcomes = read_csv(args.from_csv)
+        except (OSError, ValueError, TypeError, KeyError) as exc:
+            print(f"allegro-ablation: {args.from_csv} is not a run file of allegro-ablation --csv: {exc}", file=sys.stderr)
+            return 2
+        return _report(outcomes, args)
     try:
         import allegro_core_py  # noqa: F401
     except ImportError:
@@ -193,10 +284,24 @@ def _cmd_ablation(args) -> int:
         return 1
     try:
         outcomes = run_ablation(args.cases, args.repetitions, tuple(args.methods), args.iterations,
-                                args.first_seed, progress=not args.no_progress, perturb=args.perturb)
+                                args.first_seed, progress=not args.no_progress, perturb=args.perturb,
+                                serial=args.serial, scheduler=args.scheduler, workers=args.workers)
     except (GraspInputError, OSError, ValueError) as exc:
         print(f"allegro-ablation: {exc}", file=sys.stderr)
         return 2
+    except SweepError as exc:
+        print(f"allegro-ablation: {exc}", file=sys.stderr)
+        return 1
+    if args.csv:
+        try:
+            write_csv(outcomes, args.csv)
+        except OSError as exc:
+            print(f"allegro-ablation: cannot write {args.csv}: {exc}", file=sys.stderr)
+            return 2
+    return _report(outcomes, args)
+
+
+def _report(outcomes: list[RunOutcome], args) -> int:
     rows = summary(outcomes)
     if args.json:
         json.dump({"runs": [dataclasses.asdict(o) for o in outcomes], "summary": rows}, sys.stdout)
