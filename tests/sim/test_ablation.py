@@ -11,7 +11,8 @@ import pytest
 
 pytest.importorskip("allegro_core_py", reason="allegro_core_py not built (make build with pybind11-dev)")
 
-from allegro_tools.sim.ablation import RunOutcome, main, read_csv, run_ablation, run_once, summary, wilson_interval_pct  # noqa: E402
+from allegro_tools.sim.ablation import (RunOutcome, main, read_csv, run_ablation, run_once, summary,  # noqa: E402
+                                        wilson_interval_pct, write_csv)
 from allegro_tools.sim.firmware_config import FW_MODEL, firmware_config_text  # noqa: E402
 from allegro_tools.sim.native_hand import NativeHand, NativeHandConfig  # noqa: E402
 
@@ -67,7 +68,7 @@ def test_reduced_ablation_end_to_end(capsys, tmp_path):
         assert 0.0 <= r["max_object_slip_mm"] <= r["max_object_travel_mm"] + 200
         assert (r["object_size_factor"], r["max_encoder_offset_mrad"], r["max_posture_shift_deg"]) == (1.0, 0.0, 0.0)
     assert [(s["method"], s["runs"], s["paper_success"]) for s in out["summary"]] == [
-        ("full", 1, "100 %"), ("ablation", 1, "0-20 %")]
+        ("full", 1, "100 %"), ("ablation", 1, "10 %")]
     # the CSV holds the same runs, and the table can be made again from it
     assert read_csv(str(runs_csv)) == [RunOutcome(**r) for r in runs]
     assert main(["--from-csv", str(runs_csv), "--json"]) == 0
@@ -94,6 +95,21 @@ def test_a_dask_sweep_gives_the_serial_runs():
     assert serial[0].object_size_factor != serial[1].object_size_factor         # each seed its own hand
     assert serial[0].object_size_factor == serial[2].object_size_factor         # the same hand for both methods
     assert 0 < serial[0].max_posture_shift_deg < 20
+
+
+def test_tables_quote_the_paper_and_its_doubt(tmp_path, capsys):
+    """The table and the Markdown table of recorded runs: the paper's figure per case and method,
+    the cube's ambiguous sentence stated wherever its figure appears."""
+    runs = [RunOutcome("cube", m, s, held=s < 1, dropped=s >= 1, max_object_slip_mm=1.0 + s, max_object_travel_mm=9.0,
+                       accepted_steps=3, stop_reason="iteration limit (3)") for m in ("full", "ablation") for s in range(3)]
+    path = tmp_path / "runs.csv"
+    write_csv(runs, str(path))
+    assert main(["--from-csv", str(path), "--markdown"]) == 0
+    md = capsys.readouterr().out
+    assert "| cube | full | 1/3 | 33 % | 6-79 % | 100 % | 2 | 0 | 2.0 | 3.0 |" in md
+    assert "| cube | ablation | 1/3 | 33 % | 6-79 % | 20 % (?) |" in md and "literally 80 % success" in md
+    assert main(["--from-csv", str(path)]) == 0
+    assert "literally 80 % success" in capsys.readouterr().out
 
 
 def test_wilson_interval():

@@ -31,8 +31,23 @@ from cdscms.methods import DEFAULT_METHODS, METHOD_CONFIG, METHODS
 from .firmware_config import FW_MODEL, firmware_config_text
 from .sweep import SweepError, dask_client, run_sweep
 
-# paper section V: success over 20 repetitions per case
+# paper section V: success over 20 repetitions per case. With the stabilisation and the PCR term
+# the object never fell; without them 10 % (apple1), 0 % (apple2, orange), 5 % (apple3, crackers).
+# For the cube the paper writes that the hand "lost the object 20 % of the times": literally 80 %
+# success, though beside the other cases more likely meant as 20 % success - the figure quoted
+# here, marked "(?)" so that no table shows it without the doubt.
 PAPER_SUCCESS = {"full": "100 %", "ablation": "0-20 %", "ablation-offset": "0-20 %"}
+PAPER_ABLATION_SUCCESS = {"apple1": "10 %", "apple2": "0 %", "apple3": "5 %", "cube": "20 % (?)", "orange": "0 %",
+                          "crackers": "5 %"}
+PAPER_CUBE_NOTE = ('(?) the paper: the hand "lost the object 20 % of the times" in the cube case - literally 80 % '
+                   'success; beside its other cases (10 %, 5 %, 0 %) more likely meant as 20 % success, the figure quoted')
+
+
+def paper_success(case: str, method: str) -> str:
+    """The paper's success rate for a case and method (the method's range for cases of one's own)."""
+    if method != "full" and case in PAPER_ABLATION_SUCCESS:
+        return PAPER_ABLATION_SUCCESS[case]
+    return PAPER_SUCCESS[method]
 
 
 @dataclass(frozen=True)
@@ -161,7 +176,7 @@ def summary(outcomes: list[RunOutcome]) -> list[dict]:
                 rows.append({"case": case, "method": method, "runs": len(runs), "held": held,
                              "dropped": sum(o.dropped for o in runs), "errors": sum(bool(o.error) for o in runs),
                              "success_pct": 100.0 * held / len(runs),
-                             "success_ci95_pct": (round(lo, 1), round(hi, 1)), "paper_success": PAPER_SUCCESS[method],
+                             "success_ci95_pct": (round(lo, 1), round(hi, 1)), "paper_success": paper_success(case, method),
                              "median_object_slip_mm": statistics.median(o.max_object_slip_mm for o in runs),
                              "max_object_slip_mm": max(o.max_object_slip_mm for o in runs)})
     return rows
@@ -175,6 +190,20 @@ def format_table(rows: list[dict]) -> str:
         lines.append(f"{r['case']:10s} {r['method']:9s} {r['held']:>4d}/{r['runs']:<4d} {r['dropped']:7d} {r['errors']:6d} "
                      f"{r['success_pct']:7.0f}% {f'{lo:.0f}-{hi:.0f} %':>13s} "
                      f"{r['paper_success']:>8s} {r['median_object_slip_mm']:8.1f} mm {r['max_object_slip_mm']:7.1f} mm")
+    return "\n".join(lines)
+
+
+def format_markdown(rows: list[dict]) -> str:
+    """The summary as a Markdown table (planner/README.md's), the paper's figure beside each rate."""
+    lines = ["| case | method | held / runs | success | 95 % interval | paper | dropped | refused or faulted "
+             "| median slip [mm] | max slip [mm] |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lo, hi = r["success_ci95_pct"]
+        lines.append(f"| {r['case']} | {r['method']} | {r['held']}/{r['runs']} | {r['success_pct']:.0f} % | "
+                     f"{lo:.0f}-{hi:.0f} % | {r['paper_success']} | {r['dropped']} | {r['errors']} | "
+                     f"{r['median_object_slip_mm']:.1f} | {r['max_object_slip_mm']:.1f} |")
+    if any("(?)" in r["paper_success"] for r in rows):
+        lines += ["", PAPER_CUBE_NOTE + "."]
     return "\n".join(lines)
 
 
@@ -248,6 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--from-csv", metavar="FILE",
                    help="run nothing: print the table (or --json) of the runs a --csv FILE recorded")
     a.add_argument("--json", action="store_true", help="print runs and summary as one JSON object on stdout")
+    a.add_argument("--markdown", action="store_true", help="print the summary as a Markdown table (planner/README.md's)")
     a.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return a
 
@@ -307,7 +337,9 @@ def _report(outcomes: list[RunOutcome], args) -> int:
         json.dump({"runs": [dataclasses.asdict(o) for o in outcomes], "summary": rows}, sys.stdout)
         print()
     else:
-        print(format_table(rows))
+        print(format_markdown(rows) if args.markdown else format_table(rows))
+        if not args.markdown and any("(?)" in r["paper_success"] for r in rows):
+            print(PAPER_CUBE_NOTE)
         for o in outcomes:
             if o.error:
                 print(f"{o.case} {o.method} seed {o.seed}: {o.error}", file=sys.stderr)
