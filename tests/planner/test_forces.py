@@ -169,3 +169,36 @@ def test_paper_pcr_index_scale_and_ceiling(apple):
     assert 0.05 < pcr <= 1.0 / (3 * v_normal) + 1e-9        # the paper's order (0.067-0.178)
     assert AUTHORS_PCR.value(sol_a.cost, 3) > 10            # the authors' set: another scale
     assert PAPER_PCR.name != AUTHORS_PCR.name
+
+
+def _ring_grasp(latitude_deg: float, radius_m: float = 0.039):
+    """Three point contacts 120 deg apart on the circle of a sphere at `latitude_deg` (0 = a great
+    circle), normals into the object: G, null(G) and the normals."""
+    from cdscms.grasp import grasp_matrix
+    from scipy.linalg import null_space
+
+    lat, az = np.radians(latitude_deg), np.radians([0.0, 120.0, -120.0])
+    P = radius_m * np.stack([np.cos(lat) * np.cos(az), np.cos(lat) * np.sin(az), np.full(3, np.sin(lat))], axis=1)
+    G = grasp_matrix(P, np.zeros(3))
+    return G, null_space(G), -P / radius_m
+
+
+def test_paper_pcr_falls_as_the_contacts_leave_a_great_circle():
+    """Why the project's sphere grasps keep PCR flat and the paper's does not (planner/README.md):
+    with J of full row rank, PCR depends only on where the contacts sit on the object and on the
+    load. On a great circle every force can be normal, at the set's ceiling; as the contacts move
+    towards one pole the internal forces tilt towards the friction cone and PCR falls - by 2.5x
+    (the paper's largest change) within about 20 deg of latitude. The load's direction alone moves
+    a great-circle grasp's PCR by far less."""
+    from cdscms.forces import PAPER_PCR
+
+    def pcr(lat, g_dir):
+        G, E, N = _ring_grasp(lat)
+        w = gravity_wrench(0.2, 9.81 * np.asarray(g_dir, float))
+        return PAPER_PCR.value(optimise_forces(E, particular_forces(G, w), N, PAPER_PCR.params).cost, 3)
+
+    by_lat = [pcr(lat, [0, 0, -1]) for lat in (0, 5, 10, 15, 20, 25)]
+    assert all(a > b for a, b in zip(by_lat, by_lat[1:]))               # monotonic
+    assert 0.2 < by_lat[0] and by_lat[0] / by_lat[4] > 2.5              # 2.5x by 20 deg
+    on_circle = [pcr(0, d) for d in ([0, 0, -1], [-1, 0, 0], [1, 0, 0], [0, 1, 0], [0.6, 0, -0.8])]
+    assert max(on_circle) / min(on_circle) < 1.2                        # the load's direction: < 20 %
