@@ -106,10 +106,17 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
     opt_cfg = dataclasses.replace(exp.config, seed=seed, **METHOD_CONFIG[method])
     if iterations is not None:
         opt_cfg = dataclasses.replace(opt_cfg, iterations=iterations)
-    hand = NativeHand(NativeHandConfig(setup.object_name, setup.gravity_palm_m_per_s2, seed=seed,
-                                       grasp_posture_rad=setup.grasp_posture_rad,
-                                       perturbation=REALISTIC if perturb else Perturbation()),
-                      firmware_config_text(FW_MODEL, setup.gravity_palm_m_per_s2), str(FW_MODEL.parent))
+    try:
+        hand = NativeHand(NativeHandConfig(setup.object_name, setup.gravity_palm_m_per_s2, seed=seed,
+                                           grasp_posture_rad=setup.grasp_posture_rad,
+                                           perturbation=REALISTIC if perturb else Perturbation()),
+                          firmware_config_text(FW_MODEL, setup.gravity_palm_m_per_s2), str(FW_MODEL.parent))
+    except ValueError as exc:
+        # the simulator finds no initial grasp of this run's object from this run's posture: a run
+        # that could not start, recorded as such (one seed must not end a sweep of hundreds)
+        return RunOutcome(case=exp.name, method=method, seed=seed, held=False, dropped=False, max_object_slip_mm=0.0,
+                          max_object_travel_mm=0.0, accepted_steps=0, stop_reason="",
+                          error=f"no initial grasp in the simulated hand: {exc}")
     ex = native_executor(hand, OptimiserSource(exp.optimiser(opt_cfg)), exp.name,
                         ExecuteConfig(release_object=True, final_hold_cycles=final_hold_cycles),
                         clock=lambda: hand.time_s)
