@@ -220,11 +220,24 @@ def can_lines(can_interface) -> CanLines:
                                      ("ALLEGRO_RIG_CAN_HOST", "ALLEGRO_RIG_CAN_PEER", "ALLEGRO_RIG_CAN_MONITOR")))
 
 
+def _set_peer_line(up: bool, folder: Path) -> None:
+    """The split rig's peer line starts down (rig/split.py); up while a test uses it."""
+    name = os.environ["ALLEGRO_RIG_CAN_PEER_GUEST"]
+    argv = ["ip", "link", "set", "dev", name, "up" if up else "down"]
+    log = folder / f"peer-line-{'up' if up else 'down'}.log"
+    if GuestProcess(argv, log).wait(RECEIVE_TIMEOUT_S) != 0:
+        pytest.fail(f"{' '.join(argv)} failed in the guest: {log.read_text(errors='replace')}", pytrace=False)
+
+
 @pytest.fixture
-def peer_bus(can_lines):
+def peer_bus(can_lines, shared_tmp):
     """`peer_bus(**socketcan_options)` -> python-can bus on the peer line (SocketCAN options apply
     where it is SocketCAN, with a receive buffer for bursts); all closed at teardown."""
+    if in_split_rig():
+        _set_peer_line(True, shared_tmp)
     yield from _bus_factory(can_lines.peer)
+    if in_split_rig():
+        _set_peer_line(False, shared_tmp)
 
 
 @pytest.fixture
@@ -290,23 +303,28 @@ class LogLines:
     def next(self, timeout_s: float = RECEIVE_TIMEOUT_S) -> str:
         deadline = time.monotonic() + timeout_s
         while b"\n" not in self._buf:
-            try:
-                with open(self.proc.log, "rb") as f:
-                    f.seek(self._pos)
-                    chunk = f.read()
-            except FileNotFoundError:   # not yet created by the guest
-                chunk = b""
-            self._pos += len(chunk)
+            exited = self.proc.poll() is not None   # before the read: what it wrote before exiting is read
+            chunk = self._read()
             self._buf += chunk
             if b"\n" in self._buf:
                 break
-            if self.proc.poll() is not None and not chunk:
+            if exited and not chunk:
                 self._fail("exited early")
             if time.monotonic() > deadline:
                 self._fail(f"no output for {timeout_s:.0f} s")
             time.sleep(0.05)
         line, _, self._buf = self._buf.partition(b"\n")
         return line.decode(errors="replace")
+
+    def _read(self) -> bytes:
+        try:
+            with open(self.proc.log, "rb") as f:
+                f.seek(self._pos)
+                chunk = f.read()
+        except FileNotFoundError:   # not yet created by the guest
+            chunk = b""
+        self._pos += len(chunk)
+        return chunk
 
     def next_json(self, timeout_s: float = RECEIVE_TIMEOUT_S) -> dict:
         return json.loads(self.next(timeout_s))

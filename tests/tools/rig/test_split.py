@@ -89,3 +89,11 @@ def test_the_peer_line_is_there_only_when_asked_for(tmp_path):
     assert "slcan2" not in text and "hvc2" not in text
     env = split.Endpoints("vcan0", tmp_path / "a.sock", tmp_path, split.lines(False)).environment()
     assert "ALLEGRO_RIG_CAN_PEER" not in env and "ALLEGRO_RIG_CAN_MONITOR" in env
+    env = split.Endpoints("vcan0", tmp_path / "a.sock", tmp_path, split.lines(True)).environment()
+    assert env["ALLEGRO_RIG_CAN_PEER_GUEST"] == "slcan2"
+
+
+def test_the_peer_line_starts_down_the_others_up():
+    """An idle line that is up still costs the guest a console write per frame of vcan0."""
+    text = split.guest_job_script(Path("/a/qemu-ga"), "vcan0", split.lines(True))
+    assert "for d in slcan0 slcan1; do\n  ip link set dev $d up" in text

@@ -59,11 +59,16 @@ class Line:
     port: int
     slcan: str        # the guest's interface on the console
     writable: bool    # frames from the host reach vcan0 (and, through it, the other lines)
+    starts_up: bool = True   # down: the gateway drops vcan0's frames for it at no cost
 
 
 LINES = (Line("ALLEGRO_RIG_CAN_HOST", 7010, "slcan0", True),      # the (simulated) hand's side
          Line("ALLEGRO_RIG_CAN_MONITOR", 7011, "slcan1", False),  # every frame, for the recorder
-         Line("ALLEGRO_RIG_CAN_PEER", 7012, "slcan2", True))      # a second peer: tests, tools
+         # a second peer (tests, tools): down until its user brings it up in the guest
+         # (`ip link set dev slcan2 up`, named by $ALLEGRO_RIG_CAN_PEER_GUEST), as an idle line
+         # written to still costs the guest a console write per frame
+         Line("ALLEGRO_RIG_CAN_PEER", 7012, "slcan2", True, starts_up=False))
+PEER_GUEST_ENV = "ALLEGRO_RIG_CAN_PEER_GUEST"
 HAND_PORT, MONITOR_PORT, PEER_PORT = (line.port for line in LINES)
 
 
@@ -91,6 +96,7 @@ class Endpoints:
         return {"ALLEGRO_RIG": "split", "ALLEGRO_RIG_CAN": self.can_interface,
                 guest_agent.WORKDIR_ENV: str(self.workdir or ""),
                 **{line.env: f"slcan:socket://127.0.0.1:{line.port}" for line in self.lines},
+                **{PEER_GUEST_ENV: line.slcan for line in self.lines if line.env == "ALLEGRO_RIG_CAN_PEER"},
                 guest_agent.AGENT_ENV: str(self.agent_socket), "LCM_DEFAULT_URL": LCM_URL}
 
 
@@ -112,6 +118,7 @@ def guest_job_script(agent_binary: Path, can_interface: str, run_lines: tuple[Li
     slcands = "\n".join(f"slcand -F /dev/hvc{i} {line.slcan} &" for i, line in enumerate(run_lines))
     all_up = " && ".join(f"[ -e /sys/class/net/{line.slcan} ]" for line in run_lines)
     names = " ".join(line.slcan for line in run_lines)
+    up_names = " ".join(line.slcan for line in run_lines if line.starts_up)
     routes = []
     for line in run_lines:   # from a line into vcan0, echoed (-e) to vcan0's own sockets: the firmware
         if line.writable:
@@ -133,7 +140,10 @@ until {all_up}; do
   sleep 0.1
 done
 for d in {names}; do
-  ip link set dev $d txqueuelen {SLCAN_TXQUEUELEN} up || fail "cannot bring $d up"
+  ip link set dev $d txqueuelen {SLCAN_TXQUEUELEN} || fail "cannot set up $d"
+done
+for d in {up_names}; do
+  ip link set dev $d up || fail "cannot bring $d up"
 done
 {routes_text}
 port=
