@@ -14,6 +14,7 @@
 
 #include "controller.h"
 #include "firmware_config.h"
+#include "lcm_command.h"
 #include "setpoint_validation.h"
 
 namespace py = pybind11;
@@ -65,14 +66,19 @@ class Controller {
   }
 
   // One cycle: every finger fresh (the closed position cycle of a healthy bus).
+  // `command`: an lcmt_allegro_control.COMMAND_*, as allegro-fw takes it off LCM; 0 = none
   py::dict StepCycle(const std::vector<double>& q_rad, std::int64_t now_ns, int command) {
-    if (command < 0 || command > 4) throw std::invalid_argument("command must be 0..4 (lcmt_allegro_control)");
+    const Command c = command == 0 ? Command::kNone : CommandFromLcm(static_cast<std::int8_t>(command));
+    if (command != 0 && (c == Command::kNone || command != static_cast<std::int8_t>(command))) {
+      throw std::invalid_argument("command " + std::to_string(command) +
+                                  " is not an lcmt_allegro_control COMMAND_* (nor 0, none)");
+    }
     CycleInput in;
     in.now_mono_ns = now_ns;
     in.q_rad = ToJoints(q_rad, "q_rad");
     in.fresh_fingers = kAllFingersMask;
     in.all_fingers_seen = true;
-    in.command = static_cast<Command>(command);
+    in.command = c;
     in.setpoint = pending_ ? &*pending_ : nullptr;
     const CycleOutput out = Step(config_.controller, state_, in);
     pending_.reset();
@@ -111,13 +117,7 @@ class Controller {
 PYBIND11_MODULE(allegro_core_py, m) {
   m.doc() = "allegro-fw's control core (firmware/src/core/controller.h) for native closed-loop runs";
   m.attr("NUM_JOINTS") = kNumJoints;
-  m.attr("COMMAND_NONE") = 0;
-  m.attr("COMMAND_ARM") = static_cast<int>(Command::kArm);
-  m.attr("COMMAND_HOLD") = static_cast<int>(Command::kHold);
-  m.attr("COMMAND_DISARM") = static_cast<int>(Command::kDisarm);
-  m.attr("COMMAND_CLEAR_FAULT") = static_cast<int>(Command::kClearFault);
   m.def("reject_reason_name", [](int r) { return std::string(RejectReasonName(static_cast<RejectReason>(r))); });
-  m.def("state_name", [](int s) { return std::string(FwStateName(static_cast<FwState>(s))); });
 
   py::class_<Controller>(m, "Controller")
       .def_static("from_file", [](const std::string& path) { return Controller(ReadFirmwareConfig(path)); },

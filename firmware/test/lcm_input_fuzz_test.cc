@@ -16,6 +16,7 @@
 #include "allegro_lcm/lcmt_allegro_control.hpp"
 #include "allegro_lcm/lcmt_allegro_setpoint.hpp"
 #include "allegro_lcm/lcmt_signed_setpoint.hpp"
+#include "channels.h"
 #include "lcm_input.h"
 #include "joint_vector.h"
 #include "lcm_untrusted.h"
@@ -25,6 +26,12 @@ namespace allegro {
 namespace {
 
 using Bytes = std::vector<std::uint8_t>;
+
+// the operator's commands, as the protocol numbers them
+constexpr std::int8_t kArm = allegro_lcm::lcmt_allegro_control::COMMAND_ARM;
+constexpr std::int8_t kHold = allegro_lcm::lcmt_allegro_control::COMMAND_HOLD;
+constexpr std::int8_t kDisarm = allegro_lcm::lcmt_allegro_control::COMMAND_DISARM;
+constexpr std::int8_t kClearFault = allegro_lcm::lcmt_allegro_control::COMMAND_CLEAR_FAULT;
 
 std::int64_t WallUsNow() {
   timespec ts{};
@@ -88,9 +95,9 @@ bool IsControl(const Bytes& payload) {
 // what a signer binds a message to: by its payload's type, the setpoint or the command binding
 // for hand `hand` (a test replays it elsewhere by passing another one)
 auth::Binding BindingFor(const Bytes& payload, const std::string& hand = kHand) {
-  return IsControl(payload) ? auth::Binding{auth::Purpose::kCommand, "ALLEGRO_CONTROL_SIGNED", hand,
+  return IsControl(payload) ? auth::Binding{auth::Purpose::kCommand, channels::kControlSigned, hand,
                                             static_cast<std::uint64_t>(allegro_lcm::lcmt_allegro_control::getHash())}
-                            : auth::Binding{auth::Purpose::kSetpoint, "ALLEGRO_SETPOINT_SIGNED", hand,
+                            : auth::Binding{auth::Purpose::kSetpoint, channels::kSetpointSigned, hand,
                                             static_cast<std::uint64_t>(allegro_lcm::lcmt_allegro_setpoint::getHash())};
 }
 
@@ -148,22 +155,22 @@ TEST(LcmInputFuzz, ReviewCrashPacketsAreCountedNotFatal) {
   Bytes sp = Setpoint(1);
   PutI16(sp, NumJointsOffset("fuzz"), -1);
   sp.resize(90);
-  ASSERT_TRUE(local.Deliver("ALLEGRO_SETPOINT", sp));
+  ASSERT_TRUE(local.Deliver(channels::kSetpoint, sp));
   EXPECT_EQ(Malformed(local.counts(), LcmInputChannel::kSetpoint), 1);
   // sender_len 0 and -1 on both plain channels
   for (const std::int32_t len : {0, -1, INT32_MIN}) {
     Bytes s = Setpoint(2);
     PutI32(s, kSetpointSenderLenOffset, len);
-    Bytes c = Control(2, 2);
+    Bytes c = Control(kHold, 2);
     PutI32(c, kControlSenderLenOffset, len);
-    ASSERT_TRUE(local.Deliver("ALLEGRO_SETPOINT", s));
-    ASSERT_TRUE(local.Deliver("ALLEGRO_CONTROL", c));
+    ASSERT_TRUE(local.Deliver(channels::kSetpoint, s));
+    ASSERT_TRUE(local.Deliver(channels::kControl, c));
   }
   EXPECT_EQ(Malformed(local.counts(), LcmInputChannel::kSetpoint), 4);
   EXPECT_EQ(Malformed(local.counts(), LcmInputChannel::kControl), 3);
   EXPECT_EQ(local.counts().setpoints_handed_over, 0);
   // and the input still works
-  ASSERT_TRUE(local.Deliver("ALLEGRO_SETPOINT", Setpoint(3)));
+  ASSERT_TRUE(local.Deliver(channels::kSetpoint, Setpoint(3)));
   EXPECT_EQ(local.counts().setpoints_handed_over, 1);
 
   LcmInputProbe network(Config(true), TestKeys(), /*armed=*/true);
@@ -171,14 +178,14 @@ TEST(LcmInputFuzz, ReviewCrashPacketsAreCountedNotFatal) {
   for (const std::int32_t size : {-1, INT32_MAX, INT32_MIN, 1 << 20}) {
     Bytes e = Sign(Setpoint(10), 10);
     PutI32(e, kPayloadSizeOffset, size);
-    Bytes c = Sign(Control(1, 10), 10);
+    Bytes c = Sign(Control(kArm, 10), 10);
     PutI32(c, kPayloadSizeOffset, size);
-    ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", e));
-    ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", c));
+    ASSERT_TRUE(network.Deliver(channels::kSetpointSigned, e));
+    ASSERT_TRUE(network.Deliver(channels::kControlSigned, c));
   }
   EXPECT_EQ(Malformed(network.counts(), LcmInputChannel::kSignedSetpoint), 4);
   EXPECT_EQ(Malformed(network.counts(), LcmInputChannel::kSignedControl), 4);
-  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", Sign(Setpoint(11), 11)));
+  ASSERT_TRUE(network.Deliver(channels::kSetpointSigned, Sign(Setpoint(11), 11)));
   EXPECT_EQ(network.counts().setpoints_handed_over, 1);
 }
 
@@ -214,11 +221,11 @@ void FuzzChannels(bool network, int iterations_per_channel) {
   std::mt19937_64 rng(0x5eedu + (network ? 1u : 0u));
   std::int64_t seq = 1000;
   struct Seed { std::string channel; LcmInputChannel which; Bytes bytes; };
-  std::vector<Seed> seeds = {{"ALLEGRO_SETPOINT", LcmInputChannel::kSetpoint, Setpoint(seq)},
-                             {"ALLEGRO_CONTROL", LcmInputChannel::kControl, Control(2, seq)}};
+  std::vector<Seed> seeds = {{channels::kSetpoint, LcmInputChannel::kSetpoint, Setpoint(seq)},
+                             {channels::kControl, LcmInputChannel::kControl, Control(kHold, seq)}};
   if (network) {
-    seeds.push_back({"ALLEGRO_SETPOINT_SIGNED", LcmInputChannel::kSignedSetpoint, Sign(Setpoint(seq), seq)});
-    seeds.push_back({"ALLEGRO_CONTROL_SIGNED", LcmInputChannel::kSignedControl, Sign(Control(1, seq), seq)});
+    seeds.push_back({channels::kSetpointSigned, LcmInputChannel::kSignedSetpoint, Sign(Setpoint(seq), seq)});
+    seeds.push_back({channels::kControlSigned, LcmInputChannel::kSignedControl, Sign(Control(kArm, seq), seq)});
   }
   ASSERT_EQ(probe.Channels().size(), seeds.size());
   std::int64_t delivered_malformed_candidates = 0;
@@ -248,11 +255,11 @@ void FuzzChannels(bool network, int iterations_per_channel) {
   // the input is still in working order: a genuine setpoint and command get through
   // (a mutated plain setpoint may have been admitted with any sequence: INT64_MAX follows all)
   const Bytes sp = network ? Sign(Setpoint(INT64_MAX), 1'000'000) : Setpoint(INT64_MAX);
-  const Bytes cmd = network ? Sign(Control(2, 1'000'000), 1'000'000) : Control(2, 1'000'000);
+  const Bytes cmd = network ? Sign(Control(kHold, 1'000'000), 1'000'000) : Control(kHold, 1'000'000);
   const std::int64_t before = c.setpoints_handed_over;
   probe.TakeCommands();
-  ASSERT_TRUE(probe.Deliver(network ? "ALLEGRO_SETPOINT_SIGNED" : "ALLEGRO_SETPOINT", sp));
-  ASSERT_TRUE(probe.Deliver(network ? "ALLEGRO_CONTROL_SIGNED" : "ALLEGRO_CONTROL", cmd));
+  ASSERT_TRUE(probe.Deliver(network ? channels::kSetpointSigned : channels::kSetpoint, sp));
+  ASSERT_TRUE(probe.Deliver(network ? channels::kControlSigned : channels::kControl, cmd));
   EXPECT_EQ(probe.counts().setpoints_handed_over, before + 1);
   EXPECT_EQ(probe.TakeCommands(), 1);
 }
@@ -269,16 +276,32 @@ TEST(LcmInputFuzz, SenderNameCannotForgeALogLine) {
   m.sender = "ctl\n<0>allegro-fw: FAULT latched: forged\r";
   m.command = allegro_lcm::lcmt_allegro_control::COMMAND_HOLD;
   ::testing::internal::CaptureStderr();
-  ASSERT_TRUE(local.Deliver("ALLEGRO_CONTROL", Encode(m)));
+  ASSERT_TRUE(local.Deliver(channels::kControl, Encode(m)));
   const std::string err = ::testing::internal::GetCapturedStderr();
   EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
   EXPECT_NE(err.find("ctl?<0>allegro-fw"), std::string::npos) << err;
   EXPECT_EQ(err.rfind("<5>allegro-fw: command hold", 0), 0u) << err;
 }
 
+// the protocol's commands reach the loop; any other number is logged and dropped, not queued
+TEST(LcmInputFuzz, OnlyTheProtocolsCommandsAreHandedOver) {
+  LcmInputProbe local(Config(false), {}, true);
+  std::int64_t sequence = 1;
+  for (const std::int8_t cmd : {kArm, kHold, kDisarm, kClearFault}) {
+    ASSERT_TRUE(local.Deliver(channels::kControl, Control(cmd, sequence++)));
+  }
+  EXPECT_EQ(local.TakeCommands(), 4);
+  for (const std::int8_t cmd : {std::int8_t{0}, std::int8_t{5}, std::int8_t{-1}, std::int8_t{127}}) {
+    ASSERT_TRUE(local.Deliver(channels::kControl, Control(cmd, sequence++)));
+  }
+  EXPECT_EQ(local.TakeCommands(), 0);
+  EXPECT_EQ(local.counts().commands_handed_over, 4);
+  EXPECT_EQ(local.counts().malformed[static_cast<std::size_t>(LcmInputChannel::kControl)], 0);
+}
+
 TEST(LcmInputFuzz, UnsubscribedChannelIsNotDelivered) {
   LcmInputProbe local(Config(false), {}, true);
-  EXPECT_FALSE(local.Deliver("ALLEGRO_SETPOINT_SIGNED", Setpoint(1)));
+  EXPECT_FALSE(local.Deliver(channels::kSetpointSigned, Setpoint(1)));
 }
 
 }  // namespace
@@ -290,50 +313,50 @@ namespace {
 // Network mode, the command channel: only fresh, genuinely signed commands reach the loop.
 TEST(LcmInputCommands, NetworkModeRefusesUnsignedAndReplayedCommands) {
   LcmInputProbe network(Config(true), TestKeys(), /*armed=*/true);
-  for (const std::int8_t cmd : {std::int8_t{1}, std::int8_t{2}, std::int8_t{3}, std::int8_t{4}}) {
-    ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL", Control(cmd, 1)));
+  for (const std::int8_t cmd : {kArm, kHold, kDisarm, kClearFault}) {
+    ASSERT_TRUE(network.Deliver(channels::kControl, Control(cmd, 1)));
   }
   EXPECT_EQ(network.TakeCommands(), 0) << "unsigned hold / disarm must not be taken in network mode";
-  const Bytes disarm = Sign(Control(allegro_lcm::lcmt_allegro_control::COMMAND_DISARM, 5), 5);
-  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", disarm));
+  const Bytes disarm = Sign(Control(kDisarm, 5), 5);
+  ASSERT_TRUE(network.Deliver(channels::kControlSigned, disarm));
   EXPECT_EQ(network.TakeCommands(), 1);
-  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", disarm));  // the captured disarm, replayed
+  ASSERT_TRUE(network.Deliver(channels::kControlSigned, disarm));  // the captured disarm, replayed
   EXPECT_EQ(network.TakeCommands(), 0);
 }
 
 TEST(LcmInputCommands, KeysHaveRolesAndSignedMessagesStayOnTheirChannel) {
   LcmInputProbe network(Config(true), TestKeys(), /*armed=*/true);
   // the planner's key cannot arm, the operator's cannot stream setpoints
-  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", Sign(Control(1, 10), 10, kPlanner)));
+  ASSERT_TRUE(network.Deliver(channels::kControlSigned, Sign(Control(kArm, 10), 10, kPlanner)));
   EXPECT_EQ(network.TakeCommands(), 0);
-  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", Sign(Setpoint(10), 10, kOperator)));
+  ASSERT_TRUE(network.Deliver(channels::kSetpointSigned, Sign(Setpoint(10), 10, kOperator)));
   EXPECT_EQ(network.counts().setpoints_handed_over, 0);
   // a command signed by the planner's key (same key, same verifier before roles) replayed onto
   // the setpoint channel with a high sequence: refused by its payload type before the verifier,
   // so the planner's next setpoint with a lower sequence still gets through
-  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", Sign(Control(1, 1'000'000), 1'000'000, kPlanner)));
-  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", Sign(Setpoint(20), 20, kPlanner)));
+  ASSERT_TRUE(network.Deliver(channels::kSetpointSigned, Sign(Control(kArm, 1'000'000), 1'000'000, kPlanner)));
+  ASSERT_TRUE(network.Deliver(channels::kSetpointSigned, Sign(Setpoint(20), 20, kPlanner)));
   EXPECT_EQ(network.counts().setpoints_handed_over, 1);
   // and a signed setpoint replayed onto the command channel is no command
-  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", Sign(Setpoint(21), 2'000'000, kOperator)));
-  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", Sign(Control(2, 30), 30)));
+  ASSERT_TRUE(network.Deliver(channels::kControlSigned, Sign(Setpoint(21), 2'000'000, kOperator)));
+  ASSERT_TRUE(network.Deliver(channels::kControlSigned, Sign(Control(kHold, 30), 30)));
   EXPECT_EQ(network.TakeCommands(), 1);
 }
 
 TEST(LcmInputCommands, AFloodCannotDropAGenuineSignedArm) {
   LcmInputProbe network(Config(true), TestKeys(), /*armed=*/false);
   // far more than the 16-entry queue: unsigned holds and disarms, forged and replayed signed ones
-  const Bytes replayed = Sign(Control(allegro_lcm::lcmt_allegro_control::COMMAND_DISARM, 7), 7);
-  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", replayed));
+  const Bytes replayed = Sign(Control(kDisarm, 7), 7);
+  ASSERT_TRUE(network.Deliver(channels::kControlSigned, replayed));
   ASSERT_EQ(network.TakeCommands(), 1);
   for (int i = 0; i < 1000; ++i) {
-    network.Deliver("ALLEGRO_CONTROL", Control(static_cast<std::int8_t>(2 + i % 2), 100 + i));
-    Bytes forged = Sign(Control(3, 100 + i), 100 + i);
+    network.Deliver(channels::kControl, Control(i % 2 == 0 ? kHold : kDisarm, 100 + i));
+    Bytes forged = Sign(Control(kDisarm, 100 + i), 100 + i);
     forged[forged.size() - 1] ^= 1;  // a MAC bit
-    network.Deliver("ALLEGRO_CONTROL_SIGNED", forged);
-    network.Deliver("ALLEGRO_CONTROL_SIGNED", replayed);
+    network.Deliver(channels::kControlSigned, forged);
+    network.Deliver(channels::kControlSigned, replayed);
   }
-  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", Sign(Control(1, 5000), 5000)));
+  ASSERT_TRUE(network.Deliver(channels::kControlSigned, Sign(Control(kArm, 5000), 5000)));
   EXPECT_EQ(network.counts().commands_dropped, 0);
   EXPECT_EQ(network.TakeCommands(), 1) << "exactly the genuine ARM is queued";
 }
@@ -344,11 +367,11 @@ TEST(LcmInputCommands, AFloodCannotDropAGenuineSignedArm) {
 TEST(LcmInputEnvelopeV2, SignedArmReplayedOntoTheSetpointChannelIsRefused) {
   LcmInputProbe network(Config(true), TestKeys(), /*armed=*/true);
   // a genuine signed ARM, captured from the command channel
-  const Bytes arm = Sign(Control(allegro_lcm::lcmt_allegro_control::COMMAND_ARM, 50), 50);
-  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", arm));
+  const Bytes arm = Sign(Control(kArm, 50), 50);
+  ASSERT_TRUE(network.Deliver(channels::kControlSigned, arm));
   EXPECT_EQ(network.TakeCommands(), 1);
   // replayed onto the setpoint channel: not a setpoint (payload type), no hand-over, counted
-  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", arm));
+  ASSERT_TRUE(network.Deliver(channels::kSetpointSigned, arm));
   EXPECT_EQ(network.counts().setpoints_handed_over, 0);
   EXPECT_EQ(network.counts().auth_rejected_setpoint, 1);
   EXPECT_EQ(network.counts().auth_last_rejection, allegro_lcm::lcmt_signed_setpoint::REJECT_PAYLOAD_TYPE);
@@ -356,45 +379,45 @@ TEST(LcmInputEnvelopeV2, SignedArmReplayedOntoTheSetpointChannelIsRefused) {
   const Bytes sp = Setpoint(60);
   auth::Binding as_command = BindingFor(sp);
   as_command.purpose = auth::Purpose::kCommand;
-  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", Sign(sp, 60, kPlanner, as_command)));
+  ASSERT_TRUE(network.Deliver(channels::kSetpointSigned, Sign(sp, 60, kPlanner, as_command)));
   EXPECT_EQ(network.counts().auth_last_rejection, allegro_lcm::lcmt_signed_setpoint::VERDICT_BAD_MAC);
   // the setpoint purpose but the other channel
   auth::Binding other_channel = BindingFor(sp);
-  other_channel.channel = "ALLEGRO_CONTROL_SIGNED";
-  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", Sign(sp, 61, kPlanner, other_channel)));
+  other_channel.channel = channels::kControlSigned;
+  ASSERT_TRUE(network.Deliver(channels::kSetpointSigned, Sign(sp, 61, kPlanner, other_channel)));
   EXPECT_EQ(network.counts().auth_rejected_setpoint, 3);
   EXPECT_EQ(network.counts().setpoints_handed_over, 0);
   // the planner's genuine setpoint with a lower sequence still gets through
-  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", Sign(sp, 55)));
+  ASSERT_TRUE(network.Deliver(channels::kSetpointSigned, Sign(sp, 55)));
   EXPECT_EQ(network.counts().setpoints_handed_over, 1);
 }
 
 TEST(LcmInputEnvelopeV2, CrossTypeReplayOntoTheCommandChannelIsRefused) {
   LcmInputProbe network(Config(true), TestKeys(), /*armed=*/true);
-  const Bytes hold = Control(allegro_lcm::lcmt_allegro_control::COMMAND_HOLD, 70);
+  const Bytes hold = Control(kHold, 70);
   // a command payload the operator's key signed with the setpoint purpose and channel
   auth::Binding as_setpoint = BindingFor(Setpoint(1));
   as_setpoint.payload_type = static_cast<std::uint64_t>(allegro_lcm::lcmt_allegro_control::getHash());
-  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", Sign(hold, 70, kOperator, as_setpoint)));
+  ASSERT_TRUE(network.Deliver(channels::kControlSigned, Sign(hold, 70, kOperator, as_setpoint)));
   // a command signed with the setpoint type's fingerprint in its binding
   auth::Binding wrong_type = BindingFor(hold);
   wrong_type.payload_type = static_cast<std::uint64_t>(allegro_lcm::lcmt_allegro_setpoint::getHash());
-  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", Sign(hold, 71, kOperator, wrong_type)));
+  ASSERT_TRUE(network.Deliver(channels::kControlSigned, Sign(hold, 71, kOperator, wrong_type)));
   EXPECT_EQ(network.TakeCommands(), 0);
   EXPECT_EQ(network.counts().auth_rejected_control, 2);
   EXPECT_EQ(network.counts().auth_last_rejection, allegro_lcm::lcmt_signed_setpoint::VERDICT_BAD_MAC);
-  ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL_SIGNED", Sign(hold, 65)));
+  ASSERT_TRUE(network.Deliver(channels::kControlSigned, Sign(hold, 65)));
   EXPECT_EQ(network.TakeCommands(), 1);
 }
 
 TEST(LcmInputEnvelopeV2, AMessageSignedForHandAIsRefusedByHandB) {
   LcmInputProbe hand_a(Config(true, kHand), TestKeys(), /*armed=*/true);
   LcmInputProbe hand_b(Config(true, kOtherHand), TestKeys(), /*armed=*/true);
-  const Bytes arm = Sign(Control(allegro_lcm::lcmt_allegro_control::COMMAND_ARM, 80), 80);
+  const Bytes arm = Sign(Control(kArm, 80), 80);
   const Bytes sp = Sign(Setpoint(81), 81);
   for (LcmInputProbe* p : {&hand_a, &hand_b}) {
-    ASSERT_TRUE(p->Deliver("ALLEGRO_CONTROL_SIGNED", arm));
-    ASSERT_TRUE(p->Deliver("ALLEGRO_SETPOINT_SIGNED", sp));
+    ASSERT_TRUE(p->Deliver(channels::kControlSigned, arm));
+    ASSERT_TRUE(p->Deliver(channels::kSetpointSigned, sp));
   }
   EXPECT_EQ(hand_a.TakeCommands(), 1);
   EXPECT_EQ(hand_a.counts().setpoints_handed_over, 1);
@@ -405,7 +428,7 @@ TEST(LcmInputEnvelopeV2, AMessageSignedForHandAIsRefusedByHandB) {
   EXPECT_EQ(hand_b.counts().auth_last_rejection, allegro_lcm::lcmt_signed_setpoint::VERDICT_BAD_MAC);
   // hand B takes what was signed for it
   const Bytes for_b = Setpoint(82);
-  ASSERT_TRUE(hand_b.Deliver("ALLEGRO_SETPOINT_SIGNED", Sign(for_b, 82, kPlanner, BindingFor(for_b, kOtherHand))));
+  ASSERT_TRUE(hand_b.Deliver(channels::kSetpointSigned, Sign(for_b, 82, kPlanner, BindingFor(for_b, kOtherHand))));
   EXPECT_EQ(hand_b.counts().setpoints_handed_over, 1);
 }
 
@@ -433,14 +456,14 @@ TEST(LcmInputEnvelopeV2, AVersionOneEnvelopeIsRefused) {
   put(payload.size(), 4);
   v1_input.insert(v1_input.end(), payload.begin(), payload.end());
   ASSERT_TRUE(auth::HmacSha256(TestKey(kPlanner).secret, v1_input, std::span<std::uint8_t, auth::kMacBytes>(env.hmac, auth::kMacBytes)));
-  ASSERT_TRUE(network.Deliver("ALLEGRO_SETPOINT_SIGNED", Encode(env)));
+  ASSERT_TRUE(network.Deliver(channels::kSetpointSigned, Encode(env)));
   EXPECT_EQ(network.counts().setpoints_handed_over, 0);
   EXPECT_EQ(network.counts().auth_last_rejection, allegro_lcm::lcmt_signed_setpoint::VERDICT_BAD_VERSION);
 }
 
 TEST(LcmInputEnvelopeV2, UnsignedCommandsAreCountedInNetworkMode) {
   LcmInputProbe network(Config(true), TestKeys(), /*armed=*/true);
-  for (int i = 0; i < 3; ++i) ASSERT_TRUE(network.Deliver("ALLEGRO_CONTROL", Control(3, 100 + i)));
+  for (int i = 0; i < 3; ++i) ASSERT_TRUE(network.Deliver(channels::kControl, Control(kDisarm, 100 + i)));
   EXPECT_EQ(network.TakeCommands(), 0);
   EXPECT_EQ(network.counts().auth_rejected_control, 3);
   EXPECT_EQ(network.counts().auth_last_rejection, allegro_lcm::lcmt_signed_setpoint::REJECT_UNSIGNED);

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from allegro_lcm.lcmt_allegro_control import lcmt_allegro_control
 from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status
+from allegro_protocol.lcm_constants import names
 
 from .hand_link import FwStatus, HandState
 from .settle import Settle, SettleConfig, SettleDetector
@@ -40,8 +41,7 @@ STATE_INIT, STATE_IDLE, STATE_ARMED, STATE_TRACKING, STATE_HOLD, STATE_FAULT, ST
     lcmt_allegro_status.STATE_SHUTDOWN)
 COMMAND_ARM, COMMAND_HOLD = lcmt_allegro_control.COMMAND_ARM, lcmt_allegro_control.COMMAND_HOLD
 SESSION_NONE = lcmt_allegro_status.SESSION_NONE
-STATE_NAMES = {getattr(lcmt_allegro_status, n): n[len("STATE_"):].lower()
-               for n in dir(lcmt_allegro_status) if n.startswith("STATE_")}
+STATE_NAMES = names(lcmt_allegro_status, "STATE_")
 
 
 class ExecutionError(RuntimeError):

@@ -20,6 +20,7 @@ import pytest
 
 from allegro_protocol import auth
 from allegro_protocol.signed_publish import SIGNED_CHANNELS
+from allegro_protocol import channels
 
 REPO = Path(__file__).resolve().parents[2]
 FW = Path(os.environ.get("ALLEGRO_FW_BIN", REPO / "build" / "firmware" / "allegro-fw"))
@@ -30,7 +31,7 @@ FEEDBACK_KEY = bytes(range(64, 96))  # key 3: a planner's, or the firmware's own
 HAND = "right-0001"      # the firmware's auth.hand_id in these tests
 AUTH_TABLE = 'required = true\ncommand_key_ids = [2]\nhand_id = "right-0001"\nkey_file = "{keys}"\n'
 SETPOINT_CHANNEL_SIGNED = auth.SIGNED_SETPOINT_CHANNEL
-CONTROL_CHANNEL_SIGNED = SIGNED_CHANNELS["ALLEGRO_CONTROL"][0]
+CONTROL_CHANNEL_SIGNED = SIGNED_CHANNELS[channels.CONTROL][0]
 
 
 def need_fw() -> None:
@@ -238,7 +239,7 @@ def test_rig_envelopes_with_impossible_sizes_are_counted_not_fatal(can_interface
             bad = data[:at] + size.to_bytes(4, "big", signed=True) + data[at + 4:]
             link.lc.publish(SETPOINT_CHANNEL_SIGNED, bad)
             link.lc.publish(CONTROL_CHANNEL_SIGNED, bad)
-        link.lc.publish("ALLEGRO_SETPOINT", fwr.crash_setpoint())
+        link.lc.publish(channels.SETPOINT, fwr.crash_setpoint())
         status = link.wait_status(lambda s: s.malformed_signed_setpoint == 3 and s.malformed_signed_control == 3
                                   and s.malformed_setpoint == 1, "each impossible packet counted on its channel")
         assert fw.proc.poll() is None and status.state == fwr.STATE["armed"]
@@ -298,7 +299,7 @@ def test_rig_signed_commands_survive_a_flood_and_a_replayed_disarm_is_refused(ca
         forger = auth.Signer(2, OPERATOR_KEY, HAND, start_sequence=2**62)
 
         def burst():
-            return ([("ALLEGRO_CONTROL", unsigned[i % 2]) for i in range(10)]
+            return ([(channels.CONTROL, unsigned[i % 2]) for i in range(10)]
                     + [(CONTROL_CHANNEL_SIGNED, forged(signed_command_bytes(forger, C.COMMAND_ARM))) for _ in range(10)]
                     + [(CONTROL_CHANNEL_SIGNED, disarm)] * 10)
         before = link.status.auth_rejected_control
@@ -392,21 +393,21 @@ def test_rig_signed_state_and_status_verify_in_python_and_allegro_ctl(can_interf
     from allegro_protocol.signed_feedback import FeedbackVerifier
 
     with network_mode_firmware(can_interface, lcm_url, tmp_path, auth__feedback_key_id="3") as (fwr, link, fw):
-        got: dict[str, list[bytes]] = {"ALLEGRO_STATE": [], "ALLEGRO_STATUS": []}
+        got: dict[str, list[bytes]] = {channels.STATE: [], channels.STATUS: []}
         for plain in got:
             link.lc.subscribe(plain + "_SIGNED", lambda _c, d, plain=plain: got[plain].append(d))
         link.wait_status(lambda s: s.state == fwr.STATE["armed"], "armed (--arm)")
-        fwr.wait_for(lambda: len(got["ALLEGRO_STATE"]) >= 20 and len(got["ALLEGRO_STATUS"]) >= 3, "signed feedback")
+        fwr.wait_for(lambda: len(got[channels.STATE]) >= 20 and len(got[channels.STATUS]) >= 3, "signed feedback")
         # the newest ones, within the window (10 s, the longest: the guest is slow, not far)
         window = auth.MAX_WINDOW_US
         mine = FeedbackVerifier({3: FEEDBACK_KEY}, HAND, window_us=window)
         other = FeedbackVerifier({3: FEEDBACK_KEY}, "left-0002", window_us=window)
-        states = [mine.open("ALLEGRO_STATE", d) for d in list(got["ALLEGRO_STATE"])[-20:]]
-        statuses = [mine.open("ALLEGRO_STATUS", d) for d in list(got["ALLEGRO_STATUS"])[-3:]]
+        states = [mine.open(channels.STATE, d) for d in list(got[channels.STATE])[-20:]]
+        statuses = [mine.open(channels.STATUS, d) for d in list(got[channels.STATUS])[-3:]]
         assert all(p is not None for p in states + statuses), mine.rejected
         assert [lcmt_allegro_state.decode(p).num_joints for p in states] == [16] * 20
         assert all(lcmt_allegro_status.decode(p).state == fwr.STATE["armed"] for p in statuses)
-        assert other.open("ALLEGRO_STATUS", got["ALLEGRO_STATUS"][-1]) is None and other.rejected == {"bad_mac": 1}
+        assert other.open(channels.STATUS, got[channels.STATUS][-1]) is None and other.rejected == {"bad_mac": 1}
         key_file = tmp_path / "feedback.key"
         key_file.write_text(auth.format_key_line(3, FEEDBACK_KEY) + "\n")
         key_file.chmod(0o600)

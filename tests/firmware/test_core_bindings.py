@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from allegro_lcm import lcmt_allegro_control, lcmt_allegro_status
 
 core = pytest.importorskip("allegro_core_py", reason="allegro_core_py not built (make build with pybind11-dev)")
 
@@ -23,8 +24,8 @@ def config_text(rate_limit: float = 0.0, gravity: bool = False) -> str:
 
 def armed(q, **kw):
     ctl = core.Controller.from_text(config_text(**kw), str(CONFIG.parent))
-    out = ctl.step(q, 0, core.COMMAND_ARM)
-    assert out["servo_on"] and core.state_name(ctl.state) == "armed"
+    out = ctl.step(q, 0, lcmt_allegro_control.COMMAND_ARM)
+    assert out["servo_on"] and ctl.state == lcmt_allegro_status.STATE_ARMED
     return ctl
 
 
@@ -37,7 +38,7 @@ def test_tracking_torque_is_the_impedance_law():
     k_q = np.full(16, 2.0)
     assert ctl.submit_setpoint(ctl.session, 1, q_d.tolist(), None, k_q.tolist(), 1, 1 * MS) == 0
     out = ctl.step(q, 3 * MS)                   # q unchanged: the filtered velocity is 0
-    assert out["setpoint_accepted"] and core.state_name(ctl.state) == "tracking"
+    assert out["setpoint_accepted"] and ctl.state == lcmt_allegro_status.STATE_TRACKING
     expected = np.zeros(16)
     expected[1], expected[13] = 2.0 * 0.1, 2.0 * -0.05
     np.testing.assert_allclose(out["tau_nm"], expected, atol=1e-12)
@@ -65,7 +66,7 @@ def test_rejected_setpoint_changes_nothing():
     bad[0] = np.nan
     assert core.reject_reason_name(ctl.submit_setpoint(ctl.session, 1, bad.tolist(), 3.0, [1.0] * 16, 5, MS)) != ""
     out = ctl.step(q, 3 * MS)
-    assert not out["setpoint_accepted"] and core.state_name(ctl.state) == "armed"
+    assert not out["setpoint_accepted"] and ctl.state == lcmt_allegro_status.STATE_ARMED
     np.testing.assert_allclose(out["tau_nm"], 0.0, atol=1e-12)
     assert ctl.setpoints_rejected == 1
     with pytest.raises(ValueError):
@@ -79,8 +80,8 @@ def test_a_setpoint_of_another_session_is_refused_and_hold_starts_a_new_session(
     assert first != 0
     assert ctl.submit_setpoint(first, 1, q.tolist(), None, [2.0] * 16, 1, MS) == 0
     ctl.step(q, 3 * MS)
-    ctl.step(q, 6 * MS, core.COMMAND_HOLD)
-    assert core.state_name(ctl.state) == "armed" and ctl.session not in (0, first)
+    ctl.step(q, 6 * MS, lcmt_allegro_control.COMMAND_HOLD)
+    assert ctl.state == lcmt_allegro_status.STATE_ARMED and ctl.session not in (0, first)
     reason = ctl.submit_setpoint(first, 2, q.tolist(), None, [2.0] * 16, 1, 7 * MS)
     assert "arm session" in core.reject_reason_name(reason)
     assert ctl.submit_setpoint(ctl.session, 1, q.tolist(), None, [2.0] * 16, 1, 8 * MS) == 0

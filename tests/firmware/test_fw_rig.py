@@ -31,6 +31,7 @@ from allegro_protocol import codec
 from allegro_protocol.messages import Request, ServoOff, ServoOn, SetPeriod, Torque
 from allegro_protocol.pycan import from_can_message, to_can_message
 from allegro_protocol.scaling import RAD_PER_COUNT
+from allegro_protocol import channels
 
 pytestmark = pytest.mark.rig
 
@@ -183,10 +184,10 @@ class FwLink:
         self.lc = lcm.LCM(url)
         self.status: lcmt_allegro_status | None = None
         self.statuses: list[lcmt_allegro_status] = []  # every one, in order
-        self.lc.subscribe("ALLEGRO_STATUS", self._on_status)
+        self.lc.subscribe(channels.STATUS, self._on_status)
         # the state comes every cycle: keep the bytes, decode on access (the GIL is shared with the hand)
         self._state_bytes: bytes | None = None
-        self.lc.subscribe("ALLEGRO_STATE", lambda _c, d: setattr(self, "_state_bytes", d))
+        self.lc.subscribe(channels.STATE, lambda _c, d: setattr(self, "_state_bytes", d))
         self.sequence = 0
         self._halt = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -222,7 +223,7 @@ class FwLink:
         m.sequence = time.monotonic_ns()
         m.sender = "test_fw_rig"
         m.command = code
-        self.lc.publish("ALLEGRO_CONTROL", m.encode())
+        self.lc.publish(channels.CONTROL, m.encode())
 
     def setpoint(self, q_d, k_q=2.0, k_d=None, cycles=1, sequence=None, num_joints=16, session=None) -> int:
         """`session` None: the firmware's current arm session (a stream started after the arm)."""
@@ -241,7 +242,7 @@ class FwLink:
         m.has_k_d = k_d is not None
         m.k_d_nm_s_per_rad = [k_d or 0.0] * num_joints
         m.interpolation_cycles = cycles
-        self.lc.publish("ALLEGRO_SETPOINT", m.encode())
+        self.lc.publish(channels.SETPOINT, m.encode())
         return self.sequence
 
     def close(self) -> None:
@@ -478,7 +479,7 @@ def test_crash_packets_are_counted_and_the_firmware_keeps_running(rig):
     hand, link, start_fw = rig
     fw = start_fw()
     link.wait_status(lambda s: s.state == STATE["idle"], "idle")
-    link.lc.publish("ALLEGRO_SETPOINT", crash_setpoint())
+    link.lc.publish(channels.SETPOINT, crash_setpoint())
     st = link.wait_status(lambda s: s.malformed_setpoint == 1, "the crash packet counted on ALLEGRO_SETPOINT")
     assert fw.proc.poll() is None and st.state == STATE["idle"]
     # a control message with sender length INT32_MIN (a 2 GiB copy in lcm-gen's decoder), 0 and -1
@@ -486,12 +487,12 @@ def test_crash_packets_are_counted_and_the_firmware_keeps_running(rig):
     c.utime, c.sequence, c.sender, c.command = time.time_ns() // 1000, 1, "x", lcmt_allegro_control.COMMAND_ARM
     good = c.encode()
     for length in (-2**31, 0, -1):
-        link.lc.publish("ALLEGRO_CONTROL", good[:24] + length.to_bytes(4, "big", signed=True) + good[28:])
+        link.lc.publish(channels.CONTROL, good[:24] + length.to_bytes(4, "big", signed=True) + good[28:])
     # random bytes behind each fingerprint
     rnd = __import__("random").Random(15)
     for _ in range(100):
-        link.lc.publish("ALLEGRO_SETPOINT", lcmt_allegro_setpoint._get_packed_fingerprint() + rnd.randbytes(rnd.randrange(200)))
-        link.lc.publish("ALLEGRO_CONTROL", lcmt_allegro_control._get_packed_fingerprint() + rnd.randbytes(rnd.randrange(60)))
+        link.lc.publish(channels.SETPOINT, lcmt_allegro_setpoint._get_packed_fingerprint() + rnd.randbytes(rnd.randrange(200)))
+        link.lc.publish(channels.CONTROL, lcmt_allegro_control._get_packed_fingerprint() + rnd.randbytes(rnd.randrange(60)))
     st = link.wait_status(lambda s: s.malformed_setpoint >= 101 and s.malformed_control >= 103,
                           "every malformed packet counted on its channel")
     assert fw.proc.poll() is None and st.state == STATE["idle"]

@@ -16,6 +16,7 @@ import pytest
 from allegro_protocol import codec
 from allegro_protocol.frame import Frame
 from allegro_protocol.messages import Position, Torque
+from allegro_protocol import channels
 from allegro_tools.log import cat
 
 REPO = Path(__file__).resolve().parents[2]
@@ -95,7 +96,7 @@ def _assert_every_can_frame_is_in_the_recording(rec):
             kinds["position"] += 1
         elif isinstance(msg, Torque):
             kinds["torque"] += 1
-    seqs = [r["data"]["sequence"] for r in cat.iter_records(rec, ["ALLEGRO_STATE"])]
+    seqs = [r["data"]["sequence"] for r in cat.iter_records(rec, [channels.STATE])]
     cycles = max(seqs) - min(seqs) + 1
     assert cycles > 100, cycles
     assert 0.9 * 4 * cycles <= kinds["torque"] <= 4 * cycles, (kinds, cycles)

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from allegro_tools.log.sample_messages import make_setpoint, make_state, make_step  # noqa: F401
+from allegro_protocol import channels
 
 REPO = Path(__file__).resolve().parents[2]
 ALLEGRO_LOG = [sys.executable, "-m", "allegro_tools.log.cli"]
@@ -74,7 +75,7 @@ def start_recorder_process(out, *extra, timeout_s: float = 180.0):
     import lcm
     lc = lcm.LCM(UDPM_URL)
     seen = []
-    sub = lc.subscribe("ALLEGRO_RECORDER_STATUS", lambda ch, d: seen.append(d))
+    sub = lc.subscribe(channels.RECORDER_STATUS, lambda ch, d: seen.append(d))
     p = subprocess.Popen(ALLEGRO_LOG + ["record", "-q", "--lcm-url", UDPM_URL, "-o", str(out), *extra],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     t_end = time.monotonic() + timeout_s

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from allegro_tools.log import bench, info
 from allegro_tools.log.load import load_run
+from allegro_protocol import channels
 
 
 def test_synthetic_long_run_is_a_valid_recording(tmp_path):
@@ -11,7 +12,7 @@ def test_synthetic_long_run_is_a_valid_recording(tmp_path):
     d = info.info(p)
     assert d["complete"] and d["messages"] == total
     ch = {c["topic"]: c for c in d["channels"]}
-    assert ch["ALLEGRO_STATE"]["messages"] == 999 and ch["ALLEGRO_STATE"]["sequence_lost"] == 0
+    assert ch[channels.STATE]["messages"] == 999 and ch[channels.STATE]["sequence_lost"] == 0
     assert ch["can/can0"]["messages"] == 8 * 999
     assert ch["/viz/ALLEGRO_STATE/joint_states"]["messages"] == 999
     run = load_run(p, types={"lcmt_can_frame"})

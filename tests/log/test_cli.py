@@ -7,13 +7,14 @@ import pytest
 
 from allegro_tools.log.cli import main
 from allegro_tools.log.sample_messages import make_state
+from allegro_protocol import channels
 
 
 @pytest.fixture
 def recording(recorder_factory):
     r = recorder_factory(experiment="cli")
     for i in range(20):
-        r.lc.publish("ALLEGRO_STATE", make_state(i).encode())
+        r.lc.publish(channels.STATE, make_state(i).encode())
     r.wait_written(20)
     r.stop()
     return r.rec.path
@@ -34,7 +35,7 @@ def test_help_explains_every_command(capsys):
 def test_info_json_and_exit_codes(recording, capsys, tmp_path):
     assert main(["info", str(recording), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
-    assert d["complete"] and any(c["topic"] == "ALLEGRO_STATE" for c in d["channels"])
+    assert d["complete"] and any(c["topic"] == channels.STATE for c in d["channels"])
     t = tmp_path / "t.mcap"
     t.write_bytes(recording.read_bytes()[:-100])
     assert main(["info", str(t)]) == 1                      # damaged: says so, still prints
@@ -44,7 +45,7 @@ def test_info_json_and_exit_codes(recording, capsys, tmp_path):
 
 
 def test_cat_json_lines(recording, capsys):
-    assert main(["cat", str(recording), "--channel", "ALLEGRO_STATE", "--json", "--limit", "5"]) == 0
+    assert main(["cat", str(recording), "--channel", channels.STATE, "--json", "--limit", "5"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 5
     assert [json.loads(x)["data"]["sequence"] for x in lines] == [0, 1, 2, 3, 4]

@@ -19,6 +19,7 @@ from mcap.reader import make_reader
 
 from allegro_tools.log import info, load, mcap_scan, recover
 from allegro_tools.log.sample_messages import make_state
+from allegro_protocol import channels
 
 CLI = [sys.executable, "-m", "allegro_tools.log.cli"]
 
@@ -27,7 +28,7 @@ def write_lcmlog(path: Path, n: int, period_us: int = 3000):
     log = lcm.EventLog(str(path), "w", overwrite=True)
     t0 = int(time.time() * 1e6)
     for i in range(n):
-        log.write_event(t0 + i * period_us, "ALLEGRO_STATE", make_state(i, utime=t0 + i * period_us).encode())
+        log.write_event(t0 + i * period_us, channels.STATE, make_state(i, utime=t0 + i * period_us).encode())
     log.close()
 
 
@@ -35,7 +36,7 @@ def readable_messages(path: Path) -> int:
     if not path.exists():
         return 0
     scan = mcap_scan.Scan(path=path, size=0)
-    return sum(len(b.log_time_ns) for _cid, b in mcap_scan.iter_blocks(path, ["ALLEGRO_STATE"], scan))
+    return sum(len(b.log_time_ns) for _cid, b in mcap_scan.iter_blocks(path, [channels.STATE], scan))
 
 
 def start_recorder(tmp_path: Path, n_events: int, *extra):
@@ -59,7 +60,7 @@ def wait_readable(p, out: Path, n: int, timeout_s: float = 120):
 
 
 def sequences(path: Path) -> np.ndarray:
-    return load.load_run(path, topics=["ALLEGRO_STATE"], fields=["sequence"])["ALLEGRO_STATE"]["sequence"]
+    return load.load_run(path, topics=[channels.STATE], fields=["sequence"])[channels.STATE]["sequence"]
 
 
 def test_sigterm_finishes_the_file(tmp_path):

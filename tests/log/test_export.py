@@ -14,6 +14,7 @@ import pytest
 from allegro_tools.log import export
 from allegro_tools.log.load import load_run
 from allegro_tools.log.sample_messages import make_state
+from allegro_protocol import channels
 
 CLI = [sys.executable, "-m", "allegro_tools.log.cli"]
 
@@ -31,7 +32,7 @@ def can_recording(recorder_factory):
         bus_tx.send(m)
     bus_tx.send(can.Message(arbitration_id=0x20000004, is_error_frame=True, is_extended_id=False, data=bytes(8)))
     for i in range(30):
-        r.lc.publish("ALLEGRO_STATE", make_state(i).encode())
+        r.lc.publish(channels.STATE, make_state(i).encode())
     t_end = time.monotonic() + 60
     while (r.rec.counters.can_frames < len(sent) + 1 or r.rec.counters.lcm_messages < 30) and time.monotonic() < t_end:
         time.sleep(0.01)
@@ -76,12 +77,12 @@ def test_lcmlog_read_back_by_lcm_eventlog(can_recording, tmp_path):
     path, sent = can_recording
     out = tmp_path / "run.lcmlog"
     res = export.export_lcmlog(path, out)
-    assert res["per_channel"]["ALLEGRO_STATE"] == 30 and res["per_channel"]["can/can0"] == len(sent) + 1
+    assert res["per_channel"][channels.STATE] == 30 and res["per_channel"]["can/can0"] == len(sent) + 1
     events = list(lcm.EventLog(str(out), "r"))
     assert len(events) == res["events"]
-    states = [e for e in events if e.channel == "ALLEGRO_STATE"]
+    states = [e for e in events if e.channel == channels.STATE]
     assert [e.data for e in states] == [make_state(i).encode() for i in range(30)]
-    rec = load_run(path, topics=["ALLEGRO_STATE"])["ALLEGRO_STATE"]
+    rec = load_run(path, topics=[channels.STATE])[channels.STATE]
     assert [e.timestamp for e in states] == [int(t) // 1000 for t in rec.log_time_ns]
     assert all(not e.channel.startswith("/viz/") for e in events)
     # lcm-logplayer (from the lcm wheel) plays every event (onto memq://: nothing leaves the process)
@@ -89,8 +90,8 @@ def test_lcmlog_read_back_by_lcm_eventlog(can_recording, tmp_path):
     played = subprocess.run([str(player), "-v", "-s", "0", "-l", "memq://", str(out)], capture_output=True,
                             text=True, check=True, timeout=120).stdout
     assert sum(" Channel " in line for line in played.splitlines()) == res["events"]
-    only = export.export_lcmlog(path, tmp_path / "state.lcmlog", channels="ALLEGRO_STATE")
-    assert only["per_channel"] == {"ALLEGRO_STATE": 30}
+    only = export.export_lcmlog(path, tmp_path / "state.lcmlog", channels=channels.STATE)
+    assert only["per_channel"] == {channels.STATE: 30}
 
 
 def test_bad_channel_regex_is_a_usage_error(can_recording):

@@ -9,6 +9,7 @@ import sys
 
 from allegro_tools.log import foxglove_layout, mirrors
 from allegro_tools.log.sample_messages import make_state, make_status, make_step, make_truth
+from allegro_protocol import channels
 
 
 def _paths(node, out):
@@ -33,13 +34,13 @@ def test_layout_file_is_current():
 
 def test_every_path_of_the_layout_is_in_the_mirrors():
     produced = {}
-    for type_name, msg, channel in (("lcmt_allegro_state", make_state(1), "ALLEGRO_STATE"),
-                                    ("lcmt_cdscms_step_report", make_step(1), "CDSCMS_STEP"),
-                                    ("lcmt_allegro_status", make_status(1), "ALLEGRO_STATUS"),
-                                    ("lcmt_sim_ground_truth", make_truth(1), "ALLEGRO_SIM_TRUTH")):
+    for type_name, msg, channel in (("lcmt_allegro_state", make_state(1), channels.STATE),
+                                    ("lcmt_cdscms_step_report", make_step(1), channels.STEP),
+                                    ("lcmt_allegro_status", make_status(1), channels.STATUS),
+                                    ("lcmt_sim_ground_truth", make_truth(1), channels.SIM_TRUTH)):
         for m in mirrors.mirrors_for(type_name, msg, 0, channel):
             produced[m.topic] = m.message if m.schema_encoding == "jsonschema" else None
-    for m in [*mirrors.hand_view(make_state(1), 0, "ALLEGRO_STATE"), mirrors.hand_model(0, "ALLEGRO_STATE")]:
+    for m in [*mirrors.hand_view(make_state(1), 0, channels.STATE), mirrors.hand_model(0, channels.STATE)]:
         produced[m.topic] = None
     paths = _paths(json.loads(foxglove_layout.LAYOUT_PATH.read_text()), [])
     assert len(paths) >= 10

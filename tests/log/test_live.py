@@ -10,6 +10,7 @@ import pytest
 
 from allegro_tools.log import cat
 from allegro_tools.log.sample_messages import make_state, make_step
+from allegro_protocol import channels
 
 websockets_client = pytest.importorskip("websockets.sync.client", reason="websockets is in the test extra")
 
@@ -29,21 +30,21 @@ def test_live_view_serves_the_mirrors(recorder_factory):
     assert port and port > 0
     with websockets_client.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"]) as ws:
         assert _recv_json(ws, "serverInfo")["name"] == "allegro-log record"
-        r.lc.publish("ALLEGRO_STATE", make_state(0).encode())
-        r.lc.publish("CDSCMS_STEP", make_step(0).encode())
-        channels = {}
-        while not {"/viz/ALLEGRO_STATE/joint_states", "/viz/CDSCMS_STEP/stiffness_ellipsoids"} <= set(channels):
-            channels.update({c["topic"]: c for c in _recv_json(ws, "advertise")["channels"]})
-        js = channels["/viz/ALLEGRO_STATE/joint_states"]
+        r.lc.publish(channels.STATE, make_state(0).encode())
+        r.lc.publish(channels.STEP, make_step(0).encode())
+        advertised = {}
+        while not {"/viz/ALLEGRO_STATE/joint_states", "/viz/CDSCMS_STEP/stiffness_ellipsoids"} <= set(advertised):
+            advertised.update({c["topic"]: c for c in _recv_json(ws, "advertise")["channels"]})
+        js = advertised["/viz/ALLEGRO_STATE/joint_states"]
         assert (js["encoding"], js["schemaName"], js["schemaEncoding"]) == ("json", "allegro.JointStates", "jsonschema")
-        el = channels["/viz/CDSCMS_STEP/stiffness_ellipsoids"]
+        el = advertised["/viz/CDSCMS_STEP/stiffness_ellipsoids"]
         assert (el["encoding"], el["schemaName"]) == ("protobuf", "foxglove.SceneUpdate")
         ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": js["id"]}]}))
         got = []
         seq = 1
         t_end = time.monotonic() + 60
         while len(got) < 3 and time.monotonic() < t_end:   # publish until the subscription is live
-            r.lc.publish("ALLEGRO_STATE", make_state(seq).encode())
+            r.lc.publish(channels.STATE, make_state(seq).encode())
             seq += 1
             try:
                 m = ws.recv(timeout=0.2)
@@ -64,13 +65,13 @@ def test_live_view_serves_the_mirrors(recorder_factory):
 def test_a_late_subscriber_gets_the_hand_meshes(recorder_factory):
     """The meshes go out once per hand; a client subscribing afterwards is sent them again."""
     r = recorder_factory(experiment="live", live=True, live_port=0)
-    r.lc.publish("ALLEGRO_STATE", make_state(0).encode())
+    r.lc.publish(channels.STATE, make_state(0).encode())
     r.wait_written(1)
     with websockets_client.connect(f"ws://127.0.0.1:{r.rec.live_port}", subprotocols=["foxglove.sdk.v1"]) as ws:
-        channels = {}
-        while "/viz/ALLEGRO_STATE/hand" not in channels:
-            channels.update({c["topic"]: c for c in _recv_json(ws, "advertise")["channels"]})
-        hand = channels["/viz/ALLEGRO_STATE/hand"]
+        advertised = {}
+        while "/viz/ALLEGRO_STATE/hand" not in advertised:
+            advertised.update({c["topic"]: c for c in _recv_json(ws, "advertise")["channels"]})
+        hand = advertised["/viz/ALLEGRO_STATE/hand"]
         assert hand["schemaName"] == "foxglove.SceneUpdate"
         ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 3, "channelId": hand["id"]}]}))
         payload = None

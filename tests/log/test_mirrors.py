@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from allegro_lcm import lcmt_allegro_status as S
 from allegro_tools.log import mirrors
 from allegro_tools.log.sample_messages import make_setpoint, make_state, make_step
+from allegro_protocol import channels
 
 
 def test_ellipsoid_axes_are_the_eigenvectors_scaled():
@@ -33,7 +35,7 @@ def test_joint_state_mirror_is_strict_json_even_with_nan():
     q = list(m.q_rad)
     q[3] = float("nan")
     m.q_rad = q
-    mm = mirrors.joint_state(m, 1_500_000_000_123_456_789, "ALLEGRO_STATE")
+    mm = mirrors.joint_state(m, 1_500_000_000_123_456_789, channels.STATE)
     assert mm.topic == "/viz/ALLEGRO_STATE/joint_states"
     d = json.loads(mm.encode())
     assert d["timestamp"] == {"sec": 1_500_000_000, "nsec": 123_456_789}
@@ -56,7 +58,7 @@ def _decoded(m):
 
 
 def test_step_report_mirrors():
-    out = mirrors.step_report(make_step(2), 5, "CDSCMS_STEP")
+    out = mirrors.step_report(make_step(2), 5, channels.STEP)
     topics = [m.topic for m in out]
     assert topics == ["/viz/CDSCMS_STEP/step_report", "/viz/CDSCMS_STEP/stiffness_ellipsoids",
                       "/viz/CDSCMS_STEP/object_pose"]
@@ -75,7 +77,7 @@ def test_step_report_mirrors():
 
 def test_generic_mirror_of_status_names_state_and_faults():
     from allegro_tools.log.sample_messages import make_status
-    (m,) = mirrors.mirrors_for("lcmt_allegro_status", make_status(4, state=5, fault_flags=1 | 32), 9, "ALLEGRO_STATUS")
+    (m,) = mirrors.mirrors_for("lcmt_allegro_status", make_status(4, state=S.STATE_FAULT, fault_flags=S.FAULT_ENCODER_TIMEOUT | S.FAULT_JOINT_LIMIT), 9, channels.STATUS)
     assert m.topic == "/viz/ALLEGRO_STATUS/message" and m.schema_encoding == "jsonschema"
     assert m.message["state_name"] == "FAULT" and m.message["faults"] == ["ENCODER_TIMEOUT", "JOINT_LIMIT"]
     assert m.message["cycles"] == 4 * 33 and m.message["timestamp"] == {"sec": 0, "nsec": 9}
@@ -85,7 +87,7 @@ def test_generic_mirror_of_status_names_state_and_faults():
 
 def test_ground_truth_gives_the_true_object_pose():
     from allegro_tools.log.sample_messages import make_truth
-    truth, pose = mirrors.mirrors_for("lcmt_sim_ground_truth", make_truth(2), 0, "ALLEGRO_SIM_TRUTH")
+    truth, pose = mirrors.mirrors_for("lcmt_sim_ground_truth", make_truth(2), 0, channels.SIM_TRUTH)
     assert truth.message["object_name"] == "apple" and len(truth.message["contact_force_n"]) == 4
     d = _decoded(pose)
     assert pose.topic == "/viz/ALLEGRO_SIM_TRUTH/object_pose" and d["frame_id"] == "palm"
@@ -95,7 +97,7 @@ def test_ground_truth_gives_the_true_object_pose():
 def test_hand_view_follows_the_measured_angles():
     m = make_state(5)
     m.q_rad = [0.3] * 16
-    (frames_m,) = mirrors.hand_view(m, 7, "ALLEGRO_STATE")
+    (frames_m,) = mirrors.hand_view(m, 7, channels.STATE)
     assert frames_m.schema_name == "foxglove.FrameTransforms" and frames_m.topic == "/viz/ALLEGRO_STATE/hand_frames"
     tfs = {t["child_frame_id"]: t for t in _decoded(frames_m)["transforms"]}
     assert len(tfs) == 4 * 5 and tfs["th_base"]["parent_frame_id"] == mirrors.PALM_FRAME == "palm"
@@ -120,6 +122,6 @@ def test_signed_setpoint_mirrors_its_payload():
     env.payload_size = len(env.payload)
     env.hmac = bytes(32)
     (m,) = mirrors.mirrors_for("lcmt_signed_setpoint", allegro_lcm.lcmt_signed_setpoint.decode(env.encode()), 0,
-                               "ALLEGRO_SETPOINT_SIGNED")
+                               channels.SETPOINT_SIGNED)
     assert m.topic == "/viz/ALLEGRO_SETPOINT_SIGNED/setpoint"
     assert m.message["sender"] == "signed" and m.message["sequence"] == 4

@@ -16,6 +16,7 @@ import pytest
 
 from allegro_tools.log import info, load
 from allegro_tools.log.sample_messages import make_state, make_status
+from allegro_protocol import channels
 
 pytestmark = pytest.mark.rig
 URL = "udpm://239.255.76.67:7667?ttl=0"
@@ -32,9 +33,9 @@ def test_can_and_lcm_at_nominal_load_zero_loss(tmp_path, recorder_process):
         for f in range(4):
             bus.send(can.Message(arbitration_id=0x100 + f, is_extended_id=False, data=i.to_bytes(8, "little")))
             bus.send(can.Message(arbitration_id=0x110 + f, is_extended_id=False, data=(i + f).to_bytes(8, "little")))
-        lc.publish("ALLEGRO_STATE", make_state(i).encode())
+        lc.publish(channels.STATE, make_state(i).encode())
         if i % 33 == 0:
-            lc.publish("ALLEGRO_STATUS", make_status(i // 33).encode())
+            lc.publish(channels.STATUS, make_status(i // 33).encode())
         time.sleep(0.003)
     error_sent = True
     try:  # an error frame as the controller would report it (vcan passes it through)
@@ -51,7 +52,7 @@ def test_can_and_lcm_at_nominal_load_zero_loss(tmp_path, recorder_process):
     assert p.returncode == 0, err.decode()
     ch = {c["topic"]: c for c in info.info(out)["channels"]}
     assert ch[f"can/{IFACE}"]["messages"] == 8 * cycles + int(error_sent)
-    assert ch["ALLEGRO_STATE"]["messages"] == cycles and ch["ALLEGRO_STATE"]["sequence_lost"] == 0
+    assert ch[channels.STATE]["messages"] == cycles and ch[channels.STATE]["sequence_lost"] == 0
     assert ch["BURST"]["messages"] == burst
     fr = load.load_run(out, topics=[f"can/{IFACE}"])[f"can/{IFACE}"]
     ts = fr["timestamp_ns"]

@@ -16,6 +16,7 @@ import pytest
 
 from allegro_tools.log import info, load, report
 from allegro_tools.log.sample_messages import make_state, make_status, make_step
+from allegro_protocol import channels
 
 URL = "udpm://239.255.76.67:7667?ttl=0"
 pytestmark = pytest.mark.skipif(not os.environ.get("ALLEGRO_RIG"),
@@ -33,21 +34,21 @@ def test_nominal_load_zero_loss(tmp_path, recorder_process):
     p, lc = recorder_process(out, "-e", "nominal")
     n = 1000  # 3 s of 333 Hz state, status at 10 Hz, step reports at 1 Hz
     for i in range(n):
-        lc.publish("ALLEGRO_STATE", make_state(i).encode())
+        lc.publish(channels.STATE, make_state(i).encode())
         if i % 33 == 0:
-            lc.publish("ALLEGRO_STATUS", make_status(i // 33).encode())
+            lc.publish(channels.STATUS, make_status(i // 33).encode())
         if i % 333 == 0:
-            lc.publish("CDSCMS_STEP", make_step(i // 333).encode())
+            lc.publish(channels.STEP, make_step(i // 333).encode())
         time.sleep(0.003)
     time.sleep(0.5)
     stop(p)
     d = info.info(out)
     ch = {c["topic"]: c for c in d["channels"]}
-    assert ch["ALLEGRO_STATE"]["messages"] == n and ch["ALLEGRO_STATE"]["sequence_lost"] == 0
-    assert ch["ALLEGRO_STATUS"]["messages"] == len(range(0, n, 33))
-    assert ch["CDSCMS_STEP"]["messages"] == len(range(0, n, 333))
+    assert ch[channels.STATE]["messages"] == n and ch[channels.STATE]["sequence_lost"] == 0
+    assert ch[channels.STATUS]["messages"] == len(range(0, n, 33))
+    assert ch[channels.STEP]["messages"] == len(range(0, n, 333))
     assert ch["/viz/ALLEGRO_STATE/joint_states"]["messages"] == n
-    seq = load.load_run(out, topics=["ALLEGRO_STATE"], fields=["sequence"])["ALLEGRO_STATE"]["sequence"]
+    seq = load.load_run(out, topics=[channels.STATE], fields=["sequence"])[channels.STATE]["sequence"]
     np.testing.assert_array_equal(seq, np.arange(n))
     # and the report on that cross-process recording
     s = report.write_report(out, tmp_path / "report")
@@ -60,14 +61,14 @@ def test_gap_in_the_sender_sequence_is_reported(tmp_path, recorder_process):
     out = tmp_path / "gap.mcap"
     p, lc = recorder_process(out)
     for i in list(range(10)) + list(range(15, 20)):
-        lc.publish("ALLEGRO_STATE", make_state(i).encode())
+        lc.publish(channels.STATE, make_state(i).encode())
         time.sleep(0.003)
     time.sleep(0.5)
     p.send_signal(signal.SIGTERM)
     _out, err = p.communicate(timeout=120)
     assert p.returncode == 0
     ch = {c["topic"]: c for c in info.info(out)["channels"]}
-    assert ch["ALLEGRO_STATE"]["sequence_lost"] == 5
+    assert ch[channels.STATE]["sequence_lost"] == 5
 
 
 def test_replay_drives_a_live_subscriber_from_another_process(tmp_path, recorder_process):
@@ -75,12 +76,12 @@ def test_replay_drives_a_live_subscriber_from_another_process(tmp_path, recorder
     p, lc = recorder_process(src)
     sent = [make_state(i).encode() for i in range(200)]
     for d in sent:
-        lc.publish("ALLEGRO_STATE", d)
+        lc.publish(channels.STATE, d)
         time.sleep(0.001)
     time.sleep(0.5)
     stop(p)
     got = []
-    lc.subscribe("ALLEGRO_STATE", lambda ch, d: got.append(d)).set_queue_capacity(10000)
+    lc.subscribe(channels.STATE, lambda ch, d: got.append(d)).set_queue_capacity(10000)
     r = subprocess.Popen([sys.executable, "-m", "allegro_tools.log.cli", "replay", str(src), "--speed", "2",
                           "--lcm-url", URL], stderr=subprocess.PIPE)
     t_end = time.monotonic() + 120

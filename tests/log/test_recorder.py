@@ -12,6 +12,8 @@ from allegro_tools.log import cat, info, load
 from allegro_tools.log.recorder import RecorderConfig, Recorder, RecorderError, effective_lcm_url
 
 from allegro_tools.log.sample_messages import make_setpoint, make_state, make_step
+from allegro_lcm import lcmt_allegro_status as S
+from allegro_protocol import channels
 
 
 def _record_sample(recorder_factory, **cfg):
@@ -20,16 +22,16 @@ def _record_sample(recorder_factory, **cfg):
     for i in range(600):
         seq = i if i < 300 else i + 5           # one gap of 5 messages
         data = make_state(seq).encode()
-        r.lc.publish("ALLEGRO_STATE", data)
-        sent.append(("ALLEGRO_STATE", data))
+        r.lc.publish(channels.STATE, data)
+        sent.append((channels.STATE, data))
         if i % 50 == 0:
             d = make_setpoint(i, mode=i // 50 % 2).encode()
-            r.lc.publish("ALLEGRO_SETPOINT", d)
-            sent.append(("ALLEGRO_SETPOINT", d))
+            r.lc.publish(channels.SETPOINT, d)
+            sent.append((channels.SETPOINT, d))
     for k in range(3):
         d = make_step(k).encode()
-        r.lc.publish("CDSCMS_STEP", d)
-        sent.append(("CDSCMS_STEP", d))
+        r.lc.publish(channels.STEP, d)
+        sent.append((channels.STEP, d))
     r.lc.publish("SOMEONE_ELSES", b"\x01\x02\x03\x04\x05\x06\x07\x08payload")
     sent.append(("SOMEONE_ELSES", b"\x01\x02\x03\x04\x05\x06\x07\x08payload"))
     r.wait_written(len(sent))
@@ -45,14 +47,14 @@ def test_round_trip_identical_messages(recorder_factory):
     with open(path, "rb") as f:
         r = make_reader(f)
         got = [(ch.topic, m.data) for _s, ch, m in r.iter_messages(log_time_order=False)
-               if ch.message_encoding == "lcm" and ch.topic != "ALLEGRO_RECORDER_STATUS"]
+               if ch.message_encoding == "lcm" and ch.topic != channels.RECORDER_STATUS]
         summ = r.get_summary()
         schemas = {s.name: s for s in summ.schemas.values()}
     assert got == sent
     st = schemas["allegro_lcm.lcmt_allegro_state"]
     assert st.encoding == "lcm" and b"struct lcmt_allegro_state" in st.data
     # the project's own cat decodes the same messages
-    recs = [x for x in cat.iter_records(path, ["ALLEGRO_STATE"])]
+    recs = [x for x in cat.iter_records(path, [channels.STATE])]
     assert len(recs) == 600
     first = make_state(0)
     assert recs[0]["data"]["q_rad"] == list(first.q_rad)
@@ -66,15 +68,15 @@ def test_info_reports_counts_gaps_and_metadata(recorder_factory):
     d = info.info(path)
     assert d["complete"] and d["problems"] == []
     ch = {c["topic"]: c for c in d["channels"]}
-    assert ch["ALLEGRO_STATE"]["messages"] == 600
-    assert ch["ALLEGRO_STATE"]["sequence_lost"] == 5 and ch["ALLEGRO_STATE"]["sequence_gaps"] == 1
-    assert "sequence_lost" not in ch["ALLEGRO_SETPOINT"]   # setpoint sequences need not be contiguous
+    assert ch[channels.STATE]["messages"] == 600
+    assert ch[channels.STATE]["sequence_lost"] == 5 and ch[channels.STATE]["sequence_gaps"] == 1
+    assert "sequence_lost" not in ch[channels.SETPOINT]   # setpoint sequences need not be contiguous
     run = d["metadata"]["run"]
     assert run["experiment"] == "apple 1/b" and run["object"] == "apple"
     assert "command_line" in run and "git_revision" in run
     assert "mcap" in d["metadata"]["versions"]
     assert json.loads(d["metadata"]["recording_summary"]["sequence_lost"]) == 5
-    assert "ALLEGRO_STATE" in info.format_text(d)
+    assert channels.STATE in info.format_text(d)
 
 
 def test_mirror_channels_one_per_source_channel(recorder_factory):
@@ -111,12 +113,12 @@ def test_every_mirror_passes_the_official_schemas(recorder_factory, check_mirror
     env.payload_size, env.hmac = len(env.payload), bytes(32)
     nan_state = make_state(0)
     nan_state.q_rad = [float("nan")] * 16           # no frames, and so no meshes yet: they come with the next
-    msgs = [("ALLEGRO_STATE", nan_state)] + [("ALLEGRO_STATE", make_state(i)) for i in range(1, 21)] + \
+    msgs = [(channels.STATE, nan_state)] + [(channels.STATE, make_state(i)) for i in range(1, 21)] + \
            [("ALLEGRO_STATE_RIGHT", make_state(i)) for i in range(7)] + \
-           [("ALLEGRO_SETPOINT", make_setpoint(i, mode=i % 2)) for i in range(4)] + \
-           [("CDSCMS_STEP", make_step(k)) for k in range(3)] + \
-           [("ALLEGRO_STATUS", make_status(k, state=5, fault_flags=3)) for k in range(3)] + \
-           [("ALLEGRO_SIM_TRUTH", make_truth(k)) for k in range(5)] + [("ALLEGRO_SETPOINT_SIGNED", env)]
+           [(channels.SETPOINT, make_setpoint(i, mode=i % 2)) for i in range(4)] + \
+           [(channels.STEP, make_step(k)) for k in range(3)] + \
+           [(channels.STATUS, make_status(k, state=S.STATE_FAULT, fault_flags=S.FAULT_ENCODER_TIMEOUT | S.FAULT_BUS_OFF)) for k in range(3)] + \
+           [(channels.SIM_TRUTH, make_truth(k)) for k in range(5)] + [(channels.SETPOINT_SIGNED, env)]
     for ch, m in msgs:
         r.lc.publish(ch, m.encode())
     r.wait_written(len(msgs))
@@ -137,12 +139,12 @@ def test_every_mirror_passes_the_official_schemas(recorder_factory, check_mirror
 def test_hand_view_is_paced_per_channel(recorder_factory):
     r = recorder_factory(hand_view_period_s=0.1)
     due = r.rec._hand_view_due
-    assert due("ALLEGRO_STATE", 1_000_000_000) and not due("ALLEGRO_STATE", 1_050_000_000)
+    assert due(channels.STATE, 1_000_000_000) and not due(channels.STATE, 1_050_000_000)
     assert due("ALLEGRO_STATE_RIGHT", 1_050_000_000)          # another hand has its own pace
-    assert due("ALLEGRO_STATE", 1_100_000_000) and not due("ALLEGRO_STATE", 1_199_999_999)
+    assert due(channels.STATE, 1_100_000_000) and not due(channels.STATE, 1_199_999_999)
     r.stop()
     off = recorder_factory(hand_view_period_s=0.0)
-    assert not off.rec._hand_view_due("ALLEGRO_STATE", 0)
+    assert not off.rec._hand_view_due(channels.STATE, 0)
     off.stop()
 
 
@@ -169,12 +171,12 @@ def test_the_mirror_check_catches_what_the_issue_found(official_foxglove_schemas
 def test_load_run_gives_numpy_columns(recorder_factory):
     path, _sent, _ = _record_sample(recorder_factory)
     run = load.load_run(path)
-    st = run["ALLEGRO_STATE"]
+    st = run[channels.STATE]
     assert st["q_rad"].shape == (600, 16) and st["q_rad"].dtype == np.float64
     np.testing.assert_array_equal(st["q_rad"][0], make_state(0).q_rad)
     assert list(st["sequence"][299:301]) == [299, 305]
     assert np.all(np.diff(st.log_time_ns) >= 0)
-    assert list(run["CDSCMS_STEP"]["iteration"]) == [0, 1, 2]
+    assert list(run[channels.STEP]["iteration"]) == [0, 1, 2]
     assert run["SOMEONE_ELSES"]["raw"][0].endswith(b"payload")
     assert not any(k.startswith("/viz/") for k in run.channels)
 
@@ -186,11 +188,11 @@ def test_without_mirrors(recorder_factory):
 
 def test_status_published_and_recorded(recorder_factory):
     r = recorder_factory(experiment="status")
-    r.lc.publish("ALLEGRO_STATE", make_state(0).encode())
+    r.lc.publish(channels.STATE, make_state(0).encode())
     r.wait_written(2)  # the state and the first status message
     r.stop()
-    run = load.load_run(r.rec.path, topics=["ALLEGRO_RECORDER_STATUS"])
-    st = run["ALLEGRO_RECORDER_STATUS"]
+    run = load.load_run(r.rec.path, topics=[channels.RECORDER_STATUS])
+    st = run[channels.RECORDER_STATUS]
     assert len(st) >= 1 and st["experiment"][0] == "status"
     assert st["path"][0] == str(r.rec.path)
 
@@ -231,13 +233,13 @@ def test_effective_lcm_url_adds_receive_buffer():
 def test_malformed_messages_are_kept_raw_and_do_not_stop_recording(recorder_factory):
     r = recorder_factory(experiment="bad")
     good = make_state(1).encode()
-    r.lc.publish("ALLEGRO_STATE", good[:20])          # right fingerprint, truncated
-    r.lc.publish("ALLEGRO_STATE", good[:-7])          # truncated later: decode fails for the mirror
-    r.lc.publish("ALLEGRO_STATE", good)
+    r.lc.publish(channels.STATE, good[:20])          # right fingerprint, truncated
+    r.lc.publish(channels.STATE, good[:-7])          # truncated later: decode fails for the mirror
+    r.lc.publish(channels.STATE, good)
     r.wait_written(3)
     s = r.stop()
     assert s["error"] == "" and s["lcm_messages"] >= 3 and s["decode_errors"] == 2
-    recs = list(cat.iter_records(r.rec.path, ["ALLEGRO_STATE"]))
+    recs = list(cat.iter_records(r.rec.path, [channels.STATE]))
     assert [len(x["data"]) > 2 for x in recs] == [False, False, True]   # the bad two as raw base64
     assert recs[2]["data"]["sequence"] == 1
 
@@ -272,15 +274,15 @@ def test_hostile_packets_are_recorded_raw_and_the_recording_goes_on(recorder_fac
     r = recorder_factory()
     fp = lcmt_allegro_state._get_packed_fingerprint()
     # the review's packet: fingerprint, then utime = -1 and random bytes
-    sent = [("ALLEGRO_STATE", fp + struct.pack(">q", -1) + bytes(range(32)))]
-    sent.append(("ALLEGRO_STATE", fp + struct.pack(">q", 2**62) + bytes(32)))   # utime * 1000 > 2^64
+    sent = [(channels.STATE, fp + struct.pack(">q", -1) + bytes(range(32)))]
+    sent.append((channels.STATE, fp + struct.pack(">q", 2**62) + bytes(32)))   # utime * 1000 > 2^64
     for ch, d in sent:
         r.lc.publish(ch, d)
 
     @settings(max_examples=200)
     @given(state=lcm_packets(lcmt_allegro_state, make_state(1).encode()), status=lcm_packets(lcmt_allegro_status))
     def feed(state, status):
-        for ch, d in (("ALLEGRO_STATE", state), ("ALLEGRO_STATUS", status)):
+        for ch, d in ((channels.STATE, state), (channels.STATUS, status)):
             r.lc.publish(ch, d)
             sent.append((ch, d))
 
@@ -290,7 +292,7 @@ def test_hostile_packets_are_recorded_raw_and_the_recording_goes_on(recorder_fac
     assert summary["error"] == ""
     with open(r.rec.path, "rb") as f:
         got = [(ch.topic, m.data, m.publish_time) for _s, ch, m in make_reader(f).iter_messages(log_time_order=False)
-               if ch.topic in ("ALLEGRO_STATE", "ALLEGRO_STATUS")]
+               if ch.topic in (channels.STATE, channels.STATUS)]
     assert [(t, d) for t, d, _p in got] == sent
     assert got[0][2] > 0 and got[1][2] < 2**64
 

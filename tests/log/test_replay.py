@@ -6,6 +6,7 @@ import pytest
 
 from allegro_tools.log import replay
 from allegro_tools.log.sample_messages import make_state
+from allegro_protocol import channels
 
 
 class FakeClock:
@@ -26,7 +27,7 @@ def recorded(recorder_factory, n=200):
     r = recorder_factory(experiment="replay", mirrors=True)
     sent = [make_state(i).encode() for i in range(n)]
     for d in sent:
-        r.lc.publish("ALLEGRO_STATE", d)
+        r.lc.publish(channels.STATE, d)
     r.lc.publish("OTHER", b"12345678xyz")
     r.wait_written(n + 1)
     r.stop()
@@ -48,7 +49,7 @@ def drain(lc):
 def test_publishes_everything_on_the_recorded_schedule(recorder_factory, speed):
     from allegro_tools.log.load import load_run
     path, sent = recorded(recorder_factory)
-    t = load_run(path, topics=["ALLEGRO_STATE"])["ALLEGRO_STATE"].log_time_ns
+    t = load_run(path, topics=[channels.STATE])[channels.STATE].log_time_ns
     lc = lcm.LCM("memq://")
     got = capture(lc)
     clock, times = FakeClock(), []
@@ -57,16 +58,16 @@ def test_publishes_everything_on_the_recorded_schedule(recorder_factory, speed):
         def publish(self, ch, data):
             times.append(clock())
             lc.publish(ch, data)
-    res = replay.replay(path, Timed(), speed=speed, exclude="ALLEGRO_RECORDER_STATUS", clock=clock,
+    res = replay.replay(path, Timed(), speed=speed, exclude=channels.RECORDER_STATUS, clock=clock,
                         sleep=clock.sleep)
     drain(lc)
-    states = [d for ch, d in got if ch == "ALLEGRO_STATE"]
+    states = [d for ch, d in got if ch == channels.STATE]
     assert states == sent and res.max_late_s == 0.0
     assert ("OTHER", b"12345678xyz") in got
     assert not any(ch.startswith("/viz/") for ch, _ in got)        # mirrors are not LCM
     # message i went out at start + (t_i - t_0) / speed
     t0 = times[0]
-    state_times = [tt for (ch, _), tt in zip(got, times) if ch == "ALLEGRO_STATE"]
+    state_times = [tt for (ch, _), tt in zip(got, times) if ch == channels.STATE]
     for tt, ti in zip(state_times, t):
         assert tt - t0 == pytest.approx((ti - t[0]) / 1e9 / speed, abs=1e-9)
 
@@ -75,11 +76,11 @@ def test_channel_filter_and_time_range(recorder_factory):
     path, sent = recorded(recorder_factory)
     lc = lcm.LCM("memq://")
     got = capture(lc)
-    res = replay.replay(path, lc, speed=0, channels="ALLEGRO_.*", exclude="ALLEGRO_RECORDER_STATUS")
+    res = replay.replay(path, lc, speed=0, channels="ALLEGRO_.*", exclude=channels.RECORDER_STATUS)
     drain(lc)
     assert [d for _c, d in got] == sent and res.published == len(sent)
     got.clear()
-    replay.replay(path, lc, speed=0, channels="ALLEGRO_STATE", start_s=1e9)
+    replay.replay(path, lc, speed=0, channels=channels.STATE, start_s=1e9)
     drain(lc)
     assert got == []
 

@@ -8,6 +8,8 @@ import pytest
 
 from allegro_tools.log import report
 from allegro_tools.log.sample_messages import make_state, make_status, make_step, make_truth
+from allegro_lcm import lcmt_allegro_status as S
+from allegro_protocol import channels
 
 
 @pytest.fixture
@@ -15,15 +17,15 @@ def run_file(recorder_factory):
     r = recorder_factory(experiment="apple1")
     n = 0
     for i in range(900):
-        r.lc.publish("ALLEGRO_STATE", make_state(i).encode())
-        r.lc.publish("ALLEGRO_SIM_TRUTH", make_truth(i, n_contacts=4 if i < 600 else 3).encode())
+        r.lc.publish(channels.STATE, make_state(i).encode())
+        r.lc.publish(channels.SIM_TRUTH, make_truth(i, n_contacts=4 if i < 600 else 3).encode())
         n += 2
         if i % 30 == 0:
-            r.lc.publish("ALLEGRO_STATUS", make_status(i // 30, fault_flags=1 if i > 800 else 0,
-                                                      state=5 if i > 800 else 3).encode())
+            r.lc.publish(channels.STATUS, make_status(i // 30, fault_flags=S.FAULT_ENCODER_TIMEOUT if i > 800 else 0,
+                                                      state=S.STATE_FAULT if i > 800 else S.STATE_TRACKING).encode())
             n += 1
         if i % 100 == 0:
-            r.lc.publish("CDSCMS_STEP", make_step(i // 100).encode())
+            r.lc.publish(channels.STEP, make_step(i // 100).encode())
             n += 1
     r.wait_written(n)
     r.stop()
@@ -73,9 +75,9 @@ def test_a_channel_whose_type_changed_since_the_recording_is_named_not_analysed(
     from types import SimpleNamespace
 
     from allegro_tools.log.load import ChannelData
-    raw = ChannelData("ALLEGRO_SIM_TRUTH", "allegro_lcm.lcmt_sim_ground_truth", "lcm", np.zeros(2, np.int64),
+    raw = ChannelData(channels.SIM_TRUTH, "allegro_lcm.lcmt_sim_ground_truth", "lcm", np.zeros(2, np.int64),
                       np.zeros(2, np.int64), {"raw": np.array([b"x", b"y"], dtype=object)})
-    run = SimpleNamespace(channels={"ALLEGRO_SIM_TRUTH": raw}, problems=[])
+    run = SimpleNamespace(channels={channels.SIM_TRUTH: raw}, problems=[])
     assert report.by_type(run, "lcmt_sim_ground_truth") is None
     assert len(run.problems) == 1 and "has changed since the recording" in run.problems[0]
     report.by_type(run, "lcmt_sim_ground_truth")
@@ -113,7 +115,7 @@ def test_ellipsoid_points_lie_on_the_ellipsoid():
 
 def test_report_of_a_run_without_planner_data(recorder_factory, tmp_path):
     r = recorder_factory(experiment="idle")
-    r.lc.publish("ALLEGRO_STATE", make_state(0).encode())
+    r.lc.publish(channels.STATE, make_state(0).encode())
     r.wait_written(1)
     r.stop()
     s = report.write_report(r.rec.path, tmp_path / "rep")

@@ -10,6 +10,7 @@ from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status  # noqa: E402
 
 from allegro_protocol import auth  # noqa: E402
 from allegro_protocol.signed_feedback import FeedbackVerifier  # noqa: E402
+from allegro_protocol import channels
 from allegro_tools.log.sample_messages import make_state, make_status  # noqa: E402
 from cdscms.hand_link import CHANNEL_STATE, CHANNEL_STATUS, HandLink  # noqa: E402
 
@@ -41,12 +42,12 @@ def test_with_a_feedback_key_only_signed_state_and_status_are_taken():
     link._lc.publish(CHANNEL_STATE, make_state(5).encode())          # spoofed, plain
     link._lc.publish(CHANNEL_STATUS, make_status(5).encode())
     assert link.poll(0) == [] and link.status is None
-    link._lc.publish("ALLEGRO_STATE_SIGNED", fw.sign(make_state(6).encode(), auth.Purpose.STATE,
-                                                     "ALLEGRO_STATE_SIGNED").to_lcm().encode())
-    link._lc.publish("ALLEGRO_STATUS_SIGNED", fw.sign(make_status(6).encode(), auth.Purpose.STATUS,
-                                                      "ALLEGRO_STATUS_SIGNED").to_lcm().encode())
-    forged = auth.Signer(3, bytes(32), hand).sign(make_state(7).encode(), auth.Purpose.STATE, "ALLEGRO_STATE_SIGNED")
-    link._lc.publish("ALLEGRO_STATE_SIGNED", forged.to_lcm().encode())
+    link._lc.publish(channels.STATE_SIGNED, fw.sign(make_state(6).encode(), auth.Purpose.STATE,
+                                                     channels.STATE_SIGNED).to_lcm().encode())
+    link._lc.publish(channels.STATUS_SIGNED, fw.sign(make_status(6).encode(), auth.Purpose.STATUS,
+                                                      channels.STATUS_SIGNED).to_lcm().encode())
+    forged = auth.Signer(3, bytes(32), hand).sign(make_state(7).encode(), auth.Purpose.STATE, channels.STATE_SIGNED)
+    link._lc.publish(channels.STATE_SIGNED, forged.to_lcm().encode())
     assert [s.sequence for s in link.poll(0)] == [6]
     assert link.status is not None and link.decode_errors == 1
     link.close()

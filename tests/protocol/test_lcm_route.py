@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from allegro_protocol import channels
 from allegro_protocol.lcm_route import DEFAULT_GROUP, NotLocalError, RouteInfo, probe_route, require_local, udpm_group, udpm_ttl
 
 REPO = Path(__file__).resolve().parents[2]
@@ -44,12 +45,13 @@ def test_probe_route_of_loopback_and_of_nonsense():
 SENDER = r"""
 import sys, time, lcm
 from allegro_lcm import lcmt_allegro_control
+from allegro_protocol import channels
 lc = lcm.LCM(sys.argv[1])
 m = lcmt_allegro_control()
 m.sender, m.command = "lan-attacker", lcmt_allegro_control.COMMAND_ARM
 for i in range(int(sys.argv[2])):
     m.utime, m.sequence = time.time_ns() // 1000, i
-    lc.publish("ALLEGRO_CONTROL", m.encode())
+    lc.publish(channels.CONTROL, m.encode())
     time.sleep(0.005)
 """
 
@@ -94,7 +96,7 @@ def received_from_lan(pid: int, n: int = 200) -> int:
 
     lc = lcm.LCM(URL)
     got = []
-    lc.subscribe("ALLEGRO_CONTROL", lambda _c, d: got.append(d))
+    lc.subscribe(channels.CONTROL, lambda _c, d: got.append(d))
     sender = subprocess.Popen(["nsenter", "-t", str(pid), "-n", sys.executable, "-c", SENDER,
                                "udpm://239.255.76.67:7667?ttl=1", str(n)])
     while sender.poll() is None:

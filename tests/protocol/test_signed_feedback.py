@@ -12,6 +12,7 @@ from allegro_lcm import lcmt_allegro_state, lcmt_allegro_status
 from allegro_protocol import auth
 from allegro_protocol.signed_feedback import SIGNED_FEEDBACK, FeedbackVerifier, add_feedback_arguments, feedback_from_args
 from allegro_protocol.signed_publish import add_key_arguments
+from allegro_protocol import channels
 from allegro_tools.log.sample_messages import make_state, make_status
 
 KEY = bytes(range(64, 96))
@@ -28,22 +29,22 @@ def test_genuine_feedback_opens_and_everything_else_is_counted():
     fv = FeedbackVerifier({3: KEY}, HAND)
     fw = auth.Signer(3, KEY, HAND)
     state, status = make_state(1).encode(), make_status(1).encode()
-    assert fv.open("ALLEGRO_STATE", signed(fw, "ALLEGRO_STATE", state)) == state
-    genuine_status = signed(fw, "ALLEGRO_STATUS", status)
-    assert fv.open("ALLEGRO_STATUS", genuine_status) == status
+    assert fv.open(channels.STATE, signed(fw, channels.STATE, state)) == state
+    genuine_status = signed(fw, channels.STATUS, status)
+    assert fv.open(channels.STATUS, genuine_status) == status
     assert lcmt_allegro_status.decode(status).sequence == 1
     refused = [
         status,                                                                   # plain, spoofed: no envelope
         genuine_status,                                                           # replayed
-        signed(auth.Signer(3, KEY, "left-0002"), "ALLEGRO_STATUS", status),       # for another hand
-        signed(fw, "ALLEGRO_STATUS", status, purpose=auth.Purpose.STATE),         # as a state
-        signed(fw, "ALLEGRO_STATUS", status, channel="ALLEGRO_STATE_SIGNED"),     # for the state channel
-        signed(auth.Signer(3, bytes(32), HAND), "ALLEGRO_STATUS", status),        # another key
-        signed(fw, "ALLEGRO_STATUS", state),                                      # a state on the status channel
+        signed(auth.Signer(3, KEY, "left-0002"), channels.STATUS, status),       # for another hand
+        signed(fw, channels.STATUS, status, purpose=auth.Purpose.STATE),         # as a state
+        signed(fw, channels.STATUS, status, channel=channels.STATE_SIGNED),     # for the state channel
+        signed(auth.Signer(3, bytes(32), HAND), channels.STATUS, status),        # another key
+        signed(fw, channels.STATUS, state),                                      # a state on the status channel
     ]
-    assert all(fv.open("ALLEGRO_STATUS", data) is None for data in refused)
+    assert all(fv.open(channels.STATUS, data) is None for data in refused)
     assert fv.rejected == {"malformed": 1, "replayed": 1, "bad_mac": 5}
-    assert fv.open("ALLEGRO_STATUS", signed(fw, "ALLEGRO_STATUS", status)) == status   # the next genuine one
+    assert fv.open(channels.STATUS, signed(fw, channels.STATUS, status)) == status   # the next genuine one
     assert lcmt_allegro_state.decode(state).num_joints == 16
 
 

@@ -9,6 +9,7 @@ import pytest
 
 from allegro_lcm import lcmt_signed_setpoint
 from allegro_protocol import auth
+from allegro_protocol import channels
 from allegro_protocol.signed_publish import (
     SIGNED_CHANNELS,
     SignedPublisher,
@@ -25,26 +26,26 @@ SETPOINT = bytes.fromhex("1111111111111111") + b"setpoint-bytes"   # an 8-byte f
 CONTROL = bytes.fromhex("2222222222222222") + b"control-bytes"
 
 
-def _capture(lc, channels):
+def _capture(lc, names):
     got = []
-    for ch in channels:
+    for ch in names:
         lc.subscribe(ch, lambda c, d: got.append((c, d)))
     return got
 
 
 def test_protected_channels_are_signed_and_verify():
     lc = lcm.LCM("memq://")
-    got = _capture(lc, ["ALLEGRO_SETPOINT", "ALLEGRO_SETPOINT_SIGNED", "ALLEGRO_CONTROL_SIGNED", "ALLEGRO_STEP"])
+    got = _capture(lc, [channels.SETPOINT, channels.SETPOINT_SIGNED, channels.CONTROL_SIGNED, "ALLEGRO_STEP"])
     pub = SignedPublisher(lc, auth.Signer(3, SECRET, HAND))
-    pub.publish("ALLEGRO_SETPOINT", SETPOINT)
-    pub.publish("ALLEGRO_CONTROL", CONTROL)
+    pub.publish(channels.SETPOINT, SETPOINT)
+    pub.publish(channels.CONTROL, CONTROL)
     pub.publish("ALLEGRO_STEP", b"report")          # not protected: unchanged
     while lc.handle_timeout(10):
         pass
-    assert [c for c, _ in got] == ["ALLEGRO_SETPOINT_SIGNED", "ALLEGRO_CONTROL_SIGNED", "ALLEGRO_STEP"]
+    assert [c for c, _ in got] == [channels.SETPOINT_SIGNED, channels.CONTROL_SIGNED, "ALLEGRO_STEP"]
     # each signed for its own channel's purpose, channel, payload type and the signer's hand
-    bindings = (auth.Binding(auth.Purpose.SETPOINT, "ALLEGRO_SETPOINT_SIGNED", HAND, 0x1111111111111111),
-                auth.Binding(auth.Purpose.COMMAND, "ALLEGRO_CONTROL_SIGNED", HAND, 0x2222222222222222))
+    bindings = (auth.Binding(auth.Purpose.SETPOINT, channels.SETPOINT_SIGNED, HAND, 0x1111111111111111),
+                auth.Binding(auth.Purpose.COMMAND, channels.CONTROL_SIGNED, HAND, 0x2222222222222222))
     for (_, data), payload, own, other in zip(got[:2], (SETPOINT, CONTROL), bindings, bindings[::-1]):
         msg = auth.SignedMessage.from_lcm(lcmt_signed_setpoint.decode(data))
         assert msg.payload == payload
@@ -57,10 +58,10 @@ def test_without_a_signer_everything_is_plain():
     lc = lcm.LCM("memq://")
     got = _capture(lc, list(SIGNED_CHANNELS) + [signed for signed, _ in SIGNED_CHANNELS.values()])
     pub = SignedPublisher(lc, None)
-    pub.publish("ALLEGRO_SETPOINT", b"x")
+    pub.publish(channels.SETPOINT, b"x")
     while lc.handle_timeout(10):
         pass
-    assert got == [("ALLEGRO_SETPOINT", b"x")] and not pub.signing
+    assert got == [(channels.SETPOINT, b"x")] and not pub.signing
 
 
 def test_signer_from_key_file(tmp_path):
@@ -98,16 +99,16 @@ def test_a_command_signer_signs_the_commands_and_the_setpoint_signer_the_setpoin
     """Network mode: the firmware takes commands only from operators' keys (auth.command_key_ids),
     so a planner that also arms the hand signs each kind with its own key."""
     lc = lcm.LCM("memq://")
-    got = _capture(lc, ["ALLEGRO_SETPOINT_SIGNED", "ALLEGRO_CONTROL_SIGNED"])
+    got = _capture(lc, [channels.SETPOINT_SIGNED, channels.CONTROL_SIGNED])
     operator = SECRET[::-1]
     pub = SignedPublisher(lc, auth.Signer(1, SECRET, HAND), command_signer=auth.Signer(2, operator, HAND))
-    pub.publish("ALLEGRO_SETPOINT", SETPOINT)
-    pub.publish("ALLEGRO_CONTROL", CONTROL)
+    pub.publish(channels.SETPOINT, SETPOINT)
+    pub.publish(channels.CONTROL, CONTROL)
     while lc.handle_timeout(10):
         pass
     setpoint, command = (auth.SignedMessage.from_lcm(lcmt_signed_setpoint.decode(d)) for _, d in got)
     assert (setpoint.key_id, command.key_id) == (1, 2)
-    cmd_binding = auth.Binding(auth.Purpose.COMMAND, "ALLEGRO_CONTROL_SIGNED", HAND, 0x2222222222222222)
+    cmd_binding = auth.Binding(auth.Purpose.COMMAND, channels.CONTROL_SIGNED, HAND, 0x2222222222222222)
     assert auth.Verifier({2: operator}, cmd_binding).verify(command, command.utime_us) is auth.Verdict.ACCEPTED
     assert auth.Verifier({1: SECRET}, cmd_binding).verify(command, command.utime_us) is not auth.Verdict.ACCEPTED
     with pytest.raises(ValueError, match="needs a setpoint signer"):

@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from allegro_lcm import lcmt_allegro_status
 
 pytest.importorskip("allegro_core_py", reason="allegro_core_py not built (make build with pybind11-dev)")
 
@@ -34,13 +35,13 @@ def test_the_firmware_core_drives_the_physics():
     h = hand()
     h.send_command(1)            # COMMAND_ARM
     st = h.poll()[0]
-    assert st.fw_state == 2 and not h.physics.joints_held
+    assert st.fw_state == lcmt_allegro_status.STATE_ARMED and not h.physics.joints_held
     q = st.q_rad + np.where(np.arange(16) == 1, 0.05, 0.0)
     assert h.status.session != 0
     h.send_setpoint(h.status.session, q, 4.0, np.ones(16), 1)
     for _ in range(100):
         st = h.poll()[0]
-    assert st.fw_state == 3 and h.status.setpoints_rejected == 0
+    assert st.fw_state == lcmt_allegro_status.STATE_TRACKING and h.status.setpoints_rejected == 0
     np.testing.assert_allclose(st.q_ref_rad, q)
     # the physics received the firmware's PWM as torque: the joint moved towards its reference
     assert st.q_rad[1] - q[1] + 0.05 > 0.02

@@ -7,6 +7,7 @@ import pytest
 
 from allegro_tools.sim import cli
 from allegro_tools.sim.physics import GRAVITY_PRESETS
+from allegro_protocol import channels
 
 
 def test_help_documents_every_option(capsys):
@@ -19,7 +20,7 @@ def test_help_documents_every_option(capsys):
             assert opt in text
         if action.option_strings and action.dest != "help":
             assert action.help and len(action.help) > 15, action.dest
-    for word in ("ALLEGRO_SIM_TRUTH", "ALLEGRO_SIM_CONTROL", "Exit status", "apple", "crackers"):
+    for word in (channels.SIM_TRUTH, channels.SIM_CONTROL, "Exit status", "apple", "crackers"):
         assert word in text
 
 

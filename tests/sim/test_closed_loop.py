@@ -25,6 +25,8 @@ import pytest
 
 from allegro_protocol import auth
 from allegro_protocol.signed_publish import SignedPublisher
+from allegro_lcm import lcmt_sim_control
+from allegro_protocol import channels
 from allegro_tools.rig.guest_agent import GuestProcess
 from allegro_tools.sim.model_export import model_toml
 from allegro_tools.sim.physics import GRAVITY_PRESETS, HandPhysics, PhysicsConfig
@@ -66,10 +68,10 @@ class Observer:
         self.publisher = SignedPublisher(self.lc, auth.Signer(1, PLANNER_KEY, HAND_ID) if SPLIT else None)
         self.lock = threading.Lock()
         self.truth, self.status, self.state, self.sim_status = [], [], [], []
-        for ch, t, sink in (("ALLEGRO_SIM_TRUTH", lcmt_sim_ground_truth, self.truth),
-                            ("ALLEGRO_SIM_STATUS", lcmt_sim_status, self.sim_status),
-                            ("ALLEGRO_STATUS", lcmt_allegro_status, self.status),
-                            ("ALLEGRO_STATE", lcmt_allegro_state, self.state)):
+        for ch, t, sink in ((channels.SIM_TRUTH, lcmt_sim_ground_truth, self.truth),
+                            (channels.SIM_STATUS, lcmt_sim_status, self.sim_status),
+                            (channels.STATUS, lcmt_allegro_status, self.status),
+                            (channels.STATE, lcmt_allegro_state, self.state)):
             self.lc.subscribe(ch, lambda c, d, t=t, sink=sink: self._add(sink, t.decode(d)))
         self._stop = False
         self._seq = int(time.time() * 1000)
@@ -137,7 +139,7 @@ class Observer:
         m.has_k_d = False
         m.k_d_nm_s_per_rad = [0.0] * 16
         m.interpolation_cycles = interpolation_cycles
-        self.publisher.publish("ALLEGRO_SETPOINT", m.encode())
+        self.publisher.publish(channels.SETPOINT, m.encode())
 
     def control(self, **fields):
         from allegro_tools.sim import lcm_messages as lm
@@ -336,7 +338,7 @@ def test_grasp_holds_a_squeezed_sphere_and_drops_it_when_opened(rig):
     q_in[GRASP_JOINTS] += 0.15            # reference inside the object
     obs.setpoint(q_in, 2.0, interpolation_cycles=50)
     obs.wait_sim(0.3)
-    obs.control(object_command=1)         # release the start-up hold
+    obs.control(object_command=lcmt_sim_control.OBJECT_RELEASE)         # release the start-up hold
     obs.wait_sim(1.0)
     held = obs.last(obs.truth)
     print(f"\ngrasp: after 1 s the apple is {held.object_distance_m * 1000:.1f} mm from its grasp position")

@@ -18,6 +18,7 @@ from allegro_protocol.errors import DecodeError
 from allegro_protocol.frame import Frame
 from allegro_protocol.pycan import from_can_message, to_can_message
 from allegro_protocol.scaling import RAD_PER_COUNT
+from allegro_protocol import channels
 
 pytestmark = pytest.mark.rig
 
@@ -69,7 +70,7 @@ class Lcm:
         from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
         from allegro_lcm.lcmt_sim_status import lcmt_sim_status
 
-        for ch, t in (("ALLEGRO_SIM_TRUTH", lcmt_sim_ground_truth), ("ALLEGRO_SIM_STATUS", lcmt_sim_status)):
+        for ch, t in ((channels.SIM_TRUTH, lcmt_sim_ground_truth), (channels.SIM_STATUS, lcmt_sim_status)):
             self.lc.subscribe(ch, lambda c, d, t=t: self.messages.setdefault(c, []).append(t.decode(d)))
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
@@ -194,12 +195,12 @@ def test_lockstep_hand_on_vcan_holds_a_squeezed_apple(bus, lcm_io, sim):
     assert summary["ignored_by_reason"] == {"wrong_dlc": 1, "unknown_id": 1, "extended_id": 1,
                                             "unsupported_msg": 1, "unexpected_rtr": 1}
     assert summary["lockstep_waits_expired"] >= 1
-    truth = lcm_io.messages.get("ALLEGRO_SIM_TRUTH", [])
+    truth = lcm_io.messages.get(channels.SIM_TRUTH, [])
     assert len(truth) >= 20
     last = truth[-1]
     assert last.object_name == "apple" and not last.object_held and not last.dropped
     assert {0, 1, 3} <= set(last.contact_finger)
-    status = lcm_io.messages.get("ALLEGRO_SIM_STATUS", [])
+    status = lcm_io.messages.get(channels.SIM_STATUS, [])
     assert status and status[-1].timing_mode == 1 and status[-1].torque_frames > 0
 
 
@@ -209,7 +210,7 @@ def wait_truth(lcm_io, cond, timeout_s=300.0):
     few percent of real time."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        for m in reversed(lcm_io.messages.get("ALLEGRO_SIM_TRUTH", [])[-50:]):
+        for m in reversed(lcm_io.messages.get(channels.SIM_TRUTH, [])[-50:]):
             if cond(m):
                 return m
         time.sleep(0.05)

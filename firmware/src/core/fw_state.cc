@@ -15,6 +15,17 @@ const char* FwStateName(FwState state) {
   return "unknown";
 }
 
+const char* CommandName(Command command) {
+  switch (command) {
+    case Command::kNone: return "none";
+    case Command::kArm: return "arm";
+    case Command::kHold: return "hold";
+    case Command::kDisarm: return "disarm";
+    case Command::kClearFault: return "clear-fault";
+  }
+  return "unknown";
+}
+
 const char* FaultName(std::int32_t fault_bit) {
   switch (fault_bit) {
     case fault::kEncoderTimeout: return "encoder_timeout";

@@ -1,5 +1,7 @@
-// Firmware states, fault bits and operator commands (values match protocol/lcm/lcmt_allegro_status
-// and lcmt_allegro_control, so they go on the wire unchanged).
+// Firmware states, fault bits and operator commands. Their numbers are the protocol's
+// (protocol/lcm/lcmt_allegro_status STATE_* / FAULT_*, lcmt_allegro_control COMMAND_*), so they go on
+// the wire unchanged; the core does not depend on the LCM types, so static_asserts in
+// shell/lcm_convert.cc bind every value to its constant.
 #pragma once
 
 #include <cstdint>
@@ -42,6 +44,9 @@ inline constexpr std::int32_t kJointThrottling = 1 << 2;       ///< F2: a joint 
 inline constexpr std::int32_t kJointCommTimeout = 1 << 3;      ///< F3: joint communication timeout
 inline constexpr std::int32_t kPalmOverTemperature = 1 << 4;   ///< F4: palm temperature fault
 }  // namespace hand_status
+
+/// Lower-case command name as allegro-ctl spells it ("arm", "clear-fault", ...), static string.
+const char* CommandName(Command command);
 
 /// Fault bits implied by a hand status byte (-1 = unknown -> none). Throttling is reported, not
 /// latched: the hand protects itself and keeps working.

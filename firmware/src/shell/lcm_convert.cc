@@ -20,6 +20,28 @@ static_assert(static_cast<int>(RejectReason::kNotArmed) == Status::REJECT_NOT_AR
 static_assert(static_cast<int>(RejectReason::kDecodeError) == Status::REJECT_DECODE_ERROR);
 static_assert(static_cast<int>(RejectReason::kWrongSession) == Status::REJECT_WRONG_SESSION);
 
+// The same for the states, the fault bits and the no-session value, which ToLcm puts on the wire
+// as they are (the commands: lcm_command.h).
+static_assert(static_cast<int>(FwState::kInit) == Status::STATE_INIT);
+static_assert(static_cast<int>(FwState::kIdle) == Status::STATE_IDLE);
+static_assert(static_cast<int>(FwState::kArmed) == Status::STATE_ARMED);
+static_assert(static_cast<int>(FwState::kTracking) == Status::STATE_TRACKING);
+static_assert(static_cast<int>(FwState::kHold) == Status::STATE_HOLD);
+static_assert(static_cast<int>(FwState::kFault) == Status::STATE_FAULT);
+static_assert(static_cast<int>(FwState::kShutdown) == Status::STATE_SHUTDOWN);
+static_assert(fault::kEncoderTimeout == Status::FAULT_ENCODER_TIMEOUT);
+static_assert(fault::kBusOff == Status::FAULT_BUS_OFF);
+static_assert(fault::kTxFailure == Status::FAULT_TX_FAILURE);
+static_assert(fault::kHandTemperature == Status::FAULT_HAND_TEMPERATURE);
+static_assert(fault::kHandCommTimeout == Status::FAULT_HAND_COMM_TIMEOUT);
+static_assert(fault::kJointLimit == Status::FAULT_JOINT_LIMIT);
+static_assert(fault::kInternal == Status::FAULT_INTERNAL);
+static_assert(fault::kEncoderJump == Status::FAULT_ENCODER_JUMP);
+// kAll is the union of the bits above (lcm-gen makes each constant an enum of its own: no `|` of them)
+static_assert(fault::kAll == (fault::kEncoderTimeout | fault::kBusOff | fault::kTxFailure | fault::kHandTemperature |
+                              fault::kHandCommTimeout | fault::kJointLimit | fault::kInternal | fault::kEncoderJump));
+static_assert(kNoSession == Status::SESSION_NONE);
+
 namespace {
 
 std::vector<double> ToStd(const JointVector& v) { return {v.data(), v.data() + kNumJoints}; }

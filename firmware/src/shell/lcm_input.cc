@@ -5,6 +5,7 @@
 #include <stdexcept>
 #include <utility>
 
+#include "lcm_command.h"
 #include "lcm_convert.h"
 #include "log.h"
 #include "shell_clock.h"
@@ -183,10 +184,6 @@ void LcmInput::OnSignedControl(const lcm::ReceiveBuffer* rbuf, const std::string
   });
 }
 
-
-
-
-
 // a packet that is not a message of the channel's type: counted per channel, logged at most
 // once a second (forged traffic must not flood the journal)
 void LcmInput::Malformed(LcmInputChannel which, DecodeStatus why, std::size_t size) {
@@ -218,20 +215,20 @@ void LcmInput::HandleSetpoint(const allegro_lcm::lcmt_allegro_setpoint& msg) {
 }
 
 void LcmInput::HandleControl(const allegro_lcm::lcmt_allegro_control& msg) {
-  if (msg.command < 1 || msg.command > 4) {
+  const Command command = CommandFromLcm(msg.command);
+  if (command == Command::kNone) {
     if (refused_log_.Allow(MonoNs())) {
       Log(LogLevel::kWarning, "unknown control command %d from '%.64s' ignored", msg.command, msg.sender.c_str());
     }
     return;
   }
-  static constexpr const char* kNames[] = {"", "arm", "hold", "disarm", "clear-fault"};
   // accepted commands are the operator's record, within a budget of their own: a flood of
   // unsigned hold / disarm must not flood the journal, nor hide a genuine command behind refusals
   if (command_log_.Allow(MonoNs())) {
-    Log(LogLevel::kNotice, "command %s from '%.64s' (%lld more not logged)", kNames[msg.command], msg.sender.c_str(),
+    Log(LogLevel::kNotice, "command %s from '%.64s' (%lld more not logged)", CommandName(command), msg.sender.c_str(),
         static_cast<long long>(command_log_.TakeSuppressed()));
   }
-  if (shared_.commands.Push(static_cast<Command>(msg.command))) {
+  if (shared_.commands.Push(command)) {
     ++shared_.lcm_commands_handed_over;
   } else {
     ++shared_.commands_dropped;

@@ -25,6 +25,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from . import channels
+from .lcm_constants import names
 
 VERSION = 2                  # lcmt_signed_setpoint.AUTH_VERSION; version 1 is refused
 MAC_BYTES = 32
@@ -251,10 +252,8 @@ def rejection_name(code: int) -> str:
     ...), from the VERDICT_* / REJECT_* constants of the generated lcmt_signed_setpoint."""
     from allegro_lcm import lcmt_signed_setpoint  # generated type, only present after make build
 
-    for name, value in vars(lcmt_signed_setpoint).items():
-        if name.startswith(("VERDICT_", "REJECT_")) and value == code:
-            return name.split("_", 1)[1].lower()
-    return f"reason {code}"
+    name = names(lcmt_signed_setpoint, "VERDICT_").get(code) or names(lcmt_signed_setpoint, "REJECT_").get(code)
+    return name or f"reason {code}"
 
 
 def parse_key_file(text: str) -> dict[int, bytes]:

@@ -10,11 +10,17 @@ import os
 import lcm
 import pytest
 
-from allegro_lcm import lcmt_allegro_control, lcmt_allegro_status, lcmt_signed_setpoint
+from allegro_lcm import lcmt_allegro_control, lcmt_allegro_status, lcmt_recorder_status, lcmt_signed_setpoint
 from allegro_protocol import auth
 from allegro_protocol.signed_feedback import FeedbackVerifier
+from allegro_protocol import channels
 from allegro_protocol.signed_publish import signer_from_args
 from allegro_tools import ctl
+
+S = lcmt_allegro_status
+IDLE, ARMED, TRACKING, HOLD, FAULT = S.STATE_IDLE, S.STATE_ARMED, S.STATE_TRACKING, S.STATE_HOLD, S.STATE_FAULT
+ACTIVE = (ARMED, TRACKING, HOLD)
+ENCODER_TIMEOUT = S.FAULT_ENCODER_TIMEOUT
 
 
 class FakeFirmware:
@@ -23,12 +29,12 @@ class FakeFirmware:
     session). `undo_hold`: a firmware whose hold a streaming planner undoes (tracking again at the
     next status, as before sessions existed); `relatch`: clear-fault's cause persists."""
 
-    def __init__(self, lc: lcm.LCM, state: int = 1, fault_flags: int = 0, undo_hold: bool = False,
+    def __init__(self, lc: lcm.LCM, state: int = IDLE, fault_flags: int = 0, undo_hold: bool = False,
                  relatch: bool = False):
         self.lc = lc
         self.state = state
         self.fault_flags = fault_flags
-        self.session = 0x500000001 if state in (2, 3, 4) else lcmt_allegro_status.SESSION_NONE
+        self.session = 0x500000001 if state in ACTIVE else lcmt_allegro_status.SESSION_NONE
         self.sequence = 0
         self.undo_hold = undo_hold
         self.relatch = relatch
@@ -39,15 +45,15 @@ class FakeFirmware:
     def _on_control(self, _channel: str, data: bytes) -> None:
         msg = lcmt_allegro_control.decode(data)
         self.commands.append(msg.command)
-        if msg.command == lcmt_allegro_control.COMMAND_ARM and self.state == 1:
-            self.state, self.session = 2, self.session + 1 if self.session else 0x500000001
-        elif msg.command == lcmt_allegro_control.COMMAND_HOLD and self.state in (2, 3, 4):
-            self.state, self.session = 2, self.session + 1
+        if msg.command == lcmt_allegro_control.COMMAND_ARM and self.state == IDLE:
+            self.state, self.session = ARMED, self.session + 1 if self.session else 0x500000001
+        elif msg.command == lcmt_allegro_control.COMMAND_HOLD and self.state in ACTIVE:
+            self.state, self.session = ARMED, self.session + 1
             self._pending_undo = self.undo_hold
-        elif msg.command == lcmt_allegro_control.COMMAND_DISARM and self.state in (2, 3, 4):
-            self.state, self.session = 1, lcmt_allegro_status.SESSION_NONE
-        elif msg.command == lcmt_allegro_control.COMMAND_CLEAR_FAULT and self.state == 5:
-            self.state, self.fault_flags = 1, 0
+        elif msg.command == lcmt_allegro_control.COMMAND_DISARM and self.state in ACTIVE:
+            self.state, self.session = IDLE, lcmt_allegro_status.SESSION_NONE
+        elif msg.command == lcmt_allegro_control.COMMAND_CLEAR_FAULT and self.state == FAULT:
+            self.state, self.fault_flags = IDLE, 0
             self._pending_relatch = self.relatch
         self.publish()
 
@@ -55,11 +61,11 @@ class FakeFirmware:
         if self._pending_undo and self.commands:
             self._pending_undo = False
             self._publish()
-            self.state = 3  # the planner's next setpoint
+            self.state = TRACKING  # the planner's next setpoint
         if getattr(self, "_pending_relatch", False):
             self._pending_relatch = False
             self._publish()
-            self.state, self.fault_flags = 5, 1
+            self.state, self.fault_flags = FAULT, ENCODER_TIMEOUT
         self._publish()
 
     def _publish(self) -> None:
@@ -92,7 +98,7 @@ class PumpingLink(ctl.Link):
         return super().next_status(timeout_s, accept)
 
 
-def run(argv, state=1, fault_flags=0, firmware=True, **fake):
+def run(argv, state=IDLE, fault_flags=0, firmware=True, **fake):
     lc = lcm.LCM("memq://")
     fw = FakeFirmware(lc, state, fault_flags, **fake) if firmware else None
     args = ctl.build_parser().parse_args(["--timeout", "0.2", *argv])
@@ -106,7 +112,7 @@ def test_status_text_and_json():
     assert code == 0
     assert "state      idle" in out and "rejected 2 (last: firmware not armed)" in out
     assert "state of 7 not published" in out
-    code, out, _, _ = run(["--json", "status"], state=5, fault_flags=1)
+    code, out, _, _ = run(["--json", "status"], state=FAULT, fault_flags=ENCODER_TIMEOUT)
     d = json.loads(out)
     assert code == 0
     assert d["state"] == "fault" and d["faults"] == ["encoder_timeout"]
@@ -115,7 +121,7 @@ def test_status_text_and_json():
 
 
 def test_status_names_the_fault_once():
-    code, out, _, _ = run(["status"], state=5, fault_flags=1)
+    code, out, _, _ = run(["status"], state=FAULT, fault_flags=ENCODER_TIMEOUT)
     assert code == 0
     line = out.splitlines()[0]
     assert line.count("encoder_timeout") == 1, line
@@ -131,7 +137,7 @@ def test_arm_reaches_armed_in_a_new_session_and_is_verified():
 
 
 def test_hold_that_sticks_is_verified():
-    code, out, err, fw = run(["--json", "hold"], state=3)
+    code, out, err, fw = run(["--json", "hold"], state=TRACKING)
     d = json.loads(out)
     assert code == 0, err
     assert d["ok"] and d["status"]["state"] == "armed" and d["status"]["session"] == 0x500000002
@@ -140,7 +146,7 @@ def test_hold_that_sticks_is_verified():
 
 def test_hold_undone_by_a_streaming_planner_exits_1():
     # what allegro-ctl reported as success before: armed for one status, tracking at the next
-    code, out, err, _ = run(["hold"], state=3, undo_hold=True)
+    code, out, err, _ = run(["hold"], state=TRACKING, undo_hold=True)
     assert code == ctl.EXIT_REFUSED
     assert out == ""
     assert "did not stick" in err and "tracking" in err
@@ -153,7 +159,7 @@ def test_hold_without_a_new_session_is_not_effective():
             self.commands.append(lcmt_allegro_control.decode(data).command)
 
     lc = lcm.LCM("memq://")
-    fw = Deaf(lc, state=2)
+    fw = Deaf(lc, state=ARMED)
     args = ctl.build_parser().parse_args(["--timeout", "0.2", "hold"])
     err = io.StringIO()
     assert ctl.run(args, PumpingLink(lc, fw), io.StringIO(), err) == ctl.EXIT_REFUSED
@@ -161,7 +167,7 @@ def test_hold_without_a_new_session_is_not_effective():
 
 
 def test_clear_fault_whose_cause_persists_exits_1():
-    code, _, err, _ = run(["clear-fault"], state=5, fault_flags=1, relatch=True)
+    code, _, err, _ = run(["clear-fault"], state=FAULT, fault_flags=ENCODER_TIMEOUT, relatch=True)
     assert code == ctl.EXIT_REFUSED
     assert "did not stick" in err and "encoder_timeout" in err
 
@@ -171,14 +177,14 @@ def test_verify_must_be_positive():
 
 
 def test_refused_command_exits_1_and_says_why():
-    code, _, err, fw = run(["arm"], state=5, fault_flags=1)
+    code, _, err, fw = run(["arm"], state=FAULT, fault_flags=ENCODER_TIMEOUT)
     assert code == ctl.EXIT_REFUSED
     assert "fault" in err and "encoder_timeout" in err
     assert fw.commands == [lcmt_allegro_control.COMMAND_ARM]
 
 
 def test_clear_fault_then_json():
-    code, out, _, _ = run(["--json", "clear-fault"], state=5, fault_flags=1)
+    code, out, _, _ = run(["--json", "clear-fault"], state=FAULT, fault_flags=ENCODER_TIMEOUT)
     d = json.loads(out)
     assert code == 0 and d["ok"] and d["status"]["state"] == "idle"
 
@@ -209,9 +215,7 @@ def test_usage_errors_exit_2():
         ctl.build_parser().parse_args([])
 
 
-def _recorder_status(state=1, dropped=0, lost=0, error=""):
-    from allegro_lcm import lcmt_recorder_status
-
+def _recorder_status(state=lcmt_recorder_status.STATE_RECORDING, dropped=0, lost=0, error=""):
     m = lcmt_recorder_status()
     m.state, m.path, m.experiment, m.error = state, "logs/20261213T040000Z_apple1.mcap", "apple1", error
     m.lcm_messages, m.can_frames, m.bytes_written, m.disk_free_bytes = 1000, 8000, 2_500_000, 40_000_000_000
@@ -234,7 +238,7 @@ def test_status_shows_the_recorder():
     assert "LOSS: dropped 0, 3 missing in 1 gaps" in text
 
     link = PumpingLink(lc, fw)
-    lc.publish(ctl.RECORDER_STATUS_CHANNEL, _recorder_status(state=3, error="disk full").encode())
+    lc.publish(ctl.RECORDER_STATUS_CHANNEL, _recorder_status(state=lcmt_recorder_status.STATE_FAILED, error="disk full").encode())
     args = ctl.build_parser().parse_args(["--timeout", "0.2", "--json", "status"])
     out = io.StringIO()
     assert ctl.run(args, link, out, io.StringIO()) == 0
@@ -258,7 +262,7 @@ def test_key_file_signs_the_command(tmp_path):
     lc = lcm.LCM("memq://")
     fw = FakeFirmware(lc)
     signed = []
-    lc.subscribe("ALLEGRO_CONTROL_SIGNED", lambda _c, d: signed.append(lcmt_signed_setpoint.decode(d)))
+    lc.subscribe(channels.CONTROL_SIGNED, lambda _c, d: signed.append(lcmt_signed_setpoint.decode(d)))
     args = ctl.build_parser().parse_args(["--timeout", "0.2", "--key-file", str(key_file), "--hand-id", "right-0001",
                                           "arm"])
     link = PumpingLink(lc, fw, signer_from_args(args))
@@ -268,9 +272,9 @@ def test_key_file_signs_the_command(tmp_path):
     msg = auth.SignedMessage.from_lcm(signed[0])
     # signed as a command for hand right-0001 on the signed control channel: only that verifies
     for hand, verdict in (("right-0001", auth.Verdict.ACCEPTED), ("left-0002", auth.Verdict.BAD_MAC)):
-        binding = auth.Binding.of_type(auth.Purpose.COMMAND, "ALLEGRO_CONTROL_SIGNED", hand, lcmt_allegro_control)
+        binding = auth.Binding.of_type(auth.Purpose.COMMAND, channels.CONTROL_SIGNED, hand, lcmt_allegro_control)
         assert auth.Verifier({2: secret}, binding).verify(msg, msg.utime_us) is verdict
-    assert lcmt_allegro_control.decode(msg.payload).command == 1
+    assert lcmt_allegro_control.decode(msg.payload).command == lcmt_allegro_control.COMMAND_ARM
 
 
 def test_unsafe_key_file_is_a_usage_error(tmp_path, capsys):
@@ -311,8 +315,8 @@ def test_with_a_feedback_key_a_spoofed_status_is_not_taken(tmp_path):
     assert link_fb.next_status(0.2) is None and link_fb.decode_errors == 0
     status = lcmt_allegro_status()
     status.state, status.sequence = lcmt_allegro_status.STATE_IDLE, 42
-    signed = auth.Signer(3, key, hand).sign(status.encode(), auth.Purpose.STATUS, "ALLEGRO_STATUS_SIGNED")
-    lc.publish("ALLEGRO_STATUS_SIGNED", signed.to_lcm().encode())
+    signed = auth.Signer(3, key, hand).sign(status.encode(), auth.Purpose.STATUS, channels.STATUS_SIGNED)
+    lc.publish(channels.STATUS_SIGNED, signed.to_lcm().encode())
     assert link_fb.next_status(0.2).sequence == 42
-    lc.publish("ALLEGRO_STATUS_SIGNED", signed.to_lcm().encode())   # replayed
+    lc.publish(channels.STATUS_SIGNED, signed.to_lcm().encode())   # replayed
     assert link_fb.next_status(0.2) is None and link_fb.decode_errors == 1

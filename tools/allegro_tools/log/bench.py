@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from allegro_protocol import channels
+
 URL = "udpm://239.255.76.67:7667?ttl=0"
 PAYLOAD = 300
 RATES = [1_000, 5_000, 10_000, 20_000, 50_000, 100_000]
@@ -86,18 +88,18 @@ def publish_phases(rates, bursts, seconds_per_rate: float, nominal_s: float) -> 
     if nominal_s > 0:
         n_state = int(nominal_s * 333)
         t0 = time.perf_counter()
-        counts = {"ALLEGRO_STATE": 0, "ALLEGRO_STATUS": 0, "CDSCMS_STEP": 0}
+        counts = {channels.STATE: 0, channels.STATUS: 0, channels.STEP: 0}
         states = [make_state(i).encode() for i in range(min(n_state, 2000))]
         for i in range(n_state):
-            lc.publish("ALLEGRO_STATE", states[i % len(states)][:16] + struct.pack(">q", i)
+            lc.publish(channels.STATE, states[i % len(states)][:16] + struct.pack(">q", i)
                        + states[i % len(states)][24:])
-            counts["ALLEGRO_STATE"] += 1
+            counts[channels.STATE] += 1
             if i % 33 == 0:
-                lc.publish("ALLEGRO_STATUS", make_status(i // 33).encode())
-                counts["ALLEGRO_STATUS"] += 1
+                lc.publish(channels.STATUS, make_status(i // 33).encode())
+                counts[channels.STATUS] += 1
             if i % 333 == 0:
-                lc.publish("CDSCMS_STEP", make_step(i // 333).encode())
-                counts["CDSCMS_STEP"] += 1
+                lc.publish(channels.STEP, make_step(i // 333).encode())
+                counts[channels.STEP] += 1
             delay = t0 + (i + 1) * 0.003 - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
@@ -210,7 +212,7 @@ def salvage_run(work: Path, seconds: float = 6.0, timeout_s: float = 300.0) -> d
                             "from allegro_tools.log.bench import publish_phases; "
                             f"publish_phases([], [], 0, {timeout_s})"], stdout=subprocess.DEVNULL)
     t_end = time.monotonic() + timeout_s
-    while _readable(path, "ALLEGRO_STATE") == 0 and time.monotonic() < t_end:
+    while _readable(path, channels.STATE) == 0 and time.monotonic() < t_end:
         time.sleep(0.2)  # progress wait: the first flushed hand state is on disk
     time.sleep(seconds)
     t_kill_ns = time.time_ns()
@@ -219,11 +221,11 @@ def salvage_run(work: Path, seconds: float = 6.0, timeout_s: float = 300.0) -> d
     pub.kill()
     pub.wait()
     res = recover(path)
-    run = load_run(res["output"], topics=["ALLEGRO_STATE"], fields=["sequence"])
-    if "ALLEGRO_STATE" not in run:
+    run = load_run(res["output"], topics=[channels.STATE], fields=["sequence"])
+    if channels.STATE not in run:
         return {"recovered_messages": res["messages"], "recovered_state_messages": 0,
                 "state_sequence_contiguous": False, "lost_tail_s": None, "problems": res["problems"]}
-    st = run["ALLEGRO_STATE"]
+    st = run[channels.STATE]
     seq = st["sequence"]
     return {"killed_file_bytes": res["input_bytes"], "recovered_messages": res["messages"],
             "recovered_state_messages": len(st),
@@ -240,10 +242,10 @@ def replay_timing_run(work: Path, seconds: float = 5.0, speed: float = 1.0) -> d
     from .load import load_run
     path = work / "replay_src.mcap"
     write_long_run(path, seconds / 60.0, can=False)
-    t_rec = load_run(path, topics=["ALLEGRO_STATE"], fields=["sequence"])["ALLEGRO_STATE"].log_time_ns
+    t_rec = load_run(path, topics=[channels.STATE], fields=["sequence"])[channels.STATE].log_time_ns
     lc = lcm.LCM(URL + "&recv_buf_size=8388608")
     arrivals = []
-    lc.subscribe("ALLEGRO_STATE", lambda ch, d: arrivals.append(time.time_ns())).set_queue_capacity(100000)
+    lc.subscribe(channels.STATE, lambda ch, d: arrivals.append(time.time_ns())).set_queue_capacity(100000)
     p = subprocess.Popen([sys.executable, "-m", "allegro_tools.log.cli", "replay", str(path), "--speed", str(speed),
                           "--lcm-url", URL], stderr=subprocess.DEVNULL)
     while p.poll() is None:
@@ -291,16 +293,16 @@ def write_long_run(path: Path, minutes: float, can: bool = True, progress=None) 
             t = reg.for_schema_name(tname)
             sid = w.register_schema(t.name, "lcm", t.schema_text.encode())
             return w.register_channel(topic, "lcm", sid, {"lcm_fingerprint": t.fingerprint_hex, "lcm_type": t.name})
-        c_state = chan("ALLEGRO_STATE", "allegro_lcm.lcmt_allegro_state")
-        c_status = chan("ALLEGRO_STATUS", "allegro_lcm.lcmt_allegro_status")
-        c_step = chan("CDSCMS_STEP", "allegro_lcm.lcmt_cdscms_step_report")
+        c_state = chan(channels.STATE, "allegro_lcm.lcmt_allegro_state")
+        c_status = chan(channels.STATUS, "allegro_lcm.lcmt_allegro_status")
+        c_step = chan(channels.STEP, "allegro_lcm.lcmt_cdscms_step_report")
         c_can = chan("can/can0", "allegro_lcm.lcmt_can_frame")
-        js0 = mirrors.joint_state(make_state(0), 0, "ALLEGRO_STATE")
+        js0 = mirrors.joint_state(make_state(0), 0, channels.STATE)
         js = w.register_schema(js0.schema_name, js0.schema_encoding, js0.schema_data)
         c_js = w.register_channel(js0.topic, js0.message_encoding, js)
         templates = [make_state(i) for i in range(50)]
         enc = [m.encode() for m in templates]
-        js_msgs = [mirrors.joint_state(m, 0, "ALLEGRO_STATE").encode() for m in templates]
+        js_msgs = [mirrors.joint_state(m, 0, channels.STATE).encode() for m in templates]
         frame = to_lcm(pycan.Message(timestamp=0, arbitration_id=0x104, is_extended_id=False, data=bytes(8)),
                        allegro_lcm.lcmt_can_frame).encode()
         for i in range(n_cycles):
@@ -336,7 +338,7 @@ def report_run(work: Path, minutes: float) -> dict:
     t, c = time.perf_counter(), time.process_time()
     s = write_report(path, work / "long_run_report")
     return {"minutes": minutes, "messages": total, "file_bytes": path.stat().st_size,
-            "state_messages": s["channels"].get("ALLEGRO_STATE"), "report_seconds": round(time.perf_counter() - t, 2),
+            "state_messages": s["channels"].get(channels.STATE), "report_seconds": round(time.perf_counter() - t, 2),
             "report_cpu_seconds": round(time.process_time() - c, 2)}
 
 

@@ -14,6 +14,7 @@ import sys
 import threading
 from pathlib import Path
 
+from allegro_protocol import channels
 from allegro_protocol.lcm_route import NotLocalError, require_local
 
 EPILOG = """Recordings go to logs/ by default, one file per run named <UTC time>_<experiment>.mcap.
@@ -107,7 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_r.add_argument("file", type=Path)
     p_r.add_argument("--speed", type=float, default=1.0, help="time factor: 2 = twice as fast, 0 = as fast as possible")
     p_r.add_argument("--channels", default=None, help="regex of channels to publish (default: all LCM channels)")
-    p_r.add_argument("--exclude", default="ALLEGRO_RECORDER_STATUS",
+    p_r.add_argument("--exclude", default=channels.RECORDER_STATUS,
                      help="regex of channels not to publish (default: the recorder's own status)")
     p_r.add_argument("--start", type=float, default=None, help="seconds from the first message")
     p_r.add_argument("--end", type=float, default=None, help="seconds from the first message")

@@ -17,18 +17,19 @@ from pathlib import Path
 
 import foxglove.layouts as fl
 
+from allegro_protocol import channels
 from allegro_protocol.generated_file import write_or_check
 
 from . import mirrors
 
 LAYOUT_PATH = Path(__file__).resolve().parents[2] / "foxglove" / "allegro-cdscms.json"
-STEP = mirrors.topic("CDSCMS_STEP", "step_report")
-STATE = mirrors.topic("ALLEGRO_STATE", "joint_states")
-STATUS = mirrors.topic("ALLEGRO_STATUS", "message")
-ELLIPSOIDS = mirrors.topic("CDSCMS_STEP", "stiffness_ellipsoids")
-OBJECT_ESTIMATE = mirrors.topic("CDSCMS_STEP", "object_pose")
-OBJECT_TRUTH = mirrors.topic("ALLEGRO_SIM_TRUTH", "object_pose")
-HAND = mirrors.topic("ALLEGRO_STATE", "hand")
+STEP = mirrors.topic(channels.STEP, "step_report")
+STATE = mirrors.topic(channels.STATE, "joint_states")
+STATUS = mirrors.topic(channels.STATUS, "message")
+ELLIPSOIDS = mirrors.topic(channels.STEP, "stiffness_ellipsoids")
+OBJECT_ESTIMATE = mirrors.topic(channels.STEP, "object_pose")
+OBJECT_TRUTH = mirrors.topic(channels.SIM_TRUTH, "object_pose")
+HAND = mirrors.topic(channels.STATE, "hand")
 TRACKED_JOINTS = (1, 2, 5, 13)   # index_1, index_2, middle_1, thumb_1: the joints that move most in a grasp
 
 

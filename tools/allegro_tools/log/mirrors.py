@@ -22,6 +22,9 @@ import math
 import foxglove.messages as fm
 import numpy as np
 
+from allegro_protocol import channels
+from allegro_protocol.lcm_constants import constants
+
 from . import hand_scene
 from .lcm_types import json_schema as lcm_json_schema
 from .lcm_types import registry, to_jsonable
@@ -144,17 +147,11 @@ def message_schema(type_short_name: str) -> dict:
     t = next(x for x in registry().by_fingerprint.values() if x.short_name == type_short_name)
     s = lcm_json_schema(t)
     props = {"timestamp": _TIME, **s["properties"]}
-    if _constants(t.cls, "STATE_"):
+    if constants(t.cls, "STATE_"):
         props["state_name"] = {"type": "string", "description": "name of `state` (STATE_* of the .lcm)"}
-    if _constants(t.cls, "FAULT_"):
+    if constants(t.cls, "FAULT_"):
         props["faults"] = {**_STRINGS, "description": "names of the set fault_flags bits (FAULT_* of the .lcm)"}
     return _strict(f"allegro_lcm.{type_short_name}.json", f"{t.name} as JSON (every field of the LCM type)", props)
-
-
-@functools.lru_cache(maxsize=None)
-def _constants(cls, prefix: str) -> tuple[tuple[str, int], ...]:
-    return tuple(sorted(((k[len(prefix):], int(getattr(cls, k))) for k in dir(cls) if k.startswith(prefix)),
-                        key=lambda kv: kv[1]))
 
 
 # -- pure conversions --------------------------------------------------------------------------
@@ -176,7 +173,7 @@ def _finite(x):
     return float(x) if math.isfinite(x) else None
 
 
-def joint_state(msg, t_ns: int, channel: str = "ALLEGRO_STATE") -> Mirror:
+def joint_state(msg, t_ns: int, channel: str = channels.STATE) -> Mirror:
     n = msg.num_joints
     q, q_ref = np.asarray(msg.q_rad, float), np.asarray(msg.q_ref_rad, float)
     m = {"timestamp": stamp(t_ns), "sequence": msg.sequence, "fw_state": msg.fw_state,
@@ -195,7 +192,7 @@ def effective_stiffness(msg) -> np.ndarray:
     return np.asarray(msg.k_q_nm_per_rad, float)
 
 
-def setpoint(msg, t_ns: int, channel: str = "ALLEGRO_SETPOINT") -> Mirror:
+def setpoint(msg, t_ns: int, channel: str = channels.SETPOINT) -> Mirror:
     n = msg.num_joints
     m = {"timestamp": stamp(t_ns), "sequence": msg.sequence, "sender": msg.sender,
          "name": list(JOINT_NAMES[:n]), "q_d_rad": finite_list(msg.q_d_rad),
@@ -239,7 +236,7 @@ def _object_pose(position_m, quat_wxyz):
     return (p if np.all(np.isfinite(p)) else np.zeros(3)), q
 
 
-def step_report(msg, t_ns: int, channel: str = "CDSCMS_STEP",
+def step_report(msg, t_ns: int, channel: str = channels.STEP,
                 m_per_n_per_m: float = DEFAULT_ELLIPSOID_M_PER_N_PER_M) -> list[Mirror]:
     """The report's scalars, the three stiffness ellipsoids and the object pose estimate."""
     p, obj_q = _object_pose(msg.object_position_m, msg.object_quat_wxyz)
@@ -274,16 +271,16 @@ def message(type_short_name: str, msg, t_ns: int, channel: str) -> Mirror:
     """Every field of a project LCM message as JSON; STATE_* and FAULT_* values also by name."""
     cls = type(msg)
     m = {"timestamp": stamp(t_ns), **to_jsonable(msg)}
-    states = _constants(cls, "STATE_")
+    states = constants(cls, "STATE_")
     if states:
         m["state_name"] = next((n for n, v in states if v == msg.state), f"unknown ({msg.state})")
-    faults = _constants(cls, "FAULT_")
+    faults = constants(cls, "FAULT_")
     if faults:
         m["faults"] = [n for n, bit in faults if msg.fault_flags & bit]
     return _json_mirror(topic(channel, "message"), message_schema(type_short_name), m)
 
 
-def sim_ground_truth(msg, t_ns: int, channel: str = "ALLEGRO_SIM_TRUTH") -> list[Mirror]:
+def sim_ground_truth(msg, t_ns: int, channel: str = channels.SIM_TRUTH) -> list[Mirror]:
     """The simulator's truth as JSON and its true object pose in the palm frame (beside the estimate)."""
     out = [message("lcmt_sim_ground_truth", msg, t_ns, channel)]
     if msg.has_object:
@@ -293,7 +290,7 @@ def sim_ground_truth(msg, t_ns: int, channel: str = "ALLEGRO_SIM_TRUTH") -> list
     return out
 
 
-def hand_view(msg, t_ns: int, channel: str = "ALLEGRO_STATE") -> list[Mirror]:
+def hand_view(msg, t_ns: int, channel: str = channels.STATE) -> list[Mirror]:
     """The hand from its measured joint angles by the simulator's MuJoCo model (hand_scene): the
     foxglove.FrameTransforms of every body from its parent, rooted at frame palm. Nothing for
     non-finite angles."""
@@ -301,7 +298,7 @@ def hand_view(msg, t_ns: int, channel: str = "ALLEGRO_STATE") -> list[Mirror]:
     return [] if tfs is None else [_sdk_mirror(topic(channel, "hand_frames"), tfs)]
 
 
-def hand_model(t_ns: int, channel: str = "ALLEGRO_STATE") -> Mirror:
+def hand_model(t_ns: int, channel: str = channels.STATE) -> Mirror:
     """The foxglove.SceneUpdate of the hand's meshes (embedded glTF), locked to hand_view's frames;
     latched: it lasts until replaced."""
     return _sdk_mirror(topic(channel, "hand"), hand_scene.hand_model(t_ns), latched=True)
