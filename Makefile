@@ -19,7 +19,6 @@ else
 FW_BUILD   := $(BUILD)/firmware-san
 FW_FLAGS   := -DCMAKE_BUILD_TYPE=Debug -DALLEGRO_SANITIZE=$(SANITIZE)
 endif
-LCM_PY     := $(BUILD)/lcm/python
 SETUP_STAMP := $(VENV)/.setup-stamp
 LOCK       := tools/setup/requirements.lock
 
@@ -39,7 +38,7 @@ help:
 	@echo "             with exactly the versions of tools/setup/requirements.lock"
 	@echo "make lock    re-resolve the lock from pyproject.toml and regenerate what depends on the"
 	@echo "             versions (the grasp cache); UPGRADE=1 newest of everything, PIN='mujoco==4.0.1'"
-	@echo "make build   build firmware/ (CMake + Ninja, $(BUILD_TYPE), -Werror) and the LCM Python types"
+	@echo "make build   build firmware/ (CMake + Ninja, $(BUILD_TYPE), -Werror); regenerate the LCM Python types"
 	@echo "             SANITIZE=address,undefined for a Debug + sanitizer build in build/firmware-san"
 	@echo "make lcm-spy build the LCM types for Java and start lcm-spy with them (needs a JDK: default-jdk,"
 	@echo "             and a display; LCM_DEFAULT_URL picks the LCM group)"
@@ -59,9 +58,8 @@ $(SETUP_STAMP): pyproject.toml tools/setup/debian-packages.txt $(LOCK) tools/set
 	# the hand's embedded meshes against; gitignored node_modules
 	npm ci --prefix tools/foxglove-schemas --no-audit --no-fund --loglevel=error
 	tools/setup/sync-venv.sh $(VENV) $(PYTHON)
-	# lcm-gen'd Python types live in build/ (generated, never committed); make them importable
-	echo "$(CURDIR)/$(LCM_PY)" > "$$($(VPY) -c 'import sysconfig;print(sysconfig.get_paths()["purelib"])')/allegro_lcm_generated.pth"
-	# allegro_core_py (firmware/cmake/python.cmake): the firmware's control core for native closed-loop runs
+	# allegro_core_py, the firmware core's bindings: `pip install .` compiles them (setup.py); in this
+	# editable install make build does, incrementally with the firmware (firmware/cmake/python.cmake)
 	echo "$(CURDIR)/$(BUILD)/firmware/python" > "$$($(VPY) -c 'import sysconfig;print(sysconfig.get_paths()["purelib"])')/allegro_core_py.pth"
 	# guest kernel + initramfs for the vcan rig (cached; does nothing where the kernel has CAN)
 	$(VENV)/bin/allegro-rig --prepare
@@ -84,8 +82,8 @@ lock:
 	$(VPY) -m allegro_tools.sim.grasp
 
 build: setup
-	rm -rf $(LCM_PY) && mkdir -p $(LCM_PY)
-	$(VENV)/bin/lcm-gen --python --ppath $(LCM_PY) protocol/lcm/*.lcm
+	# the Python LCM types (committed, protocol/python/allegro_lcm): rewritten where an .lcm changed
+	$(VPY) protocol/tools/make_lcm_python.py
 	cmake -S firmware -B $(FW_BUILD) -G Ninja $(FW_FLAGS) -DALLEGRO_STRICT=ON \
 	  -DCMAKE_PREFIX_PATH="$$($(VPY) -c 'import sysconfig;print(sysconfig.get_paths()["purelib"])')" >/dev/null
 	cmake --build $(FW_BUILD)

@@ -36,7 +36,11 @@ def load_mjcf(path, *, palm_body: str = "palm", gamma: dict | None = None,
     the Allegro's index/middle/ring/thumb with 4 joints each, else none); tip_radius_m: fingertip sphere radius
     (default: the radius of the leaf body's first sphere/capsule collision geom, else 0.012 m);
     rename: {body prefix or finger body name: finger name} (default: Menagerie Allegro names)."""
-    import mujoco
+    try:
+        import mujoco  # here, not at the top: only MJCF hand files need MuJoCo (the `sim` extra)
+    except ImportError as e:
+        raise GraspInputError(f"hand.mjcf: reading an MJCF file needs MuJoCo, which is not installed "
+                              f"(pip install 'allegro-cdscms[sim]'): {e}") from e
 
     path = Path(path)
     if not path.is_file():

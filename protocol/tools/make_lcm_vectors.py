@@ -55,7 +55,7 @@ def generate_python(out_dir: Path, lcm_dir: Path = LCM_DIR) -> None:
 
 def load_types(py_dir: Path) -> dict[str, type]:
     """Type name -> generated class, loaded from ``py_dir`` under a private module name, so that
-    an ``allegro_lcm`` the process already imported (build/lcm/python) is left alone."""
+    an ``allegro_lcm`` the process already imported (protocol/python/allegro_lcm) is left alone."""
     types = {}
     for path in sorted((py_dir / PACKAGE).glob("lcmt_*.py")):
         spec = importlib.util.spec_from_file_location(f"_lcm_examples_{path.stem}", path)

@@ -87,7 +87,7 @@ def test_constants_match_lcm_file(lcm_file):
 
 
 def test_installed_types_match(types):
-    """The types the apps import (build/lcm/python via `make build`) agree with the examples."""
+    """The types the apps import (protocol/python/allegro_lcm, protocol/tools/make_lcm_python.py) agree with the examples."""
     pytest.importorskip("allegro_lcm")
     import importlib as il
 
@@ -97,4 +97,4 @@ def test_installed_types_match(types):
             cls = getattr(il.import_module(f"{module_name}.{name}"), name)
         except ImportError:
             pytest.fail(f"{entry['type']} not importable: run `make build`")
-        assert cls._get_packed_fingerprint().hex() == entry["fingerprint"], "build/lcm/python is stale: run `make build`"
+        assert cls._get_packed_fingerprint().hex() == entry["fingerprint"], "protocol/python/allegro_lcm is stale: run `make build`"

@@ -34,7 +34,7 @@ LOCK = HERE / "requirements.lock"
 # One target: Debian 12's CPython 3.11 on x86_64 (robot PC, CI). The pinned versions also ship
 # wheels for aarch64 and newer CPythons; their hashes are in the lock as well.
 UV_FLAGS = ["--python-version", "3.11", "--python-platform", "x86_64-unknown-linux-gnu",
-            "--generate-hashes", "--extra", "test"]
+            "--generate-hashes", "--all-extras"]
 HEADER = "# inputs-sha256: "
 _PIN = re.compile(r"^([A-Za-z0-9][A-Za-z0-9._-]*)==([^\s;\\]+)")
 

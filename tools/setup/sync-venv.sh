@@ -16,5 +16,8 @@ if ! "$venv/bin/uv" --version >/dev/null 2>&1 || [[ "$("$venv/bin/uv" --version 
 fi
 export UV_LINK_MODE=copy   # the uv cache may be on another file system than the work tree
 "$venv/bin/uv" pip sync -q --python "$venv/bin/python" --require-hashes "$lock"
-"$venv/bin/uv" pip install -q --python "$venv/bin/python" --no-deps --no-build-isolation -e "$repo"
+# the core's bindings are left to make build here (setup.py, ALLEGRO_CORE_PY=skip)
+ALLEGRO_CORE_PY=skip "$venv/bin/uv" pip install -q --python "$venv/bin/python" --no-deps --no-build-isolation -e "$repo"
+# the former home of the LCM types (build/lcm/python); they are the package allegro_lcm now
+rm -f "$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/allegro_lcm_generated.pth"
 "$venv/bin/python" "$here/lock.py" check

@@ -17,6 +17,8 @@ import re
 import struct
 from pathlib import Path
 
+import allegro_lcm
+
 PACKAGE = "allegro_lcm"
 
 # bytes per LCM primitive (lcm-type-ref.md); strings and nested types are variable
@@ -78,11 +80,12 @@ def _fixed_offset(cls, field: str) -> int | None:
 
 
 def lcm_source_dirs() -> list[Path]:
-    """Where the .lcm sources are looked up: $ALLEGRO_LCM_DIR, then the checkout's protocol/lcm."""
+    """Where the .lcm sources are looked up: $ALLEGRO_LCM_DIR, then the copy of protocol/lcm that
+    the allegro_lcm package carries (protocol/tools/make_lcm_python.py), installed or not."""
     dirs = []
     if os.environ.get("ALLEGRO_LCM_DIR"):
         dirs.append(Path(os.environ["ALLEGRO_LCM_DIR"]))
-    dirs.append(Path(__file__).resolve().parents[3] / "protocol" / "lcm")
+    dirs.append(Path(allegro_lcm.__file__).resolve().parent / "lcm")
     return dirs
 
 

@@ -1,6 +1,6 @@
 """Conversions between the simulator's values and its LCM messages (protocol/lcm/lcmt_sim_*.lcm).
 
-Pure functions; the LCM classes are lcm-gen's (build/lcm/python, package allegro_lcm).
+Pure functions; the LCM classes are lcm-gen's (package allegro_lcm, protocol/python/allegro_lcm).
 """
 
 from __future__ import annotations
