@@ -16,12 +16,15 @@ from pathlib import Path
 
 
 def _experiments_dir() -> Path:
-    """planner/experiments of the checkout; installed (tools/deploy/install.sh: the venv is
-    PREFIX/lib/allegro-cdscms/venv) PREFIX/share/allegro-cdscms/experiments."""
+    """planner/experiments of the checkout; installed on the robot PC (tools/deploy/install.sh: the
+    venv is PREFIX/lib/allegro-cdscms/venv) PREFIX/share/allegro-cdscms/experiments, where operators
+    find them; installed by pip, share/allegro-cdscms/experiments of the environment (pyproject.toml
+    data-files)."""
     checkout = Path(__file__).resolve().parents[2] / "planner" / "experiments"
     venv = Path(sys.prefix).resolve()
-    installed = venv.parents[2] / "share" / "allegro-cdscms" / "experiments" if len(venv.parents) > 2 else checkout
-    return checkout if checkout.is_dir() or not installed.is_dir() else installed
+    share = Path("share") / "allegro-cdscms" / "experiments"
+    candidates = [checkout] + ([venv.parents[2] / share] if len(venv.parents) > 2 else []) + [venv / share]
+    return next((d for d in candidates if d.is_dir()), checkout)
 
 
 EXPERIMENTS_DIR = _experiments_dir()

@@ -135,6 +135,7 @@ build_wheel() {
   cp "$ROOT/setup.py" "$src/"
   cp -r "$ROOT/tools/allegro_tools" "$src/tools/"
   cp -r "$ROOT/planner/cdscms" "$src/planner/"
+  cp -r "$ROOT/planner/experiments" "$src/planner/"   # the wheel's data-files (pyproject.toml)
   find "$src" -name __pycache__ -prune -exec rm -rf {} +
   rm -rf "$OUTDIR/dist" && mkdir -p "$OUTDIR/dist"
   # shellcheck disable=SC2086
