@@ -49,7 +49,8 @@ class BuildCore(build_ext):
         flags = pkg_config("eigen3", "libeigen3-dev") + pkg_config("tomlplusplus", "libtomlplusplus-dev")
         for ext in self.extensions:
             ext.include_dirs += [str(gen), str(site / "include")]
-            ext.extra_compile_args += ["-std=c++20", "-O2", "-fvisibility=hidden"] + [f for f in flags if not f.startswith("-l")]
+            # -g0: Python's own CFLAGS ask for -g, which only makes the module big and the build slow
+            ext.extra_compile_args += ["-std=c++20", "-O2", "-g0", "-fvisibility=hidden"] + [f for f in flags if not f.startswith("-l")]
             ext.extra_link_args += [f for f in flags if f.startswith("-l")]
         super().build_extensions()
 
