@@ -21,6 +21,7 @@ import threading
 import time
 from pathlib import Path
 
+from allegro_lcm import lcmt_recorder_status
 from allegro_protocol import channels
 from allegro_protocol.lcm_route import NotLocalError, require_local
 from allegro_protocol.lcm_url import effective_url
@@ -36,7 +37,8 @@ from .sequence_gaps import GapTracker
 STATUS_CHANNEL = channels.RECORDER_STATUS
 LIBRARY = "allegro-log record (mcap python)"
 MAX_MCAP_TIME_NS = (1 << 64) - 1   # MCAP times are uint64 ns
-STATE_RECORDING, STATE_STOPPING, STATE_FAILED = 1, 2, 3
+STATE_RECORDING, STATE_STOPPING, STATE_FAILED = (lcmt_recorder_status.STATE_RECORDING, lcmt_recorder_status.STATE_STOPPING,
+                                                  lcmt_recorder_status.STATE_FAILED)
 
 
 
@@ -377,7 +379,6 @@ class Recorder:
         self._threads_stop.set()
 
     def _publish_status(self):
-        from allegro_lcm import lcmt_recorder_status
         c = self.counters
         s = lcmt_recorder_status()
         s.utime = time.time_ns() // 1000
