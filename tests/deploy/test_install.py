@@ -20,6 +20,8 @@ from pathlib import Path
 
 import pytest
 
+from allegro_lcm import lcmt_allegro_control
+
 REPO = Path(__file__).resolve().parents[2]
 INSTALL = REPO / "tools" / "deploy" / "install.sh"
 BUILD = REPO / "build"
@@ -102,6 +104,20 @@ def test_installed_planner_finds_the_builtin_experiments(staged):
     assert out.returncode == 0, out.stderr
     where, name = out.stdout.split()
     assert where == str(root / "usr/local/share/allegro-cdscms/experiments") and name == "apple3"
+
+
+def test_the_wheel_carries_the_lcm_types_and_their_sources(staged):
+    """The LCM types come in the wheel (package allegro_lcm), not from the checkout's build/."""
+    _, root, _ = staged
+    venv_python = root / "usr/local/lib/allegro-cdscms/venv/bin/python"
+    code = ("import allegro_lcm, pathlib; from allegro_lcm import lcmt_allegro_control as c; "
+            "p = pathlib.Path(allegro_lcm.__file__).parent; print(p); print(c.COMMAND_ARM); "
+            "print((p / 'lcm' / 'lcmt_allegro_control.lcm').is_file())")
+    out = subprocess.run([str(venv_python), "-I", "-B", "-c", code], capture_output=True, text=True, cwd="/")
+    assert out.returncode == 0, out.stderr
+    where, arm, source = out.stdout.split()
+    assert where.startswith(str(root / "usr/local/lib/allegro-cdscms/venv")), where
+    assert int(arm) == lcmt_allegro_control.COMMAND_ARM and source == "True"
 
 
 def test_no_staging_path_leaks_into_installed_files(staged):
