@@ -122,13 +122,15 @@ void CycleBench(benchmark::State& state, bool gravity) {
     in.setpoint = cs.cycles > 1 ? &sp : nullptr;
     const CycleOutput out = Step(config, cs, in);
     for (int f = 0; f < 4; ++f) {
-      const std::array<std::int32_t, 4> pwm = {out.pwm(4 * f), out.pwm(4 * f + 1), out.pwm(4 * f + 2), out.pwm(4 * f + 3)};
+      const std::array<std::int32_t, 4> pwm = {out.pwm(4 * f), out.pwm(4 * f + 1), out.pwm(4 * f + 2),
+                                               out.pwm(4 * f + 3)};
       can::EncodeTorquePwm(0, f, pwm, &tx[static_cast<std::size_t>(f)]);
     }
     benchmark::DoNotOptimize(tx);
     if (samples.size() < samples.capacity()) samples.push_back(NowNs() - t0);
   }
-  if (state.iterations() > 10 && cs.state != FwState::kTracking) state.SkipWithError("the benchmark did not reach tracking");
+  if (state.iterations() > 10 && cs.state != FwState::kTracking)
+    state.SkipWithError("the benchmark did not reach tracking");
   std::sort(samples.begin(), samples.end());
   if (!samples.empty()) {
     state.counters["median_ns"] = static_cast<double>(samples[samples.size() / 2]);

@@ -120,47 +120,53 @@ PYBIND11_MODULE(allegro_core_py, m) {
   m.def("reject_reason_name", [](int r) { return std::string(RejectReasonName(static_cast<RejectReason>(r))); });
 
   py::class_<Controller>(m, "Controller")
-      .def_static("from_file", [](const std::string& path) { return Controller(ReadFirmwareConfig(path)); },
-                  py::arg("path"), "Reads an allegro-fw configuration file (and the model file it names).")
-      .def_static("from_text",
-                  [](const std::string& text, const std::string& base_dir) {
-                    return Controller(ParseFirmwareConfig(text, "<text>", base_dir));
-                  },
-                  py::arg("toml_text"), py::arg("base_dir"),
-                  "Parses configuration text; relative model paths are relative to base_dir.")
+      .def_static(
+          "from_file", [](const std::string& path) { return Controller(ReadFirmwareConfig(path)); }, py::arg("path"),
+          "Reads an allegro-fw configuration file (and the model file it names).")
+      .def_static(
+          "from_text",
+          [](const std::string& text, const std::string& base_dir) {
+            return Controller(ParseFirmwareConfig(text, "<text>", base_dir));
+          },
+          py::arg("toml_text"), py::arg("base_dir"),
+          "Parses configuration text; relative model paths are relative to base_dir.")
       .def("submit_setpoint", &Controller::Submit, py::arg("session"), py::arg("sequence"), py::arg("q_d_rad"),
-           py::arg("alpha_nm_per_rad"), py::arg("gamma_or_k_q"), py::arg("interpolation_cycles"),
-           py::arg("receipt_ns"),
+           py::arg("alpha_nm_per_rad"), py::arg("gamma_or_k_q"), py::arg("interpolation_cycles"), py::arg("receipt_ns"),
            "Validates a setpoint as allegro-fw's LCM side does (session: the current arm session, see "
            "`session`; alpha given: k_q = alpha * gamma; None: gamma_or_k_q is k_q [Nm/rad]); 0 = accepted "
            "for the next step, else the firmware's RejectReason (reject_reason_name).")
       .def("step", &Controller::StepCycle, py::arg("q_rad"), py::arg("now_ns"), py::arg("command") = 0,
            "One control cycle with every finger fresh: returns pwm (sent on the bus), tau_nm (commanded) and flags.")
       .def_property_readonly("state", [](const Controller& c) { return static_cast<int>(c.state_.state); })
-      .def_property_readonly("session", [](const Controller& c) { return c.state_.session; },
-                             "the arm session a setpoint must name (lcmt_allegro_status.session); 0 = none")
+      .def_property_readonly(
+          "session", [](const Controller& c) { return c.state_.session; },
+          "the arm session a setpoint must name (lcmt_allegro_status.session); 0 = none")
       .def_property_readonly("fault_flags", [](const Controller& c) { return c.state_.fault_flags; })
       .def_property_readonly("cycles", [](const Controller& c) { return c.state_.cycles; })
       .def_property_readonly("qdot_rad_per_s",  // the filtered velocity the law used (ALLEGRO_STATE's qdot)
                              [](const Controller& c) { return JointVector(c.state_.velocity.qdot_rad_per_s); })
-      .def_property_readonly("q_ref_rad", [](const Controller& c) { return JointVector(c.state_.interpolator.current.q_rad); })
-      .def_property_readonly("k_q_nm_per_rad",
-                             [](const Controller& c) { return JointVector(c.state_.interpolator.current.k_q_nm_per_rad); })
+      .def_property_readonly("q_ref_rad",
+                             [](const Controller& c) { return JointVector(c.state_.interpolator.current.q_rad); })
+      .def_property_readonly(
+          "k_q_nm_per_rad",
+          [](const Controller& c) { return JointVector(c.state_.interpolator.current.k_q_nm_per_rad); })
       .def_property_readonly("tau_g_nm", [](const Controller& c) { return JointVector(c.state_.tau_g_nm); })
-      .def_property_readonly("setpoints_rejected",
-                             [](const Controller& c) { return c.rejected_; })
-      .def_property_readonly("last_reject_reason", [](const Controller& c) {
-        const RejectReason r = c.last_reject_;
-        return std::string(r == RejectReason::kNone ? "" : RejectReasonName(r));
-      })
-      .def_property_readonly("last_reject_code", [](const Controller& c) {  // lcmt_allegro_status.REJECT_*
-        const RejectReason r = c.last_reject_;
-        return static_cast<int>(r);
-      })
+      .def_property_readonly("setpoints_rejected", [](const Controller& c) { return c.rejected_; })
+      .def_property_readonly("last_reject_reason",
+                             [](const Controller& c) {
+                               const RejectReason r = c.last_reject_;
+                               return std::string(r == RejectReason::kNone ? "" : RejectReasonName(r));
+                             })
+      .def_property_readonly("last_reject_code",
+                             [](const Controller& c) {  // lcmt_allegro_status.REJECT_*
+                               const RejectReason r = c.last_reject_;
+                               return static_cast<int>(r);
+                             })
       .def_property_readonly("setpoint_timeouts", [](const Controller& c) { return c.state_.setpoint_timeouts; })
       .def_property_readonly("pwm_per_nm", [](const Controller& c) { return c.config_.controller.torque.pwm_per_nm; })
       .def_property_readonly("period_s", [](const Controller& c) { return c.config_.controller.torque.period_s; })
-      .def_property_readonly("c_f", [](const Controller& c) { return JointVector(c.config_.controller.setpoint_limits.c_f); })
+      .def_property_readonly("c_f",
+                             [](const Controller& c) { return JointVector(c.config_.controller.setpoint_limits.c_f); })
       .def_property_readonly("gravity_compensation",
                              [](const Controller& c) { return c.config_.controller.gravity_compensation; });
 }

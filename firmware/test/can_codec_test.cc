@@ -8,11 +8,11 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
-#include <sstream>
-#include <vector>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <sstream>
 #include <string>
+#include <vector>
 
 namespace allegro::can {
 namespace {
@@ -110,9 +110,9 @@ Message FromFields(const json& v) {
     m.payload = Request{Target(f.at("target").get<std::string>()),
                         finger.is_null() ? std::uint8_t{0} : finger.get<std::uint8_t>()};
   } else if (name == "information") {
-    m.payload = Information{f.at("hardware_version").get<std::uint16_t>(), f.at("firmware_version").get<std::uint16_t>(),
-                            f.at("hand_lr").get<std::uint8_t>(), f.at("palm_temperature_c").get<std::int8_t>(),
-                            f.at("status_bits").get<std::uint8_t>()};
+    m.payload = Information{f.at("hardware_version").get<std::uint16_t>(),
+                            f.at("firmware_version").get<std::uint16_t>(), f.at("hand_lr").get<std::uint8_t>(),
+                            f.at("palm_temperature_c").get<std::int8_t>(), f.at("status_bits").get<std::uint8_t>()};
   } else if (name == "serial") {
     Serial s;
     const auto text = f.at("serial").get<std::string>();

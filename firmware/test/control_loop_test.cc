@@ -34,7 +34,10 @@ class RunningLoop {
       : loop_(config, arm_at_start, shared, bus), stop_fd_(::eventfd(0, EFD_CLOEXEC)) {
     thread_ = std::thread([this] { loop_.Run(stop_fd_); });
   }
-  ~RunningLoop() { Stop(); ::close(stop_fd_); }
+  ~RunningLoop() {
+    Stop();
+    ::close(stop_fd_);
+  }
   void Stop() {
     if (!thread_.joinable()) return;
     const std::uint64_t one = 1;
@@ -55,7 +58,8 @@ class ControlLoopTest : public ::testing::Test {
     config_ = ReadFirmwareConfig(ALLEGRO_CONFIG_DIR "/allegro_v4_right.toml");
     config_.bus.startup_reply_timeout_ms = 20;
     const SetpointLimits& l = config_.controller.setpoint_limits;
-    for (int j = 0; j < kNumJoints; ++j) q_mid_rad_[static_cast<std::size_t>(j)] = 0.5 * (l.q_lower_rad(j) + l.q_upper_rad(j));
+    for (int j = 0; j < kNumJoints; ++j)
+      q_mid_rad_[static_cast<std::size_t>(j)] = 0.5 * (l.q_lower_rad(j) + l.q_upper_rad(j));
     hand_.SetAngles(q_mid_rad_);
     StartHandSession(hand_, config_.bus);
     shared_.fw_state = static_cast<std::int8_t>(FwState::kIdle);

@@ -229,8 +229,10 @@ TEST_F(ControllerTest, BusOffTxFailureHandStatusAndJointRangeFaults) {
   const Case cases[] = {
       {"bus off", fault::kBusOff, [](ControllerTest& t) { t.bus_faults_ = fault::kBusOff; }},
       {"tx", fault::kTxFailure, [](ControllerTest& t) { t.tx_failed_ = true; }},
-      {"temperature", fault::kHandTemperature, [](ControllerTest& t) { t.hand_status_ = hand_status::kJointOverTemperature | 1; }},
-      {"palm temperature", fault::kHandTemperature, [](ControllerTest& t) { t.hand_status_ = hand_status::kPalmOverTemperature; }},
+      {"temperature", fault::kHandTemperature,
+       [](ControllerTest& t) { t.hand_status_ = hand_status::kJointOverTemperature | 1; }},
+      {"palm temperature", fault::kHandTemperature,
+       [](ControllerTest& t) { t.hand_status_ = hand_status::kPalmOverTemperature; }},
       {"comm", fault::kHandCommTimeout, [](ControllerTest& t) { t.hand_status_ = hand_status::kJointCommTimeout; }},
       {"joint range", fault::kJointLimit, [](ControllerTest& t) { t.q_(9) = t.config_.model.UpperLimits()(9) + 0.5; }},
   };
@@ -425,7 +427,6 @@ TEST_F(ControllerTest, AnImplausibleJumpInsideTheLimitsLatchesEncoderJump) {
   Cycle(Command::kArm);
   EXPECT_EQ(state_.state, FwState::kArmed);
 }
-
 
 TEST_F(ControllerTest, RateLimitSoftensTheFirstTorque) {
   Arm();

@@ -28,9 +28,8 @@ std::string ErrorOf(const std::string& text) {
 
 TEST(FirmwareConfig, DefaultFileEqualsBuiltInDefaults) {
   const FirmwareConfig file = ReadFirmwareConfig(kDir + "/allegro_v4_right.toml");
-  const FirmwareConfig minimal =
-      ParseFirmwareConfig("format = \"allegro-fw-config/1\"\n[hand]\nmodel_file = \"allegro_v4_right.model.toml\"\n",
-                          "min.toml", kDir);
+  const FirmwareConfig minimal = ParseFirmwareConfig(
+      "format = \"allegro-fw-config/1\"\n[hand]\nmodel_file = \"allegro_v4_right.model.toml\"\n", "min.toml", kDir);
   // the documented file states the defaults: both must configure the same controller
   const ControllerConfig &a = file.controller, &b = minimal.controller;
   EXPECT_EQ(a.setpoint_limits.c_f, b.setpoint_limits.c_f);
@@ -109,7 +108,8 @@ TEST(FirmwareConfig, BadFilesFailWithTheKey) {
   EXPECT_EQ(ErrorOf(t), "");
   EXPECT_NE(with("device_id = 0", "device_id = 4").find("hand.device_id"), std::string::npos);
   EXPECT_NE(with("device_id = 0", "devise_id = 0").find("unknown key"), std::string::npos);
-  EXPECT_NE(with("format = \"allegro-fw-config/1\"", "format = \"allegro-fw-config/2\"").find("format"), std::string::npos);
+  EXPECT_NE(with("format = \"allegro-fw-config/1\"", "format = \"allegro-fw-config/2\"").find("format"),
+            std::string::npos);
   EXPECT_NE(with("model_file = \"allegro_v4_right.model.toml\"", "model_file = \"nope.toml\"").find("cannot open"),
             std::string::npos);
   EXPECT_NE(with("pwm_per_nm = 1200", "pwm_per_nm = \"1200\"").find("torque.pwm_per_nm"), std::string::npos);
@@ -128,11 +128,14 @@ TEST(FirmwareConfig, BadFilesFailWithTheKey) {
   EXPECT_NE(with("window_ms = 500", "window_ms = 0").find("auth.window_ms"), std::string::npos);
   // a window of an hour would reopen captured messages after a restart: seconds at most
   EXPECT_NE(with("window_ms = 500", "window_ms = 3600000").find("auth.window_ms"), std::string::npos);
-  EXPECT_NE(with("window_ms = 500", "window_ms = 500\ncommand_key_ids = 2").find("auth.command_key_ids"), std::string::npos);
-  EXPECT_NE(with("window_ms = 500", "window_ms = 500\ncommand_key_ids = [-1]").find("auth.command_key_ids"), std::string::npos);
+  EXPECT_NE(with("window_ms = 500", "window_ms = 500\ncommand_key_ids = 2").find("auth.command_key_ids"),
+            std::string::npos);
+  EXPECT_NE(with("window_ms = 500", "window_ms = 500\ncommand_key_ids = [-1]").find("auth.command_key_ids"),
+            std::string::npos);
   EXPECT_NE(with("required = false", "required = \"yes\"").find("auth.required"), std::string::npos);
   EXPECT_NE(with("window_ms = 500", "window_ms = 500\nhand_id = 7").find("auth.hand_id"), std::string::npos);
-  EXPECT_NE(with("window_ms = 500", "window_ms = 500\nfeedback_key_id = -3").find("auth.feedback_key_id"), std::string::npos);
+  EXPECT_NE(with("window_ms = 500", "window_ms = 500\nfeedback_key_id = -3").find("auth.feedback_key_id"),
+            std::string::npos);
   EXPECT_NE(with("window_ms = 500", "window_s = 1").find("unknown key"), std::string::npos);
   EXPECT_NE(with("max_joint_speed_rad_per_s = 20.0", "max_joint_speed_rad_per_s = 0.0")
                 .find("watchdog.max_joint_speed_rad_per_s"),

@@ -67,7 +67,10 @@ TEST_F(PrepareAuthTest, LocalUrlWhoseGroupRoutesViaTheLanIsRefused) {
   const std::string e = ErrorOf(Config("udpm://239.255.76.68:7667?ttl=0", false), ViaLan);
   EXPECT_NE(e.find("239.255.76.68 routes via eth0, not lo"), std::string::npos) << e;
   EXPECT_NE(e.find("ip route replace 239.255.76.68/32 dev lo"), std::string::npos) << e;
-  EXPECT_NE(ErrorOf(Config("", false), [](const std::string&) { return RouteInfo{false, false, "no route"}; })
+  EXPECT_NE(ErrorOf(Config("", false),
+                    [](const std::string&) {
+                      return RouteInfo{false, false, "no route"};
+                    })
                 .find("239.255.76.67 has no route"),
             std::string::npos);
   // with authentication a LAN route is network mode, and allowed

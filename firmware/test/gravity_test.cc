@@ -49,8 +49,8 @@ JointVector NumericGravity(const HandModel& model, const Eigen::Vector3d& g, con
 TEST(Gravity, MatchesNumericDerivativeOfPotentialEnergy) {
   const HandModel& model = DefaultModel();
   const JointVector lo = model.LowerLimits(), hi = model.UpperLimits();
-  const Eigen::Vector3d gs[] = {{0, 0, -9.81}, {9.81, 0, 0}, {0, -9.81, 0},
-                                GravityInPalm(RotationFromRpy(0.3, -1.1, 2.0), {0, 0, -9.81})};
+  const Eigen::Vector3d gs[] = {
+      {0, 0, -9.81}, {9.81, 0, 0}, {0, -9.81, 0}, GravityInPalm(RotationFromRpy(0.3, -1.1, 2.0), {0, 0, -9.81})};
   // deterministic spread of configurations across the joint ranges
   for (int k = 0; k <= 6; ++k) {
     JointVector q;

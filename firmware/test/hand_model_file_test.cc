@@ -36,7 +36,9 @@ std::string Replace(std::string s, const std::string& from, const std::string& t
 
 TEST(HandModelFile, ErrorsNameTheKey) {
   const std::string t = DefaultText();
-  EXPECT_NE(ErrorOf(Replace(t, "format = \"allegro-hand-model/1\"", "format = \"allegro-hand-model/9\"")).find("format"), std::string::npos);
+  EXPECT_NE(
+      ErrorOf(Replace(t, "format = \"allegro-hand-model/1\"", "format = \"allegro-hand-model/9\"")).find("format"),
+      std::string::npos);
   EXPECT_NE(ErrorOf(Replace(t, "axis = [0, 0, 1]", "axis = [0, 0, 2]")).find("fingers[0].joints[0].axis"),
             std::string::npos);
   EXPECT_NE(ErrorOf(Replace(t, "quat_wxyz = [1, 0, 0, 0]", "quat_wxyz = [1, 1, 0, 0]")).find("quat_wxyz"),

@@ -24,8 +24,8 @@ TEST(ImpedanceLaw, MatchesTheFormulaPerJoint) {
 TEST(ImpedanceLaw, AtRestOnTargetOnlyGravityRemains) {
   const JointVector q = JointVector::LinSpaced(-0.3, 1.2);
   const JointVector tau_g = JointVector::Constant(0.02);
-  const JointVector tau = ImpedanceTorque(q, JointVector::Constant(3.0), JointVector::Constant(0.1), q,
-                                          JointVector::Zero(), tau_g);
+  const JointVector tau =
+      ImpedanceTorque(q, JointVector::Constant(3.0), JointVector::Constant(0.1), q, JointVector::Zero(), tau_g);
   EXPECT_EQ(tau, tau_g);
 }
 

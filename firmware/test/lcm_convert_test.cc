@@ -52,17 +52,18 @@ TEST(LcmConvert, WrongSizeMessageIsRejected) {
   m.gamma.resize(15);
   m.k_d_nm_s_per_rad.resize(15);
   Setpoint sp;
-  EXPECT_EQ(ValidateSetpoint(cfg.controller.setpoint_limits, RequestFromLcm(m), kNoSequence, sp), RejectReason::kWrongSize);
+  EXPECT_EQ(ValidateSetpoint(cfg.controller.setpoint_limits, RequestFromLcm(m), kNoSequence, sp),
+            RejectReason::kWrongSize);
 }
 
 TEST(LcmConvert, SkippedSequencesBetweenConsecutiveReads) {
-  static_assert(SkippedSequences(-1, 0) == 0);      // first value
-  static_assert(SkippedSequences(-1, 500) == 0);    // first value after a late start: nothing known
+  static_assert(SkippedSequences(-1, 0) == 0);    // first value
+  static_assert(SkippedSequences(-1, 500) == 0);  // first value after a late start: nothing known
   EXPECT_EQ(SkippedSequences(4, 5), 0);
   EXPECT_EQ(SkippedSequences(4, 7), 2);
   EXPECT_EQ(SkippedSequences(0, 1), 0);
-  EXPECT_EQ(SkippedSequences(7, 7), 0);             // repeated
-  EXPECT_EQ(SkippedSequences(7, 3), 0);             // backwards (restart): not a skip
+  EXPECT_EQ(SkippedSequences(7, 7), 0);  // repeated
+  EXPECT_EQ(SkippedSequences(7, 3), 0);  // backwards (restart): not a skip
   EXPECT_EQ(SkippedSequences(0, 1'000'001), 1'000'000);
 }
 

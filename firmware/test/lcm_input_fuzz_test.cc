@@ -17,8 +17,8 @@
 #include "allegro_lcm/lcmt_allegro_setpoint.hpp"
 #include "allegro_lcm/lcmt_signed_setpoint.hpp"
 #include "channels.h"
-#include "lcm_input.h"
 #include "joint_vector.h"
+#include "lcm_input.h"
 #include "lcm_untrusted.h"
 #include "setpoint_auth.h"
 
@@ -121,7 +121,8 @@ Bytes Sign(const Bytes& payload, std::int64_t sequence, std::uint32_t key_id = 0
 
 // the big-endian int32 / int16 at `offset`, as an attacker sets a length field
 void PutI32(Bytes& b, std::size_t offset, std::int32_t v) {
-  for (int i = 0; i < 4; ++i) b[offset + static_cast<std::size_t>(i)] = static_cast<std::uint8_t>(static_cast<std::uint32_t>(v) >> (24 - 8 * i));
+  for (int i = 0; i < 4; ++i)
+    b[offset + static_cast<std::size_t>(i)] = static_cast<std::uint8_t>(static_cast<std::uint32_t>(v) >> (24 - 8 * i));
 }
 void PutI16(Bytes& b, std::size_t offset, std::int16_t v) {
   b[offset] = static_cast<std::uint8_t>(static_cast<std::uint16_t>(v) >> 8);
@@ -198,13 +199,19 @@ Bytes Mutate(const Bytes& seed, std::mt19937_64& rng) {
   const int rounds = 1 + static_cast<int>(rng() % 4);
   for (int r = 0; r < rounds; ++r) {
     switch (rng() % 6) {
-      case 0: if (!b.empty()) b[pick(b.size())] ^= static_cast<std::uint8_t>(1u << (rng() % 8)); break;
-      case 1: if (!b.empty()) b[pick(b.size())] = static_cast<std::uint8_t>(rng()); break;
+      case 0:
+        if (!b.empty()) b[pick(b.size())] ^= static_cast<std::uint8_t>(1u << (rng() % 8));
+        break;
+      case 1:
+        if (!b.empty()) b[pick(b.size())] = static_cast<std::uint8_t>(rng());
+        break;
       case 2:
         if (b.size() >= 4) PutI32(b, pick(b.size() - 3), kInteresting[pick(std::size(kInteresting))]);
         break;
       case 3: b.resize(pick(b.size() + 1)); break;
-      case 4: for (std::size_t n = pick(64); n > 0; --n) b.push_back(static_cast<std::uint8_t>(rng())); break;
+      case 4:
+        for (std::size_t n = pick(64); n > 0; --n) b.push_back(static_cast<std::uint8_t>(rng()));
+        break;
       case 5: {
         b.resize(std::min<std::size_t>(b.size(), 8) + pick(700));
         for (std::size_t i = 8; i < b.size(); ++i) b[i] = static_cast<std::uint8_t>(rng());
@@ -220,7 +227,11 @@ void FuzzChannels(bool network, int iterations_per_channel) {
                       /*armed=*/true);
   std::mt19937_64 rng(0x5eedu + (network ? 1u : 0u));
   std::int64_t seq = 1000;
-  struct Seed { std::string channel; LcmInputChannel which; Bytes bytes; };
+  struct Seed {
+    std::string channel;
+    LcmInputChannel which;
+    Bytes bytes;
+  };
   std::vector<Seed> seeds = {{channels::kSetpoint, LcmInputChannel::kSetpoint, Setpoint(seq)},
                              {channels::kControl, LcmInputChannel::kControl, Control(kHold, seq)}};
   if (network) {
@@ -455,7 +466,8 @@ TEST(LcmInputEnvelopeV2, AVersionOneEnvelopeIsRefused) {
   put(static_cast<std::uint64_t>(env.utime), 8);
   put(payload.size(), 4);
   v1_input.insert(v1_input.end(), payload.begin(), payload.end());
-  ASSERT_TRUE(auth::HmacSha256(TestKey(kPlanner).secret, v1_input, std::span<std::uint8_t, auth::kMacBytes>(env.hmac, auth::kMacBytes)));
+  ASSERT_TRUE(auth::HmacSha256(TestKey(kPlanner).secret, v1_input,
+                               std::span<std::uint8_t, auth::kMacBytes>(env.hmac, auth::kMacBytes)));
   ASSERT_TRUE(network.Deliver(channels::kSetpointSigned, Encode(env)));
   EXPECT_EQ(network.counts().setpoints_handed_over, 0);
   EXPECT_EQ(network.counts().auth_last_rejection, allegro_lcm::lcmt_signed_setpoint::VERDICT_BAD_VERSION);

@@ -58,7 +58,8 @@ TEST(DecodeUntrusted, StringLengthIsCheckedBeforeTheDecoder) {
   for (const std::uint32_t len : {0x80000000u, 0u, 0xffffffffu, 100u}) {
     std::vector<std::uint8_t> bad = b;
     for (int i = 0; i < 4; ++i) bad[24 + static_cast<std::size_t>(i)] = static_cast<std::uint8_t>(len >> (24 - 8 * i));
-    EXPECT_EQ(DecodeUntrusted<&allegro_lcm::lcmt_allegro_control::sender>(bad, 1024, &m), DecodeStatus::kBadLength) << len;
+    EXPECT_EQ(DecodeUntrusted<&allegro_lcm::lcmt_allegro_control::sender>(bad, 1024, &m), DecodeStatus::kBadLength)
+        << len;
   }
   EXPECT_EQ(DecodeUntrusted<&allegro_lcm::lcmt_allegro_control::sender>(b, 1024, &m), DecodeStatus::kOk);
 }

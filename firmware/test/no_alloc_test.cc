@@ -60,7 +60,8 @@ TEST(NoAllocation, ControlCycleInEveryState) {
     in.q_rad = closed;
     in.fresh_fingers = c.fresh;
     in.all_fingers_seen = assembler.seen == kAllFingersMask;
-    in.command = k == 1 ? Command::kArm : (k == 1030 ? Command::kClearFault : (k == 1031 ? Command::kArm : Command::kNone));
+    in.command =
+        k == 1 ? Command::kArm : (k == 1030 ? Command::kClearFault : (k == 1031 ? Command::kArm : Command::kNone));
     // setpoints every other cycle until 600, then silence (watchdog hold), then again
     Setpoint taken;
     if ((k < 600 || k > 1100) && k % 2 == 0) {

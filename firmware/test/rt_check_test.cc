@@ -3,9 +3,9 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <unistd.h>
 #include <fstream>
 #include <map>
-#include <unistd.h>
 
 namespace allegro::rt {
 namespace {
@@ -16,20 +16,21 @@ namespace fs = std::filesystem;
 class FakeRoot : public ::testing::Test {
  protected:
   void SetUp() override {
-    root_ = fs::temp_directory_path() /
-            ("rt_check_test_" + std::to_string(::getpid()) + "_" +
-             ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    root_ = fs::temp_directory_path() / ("rt_check_test_" + std::to_string(::getpid()) + "_" +
+                                         ::testing::UnitTest::GetInstance()->current_test_info()->name());
     fs::remove_all(root_);
     Write("sys/kernel/realtime", "1\n");
     Write("proc/sys/kernel/version", "#1 SMP PREEMPT_RT Debian 6.1.158-1 (2025-11-10)\n");
     Write("proc/sys/kernel/osrelease", "6.1.0-41-rt-amd64\n");
-    Write("proc/self/status", "Name:\tallegro-fw\nCapInh:\t0000000000000000\nCapPrm:\t0000000000804000\n"
-                              "CapEff:\t0000000000804000\nCapBnd:\t000001ffffffffff\n");
+    Write("proc/self/status",
+          "Name:\tallegro-fw\nCapInh:\t0000000000000000\nCapPrm:\t0000000000804000\n"
+          "CapEff:\t0000000000804000\nCapBnd:\t000001ffffffffff\n");
     Write("proc/self/limits",
           "Limit                     Soft Limit           Hard Limit           Units     \n"
           "Max locked memory         8388608              8388608              bytes     \n"
           "Max realtime priority     0                    0                                \n");
-    Write("proc/cmdline", "BOOT_IMAGE=/vmlinuz-6.1.0-41-rt-amd64 root=UUID=x ro quiet isolcpus=managed_irq,domain,3 nohz_full=3\n");
+    Write("proc/cmdline",
+          "BOOT_IMAGE=/vmlinuz-6.1.0-41-rt-amd64 root=UUID=x ro quiet isolcpus=managed_irq,domain,3 nohz_full=3\n");
     Write("sys/devices/system/cpu/online", "0-3\n");
     Write("sys/devices/system/cpu/isolated", "3\n");
     Write("sys/devices/system/cpu/cpu3/cpufreq/scaling_governor", "performance\n");
@@ -197,7 +198,9 @@ TEST(RtCheckLoopCpu, IsolatedFirstElseTheHighestAllowedElseNone) {
 TEST(RtCheckParse, CapsLimitsCmdline) {
   EXPECT_EQ(ParseCapEff("CapPrm:\t1\nCapEff:\t0000000000804000\n"), 0x804000u);
   EXPECT_FALSE(ParseCapEff("Name: x\n"));
-  const std::string limits = "Max realtime priority     90                   99\nMax locked memory         unlimited            unlimited            bytes\n";
+  const std::string limits =
+      "Max realtime priority     90                   99\nMax locked memory         unlimited            unlimited     "
+      "       bytes\n";
   EXPECT_EQ(ParseSoftLimit(limits, "Max realtime priority"), 90);
   EXPECT_EQ(ParseSoftLimit(limits, "Max locked memory"), -1);
   EXPECT_FALSE(ParseSoftLimit(limits, "Max open files"));

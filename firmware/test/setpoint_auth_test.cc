@@ -171,16 +171,14 @@ TEST(SetpointAuth, SessionsGiveExpectedVerdicts) {
     for (const auto& step : session["steps"]) {
       const OwnedMessage m = OwnedMessage::FromJson(step["message"]);
       const Verdict verdict = verifier->Verify(m.View(), step["now_us"].get<std::int64_t>());
-      EXPECT_EQ(VerdictName(verdict), step["expect"].get<std::string>())
-          << session["name"] << ": " << step["note"];
+      EXPECT_EQ(VerdictName(verdict), step["expect"].get<std::string>()) << session["name"] << ": " << step["note"];
       if (verdict != Verdict::kAccepted) {
         ++rejected;
         EXPECT_EQ(verifier->counters().last_rejection, verdict);
       }
     }
     EXPECT_EQ(verifier->counters().rejected(), rejected) << session["name"];
-    EXPECT_EQ(verifier->counters().accepted() + rejected,
-              static_cast<std::int64_t>(session["steps"].size()));
+    EXPECT_EQ(verifier->counters().accepted() + rejected, static_cast<std::int64_t>(session["steps"].size()));
   }
 }
 
@@ -299,8 +297,7 @@ TEST(SetpointAuth, KeyFiles) {
       EXPECT_EQ(keys[0].secret, VectorKeys()[0].secret);
     } else {
       EXPECT_FALSE(ok) << v["name"];
-      EXPECT_NE(error.find(v["error_contains"].get<std::string>()), std::string::npos)
-          << v["name"] << ": " << error;
+      EXPECT_NE(error.find(v["error_contains"].get<std::string>()), std::string::npos) << v["name"] << ": " << error;
     }
   }
 }
@@ -330,7 +327,7 @@ TEST(SetpointAuth, CreateRejectsBadKeySets) {
 TEST(SetpointAuth, CreateRejectsBadBindings) {
   std::string error;
   for (const std::string& hand : {std::string(), std::string(kMaxHandIdBytes + 1, 'h'), std::string("right 1"),
-                                 std::string("right\n1"), std::string("r\xc3\xa9")}) {
+                                  std::string("right\n1"), std::string("r\xc3\xa9")}) {
     Binding b = VectorBinding();
     b.hand_id = hand;
     EXPECT_EQ(Verifier::Create(VectorKeys(), b, {}, &error), nullptr) << hand;

@@ -47,7 +47,7 @@ TEST(SetpointValidation, AcceptsAValidPerJointSetpoint) {
   EXPECT_EQ(f.out.target.q_rad, JointVector::Constant(0.2));
   EXPECT_EQ(f.out.target.k_q_nm_per_rad, JointVector::Constant(2.0));
   EXPECT_NEAR(f.out.target.k_d_nm_s_per_rad(0), std::sqrt(2.0 / 400.0), 1e-15);  // k_d from c_f
-  EXPECT_EQ(f.out.interpolation_cycles, f.limits.default_interpolation_cycles);   // 0 -> default
+  EXPECT_EQ(f.out.interpolation_cycles, f.limits.default_interpolation_cycles);  // 0 -> default
 }
 
 TEST(SetpointValidation, AlphaGammaModeMultiplies) {
@@ -78,21 +78,68 @@ TEST(SetpointValidation, RejectsEveryKindOfBadInput) {
       {"num_joints", [](Fixture& f) { f.r.num_joints = 15; }, RejectReason::kWrongSize},
       {"q length", [](Fixture& f) { f.q.resize(15); }, RejectReason::kWrongSize},
       {"kq length", [](Fixture& f) { f.kq.resize(17); }, RejectReason::kWrongSize},
-      {"kd length", [](Fixture& f) { f.r.has_k_d = true; f.kd.resize(3); }, RejectReason::kWrongSize},
-      {"gamma length", [](Fixture& f) { f.r.stiffness_mode = kStiffnessAlphaGamma; f.gamma.clear(); }, RejectReason::kWrongSize},
+      {"kd length",
+       [](Fixture& f) {
+         f.r.has_k_d = true;
+         f.kd.resize(3);
+       },
+       RejectReason::kWrongSize},
+      {"gamma length",
+       [](Fixture& f) {
+         f.r.stiffness_mode = kStiffnessAlphaGamma;
+         f.gamma.clear();
+       },
+       RejectReason::kWrongSize},
       {"q nan", [](Fixture& f) { f.q[4] = std::numeric_limits<double>::quiet_NaN(); }, RejectReason::kNonFinite},
       {"kq inf", [](Fixture& f) { f.kq[0] = std::numeric_limits<double>::infinity(); }, RejectReason::kNonFinite},
-      {"alpha nan", [](Fixture& f) { f.r.stiffness_mode = kStiffnessAlphaGamma; f.r.alpha_nm_per_rad = std::numeric_limits<double>::quiet_NaN(); }, RejectReason::kNonFinite},
-      {"gamma nan", [](Fixture& f) { f.r.stiffness_mode = kStiffnessAlphaGamma; f.r.alpha_nm_per_rad = 1; f.gamma[15] = std::numeric_limits<double>::quiet_NaN(); }, RejectReason::kNonFinite},
-      {"alpha*gamma overflow", [](Fixture& f) { f.r.stiffness_mode = kStiffnessAlphaGamma; f.r.alpha_nm_per_rad = 1e300; f.gamma.assign(16, 1e300); }, RejectReason::kNonFinite},
-      {"kd nan", [](Fixture& f) { f.r.has_k_d = true; f.kd[2] = std::numeric_limits<double>::quiet_NaN(); }, RejectReason::kNonFinite},
+      {"alpha nan",
+       [](Fixture& f) {
+         f.r.stiffness_mode = kStiffnessAlphaGamma;
+         f.r.alpha_nm_per_rad = std::numeric_limits<double>::quiet_NaN();
+       },
+       RejectReason::kNonFinite},
+      {"gamma nan",
+       [](Fixture& f) {
+         f.r.stiffness_mode = kStiffnessAlphaGamma;
+         f.r.alpha_nm_per_rad = 1;
+         f.gamma[15] = std::numeric_limits<double>::quiet_NaN();
+       },
+       RejectReason::kNonFinite},
+      {"alpha*gamma overflow",
+       [](Fixture& f) {
+         f.r.stiffness_mode = kStiffnessAlphaGamma;
+         f.r.alpha_nm_per_rad = 1e300;
+         f.gamma.assign(16, 1e300);
+       },
+       RejectReason::kNonFinite},
+      {"kd nan",
+       [](Fixture& f) {
+         f.r.has_k_d = true;
+         f.kd[2] = std::numeric_limits<double>::quiet_NaN();
+       },
+       RejectReason::kNonFinite},
       {"q above", [](Fixture& f) { f.q[3] = 1.5000001; }, RejectReason::kOutsideJointLimits},
       {"q below", [](Fixture& f) { f.q[12] = -0.6; }, RejectReason::kOutsideJointLimits},
       {"kq negative", [](Fixture& f) { f.kq[1] = -0.1; }, RejectReason::kStiffnessOutOfRange},
       {"kq high", [](Fixture& f) { f.kq[1] = 10.5; }, RejectReason::kStiffnessOutOfRange},
-      {"alpha high", [](Fixture& f) { f.r.stiffness_mode = kStiffnessAlphaGamma; f.r.alpha_nm_per_rad = 20; }, RejectReason::kStiffnessOutOfRange},
-      {"kd high", [](Fixture& f) { f.r.has_k_d = true; f.kd[9] = 0.6; }, RejectReason::kDampingOutOfRange},
-      {"kd negative", [](Fixture& f) { f.r.has_k_d = true; f.kd[9] = -0.01; }, RejectReason::kDampingOutOfRange},
+      {"alpha high",
+       [](Fixture& f) {
+         f.r.stiffness_mode = kStiffnessAlphaGamma;
+         f.r.alpha_nm_per_rad = 20;
+       },
+       RejectReason::kStiffnessOutOfRange},
+      {"kd high",
+       [](Fixture& f) {
+         f.r.has_k_d = true;
+         f.kd[9] = 0.6;
+       },
+       RejectReason::kDampingOutOfRange},
+      {"kd negative",
+       [](Fixture& f) {
+         f.r.has_k_d = true;
+         f.kd[9] = -0.01;
+       },
+       RejectReason::kDampingOutOfRange},
       {"mode", [](Fixture& f) { f.r.stiffness_mode = 2; }, RejectReason::kBadStiffnessMode},
       {"interp negative", [](Fixture& f) { f.r.interpolation_cycles = -1; }, RejectReason::kBadInterpolation},
       {"interp huge", [](Fixture& f) { f.r.interpolation_cycles = 1 << 30; }, RejectReason::kBadInterpolation},

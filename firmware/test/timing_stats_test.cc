@@ -20,7 +20,7 @@ TEST(TimingStats, MinMeanMaxP99) {
   EXPECT_EQ(s.min_us, 1.0f);
   EXPECT_EQ(s.max_us, 200.0f);
   EXPECT_FLOAT_EQ(s.mean_us, 100.5f);
-  EXPECT_EQ(s.p99_us, 198.0f);  // nearest rank: ceil(0.99 * 200) = 198th value
+  EXPECT_EQ(s.p99_us, 198.0f);           // nearest rank: ceil(0.99 * 200) = 198th value
   EXPECT_EQ(w.TakeSummary().count, 0u);  // taking the summary clears the window
 }
 

@@ -18,9 +18,9 @@ TorqueLimitsConfig Config() {
 TEST(TorqueLimits, PwmIsRoundedTorqueTimes1200) {
   const TorqueLimitsConfig c = Config();
   JointVector tau = JointVector::Zero();
-  tau(0) = 0.1;          // 120
-  tau(1) = -0.10042;     // -120.504 -> -121
-  tau(2) = 0.000416;     // 0.4992 -> 0
+  tau(0) = 0.1;       // 120
+  tau(1) = -0.10042;  // -120.504 -> -121
+  tau(2) = 0.000416;  // 0.4992 -> 0
   const PwmVector pwm = TorqueToPwm(c, tau);
   EXPECT_EQ(pwm(0), 120);
   EXPECT_EQ(pwm(1), -121);
@@ -29,7 +29,7 @@ TEST(TorqueLimits, PwmIsRoundedTorqueTimes1200) {
 
 TEST(TorqueLimits, PwmClampedPerJoint) {
   const TorqueLimitsConfig c = Config();
-  const PwmVector hi = TorqueToPwm(c, JointVector::Constant(50.0));   // far beyond int16 too
+  const PwmVector hi = TorqueToPwm(c, JointVector::Constant(50.0));  // far beyond int16 too
   const PwmVector lo = TorqueToPwm(c, JointVector::Constant(-50.0));
   for (int i = 0; i < kNumJoints; ++i) {
     EXPECT_EQ(hi(i), static_cast<std::int16_t>(c.pwm_limit(i))) << i;
@@ -82,9 +82,9 @@ TEST(TorqueLimits, WholePathInOrder) {
   q(5) = 2.0;  // beyond upper
   PwmVector pwm;
   const JointVector tau = LimitTorque(c, JointVector::Constant(1.0), JointVector::Zero(), q, pwm);
-  EXPECT_NEAR(tau(0), 0.3, 1e-12);                // rate limited
-  EXPECT_NEAR(tau(3), 285.0 / 1200.0, 1e-12);     // then bounded by the PWM limit
-  EXPECT_EQ(tau(5), 0.0);                         // joint-limit rule
+  EXPECT_NEAR(tau(0), 0.3, 1e-12);             // rate limited
+  EXPECT_NEAR(tau(3), 285.0 / 1200.0, 1e-12);  // then bounded by the PWM limit
+  EXPECT_EQ(tau(5), 0.0);                      // joint-limit rule
   EXPECT_EQ(pwm(0), 360);
   EXPECT_EQ(pwm(3), 285);
   EXPECT_EQ(pwm(5), 0);

@@ -103,7 +103,8 @@ std::string_view PurposeTag(Purpose purpose) {
 
 bool CheckHandId(std::string_view hand_id, std::string* error) {
   const bool chars_ok = std::all_of(hand_id.begin(), hand_id.end(), [](char c) {
-    return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '.' || c == '_' || c == '-';
+    return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '.' || c == '_' ||
+           c == '-';
   });
   if (hand_id.empty() || hand_id.size() > kMaxHandIdBytes || !chars_ok) {
     *error = "hand id must be 1.." + std::to_string(kMaxHandIdBytes) + " characters of [A-Za-z0-9._-]";
@@ -121,8 +122,8 @@ bool CheckBinding(const Binding& binding, std::string* error) {
   return true;
 }
 
-MacHeader EncodeMacHeader(const Binding& binding, std::uint8_t version, std::uint32_t key_id,
-                          std::int64_t sequence, std::int64_t utime_us, std::uint32_t payload_size) {
+MacHeader EncodeMacHeader(const Binding& binding, std::uint8_t version, std::uint32_t key_id, std::int64_t sequence,
+                          std::int64_t utime_us, std::uint32_t payload_size) {
   MacHeader header;
   std::uint8_t* p = header.bytes.data();
   // a length byte before each string: no two different bindings give the same bytes
@@ -157,8 +158,8 @@ bool ComputeMac(std::span<const std::uint8_t> secret, const Binding& binding, st
                 std::uint32_t key_id, std::int64_t sequence, std::int64_t utime_us,
                 std::span<const std::uint8_t> payload, std::span<std::uint8_t, kMacBytes> mac_out) {
   if (payload.size() > UINT32_MAX) return false;
-  const MacHeader header = EncodeMacHeader(binding, version, key_id, sequence, utime_us,
-                                           static_cast<std::uint32_t>(payload.size()));
+  const MacHeader header =
+      EncodeMacHeader(binding, version, key_id, sequence, utime_us, static_cast<std::uint32_t>(payload.size()));
   EVP_MAC_CTX* ctx = NewKeyedContext(secret);
   if (ctx == nullptr) return false;
   const bool ok = MacWithContext(ctx, /*reinit=*/false, header.view(), payload, mac_out);
@@ -193,8 +194,8 @@ bool ParseKeyFile(std::string_view text, std::vector<Key>* keys, std::string* er
       return false;
     }
     if (hex.size() % 2 != 0 || !KeyLengthOk(hex.size() / 2)) {
-      *error = where + "secret must be " + std::to_string(2 * kMinKeyBytes) + ".." +
-               std::to_string(2 * kMaxKeyBytes) + " hex digits, got " + std::to_string(hex.size());
+      *error = where + "secret must be " + std::to_string(2 * kMinKeyBytes) + ".." + std::to_string(2 * kMaxKeyBytes) +
+               " hex digits, got " + std::to_string(hex.size());
       return false;
     }
     for (std::size_t i = 0; i < hex.size(); i += 2) {
@@ -206,8 +207,8 @@ bool ParseKeyFile(std::string_view text, std::vector<Key>* keys, std::string* er
       }
       key.secret.push_back(static_cast<std::uint8_t>(hi * 16 + lo));
     }
-    const bool duplicate = std::any_of(keys->begin(), keys->end(),
-                                       [&](const Key& k) { return k.key_id == key.key_id; });
+    const bool duplicate =
+        std::any_of(keys->begin(), keys->end(), [&](const Key& k) { return k.key_id == key.key_id; });
     if (duplicate) {
       *error = where + "duplicate key id " + std::to_string(key.key_id);
       return false;
@@ -224,11 +225,12 @@ bool ParseKeyFile(std::string_view text, std::vector<Key>* keys, std::string* er
 bool ReadKeyFile(const std::string& path, std::string* text, std::string* error) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC | O_NONBLOCK | O_NOCTTY);
   if (fd < 0) {
-    *error = path + ": " + (errno == ELOOP ? "is a symbolic link (refused: point auth.key_file at the file itself)"
-                                           : std::string(std::strerror(errno)));
+    *error = path + ": " +
+             (errno == ELOOP ? "is a symbolic link (refused: point auth.key_file at the file itself)"
+                             : std::string(std::strerror(errno)));
     return false;
   }
-  struct stat st{};
+  struct stat st {};
   std::string why;
   char mode[8];
   if (::fstat(fd, &st) != 0) {
@@ -299,8 +301,8 @@ std::int64_t Verifier::Counters::rejected() const {
   return std::accumulate(by_verdict.begin() + 1, by_verdict.end(), std::int64_t{0});
 }
 
-std::unique_ptr<Verifier> Verifier::Create(std::span<const Key> keys, const Binding& binding,
-                                           Options options, std::string* error) {
+std::unique_ptr<Verifier> Verifier::Create(std::span<const Key> keys, const Binding& binding, Options options,
+                                           std::string* error) {
   if (keys.empty() || keys.size() > kMaxKeys) {
     *error = "need 1.." + std::to_string(kMaxKeys) + " keys, got " + std::to_string(keys.size());
     return nullptr;
@@ -313,8 +315,8 @@ std::unique_ptr<Verifier> Verifier::Create(std::span<const Key> keys, const Bind
   std::unique_ptr<Verifier> verifier(new Verifier(binding, options));
   for (const Key& key : keys) {
     if (!KeyLengthOk(key.secret.size())) {
-      *error = "key " + std::to_string(key.key_id) + ": secret must be " +
-               std::to_string(kMinKeyBytes) + ".." + std::to_string(kMaxKeyBytes) + " bytes";
+      *error = "key " + std::to_string(key.key_id) + ": secret must be " + std::to_string(kMinKeyBytes) + ".." +
+               std::to_string(kMaxKeyBytes) + " bytes";
       return nullptr;
     }
     for (std::size_t i = 0; i < verifier->slot_count_; ++i) {
@@ -356,8 +358,8 @@ Signer::~Signer() { EVP_MAC_CTX_free(ctx_); }
 bool Signer::Sign(std::span<const std::uint8_t> payload, std::int64_t utime_us, Signature* out) noexcept {
   if (payload.size() > kMaxPayloadBytes) return false;
   const std::int64_t sequence = has_last_ && last_sequence_ >= utime_us ? last_sequence_ + 1 : utime_us;
-  const MacHeader header = EncodeMacHeader(binding_, kVersion, key_id_, sequence, utime_us,
-                                           static_cast<std::uint32_t>(payload.size()));
+  const MacHeader header =
+      EncodeMacHeader(binding_, kVersion, key_id_, sequence, utime_us, static_cast<std::uint32_t>(payload.size()));
   if (!MacWithContext(ctx_, /*reinit=*/true, header.view(), payload, out->mac)) return false;
   out->sequence = sequence;
   has_last_ = true;

@@ -117,8 +117,8 @@ std::string_view VerdictName(Verdict verdict);
 
 /// The MAC-input header of a message (pure). The binding must pass CheckBinding (longer
 /// strings are cut to their limits).
-MacHeader EncodeMacHeader(const Binding& binding, std::uint8_t version, std::uint32_t key_id,
-                          std::int64_t sequence, std::int64_t utime_us, std::uint32_t payload_size);
+MacHeader EncodeMacHeader(const Binding& binding, std::uint8_t version, std::uint32_t key_id, std::int64_t sequence,
+                          std::int64_t utime_us, std::uint32_t payload_size);
 
 /// HMAC-SHA256 of `data` under `secret` (any length), for signers and tests. Returns false only
 /// if libcrypto fails. Allocates (one-shot libcrypto context).
@@ -204,8 +204,8 @@ class Verifier {
   /// Builds a verifier (allocates the libcrypto contexts, keyed once). Returns nullptr and sets
   /// *error on an empty or oversized key set, a bad key length, duplicate ids, a non-positive
   /// window, a binding CheckBinding refuses, or a libcrypto failure.
-  static std::unique_ptr<Verifier> Create(std::span<const Key> keys, const Binding& binding,
-                                          Options options, std::string* error);
+  static std::unique_ptr<Verifier> Create(std::span<const Key> keys, const Binding& binding, Options options,
+                                          std::string* error);
   ~Verifier();
   Verifier(const Verifier&) = delete;
   Verifier& operator=(const Verifier&) = delete;

@@ -16,9 +16,7 @@ constexpr void PutI16(std::uint8_t* p, std::int16_t v) { PutU16(p, static_cast<s
 constexpr void PutU32(std::uint8_t* p, std::uint32_t v) {
   for (int i = 0; i < 4; ++i) p[i] = static_cast<std::uint8_t>((v >> (8 * i)) & 0xFFu);
 }
-constexpr std::uint16_t GetU16(const std::uint8_t* p) {
-  return static_cast<std::uint16_t>(p[0] | (p[1] << 8));
-}
+constexpr std::uint16_t GetU16(const std::uint8_t* p) { return static_cast<std::uint16_t>(p[0] | (p[1] << 8)); }
 constexpr std::int16_t GetI16(const std::uint8_t* p) { return static_cast<std::int16_t>(GetU16(p)); }
 constexpr std::uint32_t GetU32(const std::uint8_t* p) {
   return static_cast<std::uint32_t>(p[0]) | (static_cast<std::uint32_t>(p[1]) << 8) |
@@ -31,14 +29,27 @@ constexpr std::uint8_t kConfigStoreDeviceId = 0x01;
 constexpr std::uint8_t kConfigStoreBaud = 0x02;
 
 // One row of the V4 message table.
-enum class Kind : std::uint8_t { kNone, kServoOn, kServoOff, kTorque, kSetPeriod, kConfig, kInformation,
-                                 kSerial, kPosition, kImu, kTemperature, kStatus, kSetPosition };
+enum class Kind : std::uint8_t {
+  kNone,
+  kServoOn,
+  kServoOff,
+  kTorque,
+  kSetPeriod,
+  kConfig,
+  kInformation,
+  kSerial,
+  kPosition,
+  kImu,
+  kTemperature,
+  kStatus,
+  kSetPosition
+};
 struct Entry {
   Kind kind;
   std::uint8_t finger;
-  std::uint8_t dlc;       // the data frame's DLC
-  std::uint8_t dlc_alt;   // a second allowed DLC (Set Period: 6 drivers, 8 manual), else == dlc
-  bool requestable;       // the hand answers a remote frame of this ID
+  std::uint8_t dlc;      // the data frame's DLC
+  std::uint8_t dlc_alt;  // a second allowed DLC (Set Period: 6 drivers, 8 manual), else == dlc
+  bool requestable;      // the hand answers a remote frame of this ID
 };
 
 constexpr Entry Lookup(std::uint16_t m) {

@@ -31,12 +31,12 @@ inline constexpr std::uint32_t kMaxMsgId = 0x1FF;
 namespace msg {
 inline constexpr std::uint16_t kServoOn = 0x040;
 inline constexpr std::uint16_t kServoOff = 0x041;
-inline constexpr std::uint16_t kTorque = 0x060;       // + finger
+inline constexpr std::uint16_t kTorque = 0x060;  // + finger
 inline constexpr std::uint16_t kConfig = 0x068;
 inline constexpr std::uint16_t kSetPeriod = 0x081;
 inline constexpr std::uint16_t kSetPosition = 0x0E0;  // + finger; "not implemented yet" in V4: rejected
 inline constexpr std::uint16_t kStatus = 0x010;
-inline constexpr std::uint16_t kPosition = 0x020;     // + finger
+inline constexpr std::uint16_t kPosition = 0x020;  // + finger
 inline constexpr std::uint16_t kImu = 0x030;
 inline constexpr std::uint16_t kTemperature = 0x038;  // + finger
 inline constexpr std::uint16_t kInformation = 0x080;
@@ -47,21 +47,23 @@ inline constexpr std::uint16_t kSerial = 0x088;
 constexpr std::uint32_t MakeCanId(std::uint16_t msg_id, std::uint8_t device_id) {
   return (static_cast<std::uint32_t>(msg_id & kMaxMsgId) << 2) | (device_id & 0x3u);
 }
-constexpr std::uint16_t MsgOf(std::uint32_t can_id) { return static_cast<std::uint16_t>((can_id & kMaxStandardId) >> 2); }
+constexpr std::uint16_t MsgOf(std::uint32_t can_id) {
+  return static_cast<std::uint16_t>((can_id & kMaxStandardId) >> 2);
+}
 constexpr std::uint8_t DeviceOf(std::uint32_t can_id) { return static_cast<std::uint8_t>(can_id & 0x3u); }
 
 // ------------------------------------------------------------------------------ status codes
 /// Result of every codec function. Names are stable and shared with Python (errors.py).
 enum class Status : std::uint8_t {
   kOk = 0,
-  kExtendedId,      ///< "extended_id": 29-bit frame; the V4 uses standard 11-bit IDs only
-  kUnknownId,       ///< "unknown_id": message ID not in the V4 table
-  kUnsupportedMsg,  ///< "unsupported_msg": in the manual, not implemented by V4 (Set Position)
-  kWrongDlc,        ///< "wrong_dlc": DLC not allowed for this message (remote frames: DLC 0)
-  kUnexpectedRtr,   ///< "unexpected_rtr": remote frame for a command that cannot be requested
-  kInvalidField,    ///< "invalid_field": a payload field outside its defined values
-  kMalformedFrame,  ///< "malformed_frame": not a valid classic CAN frame (DLC > 8, error/FD frame)
-  kInvalidArgument, ///< "invalid_argument": encoder input out of range (finger, device, NaN...)
+  kExtendedId,       ///< "extended_id": 29-bit frame; the V4 uses standard 11-bit IDs only
+  kUnknownId,        ///< "unknown_id": message ID not in the V4 table
+  kUnsupportedMsg,   ///< "unsupported_msg": in the manual, not implemented by V4 (Set Position)
+  kWrongDlc,         ///< "wrong_dlc": DLC not allowed for this message (remote frames: DLC 0)
+  kUnexpectedRtr,    ///< "unexpected_rtr": remote frame for a command that cannot be requested
+  kInvalidField,     ///< "invalid_field": a payload field outside its defined values
+  kMalformedFrame,   ///< "malformed_frame": not a valid classic CAN frame (DLC > 8, error/FD frame)
+  kInvalidArgument,  ///< "invalid_argument": encoder input out of range (finger, device, NaN...)
 };
 
 /// Stable snake_case name of `status` (equals Python's DecodeError.code).
@@ -150,9 +152,9 @@ struct Request {
 struct Information {
   std::uint16_t hardware_version{0};  ///< high byte 4 on a V4 hand
   std::uint16_t firmware_version{0};
-  std::uint8_t hand_lr{0};            ///< 0 right, otherwise left
+  std::uint8_t hand_lr{0};  ///< 0 right, otherwise left
   std::int8_t palm_temperature_c{0};
-  std::uint8_t status_bits{0};        ///< kStatus* bits
+  std::uint8_t status_bits{0};  ///< kStatus* bits
   friend constexpr bool operator==(const Information&, const Information&) = default;
 };
 /// Hand -> host, DLC 8: up to 8 printable ASCII chars, NUL-padded.
@@ -186,14 +188,14 @@ struct HandStatus {
 };
 
 // Status bits (Information byte 6 / Status byte 0), manual p.15.
-inline constexpr std::uint8_t kStatusServoOn = 0x01;             ///< S: motor drivers engaged
-inline constexpr std::uint8_t kStatusTemperatureFault = 0x02;    ///< F1: a joint in high-temp fault
-inline constexpr std::uint8_t kStatusTemperatureThrottle = 0x04; ///< F2 (R1/R2: "internal comm fault")
-inline constexpr std::uint8_t kStatusCommTimeout = 0x08;         ///< F3: a joint comm timeout
-inline constexpr std::uint8_t kStatusPalmTemperatureFault = 0x10;///< F4: palm high-temp fault
+inline constexpr std::uint8_t kStatusServoOn = 0x01;               ///< S: motor drivers engaged
+inline constexpr std::uint8_t kStatusTemperatureFault = 0x02;      ///< F1: a joint in high-temp fault
+inline constexpr std::uint8_t kStatusTemperatureThrottle = 0x04;   ///< F2 (R1/R2: "internal comm fault")
+inline constexpr std::uint8_t kStatusCommTimeout = 0x08;           ///< F3: a joint comm timeout
+inline constexpr std::uint8_t kStatusPalmTemperatureFault = 0x10;  ///< F4: palm high-temp fault
 
-using Payload = std::variant<ServoOn, ServoOff, Torque, SetPeriod, Config, Request, Information, Serial,
-                             Position, Imu, Temperature, HandStatus>;
+using Payload = std::variant<ServoOn, ServoOff, Torque, SetPeriod, Config, Request, Information, Serial, Position, Imu,
+                             Temperature, HandStatus>;
 
 /// A decoded (or to-be-encoded) message of hand `device_id` (0..3).
 struct Message {
@@ -253,8 +255,8 @@ constexpr double PwmToTau(std::int16_t pwm, double pwm_per_nm = kDefaultPwmPerNm
 /// Set Torque frame of `finger` from PWM requests, each clamped to its per-joint limit.
 Status EncodeTorquePwm(std::uint8_t device_id, int finger, const std::array<std::int32_t, 4>& pwm, Frame* out);
 /// Set Torque frame of `finger` from torques [Nm-equivalent] (TauToPwm per joint).
-Status EncodeTorqueNm(std::uint8_t device_id, int finger, const std::array<double, 4>& tau_nm,
-                      double pwm_per_nm, Frame* out);
+Status EncodeTorqueNm(std::uint8_t device_id, int finger, const std::array<double, 4>& tau_nm, double pwm_per_nm,
+                      Frame* out);
 /// Angles [rad] of a Position message.
 constexpr std::array<double, 4> PositionRad(const Position& position) {
   return {CountsToRad(position.counts[0]), CountsToRad(position.counts[1]), CountsToRad(position.counts[2]),

@@ -36,8 +36,8 @@ int GetInt(const toml::table& t, const std::string& key, int fallback, std::int6
   const auto v = th::GetOptionalInt(t, key, origin, prefix);
   if (!v) return fallback;
   if (*v < lo || *v > hi) {
-    th::Fail(origin, prefix + key, "must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got " +
-                                       std::to_string(*v));
+    th::Fail(origin, prefix + key,
+             "must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got " + std::to_string(*v));
   }
   return static_cast<int>(*v);
 }
@@ -47,8 +47,8 @@ double GetNumber(const toml::table& t, const std::string& key, double fallback, 
   const auto v = th::GetOptionalDouble(t, key, origin, prefix);
   if (!v) return fallback;
   if (*v < lo || *v > hi) {
-    th::Fail(origin, prefix + key, "must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got " +
-                                       std::to_string(*v));
+    th::Fail(origin, prefix + key,
+             "must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got " + std::to_string(*v));
   }
   return *v;
 }
@@ -60,11 +60,10 @@ std::string GetString(const toml::table& t, const std::string& key, const std::s
 
 }  // namespace
 
-FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string& origin,
-                                   const std::string& base_dir) {
+FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string& origin, const std::string& base_dir) {
   const toml::table root = th::ParseToml(toml_text, origin);
-  th::CheckKnownKeys(root, {"format", "hand", "bus", "gains", "torque", "watchdog", "filter", "lcm", "realtime", "auth"},
-                     origin);
+  th::CheckKnownKeys(
+      root, {"format", "hand", "bus", "gains", "torque", "watchdog", "filter", "lcm", "realtime", "auth"}, origin);
   const auto format = th::GetOptionalString(root, "format", origin);
   if (!format || *format != kFormat) {
     th::Fail(origin, "format", "expected \"" + std::string(kFormat) + "\"");
@@ -76,8 +75,8 @@ FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string
 
   // [hand] -------------------------------------------------------------------------------------
   const toml::table& hand = Section(root, "hand", origin) ? *Section(root, "hand", origin) : empty;
-  th::CheckKnownKeys(hand, {"device_id", "model_file", "palm_rpy_rad", "gravity_world_m_per_s2",
-                            "gravity_compensation"},
+  th::CheckKnownKeys(hand,
+                     {"device_id", "model_file", "palm_rpy_rad", "gravity_world_m_per_s2", "gravity_compensation"},
                      origin, "hand.");
   cfg.bus.device_id = GetInt(hand, "device_id", 0, 0, 3, origin, "hand.");
   const auto model_file = th::GetOptionalString(hand, "model_file", origin, "hand.");
@@ -95,8 +94,9 @@ FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string
 
   // [bus] --------------------------------------------------------------------------------------
   const toml::table& bus = Section(root, "bus", origin) ? *Section(root, "bus", origin) : empty;
-  th::CheckKnownKeys(bus, {"position_period_ms", "temperature_period_ms", "cycle_deadline_us",
-                           "startup_reply_timeout_ms", "startup_retries", "info_poll_period_ms", "require_v4"},
+  th::CheckKnownKeys(bus,
+                     {"position_period_ms", "temperature_period_ms", "cycle_deadline_us", "startup_reply_timeout_ms",
+                      "startup_retries", "info_poll_period_ms", "require_v4"},
                      origin, "bus.");
   cfg.bus.position_period_ms = GetInt(bus, "position_period_ms", 3, 1, 100, origin, "bus.");
   cfg.bus.temperature_period_ms = GetInt(bus, "temperature_period_ms", 0, 0, 65535, origin, "bus.");
@@ -111,10 +111,11 @@ FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string
 
   // [gains] ------------------------------------------------------------------------------------
   const toml::table& gains = Section(root, "gains", origin) ? *Section(root, "gains", origin) : empty;
-  th::CheckKnownKeys(gains, {"k_q_min_nm_per_rad", "k_q_max_nm_per_rad", "k_d_min_nm_s_per_rad",
-                             "k_d_max_nm_s_per_rad", "c_f", "hold_k_q_nm_per_rad", "hold_k_d_nm_s_per_rad",
-                             "default_interpolation_cycles", "max_interpolation_cycles"},
-                     origin, "gains.");
+  th::CheckKnownKeys(
+      gains,
+      {"k_q_min_nm_per_rad", "k_q_max_nm_per_rad", "k_d_min_nm_s_per_rad", "k_d_max_nm_s_per_rad", "c_f",
+       "hold_k_q_nm_per_rad", "hold_k_d_nm_s_per_rad", "default_interpolation_cycles", "max_interpolation_cycles"},
+      origin, "gains.");
   SetpointLimits& sl = cc.setpoint_limits;
   sl.q_lower_rad = cc.model.LowerLimits();
   sl.q_upper_rad = cc.model.UpperLimits();
@@ -123,7 +124,8 @@ FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string
   sl.k_d_min_nm_s_per_rad = GetNumber(gains, "k_d_min_nm_s_per_rad", 0.0, 0.0, 1e2, origin, "gains.");
   sl.k_d_max_nm_s_per_rad = GetNumber(gains, "k_d_max_nm_s_per_rad", 0.5, 0.0, 1e2, origin, "gains.");
   if (sl.k_q_min_nm_per_rad > sl.k_q_max_nm_per_rad) th::Fail(origin, "gains.k_q_min_nm_per_rad", "above the maximum");
-  if (sl.k_d_min_nm_s_per_rad > sl.k_d_max_nm_s_per_rad) th::Fail(origin, "gains.k_d_min_nm_s_per_rad", "above the maximum");
+  if (sl.k_d_min_nm_s_per_rad > sl.k_d_max_nm_s_per_rad)
+    th::Fail(origin, "gains.k_d_min_nm_s_per_rad", "above the maximum");
   // default: c_f = Kp / Kd^2 of the official ROS 2 V4 stack's shipped pd_gains.yaml, i.e. damping
   // that the vendor already found stable at its stiffness (paper IV-B "already stable c_f")
   sl.c_f << 963, 383, 358, 376, 963, 383, 358, 376, 963, 383, 358, 376, 479, 335, 288, 451;
@@ -160,11 +162,12 @@ FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string
 
   // [watchdog] ---------------------------------------------------------------------------------
   const toml::table& wd = Section(root, "watchdog", origin) ? *Section(root, "watchdog", origin) : empty;
-  th::CheckKnownKeys(wd, {"setpoint_timeout_ms", "encoder_timeout_cycles", "tx_failure_cycles",
-                          "joint_limit_fault_margin_rad", "max_joint_speed_rad_per_s"},
+  th::CheckKnownKeys(wd,
+                     {"setpoint_timeout_ms", "encoder_timeout_cycles", "tx_failure_cycles",
+                      "joint_limit_fault_margin_rad", "max_joint_speed_rad_per_s"},
                      origin, "watchdog.");
-  cc.setpoint_timeout_ns = static_cast<std::int64_t>(GetInt(wd, "setpoint_timeout_ms", 50, 1, 60000, origin, "watchdog.")) *
-                           1'000'000;
+  cc.setpoint_timeout_ns =
+      static_cast<std::int64_t>(GetInt(wd, "setpoint_timeout_ms", 50, 1, 60000, origin, "watchdog.")) * 1'000'000;
   cc.encoder_timeout_cycles = GetInt(wd, "encoder_timeout_cycles", 10, 1, 10000, origin, "watchdog.");
   cc.tx_failure_cycles = GetInt(wd, "tx_failure_cycles", 10, 1, 10000, origin, "watchdog.");
   cc.joint_limit_fault_margin_rad = GetNumber(wd, "joint_limit_fault_margin_rad", 0.35, 0.0, 10.0, origin, "watchdog.");
@@ -183,9 +186,9 @@ FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string
 
   // [lcm] --------------------------------------------------------------------------------------
   const toml::table& lcm = Section(root, "lcm", origin) ? *Section(root, "lcm", origin) : empty;
-  th::CheckKnownKeys(lcm, {"url", "setpoint_channel", "control_channel", "state_channel", "status_channel",
-                           "status_period_ms"},
-                     origin, "lcm.");
+  th::CheckKnownKeys(
+      lcm, {"url", "setpoint_channel", "control_channel", "state_channel", "status_channel", "status_period_ms"},
+      origin, "lcm.");
   cfg.lcm.url = GetString(lcm, "url", cfg.lcm.url, origin, "lcm.");
   cfg.lcm.setpoint_channel = GetString(lcm, "setpoint_channel", cfg.lcm.setpoint_channel, origin, "lcm.");
   cfg.lcm.control_channel = GetString(lcm, "control_channel", cfg.lcm.control_channel, origin, "lcm.");
@@ -201,7 +204,8 @@ FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string
   cfg.realtime.sched_fifo_priority = GetInt(rt, "sched_fifo_priority", 0, 0, 90, origin, "realtime.");
   if (const toml::node* cpu = rt.get("cpu"); cpu != nullptr && cpu->is_string()) {
     const std::string v = cpu->value<std::string>().value_or("");
-    if (v != "auto") th::Fail(origin, "realtime.cpu", "must be an integer in [-1, 1023] or \"auto\", got \"" + v + "\"");
+    if (v != "auto")
+      th::Fail(origin, "realtime.cpu", "must be an integer in [-1, 1023] or \"auto\", got \"" + v + "\"");
     cfg.realtime.cpu = RealtimeConfig::kCpuAuto;
   } else {
     cfg.realtime.cpu = GetInt(rt, "cpu", -1, -1, 1023, origin, "realtime.");
@@ -212,8 +216,9 @@ FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string
   // [auth] -------------------------------------------------------------------------------------
   // the key file itself and the lcm.url rule are checked by PrepareAuth, after the flag overrides
   const toml::table& auth = Section(root, "auth", origin) ? *Section(root, "auth", origin) : empty;
-  th::CheckKnownKeys(auth, {"required", "key_file", "window_ms", "command_key_ids", "hand_id", "signed_setpoint_channel",
-                            "signed_control_channel", "feedback_key_id", "signed_state_channel", "signed_status_channel"},
+  th::CheckKnownKeys(auth,
+                     {"required", "key_file", "window_ms", "command_key_ids", "hand_id", "signed_setpoint_channel",
+                      "signed_control_channel", "feedback_key_id", "signed_state_channel", "signed_status_channel"},
                      origin, "auth.");
   cfg.auth.required = th::GetOptionalBool(auth, "required", origin, "auth.").value_or(false);
   cfg.auth.key_file = GetString(auth, "key_file", cfg.auth.key_file, origin, "auth.");
@@ -235,11 +240,14 @@ FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string
   cfg.auth.signed_control_channel =
       GetString(auth, "signed_control_channel", cfg.auth.signed_control_channel, origin, "auth.");
   if (const std::optional<std::int64_t> id = th::GetOptionalInt(auth, "feedback_key_id", origin, "auth.")) {
-    if (*id < 0 || *id > 0xffffffffLL) th::Fail(origin, "auth.feedback_key_id", "must be a key id (unsigned 32-bit integer)");
+    if (*id < 0 || *id > 0xffffffffLL)
+      th::Fail(origin, "auth.feedback_key_id", "must be a key id (unsigned 32-bit integer)");
     cfg.auth.feedback_key_id = *id;
   }
-  cfg.auth.signed_state_channel = GetString(auth, "signed_state_channel", cfg.auth.signed_state_channel, origin, "auth.");
-  cfg.auth.signed_status_channel = GetString(auth, "signed_status_channel", cfg.auth.signed_status_channel, origin, "auth.");
+  cfg.auth.signed_state_channel =
+      GetString(auth, "signed_state_channel", cfg.auth.signed_state_channel, origin, "auth.");
+  cfg.auth.signed_status_channel =
+      GetString(auth, "signed_status_channel", cfg.auth.signed_status_channel, origin, "auth.");
   return cfg;
 }
 

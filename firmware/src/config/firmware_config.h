@@ -15,14 +15,14 @@ namespace allegro {
 
 /// Bus and hand-session parameters.
 struct BusConfig {
-  int device_id{0};                   ///< hand device ID on the bus (0..3, low two ID bits)
-  int position_period_ms{3};          ///< report period requested from the hand (3 ms = 333 Hz)
-  int temperature_period_ms{0};       ///< temperature report period, 0 = off
+  int device_id{0};                           ///< hand device ID on the bus (0..3, low two ID bits)
+  int position_period_ms{3};                  ///< report period requested from the hand (3 ms = 333 Hz)
+  int temperature_period_ms{0};               ///< temperature report period, 0 = off
   std::int64_t cycle_deadline_ns{4'500'000};  ///< close a cycle after this even with frames missing
-  int startup_reply_timeout_ms{100};  ///< wait for each information / serial reply
-  int startup_retries{3};             ///< re-sends of an unanswered request before going on
-  int info_poll_period_ms{500};       ///< RTR information while running (hand status bits), 0 = off
-  bool require_v4{true};              ///< refuse a hand whose information reply is not hardware V4
+  int startup_reply_timeout_ms{100};          ///< wait for each information / serial reply
+  int startup_retries{3};                     ///< re-sends of an unanswered request before going on
+  int info_poll_period_ms{500};               ///< RTR information while running (hand status bits), 0 = off
+  bool require_v4{true};                      ///< refuse a hand whose information reply is not hardware V4
 };
 
 struct LcmConfig {
@@ -42,7 +42,7 @@ inline constexpr int kMaxAuthWindowMs = 10'000;
 struct AuthConfig {
   bool required{false};  ///< only signed setpoints and signed commands are accepted
   std::string key_file{"/etc/allegro-cdscms/setpoint-keys"};  ///< `<key_id> <hex>` lines, not world-readable
-  int window_ms{500};    ///< accepted |receiver clock - message utime| [ms], <= kMaxAuthWindowMs
+  int window_ms{500};  ///< accepted |receiver clock - message utime| [ms], <= kMaxAuthWindowMs
   /// Key roles: the ids of the operators' keys, which sign commands (arm, hold, ...) and nothing
   /// else; every other key of the key file is a planner's and signs setpoints only. Required
   /// with `required`: a planner's key must not arm the hand.
@@ -60,11 +60,11 @@ struct AuthConfig {
 };
 
 struct RealtimeConfig {
-  int sched_fifo_priority{0};  ///< 0 = normal scheduling; 1..90 = SCHED_FIFO
+  int sched_fifo_priority{0};          ///< 0 = normal scheduling; 1..90 = SCHED_FIFO
   static constexpr int kCpuAuto = -2;  ///< realtime.cpu = "auto" (rt::ResolveLoopCpu at start)
-  int cpu{-1};                 ///< pin the loop thread to this CPU, -1 = no pinning, kCpuAuto = choose
-  bool lock_memory{true};      ///< mlockall(MCL_CURRENT | MCL_FUTURE)
-  bool require{false};         ///< exit if a requested real-time setting is not granted
+  int cpu{-1};                         ///< pin the loop thread to this CPU, -1 = no pinning, kCpuAuto = choose
+  bool lock_memory{true};              ///< mlockall(MCL_CURRENT | MCL_FUTURE)
+  bool require{false};                 ///< exit if a requested real-time setting is not granted
 };
 
 struct FirmwareConfig {
@@ -82,8 +82,7 @@ struct FirmwareConfig {
 /// Parses configuration text, loads the model file it names (relative paths are relative to
 /// `base_dir`) and derives the controller configuration. Throws std::runtime_error naming the
 /// file, the key and the problem.
-FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string& origin,
-                                   const std::string& base_dir);
+FirmwareConfig ParseFirmwareConfig(std::string_view toml_text, const std::string& origin, const std::string& base_dir);
 /// Same, from a file.
 FirmwareConfig ReadFirmwareConfig(const std::string& path);
 

@@ -15,8 +15,7 @@ namespace {
 constexpr std::string_view kFormat = "allegro-hand-model/1";
 
 JointModel ParseJoint(const toml::table& t, const std::string& origin, const std::string& prefix) {
-  th::CheckKnownKeys(t, {"xyz_m", "quat_wxyz", "axis", "lower_rad", "upper_rad", "bodies", "name"},
-                     origin, prefix);
+  th::CheckKnownKeys(t, {"xyz_m", "quat_wxyz", "axis", "lower_rad", "upper_rad", "bodies", "name"}, origin, prefix);
   JointModel j;
   j.p_parent_joint_m = th::GetVector<3>(t, "xyz_m", origin, prefix);
   const Eigen::Vector4d q = th::GetVector<4>(t, "quat_wxyz", origin, prefix);
@@ -62,15 +61,16 @@ HandModel ParseHandModel(std::string_view toml_text, const std::string& origin) 
   th::CheckKnownKeys(root, {"format", "source", "fingers"}, origin);
   const auto format = th::GetOptionalString(root, "format", origin);
   if (!format) th::Fail(origin, "format", "missing (expected \"" + std::string(kFormat) + "\")");
-  if (*format != kFormat) th::Fail(origin, "format", "unsupported \"" + *format + "\" (expected \"" + std::string(kFormat) + "\")");
+  if (*format != kFormat)
+    th::Fail(origin, "format", "unsupported \"" + *format + "\" (expected \"" + std::string(kFormat) + "\")");
   HandModel model;
   model.source = th::GetOptionalString(root, "source", origin).value_or("");
 
   const toml::array* fingers = root["fingers"].as_array();
   if (fingers == nullptr) th::Fail(origin, "fingers", "missing array of tables [[fingers]]");
   if (fingers->size() != kNumFingers) {
-    th::Fail(origin, "fingers", "expected 4 fingers in bus order (index, middle, ring, thumb), got " +
-                                    std::to_string(fingers->size()));
+    th::Fail(origin, "fingers",
+             "expected 4 fingers in bus order (index, middle, ring, thumb), got " + std::to_string(fingers->size()));
   }
   for (int f = 0; f < kNumFingers; ++f) {
     const std::string fp = "fingers[" + std::to_string(f) + "].";
@@ -92,8 +92,6 @@ HandModel ParseHandModel(std::string_view toml_text, const std::string& origin) 
   return model;
 }
 
-HandModel ReadHandModel(const std::string& path) {
-  return ParseHandModel(th::ReadTextFile(path, "model file"), path);
-}
+HandModel ReadHandModel(const std::string& path) { return ParseHandModel(th::ReadTextFile(path, "model file"), path); }
 
 }  // namespace allegro

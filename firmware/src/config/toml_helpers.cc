@@ -39,8 +39,8 @@ std::optional<double> AsNumber(const toml::node& n) {
 
 }  // namespace
 
-std::optional<double> GetOptionalDouble(const toml::table& t, const std::string& key,
-                                        const std::string& origin, const std::string& prefix) {
+std::optional<double> GetOptionalDouble(const toml::table& t, const std::string& key, const std::string& origin,
+                                        const std::string& prefix) {
   const toml::node* n = t.get(key);
   if (n == nullptr) return std::nullopt;
   auto v = AsNumber(*n);
@@ -49,15 +49,14 @@ std::optional<double> GetOptionalDouble(const toml::table& t, const std::string&
   return v;
 }
 
-double GetDouble(const toml::table& t, const std::string& key, const std::string& origin,
-                 const std::string& prefix) {
+double GetDouble(const toml::table& t, const std::string& key, const std::string& origin, const std::string& prefix) {
   auto v = GetOptionalDouble(t, key, origin, prefix);
   if (!v) Fail(origin, prefix + key, "missing");
   return *v;
 }
 
-std::optional<std::int64_t> GetOptionalInt(const toml::table& t, const std::string& key,
-                                           const std::string& origin, const std::string& prefix) {
+std::optional<std::int64_t> GetOptionalInt(const toml::table& t, const std::string& key, const std::string& origin,
+                                           const std::string& prefix) {
   const toml::node* n = t.get(key);
   if (n == nullptr) return std::nullopt;
   auto v = n->value_exact<std::int64_t>();
@@ -65,8 +64,8 @@ std::optional<std::int64_t> GetOptionalInt(const toml::table& t, const std::stri
   return v;
 }
 
-std::optional<std::string> GetOptionalString(const toml::table& t, const std::string& key,
-                                             const std::string& origin, const std::string& prefix) {
+std::optional<std::string> GetOptionalString(const toml::table& t, const std::string& key, const std::string& origin,
+                                             const std::string& prefix) {
   const toml::node* n = t.get(key);
   if (n == nullptr) return std::nullopt;
   auto v = n->value_exact<std::string>();
@@ -74,8 +73,8 @@ std::optional<std::string> GetOptionalString(const toml::table& t, const std::st
   return v;
 }
 
-std::optional<bool> GetOptionalBool(const toml::table& t, const std::string& key,
-                                    const std::string& origin, const std::string& prefix) {
+std::optional<bool> GetOptionalBool(const toml::table& t, const std::string& key, const std::string& origin,
+                                    const std::string& prefix) {
   const toml::node* n = t.get(key);
   if (n == nullptr) return std::nullopt;
   auto v = n->value_exact<bool>();
@@ -84,17 +83,14 @@ std::optional<bool> GetOptionalBool(const toml::table& t, const std::string& key
 }
 
 template <int N>
-std::optional<Eigen::Matrix<double, N, 1>> GetOptionalVector(const toml::table& t,
-                                                             const std::string& key,
-                                                             const std::string& origin,
-                                                             const std::string& prefix) {
+std::optional<Eigen::Matrix<double, N, 1>> GetOptionalVector(const toml::table& t, const std::string& key,
+                                                             const std::string& origin, const std::string& prefix) {
   const toml::node* n = t.get(key);
   if (n == nullptr) return std::nullopt;
   const toml::array* a = n->as_array();
   if (a == nullptr) Fail(origin, prefix + key, "expected an array of " + std::to_string(N) + " numbers");
   if (static_cast<int>(a->size()) != N) {
-    Fail(origin, prefix + key,
-         "expected " + std::to_string(N) + " numbers, got " + std::to_string(a->size()));
+    Fail(origin, prefix + key, "expected " + std::to_string(N) + " numbers, got " + std::to_string(a->size()));
   }
   Eigen::Matrix<double, N, 1> out;
   for (int i = 0; i < N; ++i) {
@@ -107,28 +103,28 @@ std::optional<Eigen::Matrix<double, N, 1>> GetOptionalVector(const toml::table& 
 }
 
 template <int N>
-Eigen::Matrix<double, N, 1> GetVector(const toml::table& t, const std::string& key,
-                                      const std::string& origin, const std::string& prefix) {
+Eigen::Matrix<double, N, 1> GetVector(const toml::table& t, const std::string& key, const std::string& origin,
+                                      const std::string& prefix) {
   auto v = GetOptionalVector<N>(t, key, origin, prefix);
   if (!v) Fail(origin, prefix + key, "missing");
   return *v;
 }
 
-template Eigen::Matrix<double, 3, 1> GetVector<3>(const toml::table&, const std::string&,
-                                                  const std::string&, const std::string&);
-template Eigen::Matrix<double, 4, 1> GetVector<4>(const toml::table&, const std::string&,
-                                                  const std::string&, const std::string&);
-template Eigen::Matrix<double, 16, 1> GetVector<16>(const toml::table&, const std::string&,
-                                                    const std::string&, const std::string&);
-template std::optional<Eigen::Matrix<double, 3, 1>> GetOptionalVector<3>(
-    const toml::table&, const std::string&, const std::string&, const std::string&);
-template std::optional<Eigen::Matrix<double, 4, 1>> GetOptionalVector<4>(
-    const toml::table&, const std::string&, const std::string&, const std::string&);
-template std::optional<Eigen::Matrix<double, 16, 1>> GetOptionalVector<16>(
-    const toml::table&, const std::string&, const std::string&, const std::string&);
+template Eigen::Matrix<double, 3, 1> GetVector<3>(const toml::table&, const std::string&, const std::string&,
+                                                  const std::string&);
+template Eigen::Matrix<double, 4, 1> GetVector<4>(const toml::table&, const std::string&, const std::string&,
+                                                  const std::string&);
+template Eigen::Matrix<double, 16, 1> GetVector<16>(const toml::table&, const std::string&, const std::string&,
+                                                    const std::string&);
+template std::optional<Eigen::Matrix<double, 3, 1>> GetOptionalVector<3>(const toml::table&, const std::string&,
+                                                                         const std::string&, const std::string&);
+template std::optional<Eigen::Matrix<double, 4, 1>> GetOptionalVector<4>(const toml::table&, const std::string&,
+                                                                         const std::string&, const std::string&);
+template std::optional<Eigen::Matrix<double, 16, 1>> GetOptionalVector<16>(const toml::table&, const std::string&,
+                                                                           const std::string&, const std::string&);
 
-void CheckKnownKeys(const toml::table& t, std::initializer_list<std::string_view> allowed,
-                    const std::string& origin, const std::string& prefix) {
+void CheckKnownKeys(const toml::table& t, std::initializer_list<std::string_view> allowed, const std::string& origin,
+                    const std::string& prefix) {
   for (const auto& [k, v] : t) {
     bool known = false;
     for (auto a : allowed) known = known || (k.str() == a);

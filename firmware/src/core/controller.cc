@@ -223,8 +223,8 @@ CycleOutput Step(const ControllerConfig& c, ControllerState& s, const CycleInput
     } else {
       s.tau_g_nm.setZero();
     }
-    const JointVector tau = ImpedanceTorque(ref.q_rad, ref.k_q_nm_per_rad, ref.k_d_nm_s_per_rad, s.q_rad, qdot,
-                                            s.tau_g_nm);
+    const JointVector tau =
+        ImpedanceTorque(ref.q_rad, ref.k_q_nm_per_rad, ref.k_d_nm_s_per_rad, s.q_rad, qdot, s.tau_g_nm);
     JointVector tau_cmd = LimitTorque(c.torque, tau, s.tau_cmd_nm, s.q_rad, s.pwm);
     // no torque from an angle older than one cycle: a finger without a fresh frame gets zero duty
     // (not its last torque: that pushed where the finger was, which is no longer known); when its

@@ -11,17 +11,17 @@ namespace allegro {
 
 /// How a cycle was closed.
 enum class CycleClose : std::int8_t {
-  kNone = 0,       ///< still collecting
-  kComplete = 1,   ///< all four fingers arrived
-  kRepeated = 2,   ///< a finger arrived twice: closed incomplete, the repeat opens the next cycle
-  kDeadline = 3,   ///< deadline passed with fingers missing (possibly all)
+  kNone = 0,      ///< still collecting
+  kComplete = 1,  ///< all four fingers arrived
+  kRepeated = 2,  ///< a finger arrived twice: closed incomplete, the repeat opens the next cycle
+  kDeadline = 3,  ///< deadline passed with fingers missing (possibly all)
 };
 
 struct CycleAssemblerState {
   JointVector q_rad{JointVector::Zero()};  ///< latest angle per joint (missing fingers keep theirs)
-  std::uint8_t fresh{0};                    ///< fingers received in the open cycle
-  std::uint8_t seen{0};                     ///< fingers received at least once since start
-  std::int64_t opened_mono_ns{0};           ///< when the open cycle's deadline started counting
+  std::uint8_t fresh{0};                   ///< fingers received in the open cycle
+  std::uint8_t seen{0};                    ///< fingers received at least once since start
+  std::int64_t opened_mono_ns{0};          ///< when the open cycle's deadline started counting
 };
 
 /// Closed cycle handed to the controller.

@@ -18,8 +18,7 @@ Eigen::Matrix3d AxisRotation(const Eigen::Vector3d& a, double angle_rad) {
 
 }  // namespace
 
-JointVector GravityTorques(const HandModel& model, const Eigen::Vector3d& g_palm_m_per_s2,
-                           const JointVector& q_rad) {
+JointVector GravityTorques(const HandModel& model, const Eigen::Vector3d& g_palm_m_per_s2, const JointVector& q_rad) {
   JointVector tau_g;
   for (int f = 0; f < kNumFingers; ++f) {
     const FingerModel& finger = model.fingers[f];

@@ -17,8 +17,7 @@ namespace allegro {
 /// @param[in] g_palm_m_per_s2  gravity vector expressed in the palm frame [m/s^2]
 /// @param[in] q_rad  joint angles, dim 16
 /// @return tau_g, dim 16. No allocation.
-JointVector GravityTorques(const HandModel& model, const Eigen::Vector3d& g_palm_m_per_s2,
-                           const JointVector& q_rad);
+JointVector GravityTorques(const HandModel& model, const Eigen::Vector3d& g_palm_m_per_s2, const JointVector& q_rad);
 
 /// Gravity vector in the palm frame from the palm's orientation in the world,
 /// g_palm = R_world_palm^T g_world.

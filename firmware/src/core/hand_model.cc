@@ -1,6 +1,5 @@
 #include "hand_model.h"
 
-
 namespace allegro {
 
 JointVector HandModel::LowerLimits() const {

@@ -21,9 +21,9 @@ struct BodyModel {
 
 /// One revolute joint: fixed pose in its parent frame at q = 0, then a rotation about `axis`.
 struct JointModel {
-  Eigen::Vector3d p_parent_joint_m{Eigen::Vector3d::Zero()};     ///< origin in the parent frame
-  Eigen::Matrix3d R_parent_joint{Eigen::Matrix3d::Identity()};   ///< orientation in the parent frame
-  Eigen::Vector3d axis{Eigen::Vector3d::UnitZ()};                ///< unit rotation axis, own frame
+  Eigen::Vector3d p_parent_joint_m{Eigen::Vector3d::Zero()};    ///< origin in the parent frame
+  Eigen::Matrix3d R_parent_joint{Eigen::Matrix3d::Identity()};  ///< orientation in the parent frame
+  Eigen::Vector3d axis{Eigen::Vector3d::UnitZ()};               ///< unit rotation axis, own frame
   double lower_rad{0.0};
   double upper_rad{0.0};
   std::array<BodyModel, kMaxBodiesPerJoint> bodies{};

@@ -10,8 +10,7 @@ namespace allegro {
 inline JointVector ImpedanceTorque(const JointVector& q_ref_rad, const JointVector& k_q_nm_per_rad,
                                    const JointVector& k_d_nm_s_per_rad, const JointVector& q_rad,
                                    const JointVector& qdot_rad_per_s, const JointVector& tau_g_nm) {
-  return k_q_nm_per_rad.cwiseProduct(q_ref_rad - q_rad) - k_d_nm_s_per_rad.cwiseProduct(qdot_rad_per_s) +
-         tau_g_nm;
+  return k_q_nm_per_rad.cwiseProduct(q_ref_rad - q_rad) - k_d_nm_s_per_rad.cwiseProduct(qdot_rad_per_s) + tau_g_nm;
 }
 
 /// Damping from stiffness through the per-joint "already stable" constants c_f:

@@ -38,9 +38,9 @@ class LatestSlot {
   static constexpr std::uint8_t kFresh = 0x4;
   static constexpr std::uint8_t kIndexMask = 0x3;
   std::array<T, 3> buffers_{};
-  std::uint8_t back_{0};                // owned by the producer
-  std::uint8_t front_{1};               // owned by the consumer
-  std::atomic<std::uint8_t> middle_{2}; // shared: index | kFresh
+  std::uint8_t back_{0};                 // owned by the producer
+  std::uint8_t front_{1};                // owned by the consumer
+  std::atomic<std::uint8_t> middle_{2};  // shared: index | kFresh
 };
 
 }  // namespace allegro

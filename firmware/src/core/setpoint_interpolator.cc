@@ -25,7 +25,8 @@ const ImpedanceTarget& StepRamp(InterpolatorState& state) {
   ++state.cycles_done;
   const double s = static_cast<double>(state.cycles_done) / static_cast<double>(state.cycles_total);
   state.current.q_rad = state.start.q_rad + s * (state.goal.q_rad - state.start.q_rad);
-  state.current.k_q_nm_per_rad = state.start.k_q_nm_per_rad + s * (state.goal.k_q_nm_per_rad - state.start.k_q_nm_per_rad);
+  state.current.k_q_nm_per_rad =
+      state.start.k_q_nm_per_rad + s * (state.goal.k_q_nm_per_rad - state.start.k_q_nm_per_rad);
   state.current.k_d_nm_s_per_rad =
       state.start.k_d_nm_s_per_rad + s * (state.goal.k_d_nm_s_per_rad - state.start.k_d_nm_s_per_rad);
   if (state.cycles_done == state.cycles_total) state.current = state.goal;

@@ -59,7 +59,8 @@ RejectReason ValidateSetpoint(const SetpointLimits& limits, const SetpointReques
     return RejectReason::kOutsideJointLimits;
   }
   if (!std::isfinite(t.k_q_nm_per_rad.sum())) return RejectReason::kNonFinite;  // alpha*gamma overflow
-  if (t.k_q_nm_per_rad.minCoeff() < limits.k_q_min_nm_per_rad || t.k_q_nm_per_rad.maxCoeff() > limits.k_q_max_nm_per_rad) {
+  if (t.k_q_nm_per_rad.minCoeff() < limits.k_q_min_nm_per_rad ||
+      t.k_q_nm_per_rad.maxCoeff() > limits.k_q_max_nm_per_rad) {
     return RejectReason::kStiffnessOutOfRange;
   }
   if (r.has_k_d) {
@@ -86,8 +87,8 @@ RejectReason ValidateSetpoint(const SetpointLimits& limits, const SetpointReques
 }
 
 RejectReason AdmitSetpoint(const SetpointLimits& limits, bool firmware_active, std::int64_t session,
-                           const SetpointRequest& request, std::int64_t receipt_mono_ns,
-                           SetpointAdmission& admission, Setpoint& out) {
+                           const SetpointRequest& request, std::int64_t receipt_mono_ns, SetpointAdmission& admission,
+                           Setpoint& out) {
   if (!firmware_active || session == kNoSession) return RejectReason::kNotArmed;
   if (request.session != session) return RejectReason::kWrongSession;
   if (session != admission.session) {  // a new arm session: the planner may start counting again

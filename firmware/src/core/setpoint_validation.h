@@ -74,7 +74,7 @@ struct Setpoint {
   std::int64_t sender_utime{0};
   std::int64_t receipt_mono_ns{0};  ///< CLOCK_MONOTONIC when the transport received it
   ImpedanceTarget target;
-  int interpolation_cycles{1};      ///< resolved: >= 1
+  int interpolation_cycles{1};  ///< resolved: >= 1
 };
 
 /// Checks `request` against `limits` and the last accepted sequence. On kNone fills `out`
@@ -95,7 +95,7 @@ struct SetpointAdmission {
 /// validated; on kNone `out` is ready for the loop (receipt time set) and `admission` advanced.
 /// Never allocates.
 RejectReason AdmitSetpoint(const SetpointLimits& limits, bool firmware_active, std::int64_t session,
-                           const SetpointRequest& request, std::int64_t receipt_mono_ns,
-                           SetpointAdmission& admission, Setpoint& out);
+                           const SetpointRequest& request, std::int64_t receipt_mono_ns, SetpointAdmission& admission,
+                           Setpoint& out);
 
 }  // namespace allegro

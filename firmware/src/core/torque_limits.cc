@@ -8,8 +8,8 @@ JointVector LimitTorqueRate(const JointVector& tau_nm, const JointVector& tau_pr
   return tau_prev_nm + (tau_nm - tau_prev_nm).cwiseMax(-max_step_nm).cwiseMin(max_step_nm);
 }
 
-JointVector ApplyJointLimitRule(const JointVector& tau_nm, const JointVector& q_rad,
-                                const JointVector& q_lower_rad, const JointVector& q_upper_rad) {
+JointVector ApplyJointLimitRule(const JointVector& tau_nm, const JointVector& q_rad, const JointVector& q_lower_rad,
+                                const JointVector& q_upper_rad) {
   JointVector out = tau_nm;
   for (int i = 0; i < kNumJoints; ++i) {
     if (q_rad(i) >= q_upper_rad(i) && out(i) > 0.0) out(i) = 0.0;
@@ -32,8 +32,8 @@ PwmVector TorqueToPwm(const TorqueLimitsConfig& config, const JointVector& tau_n
   return pwm;
 }
 
-JointVector LimitTorque(const TorqueLimitsConfig& config, const JointVector& tau_nm,
-                        const JointVector& tau_prev_nm, const JointVector& q_rad, PwmVector& pwm) {
+JointVector LimitTorque(const TorqueLimitsConfig& config, const JointVector& tau_nm, const JointVector& tau_prev_nm,
+                        const JointVector& q_rad, PwmVector& pwm) {
   JointVector tau = tau_nm;
   if (config.tau_rate_limit_nm_per_s > 0.0) {
     tau = LimitTorqueRate(tau, tau_prev_nm, config.tau_rate_limit_nm_per_s * config.period_s);

@@ -22,7 +22,7 @@ struct VelocityFilterState {
   JointVector q_prev_rad{JointVector::Zero()};  ///< last fresh sample per joint
   JointVector qdot_rad_per_s{JointVector::Zero()};
   std::array<int, kNumFingers> periods_since_sample{};  ///< periods from q_prev to the next sample (>= 1)
-  std::uint8_t sampled_fingers{0};  ///< bit f: finger f has had a fresh sample
+  std::uint8_t sampled_fingers{0};                      ///< bit f: finger f has had a fresh sample
 };
 
 /// Feeds one sample of joint angles; returns the filtered velocity [rad/s]. A finger's first

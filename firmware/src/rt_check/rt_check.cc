@@ -59,11 +59,11 @@ std::string LimitText(long long value, long long unit) {
   return unit == 1 ? std::to_string(value) : std::to_string(value / unit) + " KiB";
 }
 
-bool HasCap(std::optional<std::uint64_t> caps, int bit) { return caps.has_value() && ((caps.value() >> bit) & 1u) != 0; }
-
-RtFinding Ok(std::string check, std::string detail) {
-  return {std::move(check), RtStatus::kOk, std::move(detail), ""};
+bool HasCap(std::optional<std::uint64_t> caps, int bit) {
+  return caps.has_value() && ((caps.value() >> bit) & 1u) != 0;
 }
+
+RtFinding Ok(std::string check, std::string detail) { return {std::move(check), RtStatus::kOk, std::move(detail), ""}; }
 
 RtFinding Kernel(const RtFacts& f) {
   const std::string version = f.kernel_version ? std::string(Trim(*f.kernel_version)) : "unknown";
@@ -91,8 +91,7 @@ RtFinding SchedFifo(const RtFacts& f, const RtRequirements& r, std::optional<std
   }
   const bool granted = cap_nice || rtprio == kUnlimited || rtprio >= r.sched_fifo_priority;
   if (granted) return Ok("sched_fifo", "priority " + std::to_string(r.sched_fifo_priority) + " allowed: " + have);
-  return {"sched_fifo", RtStatus::kFail,
-          "priority " + std::to_string(r.sched_fifo_priority) + " not allowed: " + have,
+  return {"sched_fifo", RtStatus::kFail, "priority " + std::to_string(r.sched_fifo_priority) + " not allowed: " + have,
           "run as allegro-fw.service (AmbientCapabilities=CAP_SYS_NICE, LimitRTPRIO) or add "
           "`allegro - rtprio 90` to /etc/security/limits.d/allegro.conf and log in again"};
 }
@@ -130,20 +129,22 @@ std::vector<RtFinding> Cpu(const RtFacts& f, const RtRequirements& r) {
   if (isolated && isolated->contains(r.cpu)) {
     out.push_back(Ok("cpu_isolation", "CPU " + cpu + " isolated (" + boot + ")"));
   } else {
-    out.push_back({"cpu_isolation", RtStatus::kWarn,
-                   "CPU " + cpu + " is not isolated (isolated: " + (isolated ? Join(*isolated) : "unknown") + "; " + boot + ")",
-                   "add `isolcpus=" + cpu + " nohz_full=" + cpu + " rcu_nocbs=" + cpu +
-                       "` to GRUB_CMDLINE_LINUX in /etc/default/grub, run update-grub, reboot"});
+    out.push_back(
+        {"cpu_isolation", RtStatus::kWarn,
+         "CPU " + cpu + " is not isolated (isolated: " + (isolated ? Join(*isolated) : "unknown") + "; " + boot + ")",
+         "add `isolcpus=" + cpu + " nohz_full=" + cpu + " rcu_nocbs=" + cpu +
+             "` to GRUB_CMDLINE_LINUX in /etc/default/grub, run update-grub, reboot"});
   }
   if (!f.cpu_governor) {
     out.push_back(Ok("cpu_governor", "no cpufreq on CPU " + cpu + " (fixed frequency)"));
   } else if (Trim(*f.cpu_governor) == "performance") {
     out.push_back(Ok("cpu_governor", "CPU " + cpu + " governor performance"));
   } else {
-    out.push_back({"cpu_governor", RtStatus::kWarn,
-                   "CPU " + cpu + " governor " + std::string(Trim(*f.cpu_governor)) + " (frequency changes add latency)",
-                   "echo performance > /sys/devices/system/cpu/cpu" + cpu +
-                       "/cpufreq/scaling_governor (persist with cpufrequtils or a tmpfiles.d rule)"});
+    out.push_back(
+        {"cpu_governor", RtStatus::kWarn,
+         "CPU " + cpu + " governor " + std::string(Trim(*f.cpu_governor)) + " (frequency changes add latency)",
+         "echo performance > /sys/devices/system/cpu/cpu" + cpu +
+             "/cpufreq/scaling_governor (persist with cpufrequtils or a tmpfiles.d rule)"});
   }
   return out;
 }
@@ -157,7 +158,8 @@ RtFinding Can(const RtFacts& f, const RtRequirements& r) {
   }
   const auto type = f.can_type ? ParseNumber<long>(*f.can_type) : std::nullopt;
   if (type != kArphrdCan) {
-    return {"can", RtStatus::kFail, can + " is not a CAN interface (type " + (f.can_type ? std::string(Trim(*f.can_type)) : "?") + ")",
+    return {"can", RtStatus::kFail,
+            can + " is not a CAN interface (type " + (f.can_type ? std::string(Trim(*f.can_type)) : "?") + ")",
             "name the adapter's interface with --can (ip -brief link lists them)"};
   }
   const auto flags = f.can_flags ? ParseNumber<unsigned long>(*f.can_flags, 16) : std::nullopt;
@@ -168,14 +170,15 @@ RtFinding Can(const RtFacts& f, const RtRequirements& r) {
   const auto known = [](long v) { return v < 0 ? std::string("?") : std::to_string(v); };
   const std::string have = kind + ", operstate " + operstate + ", txqueuelen " + known(qlen) + ", mtu " + known(mtu);
   if (!flags || (*flags & 1u) == 0) {
-    return {"can", RtStatus::kFail, can + " is down: " + have,
-            "systemctl start allegro-can-setup (or: ip link set " + can +
-                " up type can bitrate 1000000 restart-ms 100)"};
+    return {
+        "can", RtStatus::kFail, can + " is down: " + have,
+        "systemctl start allegro-can-setup (or: ip link set " + can + " up type can bitrate 1000000 restart-ms 100)"};
   }
   if (operstate == "down" || operstate == "lowerlayerdown" || operstate == "dormant") {
     return {"can", RtStatus::kFail, can + " is up but has no carrier (bus-off or stopped): " + have,
             "check the hand is powered, the cable, 120 Ohm termination at both ends and the bitrate "
-            "(1 Mbit/s); `ip -details -statistics link show " + can + "` shows the controller state"};
+            "(1 Mbit/s); `ip -details -statistics link show " +
+                can + "` shows the controller state"};
   }
   if (qlen >= 0 && qlen < kMinCanTxQueueLen) {
     return {"can", RtStatus::kWarn, can + " txqueuelen " + std::to_string(qlen) + " is short: " + have,
@@ -271,8 +274,8 @@ RtFacts ReadRtFacts(const std::filesystem::path& root, const RtRequirements& req
   f.cpus_online = ReadFile(at("/sys/devices/system/cpu/online"));
   f.cpus_isolated = ReadFile(at("/sys/devices/system/cpu/isolated"));
   if (requirements.cpu >= 0) {
-    f.cpu_governor = ReadFile(at("/sys/devices/system/cpu/cpu" + std::to_string(requirements.cpu) +
-                                 "/cpufreq/scaling_governor"));
+    f.cpu_governor =
+        ReadFile(at("/sys/devices/system/cpu/cpu" + std::to_string(requirements.cpu) + "/cpufreq/scaling_governor"));
   }
   const auto net = at("/sys/class/net") / requirements.can_interface;
   std::error_code ec;
@@ -302,7 +305,9 @@ std::vector<RtFinding> EvaluateRt(const RtFacts& facts, const RtRequirements& re
 std::string FormatRtText(const std::vector<RtFinding>& findings) {
   std::string out;
   for (const RtFinding& f : findings) {
-    const std::string_view tag = f.status == RtStatus::kOk ? "[ ok ] " : f.status == RtStatus::kWarn ? "[warn] " : "[FAIL] ";
+    const std::string_view tag = f.status == RtStatus::kOk     ? "[ ok ] "
+                                 : f.status == RtStatus::kWarn ? "[warn] "
+                                                               : "[FAIL] ";
     std::string name = f.check;
     name.resize(std::max<std::size_t>(name.size(), 14), ' ');
     out += std::string(tag) + name + f.detail + "\n";
@@ -317,7 +322,8 @@ std::string FormatRtJson(const std::vector<RtFinding>& findings) {
   j["ok"] = RtExitCode(findings) == 0;
   j["findings"] = nlohmann::json::array();
   for (const RtFinding& f : findings) {
-    j["findings"].push_back({{"check", f.check}, {"status", StatusName(f.status)}, {"detail", f.detail}, {"fix", f.fix}});
+    j["findings"].push_back(
+        {{"check", f.check}, {"status", StatusName(f.status)}, {"detail", f.detail}, {"fix", f.fix}});
   }
   return j.dump(1) + "\n";
 }

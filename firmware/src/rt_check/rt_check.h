@@ -36,19 +36,19 @@ struct RtFacts {
   std::optional<std::string> cpu_governor;     ///< .../cpu<cpu>/cpufreq/scaling_governor
   // /sys/class/net/<can_interface>/...
   bool can_exists = false;
-  bool can_is_virtual = false;                 ///< no `device` link: vcan (rig), not an adapter
-  std::optional<std::string> can_type;         ///< "280" = ARPHRD_CAN
-  std::optional<std::string> can_operstate;    ///< "up", "down", "unknown" (vcan)
-  std::optional<std::string> can_flags;        ///< "0x40c1"; bit 0 = IFF_UP
+  bool can_is_virtual = false;               ///< no `device` link: vcan (rig), not an adapter
+  std::optional<std::string> can_type;       ///< "280" = ARPHRD_CAN
+  std::optional<std::string> can_operstate;  ///< "up", "down", "unknown" (vcan)
+  std::optional<std::string> can_flags;      ///< "0x40c1"; bit 0 = IFF_UP
   std::optional<std::string> can_tx_queue_len;
-  std::optional<std::string> can_mtu;          ///< 16 = classic CAN, 72 = CAN FD
+  std::optional<std::string> can_mtu;  ///< 16 = classic CAN, 72 = CAN FD
 };
 
 enum class RtStatus : std::uint8_t { kOk, kWarn, kFail };
 
 /// One line of the report.
 struct RtFinding {
-  std::string check;   ///< "kernel", "sched_fifo", "memlock", "cpu", "cpu_isolation", "cpu_governor", "can"
+  std::string check;  ///< "kernel", "sched_fifo", "memlock", "cpu", "cpu_isolation", "cpu_governor", "can"
   RtStatus status{};
   std::string detail;  ///< what was found
   std::string fix;     ///< what to do about it ("" when ok)

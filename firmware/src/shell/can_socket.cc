@@ -22,9 +22,9 @@ namespace {
 
 // every message the hand sends (allegro_v4_can.md): data frames of our device ID only
 constexpr std::array<std::uint16_t, 12> kReplyMsgIds = {
-    can::msg::kPosition,     can::msg::kPosition + 1,    can::msg::kPosition + 2,    can::msg::kPosition + 3,
-    can::msg::kTemperature,  can::msg::kTemperature + 1, can::msg::kTemperature + 2, can::msg::kTemperature + 3,
-    can::msg::kInformation,  can::msg::kSerial,          can::msg::kStatus,          can::msg::kImu,
+    can::msg::kPosition,    can::msg::kPosition + 1,    can::msg::kPosition + 2,    can::msg::kPosition + 3,
+    can::msg::kTemperature, can::msg::kTemperature + 1, can::msg::kTemperature + 2, can::msg::kTemperature + 3,
+    can::msg::kInformation, can::msg::kSerial,          can::msg::kStatus,          can::msg::kImu,
 };
 
 }  // namespace

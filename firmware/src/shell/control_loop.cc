@@ -35,7 +35,10 @@ std::int64_t SkipMissed(std::int64_t next, std::int64_t period, std::int64_t now
 }  // namespace
 
 ControlLoop::ControlLoop(const FirmwareConfig& config, bool arm_at_start, ShellShared& shared, CanBus& bus)
-    : config_(config), arm_at_start_(arm_at_start), shared_(shared), bus_(bus),
+    : config_(config),
+      arm_at_start_(arm_at_start),
+      shared_(shared),
+      bus_(bus),
       device_id_(static_cast<std::uint8_t>(config.bus.device_id)) {
   ResetController(controller_);
   controller_.session_base = RandomSessionBase();
@@ -95,7 +98,10 @@ void ControlLoop::DrainBus() {
     const RxResult r = bus_.Receive(&frame, &error_class);
     if (r == RxResult::kEmpty) break;
     switch (r) {
-      case RxResult::kFrame: ++frames_rx_; HandleFrame(frame, t_read); break;
+      case RxResult::kFrame:
+        ++frames_rx_;
+        HandleFrame(frame, t_read);
+        break;
       case RxResult::kErrorFrame:
         ++error_frames_;
         if ((error_class & BusErrorClass()) != 0) ++error_frames_bus_error_;
@@ -103,7 +109,10 @@ void ControlLoop::DrainBus() {
         if ((error_class & ProtocolErrorClass()) != 0) ++error_frames_protocol_;
         if ((error_class & BusOffErrorClasses()) != 0) pending_bus_faults_ |= fault::kBusOff;
         break;
-      case RxResult::kMalformed: ++frames_rx_; ++frames_malformed_; break;
+      case RxResult::kMalformed:
+        ++frames_rx_;
+        ++frames_malformed_;
+        break;
       case RxResult::kError: ++error_frames_; return;  // e.g. ENETDOWN: the deadline keeps the cycles going
       case RxResult::kEmpty: break;
     }
@@ -130,7 +139,8 @@ void ControlLoop::HandleFrame(const can::Frame& frame, std::int64_t t_read) {
     status_bits_ = st->status_bits;
   } else if (const auto* t = std::get_if<can::Temperature>(&m.payload)) {
     for (int j = 0; j < kJointsPerFinger; ++j) {
-      state_snapshot_.temperature_c[static_cast<std::size_t>(4 * t->finger + j)] = t->temperature_c[static_cast<std::size_t>(j)];
+      state_snapshot_.temperature_c[static_cast<std::size_t>(4 * t->finger + j)] =
+          t->temperature_c[static_cast<std::size_t>(j)];
     }
   }
 }
@@ -180,8 +190,10 @@ void ControlLoop::RunCycle(const ClosedCycle& closed, std::int64_t t_close, std:
   std::array<can::Frame, kNumFingers> torque{};
   bool encoded = true;
   for (int f = 0; f < kNumFingers; ++f) {
-    const std::array<std::int32_t, 4> pwm = {out.pwm(4 * f), out.pwm(4 * f + 1), out.pwm(4 * f + 2), out.pwm(4 * f + 3)};
-    encoded = can::EncodeTorquePwm(device_id_, f, pwm, &torque[static_cast<std::size_t>(f)]) == can::Status::kOk && encoded;
+    const std::array<std::int32_t, 4> pwm = {out.pwm(4 * f), out.pwm(4 * f + 1), out.pwm(4 * f + 2),
+                                             out.pwm(4 * f + 3)};
+    encoded =
+        can::EncodeTorquePwm(device_id_, f, pwm, &torque[static_cast<std::size_t>(f)]) == can::Status::kOk && encoded;
   }
   const std::int64_t t_computed = MonoNs();
 
@@ -208,8 +220,7 @@ void ControlLoop::RunCycle(const ClosedCycle& closed, std::int64_t t_close, std:
   shared_.state_out.Write(state_snapshot_);
   sem_post(&shared_.wake_publisher);
   // events go out at once, not at the next 10 Hz tick
-  if (controller_.state != before || controller_.session != session_before || out.fault_latched ||
-      out.entered_hold) {
+  if (controller_.state != before || controller_.session != session_before || out.fault_latched || out.entered_hold) {
     PublishStatus();
   }
 }

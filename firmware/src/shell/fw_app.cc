@@ -3,8 +3,8 @@
 #include <pthread.h>
 #include <semaphore.h>
 #include <signal.h>
-#include <systemd/sd-daemon.h>
 #include <sys/signalfd.h>
+#include <systemd/sd-daemon.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -38,12 +38,14 @@ std::vector<auth::Key> PrepareAuth(const FirmwareConfig& config, const RouteProb
   if (const std::optional<std::string> group = UdpmGroup(config.lcm.url); group && !a.required) {
     const RouteInfo route = probe(*group);
     if (!route.via_loopback) {
-      throw std::runtime_error("lcm.url " + config.lcm.url + ": multicast group " + *group +
-                               (route.found ? " routes via " + route.source + ", not lo"
-                                            : " has no route (" + route.source + ")") +
-                               ", so other hosts could command the hand without auth: route it via lo (`ip route "
-                               "replace " + *group + "/32 dev lo`, which allegro-can-setup does) or set "
-                               "auth.required = true");
+      throw std::runtime_error(
+          "lcm.url " + config.lcm.url + ": multicast group " + *group +
+          (route.found ? " routes via " + route.source + ", not lo" : " has no route (" + route.source + ")") +
+          ", so other hosts could command the hand without auth: route it via lo (`ip route "
+          "replace " +
+          *group +
+          "/32 dev lo`, which allegro-can-setup does) or set "
+          "auth.required = true");
     }
   }
   if (!a.required) return {};
@@ -95,9 +97,11 @@ int RunFirmware(const AppOptions& options) {
   LcmInput input(config, *shared, std::move(setpoint_verifier), std::move(control_verifier));
   for (const LcmInput::Route& r : input.Routes()) lcm.subscribe(r.channel, r.handler, &input);
   if (config.auth.required) {
-    Log(LogLevel::kNotice, "auth: only signed setpoints (%s) and signed commands (%s) for hand '%s' are accepted; %zu key(s), window %d ms",
-        config.auth.signed_setpoint_channel.c_str(), config.auth.signed_control_channel.c_str(), config.auth.hand_id.c_str(),
-        options.auth_keys.size(), config.auth.window_ms);
+    Log(LogLevel::kNotice,
+        "auth: only signed setpoints (%s) and signed commands (%s) for hand '%s' are accepted; %zu key(s), window %d "
+        "ms",
+        config.auth.signed_setpoint_channel.c_str(), config.auth.signed_control_channel.c_str(),
+        config.auth.hand_id.c_str(), options.auth_keys.size(), config.auth.window_ms);
   }
   std::unique_ptr<auth::Signer> state_signer, status_signer;
   if (!MakeFeedbackSigners(config, options.auth_keys, &state_signer, &status_signer, &error)) {
@@ -105,8 +109,9 @@ int RunFirmware(const AppOptions& options) {
     return exit_code::kUsage;
   }
   if (state_signer) {
-    Log(LogLevel::kNotice, "auth: state and status signed with key %lld (%s, %s)", static_cast<long long>(config.auth.feedback_key_id),
-        config.auth.signed_state_channel.c_str(), config.auth.signed_status_channel.c_str());
+    Log(LogLevel::kNotice, "auth: state and status signed with key %lld (%s, %s)",
+        static_cast<long long>(config.auth.feedback_key_id), config.auth.signed_state_channel.c_str(),
+        config.auth.signed_status_channel.c_str());
   }
   StatusPublisher publisher(config, *shared, lcm, std::move(state_signer), std::move(status_signer));
   std::thread lcm_thread([&] {
@@ -137,7 +142,8 @@ int RunFirmware(const AppOptions& options) {
   // mlockall can take seconds on a large or slow machine; before, frames piled up meanwhile and
   // ran as a burst of stale cycles (or were dropped by the socket).
   auto loop = std::make_unique<ControlLoop>(config, options.arm_at_start, *shared, *socket);
-  const RealtimeReport rt = ApplyRealtime(config.realtime, {lcm_thread.native_handle(), publisher_thread.native_handle()});
+  const RealtimeReport rt =
+      ApplyRealtime(config.realtime, {lcm_thread.native_handle(), publisher_thread.native_handle()});
   for (const std::string& g : rt.granted) Log(LogLevel::kInfo, "real-time: granted %s", g.c_str());
   for (const std::string& r : rt.refused) Log(LogLevel::kWarning, "real-time: NOT granted %s", r.c_str());
   Log(rt.kernel_preempt_rt ? LogLevel::kInfo : LogLevel::kWarning, "real-time: kernel %s PREEMPT_RT",
@@ -160,7 +166,8 @@ int RunFirmware(const AppOptions& options) {
     return exit_code::kCan;
   }
   shared->fw_state = static_cast<std::int8_t>(FwState::kIdle);
-  Log(LogLevel::kNotice, "running: idle (servo off) until armed%s", options.arm_at_start ? " (--arm: arming on the first positions)" : "");
+  Log(LogLevel::kNotice, "running: idle (servo off) until armed%s",
+      options.arm_at_start ? " (--arm: arming on the first positions)" : "");
   // Type=notify: the unit counts as started only now, with the hand session up (no-op without
   // NOTIFY_SOCKET)
   sd_notify(0, "READY=1\nSTATUS=idle");

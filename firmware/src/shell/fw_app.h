@@ -19,19 +19,19 @@ namespace allegro {
 
 /// Exit codes of allegro-fw (documented in --help and firmware/README.md).
 namespace exit_code {
-inline constexpr int kOk = 0;              ///< clean shut-down after SIGINT / SIGTERM
-inline constexpr int kInternal = 1;        ///< unexpected error
-inline constexpr int kUsage = 2;           ///< bad flags or configuration / model file
-inline constexpr int kRealtime = 3;        ///< realtime.require and a setting was not granted
-inline constexpr int kHandMismatch = 4;    ///< the hand is not a V4 (bus.require_v4)
-inline constexpr int kCan = 5;             ///< CAN interface cannot be opened or written
-inline constexpr int kLcm = 6;             ///< LCM URL cannot be opened
+inline constexpr int kOk = 0;            ///< clean shut-down after SIGINT / SIGTERM
+inline constexpr int kInternal = 1;      ///< unexpected error
+inline constexpr int kUsage = 2;         ///< bad flags or configuration / model file
+inline constexpr int kRealtime = 3;      ///< realtime.require and a setting was not granted
+inline constexpr int kHandMismatch = 4;  ///< the hand is not a V4 (bus.require_v4)
+inline constexpr int kCan = 5;           ///< CAN interface cannot be opened or written
+inline constexpr int kLcm = 6;           ///< LCM URL cannot be opened
 }  // namespace exit_code
 
 struct AppOptions {
   std::string can_interface{"can0"};
   FirmwareConfig config;
-  bool arm_at_start{false};  ///< arm as soon as every finger has reported (scripts, the sim)
+  bool arm_at_start{false};          ///< arm as soon as every finger has reported (scripts, the sim)
   std::vector<auth::Key> auth_keys;  ///< from PrepareAuth; used only with config.auth.required
 };
 

@@ -90,8 +90,8 @@ HandIdentity StartHandSession(CanBus& socket, const BusConfig& bus) {
   id.serial = Request<can::Serial>(socket, bus, dev, can::RequestTarget::kSerial, "serial");
   if (id.information) {
     const int hw_major = id.information->hardware_version >> 8;
-    Log(LogLevel::kInfo, "hand: hardware %d.%d, firmware %d.%d, %s hand, palm %d C, status 0x%02x, serial %s",
-        hw_major, id.information->hardware_version & 0xFF, id.information->firmware_version >> 8,
+    Log(LogLevel::kInfo, "hand: hardware %d.%d, firmware %d.%d, %s hand, palm %d C, status 0x%02x, serial %s", hw_major,
+        id.information->hardware_version & 0xFF, id.information->firmware_version >> 8,
         id.information->firmware_version & 0xFF, id.information->hand_lr == 0 ? "right" : "left",
         id.information->palm_temperature_c, id.information->status_bits, SerialText(id).c_str());
     if (bus.require_v4 && hw_major != 4) {

@@ -127,39 +127,49 @@ std::string FaultReason(const StatusSnapshot& s) {
   char buf[256];
   switch (d.flag) {
     case fault::kEncoderTimeout:
-      std::snprintf(buf, sizeof(buf), "encoder_timeout: position frames missing in consecutive cycles up to cycle %lld (last cycle had fingers 0x%x of 0xf)",
+      std::snprintf(buf, sizeof(buf),
+                    "encoder_timeout: position frames missing in consecutive cycles up to cycle %lld (last cycle had "
+                    "fingers 0x%x of 0xf)",
                     static_cast<long long>(d.cycle), d.fresh_fingers);
       break;
     case fault::kBusOff:
-      std::snprintf(buf, sizeof(buf), "bus_off: CAN controller bus-off or restarted at cycle %lld (frames queued before may still go out)",
-                    static_cast<long long>(d.cycle));
+      std::snprintf(
+          buf, sizeof(buf),
+          "bus_off: CAN controller bus-off or restarted at cycle %lld (frames queued before may still go out)",
+          static_cast<long long>(d.cycle));
       break;
     case fault::kTxFailure:
-      std::snprintf(buf, sizeof(buf), "tx_failure: torque frames could not be sent in consecutive cycles up to cycle %lld (hand powered? bus ACKed?)",
+      std::snprintf(buf, sizeof(buf),
+                    "tx_failure: torque frames could not be sent in consecutive cycles up to cycle %lld (hand powered? "
+                    "bus ACKed?)",
                     static_cast<long long>(d.cycle));
       break;
     case fault::kHandTemperature:
-      std::snprintf(buf, sizeof(buf), "hand_temperature: the hand reports a temperature fault (status 0x%02x) at cycle %lld",
+      std::snprintf(buf, sizeof(buf),
+                    "hand_temperature: the hand reports a temperature fault (status 0x%02x) at cycle %lld",
                     d.hand_status_bits & 0xFF, static_cast<long long>(d.cycle));
       break;
     case fault::kHandCommTimeout:
-      std::snprintf(buf, sizeof(buf), "hand_comm_timeout: the hand reports a joint communication timeout (status 0x%02x) at cycle %lld",
+      std::snprintf(buf, sizeof(buf),
+                    "hand_comm_timeout: the hand reports a joint communication timeout (status 0x%02x) at cycle %lld",
                     d.hand_status_bits & 0xFF, static_cast<long long>(d.cycle));
       break;
     case fault::kJointLimit:
-      std::snprintf(buf, sizeof(buf), "joint_limit: joint %d measured %.4f rad, beyond its limit plus the margin, at cycle %lld",
-                    d.joint, d.value, static_cast<long long>(d.cycle));
+      std::snprintf(buf, sizeof(buf),
+                    "joint_limit: joint %d measured %.4f rad, beyond its limit plus the margin, at cycle %lld", d.joint,
+                    d.value, static_cast<long long>(d.cycle));
       break;
     case fault::kEncoderJump:
-      std::snprintf(buf, sizeof(buf), "encoder_jump: joint %d moved %.4f rad since its last report, more than the %.4f rad its maximum speed allows, at cycle %lld",
+      std::snprintf(buf, sizeof(buf),
+                    "encoder_jump: joint %d moved %.4f rad since its last report, more than the %.4f rad its maximum "
+                    "speed allows, at cycle %lld",
                     d.joint, d.value, d.bound, static_cast<long long>(d.cycle));
       break;
     case fault::kInternal:
       std::snprintf(buf, sizeof(buf), "internal: non-finite torque on joint %d at cycle %lld", d.joint,
                     static_cast<long long>(d.cycle));
       break;
-    default:
-      std::snprintf(buf, sizeof(buf), "fault flags 0x%x", s.fault_flags);
+    default: std::snprintf(buf, sizeof(buf), "fault flags 0x%x", s.fault_flags);
   }
   std::string reason = buf;
   for (std::int32_t bit = 1; bit <= fault::kAll; bit <<= 1) {
@@ -201,8 +211,7 @@ void Capture(const ControllerState& c, StatusSnapshot* s) {
   const std::int64_t n = c.cycles < kHistoryLength ? c.cycles : kHistoryLength;
   s->history_length = static_cast<int>(n);
   for (std::int64_t k = 0; k < n; ++k) {
-    s->history[static_cast<std::size_t>(k)] =
-        c.history[static_cast<std::size_t>((c.cycles - n + k) % kHistoryLength)];
+    s->history[static_cast<std::size_t>(k)] = c.history[static_cast<std::size_t>((c.cycles - n + k) % kHistoryLength)];
   }
 }
 

@@ -33,7 +33,8 @@ bool EnvelopeLengthConsistent(std::span<const std::uint8_t> bytes) {
   const std::size_t fixed = EmptyEnvelopeBytes();
   if (bytes.size() < fixed || bytes.size() - fixed > auth::kMaxPayloadBytes) return false;
   const std::uint8_t* p = bytes.data() + fixed - auth::kMacBytes - 4;
-  const std::uint32_t declared = (std::uint32_t{p[0]} << 24) | (std::uint32_t{p[1]} << 16) | (std::uint32_t{p[2]} << 8) | p[3];
+  const std::uint32_t declared =
+      (std::uint32_t{p[0]} << 24) | (std::uint32_t{p[1]} << 16) | (std::uint32_t{p[2]} << 8) | p[3];
   return declared == bytes.size() - fixed;
 }
 
@@ -58,8 +59,11 @@ DecodeStatus DecodeEnvelope(const lcm::ReceiveBuffer* rbuf, allegro_lcm::lcmt_si
 }
 
 auth::Verdict Verify(auth::Verifier& verifier, const allegro_lcm::lcmt_signed_setpoint& env) {
-  const auth::SignedMessage m{static_cast<std::uint8_t>(env.version), static_cast<std::uint32_t>(env.key_id),
-                              env.sequence, env.utime, env.payload,
+  const auth::SignedMessage m{static_cast<std::uint8_t>(env.version),
+                              static_cast<std::uint32_t>(env.key_id),
+                              env.sequence,
+                              env.utime,
+                              env.payload,
                               std::span<const std::uint8_t, auth::kMacBytes>(env.hmac, auth::kMacBytes)};
   return verifier.Verify(m, WallUs());
 }
@@ -68,7 +72,9 @@ auth::Verdict Verify(auth::Verifier& verifier, const allegro_lcm::lcmt_signed_se
 
 LcmInput::LcmInput(const FirmwareConfig& config, ShellShared& shared, std::unique_ptr<auth::Verifier> setpoint_verifier,
                    std::unique_ptr<auth::Verifier> control_verifier)
-    : config_(config), shared_(shared), setpoint_verifier_(std::move(setpoint_verifier)),
+    : config_(config),
+      shared_(shared),
+      setpoint_verifier_(std::move(setpoint_verifier)),
       control_verifier_(std::move(control_verifier)) {}
 
 std::vector<LcmInput::Route> LcmInput::Routes() const {
@@ -93,7 +99,8 @@ void LcmInput::Guarded(LcmInputChannel which, F&& body) noexcept {
 void LcmInput::OnSetpoint(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) noexcept {
   Guarded(LcmInputChannel::kSetpoint, [&] {
     allegro_lcm::lcmt_allegro_setpoint msg;
-    const DecodeStatus d = DecodeUntrusted<&allegro_lcm::lcmt_allegro_setpoint::sender>(Bytes(rbuf), kMaxSetpointBytes, &msg);
+    const DecodeStatus d =
+        DecodeUntrusted<&allegro_lcm::lcmt_allegro_setpoint::sender>(Bytes(rbuf), kMaxSetpointBytes, &msg);
     if (d != DecodeStatus::kOk) {
       Malformed(LcmInputChannel::kSetpoint, d, rbuf->data_size);
       return Reject(RejectReason::kDecodeError, -1);
@@ -122,7 +129,8 @@ void LcmInput::OnSignedSetpoint(const lcm::ReceiveBuffer* rbuf, const std::strin
       return Reject(RejectReason::kDecodeError, env.sequence, static_cast<std::int8_t>(verdict));
     }
     allegro_lcm::lcmt_allegro_setpoint msg;
-    if (DecodeUntrusted<&allegro_lcm::lcmt_allegro_setpoint::sender>(std::span<const std::uint8_t>(env.payload), kMaxSetpointBytes, &msg) != DecodeStatus::kOk) {
+    if (DecodeUntrusted<&allegro_lcm::lcmt_allegro_setpoint::sender>(std::span<const std::uint8_t>(env.payload),
+                                                                     kMaxSetpointBytes, &msg) != DecodeStatus::kOk) {
       return Reject(RejectReason::kDecodeError, env.sequence, auth_reject::kPayloadNotSetpoint);
     }
     HandleSetpoint(msg);
@@ -132,7 +140,8 @@ void LcmInput::OnSignedSetpoint(const lcm::ReceiveBuffer* rbuf, const std::strin
 void LcmInput::OnControl(const lcm::ReceiveBuffer* rbuf, const std::string& /*channel*/) noexcept {
   Guarded(LcmInputChannel::kControl, [&] {
     allegro_lcm::lcmt_allegro_control msg;
-    const DecodeStatus d = DecodeUntrusted<&allegro_lcm::lcmt_allegro_control::sender>(Bytes(rbuf), kMaxControlBytes, &msg);
+    const DecodeStatus d =
+        DecodeUntrusted<&allegro_lcm::lcmt_allegro_control::sender>(Bytes(rbuf), kMaxControlBytes, &msg);
     if (d != DecodeStatus::kOk) return Malformed(LcmInputChannel::kControl, d, rbuf->data_size);
     // in network mode every command must be signed, hold and disarm too: an unsigned disarm
     // from anyone on the network (or replayed, it has no replay check) would turn the servos
@@ -141,7 +150,8 @@ void LcmInput::OnControl(const lcm::ReceiveBuffer* rbuf, const std::string& /*ch
     if (control_verifier_) {
       RejectCommand(auth_reject::kUnauthenticated);
       if (refused_log_.Allow(MonoNs())) {
-        Log(LogLevel::kWarning, "unsigned control command %d from '%.64s' refused (auth.required: sign it on %s; %lld more not logged)",
+        Log(LogLevel::kWarning,
+            "unsigned control command %d from '%.64s' refused (auth.required: sign it on %s; %lld more not logged)",
             msg.command, msg.sender.c_str(), config_.auth.signed_control_channel.c_str(),
             static_cast<long long>(refused_log_.TakeSuppressed()));
       }
@@ -161,7 +171,8 @@ void LcmInput::OnSignedControl(const lcm::ReceiveBuffer* rbuf, const std::string
     }
     if (!PayloadIs<allegro_lcm::lcmt_allegro_control>(env)) {
       RejectCommand(auth_reject::kPayloadNotSetpoint);
-      if (refused_log_.Allow(MonoNs())) Log(LogLevel::kWarning, "signed control payload is not an lcmt_allegro_control");
+      if (refused_log_.Allow(MonoNs()))
+        Log(LogLevel::kWarning, "signed control payload is not an lcmt_allegro_control");
       return;
     }
     const auth::Verdict verdict = Verify(*control_verifier_, env);
@@ -175,9 +186,11 @@ void LcmInput::OnSignedControl(const lcm::ReceiveBuffer* rbuf, const std::string
       return;
     }
     allegro_lcm::lcmt_allegro_control msg;
-    if (DecodeUntrusted<&allegro_lcm::lcmt_allegro_control::sender>(std::span<const std::uint8_t>(env.payload), kMaxControlBytes, &msg) != DecodeStatus::kOk) {
+    if (DecodeUntrusted<&allegro_lcm::lcmt_allegro_control::sender>(std::span<const std::uint8_t>(env.payload),
+                                                                    kMaxControlBytes, &msg) != DecodeStatus::kOk) {
       RejectCommand(auth_reject::kPayloadNotSetpoint);
-      if (refused_log_.Allow(MonoNs())) Log(LogLevel::kWarning, "signed control payload is not an lcmt_allegro_control");
+      if (refused_log_.Allow(MonoNs()))
+        Log(LogLevel::kWarning, "signed control payload is not an lcmt_allegro_control");
       return;
     }
     HandleControl(msg);
@@ -190,7 +203,8 @@ void LcmInput::Malformed(LcmInputChannel which, DecodeStatus why, std::size_t si
   const std::int64_t n = ++shared_.lcm_malformed[static_cast<std::size_t>(which)];
   if (!malformed_log_.Allow(MonoNs())) return;
   malformed_log_.TakeSuppressed();
-  Log(LogLevel::kWarning, "%s: dropped a packet of %zu bytes that is not a message of the channel's type: %s (%lld so far)",
+  Log(LogLevel::kWarning,
+      "%s: dropped a packet of %zu bytes that is not a message of the channel's type: %s (%lld so far)",
       ChannelName(which).c_str(), size, std::string(DecodeStatusName(why)).c_str(), static_cast<long long>(n));
 }
 
@@ -206,9 +220,9 @@ const std::string& LcmInput::ChannelName(LcmInputChannel which) const {
 
 void LcmInput::HandleSetpoint(const allegro_lcm::lcmt_allegro_setpoint& msg) {
   Setpoint sp;
-  const RejectReason r = AdmitSetpoint(config_.controller.setpoint_limits,
-                                       IsActive(static_cast<FwState>(shared_.fw_state.load())),
-                                       shared_.session.load(), RequestFromLcm(msg), MonoNs(), admission_, sp);
+  const RejectReason r =
+      AdmitSetpoint(config_.controller.setpoint_limits, IsActive(static_cast<FwState>(shared_.fw_state.load())),
+                    shared_.session.load(), RequestFromLcm(msg), MonoNs(), admission_, sp);
   if (r != RejectReason::kNone) return Reject(r, msg.sequence);
   shared_.setpoints.Write(sp);
   ++shared_.lcm_setpoints_handed_over;
@@ -258,13 +272,14 @@ void LcmInput::Reject(RejectReason reason, std::int64_t sequence, std::int8_t au
 }
 
 bool MakeVerifiers(const FirmwareConfig& config, const std::vector<auth::Key>& keys,
-                   std::unique_ptr<auth::Verifier>* setpoint_verifier, std::unique_ptr<auth::Verifier>* control_verifier,
-                   std::string* error) {
+                   std::unique_ptr<auth::Verifier>* setpoint_verifier,
+                   std::unique_ptr<auth::Verifier>* control_verifier, std::string* error) {
   if (!config.auth.required) return true;
   const std::vector<std::uint32_t>& operators = config.auth.command_key_ids;
   if (operators.empty()) {
-    *error = "auth.command_key_ids is not set: name the key ids of the operators (they sign commands; the "
-             "other keys sign setpoints only), e.g. command_key_ids = [2]";
+    *error =
+        "auth.command_key_ids is not set: name the key ids of the operators (they sign commands; the "
+        "other keys sign setpoints only), e.g. command_key_ids = [2]";
     return false;
   }
   if (std::find(operators.begin(), operators.end(), config.auth.feedback_key_id) != operators.end()) {
@@ -300,7 +315,8 @@ bool MakeVerifiers(const FirmwareConfig& config, const std::vector<auth::Key>& k
   // each verifier takes only what was signed for its purpose, its channel, its payload type and
   // this hand (envelope v2): a signed command replayed onto the setpoint channel, or a message
   // signed for another hand that shares the key, fails the MAC
-  const auth::Binding setpoint_binding{auth::Purpose::kSetpoint, config.auth.signed_setpoint_channel, config.auth.hand_id,
+  const auth::Binding setpoint_binding{auth::Purpose::kSetpoint, config.auth.signed_setpoint_channel,
+                                       config.auth.hand_id,
                                        static_cast<std::uint64_t>(allegro_lcm::lcmt_allegro_setpoint::getHash())};
   const auth::Binding command_binding{auth::Purpose::kCommand, config.auth.signed_control_channel, config.auth.hand_id,
                                       static_cast<std::uint64_t>(allegro_lcm::lcmt_allegro_control::getHash())};
@@ -336,7 +352,8 @@ LcmInputProbe::~LcmInputProbe() = default;
 bool LcmInputProbe::Deliver(const std::string& channel, std::span<const std::uint8_t> bytes) {
   for (const LcmInput::Route& r : impl_->routes) {
     if (r.channel != channel) continue;
-    lcm::ReceiveBuffer rbuf{const_cast<std::uint8_t*>(bytes.data()), static_cast<std::uint32_t>(bytes.size()), WallUs()};
+    lcm::ReceiveBuffer rbuf{const_cast<std::uint8_t*>(bytes.data()), static_cast<std::uint32_t>(bytes.size()),
+                            WallUs()};
     (impl_->input.*r.handler)(&rbuf, channel);
     return true;
   }

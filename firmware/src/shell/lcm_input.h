@@ -32,8 +32,8 @@ namespace allegro {
 /// to the setpoint verifier only, so that a planner's key cannot arm the hand and an operator's
 /// cannot stream setpoints.
 bool MakeVerifiers(const FirmwareConfig& config, const std::vector<auth::Key>& keys,
-                   std::unique_ptr<auth::Verifier>* setpoint_verifier, std::unique_ptr<auth::Verifier>* control_verifier,
-                   std::string* error);
+                   std::unique_ptr<auth::Verifier>* setpoint_verifier,
+                   std::unique_ptr<auth::Verifier>* control_verifier, std::string* error);
 
 class LcmInput {
  public:
@@ -87,13 +87,13 @@ class LcmInputProbe {
  public:
   struct Counts {
     std::array<std::int64_t, kLcmInputChannels> malformed{};  ///< packets not of the channel's type
-    std::int64_t rejected = 0;               ///< setpoints rejected (decode, auth, validation)
-    std::int64_t setpoints_handed_over = 0;  ///< setpoints written for the loop
-    std::int64_t commands_handed_over = 0;   ///< commands queued for the loop
-    std::int64_t commands_dropped = 0;       ///< commands that found the queue full
-    std::int64_t auth_rejected_setpoint = 0; ///< network mode: signed setpoints refused
-    std::int64_t auth_rejected_control = 0;  ///< network mode: commands refused (unsigned or signed)
-    std::int8_t auth_last_rejection = 0;     ///< newest reason (lcmt_signed_setpoint VERDICT_* / REJECT_*)
+    std::int64_t rejected = 0;                                ///< setpoints rejected (decode, auth, validation)
+    std::int64_t setpoints_handed_over = 0;                   ///< setpoints written for the loop
+    std::int64_t commands_handed_over = 0;                    ///< commands queued for the loop
+    std::int64_t commands_dropped = 0;                        ///< commands that found the queue full
+    std::int64_t auth_rejected_setpoint = 0;                  ///< network mode: signed setpoints refused
+    std::int64_t auth_rejected_control = 0;                   ///< network mode: commands refused (unsigned or signed)
+    std::int8_t auth_last_rejection = 0;  ///< newest reason (lcmt_signed_setpoint VERDICT_* / REJECT_*)
   };
   /// The arm session an armed probe admits setpoints of (setpoints name their session).
   static constexpr std::int64_t kSession = 1;

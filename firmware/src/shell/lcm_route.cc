@@ -66,7 +66,8 @@ int RouteInterface(in_addr dst, std::string* error) {
     return -1;
   }
   int len = static_cast<int>(n);
-  for (auto* nh = reinterpret_cast<nlmsghdr*>(buf); NLMSG_OK(nh, static_cast<unsigned>(len)); nh = NLMSG_NEXT(nh, len)) {
+  for (auto* nh = reinterpret_cast<nlmsghdr*>(buf); NLMSG_OK(nh, static_cast<unsigned>(len));
+       nh = NLMSG_NEXT(nh, len)) {
     if (nh->nlmsg_type == NLMSG_ERROR) {
       const auto* e = static_cast<const nlmsgerr*>(NLMSG_DATA(nh));
       *error = std::string("no route: ") + std::strerror(-e->error);

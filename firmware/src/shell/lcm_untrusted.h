@@ -24,12 +24,12 @@ namespace allegro {
 /// Why an untrusted LCM packet was not decoded.
 enum class DecodeStatus : std::uint8_t {
   kOk = 0,
-  kTooShort,      ///< fewer bytes than the 8-byte fingerprint
-  kTooLong,       ///< more bytes than the channel's limit
-  kWrongType,     ///< the fingerprint is not the channel's type
-  kBadLength,     ///< a length field the decoder could not honour (it threw)
-  kTruncated,     ///< the decoder ran out of bytes (lcm-gen returned < 0)
-  kTrailingBytes, ///< bytes after the message
+  kTooShort,       ///< fewer bytes than the 8-byte fingerprint
+  kTooLong,        ///< more bytes than the channel's limit
+  kWrongType,      ///< the fingerprint is not the channel's type
+  kBadLength,      ///< a length field the decoder could not honour (it threw)
+  kTruncated,      ///< the decoder ran out of bytes (lcm-gen returned < 0)
+  kTrailingBytes,  ///< bytes after the message
 };
 
 /// Stable lower-case name ("too_short", ...), for status and logs.

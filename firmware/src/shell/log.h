@@ -13,7 +13,8 @@ enum class LogLevel : int { kError = 3, kWarning = 4, kNotice = 5, kInfo = 6, kD
 #if defined(__GNUC__)
 __attribute__((format(printf, 2, 3)))
 #endif
-inline void Log(LogLevel level, const char* format, ...) {
+inline void
+Log(LogLevel level, const char* format, ...) {
   char line[2048];
   va_list args;
   va_start(args, format);

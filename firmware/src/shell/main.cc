@@ -38,24 +38,26 @@ void PrintConfig(const allegro::AppOptions& o) {
   const auto& cc = c.controller;
   std::printf("config            %s\nmodel             %s (%s)\ncan               %s, device %d\n", c.path.c_str(),
               c.model_file.c_str(), cc.model.source.c_str(), o.can_interface.c_str(), c.bus.device_id);
-  std::printf("gravity (palm)    [%.4f %.4f %.4f] m/s^2, compensation %s\n", cc.g_palm_m_per_s2(0), cc.g_palm_m_per_s2(1),
-              cc.g_palm_m_per_s2(2), cc.gravity_compensation ? "on" : "off");
+  std::printf("gravity (palm)    [%.4f %.4f %.4f] m/s^2, compensation %s\n", cc.g_palm_m_per_s2(0),
+              cc.g_palm_m_per_s2(1), cc.g_palm_m_per_s2(2), cc.gravity_compensation ? "on" : "off");
   std::printf("k_q range         [%g, %g] Nm/rad, k_d range [%g, %g] Nm s/rad\n", cc.setpoint_limits.k_q_min_nm_per_rad,
               cc.setpoint_limits.k_q_max_nm_per_rad, cc.setpoint_limits.k_d_min_nm_s_per_rad,
               cc.setpoint_limits.k_d_max_nm_s_per_rad);
-  std::printf("torque            %g counts/Nm, rate limit %g Nm/s\n", cc.torque.pwm_per_nm, cc.torque.tau_rate_limit_nm_per_s);
+  std::printf("torque            %g counts/Nm, rate limit %g Nm/s\n", cc.torque.pwm_per_nm,
+              cc.torque.tau_rate_limit_nm_per_s);
   std::printf("watchdogs         setpoint %lld ms, encoder %d cycles, tx %d cycles, deadline %lld us\n",
-              static_cast<long long>(cc.setpoint_timeout_ns / 1'000'000), cc.encoder_timeout_cycles, cc.tx_failure_cycles,
-              static_cast<long long>(c.bus.cycle_deadline_ns / 1000));
-  std::printf("lcm               %s\nrealtime          priority %d, cpu %s, mlockall %s, require %s\n", c.lcm.url.c_str(),
-              c.realtime.sched_fifo_priority,
+              static_cast<long long>(cc.setpoint_timeout_ns / 1'000'000), cc.encoder_timeout_cycles,
+              cc.tx_failure_cycles, static_cast<long long>(c.bus.cycle_deadline_ns / 1000));
+  std::printf("lcm               %s\nrealtime          priority %d, cpu %s, mlockall %s, require %s\n",
+              c.lcm.url.c_str(), c.realtime.sched_fifo_priority,
               c.realtime.cpu == allegro::RealtimeConfig::kCpuAuto ? "auto" : std::to_string(c.realtime.cpu).c_str(),
               c.realtime.lock_memory ? "yes" : "no", c.realtime.require ? "yes" : "no");
-  std::printf("auth              %s\n", c.auth.required ? ("required, keys " + c.auth.key_file + ", window " +
-                                                          std::to_string(c.auth.window_ms) + " ms, channels " +
-                                                          c.auth.signed_setpoint_channel + " / " +
-                                                          c.auth.signed_control_channel).c_str()
-                                                     : "off (plain setpoints; lcm.url must not reach the network)");
+  std::printf("auth              %s\n",
+              c.auth.required
+                  ? ("required, keys " + c.auth.key_file + ", window " + std::to_string(c.auth.window_ms) +
+                     " ms, channels " + c.auth.signed_setpoint_channel + " / " + c.auth.signed_control_channel)
+                        .c_str()
+                  : "off (plain setpoints; lcm.url must not reach the network)");
 }
 
 }  // namespace
@@ -85,7 +87,8 @@ int main(int argc, char** argv) {
                  "The default documents every key; copy it per hand rather than passing many flags.")
       ->capture_default_str();
   app.add_option("--lcm-url", lcm_url,
-                 "Override lcm.url (and $LCM_DEFAULT_URL, which overrides lcm.url). Keep ttl=0 unless the planner runs on another machine: setpoints move the hand, "
+                 "Override lcm.url (and $LCM_DEFAULT_URL, which overrides lcm.url). Keep ttl=0 unless the planner runs "
+                 "on another machine: setpoints move the hand, "
                  "so a url that reaches the network is refused unless [auth] required = true (signed setpoints).");
   app.add_option("--device-id", device_id,
                  "Override hand.device_id (0..3), for several hands on one bus; the kernel filter then passes only "
@@ -98,12 +101,15 @@ int main(int argc, char** argv) {
                  "Override realtime.sched_fifo_priority (0 = normal scheduling). Capped at 90 so the CAN interrupt "
                  "threads the loop waits for are never starved.")
       ->check(CLI::Range(0, 90));
-  app.add_option("--cpu", cpu,
-                 "Override realtime.cpu: pin the loop to this CPU (-1 = no pinning), ideally an isolated one; \"auto\": "
-                 "the lowest isolated CPU, else the highest CPU the process may use (the other threads keep the rest).")
+  app.add_option(
+         "--cpu", cpu,
+         "Override realtime.cpu: pin the loop to this CPU (-1 = no pinning), ideally an isolated one; \"auto\": "
+         "the lowest isolated CPU, else the highest CPU the process may use (the other threads keep the rest).")
       ->check(CLI::IsMember({"auto"}) | CLI::Range(-1, 1023));
-  app.add_flag("--print-config", print_config, "Print the resolved configuration and exit: check what will run before it runs.");
-  app.add_flag("--check-config", check_config, "Only load and validate the configuration and model file (exit 0 or 2).");
+  app.add_flag("--print-config", print_config,
+               "Print the resolved configuration and exit: check what will run before it runs.");
+  app.add_flag("--check-config", check_config,
+               "Only load and validate the configuration and model file (exit 0 or 2).");
   app.add_flag("--check-rt", check_rt,
                "Check this machine for the loop (PREEMPT_RT kernel, SCHED_FIFO and memlock rights, CPU isolation and "
                "governor, the CAN interface) against the configuration, print what to fix, exit 0 or 1. Run it once "
@@ -142,10 +148,11 @@ int main(int argc, char** argv) {
     req.can_interface = options.can_interface;
     req.sched_fifo_priority = options.config.realtime.sched_fifo_priority;
     req.cpu = options.config.realtime.cpu == allegro::RealtimeConfig::kCpuAuto ? allegro::AutoLoopCpu()
-                                                                                  : options.config.realtime.cpu;
+                                                                               : options.config.realtime.cpu;
     req.lock_memory = options.config.realtime.lock_memory;
     const auto findings = allegro::rt::EvaluateRt(allegro::rt::ReadRtFacts("/", req), req);
-    std::fputs((json ? allegro::rt::FormatRtJson(findings) + "\n" : allegro::rt::FormatRtText(findings)).c_str(), stdout);
+    std::fputs((json ? allegro::rt::FormatRtJson(findings) + "\n" : allegro::rt::FormatRtText(findings)).c_str(),
+               stdout);
     return allegro::rt::RtExitCode(findings);
   }
   try {

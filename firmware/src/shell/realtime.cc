@@ -45,8 +45,8 @@ std::set<int> ThreadCpus() {
 }  // namespace
 
 int AutoLoopCpu() {
-  return rt::ResolveLoopCpu(CpuListFile("/sys/devices/system/cpu/isolated"), CpuListFile("/sys/devices/system/cpu/online"),
-                            ThreadCpus());
+  return rt::ResolveLoopCpu(CpuListFile("/sys/devices/system/cpu/isolated"),
+                            CpuListFile("/sys/devices/system/cpu/online"), ThreadCpus());
 }
 
 RealtimeReport ApplyRealtime(const RealtimeConfig& config, const std::vector<pthread_t>& other_threads) {

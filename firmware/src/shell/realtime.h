@@ -12,7 +12,7 @@
 namespace allegro {
 
 struct RealtimeReport {
-  int loop_cpu{-1};                  ///< the CPU the loop was pinned to, -1 = none
+  int loop_cpu{-1};  ///< the CPU the loop was pinned to, -1 = none
   std::vector<std::string> granted;
   std::vector<std::string> refused;  ///< each with its errno reason and what to change
   bool kernel_preempt_rt{false};     ///< /sys/kernel/realtime == 1

@@ -18,7 +18,7 @@ class SetpointRejects {
  public:
   struct View {
     std::int64_t count{0};
-    RejectReason reason{RejectReason::kNone};  ///< of the newest refusal; kNone before the first
+    RejectReason reason{RejectReason::kNone};   ///< of the newest refusal; kNone before the first
     std::int8_t auth_code{auth_reject::kNone};  ///< its authentication reason, kNone if not one
   };
 

@@ -17,10 +17,12 @@ bool MakeFeedbackSigners(const FirmwareConfig& config, const std::vector<auth::K
                          std::string* error) {
   const AuthConfig& a = config.auth;
   if (!a.required || a.feedback_key_id < 0) return true;
-  const auto key = std::find_if(keys.begin(), keys.end(),
-                                [&](const auth::Key& k) { return static_cast<std::int64_t>(k.key_id) == a.feedback_key_id; });
+  const auto key = std::find_if(keys.begin(), keys.end(), [&](const auth::Key& k) {
+    return static_cast<std::int64_t>(k.key_id) == a.feedback_key_id;
+  });
   if (key == keys.end()) {
-    *error = "auth.feedback_key_id names key " + std::to_string(a.feedback_key_id) + ", which the key file does not hold";
+    *error =
+        "auth.feedback_key_id names key " + std::to_string(a.feedback_key_id) + ", which the key file does not hold";
     return false;
   }
   const auth::Binding state{auth::Purpose::kState, a.signed_state_channel, a.hand_id,
@@ -33,8 +35,12 @@ bool MakeFeedbackSigners(const FirmwareConfig& config, const std::vector<auth::K
 }
 
 StatusPublisher::StatusPublisher(const FirmwareConfig& config, ShellShared& shared, lcm::LCM& lcm,
-                                 std::unique_ptr<auth::Signer> state_signer, std::unique_ptr<auth::Signer> status_signer)
-    : config_(config), shared_(shared), lcm_(lcm), state_signer_(std::move(state_signer)),
+                                 std::unique_ptr<auth::Signer> state_signer,
+                                 std::unique_ptr<auth::Signer> status_signer)
+    : config_(config),
+      shared_(shared),
+      lcm_(lcm),
+      state_signer_(std::move(state_signer)),
       status_signer_(std::move(status_signer)) {
   // WATCHDOG_USEC from systemd (WatchdogSec=); 0 when unset: no pings. Ping at a quarter of
   // the period so that one late status tick never costs a restart.
@@ -78,8 +84,10 @@ void StatusPublisher::Publish(const StatusSnapshot& s, allegro_lcm::lcmt_allegro
   msg.state_publishes_skipped = state_publishes_skipped_;
   msg.malformed_setpoint = shared_.lcm_malformed[static_cast<std::size_t>(LcmInputChannel::kSetpoint)].load();
   msg.malformed_control = shared_.lcm_malformed[static_cast<std::size_t>(LcmInputChannel::kControl)].load();
-  msg.malformed_signed_setpoint = shared_.lcm_malformed[static_cast<std::size_t>(LcmInputChannel::kSignedSetpoint)].load();
-  msg.malformed_signed_control = shared_.lcm_malformed[static_cast<std::size_t>(LcmInputChannel::kSignedControl)].load();
+  msg.malformed_signed_setpoint =
+      shared_.lcm_malformed[static_cast<std::size_t>(LcmInputChannel::kSignedSetpoint)].load();
+  msg.malformed_signed_control =
+      shared_.lcm_malformed[static_cast<std::size_t>(LcmInputChannel::kSignedControl)].load();
   msg.auth_last_rejection = shared_.auth_last_rejection.load();
   msg.auth_rejected_setpoint = shared_.auth_rejected_setpoint.load();
   msg.auth_rejected_control = shared_.auth_rejected_control.load();
@@ -99,7 +107,8 @@ void StatusPublisher::PublishSigned(auth::Signer& signer, const T& msg) {
   const std::int64_t utime = WallUs();
   auth::Signer::Signature sig;
   if (!signer.Sign(payload_, utime, &sig)) {
-    if (sign_failures_++ == 0) Log(LogLevel::kError, "cannot sign %s (%zu bytes)", signer.binding().channel.c_str(), payload_.size());
+    if (sign_failures_++ == 0)
+      Log(LogLevel::kError, "cannot sign %s (%zu bytes)", signer.binding().channel.c_str(), payload_.size());
     return;
   }
   envelope_.version = static_cast<std::int8_t>(auth::kVersion);
@@ -137,7 +146,8 @@ void StatusPublisher::LogTransitions(const StatusSnapshot& s, const allegro_lcm:
     Log(LogLevel::kError, "FAULT latched: %s", msg.fault_reason.c_str());
     for (int k = 0; k < s.history_length; ++k) {
       const CycleRecord& r = s.history[static_cast<std::size_t>(k)];
-      Log(LogLevel::kError, "  cycle %lld t=%.3f ms fingers=0x%x state=%s q[0..3]=%.4f %.4f %.4f %.4f tau[0..3]=%.4f %.4f %.4f %.4f",
+      Log(LogLevel::kError,
+          "  cycle %lld t=%.3f ms fingers=0x%x state=%s q[0..3]=%.4f %.4f %.4f %.4f tau[0..3]=%.4f %.4f %.4f %.4f",
           static_cast<long long>(r.cycle), static_cast<double>(r.mono_ns) * 1e-6, r.fresh_fingers, FwStateName(r.state),
           r.q_rad(0), r.q_rad(1), r.q_rad(2), r.q_rad(3), r.tau_cmd_nm(0), r.tau_cmd_nm(1), r.tau_cmd_nm(2),
           r.tau_cmd_nm(3));
@@ -148,7 +158,8 @@ void StatusPublisher::LogTransitions(const StatusSnapshot& s, const allegro_lcm:
         static_cast<long long>(config_.controller.setpoint_timeout_ns / 1'000'000));
   }
   if (s.rx_dropped > last_dropped_) {
-    Log(LogLevel::kWarning, "kernel dropped %lld received frames so far (SO_RXQ_OVFL)", static_cast<long long>(s.rx_dropped));
+    Log(LogLevel::kWarning, "kernel dropped %lld received frames so far (SO_RXQ_OVFL)",
+        static_cast<long long>(s.rx_dropped));
   }
   last_state_ = s.state;
   last_faults_ = s.fault_flags;

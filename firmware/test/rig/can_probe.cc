@@ -57,17 +57,24 @@ json Fields(const Payload& payload) {
         } else if constexpr (std::is_same_v<T, HandStatus>) {
           return {{"status_bits", p.status_bits}};
         } else if constexpr (std::is_same_v<T, SetPeriod>) {
-          return {{"position_ms", p.position_ms}, {"imu_ms", p.imu_ms}, {"temperature_ms", p.temperature_ms},
+          return {{"position_ms", p.position_ms},
+                  {"imu_ms", p.imu_ms},
+                  {"temperature_ms", p.temperature_ms},
                   {"status_ms", p.has_status ? json(p.status_ms) : json(nullptr)}};
         } else if constexpr (std::is_same_v<T, Config>) {
-          return {{"store_device_id", p.store_device_id}, {"store_baud", p.store_baud},
-                  {"new_device_id", p.new_device_id}, {"rs485_baud", p.rs485_baud}};
+          return {{"store_device_id", p.store_device_id},
+                  {"store_baud", p.store_baud},
+                  {"new_device_id", p.new_device_id},
+                  {"rs485_baud", p.rs485_baud}};
         } else if constexpr (std::is_same_v<T, Request>) {
           const bool per_finger = p.target == RequestTarget::kPosition || p.target == RequestTarget::kTemperature;
-          return {{"target", std::string(RequestTargetName(p.target))}, {"finger", per_finger ? json(p.finger) : json(nullptr)}};
+          return {{"target", std::string(RequestTargetName(p.target))},
+                  {"finger", per_finger ? json(p.finger) : json(nullptr)}};
         } else if constexpr (std::is_same_v<T, Information>) {
-          return {{"hardware_version", p.hardware_version}, {"firmware_version", p.firmware_version},
-                  {"hand_lr", p.hand_lr}, {"palm_temperature_c", static_cast<int>(p.palm_temperature_c)},
+          return {{"hardware_version", p.hardware_version},
+                  {"firmware_version", p.firmware_version},
+                  {"hand_lr", p.hand_lr},
+                  {"palm_temperature_c", static_cast<int>(p.palm_temperature_c)},
                   {"status_bits", p.status_bits}};
         } else {
           static_assert(std::is_same_v<T, Serial>);
@@ -97,8 +104,8 @@ json FrameJson(const ::can_frame& raw) {
   }
   char id_text[16];
   std::snprintf(id_text, sizeof id_text, "0x%03X", id);
-  return {{"id", id_text}, {"extended", extended}, {"rtr", rtr}, {"dlc", raw.len}, {"data", data},
-          {"cansend", cansend}};
+  return {{"id", id_text},  {"extended", extended}, {"rtr", rtr},
+          {"dlc", raw.len}, {"data", data},         {"cansend", cansend}};
 }
 
 int Fail(const char* what) {
