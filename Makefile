@@ -26,7 +26,7 @@ LOCK       := tools/setup/requirements.lock
 
 help:
 	@echo "make test    set up (Debian packages, .venv), build, run all tests"
-	@echo "make lint    ruff, and the architecture: protocol <- planner <- tools, no import cycles"
+	@echo "make lint    ruff, the architecture (protocol <- planner <- tools, no import cycles), clang-format"
 	@echo "make demo    set up, build, then in the vcan rig (allegro-rig --split: only the firmware in the"
 	@echo "             emulated guest where the kernel has no CAN): simulated hand holding the apple,"
 	@echo "             firmware, recorder, first apple experiment closed loop; prints the table row and the recording"
@@ -89,9 +89,11 @@ build: setup
 	cmake --build $(FW_BUILD)
 
 # Every stage of `make test` with its wall time printed at the end (tools/setup/run-stages.sh).
-# ruff (pyproject.toml [tool.ruff]) and the architecture (pyproject.toml [tool.importlinter]):
-# protocol <- planner <- tools, no import cycles.
-LINT := cd $(CURDIR) && $(VENV)/bin/ruff check --no-cache . && $(VENV)/bin/lint-imports --no-cache
+# ruff (pyproject.toml [tool.ruff]), the architecture (pyproject.toml [tool.importlinter]):
+# protocol <- planner <- tools, no import cycles, and the C++ format (.clang-format).
+# clang-format (.clang-format: Google's style at 120 columns) over the firmware's tracked C++ sources
+CXX_FORMAT := git ls-files -z 'firmware/*.cc' 'firmware/*.h' | xargs -0 clang-format --dry-run --Werror
+LINT := cd $(CURDIR) && $(VENV)/bin/ruff check --no-cache . && $(VENV)/bin/lint-imports --no-cache && $(CXX_FORMAT)
 CXX_TESTS    := ctest --test-dir $(FW_BUILD) --output-on-failure
 # a skipped test fails make test (tests/conftest.py): on this supported set-up nothing may go untested
 PY_UNIT      := ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig --netns -- $(VPY) -m pytest -q -m 'not rig and not split'
