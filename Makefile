@@ -90,8 +90,8 @@ build: setup
 
 # Every stage of `make test` with its wall time printed at the end (tools/setup/run-stages.sh).
 # ruff (pyproject.toml [tool.ruff]), the architecture (pyproject.toml [tool.importlinter]):
-# protocol <- planner <- tools, no import cycles, and the C++ format (.clang-format).
-# clang-format (.clang-format: Google's style at 120 columns) over the firmware's tracked C++ sources
+# protocol <- planner <- tools, no import cycles, and the format of the firmware's tracked C++
+# sources (.clang-format: Google's style at 120 columns).
 CXX_FORMAT := git ls-files -z 'firmware/*.cc' 'firmware/*.h' | xargs -0 clang-format --dry-run --Werror
 LINT := cd $(CURDIR) && $(VENV)/bin/ruff check --no-cache . && $(VENV)/bin/lint-imports --no-cache && $(CXX_FORMAT)
 CXX_TESTS    := ctest --test-dir $(FW_BUILD) --output-on-failure
