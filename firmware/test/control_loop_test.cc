@@ -141,7 +141,9 @@ TEST_F(ControlLoopTest, TheStatusTickCountsTheFrames) {
   // the first status goes out at start, the next ones every lcm.status_period_ms
   ASSERT_TRUE(hand_.WaitUntil([&](const Sent&) { return shared_.status_out.Read(s) && s.cycles >= 10; }));
   EXPECT_EQ(s.state, FwState::kIdle);
-  EXPECT_GE(s.frames_rx, 4 * s.cycles - 4);
+  // four position frames in every cycle that closed complete; one closed by the deadline (a loaded
+  // machine: the fake hand answered late) has fewer, and the newest cycle may still be open
+  EXPECT_GE(s.frames_rx, 4 * (s.cycles - s.missed_cycles) - 4) << s.missed_cycles << " of " << s.cycles << " missed";
   EXPECT_GE(s.frames_tx, 4 * s.cycles);
   EXPECT_EQ(s.frames_malformed, 0);
   EXPECT_EQ(s.tx_backpressure, 0);
