@@ -14,6 +14,7 @@
 
 #include "controller.h"
 #include "firmware_config.h"
+#include "lcm_command.h"
 #include "setpoint_validation.h"
 
 namespace py = pybind11;
@@ -65,14 +66,19 @@ class Controller {
   }
 
   // One cycle: every finger fresh (the closed position cycle of a healthy bus).
+  // `command`: an lcmt_allegro_control.COMMAND_*, as allegro-fw takes it off LCM; 0 = none
   py::dict StepCycle(const std::vector<double>& q_rad, std::int64_t now_ns, int command) {
-    if (command < 0 || command > 4) throw std::invalid_argument("command must be 0..4 (lcmt_allegro_control)");
+    const Command c = command == 0 ? Command::kNone : CommandFromLcm(static_cast<std::int8_t>(command));
+    if (command != 0 && (c == Command::kNone || command != static_cast<std::int8_t>(command))) {
+      throw std::invalid_argument("command " + std::to_string(command) +
+                                  " is not an lcmt_allegro_control COMMAND_* (nor 0, none)");
+    }
     CycleInput in;
     in.now_mono_ns = now_ns;
     in.q_rad = ToJoints(q_rad, "q_rad");
     in.fresh_fingers = kAllFingersMask;
     in.all_fingers_seen = true;
-    in.command = static_cast<Command>(command);
+    in.command = c;
     in.setpoint = pending_ ? &*pending_ : nullptr;
     const CycleOutput out = Step(config_.controller, state_, in);
     pending_.reset();
@@ -111,56 +117,56 @@ class Controller {
 PYBIND11_MODULE(allegro_core_py, m) {
   m.doc() = "allegro-fw's control core (firmware/src/core/controller.h) for native closed-loop runs";
   m.attr("NUM_JOINTS") = kNumJoints;
-  m.attr("COMMAND_NONE") = 0;
-  m.attr("COMMAND_ARM") = static_cast<int>(Command::kArm);
-  m.attr("COMMAND_HOLD") = static_cast<int>(Command::kHold);
-  m.attr("COMMAND_DISARM") = static_cast<int>(Command::kDisarm);
-  m.attr("COMMAND_CLEAR_FAULT") = static_cast<int>(Command::kClearFault);
   m.def("reject_reason_name", [](int r) { return std::string(RejectReasonName(static_cast<RejectReason>(r))); });
-  m.def("state_name", [](int s) { return std::string(FwStateName(static_cast<FwState>(s))); });
 
   py::class_<Controller>(m, "Controller")
-      .def_static("from_file", [](const std::string& path) { return Controller(ReadFirmwareConfig(path)); },
-                  py::arg("path"), "Reads an allegro-fw configuration file (and the model file it names).")
-      .def_static("from_text",
-                  [](const std::string& text, const std::string& base_dir) {
-                    return Controller(ParseFirmwareConfig(text, "<text>", base_dir));
-                  },
-                  py::arg("toml_text"), py::arg("base_dir"),
-                  "Parses configuration text; relative model paths are relative to base_dir.")
+      .def_static(
+          "from_file", [](const std::string& path) { return Controller(ReadFirmwareConfig(path)); }, py::arg("path"),
+          "Reads an allegro-fw configuration file (and the model file it names).")
+      .def_static(
+          "from_text",
+          [](const std::string& text, const std::string& base_dir) {
+            return Controller(ParseFirmwareConfig(text, "<text>", base_dir));
+          },
+          py::arg("toml_text"), py::arg("base_dir"),
+          "Parses configuration text; relative model paths are relative to base_dir.")
       .def("submit_setpoint", &Controller::Submit, py::arg("session"), py::arg("sequence"), py::arg("q_d_rad"),
-           py::arg("alpha_nm_per_rad"), py::arg("gamma_or_k_q"), py::arg("interpolation_cycles"),
-           py::arg("receipt_ns"),
+           py::arg("alpha_nm_per_rad"), py::arg("gamma_or_k_q"), py::arg("interpolation_cycles"), py::arg("receipt_ns"),
            "Validates a setpoint as allegro-fw's LCM side does (session: the current arm session, see "
            "`session`; alpha given: k_q = alpha * gamma; None: gamma_or_k_q is k_q [Nm/rad]); 0 = accepted "
            "for the next step, else the firmware's RejectReason (reject_reason_name).")
       .def("step", &Controller::StepCycle, py::arg("q_rad"), py::arg("now_ns"), py::arg("command") = 0,
            "One control cycle with every finger fresh: returns pwm (sent on the bus), tau_nm (commanded) and flags.")
       .def_property_readonly("state", [](const Controller& c) { return static_cast<int>(c.state_.state); })
-      .def_property_readonly("session", [](const Controller& c) { return c.state_.session; },
-                             "the arm session a setpoint must name (lcmt_allegro_status.session); 0 = none")
+      .def_property_readonly(
+          "session", [](const Controller& c) { return c.state_.session; },
+          "the arm session a setpoint must name (lcmt_allegro_status.session); 0 = none")
       .def_property_readonly("fault_flags", [](const Controller& c) { return c.state_.fault_flags; })
       .def_property_readonly("cycles", [](const Controller& c) { return c.state_.cycles; })
       .def_property_readonly("qdot_rad_per_s",  // the filtered velocity the law used (ALLEGRO_STATE's qdot)
                              [](const Controller& c) { return JointVector(c.state_.velocity.qdot_rad_per_s); })
-      .def_property_readonly("q_ref_rad", [](const Controller& c) { return JointVector(c.state_.interpolator.current.q_rad); })
-      .def_property_readonly("k_q_nm_per_rad",
-                             [](const Controller& c) { return JointVector(c.state_.interpolator.current.k_q_nm_per_rad); })
+      .def_property_readonly("q_ref_rad",
+                             [](const Controller& c) { return JointVector(c.state_.interpolator.current.q_rad); })
+      .def_property_readonly(
+          "k_q_nm_per_rad",
+          [](const Controller& c) { return JointVector(c.state_.interpolator.current.k_q_nm_per_rad); })
       .def_property_readonly("tau_g_nm", [](const Controller& c) { return JointVector(c.state_.tau_g_nm); })
-      .def_property_readonly("setpoints_rejected",
-                             [](const Controller& c) { return c.rejected_; })
-      .def_property_readonly("last_reject_reason", [](const Controller& c) {
-        const RejectReason r = c.last_reject_;
-        return std::string(r == RejectReason::kNone ? "" : RejectReasonName(r));
-      })
-      .def_property_readonly("last_reject_code", [](const Controller& c) {  // lcmt_allegro_status.REJECT_*
-        const RejectReason r = c.last_reject_;
-        return static_cast<int>(r);
-      })
+      .def_property_readonly("setpoints_rejected", [](const Controller& c) { return c.rejected_; })
+      .def_property_readonly("last_reject_reason",
+                             [](const Controller& c) {
+                               const RejectReason r = c.last_reject_;
+                               return std::string(r == RejectReason::kNone ? "" : RejectReasonName(r));
+                             })
+      .def_property_readonly("last_reject_code",
+                             [](const Controller& c) {  // lcmt_allegro_status.REJECT_*
+                               const RejectReason r = c.last_reject_;
+                               return static_cast<int>(r);
+                             })
       .def_property_readonly("setpoint_timeouts", [](const Controller& c) { return c.state_.setpoint_timeouts; })
       .def_property_readonly("pwm_per_nm", [](const Controller& c) { return c.config_.controller.torque.pwm_per_nm; })
       .def_property_readonly("period_s", [](const Controller& c) { return c.config_.controller.torque.period_s; })
-      .def_property_readonly("c_f", [](const Controller& c) { return JointVector(c.config_.controller.setpoint_limits.c_f); })
+      .def_property_readonly("c_f",
+                             [](const Controller& c) { return JointVector(c.config_.controller.setpoint_limits.c_f); })
       .def_property_readonly("gravity_compensation",
                              [](const Controller& c) { return c.config_.controller.gravity_compensation; });
 }

@@ -34,7 +34,10 @@ class RunningLoop {
       : loop_(config, arm_at_start, shared, bus), stop_fd_(::eventfd(0, EFD_CLOEXEC)) {
     thread_ = std::thread([this] { loop_.Run(stop_fd_); });
   }
-  ~RunningLoop() { Stop(); ::close(stop_fd_); }
+  ~RunningLoop() {
+    Stop();
+    ::close(stop_fd_);
+  }
   void Stop() {
     if (!thread_.joinable()) return;
     const std::uint64_t one = 1;
@@ -55,7 +58,8 @@ class ControlLoopTest : public ::testing::Test {
     config_ = ReadFirmwareConfig(ALLEGRO_CONFIG_DIR "/allegro_v4_right.toml");
     config_.bus.startup_reply_timeout_ms = 20;
     const SetpointLimits& l = config_.controller.setpoint_limits;
-    for (int j = 0; j < kNumJoints; ++j) q_mid_rad_[static_cast<std::size_t>(j)] = 0.5 * (l.q_lower_rad(j) + l.q_upper_rad(j));
+    for (int j = 0; j < kNumJoints; ++j)
+      q_mid_rad_[static_cast<std::size_t>(j)] = 0.5 * (l.q_lower_rad(j) + l.q_upper_rad(j));
     hand_.SetAngles(q_mid_rad_);
     StartHandSession(hand_, config_.bus);
     shared_.fw_state = static_cast<std::int8_t>(FwState::kIdle);
@@ -137,7 +141,9 @@ TEST_F(ControlLoopTest, TheStatusTickCountsTheFrames) {
   // the first status goes out at start, the next ones every lcm.status_period_ms
   ASSERT_TRUE(hand_.WaitUntil([&](const Sent&) { return shared_.status_out.Read(s) && s.cycles >= 10; }));
   EXPECT_EQ(s.state, FwState::kIdle);
-  EXPECT_GE(s.frames_rx, 4 * s.cycles - 4);
+  // four position frames in every cycle that closed complete; one closed by the deadline (a loaded
+  // machine: the fake hand answered late) has fewer, and the newest cycle may still be open
+  EXPECT_GE(s.frames_rx, 4 * (s.cycles - s.missed_cycles) - 4) << s.missed_cycles << " of " << s.cycles << " missed";
   EXPECT_GE(s.frames_tx, 4 * s.cycles);
   EXPECT_EQ(s.frames_malformed, 0);
   EXPECT_EQ(s.tx_backpressure, 0);

@@ -20,6 +20,7 @@ from allegro_lcm.lcmt_recorder_status import lcmt_recorder_status
 from allegro_tools import can_bus
 from allegro_tools.log import info, load
 from allegro_tools.log.sample_messages import make_state, make_status
+from allegro_protocol import channels
 
 pytestmark = pytest.mark.split
 START_TIMEOUT_S = 180.0  # bounds a hung process on a loaded machine; not a speed check
@@ -40,9 +41,9 @@ def test_can_and_lcm_at_nominal_load_zero_loss(tmp_path, recorder_process, can_l
         for f in range(4):
             bus.send(can.Message(arbitration_id=0x100 + f, is_extended_id=False, data=i.to_bytes(8, "little")))
             bus.send(can.Message(arbitration_id=0x110 + f, is_extended_id=False, data=(i + f).to_bytes(8, "little")))
-        lc.publish("ALLEGRO_STATE", make_state(i).encode())
+        lc.publish(channels.STATE, make_state(i).encode())
         if i % 33 == 0:
-            lc.publish("ALLEGRO_STATUS", make_status(i // 33).encode())
+            lc.publish(channels.STATUS, make_status(i // 33).encode())
         time.sleep(0.003)
     # an error frame as the controller would report it: vcan passes it through; an slcan line
     # has no error frames (python-can would send it as a data frame)
@@ -61,7 +62,7 @@ def test_can_and_lcm_at_nominal_load_zero_loss(tmp_path, recorder_process, can_l
     assert p.returncode == 0, err.decode()
     ch = {c["topic"]: c for c in info.info(out)["channels"]}
     assert ch[f"can/{iface}"]["messages"] == 8 * cycles + int(error_sent)
-    assert ch["ALLEGRO_STATE"]["messages"] == cycles and ch["ALLEGRO_STATE"]["sequence_lost"] == 0
+    assert ch[channels.STATE]["messages"] == cycles and ch[channels.STATE]["sequence_lost"] == 0
     assert ch["BURST"]["messages"] == burst
     fr = load.load_run(out, topics=[f"can/{iface}"])[f"can/{iface}"]
     ts = fr["timestamp_ns"]
@@ -77,7 +78,7 @@ def _wait_recorded(lc, can_frames: int, lcm_messages: int, timeout_s: float = ST
     """Until the recorder's status says it has written this much (frames still on their way
     through the rig's lines arrive late, not never); the counts are checked on the file after."""
     latest = []
-    sub = lc.subscribe("ALLEGRO_RECORDER_STATUS", lambda _c, d: latest.append(lcmt_recorder_status.decode(d)))
+    sub = lc.subscribe(channels.RECORDER_STATUS, lambda _c, d: latest.append(lcmt_recorder_status.decode(d)))
     deadline = time.monotonic() + timeout_s
     try:
         while time.monotonic() < deadline:
