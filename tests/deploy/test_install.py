@@ -29,10 +29,8 @@ UNITS = ["allegro-cdscms.target", "allegro-can-setup.service", "allegro-fw.servi
          "allegro-log-rotate.service", "allegro-log-rotate.timer", "allegro-planner.path", "allegro-planner.service"]
 FW_BUILT = (BUILD / "firmware" / "allegro-fw").exists()
 
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.skipif(not (BUILD / "lcm" / "python" / "allegro_lcm").is_dir(), reason="needs make build"),
-]
+# without a built firmware the install is made without allegro-fw, and the tests check that (FW_BUILT)
+pytestmark = pytest.mark.slow
 
 
 def run_install(tmp: Path, command: str, **env: str) -> subprocess.CompletedProcess:
