@@ -68,18 +68,20 @@ LINES = (Line("ALLEGRO_RIG_CAN_HOST", 7010, "slcan0", True),      # the (simulat
          # (`ip link set dev slcan2 up`, named by $ALLEGRO_RIG_CAN_PEER_GUEST), as an idle line
          # written to still costs the guest a console write per frame
          Line("ALLEGRO_RIG_CAN_PEER", 7012, "slcan2", True, starts_up=False))
-PEER_GUEST_ENV = "ALLEGRO_RIG_CAN_PEER_GUEST"
+HAND_LINE, MONITOR_LINE, PEER_LINE = LINES
+PEER_GUEST_ENV = "ALLEGRO_RIG_CAN_PEER_GUEST"   # names the peer line's guest interface
 HAND_PORT, MONITOR_PORT, PEER_PORT = (line.port for line in LINES)
+# Writing one frame to a virtio console costs the emulated CPU a synchronous round trip to QEMU: a
+# line carried ~1400 frames/s while the guest also read the incoming one (measured; the hand's bus
+# at 333 Hz is 2667/s). A deep queue turns a burst beyond that into latency instead of frames
+# dropped in the rig's plumbing.
+SLCAN_TXQUEUELEN = 10000
 
 
 def lines(peer_line: bool) -> tuple[Line, ...]:
     """The lines of a run. The peer line only when asked for (--peer-line): every line costs the
     emulated CPU a console write per frame of vcan0, listened to or not."""
-    return LINES if peer_line else LINES[:2]
-# Writing one frame to a virtio console costs the emulated CPU a synchronous round trip to QEMU:
-# the lines carry ~1400 frames/s in all (measured; the hand's bus at 333 Hz is 2667/s). A deep
-# queue turns a burst beyond that into latency instead of frames dropped in the rig's plumbing.
-SLCAN_TXQUEUELEN = 10000
+    return LINES if peer_line else (HAND_LINE, MONITOR_LINE)
 INSIDE_ENV = "ALLEGRO_RIG_SPLIT_NETNS"  # set when allegro-rig has re-executed itself inside the namespace
 
 
@@ -96,7 +98,7 @@ class Endpoints:
         return {"ALLEGRO_RIG": "split", "ALLEGRO_RIG_CAN": self.can_interface,
                 guest_agent.WORKDIR_ENV: str(self.workdir or ""),
                 **{line.env: f"slcan:socket://127.0.0.1:{line.port}" for line in self.lines},
-                **{PEER_GUEST_ENV: line.slcan for line in self.lines if line.env == "ALLEGRO_RIG_CAN_PEER"},
+                **({PEER_GUEST_ENV: PEER_LINE.slcan} if PEER_LINE in self.lines else {}),
                 guest_agent.AGENT_ENV: str(self.agent_socket), "LCM_DEFAULT_URL": LCM_URL}
 
 
