@@ -224,6 +224,19 @@ TEST_F(ControlLoopTest, ANonFiniteOrMalformedSetpointIsRefusedAndChangesNothing)
   EXPECT_EQ(running.loop().controller().setpoints_accepted, 0);
 }
 
+// A full transmit queue at the moment of the arm (can0's default queue is 10 frames): the refused
+// Servo ON goes out in a later cycle, so the armed hand has its drivers engaged.
+TEST_F(ControlLoopTest, ARefusedServoOnIsSentAgainAndTheDriversEngage) {
+  hand_.RefuseNext([](const can::Message& m) { return std::holds_alternative<can::ServoOn>(m.payload); }, 3);
+  RunningLoop running(config_, true, shared_, hand_);
+  ASSERT_TRUE(WaitForState(FwState::kArmed));
+  ASSERT_TRUE(hand_.WaitUntil([&](const Sent& s) { return IndexOf<can::ServoOn>(s, start_) < s.size(); }))
+      << "Servo ON never went out";
+  running.Stop();
+  EXPECT_TRUE(hand_.servo_on());
+  EXPECT_EQ(running.loop().controller().servo_resends, 3);
+}
+
 TEST_F(ControlLoopTest, ASilentHandLatchesTheEncoderTimeoutAndTheServosGoOff) {
   RunningLoop running(config_, true, shared_, hand_);
   ASSERT_TRUE(WaitForState(FwState::kArmed));

@@ -32,6 +32,7 @@ class ControllerTest : public ::testing::Test {
     in.setpoint = sp;
     in.bus_faults = bus_faults_;
     in.tx_failed = tx_failed_;
+    in.servo_failed = servo_failed_;
     in.hand_status_bits = hand_status_;
     return Step(config_, state_, in);
   }
@@ -63,6 +64,7 @@ class ControllerTest : public ::testing::Test {
   std::int64_t now_ns_{1'000'000'000};
   std::int32_t bus_faults_{0};
   bool tx_failed_{false};
+  bool servo_failed_{false};
   std::int32_t hand_status_{0};
 };
 
@@ -251,6 +253,55 @@ TEST_F(ControllerTest, BusOffTxFailureHandStatusAndJointRangeFaults) {
       EXPECT_EQ(state_.fault_detail.joint, 9);
     }
   }
+}
+
+// A Servo ON / OFF the bus refused (back-pressure) is sent again, every cycle until it goes out:
+// an arm must not leave the drivers off, a fault must not leave them on.
+TEST_F(ControllerTest, AServoFrameThatWasNotSentIsSentAgainUntilItGoesOut) {
+  Arm();
+  servo_failed_ = true;  // the arm's Servo ON was refused
+  for (int k = 0; k < 3; ++k) {
+    const CycleOutput out = Cycle();
+    EXPECT_TRUE(out.servo_on) << "resend " << k;
+    EXPECT_FALSE(out.servo_off);
+  }
+  servo_failed_ = false;  // it went out
+  EXPECT_FALSE(Cycle().servo_on);
+  EXPECT_EQ(state_.servo_resends, 3);
+  EXPECT_EQ(state_.state, FwState::kArmed) << "a resend is not a transition";
+
+  // refused again, and a fault latches in the same cycle: the state wants OFF now
+  servo_failed_ = true;
+  bus_faults_ = fault::kBusOff;
+  CycleOutput out = Cycle();
+  bus_faults_ = 0;
+  ASSERT_EQ(state_.state, FwState::kFault);
+  EXPECT_TRUE(out.servo_off) << "the fault's own Servo OFF";
+  EXPECT_FALSE(out.servo_on);
+  out = Cycle();  // that Servo OFF was refused too
+  EXPECT_TRUE(out.servo_off);
+  EXPECT_FALSE(out.servo_on);
+  servo_failed_ = false;
+  EXPECT_FALSE(Cycle().servo_off);
+
+  // a disarm's refused Servo OFF is resent while idle
+  SetUp();
+  Arm();
+  ASSERT_TRUE(Cycle(Command::kDisarm).servo_off);
+  servo_failed_ = true;
+  EXPECT_TRUE(Cycle().servo_off);
+  EXPECT_EQ(state_.state, FwState::kIdle);
+}
+
+// Nothing is resent by a controller that never asked for a servo frame to go out at start-up
+// (the shell owns the bus before the first cycle and after the shut-down).
+TEST_F(ControllerTest, NoServoResendWhileShuttingDown) {
+  Arm();
+  state_.state = FwState::kShutdown;
+  servo_failed_ = true;
+  const CycleOutput out = Cycle();
+  EXPECT_FALSE(out.servo_on);
+  EXPECT_FALSE(out.servo_off);
 }
 
 TEST_F(ControllerTest, ThrottlingIsNotAFault) {

@@ -79,12 +79,14 @@ class FakeHand final : public CanBus {
   }
   TxResult Send(const can::Frame& frame) override {
     std::unique_lock<std::mutex> lock(mutex_);
-    if (refuse_sends_) {
+    can::Message m;
+    const bool decoded = can::Decode(frame, &m) == can::Status::kOk;
+    if (refuse_sends_ || (decoded && refuse_next_ > 0 && refuse_match_(m))) {
+      if (!refuse_sends_) --refuse_next_;
       last_errno_ = ENOBUFS;
       return TxResult::kBackpressure;
     }
-    can::Message m;
-    if (can::Decode(frame, &m) != can::Status::kOk) {
+    if (!decoded) {
       undecodable_sent_++;
     } else {
       sent_.push_back(m);
@@ -115,6 +117,13 @@ class FakeHand final : public CanBus {
   void RefuseSends(bool refuse) {
     std::lock_guard<std::mutex> lock(mutex_);
     refuse_sends_ = refuse;
+  }
+  /// The next `count` sends of a message that `match` selects are refused with back-pressure
+  /// (a full transmit queue at that moment); every other frame goes out.
+  void RefuseNext(std::function<bool(const can::Message&)> match, int count) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    refuse_match_ = std::move(match);
+    refuse_next_ = count;
   }
   /// An error frame of `error_class` (CAN_ERR_*), received next.
   void InjectErrorFrame(std::uint32_t error_class) { Push({can::Frame{}, error_class}); }
@@ -231,6 +240,8 @@ class FakeHand final : public CanBus {
   bool servo_on_{false};
   bool silent_{false};
   bool refuse_sends_{false};
+  std::function<bool(const can::Message&)> refuse_match_;
+  int refuse_next_{0};
   bool quit_{false};
   int undecodable_sent_{0};
   int last_errno_{0};

@@ -60,14 +60,16 @@ Q_COUNTS = [[0, 5000, 6000, 5000], [0, 5000, 6000, 5000], [0, 5000, 6000, 5000],
 Q_RAD = [c * RAD_PER_COUNT for finger in Q_COUNTS for c in finger]
 
 
-def wait_for(predicate, what: str, timeout_s: float = WAIT_S, interval_s: float = 0.02):
+def wait_for(predicate, what: str, timeout_s: float = WAIT_S, interval_s: float = 0.02, detail=None):
+    """`detail`: a callable whose text the failure adds (what the firmware reported meanwhile)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         value = predicate()
         if value:
             return value
         time.sleep(interval_s)
-    pytest.fail(f"timed out after {timeout_s:.0f} s waiting for {what}", pytrace=False)
+    more = f"; {detail()}" if detail is not None else ""
+    pytest.fail(f"timed out after {timeout_s:.0f} s waiting for {what}{more}", pytrace=False)
 
 
 class ScriptedHand(threading.Thread):
@@ -220,6 +222,14 @@ class FwLink:
     def wait_status(self, predicate, what: str, timeout_s: float = WAIT_S) -> lcmt_allegro_status:
         return wait_for(lambda: self.status if self.status is not None and predicate(self.status) else None, what,
                         timeout_s)
+
+    def counters(self) -> str:
+        """The firmware's bus counters of its last status, for failure messages."""
+        s = self.status
+        if s is None:
+            return "no status received"
+        return (f"last status: state {s.state}, frames tx {s.frames_tx} rx {s.frames_rx}, tx back-pressure "
+                f"{s.tx_backpressure}, tx errors {s.tx_errors}")
 
     def command(self, code: int) -> None:
         m = lcmt_allegro_control()
@@ -379,7 +389,7 @@ def test_setpoint_before_arm_is_refused_then_torque_frames_match_the_law(rig):
     arm = subprocess.run([str(CTL), "--lcm-url", link.url, "--timeout", str(WAIT_S), "arm"],
                          capture_output=True, text=True, timeout=WAIT_S * 2)
     assert arm.returncode == 0, arm.stderr
-    wait_for(lambda: hand.seen(ServoOn), "Servo ON after arm")
+    wait_for(lambda: hand.seen(ServoOn), "Servo ON after arm", detail=link.counters)
 
     # deltas inside the joint ranges; joint 1 of each finger asks for more than its PWM limit
     deltas = [0.05, 0.4, -0.03, 0.02] * 3 + [0.1, -0.02, 0.3, 0.01]
@@ -822,7 +832,7 @@ def test_a_lan_host_cannot_arm_the_hand_in_local_mode(rig, lan):
     assert st.malformed_control == 0          # nothing arrived at all, not even as garbage
     link.command(lcmt_allegro_control.COMMAND_ARM)
     link.wait_status(lambda s: s.state == STATE["armed"], "armed by the local command")
-    wait_for(lambda: hand.seen(ServoOn), "Servo ON after the local arm")
+    wait_for(lambda: hand.seen(ServoOn), "Servo ON after the local arm", detail=link.counters)
 
 
 # the firmware's group and port, as a LAN host would address them (ttl 1 leaves its machine)

@@ -254,6 +254,14 @@ CycleOutput Step(const ControllerConfig& c, ControllerState& s, const CycleInput
     s.pwm.setZero();
     s.tau_g_nm.setZero();
   }
+  // a Servo ON / OFF that did not go out is sent again, the one the state wants now (an arm
+  // followed at once by a fault wants OFF), every cycle until one is sent; unless this cycle's
+  // transition sends one anyway, or the shell owns the bus (shut-down)
+  if (in.servo_failed && !out.servo_on && !out.servo_off && s.state != FwState::kShutdown &&
+      s.state != FwState::kInit) {
+    (IsActive(s.state) ? out.servo_on : out.servo_off) = true;
+    ++s.servo_resends;
+  }
   out.pwm = s.pwm;
   // zero-torque frames keep flowing while idle or faulted (the hand never keeps a stale torque);
   // nothing is sent once shutting down, the shell owns the bus then

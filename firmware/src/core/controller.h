@@ -47,15 +47,18 @@ struct CycleInput {
   Command command{Command::kNone};         ///< operator command, if any
   std::int32_t bus_faults{0};              ///< fault::kBusOff seen in error frames since last cycle
   bool tx_failed{false};                   ///< last cycle's torque frames could not all be sent
-  std::int32_t hand_status_bits{-1};       ///< last hand status byte, -1 unknown
+  /// last cycle's Servo ON / OFF could not be sent (back-pressure): this cycle sends the one that
+  /// matches the state now, so an arm never leaves the drivers off, nor a fault leaves them on
+  bool servo_failed{false};
+  std::int32_t hand_status_bits{-1};  ///< last hand status byte, -1 unknown
 };
 
 /// What the shell does after the cycle.
 struct CycleOutput {
   bool send_torque{false};  ///< send the four torque frames with `pwm`
   PwmVector pwm{PwmVector::Zero()};
-  bool servo_on{false};                               ///< send Servo ON now (idle -> armed)
-  bool servo_off{false};                              ///< send Servo OFF now (-> idle, -> fault)
+  bool servo_on{false};                               ///< send Servo ON now (idle -> armed, or a resend)
+  bool servo_off{false};                              ///< send Servo OFF now (-> idle, -> fault, or a resend)
   RejectReason setpoint_reject{RejectReason::kNone};  ///< refused input.setpoint (the shell counts it)
   bool setpoint_accepted{false};
   bool command_refused{false};     ///< input.command not valid in this state (e.g. arm while fault)
@@ -116,6 +119,7 @@ struct ControllerState {
   std::int64_t setpoint_timeouts{0};
   std::int64_t encoder_zeroed_cycles{0};  ///< active cycles with a finger zeroed for a missing frame
   std::int64_t setpoints_accepted{0};
+  std::int64_t servo_resends{0};                      ///< Servo ON / OFF sent again after a cycle could not send it
   std::array<CycleRecord, kHistoryLength> history{};  ///< ring, index cycles % kHistoryLength
 };
 

@@ -182,6 +182,7 @@ void ControlLoop::RunCycle(const ClosedCycle& closed, std::int64_t t_close, std:
   in.bus_faults = pending_bus_faults_;
   pending_bus_faults_ = 0;
   in.tx_failed = tx_failed_;
+  in.servo_failed = servo_failed_;
   in.hand_status_bits = status_bits_;
   const FwState before = controller_.state;
   const std::int64_t session_before = controller_.session;
@@ -198,12 +199,14 @@ void ControlLoop::RunCycle(const ClosedCycle& closed, std::int64_t t_close, std:
   const std::int64_t t_computed = MonoNs();
 
   bool sent = true;
-  if (out.servo_on) sent = Send({device_id_, can::ServoOn{}}) && sent;
+  bool servo_sent = true;
+  if (out.servo_on) servo_sent = Send({device_id_, can::ServoOn{}});
   if (out.send_torque && encoded) {
     for (const can::Frame& f : torque) sent = SendFrame(f) && sent;
   }
-  if (out.servo_off) sent = Send({device_id_, can::ServoOff{}}) && sent;
-  tx_failed_ = !sent || !encoded;
+  if (out.servo_off) servo_sent = Send({device_id_, can::ServoOff{}}) && servo_sent;
+  tx_failed_ = !sent || !servo_sent || !encoded;
+  servo_failed_ = !servo_sent;  // Step sends it again next cycle
 
   compute_window_.Add(static_cast<float>(t_computed - t_start) * 1e-3f);
   if (last_close_ns_ != 0) period_window_.Add(static_cast<float>(t_close - last_close_ns_) * 1e-3f);

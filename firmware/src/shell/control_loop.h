@@ -57,6 +57,7 @@ class ControlLoop {
   std::int32_t status_bits_{-1};
   std::int32_t pending_bus_faults_{0};
   bool tx_failed_{false};
+  bool servo_failed_{false};  // the last cycle's Servo ON / OFF could not be sent
   bool auto_armed_{false};
   std::int64_t frames_rx_{0}, frames_tx_{0}, frames_malformed_{0}, rx_dropped_{0};
   std::int64_t tx_backpressure_{0}, tx_errors_{0}, error_frames_{0}, commands_refused_{0};

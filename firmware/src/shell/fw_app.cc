@@ -181,9 +181,12 @@ int RunFirmware(const AppOptions& options) {
   loop->EnterShutdown();
   const bool clean = StopHandSession(*socket, config.bus);
   const ControllerState& c = loop->controller();
-  Log(LogLevel::kInfo, "stopped after %lld cycles (%lld missed), %lld setpoints accepted, %lld watchdog holds",
+  Log(LogLevel::kInfo,
+      "stopped after %lld cycles (%lld missed), %lld setpoints accepted, %lld watchdog holds, %lld Servo ON/OFF "
+      "resent",
       static_cast<long long>(c.cycles), static_cast<long long>(c.missed_cycles),
-      static_cast<long long>(c.setpoints_accepted), static_cast<long long>(c.setpoint_timeouts));
+      static_cast<long long>(c.setpoints_accepted), static_cast<long long>(c.setpoint_timeouts),
+      static_cast<long long>(c.servo_resends));
   stop_threads();
   ::close(signal_fd);
   return clean ? exit_code::kOk : exit_code::kCan;
