@@ -106,6 +106,8 @@ PY_RIG       := $(VPY) -m pytest --collect-only -q -m rig | sed -n 's/::.*//p' |
                 ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig -- $(VPY) -m pytest -q -m rig @$(RIG_FILES)
 # Tests whose SocketCAN half (the firmware, can_probe, canplayer, allegro-can-setup) runs in the
 # split rig's guest and everything else natively, on the rig's CAN lines (tests/rig/conftest.py)
+# make test runs the guest's stage beside python-unit ('rig&', tools/setup/run-stages.sh): the
+# emulated guest keeps about one core busy, the unit tests mostly the other
 PY_SPLIT     := ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig --split --peer-line -- $(VPY) -m pytest -q -m split
 test:
 	tools/setup/run-stages.sh \
@@ -114,8 +116,8 @@ test:
 	  lock-check "$(VPY) tools/setup/lock.py check" \
 	  lint "$(LINT)" \
 	  cxx-tests "$(CXX_TESTS)" \
+	  'rig&' "$(PY_RIG)" \
 	  python-unit "$(PY_UNIT)" \
-	  rig "$(PY_RIG)" \
 	  rig-split "$(PY_SPLIT)"
 
 # the project's main job on its default set-up (tools/allegro_tools/demo.py). --split: where the

@@ -24,3 +24,34 @@ def test_a_failing_stage_stops_the_run_with_its_exit_code_and_still_reports():
     assert "never-ran" not in r.stdout
     assert re.search(r"^  bad +\d+\.\d s$", r.stdout, re.M)
     assert "stage 'bad' failed with exit code 7" in r.stdout
+
+
+def test_a_stage_named_with_ampersand_runs_beside_the_next_and_its_output_is_shown_whole(tmp_path):
+    # proof of overlap by a handshake, not by timing: the beside stage waits for a file that only
+    # the next stage writes, and the next stage waits for the beside stage's file
+    a, b = tmp_path / "a", tmp_path / "b"
+    wait = "for i in $(seq 6000); do [ -e {f} ] && break; sleep 0.01; done; [ -e {f} ]"
+    r = _run("guest&", f"echo guest-line-1; touch {a}; {wait.format(f=b)}; echo guest-line-2",
+             "unit", f"{wait.format(f=a)}; touch {b}; echo unit-line",
+             "after", "echo after-line")
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = r.stdout
+    # the beside stage's lines together, after the stage it ran beside, before the next one
+    assert out.index("unit-line") < out.index("guest-line-1") < out.index("guest-line-2") < out.index("after-line")
+    for name in ("guest", "unit", "after", "total"):
+        assert re.search(rf"^  {name} +\d+\.\d s$", out, re.M), out
+
+
+def test_a_failing_beside_stage_fails_the_run_before_the_next_stages():
+    r = _run("guest&", "echo guest-said; exit 5", "unit", "true", "never", "echo never-ran")
+    assert r.returncode == 5
+    assert "never-ran" not in r.stdout
+    assert "guest-said" in r.stdout
+    assert "stage 'guest' failed with exit code 5" in r.stdout
+
+
+def test_a_failing_stage_beside_which_another_ran_reports_its_own_code():
+    r = _run("guest&", "true", "unit", "exit 3", "never", "echo never-ran")
+    assert r.returncode == 3
+    assert "never-ran" not in r.stdout
+    assert "stage 'unit' failed with exit code 3" in r.stdout
