@@ -47,7 +47,7 @@ help:
 	@echo "make clean   remove build/ (keeps .venv and the rig's cached guest kernel)"
 	@echo "make bench   speed benchmarks (one recipe line per part; numbers, not pass/fail)"
 	@echo "make install install the built tree on this robot PC (PREFIX=$(PREFIX), DESTDIR honoured);"
-	@echo "             make build first as your user, then sudo make install; tools/deploy/README.md"
+	@echo "             make build first as your user, then sudo make install; tools/allegro_tools/deploy/README.md"
 	@echo "make uninstall  remove it again (keeps edited configuration, keys, recordings)"
 	@echo "make deb     Debian package of the same tree in $(BUILD)/deb/"
 
@@ -118,11 +118,11 @@ test:
 	  rig "$(PY_RIG)" \
 	  rig-split "$(PY_SPLIT)"
 
-# the project's main job on its default set-up (tools/allegro_tools/demo.py). --split: where the
+# the project's main job on its default set-up (tools/allegro_tools/ops/demo.py). --split: where the
 # kernel has no CAN only the firmware and vcan0 run in the emulated guest, everything else natively
 # (tools/allegro_tools/rig/split.py); where it has CAN, everything runs natively.
 DEMO_DIR = logs/demo-$(shell date -u +%Y%m%dT%H%M%SZ)
-DEMO_RUN = $(VENV)/bin/allegro-rig --split -- $(VPY) -m allegro_tools.demo --run-dir $(DEMO_DIR)
+DEMO_RUN = $(VENV)/bin/allegro-rig --split -- $(VPY) -m allegro_tools.ops.demo --run-dir $(DEMO_DIR)
 demo: build
 	@$(DEMO_RUN)
 
@@ -169,17 +169,17 @@ bench: build
 	$(VENV)/bin/allegro-rig --split -- $(VPY) -m allegro_tools.rig.bench
 	$(FW_BUILD)/allegro_cycle_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 
-# Deployment (tools/deploy/install.sh). install does not build: `make build`, then `sudo make install`.
+# Deployment (tools/allegro_tools/deploy/install.sh). install does not build: `make build`, then `sudo make install`.
 PREFIX  ?= /usr/local
 DESTDIR ?=
 install:
-	PREFIX="$(PREFIX)" DESTDIR="$(DESTDIR)" BUILD="$(CURDIR)/$(BUILD)" tools/deploy/install.sh install
+	PREFIX="$(PREFIX)" DESTDIR="$(DESTDIR)" BUILD="$(CURDIR)/$(BUILD)" tools/allegro_tools/deploy/install.sh install
 
 uninstall:
-	PREFIX="$(PREFIX)" DESTDIR="$(DESTDIR)" BUILD="$(CURDIR)/$(BUILD)" tools/deploy/install.sh uninstall
+	PREFIX="$(PREFIX)" DESTDIR="$(DESTDIR)" BUILD="$(CURDIR)/$(BUILD)" tools/allegro_tools/deploy/install.sh uninstall
 
 deb: build
-	BUILD="$(CURDIR)/$(BUILD)" tools/deploy/install.sh deb
+	BUILD="$(CURDIR)/$(BUILD)" tools/allegro_tools/deploy/install.sh deb
 
 clean:
 	rm -rf $(BUILD)

@@ -7,7 +7,7 @@ libeigen3-dev, libtomlplusplus-dev, pybind11-dev) and the lcm wheel (build requi
 the C++ LCM headers, lcm_coretypes.h). ALLEGRO_CORE_PY=skip leaves it out: the editable install of
 `make setup`, where `make build` compiles the same module incrementally with the firmware
 (firmware/cmake/python.cmake) and the Makefile puts build/firmware/python on the path; and the
-robot PC's wheel (tools/deploy/install.sh), which runs the firmware, not native simulations.
+robot PC's wheel (tools/allegro_tools/deploy/install.sh), which runs the firmware, not native simulations.
 """
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 # protocol.cmake and the generated LCM headers).
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
-# sd_notify (READY / WATCHDOG / STOPPING) for tools/deploy/systemd/allegro-fw.service (Type=notify)
+# sd_notify (READY / WATCHDOG / STOPPING) for tools/allegro_tools/deploy/systemd/allegro-fw.service (Type=notify)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 

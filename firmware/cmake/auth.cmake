@@ -1,5 +1,5 @@
 # Setpoint authentication (network mode): HMAC-SHA256 from OpenSSL libcrypto, replay protection.
-# allegro-fw links allegro_auth; see tools/deploy/README.md.
+# allegro-fw links allegro_auth; see tools/allegro_tools/deploy/README.md.
 find_package(OpenSSL 3.0 REQUIRED COMPONENTS Crypto)
 
 add_library(allegro_auth STATIC src/auth/setpoint_auth.cc)

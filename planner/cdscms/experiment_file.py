@@ -16,7 +16,7 @@ from pathlib import Path
 
 
 def _experiments_dir() -> Path:
-    """planner/experiments of the checkout; installed on the robot PC (tools/deploy/install.sh: the
+    """planner/experiments of the checkout; installed on the robot PC (tools/allegro_tools/deploy/install.sh: the
     venv is PREFIX/lib/allegro-cdscms/venv) PREFIX/share/allegro-cdscms/experiments, where operators
     find them; installed by pip, share/allegro-cdscms/experiments of the environment (pyproject.toml
     data-files)."""

@@ -1,4 +1,4 @@
-"""tools/deploy/allegro-can-setup and allegro-hand-safe-stop (tools/allegro_tools/deploy/safe_stop.py).
+"""tools/allegro_tools/deploy/allegro-can-setup and allegro-hand-safe-stop (tools/allegro_tools/deploy/safe_stop.py).
 
 Natively (no CAN in this kernel): usage errors, the missing-adapter message, a non-CAN interface.
 Marker split (the kernel's half in the split rig's guest, or natively where the kernel has CAN): a
@@ -21,7 +21,7 @@ from allegro_protocol.messages import ServoOff, Torque
 from allegro_tools.deploy import safe_stop
 
 REPO = Path(__file__).resolve().parents[2]
-SETUP = REPO / "tools" / "deploy" / "allegro-can-setup"
+SETUP = REPO / "tools" / "allegro_tools" / "deploy" / "allegro-can-setup"
 WAIT_S = 240.0  # bound on waits in the rig's emulated guest (Python start-up there), not a speed check
 
 
@@ -35,11 +35,11 @@ def test_one_txqueuelen_everywhere():
     import re
 
     from allegro_tools.rig import initramfs, native
-    env = dict(line.split("=", 1) for line in (REPO / "tools/deploy/config/can.env").read_text().splitlines()
+    env = dict(line.split("=", 1) for line in (REPO / "tools/allegro_tools/deploy/config/can.env").read_text().splitlines()
                if line and not line.startswith("#"))
     n = int(env["CAN_TXQUEUELEN"])
     assert f"TXQUEUELEN=${{CAN_TXQUEUELEN:-{n}}}" in SETUP.read_text()
-    for doc in ("firmware/README.md", "tools/deploy/README.md"):
+    for doc in ("firmware/README.md", "tools/allegro_tools/deploy/README.md"):
         said = [int(x) for x in re.findall(r"txqueuelen[` ]+(\d+)|CAN_TXQUEUELEN` \| `(\d+)", (REPO / doc).read_text())
                 for x in x if x]
         assert said and set(said) == {n}, (doc, said)

@@ -1,4 +1,4 @@
-"""make install / uninstall / deb (tools/deploy/install.sh) into temporary trees.
+"""make install / uninstall / deb (tools/allegro_tools/deploy/install.sh) into temporary trees.
 
 Two installs: one into a DESTDIR with the default PREFIX (the packaging case: checks the tree,
 that no staging path leaks into any installed file, and uninstall), one into a temporary PREFIX
@@ -23,7 +23,7 @@ import pytest
 from allegro_lcm import lcmt_allegro_control
 
 REPO = Path(__file__).resolve().parents[2]
-INSTALL = REPO / "tools" / "deploy" / "install.sh"
+INSTALL = REPO / "tools" / "allegro_tools" / "deploy" / "install.sh"
 BUILD = REPO / "build"
 UNITS = ["allegro-cdscms.target", "allegro-can-setup.service", "allegro-fw.service", "allegro-recorder.service",
          "allegro-log-rotate.service", "allegro-log-rotate.timer", "allegro-planner.path", "allegro-planner.service"]
@@ -229,7 +229,7 @@ def test_config_edits_survive_reinstall_and_uninstall(staged, tmp_path):
     again = run_install(tmp_path, "install", DESTDIR=str(root), WHEEL=wheel_of(staged))
     assert again.returncode == 0 and "kept your /etc/allegro-cdscms/can.env" in again.stderr
     assert (conf / "can.env").read_text() == "CAN_INTERFACE=can1\n"
-    assert (conf / "can.env.dist").read_text() == (REPO / "tools/deploy/config/can.env").read_text().replace(
+    assert (conf / "can.env.dist").read_text() == (REPO / "tools/allegro_tools/deploy/config/can.env").read_text().replace(
         "@CAN_INTERFACE@", "can0")
     assert 'command = ["/usr/local/bin/cdscms", "execute"]' in (conf / "planner.toml").read_text()
 

@@ -1,11 +1,11 @@
-"""tools/deploy/README.md stays a complete configuration reference."""
+"""tools/allegro_tools/deploy/README.md stays a complete configuration reference."""
 
 import re
 import tomllib
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
-README = (REPO / "tools/deploy/README.md").read_text()
+README = (REPO / "tools/allegro_tools/deploy/README.md").read_text()
 
 
 def keys(table: dict, prefix: str = "") -> list[str]:
@@ -21,14 +21,14 @@ def keys(table: dict, prefix: str = "") -> list[str]:
 def test_every_firmware_config_key_is_documented():
     config = tomllib.loads((REPO / "firmware/config/allegro_v4_right.toml").read_text())
     missing = [k for k in keys(config) if k != "format" and f"`{k}`" not in README]
-    assert missing == [], f"add to the configuration reference in tools/deploy/README.md: {missing}"
+    assert missing == [], f"add to the configuration reference in tools/allegro_tools/deploy/README.md: {missing}"
 
 
 def test_every_deployment_config_key_is_documented():
     for name in ("recorder.toml", "planner.toml"):
-        table = tomllib.loads((REPO / "tools/deploy/config" / name).read_text())
+        table = tomllib.loads((REPO / "tools/allegro_tools/deploy/config" / name).read_text())
         for k in keys(table):
             assert f"`{k.split('.')[-1]}`" in README, (name, k)
-    env = (REPO / "tools/deploy/config/can.env").read_text()
+    env = (REPO / "tools/allegro_tools/deploy/config/can.env").read_text()
     for k in re.findall(r"^([A-Z_]+)=", env, re.M):
         assert f"`{k}`" in README, k

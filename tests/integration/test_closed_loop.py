@@ -1,7 +1,7 @@
 """One experiment closed loop, end to end, in the split rig: allegro-sim (MuJoCo hand holding the
 apple, lockstep, on the host) <- slcan line <- SocketCAN vcan0 -> allegro-fw (in the guest) <- LCM
 across the tap link (network mode, signed) -> cdscms execute, recorded by allegro-log with every
-CAN frame, orchestrated exactly as `make demo` does (tools/allegro_tools/demo.py). Where the kernel
+CAN frame, orchestrated exactly as `make demo` does (tools/allegro_tools/ops/demo.py). Where the kernel
 has CAN all of it runs natively. The simulator's ground truth, which the planner never sees, says
 whether the object was held."""
 import json
@@ -33,7 +33,7 @@ pytestmark = pytest.mark.split
 
 def test_apple1_closed_loop_holds_the_object_and_turns_the_stiffness_axis(tmp_path, check_mirrors):
     run_dir = REPO / "logs" / f"test-closed-loop-{time.time_ns()}-{os.getpid()}"
-    proc = subprocess.run([sys.executable, "-m", "allegro_tools.demo", "apple1", "--json",
+    proc = subprocess.run([sys.executable, "-m", "allegro_tools.ops.demo", "apple1", "--json",
                            "--max-iterations", str(ITERATIONS), "--run-dir", str(run_dir)],
                           cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=TIMEOUT_S)
     assert proc.stdout.strip(), f"no result from the demo (exit {proc.returncode}):\n{proc.stderr[-4000:]}"
@@ -68,7 +68,7 @@ def test_apple1_ablation_drops_the_object_through_the_rig(tmp_path):
     initial grasp) lets the squeeze go with its first step and the apple falls out of the hand -
     natively 20 of 20 runs (planner/README.md); here the same through CAN, firmware and LCM."""
     run_dir = REPO / "logs" / f"test-closed-loop-ablation-{time.time_ns()}-{os.getpid()}"
-    proc = subprocess.run([sys.executable, "-m", "allegro_tools.demo", "apple1", "--json", "--method", "ablation",
+    proc = subprocess.run([sys.executable, "-m", "allegro_tools.ops.demo", "apple1", "--json", "--method", "ablation",
                            "--max-iterations", "1", "--no-report", "--run-dir", str(run_dir)],
                           cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=TIMEOUT_S)
     assert proc.stdout.strip(), f"no result from the demo (exit {proc.returncode}):\n{proc.stderr[-4000:]}"

@@ -129,5 +129,5 @@ def test_a_lan_host_cannot_reach_a_local_mode_receiver(lan):
     if FW.is_file():
         r = sh(str(FW), "--check-config", check=False)
         assert r.returncode == 2 and "routes via lanveth0, not lo" in r.stderr, r.stderr
-    ctl = sh(sys.executable, "-m", "allegro_tools.ctl", "--lcm-url", URL, "status", check=False)
+    ctl = sh(sys.executable, "-m", "allegro_tools.ops.ctl", "--lcm-url", URL, "status", check=False)
     assert ctl.returncode == 2 and "routes via lanveth0" in ctl.stderr, ctl.stderr

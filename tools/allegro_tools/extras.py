@@ -41,4 +41,4 @@ def launcher(program: str, extras: tuple[str, ...], target: str) -> Callable[[],
 sim = launcher("allegro-sim", ("sim",), "allegro_tools.sim.cli:main")
 ablation = launcher("allegro-ablation", ("sim",), "allegro_tools.sim.ablation:main")
 log = launcher("allegro-log", ("log",), "allegro_tools.log.cli:main")
-demo = launcher("allegro-demo", ("sim", "log", "rig"), "allegro_tools.demo:main")
+demo = launcher("allegro-demo", ("sim", "log", "rig"), "allegro_tools.ops.demo:main")

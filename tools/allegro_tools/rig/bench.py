@@ -31,7 +31,7 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     run_dir = REPO / "logs" / f"bench-rig-{time.strftime('%Y%m%dT%H%M%S')}"
     t0 = time.monotonic()
-    proc = subprocess.run([sys.executable, "-m", "allegro_tools.demo", "apple1", "--json", "--no-report",
+    proc = subprocess.run([sys.executable, "-m", "allegro_tools.ops.demo", "apple1", "--json", "--no-report",
                            "--max-iterations", str(a.iterations), "--run-dir", str(run_dir)],
                           cwd=REPO, capture_output=True, text=True)
     wall = time.monotonic() - t0

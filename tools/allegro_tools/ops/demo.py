@@ -1,6 +1,6 @@
 """`make demo`: the project's main job on its default set-up, in the vcan rig.
 
-    python -m allegro_tools.demo [EXPERIMENT ...|all]   (inside allegro-rig; `make demo` does that)
+    python -m allegro_tools.ops.demo [EXPERIMENT ...|all]   (inside allegro-rig; `make demo` does that)
 
 Starts the recorder (one MCAP under logs/, every CAN frame of the bus included), the simulated hand
 holding the apple (allegro-sim, lockstep), the firmware (allegro-fw on vcan0, its default
@@ -49,13 +49,13 @@ from cdscms import tables
 from cdscms.experiment_file import ALL_EXPERIMENTS, ExperimentSetup, experiment_setup
 from cdscms.methods import METHODS
 
-from .rig import guest_agent
-from .rig.split import LCM_URL as SPLIT_LCM_URL
-from .sim.contact_links import other_link_contacts
-from .sim.firmware_config import FW_MODEL, firmware_config_text
+from ..rig import guest_agent
+from ..rig.split import LCM_URL as SPLIT_LCM_URL
+from ..sim.contact_links import other_link_contacts
+from ..sim.firmware_config import FW_MODEL, firmware_config_text
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 DEFAULT_EXPERIMENT = "apple1"
 FINAL_REPORT_WAIT_S = 10.0   # after cdscms execute ended, for its last step report to arrive
 # the marker lines between which --markdown writes the rig's table (planner/README.md)
@@ -326,7 +326,7 @@ def listen(url: str | None):
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m allegro_tools.demo", description=__doc__.split("\n\n")[1],
+    p = argparse.ArgumentParser(prog="python -m allegro_tools.ops.demo", description=__doc__.split("\n\n")[1],
                                 epilog=__doc__.split("\n\n")[2], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("experiment", nargs="*", default=None,
                    help="experiment names or files (planner/experiments/; default apple1, the paper's first apple "
@@ -563,7 +563,7 @@ def main(argv=None) -> int:
     rig = Rig.from_environment()
     if rig is None:
         print("allegro-demo: run inside the vcan rig: `make demo`, or "
-              "`.venv/bin/allegro-rig --split -- .venv/bin/python -m allegro_tools.demo`", file=sys.stderr)
+              "`.venv/bin/allegro-rig --split -- .venv/bin/python -m allegro_tools.ops.demo`", file=sys.stderr)
         return EXIT_USAGE
     fw = find_firmware()
     if fw is None:

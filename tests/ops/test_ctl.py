@@ -15,7 +15,7 @@ from allegro_protocol import auth
 from allegro_protocol.signed_feedback import FeedbackVerifier
 from allegro_protocol import channels
 from allegro_protocol.signed_publish import signer_from_args
-from allegro_tools import ctl
+from allegro_tools.ops import ctl
 
 S = lcmt_allegro_status
 IDLE, ARMED, TRACKING, HOLD, FAULT = S.STATE_IDLE, S.STATE_ARMED, S.STATE_TRACKING, S.STATE_HOLD, S.STATE_FAULT

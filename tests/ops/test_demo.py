@@ -1,4 +1,4 @@
-"""The pure parts of `make demo` (tools/allegro_tools/demo.py): the table row from step reports,
+"""The pure parts of `make demo` (tools/allegro_tools/ops/demo.py): the table row from step reports,
 the held/dropped verdict from ground truth, the component command lines."""
 import argparse
 import tomllib
@@ -8,7 +8,7 @@ import pytest
 from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
 
 from allegro_protocol import auth
-from allegro_tools import demo
+from allegro_tools.ops import demo
 from allegro_tools.sim import cli as sim_cli
 from allegro_tools.sim.scene import CATALOGUE
 from cdscms.experiment_file import experiment_setup

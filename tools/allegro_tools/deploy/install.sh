@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Install or uninstall allegro-cdscms on the robot PC (make install / make uninstall / make deb).
 #
-#   tools/deploy/install.sh install     install from a built checkout (make build first)
-#   tools/deploy/install.sh deb         build OUTDIR/deb/allegro-cdscms_<version>_<arch>.deb (PREFIX=/usr)
-#   tools/deploy/install.sh uninstall   remove what install put there (keeps edited configuration,
+#   tools/allegro_tools/deploy/install.sh install     install from a built checkout (make build first)
+#   tools/allegro_tools/deploy/install.sh deb         build OUTDIR/deb/allegro-cdscms_<version>_<arch>.deb (PREFIX=/usr)
+#   tools/allegro_tools/deploy/install.sh uninstall   remove what install put there (keeps edited configuration,
 #                                       keys and recordings)
 #
 # Environment (the Makefile passes its variables through):
@@ -47,7 +47,10 @@
 #   PREFIX/share/allegro-cdscms/install-manifest.txt   what uninstall removes
 set -euo pipefail
 
-ROOT=$(cd "$(dirname "$0")/../.." && pwd)
+# this component's folder (tools/allegro_tools/deploy: the units, the configuration, the CAN set-up)
+# and the checkout it belongs to
+HERE=$(cd "$(dirname "$0")" && pwd)
+ROOT=$(cd "$HERE/../../.." && pwd)
 PREFIX=${PREFIX:-/usr/local}
 DESTDIR=${DESTDIR:-}
 SYSCONFDIR=${SYSCONFDIR:-/etc}
@@ -224,11 +227,11 @@ EOF
   fi
 
   # helpers, units, users, state directories, docs
-  put "$ROOT/tools/deploy/allegro-can-setup" "$LIBEXECDIR/allegro-can-setup" 0755
-  for u in "${UNITS[@]}"; do put_unit "$ROOT/tools/deploy/systemd/$u" "$SYSTEMD_UNITDIR/$u"; done
-  put "$ROOT/tools/deploy/sysusers.d/allegro-cdscms.conf" "$PREFIX/lib/sysusers.d/allegro-cdscms.conf" 0644
-  put "$ROOT/tools/deploy/tmpfiles.d/allegro-cdscms.conf" "$PREFIX/lib/tmpfiles.d/allegro-cdscms.conf" 0644
-  put "$ROOT/tools/deploy/README.md" "$DOCDIR/README.md" 0644
+  put "$HERE/allegro-can-setup" "$LIBEXECDIR/allegro-can-setup" 0755
+  for u in "${UNITS[@]}"; do put_unit "$HERE/systemd/$u" "$SYSTEMD_UNITDIR/$u"; done
+  put "$HERE/sysusers.d/allegro-cdscms.conf" "$PREFIX/lib/sysusers.d/allegro-cdscms.conf" 0644
+  put "$HERE/tmpfiles.d/allegro-cdscms.conf" "$PREFIX/lib/tmpfiles.d/allegro-cdscms.conf" 0644
+  put "$HERE/README.md" "$DOCDIR/README.md" 0644
 
   # configuration: the firmware's documented default, its hand model, and the deployment files
   local fw_config=$ROOT/firmware/config/allegro_v4_right.toml
@@ -254,7 +257,7 @@ EOF
   local filled
   filled=$(mktemp)
   for f in can.env recorder.toml planner.toml; do
-    sed -e "s|@BINDIR@|$BINDIR|g" -e "s|@CAN_INTERFACE@|$CAN_INTERFACE|g" "$ROOT/tools/deploy/config/$f" >"$filled"
+    sed -e "s|@BINDIR@|$BINDIR|g" -e "s|@CAN_INTERFACE@|$CAN_INTERFACE|g" "$HERE/config/$f" >"$filled"
     put_config "$filled" "$CONFDIR/$f"
   done
   rm -f "$filled"
