@@ -11,8 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from scipy.linalg.lapack import dgetrf as _getrf, dgetri as _getri
+from scipy.linalg.lapack import dgetrf as _getrf
+from scipy.linalg.lapack import dgetri as _getri
 
 from ._validate import GraspInputError, unit_vectors
 from .contacts import ContactSet
@@ -169,18 +169,26 @@ class GraspModel:
             q = self.hand.check_q(q)
         if kq.shape != (nq,) or not 0.0 < kq.min() <= kq.max() < np.inf:
             kq = check_kq(kq, nq)
-        o6, z6, c6, WL = self._fk(q)
+        Kc, J, o6, z6, c6, WL = self._kc_core(q, kq)
         c = c6[:, :3]
         center = obj.center
         n = obj.inward_normals_fast(c) if normals is None else unit_vectors("normals", normals, c.shape[0])
+        G = self._G0.copy()
+        G.put(self._G_dst, (c - center).take(self._G_src) * self._G_sign)
+        GKc = G @ Kc
+        K = GKc @ G.T
+        return GraspState(q, kq, c, n, center, G, J, Kc, K, WL.copy(), self.post_R)
+
+    def _kc_core(self, q, kq):
+        """The one FK -> J -> Kc path (evaluate, kt_and_contacts, kt_pieces): Kc, J and the FK
+        pieces o6, z6, c6, WL (see _fk)."""
+        o6, z6, c6, WL = self._fk(q)
         # J columns z_r x (c_i - o_r); doubled vectors make every shifted view a slice
         r6 = c6[:, None, :] - o6
         cols = z6[..., 1:4] * r6[..., 2:5]
         cols -= z6[..., 2:5] * r6[..., 1:4]
         J = np.zeros(self._J_shape)
         J.put(self._J_dst, cols.take(self._J_src))
-        G = self._G0.copy()
-        G.put(self._G_dst, (c - center).take(self._G_src) * self._G_sign)
         M = (J / kq) @ J.T
         M += self.Cs
         lu, piv, info = _getrf(M)
@@ -188,25 +196,11 @@ class GraspModel:
             Kc, info = _getri(lu, piv)
         if info != 0:
             raise GraspInputError("Kc: Cs + J Kq^-1 J^T is singular (check Cs)")
-        GKc = G @ Kc
-        K = GKc @ G.T
-        return GraspState(q, kq, c, n, center, G, J, Kc, K, WL.copy(), self.post_R)
+        return Kc, J, o6, z6, c6, WL
 
     def _kt_core(self, q, kq):
-        """One FK pass -> Kt, Kc, J and the FK pieces (shared by kt_fast and kt_pieces)."""
-        o6, z6, c6, WL = self._fk(q)
-        r6 = c6[:, None, :] - o6
-        cols = z6[..., 1:4] * r6[..., 2:5]
-        cols -= z6[..., 2:5] * r6[..., 1:4]
-        J = np.zeros(self._J_shape)
-        J.flat[self._J_dst] = cols.flat[self._J_src]
-        M = (J / kq) @ J.T
-        M += self.Cs
-        lu, piv, info = _getrf(M)
-        if info == 0:
-            Kc, info = _getri(lu, piv)
-        if info != 0:
-            raise GraspInputError("Kc: Cs + J Kq^-1 J^T is singular (check Cs)")
+        """_kc_core and Kt = T Kc T^T (shared by kt_and_contacts and kt_pieces)."""
+        Kc, J, o6, z6, c6, WL = self._kc_core(q, kq)
         nc = c6.shape[0]
         Kt = Kc.reshape(nc, 3, nc, 3).sum(axis=(0, 2))
         return Kt, Kc, J, o6, z6, c6, WL

@@ -1,13 +1,12 @@
-"""Fixtures of the simulated-hand tests: the reference PD host (the rig's fixtures come from
-tests/conftest.py)."""
+"""Fixtures of the simulated-hand tests: the reference host, allegro-fw's control cycle holding a
+joint reference (the rig's fixtures come from tests/conftest.py)."""
 
 from __future__ import annotations
 
 import pytest
-
-from allegro_tools.sim.reference_host import PdHost
+from allegro_tools.sim.reference_host import FirmwareHost
 
 
 @pytest.fixture
-def pd_host():
-    return PdHost
+def fw_host():
+    return FirmwareHost

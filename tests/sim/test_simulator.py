@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from allegro_protocol import codec
-
 from allegro_tools.sim.device import DeviceConfig
 from allegro_tools.sim.faults import FaultState
 from allegro_tools.sim.physics import GRAVITY_PRESETS, PhysicsConfig
@@ -17,28 +16,28 @@ MS = 1_000_000
 GRASP_JOINTS = [1, 2, 3, 5, 6, 7, 13, 14, 15]   # flexion joints of index, middle, thumb
 
 
-def run_grasp(pd_host, squeeze_rad, cycles, seed=0, noise=0.0, palm="palm-down", obj="apple"):
+def run_grasp(fw_host, squeeze_rad, cycles, seed=0, noise=0.0, palm="palm-down", obj="apple"):
     sim = SimHand(SimConfig(object=CATALOGUE[obj], seed=seed, encoder_noise_counts=noise,
                             physics=PhysicsConfig(gravity_palm_m_per_s2=GRAVITY_PRESETS[palm])))
-    host = pd_host(sim)
+    host = fw_host(sim)
     host.cycle()
     host.q_d[GRASP_JOINTS] += squeeze_rad       # reference inside the object: squeeze (or open if < 0)
     q = host.run(cycles)
     return sim, q
 
 
-def test_lockstep_runs_are_bitwise_repeatable(pd_host):
-    a, qa = run_grasp(pd_host, 0.15, 200, seed=3, noise=2.0)
-    b, qb = run_grasp(pd_host, 0.15, 200, seed=3, noise=2.0)
+def test_lockstep_runs_are_bitwise_repeatable(fw_host):
+    a, qa = run_grasp(fw_host, 0.15, 200, seed=3, noise=2.0)
+    b, qb = run_grasp(fw_host, 0.15, 200, seed=3, noise=2.0)
     np.testing.assert_array_equal(qa, qb)
     np.testing.assert_array_equal(a.physics.data.qpos, b.physics.data.qpos)
-    _, qc = run_grasp(pd_host, 0.15, 200, seed=4, noise=2.0)
+    _, qc = run_grasp(fw_host, 0.15, 200, seed=4, noise=2.0)
     assert np.any(qa != qc)                    # the seed drives the noise
 
 
 @pytest.mark.parametrize("obj", ["apple", "orange", "cube", "crackers"])
-def test_a_squeezed_object_is_held_under_gravity(pd_host, obj):
-    sim, _ = run_grasp(pd_host, 0.15, 700, obj=obj)   # 2.1 s, 1.6 s of it after the start-up hold
+def test_a_squeezed_object_is_held_under_gravity(fw_host, obj):
+    sim, _ = run_grasp(fw_host, 0.15, 700, obj=obj)   # 2.1 s, 1.6 s of it after the start-up hold
     gt = sim.ground_truth()
     assert not gt.object_held and not gt.dropped
     assert gt.object_distance_m < 0.02 and gt.object_slip_m < 0.02
@@ -46,15 +45,15 @@ def test_a_squeezed_object_is_held_under_gravity(pd_host, obj):
     assert {0, 1, 3} <= fingers
 
 
-def test_an_opened_grasp_drops_the_object(pd_host):
-    sim, _ = run_grasp(pd_host, -0.3, 700)
+def test_an_opened_grasp_drops_the_object(fw_host):
+    sim, _ = run_grasp(fw_host, -0.3, 700)
     gt = sim.ground_truth()
     assert gt.dropped and gt.object_distance_m > 0.1 and gt.object_slip_m > 0.1
     assert {c.finger for c in gt.contacts} == {-2}   # resting on the floor
 
 
-def test_held_grasp_contact_forces_balance_the_weight(pd_host):
-    sim, _ = run_grasp(pd_host, 0.15, 700)
+def test_held_grasp_contact_forces_balance_the_weight(fw_host):
+    sim, _ = run_grasp(fw_host, 0.15, 700)
     gt = sim.ground_truth()
     total = sum(c.force_n for c in gt.contacts)
     weight = 0.150 * np.array(GRAVITY_PRESETS["palm-down"])

@@ -1,7 +1,8 @@
 """`make bench` part of the simulated hand: how fast it runs natively (numbers, not pass/fail).
 
 * device: frames per second through the pure state machine (torque frames + position reports);
-* lockstep cycles per second of SimHand + the in-process PD host, hand alone and holding the apple
+* lockstep cycles per second of SimHand + the in-process firmware host (allegro-fw's control
+  cycle, reference_host.py), hand alone and holding the apple
   (one cycle = 3 ms of hand time: 3 MuJoCo steps, 4 position + 4 torque frames, ground truth);
   the real-time factor is cycles/s x 3 ms.
 """
@@ -14,7 +15,7 @@ from allegro_protocol import codec
 
 from .device import HandDevice
 from .physics import GRAVITY_PRESETS, PhysicsConfig
-from .reference_host import PdHost
+from .reference_host import FirmwareHost
 from .scene import CATALOGUE
 from .simulator import SimConfig, SimHand
 
@@ -36,7 +37,7 @@ def bench_device(n: int = 20000) -> float:
 def bench_cycles(obj: str | None, cycles: int = 1000, truth: bool = True) -> float:
     sim = SimHand(SimConfig(object=CATALOGUE[obj] if obj else None,
                             physics=PhysicsConfig(gravity_palm_m_per_s2=GRAVITY_PRESETS["palm-down"])))
-    host = PdHost(sim)
+    host = FirmwareHost(sim)
     host.run(10)
     t0 = time.perf_counter()
     for _ in range(cycles):
@@ -50,7 +51,7 @@ def main() -> None:
     print(f"sim device state machine: {bench_device() / 1e3:.0f} k frames/s")
     for obj in (None, "apple"):
         rate = bench_cycles(obj)
-        print(f"sim lockstep, {obj or 'hand only'} + PD host + ground truth: {rate:.0f} cycles/s "
+        print(f"sim lockstep, {obj or 'hand only'} + firmware host + ground truth: {rate:.0f} cycles/s "
               f"({rate * 0.003:.1f}x real time)")
 
 

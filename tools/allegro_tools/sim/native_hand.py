@@ -47,18 +47,31 @@ class NativeHand:
 
     def __init__(self, config: NativeHandConfig, fw_config_text: str, fw_base_dir: str):
         self.cfg = config
-        self.fw = allegro_core_py.Controller.from_text(fw_config_text, fw_base_dir)
-        period_ms = round(self.fw.period_s * 1000)
         pcfg = PhysicsConfig(steps_per_ms=config.steps_per_ms,
                              gravity_palm_m_per_s2=tuple(float(x) for x in config.gravity_palm_m_per_s2))
         # the object stays pinned until release_sim_object (object_hold_ms -1), as the demo's
         # start-up releases it only once the grasp is squeezed
         obj = object_from_args(config.object) if isinstance(config.object, str) else config.object
-        self.sim = SimHand(SimConfig(physics=pcfg, object=obj,
-                                     encoder_noise_counts=config.encoder_noise_counts, seed=config.seed,
-                                     object_hold_ms=-1, grasp_posture_rad=config.grasp_posture_rad,
-                                     placement_jitter_m=config.placement_jitter_m,
-                                     perturbation=config.perturbation))
+        sim = SimHand(SimConfig(physics=pcfg, object=obj,
+                                encoder_noise_counts=config.encoder_noise_counts, seed=config.seed,
+                                object_hold_ms=-1, grasp_posture_rad=config.grasp_posture_rad,
+                                placement_jitter_m=config.placement_jitter_m,
+                                perturbation=config.perturbation))
+        self._attach(sim, fw_config_text, fw_base_dir)
+
+    @classmethod
+    def over(cls, sim: SimHand, fw_config_text: str, fw_base_dir: str) -> NativeHand:
+        """The firmware core driving a SimHand the caller configured (the simulator's own tests and
+        benchmark: sim/reference_host.py)."""
+        hand = cls.__new__(cls)
+        hand.cfg = None
+        hand._attach(sim, fw_config_text, fw_base_dir)
+        return hand
+
+    def _attach(self, sim: SimHand, fw_config_text: str, fw_base_dir: str) -> None:
+        self.sim = sim
+        self.fw = allegro_core_py.Controller.from_text(fw_config_text, fw_base_dir)
+        period_ms = round(self.fw.period_s * 1000)
         # allegro-fw's start-up on the bus (hand_session.cc): servo off, identify, position period
         for frame in (codec.encode_servo_off(), codec.encode_request_information(), codec.encode_request_serial(),
                       codec.encode_set_period(period_ms)):
@@ -77,8 +90,7 @@ class NativeHand:
         return self.sim.time_ns * 1e-9
 
     def object_distance_m(self) -> float:
-        pos, _ = self.physics.object_pose()
-        return float(np.linalg.norm(pos - self.object_home_m))
+        return self.sim.object_distance_m()
 
     @property
     def dropped(self) -> bool:

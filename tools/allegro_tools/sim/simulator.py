@@ -30,12 +30,12 @@ import numpy as np
 from allegro_protocol.frame import Frame
 
 from .device import NS_PER_MS, DeviceConfig, HandDevice
-from .encoder import check_noise_counts, quantise
 from .drop import DropMonitor, grasp_points_m
+from .encoder import check_noise_counts, quantise
 from .faults import FaultInjector, FaultState
 from .grasp import Q_NOMINAL, GraspPlacement, check_posture, placement
-from .physics import JOINT_NAMES, NUM_JOINTS, Contact, HandPhysics, PhysicsConfig
 from .perturbation import Perturbation, encoder_offsets_rad, perturbed_object, perturbed_posture_rad
+from .physics import JOINT_NAMES, NUM_JOINTS, Contact, HandPhysics, PhysicsConfig
 from .scene import ObjectSpec
 
 # Vendor home posture (R1 initial_position.yaml, allegro-v4.md 4.1) [deg], bus order.
@@ -178,6 +178,13 @@ class SimHand:
         """Where the object started (palm frame) [m]; ground truth's object_distance_m is from here."""
         return self._object_home.copy()
 
+    def object_distance_m(self) -> float:
+        """How far the object is from object_home_m (palm frame) [m]; 0 without an object."""
+        if not self.physics.has_object:
+            return 0.0
+        pos, _ = self.physics.object_pose()
+        return float(np.linalg.norm(pos - self._object_home))
+
     # --- clock ---------------------------------------------------------------------------------
     @property
     def time_ns(self) -> int:
@@ -274,7 +281,7 @@ class SimHand:
             tau_external_nm=self.tau_external_nm.copy(), tau_gravity_nm=p.tau_gravity_nm(),
             has_object=has, object_name=self.cfg.object.name if has else "",
             object_held=p.object_held, dropped=self.dropped,
-            object_distance_m=float(np.linalg.norm(pos - self._object_home)) if has else 0.0,
+            object_distance_m=self.object_distance_m(),
             object_slip_m=self.drop.slip_m if has else 0.0,
             object_position_m=pos, object_quat_wxyz=quat, object_velocity_m_per_s=lin,
             object_angular_velocity_rad_per_s=ang, contacts=p.object_contacts())
