@@ -4,9 +4,12 @@ Hypothesis' per-example deadline is a timed assertion: on a shared, loaded 2-cor
 the emulated rig guest) a correct example can take longer than 200 ms, so the deadline is off;
 speed is measured by `make bench`, not by tests.
 """
+import json
 import os
+import shutil
+import subprocess
 
-from hypothesis import settings
+from hypothesis import given, settings
 
 settings.register_profile("allegro", deadline=None, print_blob=True)
 settings.load_profile("allegro")
@@ -63,7 +66,6 @@ def pytest_sessionfinish(session, exitstatus):
 # recorder's tests (tests/log) and the recorded closed-loop run in the rig (tests/integration).
 import pytest as _pytest  # noqa: E402
 
-
 FOXGLOVE_SCHEMAS_DIR = _Path(__file__).resolve().parents[1] / "tools" / "foxglove-schemas"
 
 
@@ -71,9 +73,6 @@ FOXGLOVE_SCHEMAS_DIR = _Path(__file__).resolve().parents[1] / "tools" / "foxglov
 def official_foxglove_schemas() -> dict:
     """The JSON Schemas of npm @foxglove/schemas (pinned in tools/foxglove-schemas, installed by
     `make setup`), by schema name ("foxglove.SceneUpdate" -> schema), read with node."""
-    import json
-    import shutil
-    import subprocess
     if shutil.which("node") is None or not (FOXGLOVE_SCHEMAS_DIR / "node_modules" / "@foxglove" / "schemas").is_dir():
         _pytest.fail("node or @foxglove/schemas missing: `make setup` installs them (tools/foxglove-schemas)")
     out = subprocess.run(["node", "-e", 'process.stdout.write(JSON.stringify(require("@foxglove/schemas/jsonschema")))'],
@@ -88,12 +87,13 @@ def mirror_problems(path, official: dict, per_topic: int | None = None) -> tuple
     Schema (protobuf ones in Foxglove's JSON form), the project's against the JSON Schema embedded
     in the file; `per_topic` checks only the first N messages of each topic (the emulated rig is
     slow). Returns ({topic: messages checked}, [problems])."""
-    import json
 
-    import jsonschema
-    from mcap.reader import make_reader
-
-    from allegro_tools.log import foxglove_json
+    # every pytest process imports this file, the rig's guest too (slow at importing Python): what
+    # only the mirror checks need is imported here (python -X importtime natively: jsonschema
+    # 0.25 s, allegro_tools.log.foxglove_json 0.35 s)
+    import jsonschema  # noqa: PLC0415 - see above
+    from allegro_tools.log import foxglove_json  # noqa: PLC0415 - see above
+    from mcap.reader import make_reader  # noqa: PLC0415 - see above
     checked, problems, validators, decoders = {}, [], {}, {}
     with open(path, "rb") as f:
         for schema, channel, message in make_reader(f).iter_messages():
@@ -179,8 +179,6 @@ def lcm_packets():
 def _publish_hostile(lc, strategies: dict, max_examples: int = 300) -> int:
     """Publishes hypothesis-drawn packets {channel: strategy} on `lc` (memq://) and handles them
     at once, so that a receiver's exception fails the example; returns how many were sent."""
-    from hypothesis import given, settings
-
     sent = [0]
 
     @settings(max_examples=max_examples)

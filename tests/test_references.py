@@ -1,6 +1,7 @@
 """No dangling references: every path into the tree that a source file, comment or document names
-(firmware/..., planner/..., protocol/..., tools/..., tests/...) exists, and nothing points into the
-developers' own machine (/work/...). Paths a text names as patterns (`NAME.toml`, `<stamp>`, `*`) or
+(firmware/..., planner/..., protocol/..., tools/..., tests/...) exists, every document or firmware
+source cited by its bare name (`method.md`, `hand_session.cc`) is one of the tree's, and nothing
+points into the developers' own machine (/work/...). Paths a text names as patterns (`NAME.toml`, `<stamp>`, `*`) or
 as a stem (`setpoint_auth` for .h/.cc) count when something in the tree matches them."""
 from __future__ import annotations
 
@@ -52,6 +53,32 @@ def test_every_path_named_in_the_tree_exists():
     assert not dangling, "paths that do not exist:\n" + "\n".join(dangling)
 
 
+# a document or a firmware source named on its own; .h and .py are left out (system headers,
+# vendors' headers and the tests' throw-away modules are named that way)
+BARE = re.compile(r"(?<![\w./-])([\w-]+\.(?:md|cc))(?![\w])")
+
+
+def cited_but_missing(text: str, names: set[str]) -> list[str]:
+    return [m.group(1) for m in BARE.finditer(text) if m.group(1) not in names]
+
+
+def test_every_document_and_source_cited_by_name_exists():
+    """`see fw_loop.cc`, `(notes.md 2.5)`: a citation by bare name must name a file of the tree
+    (the tests' own data files - a missing.md they write - are theirs to name)."""
+    names = {Path(f).name for f in all_files()}
+    dangling = []
+    for f in tracked_files():
+        if f.startswith("tests/"):
+            continue
+        try:
+            text = (ROOT / f).read_text()
+        except (UnicodeDecodeError, FileNotFoundError):
+            continue
+        for n, line in enumerate(text.splitlines(), 1):
+            dangling += [f"{f}:{n}: {ref}" for ref in cited_but_missing(line, names)]
+    assert not dangling, "cited by name, not in the tree:\n" + "\n".join(dangling)
+
+
 def test_nothing_points_into_a_developer_machine():
     hits = []
     for f in tracked_files():
@@ -72,3 +99,6 @@ def test_the_check_finds_a_dangling_path():
     assert resolves("firmware/src/core/controller.h", ROOT / "README.md", tracked)
     assert resolves("planner/experiments/NAME.toml", ROOT / "README.md", tracked)
     assert resolves("firmware/src/auth/setpoint_auth", ROOT / "README.md", tracked)
+    names = {Path(f).name for f in tracked}
+    assert cited_but_missing("see fw_loop.cc and (notes.md 2.5)", names) == ["fw_loop.cc", "notes.md"]
+    assert cited_but_missing("hand_session.cc, method.md and firmware/README.md", names) == []

@@ -12,9 +12,9 @@ TEST(HandModel, DefaultFileLoads) {
   const HandModel m = ReadHandModel(ALLEGRO_CONFIG_DIR "/allegro_v4_right.model.toml");
   EXPECT_EQ(m.fingers[0].name, "index");
   EXPECT_EQ(m.fingers[3].name, "thumb");
-  // Menagerie masses without the palm (allegro-v4.md 4.5: 0.6445 total, palm 0.351)
+  // Menagerie masses without the palm (wonik_allegro/right_hand.xml loaded in MuJoCo: 0.6445 total, palm 0.351)
   EXPECT_NEAR(m.TotalMass(), 0.6445 - 0.3514, 2e-3);
-  // joint limits of the V4 URDF / MJCF (allegro-v4.md 4.2)
+  // joint limits of the V4 URDF / MJCF (allegro_hand_description_right.urdf, right_hand.xml)
   EXPECT_DOUBLE_EQ(m.LowerLimits()(0), -0.47);
   EXPECT_DOUBLE_EQ(m.UpperLimits()(1), 1.61);
   EXPECT_DOUBLE_EQ(m.LowerLimits()(12), 0.263);
@@ -24,7 +24,7 @@ TEST(HandModel, DefaultFileLoads) {
 }
 
 TEST(HandModel, ForwardKinematicsMatchesReferenceJointOrigins) {
-  // allegro-v4.md 4.3 FK check values at q = 0: index j3 (0, 52.98, 106.84) mm, thumb j3
+  // FK check values at q = 0 (the V4 URDF's chain): index j3 (0, 52.98, 106.84) mm, thumb j3
   // (-13.2, 125.57, -82.38) mm
   const HandModel m = ReadHandModel(ALLEGRO_CONFIG_DIR "/allegro_v4_right.model.toml");
   auto origin = [&](int f, int j) {

@@ -9,6 +9,7 @@ from functools import lru_cache
 import numpy as np
 
 from . import transforms as tf
+from ._validate import GraspInputError
 from .hand import Finger, Hand
 
 TIP_RADIUS_M = 0.012
@@ -31,7 +32,7 @@ def _T(xyz, rpy=(0.0, 0.0, 0.0)) -> np.ndarray:
 
 
 def _finger(name, base_xyz, base_rpy, offset, joint_prefix):
-    # joint origins (URDF rows, allegro-v4.md 4.3): j0 at the base, then 16.4 / 54.0 / 38.4 mm
+    # joint origins (rows of the V4 URDF, allegro_hand_description_right.urdf): j0 at the base, then 16.4 / 54.0 / 38.4 mm
     origins = [_T(base_xyz, base_rpy), _T((0, 0, 0.0164)), _T((0, 0, 0.0540)), _T((0, 0, 0.0384))]
     return Finger.from_joints(
         name, origins, axes=[_Z, _Y, _Y, _Y], tip=_T((0, 0, 0.0267)),
@@ -63,7 +64,6 @@ BUILTIN_HANDS = {"allegro_v4_right": allegro_v4_right}
 
 
 def builtin_hand(name: str) -> Hand:
-    from ._validate import GraspInputError
     if name not in BUILTIN_HANDS:
         raise GraspInputError(f"hand.model: unknown model {name!r}; known: {sorted(BUILTIN_HANDS)}")
     return BUILTIN_HANDS[name]()

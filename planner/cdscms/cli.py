@@ -10,7 +10,11 @@ import sys
 import textwrap
 from pathlib import Path
 
+from . import experiments_cli
 from ._validate import GraspInputError
+from .examples import apple_grasp_json
+from .execute_cli import add_command as _add_execute  # closed loop with the hand
+from .grasp_io import analyze, parse_grasp
 
 ANALYZE_HELP = textwrap.dedent("""\
     Read one grasp description (JSON) and print one JSON object with every grasp quantity of
@@ -53,7 +57,6 @@ ANALYZE_HELP = textwrap.dedent("""\
 
 
 def _cmd_analyze(args) -> int:
-    from .examples import apple_grasp_json
     if args.example:
         json.dump(apple_grasp_json(), sys.stdout, indent=1)
         print()
@@ -61,7 +64,6 @@ def _cmd_analyze(args) -> int:
     if args.grasp is None:
         print("cdscms analyze: error: GRASP.json required (or --example)", file=sys.stderr)
         return 2
-    from .grasp_io import analyze, parse_grasp
     path = Path(args.grasp)
     try:
         text = sys.stdin.read() if args.grasp == "-" else path.read_text()
@@ -100,16 +102,11 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--compact", action="store_true", help="one-line JSON (default: indented)")
     a.set_defaults(func=_cmd_analyze)
     _add_experiment_commands(sub)
-    from .execute_cli import add_command as _add_execute   # closed loop with the hand
     _add_execute(sub)
     return p
 
 
 def _add_experiment_commands(sub) -> None:
-    try:
-        from . import experiments_cli
-    except ImportError:
-        return
     experiments_cli.add_commands(sub)
 
 

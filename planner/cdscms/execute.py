@@ -27,7 +27,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from allegro_lcm.lcmt_allegro_control import lcmt_allegro_control
 from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status
+from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
 from allegro_protocol.lcm_constants import names
+from scipy.spatial.transform import Rotation
 
 from .hand_link import FwStatus, HandState
 from .settle import Settle, SettleConfig, SettleDetector
@@ -94,9 +96,6 @@ def rejection_is_benign(code: int) -> bool:
 def step_report_message(experiment: str, step: PlanStep, targets: Targets, accepted: bool,
                         stop_reason: str, utime: int):
     """lcmt_cdscms_step_report of one iteration."""
-    from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
-
-    from scipy.spatial.transform import Rotation
 
     m = lcmt_cdscms_step_report()
     m.utime, m.experiment, m.iteration = utime, experiment, int(step.iteration)

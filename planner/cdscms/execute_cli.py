@@ -1,19 +1,26 @@
 """`cdscms execute EXPERIMENT`: the command line of the closed loop (execute.py)."""
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import json
 import signal
 import sys
 import textwrap
 
+from allegro_protocol.lcm_route import NotLocalError
 from allegro_protocol.lcm_url import effective_url
 from allegro_protocol.signed_feedback import add_feedback_arguments, feedback_from_args
-from allegro_protocol.signed_publish import (
-    add_command_key_argument,
-    add_key_arguments,
-    command_signer_from_args,
-    signer_from_args,
-)
+from allegro_protocol.signed_publish import (add_command_key_argument, add_key_arguments, command_signer_from_args,
+                                             signer_from_args)
+
+from ._validate import GraspInputError
+from .execute import ExecuteConfig, ExecutionError, Executor
+from .execute_source import OptimiserSource
+from .experiment import load_experiment
+from .hand_link import HandLink
+from .methods import METHOD_CONFIG, METHOD_HELP, METHODS
+from .settle import SettleConfig
 
 EXECUTE_HELP = textwrap.dedent("""\
     Run one experiment closed loop with the hand through allegro-fw (LCM):
@@ -38,8 +45,6 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 def add_command(sub) -> None:
-    import argparse
-
     e = sub.add_parser("execute", help="run one experiment closed loop on the hand (allegro-fw over LCM)",
                        description=EXECUTE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter,
                        epilog="Exit codes: 0 done, 1 hand or firmware failure (the message says which), "
@@ -48,7 +53,6 @@ def add_command(sub) -> None:
                    help="experiment name (planner/experiments/NAME.toml) or file")
     e.add_argument("--lcm-url", default=None,
                    help="LCM URL (default: $LCM_DEFAULT_URL, else udpm://239.255.76.67:7667?ttl=0, the firmware's default too)")
-    from .methods import METHOD_HELP, METHODS
     e.add_argument("--method", choices=METHODS, default="full",
                    help="full (default): the method; ablation / ablation-offset: the paper's comparison "
                         "without stabilisation and PCR term - " + METHOD_HELP)
@@ -82,10 +86,6 @@ def add_command(sub) -> None:
 
 
 def _cmd_execute(args) -> int:
-    from ._validate import GraspInputError
-    from .execute import ExecuteConfig, ExecutionError, Executor
-    from .settle import SettleConfig
-
     log = lambda msg: print(f"cdscms execute: {msg}", file=sys.stderr, flush=True)  # noqa: E731
     try:
         name, source = _load_source(args.experiment, args.method)
@@ -97,9 +97,6 @@ def _cmd_execute(args) -> int:
     except (GraspInputError, OSError) as exc:
         print(f"cdscms execute: {args.experiment}: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    from allegro_protocol.lcm_route import NotLocalError
-
-    from .hand_link import HandLink
 
     try:
         signer = signer_from_args(args)
@@ -159,11 +156,6 @@ def _cmd_execute(args) -> int:
 
 def _load_source(experiment: str, method: str = "full"):
     """(name, StepSource) of an experiment name or file, optimised with `method` (ablation.py)."""
-    import dataclasses
-
-    from .methods import METHOD_CONFIG
-    from .execute_source import OptimiserSource
-    from .experiment import load_experiment
 
     exp = load_experiment(experiment)
     return exp.name, OptimiserSource(exp.optimiser(dataclasses.replace(exp.config, **METHOD_CONFIG[method])))

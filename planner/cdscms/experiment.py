@@ -7,14 +7,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from .experiment_file import EXPERIMENTS_DIR, read_experiment_file
 
 from . import transforms as tf
 from ._validate import GraspInputError, array, scalar
 from .allegro import builtin_hand
 from .contacts import ContactSet, make_contacts
+from .experiment_file import EXPERIMENTS_DIR, read_experiment_file
 from .hand import Hand
-from .initial import CUBOID_FACES
+from .initial import CUBOID_FACES, close_fingers
 from .objects import Cuboid, Sphere, gravity_wrench
 from .optimise import CdsCmsOptimiser, OptimiseConfig, Run
 
@@ -161,7 +161,6 @@ def _parse(doc, path) -> Experiment:
     elif "pregrasp_rad" in ini and "closed_rad" in ini:
         # automated initial grasp (method.md 5.1): close each contacting finger from the pre-grasp
         # posture towards the closed one until its fingertip sphere touches the object
-        from .initial import close_fingers
         q_pre = array("initial.pregrasp_rad", ini["pregrasp_rad"], (hand.nq,))
         q_cl = array("initial.closed_rad", ini["closed_rad"], (hand.nq,))
         q0 = close_fingers(hand, contacts, obj, q_pre, q_cl)

@@ -8,7 +8,13 @@ import sys
 import time
 from pathlib import Path
 
+from tqdm import tqdm
+
+from . import tables
 from ._validate import GraspInputError
+from .experiment import builtin_experiments, load_experiment, table_row
+from .experiment_new import NewExperiment, SynthesisError, new_experiment
+from .figures import plot_run
 
 RUN_HELP = """\
 Run one experiment offline on the virtual hand: the stabilised initial grasp, then up to 25
@@ -45,7 +51,6 @@ def _config_overrides(exp, args):
 def _progress_bar(total, desc, enabled):
     if not enabled:
         return None, (lambda run, step: None)
-    from tqdm import tqdm
     bar = tqdm(total=total, desc=desc, unit="step", file=sys.stderr, leave=False)
 
     def cb(run, step):
@@ -64,7 +69,6 @@ def run_one(exp, cfg, show_progress=True):
         if bar is not None:
             bar.close()
     dt = time.perf_counter() - t0
-    from .experiment import table_row
     row = table_row(run)
     row["seconds"] = dt
     row["seconds_per_iteration"] = dt / max(1, row["iterations"])
@@ -112,7 +116,6 @@ def run_cfg_names(exp) -> tuple[str, str]:
 
 
 def _cmd_run(args) -> int:
-    from .experiment import load_experiment
     try:
         exp = load_experiment(args.experiment)
         cfg = _config_overrides(exp, args)
@@ -121,7 +124,6 @@ def _cmd_run(args) -> int:
         print(f"cdscms run: {exc}", file=sys.stderr)
         return 2
     if getattr(args, "plot", None):
-        from .figures import plot_run
         plot_run(exp, run, args.plot)
         print(f"cdscms run: plot written to {args.plot}", file=sys.stderr)
     if args.json:
@@ -141,12 +143,9 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_table(args) -> int:
-    from .experiment import builtin_experiments, load_experiment
     exps = [load_experiment(p) for p in builtin_experiments()]
     if args.markdown not in (None, "-"):         # a bad FILE is refused before minutes of runs
-        from pathlib import Path
 
-        from . import tables
         try:
             tables.splice(Path(args.markdown).read_text(), "")
         except (OSError, ValueError) as exc:
@@ -163,13 +162,11 @@ def _cmd_table(args) -> int:
         print()
         return 0
     if args.markdown is not None:
-        from . import tables
         cfg = results[0][0].config
         text = tables.render([_row_json(e, r, row) for e, r, row in results], cfg.pcr.name, cfg.pcr_report.name)
         if args.markdown == "-":
             sys.stdout.write(text)
             return 0
-        from pathlib import Path
         path = Path(args.markdown)
         try:
             path.write_text(tables.splice(path.read_text(), text))
@@ -222,7 +219,6 @@ def _floats(text, what):
 
 
 def _spec_from_args(args):
-    from .experiment_new import NewExperiment
     rotate = None
     if args.rotate is not None:
         axis, sep, deg = args.rotate.partition(":")
@@ -252,7 +248,6 @@ def _spec_from_args(args):
 
 
 def _cmd_experiment_new(args) -> int:
-    from .experiment_new import SynthesisError, new_experiment
     out = Path(args.out)
     if out.exists() and not args.force:
         print(f"cdscms experiment new: {out} exists (--force overwrites it)", file=sys.stderr)

@@ -90,7 +90,7 @@ def target_kt(exp, run) -> np.ndarray:
 
 def plot_run(exp, run, path) -> None:
     """The figure of `figure` written to path (PNG)."""
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - pyplot takes 2.2 s to import (python -X importtime, this machine): only when drawing
     fig = figure(exp, run)
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -100,9 +100,9 @@ def figure(exp, run):
     """Top: axis errors (with the paper's finals), beta, alpha per iteration. Bottom, in 3D in the
     palm frame: the stabilised hand (commanded q_r) and the object at the initial and at the final
     configuration; the Kt ellipsoids initial / target / final at the object centre."""
-    import matplotlib
+    import matplotlib  # noqa: PLC0415 - with pyplot below: 2.2 s to import, only when drawing
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - pyplot takes 2.2 s to import (python -X importtime, this machine): only when drawing
     steps = run.steps
     it = [s.iteration for s in steps]
     fig = plt.figure(figsize=(15, 9.5))

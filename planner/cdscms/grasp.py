@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import GraspInputError, array, scalar
+from ._validate import GraspInputError, array, scalar, spd
 
 
 def grasp_matrix(points, center) -> np.ndarray:
@@ -45,7 +45,6 @@ def compliance_matrix(Cs, nc: int) -> np.ndarray:
         if np.any(v <= 0):
             raise GraspInputError("Cs: per-contact compliances must be > 0")
         return np.kron(np.diag(v), np.eye(3))
-    from ._validate import spd
     return spd("Cs", a, n)
 
 

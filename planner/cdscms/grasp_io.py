@@ -9,13 +9,15 @@ from pathlib import Path
 import numpy as np
 
 from . import transforms as tf
-from ._validate import GraspInputError, array, scalar, transform
+from ._validate import GraspInputError, array, scalar, spd, transform, unit_vectors
 from .allegro import builtin_hand
 from .contacts import ContactSet, make_contacts
 from .forces import ForceParams, internal_force_basis, optimise_forces, particular_forces, stable_contacts
-from .grasp import StiffnessError, compliance_matrix, stiffness_axes, stiffness_error, rotated_target
+from .grasp import StiffnessError, compliance_matrix, rotated_target, stiffness_axes, stiffness_error
 from .hand import Finger, Hand
+from .mjcf import load_mjcf
 from .objects import CenterOnly, Cuboid, Sphere
+from .stabilise import stabilise
 from .state import GraspModel, GraspState
 
 STABILITY_MARGIN = -0.01
@@ -53,7 +55,6 @@ def parse_hand(spec, base_dir: Path = Path(".")) -> Hand:
             raise GraspInputError("hand.model: expected a string")
         return builtin_hand(spec["model"])
     if "mjcf" in spec:
-        from .mjcf import load_mjcf
         if not isinstance(spec["mjcf"], str):
             raise GraspInputError("hand.mjcf: expected a path string")
         p = Path(spec["mjcf"])
@@ -149,7 +150,6 @@ def parse_grasp(doc, base_dir: Path = Path(".")) -> GraspSpec:
     obj = parse_object(_get(doc, "object"))
     normals = None
     if "normals" in doc:
-        from ._validate import unit_vectors
         normals = unit_vectors("normals", doc["normals"], contacts.nc)
     Cs = compliance_matrix(doc.get("Cs", 1e-4), contacts.nc)
     kq = _parse_kq(doc.get("kq", {"alpha": 4.0}), hand)
@@ -171,7 +171,6 @@ def parse_grasp(doc, base_dir: Path = Path(".")) -> GraspSpec:
             R = tf.rot_axis(array("Kt_d.axis", v["axis"], (3,)), np.radians(scalar("Kt_d.angle_deg", v["angle_deg"])))
             Kt_d = ("rotate", R)
         else:
-            from ._validate import spd
             Kt_d = spd("Kt_d", v, 3)
     stabilise = doc.get("stabilise", False)
     if not isinstance(stabilise, bool):
@@ -240,7 +239,6 @@ def analyze(spec: GraspSpec) -> dict:
         out.update({"Kt_d": _rows(Kt_d), "theta1_deg": e.theta1_deg, "theta2_deg": e.theta2_deg,
                     "beta": e.beta, "Ke": e.Ke})
     if spec.stabilise:
-        from .stabilise import stabilise
         s = stabilise(model, spec.q, spec.kq, spec.obj, spec.w, spec.stab_params,
                       normals=spec.normals, state=st)
         out["stabilisation"] = {

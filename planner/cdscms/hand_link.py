@@ -6,8 +6,13 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import lcm
 import numpy as np
-
+from allegro_lcm.lcmt_allegro_control import lcmt_allegro_control
+from allegro_lcm.lcmt_allegro_setpoint import lcmt_allegro_setpoint
+from allegro_lcm.lcmt_allegro_state import lcmt_allegro_state
+from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status
+from allegro_lcm.lcmt_sim_control import lcmt_sim_control
 from allegro_protocol import channels
 from allegro_protocol.lcm_route import require_local
 from allegro_protocol.lcm_untrusted import decode_untrusted
@@ -59,10 +64,6 @@ class HandLink:
         the firmware (auth.feedback_key_id), dropping (and counting in `decode_errors`) what does
         not verify; None reads the plain channels. `command_signer`: an operator's Signer for the
         commands (arm, hold), when the firmware takes commands only from operators' keys."""
-        import lcm
-
-        from allegro_lcm.lcmt_allegro_state import lcmt_allegro_state
-        from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status
 
         self.url = effective_url(url)
         require_local(self.url, "cdscms execute")   # NotLocalError: the LAN could feed it states
@@ -123,7 +124,6 @@ class HandLink:
 
     def send_setpoint(self, session: int, q_rad, alpha_nm_per_rad: float, gamma, interpolation_cycles: int) -> int:
         """`session`: the arm session this stream was started for (FwStatus.session after arming)."""
-        from allegro_lcm.lcmt_allegro_setpoint import lcmt_allegro_setpoint
 
         m = lcmt_allegro_setpoint()
         m.utime, m.session, m.sequence, m.sender = _utime(), int(session), self._next_seq(), self.sender
@@ -140,15 +140,12 @@ class HandLink:
         return m.sequence
 
     def send_command(self, command: int) -> None:
-        from allegro_lcm.lcmt_allegro_control import lcmt_allegro_control
-
         m = lcmt_allegro_control()
         m.utime, m.sequence, m.sender, m.command = _utime(), self._next_seq(), self.sender, command
         self._publisher.publish(CHANNEL_CONTROL, m.encode())
 
     def release_sim_object(self) -> None:
         """allegro-sim only: end the start-up hold of the object (lcmt_sim_control.OBJECT_RELEASE)."""
-        from allegro_lcm.lcmt_sim_control import lcmt_sim_control
 
         m = lcmt_sim_control()
         m.utime, m.sequence, m.sender = _utime(), self._next_seq(), self.sender

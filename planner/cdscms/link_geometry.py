@@ -23,6 +23,7 @@ import numpy as np
 
 from . import transforms as tf
 from ._validate import GraspInputError
+from .allegro import allegro_v4_right
 from .hand import Hand
 
 SPHERE, CAPSULE, BOX = 0, 1, 2
@@ -216,5 +217,4 @@ def load_link_geometry(path, hand: Hand, palm_body: str = "palm") -> LinkGeometr
 
 @lru_cache(maxsize=None)
 def allegro_link_geometry() -> LinkGeometry:
-    from .allegro import allegro_v4_right
     return load_link_geometry(allegro_mjcf_path(), allegro_v4_right())

@@ -10,6 +10,8 @@ the stabilisation's contact check decides."""
 from __future__ import annotations
 
 import numpy as np
+from scipy.optimize import least_squares, lsq_linear
+from scipy.spatial.transform import Rotation
 
 from ._validate import GraspInputError, array, scalar
 
@@ -68,8 +70,6 @@ def cuboid_pose_from_tips(tip_centers_m, tip_radius_m, cuboid, prior_weight: flo
     equilibrium without friction), the balanced pose nearest the nominal one is taken instead,
     found from turned starts, if one explains the tips within 1 mm.
     Returns (pose 4x4, worst |residual| [m] of the tips)."""
-    from scipy.optimize import least_squares
-    from scipy.spatial.transform import Rotation
 
     p = array("tip_centers_m", tip_centers_m, (None, 3))
     r = np.broadcast_to(np.asarray(tip_radius_m, float), (p.shape[0],))
@@ -120,6 +120,5 @@ _START_ROTVECS = [np.radians(a) * np.asarray(ax, float) / np.linalg.norm(ax)
 def _unbalance(box, tips) -> float:
     """How far the inward face normals at the tips are from balancing with every normal force
     >= 1 (0: a squeeze in equilibrium without friction exists): min |sum w_i n_i|^2, w_i >= 1."""
-    from scipy.optimize import lsq_linear
     N = box.inward_normals(tips)
     return float(2 * lsq_linear(N.T, np.zeros(3), bounds=(1.0, np.inf)).cost)

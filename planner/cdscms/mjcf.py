@@ -37,7 +37,7 @@ def load_mjcf(path, *, palm_body: str = "palm", gamma: dict | None = None,
     (default: the radius of the leaf body's first sphere/capsule collision geom, else 0.012 m);
     rename: {body prefix or finger body name: finger name} (default: Menagerie Allegro names)."""
     try:
-        import mujoco  # here, not at the top: only MJCF hand files need MuJoCo (the `sim` extra)
+        import mujoco  # noqa: PLC0415 - only MJCF hand files need MuJoCo (the `sim` extra; the planner installs without it)
     except ImportError as e:
         raise GraspInputError(f"hand.mjcf: reading an MJCF file needs MuJoCo, which is not installed "
                               f"(pip install 'allegro-cdscms[sim]'): {e}") from e

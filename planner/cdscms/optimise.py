@@ -37,18 +37,17 @@ import scipy.sparse as sp
 from scipy.optimize import minimize
 
 from ._validate import GraspInputError, array, scalar
+from .clearance import LinkClearance
 from .contacts import ContactSet
 from .forces import (AUTHORS_PCR, PAPER_PCR, STABILISATION_PARAMS, ForceParams, PcrIndex, internal_force_basis,
                      optimise_forces, particular_forces)
-from .grasp import StiffnessTarget
+from .grasp import StiffnessTarget, rotated_target
 from .hand import Hand
 from .kinematics import _cross, contact_points, forward_kinematics
-from .clearance import LinkClearance
 from .link_geometry import allegro_link_geometry
 from .objects import Cuboid, Sphere, penetration_depth
-from .stabilise import Stabilisation, VirtualObject, commanded_reference, stabilise
+from .stabilise import Stabilisation, VirtualObject, _rpy_batch, commanded_reference, stabilise
 from .state import GraspModel, GraspState
-
 
 ABLATION_REFERENCES = ("optimised", "initial-offset")
 SOLVERS = ("sqp", "lbfgsb")
@@ -680,7 +679,6 @@ def _solve_qp(P, q, A, l, u):
 
 
 def tf_rotate(Kt0, R):
-    from .grasp import rotated_target
     return rotated_target(Kt0, R)
 
 
@@ -869,7 +867,6 @@ class _AnalyticObjective:
 
 
 def _rpy_mats(phi):
-    from .stabilise import _rpy_batch
     return _rpy_batch(phi)
 
 

@@ -17,10 +17,10 @@ import numpy as np
 
 from . import transforms as tf
 from ._validate import GraspInputError, array
-from .forces import (STABILISATION_PARAMS, ForceParams, ForceSolution, internal_force_basis,
-                     optimise_forces, particular_forces, stable_contacts)
+from .forces import (STABILISATION_PARAMS, ForceParams, ForceSolution, internal_force_basis, optimise_forces,
+                     particular_forces, stable_contacts)
 from .kinematics import contact_points, forward_kinematics
-from .objects import penetration_depth
+from .objects import CenterOnly, penetration_depth
 from .state import GraspModel, GraspState
 
 STABILITY_MARGIN = -0.01   # paper IV-A: security margin s
@@ -80,7 +80,6 @@ def _full_row_rank(J) -> bool:
 
 
 def _has_surface(obj) -> bool:
-    from .objects import CenterOnly
     return not isinstance(obj, CenterOnly)
 
 

@@ -9,16 +9,18 @@ protocol codec.
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
-
 from allegro_protocol import codec
 from allegro_protocol.messages import ServoOff, Torque
+from allegro_protocol.pycan import from_can_message
 from allegro_tools.deploy import safe_stop
+from allegro_tools.rig import initramfs, native
 
 REPO = Path(__file__).resolve().parents[2]
 SETUP = REPO / "tools" / "allegro_tools" / "deploy" / "allegro-can-setup"
@@ -32,9 +34,7 @@ def run(*argv: str, env: dict | None = None) -> subprocess.CompletedProcess:
 def test_one_txqueuelen_everywhere():
     """can.env's CAN_TXQUEUELEN is the one value: the set-up script's own default, the docs and the
     rig's vcan say the same."""
-    import re
 
-    from allegro_tools.rig import initramfs, native
     env = dict(line.split("=", 1) for line in (REPO / "tools/allegro_tools/deploy/config/can.env").read_text().splitlines()
                if line and not line.startswith("#"))
     n = int(env["CAN_TXQUEUELEN"])
@@ -145,8 +145,6 @@ def test_rig_vcan_setup_and_check(kernel_process):
 
 @pytest.mark.split
 def test_rig_safe_stop_sends_zero_torque_then_servo_off(can_lines, peer_bus, kernel_process):
-    from allegro_protocol.pycan import from_can_message
-
     bus = peer_bus(receive_own_messages=False)
     rc, out = _kernel_run(kernel_process, sys.executable, "-m", "allegro_tools.deploy.safe_stop",
                           "--interface", can_lines.kernel, "--device", "2")

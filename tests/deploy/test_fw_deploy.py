@@ -15,15 +15,17 @@ import contextlib
 import importlib.util
 import json
 import os
+import socket
 import subprocess
+import threading
 import time
 from pathlib import Path
 
 import pytest
-
-from allegro_protocol import auth
+from allegro_lcm import lcmt_allegro_control, lcmt_allegro_setpoint, lcmt_allegro_state, lcmt_allegro_status, lcmt_signed_setpoint
+from allegro_protocol import auth, channels
+from allegro_protocol.signed_feedback import FeedbackVerifier
 from allegro_protocol.signed_publish import SIGNED_CHANNELS
-from allegro_protocol import channels
 
 REPO = Path(__file__).resolve().parents[2]
 FW = Path(os.environ.get("ALLEGRO_FW_BIN", REPO / "build" / "firmware" / "allegro-fw"))
@@ -147,8 +149,6 @@ def _fw_rig_module():
 
 
 def signed_setpoint_bytes(rig, signer: auth.Signer, q_d, sequence: int) -> tuple[bytes, auth.SignedMessage]:
-    from allegro_lcm import lcmt_allegro_setpoint
-
     m = lcmt_allegro_setpoint()
     m.utime = time.time_ns() // 1000
     m.session = rig.status.session  # a planner started after the arm: the firmware's current session
@@ -263,8 +263,6 @@ def test_rig_envelopes_with_impossible_sizes_are_counted_not_fatal(network_rig):
 
 
 def signed_command_bytes(signer: auth.Signer, command: int) -> bytes:
-    from allegro_lcm import lcmt_allegro_control
-
     m = lcmt_allegro_control()
     m.utime, m.sequence, m.sender, m.command = time.time_ns() // 1000, time.monotonic_ns(), "test_fw_deploy", command
     return signer.sign(m.encode(), auth.Purpose.COMMAND, CONTROL_CHANNEL_SIGNED).to_lcm().encode()
@@ -295,7 +293,6 @@ def test_rig_signed_commands_survive_a_flood_and_a_replayed_disarm_is_refused(ne
     """Network mode: unsigned holds and disarms from this machine, forged signed ARMs and a
     captured signed DISARM replayed, in floods far beyond the 16-entry command queue, are all
     refused and counted; the genuine signed ARM right after them arms the hand."""
-    from allegro_lcm import lcmt_allegro_control, lcmt_signed_setpoint
 
     C = lcmt_allegro_control
     with network_mode_firmware(network_rig) as (fwr, link, fw):
@@ -343,9 +340,6 @@ def test_rig_forged_flood_leaves_the_watchdog_quiet_and_cross_binding_replays_fa
     shares the key file, and a genuine signed ARM replayed onto the setpoint channel. Every one
     is refused and counted with its reason, the planner's stream keeps the firmware tracking and
     the setpoint watchdog (1.5 s here) never engages."""
-    import threading
-
-    from allegro_lcm import lcmt_allegro_control, lcmt_signed_setpoint
 
     with network_mode_firmware(network_rig) as (fwr, link, fw):
         link.wait_status(lambda s: s.state == fwr.STATE["armed"], "armed (--arm)")
@@ -403,8 +397,6 @@ def test_rig_signed_state_and_status_verify_in_python_and_allegro_ctl(network_ri
     """auth.feedback_key_id: allegro-fw signs every state and status (C++ Signer); the Python
     FeedbackVerifier (the planner's) opens them, and allegro-ctl --feedback-key-file reads the
     status from them alone. Signed for this hand only: a verifier of another hand refuses them."""
-    from allegro_lcm import lcmt_allegro_state, lcmt_allegro_status
-    from allegro_protocol.signed_feedback import FeedbackVerifier
 
     with network_mode_firmware(network_rig, auth__feedback_key_id="3") as (fwr, link, fw):
         got: dict[str, list[bytes]] = {channels.STATE: [], channels.STATUS: []}
@@ -438,7 +430,6 @@ def test_rig_signed_state_and_status_verify_in_python_and_allegro_ctl(network_ri
 def test_rig_sd_notify_ready_and_watchdog(can_interface, lcm_url, tmp_path):
     """The contract of allegro-fw.service (Type=notify, WatchdogSec): READY=1 once started, then
     WATCHDOG=1 pings well within the watchdog period, STOPPING=1 on SIGTERM."""
-    import socket
 
     need_fw()
     if b"READY=1" not in FW.read_bytes():

@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from allegro_lcm import lcmt_allegro_control, lcmt_allegro_status
+from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status as S
+from cdscms.execute import rejection_is_benign
 
 core = pytest.importorskip("allegro_core_py", reason="allegro_core_py not built (make build with pybind11-dev)")
 
@@ -100,8 +102,6 @@ def test_gravity_and_rate_limit_come_from_the_configuration():
 def test_the_planner_recognises_the_firmware_stale_sequence_code():
     """cdscms execute tells an overtaken re-send (benign) from a real rejection by the code
     allegro-fw puts in its status (lcmt_allegro_status.REJECT_*); the core reports the same code."""
-    from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status as S
-    from cdscms.execute import rejection_is_benign
 
     assert rejection_is_benign(S.REJECT_STALE_SEQUENCE)
     codes = [getattr(S, c) for c in dir(S) if c.startswith("REJECT_")]

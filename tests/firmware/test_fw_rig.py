@@ -12,6 +12,7 @@ checks.
 from __future__ import annotations
 
 import bisect
+import importlib.util
 import math
 import os
 import signal
@@ -25,13 +26,11 @@ from pathlib import Path
 import can
 import lcm
 import pytest
-
 from allegro_lcm import lcmt_allegro_control, lcmt_allegro_setpoint, lcmt_allegro_state, lcmt_allegro_status
-from allegro_protocol import codec
+from allegro_protocol import channels, codec
 from allegro_protocol.messages import Request, ServoOff, ServoOn, SetPeriod, Torque
 from allegro_protocol.pycan import from_can_message, to_can_message
 from allegro_protocol.scaling import RAD_PER_COUNT
-from allegro_protocol import channels
 from allegro_tools import can_bus
 
 pytestmark = pytest.mark.rig
@@ -788,7 +787,6 @@ def test_startup_sets_up_the_loop_before_the_hand_streams(rig):
 
 def _lcm_route_tests():
     """tests/protocol/test_lcm_route.py, for its LAN host (a veth pair into a second namespace)."""
-    import importlib.util
     spec = importlib.util.spec_from_file_location("_lcm_route_tests", Path(__file__).parents[1] / "protocol" / "test_lcm_route.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

@@ -11,13 +11,12 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
-
-from allegro_protocol import codec
+from allegro_protocol import channels, codec
 from allegro_protocol.frame import Frame
 from allegro_protocol.messages import Position, Torque
-from allegro_protocol import channels
-from allegro_tools.log import cat
+from allegro_tools.log import cat, glb, hand_scene
 
 REPO = Path(__file__).resolve().parents[2]
 ITERATIONS = 3
@@ -106,9 +105,7 @@ def _assert_every_can_frame_is_in_the_recording(rec):
 def _assert_the_hand_is_in_the_recording(rec):
     """The recorded hand frames are the MuJoCo model's poses at the angles the same state message
     measured (recorded beside them with the same log time), and the meshes of all 21 bodies came too."""
-    import numpy as np
 
-    from allegro_tools.log import glb, hand_scene
     q_at, frames, meshes = {}, None, None
     for r in cat.iter_records(rec, ["/viz/ALLEGRO_STATE/joint_states", "/viz/ALLEGRO_STATE/hand_frames",
                                     "/viz/ALLEGRO_STATE/hand"]):

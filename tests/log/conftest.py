@@ -1,15 +1,17 @@
 """Shared helpers for the allegro-log tests: message factories and a recorder running in a thread."""
 from __future__ import annotations
 
+import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
 
+import lcm
 import pytest
-
-from allegro_tools.log.sample_messages import make_setpoint, make_state, make_step  # noqa: F401
 from allegro_protocol import channels
+from allegro_tools.log.recorder import Recorder, RecorderConfig
+from allegro_tools.log.sample_messages import make_setpoint, make_state, make_step  # noqa: F401
 
 REPO = Path(__file__).resolve().parents[2]
 ALLEGRO_LOG = [sys.executable, "-m", "allegro_tools.log.cli"]
@@ -19,9 +21,6 @@ class ThreadedRecorder:
     """A Recorder on memq:// running in a thread; publish through .lc, then .stop()."""
 
     def __init__(self, tmp_path: Path, **cfg):
-        import lcm
-
-        from allegro_tools.log.recorder import Recorder, RecorderConfig
         self.lc = lcm.LCM("memq://")
         can_bus = cfg.pop("can_bus", None)
         cfg.setdefault("out_dir", tmp_path)
@@ -68,9 +67,7 @@ def start_recorder_process(out, url, *extra, timeout_s: float = 180.0):
     """`allegro-log record` on the udpm `url` as its own process; returns (process, LCM) once its
     first status message arrived, i.e. once it is subscribed. Only inside a private network
     namespace (the rig's `lcm_url`)."""
-    import subprocess
 
-    import lcm
     lc = lcm.LCM(url)
     seen = []
     sub = lc.subscribe(channels.RECORDER_STATUS, lambda ch, d: seen.append(d))

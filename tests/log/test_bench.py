@@ -1,9 +1,11 @@
 """The benchmark's synthetic long run is what the recorder would write (so its timing means something)."""
 from __future__ import annotations
 
+import struct
+
+from allegro_protocol import channels
 from allegro_tools.log import bench, info
 from allegro_tools.log.load import load_run
-from allegro_protocol import channels
 
 
 def test_synthetic_long_run_is_a_valid_recording(tmp_path):
@@ -20,6 +22,5 @@ def test_synthetic_long_run_is_a_valid_recording(tmp_path):
 
 
 def test_payload_carries_its_sequence():
-    import struct
     assert struct.unpack(">q", bench._payload(12345)[8:16])[0] == 12345
     assert len(bench._payload(0)) == bench.PAYLOAD

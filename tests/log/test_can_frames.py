@@ -6,8 +6,8 @@ import time
 import allegro_lcm
 import can
 import pytest
-
 from allegro_tools.log import can_frames
+from allegro_tools.log.load import load_run
 
 
 @pytest.mark.parametrize("msg", [
@@ -32,7 +32,6 @@ def test_round_trip(msg):
 
 
 def test_recorder_writes_frames_from_a_bus(recorder_factory):
-    from allegro_tools.log.load import load_run
     bus_rx = can.Bus(interface="virtual", channel="rec-test", receive_own_messages=False)
     bus_tx = can.Bus(interface="virtual", channel="rec-test")
     r = recorder_factory(can_bus=bus_rx, can_interface="vtest")

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import base64
 
+import jsonschema
 import mujoco
 import numpy as np
 import pytest
-from mcap.records import Schema
-from scipy.spatial.transform import Rotation
-
 from allegro_tools.log import foxglove_json, glb, hand_scene
 from allegro_tools.sim.physics import default_model_path
+from mcap.records import Schema
+from scipy.spatial.transform import Rotation
 
 BUS_JOINTS = [f"{f}j{j}" for f in ("ff", "mf", "rf", "th") for j in range(4)]
 
@@ -133,7 +133,6 @@ def test_meshes_sit_where_mujoco_puts_the_geoms():
 
 
 def test_frames_and_meshes_pass_the_official_schemas(official_foxglove_schemas):
-    import jsonschema
     for msg in (hand_scene.frame_transforms(np.full(16, 0.2), 3), hand_scene.hand_model(3)):
         name = type(msg).get_schema().name
         jsonschema.validate(_as_json(msg), official_foxglove_schemas[name])

@@ -7,10 +7,10 @@ import struct
 import time
 
 import pytest
-
-from allegro_tools.log import cat
-from allegro_tools.log.sample_messages import make_state, make_step
 from allegro_protocol import channels
+from allegro_tools.log import cat
+from allegro_tools.log.recorder import Recorder, RecorderConfig, RecorderError
+from allegro_tools.log.sample_messages import make_state, make_step
 
 websockets_client = pytest.importorskip("websockets.sync.client", reason="websockets is in the test extra")
 
@@ -90,14 +90,12 @@ def test_a_late_subscriber_gets_the_hand_meshes(recorder_factory):
 
 
 def test_live_needs_the_mirrors(tmp_path):
-    from allegro_tools.log.recorder import Recorder, RecorderConfig, RecorderError
     with pytest.raises(RecorderError, match="--no-mirrors"):
         Recorder(RecorderConfig(out_dir=tmp_path, lcm_url="memq://", live=True, live_port=0, mirrors=False))
     assert list(tmp_path.iterdir()) == []      # nothing left behind
 
 
 def test_a_taken_port_is_a_clear_error(recorder_factory, tmp_path):
-    from allegro_tools.log.recorder import Recorder, RecorderConfig, RecorderError
     r = recorder_factory(live=True, live_port=0)
     with pytest.raises(RecorderError, match=f"cannot serve the live view on 127.0.0.1:{r.rec.live_port}"):
         Recorder(RecorderConfig(out_dir=tmp_path / "second", lcm_url="memq://", live=True, live_port=r.rec.live_port))

@@ -3,14 +3,15 @@ from __future__ import annotations
 
 import json
 
+import allegro_lcm
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
-
 from allegro_lcm import lcmt_allegro_status as S
-from allegro_tools.log import mirrors
-from allegro_tools.log.sample_messages import make_setpoint, make_state, make_step
 from allegro_protocol import channels
+from allegro_tools.log import foxglove_json, mirrors
+from allegro_tools.log.sample_messages import make_setpoint, make_state, make_status, make_step, make_truth
+from mcap.records import Schema
+from scipy.spatial.transform import Rotation
 
 
 def test_ellipsoid_axes_are_the_eigenvectors_scaled():
@@ -50,9 +51,6 @@ def test_setpoint_mirror_resolves_alpha_gamma():
 
 
 def _decoded(m):
-    from mcap.records import Schema
-
-    from allegro_tools.log import foxglove_json
     dec = foxglove_json.decoder(Schema(id=1, name=m.schema_name, encoding=m.schema_encoding, data=m.schema_data))
     return foxglove_json.to_foxglove_json(dec(m.encode()))
 
@@ -76,7 +74,6 @@ def test_step_report_mirrors():
 
 
 def test_generic_mirror_of_status_names_state_and_faults():
-    from allegro_tools.log.sample_messages import make_status
     (m,) = mirrors.mirrors_for("lcmt_allegro_status", make_status(4, state=S.STATE_FAULT, fault_flags=S.FAULT_ENCODER_TIMEOUT | S.FAULT_JOINT_LIMIT), 9, channels.STATUS)
     assert m.topic == "/viz/ALLEGRO_STATUS/message" and m.schema_encoding == "jsonschema"
     assert m.message["state_name"] == "FAULT" and m.message["faults"] == ["ENCODER_TIMEOUT", "JOINT_LIMIT"]
@@ -86,7 +83,6 @@ def test_generic_mirror_of_status_names_state_and_faults():
 
 
 def test_ground_truth_gives_the_true_object_pose():
-    from allegro_tools.log.sample_messages import make_truth
     truth, pose = mirrors.mirrors_for("lcmt_sim_ground_truth", make_truth(2), 0, channels.SIM_TRUTH)
     assert truth.message["object_name"] == "apple" and len(truth.message["contact_force_n"]) == 4
     d = _decoded(pose)
@@ -114,8 +110,6 @@ def test_can_frames_are_not_mirrored():
 
 
 def test_signed_setpoint_mirrors_its_payload():
-    import allegro_lcm
-    from allegro_tools.log.sample_messages import make_setpoint
     inner = make_setpoint(4, sender="signed")
     env = allegro_lcm.lcmt_signed_setpoint()
     env.payload = inner.encode()

@@ -3,17 +3,21 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 
+import allegro_lcm
+import jsonschema
+import lcm
 import numpy as np
 import pytest
-from mcap.reader import make_reader
-
-from allegro_tools.log import cat, info, load
-from allegro_tools.log.recorder import RecorderConfig, Recorder, RecorderError, effective_lcm_url
-
-from allegro_tools.log.sample_messages import make_setpoint, make_state, make_step
+from allegro_lcm import lcmt_allegro_state, lcmt_allegro_status
 from allegro_lcm import lcmt_allegro_status as S
 from allegro_protocol import channels
+from allegro_tools.log import cat, info, load
+from allegro_tools.log.recorder import Recorder, RecorderConfig, RecorderError, _due, effective_lcm_url, publish_time_ns
+from allegro_tools.log.sample_messages import make_setpoint, make_state, make_status, make_step, make_truth
+from hypothesis import given, settings
+from mcap.reader import make_reader
 
 
 def _record_sample(recorder_factory, **cfg):
@@ -104,9 +108,7 @@ def test_mirror_channels_one_per_source_channel(recorder_factory):
 def test_every_mirror_passes_the_official_schemas(recorder_factory, check_mirrors):
     """Every project type on its channel, the hand state on two channels (two hands): each mirror
     message validates against the official Foxglove JSON Schemas / its own strict schema."""
-    import allegro_lcm
 
-    from allegro_tools.log.sample_messages import make_status, make_truth
     r = recorder_factory(experiment="mirrors", hand_view_period_s=1e-9)   # a hand view for every state
     env = allegro_lcm.lcmt_signed_setpoint()
     env.payload = make_setpoint(9, sender="signed").encode()
@@ -149,7 +151,6 @@ def test_hand_view_is_paced_per_channel(recorder_factory):
 
 
 def test_hand_meshes_come_first_then_paced():
-    from allegro_tools.log.recorder import _due
     last = {}
     assert _due(last, "A", 5, 10.0, first=True) and not _due(last, "A", 9_000_000_000, 10.0, first=True)
     assert _due(last, "A", 10_000_000_005, 10.0, first=True) and _due(last, "B", 6, 10.0, first=True)
@@ -160,7 +161,6 @@ def test_hand_meshes_come_first_then_paced():
 def test_the_mirror_check_catches_what_the_issue_found(official_foxglove_schemas):
     """A SceneEntity without the primitive arrays (what the recorder wrote before) fails the
     official schema: the check above can fail."""
-    import jsonschema
     entity = {"timestamp": {"sec": 0, "nsec": 0}, "frame_id": "palm", "id": "kt", "lifetime": {"sec": 0, "nsec": 0},
               "frame_locked": False, "metadata": [], "spheres": []}
     v = jsonschema.Draft202012Validator(official_foxglove_schemas["foxglove.SceneUpdate"])
@@ -245,7 +245,6 @@ def test_malformed_messages_are_kept_raw_and_do_not_stop_recording(recorder_fact
 
 
 def test_unreadable_attachment_leaves_no_file(tmp_path):
-    import lcm
     with pytest.raises(RecorderError, match="--attach"):
         Recorder(RecorderConfig(out_dir=tmp_path, lcm_url="memq://", attachments=(tmp_path / "nope.toml",)),
                  lc=lcm.LCM("memq://"))
@@ -265,11 +264,6 @@ def test_hostile_packets_are_recorded_raw_and_the_recording_goes_on(recorder_fac
     """One ALLEGRO_STATE of the right fingerprint and 40 random bytes used to end the recording
     (a negative utime as the MCAP publish time: struct.error). Every hostile packet is kept as it
     came, with a publish time MCAP can hold, and the recorder goes on."""
-    import struct
-
-    from hypothesis import given, settings
-
-    from allegro_lcm import lcmt_allegro_state, lcmt_allegro_status
 
     r = recorder_factory()
     fp = lcmt_allegro_state._get_packed_fingerprint()
@@ -298,8 +292,6 @@ def test_hostile_packets_are_recorded_raw_and_the_recording_goes_on(recorder_fac
 
 
 def test_publish_time_is_the_senders_only_when_mcap_can_hold_it():
-    from allegro_tools.log.recorder import publish_time_ns
-
     assert publish_time_ns(1_700_000_000_000_000, 5) == 1_700_000_000_000_000_000
     for bad in (None, 0, -1, -2**63, 2**62, 2**63 - 1):
         assert publish_time_ns(bad, 5) == 5

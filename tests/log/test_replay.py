@@ -3,10 +3,10 @@ from __future__ import annotations
 
 import lcm
 import pytest
-
-from allegro_tools.log import replay
-from allegro_tools.log.sample_messages import make_state
 from allegro_protocol import channels
+from allegro_tools.log import replay
+from allegro_tools.log.load import load_run
+from allegro_tools.log.sample_messages import make_state
 
 
 class FakeClock:
@@ -47,7 +47,6 @@ def drain(lc):
 
 @pytest.mark.parametrize("speed", [1.0, 4.0])
 def test_publishes_everything_on_the_recorded_schedule(recorder_factory, speed):
-    from allegro_tools.log.load import load_run
     path, sent = recorded(recorder_factory)
     t = load_run(path, topics=[channels.STATE])[channels.STATE].log_time_ns
     lc = lcm.LCM("memq://")

@@ -2,14 +2,15 @@
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
-
-from allegro_tools.log import report
-from allegro_tools.log.sample_messages import make_state, make_status, make_step, make_truth
 from allegro_lcm import lcmt_allegro_status as S
 from allegro_protocol import channels
+from allegro_tools.log import report
+from allegro_tools.log.load import ChannelData
+from allegro_tools.log.sample_messages import make_state, make_status, make_step, make_truth
 
 
 @pytest.fixture
@@ -54,7 +55,6 @@ def test_report_folder(run_file, tmp_path):
 
 
 def test_paper_run_is_the_accepted_steps_from_iteration_0():
-    from allegro_tools.log.load import ChannelData
     msgs = [make_step(i) for i in range(4)]
     msgs[2].accepted = False
     msgs[3].stop_reason = "iteration limit (3)"
@@ -72,9 +72,6 @@ def test_paper_run_is_the_accepted_steps_from_iteration_0():
 
 
 def test_a_channel_whose_type_changed_since_the_recording_is_named_not_analysed():
-    from types import SimpleNamespace
-
-    from allegro_tools.log.load import ChannelData
     raw = ChannelData(channels.SIM_TRUTH, "allegro_lcm.lcmt_sim_ground_truth", "lcm", np.zeros(2, np.int64),
                       np.zeros(2, np.int64), {"raw": np.array([b"x", b"y"], dtype=object)})
     run = SimpleNamespace(channels={channels.SIM_TRUTH: raw}, problems=[])
@@ -85,7 +82,6 @@ def test_a_channel_whose_type_changed_since_the_recording_is_named_not_analysed(
 
 
 def test_contact_forces_per_finger():
-    from allegro_tools.log.load import ChannelData
     t = make_truth(0, n_contacts=5)
     ch = ChannelData("T", "x.lcmt_sim_ground_truth", "lcm", np.zeros(1, np.int64), np.zeros(1, np.int64),
                      {"contact_finger": np.array([t.contact_finger]), "contact_force_n": np.array([t.contact_force_n])})
@@ -93,7 +89,6 @@ def test_contact_forces_per_finger():
 
 
 def test_other_links_touched_counts_samples_per_link_after_the_pin():
-    from allegro_tools.log.load import ChannelData
     samples = [make_truth(i, n_contacts=3) for i in range(4)]
     samples[0].object_held = True                               # the start-up pin: not the grasp
     samples[0].contact_link = [samples[0].LINK_MEDIAL] * 3
@@ -123,7 +118,6 @@ def test_report_of_a_run_without_planner_data(recorder_factory, tmp_path):
 
 
 def _channel(type_name, **fields):
-    from allegro_tools.log.load import ChannelData
     n = len(next(iter(fields.values())))
     return ChannelData("T", type_name, "lcm", np.arange(n, dtype=np.int64), np.arange(n, dtype=np.int64),
                        {k: np.asarray(v) for k, v in fields.items()})

@@ -1,4 +1,4 @@
-from allegro_tools.log.sequence_gaps import GapTracker, gaps_of
+from allegro_tools.log.sequence_gaps import MAX_GAP, GapTracker, gaps_of
 
 
 def test_tracker_counts_gaps_losses_and_restarts():
@@ -21,7 +21,6 @@ def test_vectorised_matches_tracker_on_edge_cases():
 def test_a_forged_sequence_is_a_restart_not_loss():
     """Anyone can publish a `sequence` of 2^63 - 1: that is another stream, not 9e18 lost messages
     (which would overflow the recorder's int64 status fields)."""
-    from allegro_tools.log.sequence_gaps import MAX_GAP, GapTracker, gaps_of
 
     seqs = [1, 2, 2**63 - 1, -2**63, 3, 4, 4 + MAX_GAP]
     t = GapTracker()

@@ -9,11 +9,9 @@ import os
 
 import lcm
 import pytest
-
 from allegro_lcm import lcmt_allegro_control, lcmt_allegro_status, lcmt_recorder_status, lcmt_signed_setpoint
-from allegro_protocol import auth
+from allegro_protocol import auth, channels
 from allegro_protocol.signed_feedback import FeedbackVerifier
-from allegro_protocol import channels
 from allegro_protocol.signed_publish import signer_from_args
 from allegro_tools.ops import ctl
 
@@ -291,7 +289,6 @@ def test_unsafe_key_file_is_a_usage_error(tmp_path, capsys):
 def test_hostile_packets_on_the_status_channels_are_counted(lcm_packets, publish_hostile):
     """Anyone on the network can publish on ALLEGRO_STATUS: allegro-ctl counts what is not a whole
     status and still reads the firmware's next one."""
-    from allegro_lcm import lcmt_recorder_status
 
     lc = lcm.LCM("memq://")
     fw = FakeFirmware(lc)

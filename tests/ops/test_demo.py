@@ -6,8 +6,9 @@ from pathlib import Path
 
 import pytest
 from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
-
+from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
 from allegro_protocol import auth
+from allegro_tools.log import bench
 from allegro_tools.ops import demo
 from allegro_tools.sim import cli as sim_cli
 from allegro_tools.sim.scene import CATALOGUE
@@ -163,7 +164,6 @@ def test_unknown_experiment_is_a_usage_error(monkeypatch, capsys):
 def test_observation_ends_with_the_final_report():
     """What happens after the planner's final report (the rig being torn down, the hand let go)
     is not part of the run: neither the verdict nor the largest slip see it."""
-    from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
 
     lc, obs = demo.listen("memq://")
 
@@ -188,7 +188,6 @@ def test_observation_ends_with_the_final_report():
 def test_the_run_report_is_written_beside_the_recording(tmp_path):
     """What `make demo` leaves after a run, on a recording as the recorder writes it (the
     benchmark's synthetic hand data: state, status, step reports, CAN)."""
-    from allegro_tools.log import bench
     rec = tmp_path / "apple1.mcap"
     bench.write_long_run(rec, minutes=0.05)
     res = demo.write_run_report(rec)
@@ -213,7 +212,6 @@ def test_no_recording_no_report(tmp_path):
 def test_reports_of_a_run_folder_are_written_natively(tmp_path, capsys):
     """make demo: the experiments run in the rig with --no-report, then `allegro-demo --reports
     RUN_DIR` writes every recording's report natively (one per experiment folder)."""
-    from allegro_tools.log import bench
     for name in ("apple1", "cube"):
         (tmp_path / name).mkdir()
         bench.write_long_run(tmp_path / name / f"{name}.mcap", minutes=0.02)
@@ -227,9 +225,6 @@ def test_reports_of_a_run_folder_are_written_natively(tmp_path, capsys):
 
 
 def test_listen_counts_hostile_packets(lcm_packets, publish_hostile):
-    from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
-    from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
-
     lc, obs = demo.listen("memq://")
     sent = publish_hostile(lc, {demo.CHANNEL_STEP: lcm_packets(lcmt_cdscms_step_report),
                                 demo.CHANNEL_TRUTH: lcm_packets(lcmt_sim_ground_truth)}, 200)

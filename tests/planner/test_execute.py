@@ -5,9 +5,9 @@ firmware, CAN and simulated hand are exercised by tests/integration/test_closed_
 import numpy as np
 import pytest
 from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status as S
-
-from cdscms.execute import (COMMAND_ARM, COMMAND_HOLD, STATE_ARMED, STATE_FAULT, STATE_HOLD, STATE_IDLE,
-                            STATE_TRACKING, ExecuteConfig, ExecutionError, Executor, state_problem)
+from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
+from cdscms.execute import (COMMAND_ARM, COMMAND_HOLD, STATE_ARMED, STATE_FAULT, STATE_HOLD, STATE_IDLE, STATE_TRACKING,
+                            ExecuteConfig, ExecutionError, Executor, state_problem)
 from cdscms.hand_link import FwStatus, HandState
 from cdscms.settle import SettleConfig
 from cdscms.step_source import PlanStep, Targets
@@ -101,7 +101,6 @@ class FakeFirmware:
         self.released_at = len(self.reports)
 
     def publish_report(self, data):
-        from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
         self.reports.append(lcmt_cdscms_step_report.decode(data))
 
 

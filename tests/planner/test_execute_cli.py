@@ -1,8 +1,8 @@
 """`cdscms execute` command line: bad experiments and a missing firmware give clear errors and
 exit codes (in-process LCM, memq://; the closed loop itself is tests/integration/)."""
 import pytest
-
 from cdscms.cli import main
+from cdscms.execute_cli import _load_source
 
 
 def test_unknown_experiment_is_a_usage_error(capsys):
@@ -31,8 +31,6 @@ def test_help_explains_the_loop(capsys):
     ("full", True, True, "optimised"), ("ablation", False, False, "optimised"),
     ("ablation-offset", False, False, "initial-offset")])
 def test_method_sets_the_optimiser(method, stab, pcr, ref):
-    from cdscms.execute_cli import _load_source
-
     name, source = _load_source("apple1", method)
     cfg = source.opt.cfg
     assert name == "apple1"

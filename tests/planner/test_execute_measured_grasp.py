@@ -1,9 +1,10 @@
 """Object estimate from measured fingertips (planner/cdscms/measured_grasp.py)."""
 import numpy as np
 import pytest
-
+from cdscms import transforms as tf
 from cdscms._validate import GraspInputError
-from cdscms.measured_grasp import sphere_center_from_tips, sphere_fit_residual_m
+from cdscms.measured_grasp import _unbalance, cuboid_pose_from_tips, sphere_center_from_tips, sphere_fit_residual_m
+from cdscms.objects import Cuboid
 
 
 def tips_on_sphere(rng, center, dist, n):
@@ -51,10 +52,6 @@ def test_bad_input():
 
 
 def test_cuboid_pose_from_tips_touches_every_tip_near_the_nominal_pose():
-    from cdscms import transforms as tf
-    from cdscms.measured_grasp import cuboid_pose_from_tips
-    from cdscms.objects import Cuboid
-
     nominal = Cuboid(tf.make_transform(np.eye(3), [0.08, 0.0, 0.10]), [0.03, 0.03, 0.03], 0.08)
     true = nominal.moved(tf.make_transform(tf.rot_z(0.05), [0.083, -0.002, 0.101]))
     r_tip = 0.012
@@ -76,9 +73,6 @@ def test_cuboid_pose_from_tips_prefers_a_balanced_explanation():
     """A box turned far from its nominal orientation (allegro-sim solves the box's orientation
     freely): the pose nearest the nominal one can put a finger on a side face, where no squeeze
     balances; the estimate is then the balanced explanation - thumb opposite index and middle."""
-    from cdscms import transforms as tf
-    from cdscms.measured_grasp import _unbalance, cuboid_pose_from_tips
-    from cdscms.objects import Cuboid
 
     nominal = Cuboid(tf.make_transform(np.eye(3), [0.07, 0.02, 0.05]), [0.03, 0.03, 0.03], 0.08)
     true = nominal.moved(tf.make_transform(tf.rot_axis([-0.368, 0.248, 0.896], np.radians(38.1)), [0.073, 0.018, 0.047]))

@@ -3,7 +3,7 @@ import re
 
 import numpy as np
 import pytest
-
+from cdscms import transforms as tf
 from cdscms._validate import GraspInputError
 from cdscms.cli import main
 from cdscms.experiment import builtin_experiments, load_experiment
@@ -144,7 +144,6 @@ def _with_target(tmp_path, name, lines):
 def test_target_frames(tmp_path):
     """The paper's frame is the palm's axes; the SynGrasp example's world frame turns X and Y
     by 90 deg about the fingers; a left-hand target is mirrored across the sagittal plane."""
-    from cdscms import transforms as tf
     cube = load_experiment("cube")
     np.testing.assert_allclose(cube.target, np.diag([2000.0, 100.0, 200.0]))
     sg = _with_target(tmp_path, "cube", 'frame = "syngrasp-example"\n')

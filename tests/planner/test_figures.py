@@ -3,8 +3,8 @@ ellipsoids initial / target / final in 3D, with the principal axes where Kt has 
 import dataclasses
 
 import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
-
 from cdscms.experiment import load_experiment
 from cdscms.figures import AXIS_COLOURS, figure, plot_run, target_kt
 
@@ -17,7 +17,6 @@ def _run(name, iterations=1):
 
 
 def test_figure_has_the_hand_object_and_ellipsoids_in_3d(tmp_path):
-    import matplotlib.pyplot as plt
     e, run = _run("cube")
     fig = figure(e, run)
     three_d = [a for a in fig.axes if a.name == "3d"]

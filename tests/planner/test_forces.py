@@ -1,19 +1,23 @@
 """Internal-force basis, barrier cost, Newton solver optimality, PCR and the stability check."""
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
-from scipy.optimize import minimize
-
+from cdscms import transforms as tf
 from cdscms._validate import GraspInputError
 from cdscms.allegro import allegro_v4_right
 from cdscms.contacts import fingertip_contacts, make_contacts
 from cdscms.examples import APPLE_EXTENDED_CENTER_M, APPLE_EXTENDED_Q, APPLE_RADIUS_M
-from cdscms.forces import (PCR_PARAMS, STABILISATION_PARAMS, ForceParams, barrier, cone_distance,
-                           constraints, internal_force_basis, optimise_forces, particular_forces,
+from cdscms.forces import (AUTHORS_PCR, PAPER_PCR, PCR_PARAMS, STABILISATION_PARAMS, ForceParams, barrier,
+                           cone_distance, constraints, internal_force_basis, optimise_forces, particular_forces,
                            stable_contacts)
-from cdscms.objects import Sphere, gravity_wrench
+from cdscms.grasp import grasp_matrix
+from cdscms.hand import Finger, Hand
+from cdscms.objects import CenterOnly, Sphere, gravity_wrench
 from cdscms.state import GraspModel
 from cdscms.testing import random_hand
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.linalg import null_space
+from scipy.optimize import minimize, minimize_scalar
 
 
 @pytest.fixture(scope="module")
@@ -51,9 +55,6 @@ def test_E_spans_null_G(apple):
 
 def test_E_smaller_than_null_G_without_full_row_rank():
     # three contacts moved by two joints in all: rank J = 2 < 3nc - 6 = 3 internal forces
-    from cdscms.hand import Finger, Hand
-    from cdscms.objects import CenterOnly
-    from cdscms import transforms as tf
     a = Finger.from_dh("a", [[np.pi / 2, 0.05, 0.0, 0.0]], tf.make_transform(p=[0, 0.03, 0]))
     b = Finger.from_dh("b", [[np.pi / 2, 0.05, 0.0, 0.0]], tf.make_transform(tf.rot_z(np.pi), [0, -0.03, 0]))
     h = Hand("h", (a, b))
@@ -116,7 +117,6 @@ def test_random_grasps_converge(seed):
     q = rng.uniform(-1, 1, hand.nq)
     c = m.contact_frames(q)[0]
     obj_center = c.mean(0) + rng.normal(size=3) * 1e-3
-    from cdscms.objects import CenterOnly
     s = m.evaluate(q, rng.uniform(1, 5, hand.nq), CenterOnly(obj_center))
     if np.linalg.matrix_rank(s.G) < 6:
         return
@@ -154,8 +154,6 @@ def test_paper_pcr_index_scale_and_ceiling(apple):
     the same kind of solve, different force sets and normalisation. 1/V of three contacts can
     never exceed the set's ceiling: every force normal (a tangential part only raises |l| and the
     cone term) at the per-contact minimum of the three barrier terms."""
-    from scipy.optimize import minimize_scalar
-    from cdscms.forces import AUTHORS_PCR, PAPER_PCR
     m, s, E = apple
     lam_p = particular_forces(s.G, gravity_wrench(0.15, [0, 0, -9.81]))
     sol_p = optimise_forces(E, lam_p, s.normals, PAPER_PCR.params)
@@ -174,8 +172,6 @@ def test_paper_pcr_index_scale_and_ceiling(apple):
 def _ring_grasp(latitude_deg: float, radius_m: float = 0.039):
     """Three point contacts 120 deg apart on the circle of a sphere at `latitude_deg` (0 = a great
     circle), normals into the object: G, null(G) and the normals."""
-    from cdscms.grasp import grasp_matrix
-    from scipy.linalg import null_space
 
     lat, az = np.radians(latitude_deg), np.radians([0.0, 120.0, -120.0])
     P = radius_m * np.stack([np.cos(lat) * np.cos(az), np.cos(lat) * np.sin(az), np.full(3, np.sin(lat))], axis=1)
@@ -190,7 +186,6 @@ def test_paper_pcr_falls_as_the_contacts_leave_a_great_circle():
     towards one pole the internal forces tilt towards the friction cone and PCR falls - by 2.5x
     (the paper's largest change) within about 20 deg of latitude. The load's direction alone moves
     a great-circle grasp's PCR by far less."""
-    from cdscms.forces import PAPER_PCR
 
     def pcr(lat, g_dir):
         G, E, N = _ring_grasp(lat)

@@ -1,12 +1,12 @@
 import numpy as np
 import pytest
-
+from cdscms import transforms as tf
 from cdscms._validate import GraspInputError
 from cdscms.allegro import allegro_v4_right
 from cdscms.contacts import fingertip_contacts
-from cdscms.initial import close_fingers, synthesise_grasp
+from cdscms.initial import close_fingers, initial_errors, synthesise_grasp
 from cdscms.kinematics import contact_points, forward_kinematics
-from cdscms.objects import Sphere
+from cdscms.objects import Cuboid, Sphere
 
 
 @pytest.fixture(scope="module")
@@ -52,8 +52,6 @@ def test_close_errors(setup):
 def test_synthesise_to_the_papers_initial_errors(setup):
     """A touching posture whose initial axis errors are given ones: the paper publishes its
     initial errors, not its postures; one posture can serve two targets (apple1 and apple2)."""
-    from cdscms.initial import initial_errors
-    from cdscms import transforms as tf
     h, cs = setup
     shape = np.zeros(16)
     shape[0:4] = [0.2, 0.6, 0.5, 0.4]
@@ -75,8 +73,6 @@ def test_synthesise_to_the_papers_initial_errors(setup):
 def test_synthesise_on_named_cuboid_faces(setup):
     """`faces` puts each fingertip on the named face of a cuboid (here the thumb under it,
     index and middle on top); a bad face name is refused."""
-    from cdscms import transforms as tf
-    from cdscms.objects import Cuboid
     h, cs = setup
     shape = np.zeros(16)
     shape[0:4] = [0.1, 0.5, 0.6, 0.7]

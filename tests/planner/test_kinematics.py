@@ -1,12 +1,13 @@
 """FK and the hand Jacobian: DH semantics, finite differences, property tests on random hands."""
 import numpy as np
-from hypothesis import given, settings, strategies as st
-
 from cdscms import transforms as tf
+from cdscms.allegro import allegro_v4_right
 from cdscms.contacts import fingertip_contacts, make_contacts
 from cdscms.hand import Finger, Hand
 from cdscms.kinematics import contact_points, forward_kinematics, hand_jacobian, hand_jacobian_derivative
 from cdscms.testing import random_hand
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 
 def _dh_chain(dh, q, base=np.eye(4)):
@@ -126,7 +127,6 @@ def test_joint_style_equals_dh_style(seed):
 
 
 def test_fingertip_contacts_default_set():
-    from cdscms.allegro import allegro_v4_right
     h = allegro_v4_right()
     cs = fingertip_contacts(h)
     assert cs.labels == ("thumb tip", "index tip", "middle tip")

@@ -5,10 +5,13 @@ import numpy as np
 import osqp
 import pytest
 import scipy.sparse as sp
-
 from cdscms import optimise
 from cdscms._validate import GraspInputError
+from cdscms.cli import main
+from cdscms.execute_source import measured_object_pose
 from cdscms.experiment import load_experiment
+from cdscms.kinematics import contact_points, forward_kinematics
+from cdscms.objects import penetration_depth
 from cdscms.optimise import CdsCmsOptimiser, OptimiseConfig, _AnalyticObjective
 
 
@@ -100,8 +103,6 @@ def test_ablation_tips_sit_on_the_estimated_surface(apple1):
     """Without stabilisation the commanded fingertips touch the estimated object (no squeeze):
     the contact check passes within ablation_contact_gap_m, and far from the 12 mm of the
     stabilised initial grasp."""
-    from cdscms.kinematics import contact_points, forward_kinematics
-    from cdscms.objects import penetration_depth
 
     run = apple1.run(OptimiseConfig.ablation(iterations=2, seed=0))
     radii = np.array([apple1.hand.fingers[i].tip_radius_m for i in apple1.contacts.finger])
@@ -128,7 +129,6 @@ def test_the_initial_reference_stays_in_the_joint_range():
     """A thumb measured 1.1 mrad below its stop (a perturbed simulated hand's cube grasp): the
     stabilisation's squeeze would need a reference beyond the stop, which allegro-fw refuses; the
     reference sent is clamped to it, and the grasp is checked (and holds) there."""
-    from cdscms.execute_source import measured_object_pose
 
     exp = load_experiment("cube")
     opt = exp.optimiser(exp.config)
@@ -182,7 +182,6 @@ def test_joint_limit_check_stops_a_run(capsys):
     """The velocity box is the paper's plain one, so a step can carry q past a joint stop; the
     joint-limit check then stops the run (apple3 with L-BFGS-B, at iteration 8) and cdscms prints
     the reason as it prints the paper's other stops."""
-    from cdscms.cli import main
     e = load_experiment("apple3")
     cfg = dataclasses.replace(e.config, iterations=10, solver="lbfgsb")
     run = e.run(cfg)

@@ -3,9 +3,10 @@ MJCF (not the planner's model), no planned pose of the constrained optimisation 
 further inside the object than at the initial grasp by more than 1 mm - for every built-in
 experiment, for five of our own (other sizes, postures and targets) and for three that
 `cdscms experiment new` writes (a four-finger grasp among them)."""
+import dataclasses
+
 import numpy as np
 import pytest
-
 from cdscms.allegro import allegro_v4_right
 from cdscms.contacts import make_contacts
 from cdscms.experiment import load_experiment
@@ -105,7 +106,6 @@ def test_own_planned_poses_stay_out_of_the_object(name, tmp_path, mujoco_hand_sc
 def test_unconstrained_steps_do_enter_the_object(mujoco_hand_scene):
     """The measurement can fail: the same steps without the clearance constraints and check (apple2)
     put the index's links far into the apple."""
-    import dataclasses
     e = load_experiment("apple2")
     run = e.run(dataclasses.replace(e.config, clearance=False))
     worst = max(_deepest_beyond_initial(e, run, mujoco_hand_scene(e.obj)))

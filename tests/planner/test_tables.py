@@ -3,8 +3,8 @@ committed table equal to a fresh `cdscms table` run (slow)."""
 from pathlib import Path
 
 import pytest
-
 from cdscms import tables
+from cdscms.cli import main
 
 README = Path(__file__).resolve().parents[2] / "planner" / "README.md"
 
@@ -55,7 +55,6 @@ def _close(a, b, key):
 @pytest.mark.slow
 def test_readme_table_equals_a_fresh_run(tmp_path):
     """`cdscms table --markdown planner/README.md` wrote the committed table; rerun it."""
-    from cdscms.cli import main
     copy = tmp_path / "README.md"
     copy.write_text(README.read_text())
     assert main(["table", "--no-progress", "--markdown", str(copy)]) == 0
@@ -67,7 +66,6 @@ def test_readme_table_equals_a_fresh_run(tmp_path):
 
 
 def test_markdown_file_without_markers_is_refused_before_any_run(tmp_path, capsys):
-    from cdscms.cli import main
     bad = tmp_path / "notes.md"
     bad.write_text("no table markers here\n")
     assert main(["table", "--no-progress", "--markdown", str(bad)]) == 2

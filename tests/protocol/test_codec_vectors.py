@@ -5,12 +5,12 @@ from __future__ import annotations
 import math
 
 import pytest
-
-from allegro_protocol import codec, errors, scaling
+from allegro_protocol import codec, errors, pycan, scaling
 from allegro_protocol.errors import DecodeError
 from allegro_protocol.frame import Frame, format_cansend, parse_cansend
+from allegro_protocol.messages import ALL_MESSAGES
 
-from .vectors import HELPERS, INVALID, MESSAGES, frame_of, ids, message_of, num
+from .vectors import HELPERS, INVALID, MESSAGES, frame_of, ids, load, message_of, num
 
 
 @pytest.mark.parametrize("v", MESSAGES, ids=ids(MESSAGES))
@@ -40,8 +40,6 @@ def test_cansend_text_round_trip(v):
 
 @pytest.mark.parametrize("v", MESSAGES, ids=ids(MESSAGES))
 def test_python_can_round_trip(v):
-    from allegro_protocol import pycan
-
     f = frame_of(v["frame"])
     msg = pycan.to_can_message(f)
     assert msg.arbitration_id == f.can_id and msg.is_remote_frame == f.is_remote and not msg.is_extended_id
@@ -122,8 +120,6 @@ def test_position_scaling():
 
 
 def test_every_message_type_and_device_is_covered():
-    from allegro_protocol.messages import ALL_MESSAGES
-
     assert {v["message"] for v in MESSAGES} == {cls.name for cls in ALL_MESSAGES}
     for name in {v["message"] for v in MESSAGES}:
         assert {v["device_id"] for v in MESSAGES if v["message"] == name} == {0, 1, 2, 3}, name
@@ -134,7 +130,6 @@ def test_every_message_type_and_device_is_covered():
 def test_decode_sweep_every_message_id():
     """Every 9-bit message ID x data DLC 0..8 (3 payload patterns) x remote DLC 0..8 gives the
     outcome the spec's rules give (can_decode_sweep.json), and decoded frames re-encode exactly."""
-    from .vectors import load
 
     doc = load("can_decode_sweep.json")
     patterns = {k: bytes.fromhex(v) for k, v in doc["patterns"].items()}

@@ -8,10 +8,9 @@ import subprocess
 import sys
 
 import pytest
-
 from allegro_protocol import codec
 
-from .vectors import INVALID, MESSAGES, frame_of, ids
+from .vectors import INVALID, MESSAGES, ROOT, frame_of, ids
 
 cantools = pytest.importorskip("cantools", reason="cantools is in the test extra: make setup")
 
@@ -21,7 +20,6 @@ DBC = None
 def db():
     global DBC
     if DBC is None:
-        from .vectors import ROOT
         DBC = cantools.database.load_file(str(ROOT / "protocol" / "allegro_v4.dbc"))
     return DBC
 
@@ -84,7 +82,6 @@ def test_every_message_and_device_is_there():
 
 
 def test_dbc_is_current():
-    from .vectors import ROOT
     script = ROOT / "protocol" / "tools" / "make_dbc.py"
     r = subprocess.run([sys.executable, str(script), "--check"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr

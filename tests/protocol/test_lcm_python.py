@@ -28,7 +28,7 @@ def test_every_lcm_type_has_its_class_and_its_source():
 def test_check_names_a_stale_file(tmp_path, monkeypatch):
     sys.path.insert(0, str(TOOL.parent))
     try:
-        import make_lcm_python
+        import make_lcm_python  # noqa: PLC0415 - the tool is not a package: importable only while its folder is on sys.path
     finally:
         sys.path.remove(str(TOOL.parent))
     copy = tmp_path / "allegro_lcm"

@@ -11,8 +11,8 @@ import sys
 import time
 from pathlib import Path
 
+import lcm
 import pytest
-
 from allegro_protocol import channels
 from allegro_protocol.lcm_route import DEFAULT_GROUP, NotLocalError, RouteInfo, probe_route, require_local, udpm_group, udpm_ttl
 
@@ -97,7 +97,6 @@ def lan():
 
 def received_from_lan(pid: int, n: int = 200) -> int:
     """How many of the LAN host's n ARM commands a local-mode receiver (ttl=0, this namespace) got."""
-    import lcm
 
     lc = lcm.LCM(URL)
     got = []

@@ -3,6 +3,7 @@ order, types, constants) fails here until make_lcm_vectors.py is re-run and comm
 
 from __future__ import annotations
 
+import importlib as il
 import importlib.util
 import json
 import math
@@ -89,7 +90,6 @@ def test_constants_match_lcm_file(lcm_file):
 def test_installed_types_match(types):
     """The types the apps import (protocol/python/allegro_lcm, protocol/tools/make_lcm_python.py) agree with the examples."""
     pytest.importorskip("allegro_lcm")
-    import importlib as il
 
     for entry in EXAMPLES["types"]:
         module_name, _, name = entry["type"].rpartition(".")

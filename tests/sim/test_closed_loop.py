@@ -20,17 +20,23 @@ import threading
 import time
 from pathlib import Path
 
+import lcm
 import numpy as np
 import pytest
-
-from allegro_protocol import auth
-from allegro_protocol.signed_publish import SignedPublisher
 from allegro_lcm import lcmt_sim_control
-from allegro_protocol import channels
+from allegro_lcm.lcmt_allegro_setpoint import lcmt_allegro_setpoint
+from allegro_lcm.lcmt_allegro_state import lcmt_allegro_state
+from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status
+from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
+from allegro_lcm.lcmt_sim_status import lcmt_sim_status
+from allegro_protocol import auth, channels
+from allegro_protocol.signed_publish import SignedPublisher
 from allegro_tools.rig.guest_agent import GuestProcess
+from allegro_tools.sim import lcm_messages as lm
+from allegro_tools.sim.faults import FaultState
 from allegro_tools.sim.model_export import model_toml
 from allegro_tools.sim.physics import GRAVITY_PRESETS, HandPhysics, PhysicsConfig
-from allegro_tools.sim.simulator import HOME_RAD
+from allegro_tools.sim.simulator import HOME_RAD, Control
 
 pytestmark = pytest.mark.split
 
@@ -57,12 +63,6 @@ class Observer:
     and simulator control messages."""
 
     def __init__(self):
-        import lcm
-        from allegro_lcm.lcmt_allegro_state import lcmt_allegro_state
-        from allegro_lcm.lcmt_allegro_status import lcmt_allegro_status
-        from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
-        from allegro_lcm.lcmt_sim_status import lcmt_sim_status
-
         self.lc = lcm.LCM(LCM_URL)
         # network mode (the split rig): setpoints signed with the planner's key
         self.publisher = SignedPublisher(self.lc, auth.Signer(1, PLANNER_KEY, HAND_ID) if SPLIT else None)
@@ -124,8 +124,6 @@ class Observer:
             return [m for m in self.truth if m.sim_time_ns >= t_ns]
 
     def setpoint(self, q_d, k_q, interpolation_cycles=1):
-        from allegro_lcm.lcmt_allegro_setpoint import lcmt_allegro_setpoint
-
         m = lcmt_allegro_setpoint()
         self._seq += 1
         m.utime, m.sequence, m.sender = int(time.time() * 1e6), self._seq, "closed-loop test"
@@ -142,10 +140,6 @@ class Observer:
         self.publisher.publish(channels.SETPOINT, m.encode())
 
     def control(self, **fields):
-        from allegro_tools.sim import lcm_messages as lm
-        from allegro_tools.sim.faults import FaultState
-        from allegro_tools.sim.simulator import Control
-
         obj = fields.pop("object_command", 0)
         tau = tuple(fields.pop("tau_external_nm", (0.0,) * 16))
         self._control_seq += 1

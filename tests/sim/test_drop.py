@@ -1,8 +1,10 @@
 """DropMonitor: hand-relative slip, latched flag, validation."""
 import numpy as np
 import pytest
-
-from allegro_tools.sim.drop import DropMonitor, grasp_offset_m
+from allegro_tools.sim.drop import DropMonitor, grasp_offset_m, grasp_points_m
+from allegro_tools.sim.grasp import GRASP_FINGERS, placement
+from allegro_tools.sim.physics import FINGER_PREFIXES, HandPhysics, PhysicsConfig
+from allegro_tools.sim.scene import CATALOGUE
 
 TIPS = np.array([[0.05, 0.0, 0.1], [0.09, 0.03, 0.1], [0.09, -0.03, 0.1]])
 OBJ = np.array([0.08, 0.0, 0.1])
@@ -46,11 +48,6 @@ def test_bad_tips(tips):
 
 
 def test_grasp_points_are_the_object_and_the_three_grasping_tips():
-    from allegro_tools.sim.drop import grasp_points_m
-    from allegro_tools.sim.grasp import GRASP_FINGERS, placement
-    from allegro_tools.sim.physics import FINGER_PREFIXES, HandPhysics, PhysicsConfig
-    from allegro_tools.sim.scene import CATALOGUE
-
     phys = HandPhysics(PhysicsConfig(), CATALOGUE["apple"])
     g = placement(phys)
     phys.reset(g.q_rad, g.object_pos_m, g.object_quat_wxyz)

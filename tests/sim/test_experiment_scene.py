@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
+from allegro_tools.sim.ablation import run_once
 from allegro_tools.sim.experiment_scene import experiment_scene
 from allegro_tools.sim.physics import PhysicsConfig
 from allegro_tools.sim.scene import CATALOGUE
@@ -65,7 +65,6 @@ def test_the_simulated_hand_holds_a_new_experiments_object_at_start(new_cuboid):
     """The closed loop's start on the file (stabilised initial grasp from the measured angles, the
     object released, then held for 200 cycles = 0.6 s): the physics keeps the object in the hand."""
     pytest.importorskip("allegro_core_py", reason="allegro_core_py not built (make build with pybind11-dev)")
-    from allegro_tools.sim.ablation import run_once
 
     r = run_once(str(new_cuboid), "full", 0, iterations=0, final_hold_cycles=200)
     assert r.error == "" and r.stop_reason == "iteration limit (0)"

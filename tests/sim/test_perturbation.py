@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 from allegro_protocol.scaling import RAD_PER_COUNT
-
+from allegro_tools.sim.grasp import MAX_RESIDUAL_M, Q_NOMINAL
 from allegro_tools.sim.perturbation import (FACTOR_RANGE, NUM_JOINTS, REALISTIC, Perturbation, encoder_offsets_rad,
                                             perturbed_object, perturbed_posture_rad)
 from allegro_tools.sim.scene import CATALOGUE
@@ -53,7 +53,6 @@ def test_limits_are_checked():
 def test_the_initial_posture_varies_and_the_grasp_closes_from_it():
     """The posture the grasp is solved near moves by the run's draw; the non-grasping ring finger
     starts there, the grasping fingers close on the object from there (the grasp still holds)."""
-    from allegro_tools.sim.grasp import MAX_RESIDUAL_M, Q_NOMINAL
 
     p = Perturbation(initial_posture_rad=0.05)
     a = SimHand(SimConfig(object=CATALOGUE["apple"], seed=2, perturbation=p))

@@ -79,7 +79,7 @@ def test_gravity_points_where_the_palm_orientation_says(preset):
 def test_palm_is_the_world_frame_and_tip_positions_match_the_reference(hand):
     hand.reset(np.zeros(16))
     tips_mm = hand.tip_positions_m() * 1000
-    # allegro-v4.md 4.3 FK check values (palm frame, q = 0)
+    # FK check values of the V4 URDF's chain (palm frame, q = 0)
     np.testing.assert_allclose(tips_mm, [[0, 55.3, 133.4], [0, 0, 136.2], [0, -55.3, 133.4], [-13.2, 167.7, -86.1]], atol=0.15)
 
 

@@ -3,27 +3,28 @@ thread speaking CAN frames through python-can like the firmware does."""
 
 from __future__ import annotations
 
-import threading
 import socket
+import threading
 import uuid
 
 import can
 import lcm
 import numpy as np
 import pytest
+from allegro_lcm.lcmt_sim_control import lcmt_sim_control
 from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
 from allegro_lcm.lcmt_sim_status import lcmt_sim_status
 from allegro_protocol import codec
 from allegro_protocol.errors import DecodeError
 from allegro_protocol.pycan import from_can_message, to_can_message
 from allegro_protocol.scaling import RAD_PER_COUNT
-
 from allegro_tools.sim import lcm_messages as lm
 from allegro_tools.sim.faults import FaultState
 from allegro_tools.sim.physics import GRAVITY_PRESETS, PhysicsConfig
 from allegro_tools.sim.runner import RunnerConfig, SimRunner
 from allegro_tools.sim.scene import CATALOGUE
 from allegro_tools.sim.simulator import Control, SimConfig, SimHand
+from hypothesis import given, settings
 
 
 class Host(threading.Thread):
@@ -192,9 +193,6 @@ def test_frames_queued_behind_a_complete_set_are_applied_newest_last():
 def test_hostile_control_packets_are_counted_and_change_nothing(lcm_packets):
     """The simulator's control channel takes any bytes: not a whole lcmt_sim_control -> counted in
     control_rejected with the reason, the simulation unchanged."""
-    from hypothesis import given, settings
-
-    from allegro_lcm.lcmt_sim_control import lcmt_sim_control
 
     channel = f"sim-{uuid.uuid4().hex}"
     bus = can.Bus(interface="virtual", channel=channel)

@@ -13,14 +13,19 @@ import sys
 import threading
 import time
 
+import lcm
 import numpy as np
 import pytest
-from allegro_protocol import codec
+from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
+from allegro_lcm.lcmt_sim_status import lcmt_sim_status
+from allegro_protocol import channels, codec
 from allegro_protocol.errors import DecodeError
 from allegro_protocol.frame import Frame
 from allegro_protocol.pycan import from_can_message, to_can_message
 from allegro_protocol.scaling import RAD_PER_COUNT
-from allegro_protocol import channels
+from allegro_tools.sim import lcm_messages as lm
+from allegro_tools.sim.faults import FaultState
+from allegro_tools.sim.simulator import Control
 
 pytestmark = pytest.mark.split
 
@@ -64,13 +69,9 @@ class Lcm:
     """LCM subscriber thread collecting decoded messages per channel; publishes too."""
 
     def __init__(self, lcm_url):
-        import lcm
-
         self.lc = lcm.LCM(lcm_url)
         self.messages: dict[str, list] = {}
         self._stop = False
-        from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
-        from allegro_lcm.lcmt_sim_status import lcmt_sim_status
 
         for ch, t in ((channels.SIM_TRUTH, lcmt_sim_ground_truth), (channels.SIM_STATUS, lcmt_sim_status)):
             self.lc.subscribe(ch, lambda c, d, t=t: self.messages.setdefault(c, []).append(t.decode(d)))
@@ -82,10 +83,6 @@ class Lcm:
             self.lc.handle_timeout(50)
 
     def publish_control(self, sequence, **fields):
-        from allegro_tools.sim import lcm_messages as lm
-        from allegro_tools.sim.faults import FaultState
-        from allegro_tools.sim.simulator import Control
-
         obj = fields.pop("object_command", 0)
         msg = lm.control_message(Control(faults=FaultState(**fields), object_command=obj), sequence, sender="rig-test")
         self.lc.publish(lm.CHANNEL_CONTROL, msg.encode())
@@ -146,7 +143,7 @@ def request(bus, frame, want):
 
 
 def start_up(bus):
-    """R1's sequence (allegro-v4.md 1.5)."""
+    """The start-up sequence of Wonik's V4 ROS driver (AllegroHandDrv::init)."""
     send(bus, codec.encode_servo_off())
     info = request(bus, codec.encode_request_information(), "information")
     serial = request(bus, codec.encode_request_serial(), "serial")

@@ -92,7 +92,7 @@ def compile_lock(uv: str, extra_args: list[str]) -> int:
 
 def check() -> list[str]:
     """What is wrong with the lock or .venv (empty: nothing)."""
-    from packaging.requirements import Requirement  # only here: .venv has it, bare python3 may not
+    from packaging.requirements import Requirement  # noqa: PLC0415 - only here: .venv has it, bare python3 may not
 
     problems = []
     text = LOCK.read_text()

@@ -16,22 +16,8 @@ from . import errors, ids
 from .errors import DecodeError
 from .frame import Frame, format_cansend
 from .ids import check_finger
-from .messages import (
-    REQUESTABLE,
-    Config,
-    Imu,
-    Information,
-    Message,
-    Position,
-    Request,
-    Serial,
-    ServoOff,
-    ServoOn,
-    SetPeriod,
-    Status,
-    Temperature,
-    Torque,
-)
+from .messages import (REQUESTABLE, Config, Imu, Information, Message, Position, Request, Serial, ServoOff, ServoOn,
+                       SetPeriod, Status, Temperature, Torque)
 from .scaling import DEFAULT_PWM_PER_NM, clamp_pwm, rad_to_counts, tau_to_pwm
 
 _Q4 = struct.Struct("<4h")   # 4 x int16 LE (torque, position, IMU)
@@ -243,7 +229,7 @@ def decode(frame: Frame) -> Message:
     """The typed message carried by ``frame``; DecodeError (``.code`` in errors.CODES) if the
     frame is not a valid V4 message. Accepts a Frame or a python-can ``can.Message``."""
     if not isinstance(frame, Frame):
-        from .pycan import from_can_message  # python-can is optional for pure users
+        from .pycan import from_can_message  # noqa: PLC0415 - python-can is an extra (sim, log, rig), not the protocol's
 
         frame = from_can_message(frame)
     text = format_cansend(frame)

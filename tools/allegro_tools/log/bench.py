@@ -30,9 +30,22 @@ import time
 import traceback
 from pathlib import Path
 
+import allegro_lcm
+import can as pycan
+import lcm
 import numpy as np
-
 from allegro_protocol import channels
+from mcap.writer import CompressionType, Writer
+from tqdm import tqdm
+
+from . import mcap_scan, mirrors
+from .can_frames import to_lcm
+from .info import info
+from .lcm_types import registry
+from .load import load_run
+from .recover import recover
+from .report import write_report
+from .sample_messages import make_state, make_status, make_step
 
 URL = "udpm://239.255.76.67:7667?ttl=0"
 PAYLOAD = 300
@@ -43,7 +56,6 @@ QUICK_RATES, QUICK_BURSTS = [1_000, 10_000, 50_000], [30, 1_000]
 
 def lcm_logger_binary() -> str:
     """The real lcm-logger binary; the pip console script is a wrapper that orphans it on kill."""
-    import lcm
     p = Path(lcm.__file__).resolve().parent.parent / "bin" / "lcm-logger"
     if not p.exists():
         raise SystemExit(f"lcm-logger binary not found at {p}")
@@ -58,9 +70,6 @@ def _payload(seq: int) -> bytes:
 
 
 def publish_phases(rates, bursts, seconds_per_rate: float, nominal_s: float) -> dict:
-    import lcm
-
-    from .sample_messages import make_state, make_status, make_step
     lc = lcm.LCM(URL)
     sent = {}
     time.sleep(1.0)  # let the receivers settle
@@ -110,7 +119,6 @@ def publish_phases(rates, bursts, seconds_per_rate: float, nominal_s: float) -> 
 # -- the side-by-side loss run -----------------------------------------------------------------
 
 def _count_lcmlog(path: Path) -> dict:
-    import lcm
     counts: dict[str, int] = {}
     log = lcm.EventLog(str(path), "r")
     for ev in log:
@@ -120,7 +128,6 @@ def _count_lcmlog(path: Path) -> dict:
 
 
 def _count_mcap(path: Path) -> dict:
-    from .info import info
     return {c["topic"]: c["messages"] for c in info(path)["channels"] if c["encoding"] == "lcm"}
 
 
@@ -194,7 +201,6 @@ def loss_run(work: Path, rates, bursts, seconds_per_rate: float, nominal_s: floa
 # -- kill -9 and salvage -----------------------------------------------------------------------
 
 def _readable(path: Path, topic: str) -> int:
-    from . import mcap_scan
     if not path.exists():
         return 0
     scan = mcap_scan.Scan(path=path, size=0)
@@ -203,8 +209,6 @@ def _readable(path: Path, topic: str) -> int:
 
 def salvage_run(work: Path, seconds: float = 6.0, timeout_s: float = 300.0) -> dict:
     """Kill -9 the recorder `seconds` after the nominal traffic reached its file; recover."""
-    from .load import load_run
-    from .recover import recover
     path = work / "killed.mcap"
     rec = subprocess.Popen([sys.executable, "-m", "allegro_tools.log.cli", "record", "-q", "--lcm-url", URL,
                             "-o", str(path), "-e", "kill9"], stdout=subprocess.DEVNULL)
@@ -237,9 +241,7 @@ def salvage_run(work: Path, seconds: float = 6.0, timeout_s: float = 300.0) -> d
 
 def replay_timing_run(work: Path, seconds: float = 5.0, speed: float = 1.0) -> dict:
     """Replay a 333 Hz recording over udpm; how far each arrival is from its recorded schedule."""
-    import lcm
 
-    from .load import load_run
     path = work / "replay_src.mcap"
     write_long_run(path, seconds / 60.0, can=False)
     t_rec = load_run(path, topics=[channels.STATE], fields=["sequence"])[channels.STATE].log_time_ns
@@ -272,14 +274,6 @@ def replay_timing_run(work: Path, seconds: float = 5.0, speed: float = 1.0) -> d
 def write_long_run(path: Path, minutes: float, can: bool = True, progress=None) -> int:
     """A synthetic recording of `minutes` of hand data as the recorder writes it (same channels)."""
 
-    from mcap.writer import CompressionType, Writer
-
-    from . import mirrors
-    from .can_frames import to_lcm
-    from .lcm_types import registry
-    from .sample_messages import make_state, make_status, make_step
-    import allegro_lcm
-    import can as pycan
     reg = registry()
     n_cycles = int(minutes * 60 * 333)
     t0 = time.time_ns()
@@ -328,9 +322,6 @@ def write_long_run(path: Path, minutes: float, can: bool = True, progress=None) 
 
 
 def report_run(work: Path, minutes: float) -> dict:
-    from tqdm import tqdm
-
-    from .report import write_report
     path = work / "long_run.mcap"
     n_cycles = int(minutes * 60 * 333)
     with tqdm(total=n_cycles, unit=" cycles", desc="writing long run", disable=None, file=sys.stderr) as bar:

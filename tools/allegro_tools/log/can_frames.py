@@ -42,7 +42,6 @@ def to_lcm(msg, lcmt_can_frame, rx_dropped: int = -1):
 
 def to_python_can(frame):
     """An lcmt_can_frame back to a python-can Message (for replay onto an interface)."""
-    import can
     return can.Message(timestamp=frame.timestamp_ns / 1e9, arbitration_id=frame.can_id,
                        is_extended_id=frame.is_extended, is_remote_frame=frame.is_remote,
                        is_error_frame=frame.is_error, is_fd=frame.is_fd,

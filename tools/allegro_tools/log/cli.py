@@ -14,8 +14,12 @@ import sys
 import threading
 from pathlib import Path
 
+import lcm
 from allegro_protocol import channels
 from allegro_protocol.lcm_route import NotLocalError, require_local
+from tqdm import tqdm
+
+from . import can_frames, cat, export, info, mcap_scan, recorder, recover, replay, report
 
 EPILOG = """Recordings go to logs/ by default, one file per run named <UTC time>_<experiment>.mcap.
 See tools/allegro_tools/log/README.md for the file layout and the Python API."""
@@ -139,7 +143,6 @@ def _err(msg: str) -> None:
 
 
 def cmd_record(a) -> int:
-    from . import recorder as rec
     cfg_kwargs = dict(
         experiment=a.experiment, out_path=a.output, lcm_url=a.lcm_url, channels=a.channels,
         can_interface=a.can, can_name=a.can_name, queue_capacity=a.queue_capacity, recv_buf_bytes=int(a.recv_buf_mb * (1 << 20)),
@@ -155,13 +158,13 @@ def cmd_record(a) -> int:
     cfg_kwargs["hand_view_period_s"] = 1.0 / a.hand_view_hz if a.hand_view_hz > 0 else 0.0
     if a.ellipsoid_scale is not None:
         cfg_kwargs["ellipsoid_m_per_n_per_m"] = a.ellipsoid_scale
-    cfg = rec.RecorderConfig(**cfg_kwargs)
+    cfg = recorder.RecorderConfig(**cfg_kwargs)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, lambda *_: stop.set())
     try:
-        r = rec.Recorder(cfg, log=(lambda s: None) if a.quiet else None)
-    except rec.RecorderError as e:
+        r = recorder.Recorder(cfg, log=(lambda s: None) if a.quiet else None)
+    except recorder.RecorderError as e:
         _err(str(e))
         return 2
     if not a.quiet:
@@ -188,7 +191,6 @@ def _need_file(p: Path) -> bool:
 
 
 def cmd_info(a) -> int:
-    from . import info
     if not _need_file(a.file):
         return 2
     d = info.info(a.file)
@@ -197,7 +199,6 @@ def cmd_info(a) -> int:
 
 
 def cmd_cat(a) -> int:
-    from . import cat, mcap_scan
     if not _need_file(a.file):
         return 2
     scan = mcap_scan.Scan(path=a.file, size=0)
@@ -223,11 +224,9 @@ def cmd_cat(a) -> int:
 
 
 def cmd_recover(a) -> int:
-    from . import recover
     if not _need_file(a.file):
         return 2
     try:
-        from tqdm import tqdm
         bar = tqdm(unit=" msg", desc="recover", disable=None, file=sys.stderr)
         res = recover.recover(a.file, a.output, progress=bar.update)
         bar.close()
@@ -245,9 +244,6 @@ def cmd_recover(a) -> int:
 
 
 def cmd_replay(a) -> int:
-    import lcm
-
-    from . import replay
     if not _need_file(a.file):
         return 2
     url = a.lcm_url or None
@@ -262,7 +258,6 @@ def cmd_replay(a) -> int:
         return 2
     bus = None
     if a.can:
-        from . import can_frames
         try:
             bus = can_frames.open_recording_bus(a.can)
         except (OSError, ValueError, can_frames.CanError) as e:
@@ -283,7 +278,6 @@ def cmd_replay(a) -> int:
 
 
 def cmd_export(a) -> int:
-    from . import export
     if not _need_file(a.file):
         return 2
     kind = "candump" if a.candump else "lcmlog"
@@ -311,7 +305,6 @@ def cmd_export(a) -> int:
 
 
 def cmd_report(a) -> int:
-    from . import report
     if not _need_file(a.file):
         return 2
     out = a.output or a.file.with_name(a.file.stem + "_report")

@@ -17,6 +17,9 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import can
+import lcm
+
 from . import can_frames, mcap_scan
 from .load import channel_type
 
@@ -31,7 +34,6 @@ def _is_can(ch) -> bool:
 
 def export_candump(path, out, interface: str | None = None, error_frames: bool = False) -> dict:
     """Write the CAN frames of `path` to `out` as candump -L text; returns counts and problems."""
-    import can
 
     path, out = Path(path), Path(out)
     scan = mcap_scan.Scan(path=path, size=0)
@@ -62,7 +64,6 @@ def export_candump(path, out, interface: str | None = None, error_frames: bool =
 def export_lcmlog(path, out, channels: str | None = None) -> dict:
     """Write the LCM channels of `path` (all, or those matching the regex `channels`) to `out`
     as an LCM log; returns counts and problems."""
-    import lcm
 
     path, out = Path(path), Path(out)
     if out.exists():

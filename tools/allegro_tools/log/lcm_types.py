@@ -3,7 +3,7 @@
 Types are discovered from the lcm-gen'd package `allegro_lcm` at run time, so a type added to
 `protocol/lcm/` (e.g. the simulator's ground truth) is recorded decoded after `make build`
 without touching this code. The fingerprint is the only thing on the wire that names a type,
-and it does not contain the type's name (lcm-mcap.md 1.4), so two types with identical fields
+and it does not contain the type's name (LCM's type reference, "Fingerprint Computation"), so two types with identical fields
 would collide: that is reported, and the first one (alphabetical) wins.
 """
 from __future__ import annotations
@@ -21,7 +21,7 @@ import allegro_lcm
 
 PACKAGE = "allegro_lcm"
 
-# bytes per LCM primitive (lcm-type-ref.md); strings and nested types are variable
+# bytes per LCM primitive (LCM's type reference); strings and nested types are variable
 PRIMITIVE_SIZE = {"int8_t": 1, "byte": 1, "boolean": 1, "int16_t": 2, "int32_t": 4, "int64_t": 8,
                   "float": 4, "double": 8}
 

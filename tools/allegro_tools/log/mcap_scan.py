@@ -1,7 +1,7 @@
 """A tolerant, fast MCAP reader: whatever part of a (possibly truncated or corrupt) file is readable.
 
 Why not only `mcap.reader`: on a killed recording `make_reader` yields nothing, and
-`NonSeekingReader` stops at the first damaged record (lcm-mcap.md 2.5). This scanner walks the
+`NonSeekingReader` stops at the first damaged record (tested with mcap 1.6: a writer killed with -9). This scanner walks the
 data section record by record, skips a chunk whose CRC or compression is broken and carries on
 with the next one, and notes every problem with its byte offset. For speed it reads the
 MessageIndex records that follow each chunk and gathers one channel's messages with numpy
@@ -16,8 +16,9 @@ import zlib
 from pathlib import Path
 from typing import Iterator
 
+import lz4.frame
 import numpy as np
-
+import zstandard
 from mcap.records import Channel, Metadata, Schema
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -131,10 +132,8 @@ def _decompress(compression: str, data, size: int) -> bytes:
     if compression == "":
         return bytes(data)
     if compression == "zstd":
-        import zstandard
         return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
     if compression == "lz4":
-        import lz4.frame
         return lz4.frame.decompress(data)
     raise ValueError(f"unsupported compression {compression!r}")
 

@@ -21,9 +21,10 @@ import math
 
 import foxglove.messages as fm
 import numpy as np
-
+from allegro_lcm import lcmt_allegro_setpoint
 from allegro_protocol import channels
 from allegro_protocol.lcm_constants import constants
+from scipy.spatial.transform import Rotation
 
 from . import hand_scene
 from .lcm_types import json_schema as lcm_json_schema
@@ -209,7 +210,6 @@ def ellipsoid(k_n_per_m, m_per_n_per_m: float = DEFAULT_ELLIPSOID_M_PER_N_PER_M)
     drawing scale (SpherePrimitive.size is the diameter). A non-finite K gives None; negative
     eigenvalues (not positive definite) are drawn flat.
     """
-    from scipy.spatial.transform import Rotation
     k = np.asarray(k_n_per_m, float).reshape(3, 3)
     if not np.all(np.isfinite(k)):
         return None
@@ -306,7 +306,6 @@ def hand_model(t_ns: int, channel: str = channels.STATE) -> Mirror:
 
 def signed_setpoint(msg, t_ns: int, channel: str) -> list[Mirror]:
     """The setpoint inside an authenticated envelope (the MAC is the firmware's business)."""
-    from allegro_lcm import lcmt_allegro_setpoint
     return [setpoint(lcmt_allegro_setpoint.decode(bytes(msg.payload)), t_ns, channel)]
 
 

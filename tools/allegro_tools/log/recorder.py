@@ -1,10 +1,10 @@
 """`allegro-log record`: every LCM channel and the raw CAN traffic of one run into one MCAP file.
 
 Shape: two receive threads (LCM, CAN) that only timestamp and enqueue, and one writer (the
-caller's thread) that owns the mcap Writer, which is not thread-safe (lcm-mcap.md 2.3).
-Loss is avoided where it happens (lcm-mcap.md 1.7): the LCM subscription queue is raised from 30
-to `queue_capacity`, the udpm socket buffer is requested large, and the writer's backlog is
-bounded only by `max_backlog` (what it drops there is counted). Durability: the writer flushes
+caller's thread) that owns the mcap Writer, which is not thread-safe (mcap 1.6, mcap/writer.py).
+Loss is avoided where it happens (LCM's lcm.c keeps 30 messages per subscription, then drops the
+new ones): the LCM subscription queue is raised from 30 to `queue_capacity`, the udpm socket
+buffer is requested large, and the writer's backlog is bounded only by `max_backlog` (what it drops there is counted). Durability: the writer flushes
 (finishes the open chunk, writes it, fsyncs) every `flush_interval_s`, so a SIGKILL or power loss
 costs at most that much; a stop request finishes the file with its index.
 """
@@ -21,6 +21,7 @@ import threading
 import time
 from pathlib import Path
 
+import lcm
 from allegro_lcm import lcmt_recorder_status
 from allegro_protocol import channels
 from allegro_protocol.lcm_route import NotLocalError, require_local
@@ -32,6 +33,7 @@ from .. import sd_notify
 from . import can_frames, run_info
 from . import mirrors as mirror_lib
 from .lcm_types import registry
+from .live import LiveView
 from .sequence_gaps import GapTracker
 
 STATUS_CHANNEL = channels.RECORDER_STATUS
@@ -187,7 +189,6 @@ class Recorder:
             raise RecorderError(f"cannot create {self.path}: {e.strerror}") from None
 
     def _open_lcm(self):
-        import lcm
         try:
             require_local(self.url, "allegro-log record")
         except NotLocalError as e:
@@ -200,7 +201,6 @@ class Recorder:
         return lc
 
     def _open_live(self):
-        from .live import LiveView
         if not self.cfg.mirrors:
             raise RecorderError("--live serves the mirrors: it cannot be used with --no-mirrors")
         try:
@@ -252,7 +252,7 @@ class Recorder:
                 self.lc.handle_timeout(100)
         except OSError as e:
             if self.url.startswith("file://"):
-                self._source_ended.set()   # a log-file source raises at its end (lcm-mcap.md 1.2)
+                self._source_ended.set()   # a log-file source raises at its end (LCM's file provider)
             else:
                 self._fail(f"LCM receive failed: {e}")
         finally:

@@ -1,7 +1,7 @@
 """`allegro-log recover`: salvage what is readable of a damaged recording into a valid, indexed file.
 
 A recording killed by SIGKILL or a power loss has no summary or footer, so `mcap.reader` yields
-nothing (lcm-mcap.md 2.5); a flipped byte breaks one chunk. The scanner reads every intact chunk
+nothing (tested with mcap 1.6: a writer killed with -9); a flipped byte breaks one chunk. The scanner reads every intact chunk
 and this writes them again with the mcap Writer: same channels, schemas, metadata, attachments
 and messages in file order, plus a "recovery" metadata record saying what was lost.
 """

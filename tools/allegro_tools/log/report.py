@@ -28,6 +28,7 @@ from cdscms.figures import figure as paper_figure
 
 from ..sim.contact_links import other_link_contacts
 from .load import ChannelData, load_run
+from .sequence_gaps import gaps_of
 
 STATE_FIELDS = ["sequence", "cycle_mono_utime", "fw_state", "q_rad", "q_ref_rad", "tau_cmd_nm"]
 STATUS_FIELDS = ["state", "fault_flags", "fault_reason", "missed_cycles", "rx_dropped", "tx_errors",
@@ -113,7 +114,6 @@ def state_loss(state: ChannelData | None, status: ChannelData | None) -> dict:
     the rest were lost between the firmware and the recorder."""
     if state is None or len(state) < 2:
         return {}
-    from .sequence_gaps import gaps_of
 
     gaps, lost, _restarts = gaps_of(np.asarray(state["sequence"], np.int64))
     out = {"state_sequence_gaps": gaps, "state_sequence_missing": lost}
@@ -214,9 +214,9 @@ def _paper_figure(out: Path, steps: ChannelData, save) -> str | None:
 
 
 def _plots(out: Path, run, state, steps, status, truth, tim) -> list[tuple[str, str]]:
-    import matplotlib
+    import matplotlib  # noqa: PLC0415 - with pyplot below: 2.2 s to import, only when drawing
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - pyplot takes 2.2 s to import (python -X importtime, this machine): only when drawing
     made = []
 
     def save(fig, name, title, margins=True):

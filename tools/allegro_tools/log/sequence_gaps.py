@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 MAX_GAP = 1 << 32   # messages; a larger forward jump is a new stream (see above)
 
 
@@ -59,7 +61,6 @@ class GapTracker:
 
 def gaps_of(sequence) -> tuple[int, int, int]:
     """(gaps, lost, restarts) of a whole sequence array in arrival order (vectorised `observe`)."""
-    import numpy as np
     s = np.asarray(sequence, dtype=np.int64)
     if s.size < 2:
         return 0, 0, 0

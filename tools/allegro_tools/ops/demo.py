@@ -39,15 +39,20 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import lcm
+from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
+from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
 from allegro_protocol import auth, channels
 from allegro_protocol.lcm_route import require_local
 from allegro_protocol.lcm_untrusted import decode_untrusted
 from allegro_protocol.lcm_url import effective_url
 from allegro_protocol.runnable import command
-
 from cdscms import tables
 from cdscms.experiment_file import ALL_EXPERIMENTS, ExperimentSetup, experiment_setup
 from cdscms.methods import METHODS
+
+from allegro_tools.log import report
+from allegro_tools.log.foxglove_layout import LAYOUT_PATH
 
 from ..rig import guest_agent
 from ..rig.split import LCM_URL as SPLIT_LCM_URL
@@ -285,9 +290,6 @@ class Components:
 
 def listen(url: str | None):
     """LCM listener for step reports and ground truth; returns (lcm, Observation)."""
-    import lcm
-    from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
-    from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
 
     url = effective_url(url)
     require_local(url, "allegro-demo")
@@ -466,7 +468,6 @@ def write_run_report(recording: Path) -> dict:
     """`allegro-log report` of a run's recording, into <recording without .mcap>_report/ beside it:
     the paper-style table, theta1/theta2/beta/alpha/PCR per iteration, joint tracking, the
     stiffness ellipsoids. Returns report (index.html), plots and problems, or report None and why."""
-    from allegro_tools.log import report
     recording = Path(recording)
     if not recording.exists():
         return {"report": None, "report_error": f"no recording {recording}"}
@@ -477,7 +478,6 @@ def write_run_report(recording: Path) -> dict:
 
 def result_lines(res: dict) -> list[str]:
     """Where a run's results are and how to look at them."""
-    from allegro_tools.log.foxglove_layout import LAYOUT_PATH
     rec = Path(res["recording"])
     lines = [f"recording: {rec}  ({command('allegro-log', 'info', _rel(rec))})"]
     if res.get("report"):

@@ -22,8 +22,8 @@ ROOT_MODULES: tuple[str, ...] = ("virtio_pci", "9pnet_virtio", "9p", "can_raw", 
 # (vcan0 -> slcan1), a second hop; the default of one hop would drop it there.
 MODULE_PARAMS: dict[str, str] = {"can_gw": "max_hops=2"}
 
-# Order measured on Debian's 6.1.0-N-amd64 (reference/vcan-rig.md); the tests check that
-# `load_order` reproduces a valid order for the measured `depends=` strings.
+# Order measured on Debian's 6.1.0-N-amd64 (each module's depends=: `strings X.ko | grep depends=`);
+# the tests check that `load_order` reproduces a valid order for the measured `depends=` strings.
 REFERENCE_ORDER: tuple[str, ...] = (
     "virtio_ring", "virtio", "virtio_pci_legacy_dev", "virtio_pci_modern_dev", "virtio_pci",
     "netfs", "fscache", "9pnet", "9pnet_virtio", "9p", "can", "can_raw", "can_dev", "vcan", "veth",

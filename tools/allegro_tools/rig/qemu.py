@@ -1,8 +1,8 @@
 """The QEMU command line of the rig guest (TCG, host root over 9p, four serial lines).
 
 TCG, not KVM: on the development and CI machines a KVM guest hangs right after the kernel is
-decompressed (reference/vcan-rig.md). `-nodefaults` keeps the emulated machine small (no VGA,
-no NIC: the guest only needs loopback and vcan0).
+decompressed (seen with Debian 12's 6.1 kernel). `-nodefaults` keeps the emulated machine small
+(no VGA, no NIC: the guest only needs loopback and vcan0).
 """
 
 from __future__ import annotations

@@ -16,8 +16,8 @@ each run depends only on its arguments, so the outcomes are those of a serial ru
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import csv
+import dataclasses
 import json
 import math
 import statistics
@@ -25,10 +25,19 @@ import sys
 import textwrap
 from dataclasses import dataclass
 
+import numpy as np
+from cdscms._validate import GraspInputError
+from cdscms.execute import ExecuteConfig, ExecutionError, Executor
+from cdscms.execute_source import OptimiserSource
+from cdscms.experiment import load_experiment
 from cdscms.experiment_file import ALL_EXPERIMENTS
 from cdscms.methods import DEFAULT_METHODS, METHOD_CONFIG, METHODS
+from tqdm import tqdm
 
+from .experiment_scene import experiment_scene
 from .firmware_config import FW_MODEL, firmware_config_text
+from .native_hand import NativeHand, NativeHandConfig
+from .perturbation import REALISTIC, Perturbation
 from .sweep import SweepError, dask_client, run_sweep
 
 # paper section V: success over 20 repetitions per case. With the stabilisation and the PCR term
@@ -73,8 +82,7 @@ class RunOutcome:
 def native_executor(*args, **kw):
     """execute.Executor with the optimiser run in the loop's thread: the native hand's clock only
     moves in poll, so it waits for the optimiser as the lockstep rig's hand does (and the run does
-    not depend on the machine's speed). Imported late: `cdscms --help` must not load numpy."""
-    from cdscms.execute import Executor
+    not depend on the machine's speed)."""
 
     class NativeExecutor(Executor):
         def _compute(self, fn, *args):
@@ -87,18 +95,6 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
     """One closed-loop run of experiment `case` (name or file) with `method` and `seed`; `perturb`:
     the object's size, mass, friction and the encoder offsets drawn from the seed
     (perturbation.REALISTIC)."""
-    # late: numpy, scipy and MuJoCo are not needed for --help
-    from cdscms._validate import GraspInputError
-    from cdscms.execute import ExecuteConfig, ExecutionError
-    from cdscms.execute_source import OptimiserSource
-    from cdscms.experiment import load_experiment
-
-    import numpy as np
-
-    from .experiment_scene import experiment_scene
-    from .native_hand import NativeHand, NativeHandConfig
-    from .perturbation import REALISTIC, Perturbation
-
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     exp = load_experiment(case)
@@ -146,7 +142,6 @@ def run_ablation(cases, repetitions: int, methods=DEFAULT_METHODS, iterations: i
     Dask (sweep.py: a LocalCluster of `workers` processes, default one per core, or the cluster of
     `scheduler`), or one after the other in this process (`serial`). Each run depends only on its
     arguments, so both give the same outcomes."""
-    from tqdm import tqdm
 
     jobs = [(c, m, first_seed + r, iterations, final_hold_cycles, perturb)
             for c in cases for m in methods for r in range(repetitions)]
@@ -294,8 +289,6 @@ def main(argv=None) -> int:
 
 
 def _cmd_ablation(args) -> int:
-    from cdscms._validate import GraspInputError
-
     if args.repetitions < 1 or (args.iterations is not None and args.iterations < 0):
         print("allegro-ablation: --repetitions must be >= 1 and --iterations >= 0", file=sys.stderr)
         return 2
@@ -314,7 +307,7 @@ def _cmd_ablation(args) -> int:
             return 2
         return _report(outcomes, args)
     try:
-        import allegro_core_py  # noqa: F401
+        import allegro_core_py  # noqa: F401, PLC0415 - a probe: without the built bindings the message names make build
     except ImportError:
         print("allegro-ablation: allegro_core_py (the firmware core's bindings) is not built: make build",
               file=sys.stderr)

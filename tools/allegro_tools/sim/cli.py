@@ -6,19 +6,25 @@ import argparse
 import json
 import math
 import signal
-import textwrap
 import sys
+import textwrap
 
+import can
+import lcm
+import mujoco
 import numpy as np
-
 from allegro_protocol.lcm_route import NotLocalError, require_local
 from allegro_protocol.lcm_url import effective_url
 
 from .. import can_bus
 from .device import DeviceConfig
+from .experiment_scene import experiment_scene
+from .model_export import model_toml
 from .perturbation import REALISTIC, Perturbation, describe
-from .physics import GRAVITY_PRESETS, JointDynamics, PhysicsConfig
+from .physics import GRAVITY_PRESETS, HandPhysics, JointDynamics, PhysicsConfig
+from .runner import RunnerConfig, SimRunner
 from .scene import CATALOGUE, object_from_args
+from .simulator import SimConfig, SimHand
 
 EXIT_OK, EXIT_RUNTIME, EXIT_USAGE = 0, 1, 2
 G_M_PER_S2 = 9.81
@@ -52,7 +58,6 @@ IMU_UNIT = 16384   # raw value of 1.0 in the IMU quaternion (the real scale is n
 def imu_quat_raw(rpy_deg: list[float] | None, g_palm: tuple[float, float, float]) -> tuple[int, int, int, int]:
     """Palm orientation in the world (w, x, y, z) as the IMU frame reports it: from the roll/pitch/yaw
     if given, else the smallest rotation taking the palm's "up" (-gravity) to the world's +z."""
-    import mujoco
 
     q = np.array([1.0, 0.0, 0.0, 0.0])
     if rpy_deg is not None:
@@ -163,7 +168,6 @@ def _parser() -> argparse.ArgumentParser:
 def _experiment_options(a: argparse.Namespace):
     """--experiment: the object, the grasp posture and gravity from the file (one source for each;
     the options that would give them again are refused)."""
-    from .experiment_scene import experiment_scene
 
     given = [name for name, v in (("--object", a.object != "none"), ("--object-shape", a.object_shape),
                                   ("--object-size", a.object_size), ("--object-mass", a.object_mass),
@@ -178,8 +182,6 @@ def _experiment_options(a: argparse.Namespace):
 
 
 def _configs(a: argparse.Namespace):
-    from .simulator import SimConfig
-
     scene_object = _experiment_options(a) if a.experiment is not None else None
     g_palm = gravity_palm(a.palm, a.palm_rpy_deg, a.gravity_palm)
     physics = PhysicsConfig(steps_per_ms=a.steps_per_ms, gravity_palm_m_per_s2=g_palm,
@@ -200,7 +202,6 @@ def main(argv: list[str] | None = None) -> int:
     a = _parser().parse_args(argv)
     try:
         cfg = _configs(a)
-        from .runner import RunnerConfig
 
         rcfg = RunnerConfig(lockstep=a.lockstep, lockstep_wait_s=a.lockstep_wait_ms / 1000.0,
                             truth_period_ms=a.truth_period_ms, duration_s=a.duration_s)
@@ -208,8 +209,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"allegro-sim: {exc}", file=sys.stderr)
         return EXIT_USAGE
     if a.export_model:
-        from .model_export import model_toml
-        from .physics import HandPhysics
 
         text = model_toml(HandPhysics(cfg.physics))
         if a.export_model == "-":
@@ -222,7 +221,6 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"allegro-sim: cannot write {a.export_model}: {exc}", file=sys.stderr)
                 return EXIT_RUNTIME
         return EXIT_OK
-    from .simulator import SimHand
 
     try:
         sim = SimHand(cfg)
@@ -232,7 +230,6 @@ def main(argv: list[str] | None = None) -> int:
     if a.perturb_seed is not None:
         print(f"allegro-sim: perturbed hand (seed {a.perturb_seed}): "
               f"{describe(cfg.object, sim.object, sim.encoder_offset_rad, sim.posture_shift_rad)}", file=sys.stderr)
-    import can
 
     try:
         bus = can_bus.open_bus(a.channel, receive_own_messages=False)   # a SocketCAN option only
@@ -241,7 +238,6 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_RUNTIME
     lc = None
     if not a.no_lcm:
-        import lcm
 
         try:
             url = effective_url(a.lcm_url)
@@ -251,7 +247,6 @@ def main(argv: list[str] | None = None) -> int:
             print(f"allegro-sim: cannot open LCM ({effective_url(a.lcm_url)}): {exc}", file=sys.stderr)
             bus.shutdown()
             return EXIT_RUNTIME
-    from .runner import SimRunner
 
     runner = SimRunner(sim, bus, lc, rcfg)
     for sig in (signal.SIGINT, signal.SIGTERM):

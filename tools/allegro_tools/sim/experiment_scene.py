@@ -15,6 +15,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from cdscms._validate import GraspInputError
+from cdscms.experiment_file import experiment_setup
+from cdscms.objects import Cuboid, Sphere
+
 from .grasp import check_posture
 from .scene import CATALOGUE, ObjectSpec
 
@@ -30,11 +34,9 @@ class ExperimentScene:
 def experiment_scene(name_or_path) -> ExperimentScene:
     """The scene of a built-in experiment (name) or an experiment file (path). ValueError naming
     what is wrong with the file."""
-    # late: the planner's loader imports scipy (seconds natively, minutes in the emulated guest)
-    from cdscms._validate import GraspInputError
-    from cdscms.experiment import load_experiment
-    from cdscms.experiment_file import experiment_setup
-    from cdscms.objects import Cuboid, Sphere
+    # late: the planner's loader imports scipy and the optimiser (python -X importtime: 0.98 s natively
+    # after numpy and MuJoCo; minutes in the emulated guest), which allegro-sim needs only with --experiment
+    from cdscms.experiment import load_experiment  # noqa: PLC0415 - see above
 
     try:
         exp = load_experiment(name_or_path)

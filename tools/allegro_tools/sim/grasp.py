@@ -28,8 +28,10 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from cdscms.experiment_file import ALL_EXPERIMENTS, experiment_setup
 
-from .physics import FINGER_PREFIXES, JOINT_NAMES, HandPhysics, default_model_path
+from .physics import FINGER_PREFIXES, JOINT_NAMES, HandPhysics, PhysicsConfig, default_model_path
+from .scene import CATALOGUE
 
 GRASP_FINGERS = ("th", "ff", "mf")
 # Start posture: fingers flexed toward the palmar side, thumb rotated in to oppose them.
@@ -82,7 +84,7 @@ def place_object(phys: HandPhysics, penetration_m: float = 0.001,
     posture: extended, folded, middle); the solver starts there and regularises towards it, and the
     object centre is then only a start value (the tips' centroid). Default: Q_NOMINAL with the
     object near CENTRE_GUESS_M."""
-    from scipy.optimize import least_squares  # slow to import (seconds in the rig's guest); rarely needed
+    from scipy.optimize import least_squares  # noqa: PLC0415 - 0.5 s natively (python -X importtime), seconds in the rig's guest; only for a new grasp
     if phys.obj is None:
         raise ValueError("place_object: the simulation has no object")
     if not (0.0 <= penetration_m < 0.005):
@@ -314,7 +316,6 @@ def placement(phys: HandPhysics, penetration_m: float = 0.001, posture_rad=None)
 def experiment_postures() -> list[tuple[str, str, np.ndarray]]:
     """(experiment, catalogue object, initial posture) of the planner's built-in experiments,
     whose grasps allegro-demo starts the rig from."""
-    from cdscms.experiment_file import ALL_EXPERIMENTS, experiment_setup
 
     setups = [experiment_setup(name) for name in ALL_EXPERIMENTS]
     return [(e.name, e.object_name, check_posture(e.grasp_posture_rad)) for e in setups if e.grasp_posture_rad]
@@ -323,8 +324,6 @@ def experiment_postures() -> list[tuple[str, str, np.ndarray]]:
 def write_cache(penetration_m: float = 0.001) -> dict:
     """Solve and store the default grasp of every catalogue object and the grasp near every
     built-in experiment's initial posture (solving takes minutes in the emulated guest)."""
-    from .physics import PhysicsConfig
-    from .scene import CATALOGUE
 
     jobs = [(obj.name, obj, None) for obj in CATALOGUE.values()]
     jobs += [(f"{obj} ({exp})", CATALOGUE[obj], q) for exp, obj, q in experiment_postures()]

@@ -10,8 +10,8 @@ memory with MjSpec:
   limited to +-`max_torque_nm` (force range).
 * Joint damping, Coulomb friction (frictionloss) and armature replace the menagerie's damping 0.1,
   see `JointDynamics` for the values and why.
-* Fingertip sites at the tip-sphere centres (26.7 mm past j3, 42.3 mm for the thumb, allegro-v4.md
-  section 4.3), an optional free object, and a floor plane across the gravity direction so that a
+* Fingertip sites at the tip-sphere centres (26.7 mm past j3, 42.3 mm for the thumb, from the V4
+  URDF's chain), an optional free object, and a floor plane across the gravity direction so that a
   dropped object comes to rest instead of falling forever.
 
 Time: the device's clock ticks in whole milliseconds (report periods are ms); one millisecond is
@@ -38,7 +38,7 @@ FINGERTIP_RADIUS_M = 0.012
 OBJECT_BODY = "object"
 FLOOR_GEOM = "floor"
 
-# Named palm orientations -> gravity in the palm frame [m/s^2]. Palm frame (allegro-v4.md 4.3):
+# Named palm orientations -> gravity in the palm frame [m/s^2]. Palm frame (the V4 URDF's):
 # +x palmar (the side the fingers flex to), +y towards the index, +z along the extended fingers.
 GRAVITY_PRESETS: dict[str, tuple[float, float, float]] = {
     "palm-up": (-9.81, 0.0, 0.0),       # palm faces the sky (the menagerie scene's pose)

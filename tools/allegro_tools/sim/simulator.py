@@ -38,7 +38,7 @@ from .perturbation import Perturbation, encoder_offsets_rad, perturbed_object, p
 from .physics import JOINT_NAMES, NUM_JOINTS, Contact, HandPhysics, PhysicsConfig
 from .scene import ObjectSpec
 
-# Vendor home posture (R1 initial_position.yaml, allegro-v4.md 4.1) [deg], bus order.
+# Vendor home posture (the V4 ROS driver's initial_position.yaml) [deg], bus order.
 HOME_DEG = (0, -10, 45, 45, 0, -10, 45, 45, 5, -5, 50, 45, 60, 25, 15, 45)
 HOME_RAD = tuple(math.radians(d) for d in HOME_DEG)
 

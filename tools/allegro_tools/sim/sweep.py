@@ -19,6 +19,8 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 
+from tqdm import tqdm
+
 CONNECT_TIMEOUT_S = 10.0     # to an existing scheduler
 
 
@@ -39,7 +41,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     """A distributed.Client: connected to `scheduler` if given (ValueError for a malformed address,
     OSError when nothing answers there), else to a new LocalCluster of `workers` processes
     (default machine_workers()), closed again on exit. Imported late: --help must not load dask."""
-    from distributed import Client, LocalCluster
+    from distributed import Client, LocalCluster  # noqa: PLC0415 - 2.6 s to import (python -X importtime): --help and --serial runs do without
 
     if scheduler is not None:
         if workers is not None:
@@ -62,8 +64,7 @@ def run_sweep(fn: Callable, jobs: Sequence[tuple], client, progress: bool = True
               label: Callable[[tuple], str] = lambda job: " ".join(map(str, job))) -> list:
     """[fn(*job) for job in jobs], each job a task on `client`'s cluster; a tqdm bar on stderr
     counts the finished runs (named by `label`)."""
-    from distributed import KilledWorker, as_completed
-    from tqdm import tqdm
+    from distributed import KilledWorker, as_completed  # noqa: PLC0415 - as in dask_client: 2.6 s to import
 
     futures = [client.submit(fn, *job, pure=False) for job in jobs]
     names = {f.key: label(job) for f, job in zip(futures, jobs)}
