@@ -26,7 +26,8 @@ LOCK       := tools/setup/requirements.lock
 
 help:
 	@echo "make test    set up (Debian packages, .venv), build, run all tests"
-	@echo "make lint    ruff, the architecture (protocol <- planner <- tools, no import cycles), clang-format"
+	@echo "make lint    ruff, the architecture (protocol <- planner <- tools, no import cycles), clang-format,"
+	@echo "             clang-tidy (firmware/src; needs make build for compile_commands.json)"
 	@echo "make demo    set up, build, then in the vcan rig (allegro-rig --split: only the firmware in the"
 	@echo "             emulated guest where the kernel has no CAN): simulated hand holding the apple,"
 	@echo "             firmware, recorder, first apple experiment closed loop; prints the table row and the recording"
@@ -92,10 +93,13 @@ build: setup
 
 # Every stage of `make test` with its wall time printed at the end (tools/setup/run-stages.sh).
 # ruff (pyproject.toml [tool.ruff]), the architecture (pyproject.toml [tool.importlinter]):
-# protocol <- planner <- tools, no import cycles, and the format of the firmware's tracked C++
-# sources (.clang-format: Google's style at 120 columns).
+# protocol <- planner <- tools, no import cycles, the format of the firmware's tracked C++
+# sources (.clang-format: Google's style at 120 columns) and clang-tidy (.clang-tidy) over
+# firmware/src with the build's compile_commands.json (tools/setup/clang-tidy.sh: only the files
+# whose result can have changed since their last clean check; all of them take ~3 min).
 CXX_FORMAT := git ls-files -z 'firmware/*.cc' 'firmware/*.h' | xargs -0 clang-format --dry-run --Werror
-LINT := cd $(CURDIR) && $(VENV)/bin/ruff check --no-cache . && $(VENV)/bin/lint-imports --no-cache && $(CXX_FORMAT)
+CXX_TIDY   := tools/setup/clang-tidy.sh $(FW_BUILD)
+LINT := cd $(CURDIR) && $(VENV)/bin/ruff check --no-cache . && $(VENV)/bin/lint-imports --no-cache && $(CXX_FORMAT) && $(CXX_TIDY)
 CXX_TESTS    := ctest --test-dir $(FW_BUILD) --output-on-failure
 # a skipped test fails make test (tests/conftest.py): on this supported set-up nothing may go untested
 PY_UNIT      := ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig --netns -- $(VPY) -m pytest -q -m 'not rig and not split'

@@ -53,10 +53,10 @@ const char* CommandName(Command command);
 constexpr std::int32_t FaultsFromHandStatus(std::int32_t status_bits) {
   if (status_bits < 0) return 0;
   std::int32_t f = 0;
-  if (status_bits & (hand_status::kJointOverTemperature | hand_status::kPalmOverTemperature)) {
+  if ((status_bits & (hand_status::kJointOverTemperature | hand_status::kPalmOverTemperature)) != 0) {
     f |= fault::kHandTemperature;
   }
-  if (status_bits & hand_status::kJointCommTimeout) f |= fault::kHandCommTimeout;
+  if ((status_bits & hand_status::kJointCommTimeout) != 0) f |= fault::kHandCommTimeout;
   return f;
 }
 

@@ -138,9 +138,10 @@ void ControlLoop::HandleFrame(const can::Frame& frame, std::int64_t t_read) {
   } else if (const auto* st = std::get_if<can::HandStatus>(&m.payload)) {
     status_bits_ = st->status_bits;
   } else if (const auto* t = std::get_if<can::Temperature>(&m.payload)) {
-    for (int j = 0; j < kJointsPerFinger; ++j) {
-      state_snapshot_.temperature_c[static_cast<std::size_t>(4 * t->finger + j)] =
-          t->temperature_c[static_cast<std::size_t>(j)];
+    const auto first = static_cast<std::size_t>(kJointsPerFinger) * static_cast<std::size_t>(t->finger);
+    for (std::size_t j = 0; j < static_cast<std::size_t>(kJointsPerFinger); ++j) {
+      // the V4's temperature byte is signed degrees C (protocol/allegro_v4_can.md), a number, not a character
+      state_snapshot_.temperature_c[first + j] = t->temperature_c[j];  // NOLINT(bugprone-signed-char-misuse)
     }
   }
 }

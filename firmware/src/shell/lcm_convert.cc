@@ -59,7 +59,7 @@ SetpointRequest RequestFromLcm(const allegro_lcm::lcmt_allegro_setpoint& m) {
   r.k_q_nm_per_rad = m.k_q_nm_per_rad;
   r.alpha_nm_per_rad = m.alpha_nm_per_rad;
   r.gamma = m.gamma;
-  r.has_k_d = m.has_k_d;
+  r.has_k_d = m.has_k_d != 0;
   r.k_d_nm_s_per_rad = m.k_d_nm_s_per_rad;
   r.interpolation_cycles = m.interpolation_cycles;
   return r;

@@ -62,6 +62,10 @@ void PrintConfig(const allegro::AppOptions& o) {
 
 }  // namespace
 
+// Parsing and running catch what they throw; what is left is std::bad_alloc or CLI11's
+// ConstructionError while the options are declared, before anything runs, where terminating is the
+// right end.
+// NOLINTNEXTLINE(bugprone-exception-escape)
 int main(int argc, char** argv) {
   CLI::App app{
       "allegro-fw: the joint-impedance loop for the Allegro Hand V4.\n"

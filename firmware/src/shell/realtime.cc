@@ -57,7 +57,7 @@ RealtimeReport ApplyRealtime(const RealtimeConfig& config, const std::vector<pth
 
   if (config.lock_memory) {
     if (::mlockall(MCL_CURRENT | MCL_FUTURE) == 0) {
-      r.granted.push_back("mlockall(MCL_CURRENT|MCL_FUTURE)");
+      r.granted.emplace_back("mlockall(MCL_CURRENT|MCL_FUTURE)");
       PrefaultStack();
     } else {
       r.refused.push_back(std::string("mlockall: ") + std::strerror(errno) +
@@ -67,7 +67,7 @@ RealtimeReport ApplyRealtime(const RealtimeConfig& config, const std::vector<pth
   const bool automatic = config.cpu == RealtimeConfig::kCpuAuto;
   const int loop_cpu = automatic ? AutoLoopCpu() : config.cpu;
   if (automatic && loop_cpu < 0) {
-    r.granted.push_back("CPU affinity: not pinned (cpu = \"auto\" with a single CPU: nothing to own)");
+    r.granted.emplace_back("CPU affinity: not pinned (cpu = \"auto\" with a single CPU: nothing to own)");
   }
   if (loop_cpu >= 0) {
     cpu_set_t others;  // what the loop thread had, without its own CPU: where the other threads go
@@ -84,7 +84,9 @@ RealtimeReport ApplyRealtime(const RealtimeConfig& config, const std::vector<pth
       r.granted.push_back("CPU affinity: loop on " + which);
       if (CPU_COUNT(&others) > 0 && !other_threads.empty()) {
         int failed = 0;
-        for (const pthread_t t : other_threads) failed += pthread_setaffinity_np(t, sizeof(others), &others) != 0;
+        for (const pthread_t t : other_threads) {
+          if (pthread_setaffinity_np(t, sizeof(others), &others) != 0) ++failed;
+        }
         if (failed == 0) {
           r.granted.push_back("CPU affinity: the other " + std::to_string(other_threads.size()) + " threads off CPU " +
                               std::to_string(loop_cpu));
