@@ -26,7 +26,8 @@ LOCK       := tools/setup/requirements.lock
 
 help:
 	@echo "make test    set up (Debian packages, .venv), build, run all tests"
-	@echo "make lint    ruff, the architecture (protocol <- planner <- tools, no import cycles), clang-format"
+	@echo "make lint    ruff, the architecture (protocol <- planner <- tools, no import cycles), clang-format,"
+	@echo "             clang-tidy (firmware/src; needs make build for compile_commands.json)"
 	@echo "make demo    set up, build, then in the vcan rig (allegro-rig --split: only the firmware in the"
 	@echo "             emulated guest where the kernel has no CAN): simulated hand holding the apple,"
 	@echo "             firmware, recorder, first apple experiment closed loop; prints the table row and the recording"
@@ -47,7 +48,7 @@ help:
 	@echo "make clean   remove build/ (keeps .venv and the rig's cached guest kernel)"
 	@echo "make bench   speed benchmarks (one recipe line per part; numbers, not pass/fail)"
 	@echo "make install install the built tree on this robot PC (PREFIX=$(PREFIX), DESTDIR honoured);"
-	@echo "             make build first as your user, then sudo make install; tools/deploy/README.md"
+	@echo "             make build first as your user, then sudo make install; tools/allegro_tools/deploy/README.md"
 	@echo "make uninstall  remove it again (keeps edited configuration, keys, recordings)"
 	@echo "make deb     Debian package of the same tree in $(BUILD)/deb/"
 
@@ -92,10 +93,13 @@ build: setup
 
 # Every stage of `make test` with its wall time printed at the end (tools/setup/run-stages.sh).
 # ruff (pyproject.toml [tool.ruff]), the architecture (pyproject.toml [tool.importlinter]):
-# protocol <- planner <- tools, no import cycles, and the format of the firmware's tracked C++
-# sources (.clang-format: Google's style at 120 columns).
+# protocol <- planner <- tools, no import cycles, the format of the firmware's tracked C++
+# sources (.clang-format: Google's style at 120 columns) and clang-tidy (.clang-tidy) over
+# firmware/src with the build's compile_commands.json (tools/setup/clang-tidy.sh: only the files
+# whose result can have changed since their last clean check; all of them take ~3 min).
 CXX_FORMAT := git ls-files -z 'firmware/*.cc' 'firmware/*.h' | xargs -0 clang-format --dry-run --Werror
-LINT := cd $(CURDIR) && $(VENV)/bin/ruff check --no-cache . && $(VENV)/bin/lint-imports --no-cache && $(CXX_FORMAT)
+CXX_TIDY   := tools/setup/clang-tidy.sh $(FW_BUILD)
+LINT := cd $(CURDIR) && $(VENV)/bin/ruff check --no-cache . && $(VENV)/bin/lint-imports --no-cache && $(CXX_FORMAT) && $(CXX_TIDY)
 CXX_TESTS    := ctest --test-dir $(FW_BUILD) --output-on-failure
 # a skipped test fails make test (tests/conftest.py): on this supported set-up nothing may go untested
 PY_UNIT      := ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig --netns -- $(VPY) -m pytest -q -m 'not rig and not split'
@@ -120,11 +124,11 @@ test:
 	  python-unit "$(PY_UNIT)" \
 	  rig-split "$(PY_SPLIT)"
 
-# the project's main job on its default set-up (tools/allegro_tools/demo.py). --split: where the
+# the project's main job on its default set-up (tools/allegro_tools/ops/demo.py). --split: where the
 # kernel has no CAN only the firmware and vcan0 run in the emulated guest, everything else natively
 # (tools/allegro_tools/rig/split.py); where it has CAN, everything runs natively.
 DEMO_DIR = logs/demo-$(shell date -u +%Y%m%dT%H%M%SZ)
-DEMO_RUN = $(VENV)/bin/allegro-rig --split -- $(VPY) -m allegro_tools.demo --run-dir $(DEMO_DIR)
+DEMO_RUN = $(VENV)/bin/allegro-rig --split -- $(VPY) -m allegro_tools.ops.demo --run-dir $(DEMO_DIR)
 demo: build
 	@$(DEMO_RUN)
 
@@ -171,17 +175,17 @@ bench: build
 	$(VENV)/bin/allegro-rig --split -- $(VPY) -m allegro_tools.rig.bench
 	$(FW_BUILD)/allegro_cycle_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 
-# Deployment (tools/deploy/install.sh). install does not build: `make build`, then `sudo make install`.
+# Deployment (tools/allegro_tools/deploy/install.sh). install does not build: `make build`, then `sudo make install`.
 PREFIX  ?= /usr/local
 DESTDIR ?=
 install:
-	PREFIX="$(PREFIX)" DESTDIR="$(DESTDIR)" BUILD="$(CURDIR)/$(BUILD)" tools/deploy/install.sh install
+	PREFIX="$(PREFIX)" DESTDIR="$(DESTDIR)" BUILD="$(CURDIR)/$(BUILD)" tools/allegro_tools/deploy/install.sh install
 
 uninstall:
-	PREFIX="$(PREFIX)" DESTDIR="$(DESTDIR)" BUILD="$(CURDIR)/$(BUILD)" tools/deploy/install.sh uninstall
+	PREFIX="$(PREFIX)" DESTDIR="$(DESTDIR)" BUILD="$(CURDIR)/$(BUILD)" tools/allegro_tools/deploy/install.sh uninstall
 
 deb: build
-	BUILD="$(CURDIR)/$(BUILD)" tools/deploy/install.sh deb
+	BUILD="$(CURDIR)/$(BUILD)" tools/allegro_tools/deploy/install.sh deb
 
 clean:
 	rm -rf $(BUILD)

@@ -1,7 +1,7 @@
 """One experiment closed loop, end to end, in the split rig: allegro-sim (MuJoCo hand holding the
 apple, lockstep, on the host) <- slcan line <- SocketCAN vcan0 -> allegro-fw (in the guest) <- LCM
 across the tap link (network mode, signed) -> cdscms execute, recorded by allegro-log with every
-CAN frame, orchestrated exactly as `make demo` does (tools/allegro_tools/demo.py). Where the kernel
+CAN frame, orchestrated exactly as `make demo` does (tools/allegro_tools/ops/demo.py). Where the kernel
 has CAN all of it runs natively. The simulator's ground truth, which the planner never sees, says
 whether the object was held."""
 import json
@@ -11,13 +11,12 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
-
-from allegro_protocol import codec
+from allegro_protocol import channels, codec
 from allegro_protocol.frame import Frame
 from allegro_protocol.messages import Position, Torque
-from allegro_protocol import channels
-from allegro_tools.log import cat
+from allegro_tools.log import cat, glb, hand_scene
 
 REPO = Path(__file__).resolve().parents[2]
 ITERATIONS = 3
@@ -33,7 +32,7 @@ pytestmark = pytest.mark.split
 
 def test_apple1_closed_loop_holds_the_object_and_turns_the_stiffness_axis(tmp_path, check_mirrors):
     run_dir = REPO / "logs" / f"test-closed-loop-{time.time_ns()}-{os.getpid()}"
-    proc = subprocess.run([sys.executable, "-m", "allegro_tools.demo", "apple1", "--json",
+    proc = subprocess.run([sys.executable, "-m", "allegro_tools.ops.demo", "apple1", "--json",
                            "--max-iterations", str(ITERATIONS), "--run-dir", str(run_dir)],
                           cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=TIMEOUT_S)
     assert proc.stdout.strip(), f"no result from the demo (exit {proc.returncode}):\n{proc.stderr[-4000:]}"
@@ -68,7 +67,7 @@ def test_apple1_ablation_drops_the_object_through_the_rig(tmp_path):
     initial grasp) lets the squeeze go with its first step and the apple falls out of the hand -
     natively 20 of 20 runs (planner/README.md); here the same through CAN, firmware and LCM."""
     run_dir = REPO / "logs" / f"test-closed-loop-ablation-{time.time_ns()}-{os.getpid()}"
-    proc = subprocess.run([sys.executable, "-m", "allegro_tools.demo", "apple1", "--json", "--method", "ablation",
+    proc = subprocess.run([sys.executable, "-m", "allegro_tools.ops.demo", "apple1", "--json", "--method", "ablation",
                            "--max-iterations", "1", "--no-report", "--run-dir", str(run_dir)],
                           cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=TIMEOUT_S)
     assert proc.stdout.strip(), f"no result from the demo (exit {proc.returncode}):\n{proc.stderr[-4000:]}"
@@ -106,9 +105,7 @@ def _assert_every_can_frame_is_in_the_recording(rec):
 def _assert_the_hand_is_in_the_recording(rec):
     """The recorded hand frames are the MuJoCo model's poses at the angles the same state message
     measured (recorded beside them with the same log time), and the meshes of all 21 bodies came too."""
-    import numpy as np
 
-    from allegro_tools.log import glb, hand_scene
     q_at, frames, meshes = {}, None, None
     for r in cat.iter_records(rec, ["/viz/ALLEGRO_STATE/joint_states", "/viz/ALLEGRO_STATE/hand_frames",
                                     "/viz/ALLEGRO_STATE/hand"]):

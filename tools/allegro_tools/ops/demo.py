@@ -1,6 +1,6 @@
 """`make demo`: the project's main job on its default set-up, in the vcan rig.
 
-    python -m allegro_tools.demo [EXPERIMENT ...|all]   (inside allegro-rig; `make demo` does that)
+    python -m allegro_tools.ops.demo [EXPERIMENT ...|all]   (inside allegro-rig; `make demo` does that)
 
 Starts the recorder (one MCAP under logs/, every CAN frame of the bus included), the simulated hand
 holding the apple (allegro-sim, lockstep), the firmware (allegro-fw on vcan0, its default
@@ -39,23 +39,28 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import lcm
+from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
+from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
 from allegro_protocol import auth, channels
 from allegro_protocol.lcm_route import require_local
 from allegro_protocol.lcm_untrusted import decode_untrusted
 from allegro_protocol.lcm_url import effective_url
 from allegro_protocol.runnable import command
-
 from cdscms import tables
 from cdscms.experiment_file import ALL_EXPERIMENTS, ExperimentSetup, experiment_setup
 from cdscms.methods import METHODS
 
-from .rig import guest_agent
-from .rig.split import LCM_URL as SPLIT_LCM_URL
-from .sim.contact_links import other_link_contacts
-from .sim.firmware_config import FW_MODEL, firmware_config_text
+from allegro_tools.log import report
+from allegro_tools.log.foxglove_layout import LAYOUT_PATH
+
+from ..rig import guest_agent
+from ..rig.split import LCM_URL as SPLIT_LCM_URL
+from ..sim.contact_links import other_link_contacts
+from ..sim.firmware_config import FW_MODEL, firmware_config_text
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 DEFAULT_EXPERIMENT = "apple1"
 FINAL_REPORT_WAIT_S = 10.0   # after cdscms execute ended, for its last step report to arrive
 # the marker lines between which --markdown writes the rig's table (planner/README.md)
@@ -285,9 +290,6 @@ class Components:
 
 def listen(url: str | None):
     """LCM listener for step reports and ground truth; returns (lcm, Observation)."""
-    import lcm
-    from allegro_lcm.lcmt_cdscms_step_report import lcmt_cdscms_step_report
-    from allegro_lcm.lcmt_sim_ground_truth import lcmt_sim_ground_truth
 
     url = effective_url(url)
     require_local(url, "allegro-demo")
@@ -326,7 +328,7 @@ def listen(url: str | None):
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m allegro_tools.demo", description=__doc__.split("\n\n")[1],
+    p = argparse.ArgumentParser(prog="python -m allegro_tools.ops.demo", description=__doc__.split("\n\n")[1],
                                 epilog=__doc__.split("\n\n")[2], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("experiment", nargs="*", default=None,
                    help="experiment names or files (planner/experiments/; default apple1, the paper's first apple "
@@ -466,7 +468,6 @@ def write_run_report(recording: Path) -> dict:
     """`allegro-log report` of a run's recording, into <recording without .mcap>_report/ beside it:
     the paper-style table, theta1/theta2/beta/alpha/PCR per iteration, joint tracking, the
     stiffness ellipsoids. Returns report (index.html), plots and problems, or report None and why."""
-    from allegro_tools.log import report
     recording = Path(recording)
     if not recording.exists():
         return {"report": None, "report_error": f"no recording {recording}"}
@@ -477,7 +478,6 @@ def write_run_report(recording: Path) -> dict:
 
 def result_lines(res: dict) -> list[str]:
     """Where a run's results are and how to look at them."""
-    from allegro_tools.log.foxglove_layout import LAYOUT_PATH
     rec = Path(res["recording"])
     lines = [f"recording: {rec}  ({command('allegro-log', 'info', _rel(rec))})"]
     if res.get("report"):
@@ -563,7 +563,7 @@ def main(argv=None) -> int:
     rig = Rig.from_environment()
     if rig is None:
         print("allegro-demo: run inside the vcan rig: `make demo`, or "
-              "`.venv/bin/allegro-rig --split -- .venv/bin/python -m allegro_tools.demo`", file=sys.stderr)
+              "`.venv/bin/allegro-rig --split -- .venv/bin/python -m allegro_tools.ops.demo`", file=sys.stderr)
         return EXIT_USAGE
     fw = find_firmware()
     if fw is None:
