@@ -99,7 +99,8 @@ build: setup
 # whose result can have changed since their last clean check; all of them take ~3 min).
 CXX_FORMAT := git ls-files -z 'firmware/*.cc' 'firmware/*.h' | xargs -0 clang-format --dry-run --Werror
 CXX_TIDY   := tools/setup/clang-tidy.sh $(FW_BUILD)
-LINT := cd $(CURDIR) && $(VENV)/bin/ruff check --no-cache . && $(VENV)/bin/lint-imports --no-cache && $(CXX_FORMAT) && $(CXX_TIDY)
+LINT_QUICK := cd $(CURDIR) && $(VENV)/bin/ruff check --no-cache . && $(VENV)/bin/lint-imports --no-cache && $(CXX_FORMAT)
+LINT := $(LINT_QUICK) && $(CXX_TIDY)
 CXX_TESTS    := ctest --test-dir $(FW_BUILD) --output-on-failure
 # a skipped test fails make test (tests/conftest.py): on this supported set-up nothing may go untested
 PY_UNIT      := ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig --netns -- $(VPY) -m pytest -q -m 'not rig and not split'
@@ -110,16 +111,18 @@ PY_RIG       := $(VPY) -m pytest --collect-only -q -m rig | sed -n 's/::.*//p' |
                 ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig -- $(VPY) -m pytest -q -m rig @$(RIG_FILES)
 # Tests whose SocketCAN half (the firmware, can_probe, canplayer, allegro-can-setup) runs in the
 # split rig's guest and everything else natively, on the rig's CAN lines (tests/rig/conftest.py)
-# make test runs the guest's stage beside python-unit ('rig&', tools/setup/run-stages.sh): the
-# emulated guest keeps about one core busy, the unit tests mostly the other
 PY_SPLIT     := ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig --split --peer-line -- $(VPY) -m pytest -q -m split
+# make test runs clang-tidy (cold in a fresh clone: ~95 s of both cores) and the guest's stage
+# beside python-unit ('NAME&', tools/setup/run-stages.sh): the unit tests keep about one core
+# busy, the emulated guest about one
 test:
 	tools/setup/run-stages.sh \
 	  setup "$(MAKE) --no-print-directory setup" \
 	  build "$(MAKE) --no-print-directory build" \
 	  lock-check "$(VPY) tools/setup/lock.py check" \
-	  lint "$(LINT)" \
+	  lint "$(LINT_QUICK)" \
 	  cxx-tests "$(CXX_TESTS)" \
+	  'clang-tidy&' "$(CXX_TIDY)" \
 	  'rig&' "$(PY_RIG)" \
 	  python-unit "$(PY_UNIT)" \
 	  rig-split "$(PY_SPLIT)"

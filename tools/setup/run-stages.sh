@@ -3,53 +3,64 @@
 # stop at the first that fails; at the end, passed or failed, print one line per stage with its
 # wall time, so that a slow stage shows in every log (make test).
 #
-# A NAME ending in '&' runs beside the stage after it (both start together; the run goes on when
-# both have ended): make test runs the emulated rig guest, which keeps about one core busy, beside
-# the native unit tests. Its output is held in a file and shown, whole, when it ends, so that the
-# two stages' lines do not interleave.
+# A NAME ending in '&' runs beside the next stage without '&' (they start together; the run goes
+# on when all of them have ended): make test runs the emulated rig guest, which keeps about one
+# core busy, and clang-tidy beside the native unit tests, which mostly keep one. A beside stage's
+# output is held in a file and shown, whole, when it ends, so that the stages' lines do not
+# interleave.
 set -uo pipefail
 names=() ms=() rc=0 failed=
 now_ms() { echo $(( $(date +%s%N) / 1000000 )); }
 total_start=$(now_ms)
-bg_pid= bg_name= bg_start= bg_log=
-trap '[[ -n $bg_pid ]] && kill -- -"$bg_pid" 2>/dev/null; [[ -n $bg_log ]] && rm -f "$bg_log"' EXIT
+bg_pids=() bg_names=() bg_starts=() bg_logs=()
+cleanup() {
+  local pid
+  for pid in "${bg_pids[@]}"; do kill -- -"$pid" 2>/dev/null; done
+  rm -f "${bg_logs[@]}"
+}
+trap cleanup EXIT
 
-# waits for the stage running beside, shows its output, records its time; its exit code
+# waits for every stage running beside, in order, showing its output and recording its time; the
+# first failure's name and code in bg_failed / bg_rc
 join_beside() {
-  local code
-  wait "$bg_pid"; code=$?
-  echo
-  echo "---- stage '$bg_name' (ran beside the stage before) ----"
-  cat "$bg_log"
-  echo "---- end of stage '$bg_name' ----"
-  names+=("$bg_name"); ms+=($(( $(now_ms) - bg_start )))
-  rm -f "$bg_log"; bg_pid= bg_log=
-  return "$code"
+  local i code
+  bg_failed= bg_rc=0
+  for i in "${!bg_pids[@]}"; do
+    wait "${bg_pids[$i]}"; code=$?
+    echo
+    echo "---- stage '${bg_names[$i]}' (ran beside the stages after it) ----"
+    cat "${bg_logs[$i]}"
+    echo "---- end of stage '${bg_names[$i]}' ----"
+    names+=("${bg_names[$i]}"); ms+=($(( $(now_ms) - bg_starts[i] )))
+    if [[ $code -ne 0 && -z $bg_failed ]]; then bg_failed=${bg_names[$i]} bg_rc=$code; fi
+    rm -f "${bg_logs[$i]}"
+  done
+  bg_pids=() bg_names=() bg_starts=() bg_logs=()
 }
 
 while [[ $# -ge 2 ]]; do
   name=$1 cmd=$2; shift 2
   if [[ $name == *'&' ]]; then
-    bg_name=${name%&} bg_log=$(mktemp) bg_start=$(now_ms)
+    bg_names+=("${name%&}"); bg_logs+=("$(mktemp)"); bg_starts+=("$(now_ms)")
     # its own process group (set -m), so that a stop takes its children (QEMU) with it
     set -m
-    bash -eo pipefail -c "$cmd" >"$bg_log" 2>&1 &
-    bg_pid=$!
+    bash -eo pipefail -c "$cmd" >"${bg_logs[-1]}" 2>&1 &
+    bg_pids+=($!)
     set +m
     continue
   fi
   start=$(now_ms)
   bash -eo pipefail -c "$cmd"; rc=$?
   names+=("$name"); ms+=($(( $(now_ms) - start )))
-  if [[ -n $bg_pid ]]; then
-    join_beside; bg_rc=$?
-    if [[ $rc -eq 0 && $bg_rc -ne 0 ]]; then rc=$bg_rc; name=$bg_name; fi
+  if [[ ${#bg_pids[@]} -gt 0 ]]; then
+    join_beside
+    if [[ $rc -eq 0 && $bg_rc -ne 0 ]]; then rc=$bg_rc; name=$bg_failed; fi
   fi
   if [[ $rc -ne 0 ]]; then failed=$name; break; fi
 done
-if [[ -n $bg_pid && -z $failed ]]; then  # a '&' stage given last: nothing to run beside
-  join_beside; rc=$?
-  [[ $rc -eq 0 ]] || failed=$bg_name
+if [[ ${#bg_pids[@]} -gt 0 && -z $failed ]]; then  # '&' stages given last: nothing to run beside
+  join_beside
+  rc=$bg_rc failed=$bg_failed
 fi
 names+=("total"); ms+=($(( $(now_ms) - total_start )))
 echo

@@ -55,3 +55,17 @@ def test_a_failing_stage_beside_which_another_ran_reports_its_own_code():
     assert r.returncode == 3
     assert "never-ran" not in r.stdout
     assert "stage 'unit' failed with exit code 3" in r.stdout
+
+
+def test_several_stages_run_beside_the_next_and_are_shown_in_their_order(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    wait = "for i in $(seq 6000); do [ -e {f} ] && break; sleep 0.01; done; [ -e {f} ]"
+    # each beside stage waits for the other's file: they can only end if both run at once
+    r = _run("one&", f"touch {a}; {wait.format(f=b)}; echo one-line",
+             "two&", f"touch {b}; {wait.format(f=a)}; echo two-line",
+             "unit", "echo unit-line", "after", "echo after-line")
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = r.stdout
+    assert out.index("unit-line") < out.index("one-line") < out.index("two-line") < out.index("after-line")
+    for name in ("one", "two", "unit", "after", "total"):
+        assert re.search(rf"^  {name} +\d+\.\d s$", out, re.M), out
