@@ -16,7 +16,8 @@ bg_pids=() bg_names=() bg_starts=() bg_logs=()
 cleanup() {
   local pid
   for pid in "${bg_pids[@]}"; do kill -- -"$pid" 2>/dev/null; done
-  rm -f "${bg_logs[@]}"
+  local log
+  for log in "${bg_logs[@]}"; do rm -f "$log" "$log.end"; done
 }
 trap cleanup EXIT
 
@@ -31,9 +32,10 @@ join_beside() {
     echo "---- stage '${bg_names[$i]}' (ran beside the stages after it) ----"
     cat "${bg_logs[$i]}"
     echo "---- end of stage '${bg_names[$i]}' ----"
-    names+=("${bg_names[$i]}"); ms+=($(( $(now_ms) - bg_starts[i] )))
+    # its own end, written by it (it may have ended long before the stage it ran beside)
+    names+=("${bg_names[$i]}"); ms+=($(( $(cat "${bg_logs[$i]}.end" 2>/dev/null || now_ms) - bg_starts[i] )))
     if [[ $code -ne 0 && -z $bg_failed ]]; then bg_failed=${bg_names[$i]} bg_rc=$code; fi
-    rm -f "${bg_logs[$i]}"
+    rm -f "${bg_logs[$i]}" "${bg_logs[$i]}.end"
   done
   bg_pids=() bg_names=() bg_starts=() bg_logs=()
 }
@@ -44,7 +46,7 @@ while [[ $# -ge 2 ]]; do
     bg_names+=("${name%&}"); bg_logs+=("$(mktemp)"); bg_starts+=("$(now_ms)")
     # its own process group (set -m), so that a stop takes its children (QEMU) with it
     set -m
-    bash -eo pipefail -c "$cmd" >"${bg_logs[-1]}" 2>&1 &
+    { bash -eo pipefail -c "$cmd"; code=$?; now_ms >"${bg_logs[-1]}.end"; exit $code; } >"${bg_logs[-1]}" 2>&1 &
     bg_pids+=($!)
     set +m
     continue

@@ -69,3 +69,16 @@ def test_several_stages_run_beside_the_next_and_are_shown_in_their_order(tmp_pat
     assert out.index("unit-line") < out.index("one-line") < out.index("two-line") < out.index("after-line")
     for name in ("one", "two", "unit", "after", "total"):
         assert re.search(rf"^  {name} +\d+\.\d s$", out, re.M), out
+
+
+def _seconds(out: str, name: str) -> float:
+    return float(re.search(rf"^  {name} +(\d+\.\d) s$", out, re.M).group(1))
+
+
+def test_a_beside_stage_is_timed_to_its_own_end_not_to_the_end_of_the_stage_beside(tmp_path):
+    # the next stage only starts its long part once the beside stage has ended (its file)
+    done = tmp_path / "done"
+    r = _run("short&", f"touch {done}",
+             "long", f"for i in $(seq 6000); do [ -e {done} ] && break; sleep 0.01; done; sleep 1.5")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert _seconds(r.stdout, "short") < _seconds(r.stdout, "long")
