@@ -166,4 +166,4 @@ def _load_source(experiment: str, method: str = "full"):
     from .experiment import load_experiment
 
     exp = load_experiment(experiment)
-    return exp.name, OptimiserSource(exp.optimiser(dataclasses.replace(exp.config, **METHOD_CONFIG[method])))
+    return exp.name, OptimiserSource(exp.optimiser(dataclasses.replace(exp.config, **METHOD_CONFIG[method])), exp.faces)

@@ -24,8 +24,9 @@ def plan_step(s: Step) -> PlanStep:
                     extra={"drift_m": np.asarray(s.drift_m).tolist()})
 
 
-def measured_object_pose(optimiser: CdsCmsOptimiser, q_measured_rad) -> tuple[np.ndarray, float]:
-    """Object pose (4x4) for the grasp at the measured angles, and the worst fit residual [m]."""
+def measured_object_pose(optimiser: CdsCmsOptimiser, q_measured_rad, faces=None) -> tuple[np.ndarray, float]:
+    """Object pose (4x4) for the grasp at the measured angles, and the worst fit residual [m];
+    `faces`: a cuboid's faces the contacts press (the experiment's `[initial] faces`)."""
     obj = optimiser.obj0
     if not isinstance(obj, (Sphere, Cuboid)):
         return obj.pose, 0.0
@@ -33,7 +34,7 @@ def measured_object_pose(optimiser: CdsCmsOptimiser, q_measured_rad) -> tuple[np
     tips, _ = optimiser.model.contact_frames(q_measured_rad)
     r_s = np.array([hand.fingers[f].tip_radius_m for f in contacts.finger])
     if isinstance(obj, Cuboid):
-        return cuboid_pose_from_tips(tips, r_s, obj)
+        return cuboid_pose_from_tips(tips, r_s, obj, faces=faces)
     dist = obj.radius_m + float(r_s.mean())
     c = sphere_center_from_tips(tips, dist, obj.center)
     return tf.make_transform(np.eye(3), c), float(np.abs(sphere_fit_residual_m(tips, dist, c)).max())
@@ -42,13 +43,15 @@ def measured_object_pose(optimiser: CdsCmsOptimiser, q_measured_rad) -> tuple[np
 class OptimiserSource:
     """StepSource over a configured CdsCmsOptimiser (experiment already loaded)."""
 
-    def __init__(self, optimiser: CdsCmsOptimiser):
+    def __init__(self, optimiser: CdsCmsOptimiser, faces=None):
+        """faces: a cuboid's faces the contacts press (Experiment.faces), for the measured pose."""
         self.opt = optimiser
+        self.faces = faces
         self.targets: Targets | None = None
         self.fit_residual_m = float("nan")
 
     def initial(self, q_measured_rad) -> PlanStep:
-        pose, self.fit_residual_m = measured_object_pose(self.opt, q_measured_rad)
+        pose, self.fit_residual_m = measured_object_pose(self.opt, q_measured_rad, self.faces)
         s = self.opt.initial(np.asarray(q_measured_rad, float), pose)
         self.targets = Targets(kt_d_n_per_m=np.asarray(self.opt.target.Kt_d, float),
                                kt_0_n_per_m=np.asarray(self.opt.Kt0, float),

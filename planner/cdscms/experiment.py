@@ -53,6 +53,7 @@ class Experiment:
     config: OptimiseConfig
     paper: dict                 # key -> (initial, final)
     path: Path
+    faces: tuple | None = None  # cuboid: the face each contact touches ([initial] faces), else None
 
     @property
     def w(self) -> np.ndarray:
@@ -225,7 +226,7 @@ def _parse(doc, path) -> Experiment:
                       contacts=contacts, obj=obj, q0=q0, posture=posture,
                       target=target, target_label=label,
                       gravity_palm=array("gravity_palm_m_s2", doc.get("gravity_palm_m_s2", [-9.81, 0, 0]), (3,)),
-                      config=config, paper=paper, path=path)
+                      config=config, paper=paper, path=path, faces=tuple(faces) if faces is not None else None)
 
 
 def builtin_experiments() -> list[Path]:

@@ -1,6 +1,9 @@
 """How the built-in experiment files' initial postures were written: the posture (and object
 centre) near an experiment's pre-shape whose initial axis errors are the paper's Table I/II values
-(initial.synthesise_grasp with errors=). `python -m cdscms.experiment_fit cube` prints them."""
+(initial.synthesise_grasp with errors=), with well-defined axes, and one the hand's links can take
+(its collision geometry, the simulated hand's MJCF: no link but the contacting fingertips in the
+object, the fingertips touching where the model's tip spheres do), so that the simulated hand
+holds the file's posture. `python -m cdscms.experiment_fit cube` prints them."""
 from __future__ import annotations
 
 import sys
@@ -10,6 +13,7 @@ import numpy as np
 from .experiment import EXPERIMENTS_DIR, load_experiment
 from .experiment_file import read_experiment_file
 from .initial import synthesise_grasp
+from .link_geometry import allegro_link_geometry
 from .objects import Cuboid
 
 
@@ -24,8 +28,10 @@ def fit_experiments(names, q_start=None) -> tuple[np.ndarray, np.ndarray]:
     # cuboids: the face residuals and the centring compete with the angles; weigh them less
     cuboid = isinstance(e.obj, Cuboid)
     faces = read_experiment_file(e.path)[1]["initial"].get("faces")
+    links = allegro_link_geometry() if e.hand.name == "allegro_v4_right" else None
     return synthesise_grasp(e.hand, e.contacts, e.obj, e.q0 if q_start is None else q_start, errors=errors,
-                            error_weight=0.005 if cuboid else 0.05, faces=faces)
+                            error_weight=0.005 if cuboid else 0.05, faces=faces, link_geometry=links,
+                            balance_weight=10.0)
 
 
 def main(argv=None) -> int:

@@ -6,14 +6,15 @@ only the errors they gave: Tables I and II)."""
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, lsq_linear
 
 from ._validate import GraspInputError, array
 from .contacts import ContactSet
 from .grasp import StiffnessTarget, rotated_target
 from .hand import Hand
+from .clearance import LinkClearance
 from .kinematics import contact_points, forward_kinematics
-from .objects import Cuboid
+from .objects import CUBOID_FACE_AXES, Cuboid, Sphere
 from .state import GraspModel
 
 
@@ -56,7 +57,7 @@ def close_fingers(hand: Hand, contacts: ContactSet, obj, q_pre, q_closed, *, tol
     return q
 
 
-_FACES = {f"{s}{a}": (k, 1.0 if s == "+" else -1.0) for k, a in enumerate("xyz") for s in "+-"}
+_FACES = CUBOID_FACE_AXES
 CUBOID_FACES = tuple(_FACES)        # the face names synthesise_grasp's `faces` takes
 
 
@@ -69,21 +70,50 @@ def initial_errors(hand: Hand, contacts: ContactSet, q, target, alpha: float = 4
     return e.theta1_deg, e.theta2_deg, e.beta
 
 
+def frictionless_unbalance(points_m, inward_normals, center_m, scale_m: float) -> np.ndarray:
+    """The wrench left over by the best frictionless squeeze: A lam for the lam >= 1 (normal
+    forces) minimising |A lam|, A = [n_i; (p_i - c) x n_i / scale_m] (6 x nc: force and moment per
+    unit normal force, the moment over a length of the object's size). Zero: equal-ish normal
+    forces alone hold the object in equilibrium (the simulated hand's balanced grasp)."""
+    p = np.asarray(points_m, float)
+    n = np.asarray(inward_normals, float)
+    A = np.vstack([n.T, np.cross(p - np.asarray(center_m, float), n).T / scale_m])
+    lam = lsq_linear(A, np.zeros(6), bounds=(1.0, np.inf)).x
+    return A @ lam
+
+
 def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_center: bool = True,
                      regularisation: float = 0.01, center_weight: float = 10.0, errors=(),
                      error_weight: float = 0.05, alpha: float = 4.0, faces=None,
-                     face_margin_m: float = 0.005):
+                     face_margin_m: float = 0.005, link_geometry=None, clearance_m: float = 0.003,
+                     tip_overlap_m: float = 0.0025, min_axis_gap: float = 0.1, balance_weight: float = 0.0):
     """A posture near the pre-shape q_shape whose fingertip spheres touch the object surface,
     with the object centre free (moved to centre the fingertips) or fixed. Returns (q, centre).
 
     `errors`: (target, theta1_deg, theta2_deg) triples (target as in `initial_errors`) that the
     posture's initial stiffness should give - several for one posture shared by several
     experiments (the paper's apple1 and apple2 start from one grasp). Each degree of error weighs
-    `error_weight` (a 1 mm gap weighs 0.1).
+    `error_weight` (a 1 mm gap weighs 0.1). The errors are matched with well-defined axes: neighbouring
+    eigenvalues of the initial Kt at least `min_axis_gap` of the largest apart (where two are
+    nearly equal, their axes - and the errors - turn by tens of degrees for joint changes of a few
+    mrad, so a grasp measured a hair away would start from another problem).
 
     `faces` (cuboids): the face each contact touches, one of "+x", "-x", "+y", "-y", "+z", "-z"
     in the cuboid's axes, the tip inside the face by `face_margin_m` (without it a tip may touch
-    any face, e.g. index and middle pinching a cube from two sides)."""
+    any face, e.g. index and middle pinching a cube from two sides).
+
+    `link_geometry` (link_geometry.LinkGeometry, the hand's collision geoms: the simulated hand's
+    MJCF): the posture must be one the hand's real links can take - every link geom other than
+    the contacting fingertips at least `clearance_m` from the object, no two fingers (or a
+    finger and the palm) overlapping, and each contacting fingertip's own collision geom (the
+    simulated hand's capsule, which contains the model's tip sphere) at most `tip_overlap_m`
+    inside the object, so that it touches where the tip sphere does. Without it only the tip
+    spheres are watched, and links may lie inside the object.
+
+    `balance_weight` > 0: the grasp also holds without friction - normal forces of at least 1 at
+    the contacts exist whose force and moment about the object centre sum to zero
+    (`frictionless_unbalance`), weighed by this per unit of force left over. A grasp that needs
+    friction to balance its own squeeze loses the object where friction is low."""
     q_shape = hand.check_q(q_shape, "q_shape")
     errors = [(t, float(a), float(b)) for t, a, b in errors]
     if errors and hand.gamma is None:
@@ -100,6 +130,18 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
     idx = np.concatenate([np.arange(hand.q_offsets[f], hand.q_offsets[f + 1]) for f in contacts.finger])
     radii = np.array([hand.fingers[f].tip_radius_m for f in contacts.finger])
     pose0 = obj.pose.copy()
+    scale_m = float(np.max(obj.half_extents_m)) if isinstance(obj, Cuboid) else float(getattr(obj, "radius_m", 0.03))
+    clear = tip_geoms = None
+    if link_geometry is not None:
+        if not isinstance(obj, (Sphere, Cuboid)):
+            raise GraspInputError("synthesise_grasp: link clearance needs a sphere or a cuboid object")
+        g = link_geometry
+        fingers = [int(f) for f in contacts.finger]
+        tip_geoms = [i for i in range(g.n) if g.leaf[i] and g.finger[i] in fingers]
+        # the tips are watched too (their own bound); every finger can move, the ring included
+        clear = LinkClearance(g, hand, range(len(hand.fingers)), near_m=clearance_m + 0.01)
+        is_tip = np.isin(clear.object_geoms, tip_geoms)
+        n_obj = len(clear.object_geoms)
 
     def unpack(z):
         q = q_shape.copy()
@@ -114,7 +156,7 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
         c = contact_points(forward_kinematics(hand, q), contacts)
         # touching outweighs everything else (1 mm = 1 with errors to match, 0.1 without)
         r = [gap_weight * (o.signed_distance(c) - radii), regularisation * (z[:len(idx)] - q_shape[idx])]
-        if free_center:
+        if free_center and balance_weight <= 0:      # (the balance below holds a centred grasp too)
             r.append(center_weight * (c - o.center).sum(axis=0))
         if face_axes is not None:
             pl = (c - o.pose[:3, 3]) @ o.pose[:3, :3]          # tip centres in the cuboid's axes
@@ -123,8 +165,17 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
                 others = [j for j in range(3) if j != k]
                 r.append(100.0 * np.array([pl[i, k] - sgn * (h[k] + radii[i])]))
                 r.append(100.0 * np.maximum(np.abs(pl[i, others]) - (h[others] - face_margin_m), 0.0))
+        if balance_weight > 0:
+            r.append(balance_weight * frictionless_unbalance(c, o.inward_normals(c), o.center, scale_m))
+        if clear is not None:
+            d = clear.distances(forward_kinematics(hand, q), o, derivatives=False).d
+            do = d[:n_obj]
+            r.append(gap_weight * np.maximum(np.where(is_tip, -tip_overlap_m, clearance_m) - do, 0.0))
+            r.append(gap_weight * np.maximum(-d[n_obj:], 0.0))
         if errors:
             Kt = model.kt_and_contacts(q, alpha * hand.gamma)[0]
+            w = np.linalg.eigvalsh(Kt)
+            r.append(10.0 * np.maximum(min_axis_gap - np.diff(w) / w[-1], 0.0))
             for t, th1, th2 in errors:
                 Kt_d = rotated_target(Kt, t[1]) if isinstance(t, tuple) else np.asarray(t, dtype=float)
                 e = StiffnessTarget(Kt_d).error(Kt)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._validate import GraspInputError, array, scalar
+from .objects import CUBOID_FACE_AXES as _FACE_AXES
 
 
 def sphere_center_from_tips(tip_centers_m, distance_m: float, hint_m) -> np.ndarray:
@@ -57,7 +58,7 @@ def sphere_fit_residual_m(tip_centers_m, distance_m: float, center_m) -> np.ndar
     return np.linalg.norm(p - array("center_m", center_m, (3,)), axis=1) - float(distance_m)
 
 
-def cuboid_pose_from_tips(tip_centers_m, tip_radius_m, cuboid, prior_weight: float = 1e-3):
+def cuboid_pose_from_tips(tip_centers_m, tip_radius_m, cuboid, prior_weight: float = 1e-3, faces=None):
     """palm_T_object of `cuboid` (a Cuboid at its nominal pose) moved so that every fingertip
     sphere touches its surface: signed distance of each tip centre = tip radius.
 
@@ -67,6 +68,12 @@ def cuboid_pose_from_tips(tip_centers_m, tip_radius_m, cuboid, prior_weight: flo
     If that pose puts the tips on faces no squeeze can balance (every normal force >= 1 in
     equilibrium without friction), the balanced pose nearest the nominal one is taken instead,
     found from turned starts, if one explains the tips within 1 mm.
+
+    `faces` (one of "+x", "-x", "+y", "-y", "+z", "-z" per tip, in the cuboid's axes; an
+    experiment's `[initial] faces`): the grasp is known to press those faces, so each tip sphere
+    touches its own face's plane as well. Without them three tips admit box poses turned by tens of
+    degrees (a balanced explanation with the tips on other faces), and the stabilisation then
+    squeezes along an axis the real box does not have.
     Returns (pose 4x4, worst |residual| [m] of the tips)."""
     from scipy.optimize import least_squares
     from scipy.spatial.transform import Rotation
@@ -83,8 +90,19 @@ def cuboid_pose_from_tips(tip_centers_m, tip_radius_m, cuboid, prior_weight: flo
         T[:3, 3] = t0 + x[3:]
         return T
 
+    face_axes = None
+    if faces is not None:
+        if len(faces) != p.shape[0] or any(f not in _FACE_AXES for f in faces):
+            raise GraspInputError(f"faces: expected {p.shape[0]} of {sorted(_FACE_AXES)}, got {faces!r}")
+        face_axes = [_FACE_AXES[f] for f in faces]
+    h = np.asarray(cuboid.half_extents_m, float)
+
     def residuals(x):
-        d = cuboid.moved(pose_of(x)).signed_distance(p) - r
+        T = pose_of(x)
+        d = cuboid.moved(T).signed_distance(p) - r
+        if face_axes is not None:
+            L = (p - T[:3, 3]) @ T[:3, :3]                 # tip centres in the box's axes
+            d = np.concatenate([d, [sgn * L[i, k] - (h[k] + r[i]) for i, (k, sgn) in enumerate(face_axes)]])
         return np.concatenate([d, w * 0.1 * x[:3], w * x[3:]])
 
     def fit(x0):
@@ -93,7 +111,7 @@ def cuboid_pose_from_tips(tip_centers_m, tip_radius_m, cuboid, prior_weight: flo
         return pose, float(np.abs(cuboid.moved(pose).signed_distance(p) - r).max()), sol.x
 
     pose, worst, x = fit(np.zeros(6))
-    if _unbalance(cuboid.moved(pose), p) > _BALANCED:
+    if face_axes is None and _unbalance(cuboid.moved(pose), p) > _BALANCED:
         # the pose nearest the nominal one explains the tips with faces no squeeze can balance
         # (e.g. a finger on a side face of a box turned far from the nominal orientation): the
         # balanced explanation nearest the nominal pose, if the tips admit one within 1 mm (the

@@ -18,6 +18,10 @@ def _unchecked(cls, **fields):
     return obj
 
 
+# a cuboid's faces by name, in its own axes: "+x" -> (axis 0, outward sign +1), ... "-z" -> (2, -1)
+CUBOID_FACE_AXES = {f"{s}{a}": (k, 1.0 if s == "+" else -1.0) for k, a in enumerate("xyz") for s in "+-"}
+
+
 @dataclass(frozen=True, eq=False)
 class Sphere:
     center: np.ndarray        # 3, palm frame (m)

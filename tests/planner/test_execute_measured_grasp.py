@@ -97,3 +97,26 @@ def test_cuboid_pose_from_tips_prefers_a_balanced_explanation():
     # near the truth's own grip line (three tips do not fix a box's pose: within 10 deg)
     nt = true.inward_normals(tips)
     assert abs(n[0] @ nt[0]) > np.cos(np.radians(10))
+
+
+def test_cuboid_pose_from_tips_on_named_faces_finds_the_grip_axis():
+    """The crackers pack turned 75 deg about y, as allegro-sim holds it, the tips on its -x / +x
+    faces: told the faces ([initial] faces), the estimate presses them - its x axis is the real
+    pack's - where three tips alone admit poses turned by tens of degrees (measured in a perturbed
+    run: 58 deg off, the squeeze then along the wrong axis and the pack lost)."""
+    from cdscms import transforms as tf
+    from cdscms.measured_grasp import cuboid_pose_from_tips
+    from cdscms.objects import Cuboid
+
+    nominal = Cuboid(tf.make_transform(np.eye(3), [0.073, 0.017, 0.028]), [0.015, 0.06, 0.03], 0.1)
+    true = nominal.moved(tf.make_transform(tf.rot_axis([0.1, -1.0, 0.15], np.radians(75)), [0.1, 0.035, 0.025]))
+    r_tip = 0.012
+    local = np.array([[-0.015 - r_tip, 0.004, -0.002], [0.015 + r_tip, 0.022, 0.008], [0.015 + r_tip, -0.019, 0.004]])
+    tips = local @ true.pose[:3, :3].T + true.pose[:3, 3]
+    pose, worst = cuboid_pose_from_tips(tips, r_tip, nominal, faces=["-x", "+x", "+x"])
+    assert worst < 1e-5
+    assert abs(pose[:3, 0] @ true.pose[:3, 0]) > np.cos(np.radians(1.0))
+    L = (tips - pose[:3, 3]) @ pose[:3, :3]
+    np.testing.assert_allclose(np.abs(L[:, 0]), 0.015 + r_tip, atol=1e-5)
+    with pytest.raises(GraspInputError, match="faces"):
+        cuboid_pose_from_tips(tips, r_tip, nominal, faces=["-x", "+x"])

@@ -4,8 +4,11 @@ import pytest
 from cdscms._validate import GraspInputError
 from cdscms.allegro import allegro_v4_right
 from cdscms.contacts import fingertip_contacts
-from cdscms.initial import close_fingers, synthesise_grasp
+from cdscms.clearance import LinkClearance
+from cdscms.experiment import load_experiment
+from cdscms.initial import close_fingers, frictionless_unbalance, synthesise_grasp
 from cdscms.kinematics import contact_points, forward_kinematics
+from cdscms.link_geometry import allegro_link_geometry
 from cdscms.objects import Sphere
 
 
@@ -94,3 +97,43 @@ def test_synthesise_on_named_cuboid_faces(setup):
         synthesise_grasp(h, cs, box, shape, faces=["-z", "+z", "top"])
     with pytest.raises(GraspInputError, match="cuboid"):
         synthesise_grasp(h, cs, Sphere([0.08, 0.02, 0.08], 0.039), shape, faces=["-z", "+z", "+z"])
+
+
+def _clearances(h, cs, obj, q):
+    """(distance of the nearest link other than the contacting tips to the object, the deepest
+    contacting tip geom's overlap, the frictionless squeeze's left-over wrench) at q."""
+    g = allegro_link_geometry()
+    cl = LinkClearance(g, h, range(len(h.fingers)))
+    d = cl.distances(forward_kinematics(h, q), obj).d[:len(cl.object_geoms)]
+    tips = np.isin(cl.object_geoms, [i for i in range(g.n) if g.leaf[i] and g.finger[i] in list(cs.finger)])
+    c = contact_points(forward_kinematics(h, q), cs)
+    left = frictionless_unbalance(c, obj.inward_normals(c), obj.center, obj.radius_m)
+    return float(d[~tips].min()), float(-d[tips].min()), float(np.linalg.norm(left))
+
+
+@pytest.mark.slow
+def test_a_posture_the_hands_links_can_take(setup):
+    """With the hand's collision geometry (the simulated hand's MJCF) the synthesised posture keeps
+    every link but the contacting tips clear of the object, the tips' own geoms touch where the tip
+    spheres do, and equal-ish normal forces alone balance the object; without it a link may lie in
+    the object (this folded start puts the middle finger's links into it)."""
+    h, cs = setup
+    exp = load_experiment("orange")
+    start = exp.q0.copy()
+    start[4:8] = [-0.03, 0.96, 1.04, 0.87]                  # the orange file's earlier middle finger
+    q, centre = synthesise_grasp(h, cs, exp.obj, start, link_geometry=allegro_link_geometry(), balance_weight=10.0)
+    obj = Sphere(centre, exp.obj.radius_m)
+    np.testing.assert_allclose(_gaps(h, cs, obj, q), 0, atol=1e-4)
+    clear, overlap, left = _clearances(h, cs, obj, q)
+    assert clear > 0.0025 and overlap < 0.0026 and left < 1e-3, (clear, overlap, left)
+
+
+@pytest.mark.parametrize("name", ["orange"])
+def test_the_refitted_files_postures_are_ones_the_hand_takes(setup, name):
+    """The experiment files fitted with the hand's links (experiment_fit): at the file's object
+    centre no other link within 2 mm of the object (allegro-sim keeps its other geoms 2 mm away),
+    and the grasp balanced without friction (allegro-sim's sphere grasp is)."""
+    h, cs = setup
+    exp = load_experiment(name)
+    clear, overlap, left = _clearances(h, cs, exp.obj, exp.q0)
+    assert clear > 0.002 and overlap < 0.003 and left < 0.01, (clear, overlap, left)

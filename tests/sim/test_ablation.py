@@ -16,6 +16,7 @@ from allegro_tools.sim.ablation import (RunOutcome, main, read_csv, run_ablation
                                         wilson_interval_pct, write_csv)
 from allegro_tools.sim.firmware_config import FW_MODEL, firmware_config_text  # noqa: E402
 from allegro_tools.sim.native_hand import NativeHand, NativeHandConfig  # noqa: E402
+from cdscms.experiment import EXPERIMENTS_DIR  # noqa: E402
 
 G = (-9.81, 0.0, 0.0)
 
@@ -107,7 +108,7 @@ def test_tables_quote_the_paper_and_its_doubt(tmp_path, capsys):
     write_csv(runs, str(path))
     assert main(["--from-csv", str(path), "--markdown"]) == 0
     md = capsys.readouterr().out
-    assert "| cube | full | 1/3 | 33 % | 6-79 % | 100 % | 2 | 0 | 2.0 | 3.0 |" in md
+    assert "| cube | full | 1/3 | 33 % | 6-79 % | 100 % | 2 | 0 | 0 | 2.0 | 3.0 |" in md
     assert "| cube | ablation | 1/3 | 33 % | 6-79 % | 20 % (?) |" in md and "literally 80 % success" in md
     assert main(["--from-csv", str(path)]) == 0
     assert "literally 80 % success" in capsys.readouterr().out
@@ -137,3 +138,55 @@ def test_run_once_is_reproducible():
 def test_bad_options_exit_2(argv, message, capsys):
     assert main(argv) == 2
     assert message in capsys.readouterr().err
+
+
+def _apple_file(tmp_path, old: str, new: str):
+    path = tmp_path / "apple1_changed.toml"
+    text = (EXPERIMENTS_DIR / "apple1.toml").read_text()
+    assert old in text
+    path.write_text(text.replace(old, new))
+    return str(path)
+
+
+def test_a_run_whose_initial_grasp_the_planner_refuses_is_reported_as_not_started(tmp_path):
+    """A real case that cannot start: the apple 20 times heavier (3 kg). The simulated hand places it
+    in the file's grasp, but the stabilisation's 2-5 N squeeze cannot hold 29 N: the planner
+    refuses the measured grasp, the hand never moves, and the run says so (not held, not dropped)."""
+    r = run_once(_apple_file(tmp_path, "mass_kg = 0.15", "mass_kg = 3.0"), "full", 0, iterations=1,
+                 final_hold_cycles=30)
+    assert not r.started and not r.held and not r.dropped and r.accepted_steps == 0
+    assert r.error.startswith("could not start: the planner refused the initial grasp") and "does not hold" in r.error
+    assert np.isnan(r.initial_theta1_deg)
+    row = summary([r])[0]
+    assert (row["held"], row["not_started"], row["errors"]) == (0, 1, 1)
+
+
+def test_a_run_the_simulated_hand_cannot_place_is_reported_as_not_started(tmp_path):
+    """A real case that cannot start: an apple of 12 cm radius in the extended grasp - no placement
+    touches it with the three fingertips alone."""
+    r = run_once(_apple_file(tmp_path, "radius_m = 0.039", "radius_m = 0.12"), "full", 0, iterations=1)
+    assert not r.started and not r.held and r.accepted_steps == 0
+    assert r.error.startswith("could not start: no initial grasp in the simulated hand")
+
+
+def test_a_run_whose_first_step_the_planner_refuses_is_not_held():
+    """A real case: apple1's ablation on the perturbed hand of seed 12 (its object 4 % larger, its
+    encoders up to 17 mrad off, its posture moved by 2.5 deg). The first step fails the planner's
+    contact check, so the hand never leaves its stabilised initial grasp: the object stays, but that
+    says nothing of the method - the run did not start, it is not counted as held."""
+    r = run_once("apple1", "ablation", 12, iterations=1, perturb=True, final_hold_cycles=30)
+    assert r.accepted_steps == 0 and r.stop_reason == "check failed at iteration 1: contact"
+    assert not r.dropped and not r.started and not r.held and r.error == ""
+    assert abs(r.initial_theta1_deg - 44.81) < 5.0       # the initial grasp itself was measured
+    assert summary([r])[0]["not_started"] == 1
+
+
+def test_the_perturbed_crackers_grasp_is_squeezed_along_its_real_grip_axis():
+    """Seed 11 on the hand that varies: allegro-sim holds the pack turned from the nominal pose,
+    and three measured tips admit a box estimate turned 58 deg from it; the stabilisation then
+    squeezed along the wrong axis (finger normal forces 0.2 N instead of ~2 N) and the pack slid
+    out over the steps (283 mm). With the file's faces the estimate presses the faces the fingers
+    are on, and the pack is held."""
+    r = run_once("crackers", "full", 11, perturb=True, final_hold_cycles=30)
+    assert r.started and r.error == "" and r.accepted_steps == 25
+    assert r.held and r.max_object_slip_mm < 15.0

@@ -7,10 +7,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from allegro_tools.sim.ablation import run_once
 from allegro_tools.sim.experiment_scene import experiment_scene
 from allegro_tools.sim.physics import PhysicsConfig
 from allegro_tools.sim.scene import CATALOGUE
 from allegro_tools.sim.simulator import SimConfig, SimHand
+from cdscms.experiment import load_experiment
 from cdscms.experiment_file import ALL_EXPERIMENTS, experiment_setup
 from cdscms.experiment_new import NewExperiment, new_experiment
 
@@ -71,3 +73,25 @@ def test_the_simulated_hand_holds_a_new_experiments_object_at_start(new_cuboid):
     assert r.error == "" and r.stop_reason == "iteration limit (0)"
     assert r.held and not r.dropped
     assert r.max_object_slip_mm < 5.0
+
+
+# crackers: its file's posture puts the index's and middle's medial links 17-19 mm into the pack,
+# allegro-sim moves the joints by 0.34 rad to take them out (50.5 / 51.1 deg for the paper's 38.6 /
+# 39.5); no refit with the links clear and a balanced squeeze reaches the paper's row yet
+# (planner/README.md). Strict: the test fails once it passes, so the mark goes with the defect.
+_NOT_YET = {"crackers": "the file's posture is not one the simulated hand holds (links inside the pack)"}
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(reason=_NOT_YET[n], strict=True))
+                                  if n in _NOT_YET else n for n in ALL_EXPERIMENTS])
+def test_the_simulated_hand_starts_from_the_papers_initial_errors(name):
+    """The closed loop's initial grasp on the simulated hand - allegro-sim's grasp solved near the
+    file's posture, read from the encoders, the object fitted to the measured tips, stabilised -
+    has the paper's initial theta1 / theta2 within 5 deg (the file's posture is the paper's manual
+    grasp: the simulated hand must hold that one, not another)."""
+    pytest.importorskip("allegro_core_py", reason="allegro_core_py not built (make build with pybind11-dev)")
+    paper = load_experiment(name).paper
+    r = run_once(name, "full", 0, iterations=0, final_hold_cycles=30)
+    assert r.started and r.error == "", r.error
+    assert r.initial_theta1_deg == pytest.approx(paper["theta1"][0], abs=5.0)
+    assert r.initial_theta2_deg == pytest.approx(paper["theta2"][0], abs=5.0)

@@ -55,7 +55,7 @@ class RunOutcome:
     case: str
     method: str
     seed: int
-    held: bool                     # finished, object never dropped, no firmware fault
+    held: bool                     # started, finished, object never dropped, no firmware fault
     dropped: bool
     max_object_slip_mm: float      # relative to the grasping fingertips, after the release
     max_object_travel_mm: float    # palm frame, from the grasp position (moved by the steps too)
@@ -68,6 +68,13 @@ class RunOutcome:
     friction_factor: float = 1.0
     max_encoder_offset_mrad: float = 0.0
     max_posture_shift_deg: float = 0.0
+    # False: the run never started - the simulated hand found no initial grasp, the planner refused
+    # the measured one, or it refused the first step (the hand never left the initial grasp, so
+    # holding the object says nothing of the method); never counted as held
+    started: bool = True
+    # the initial stiffness axis errors at the measured, stabilised grasp (iteration 0) [deg]
+    initial_theta1_deg: float = math.nan
+    initial_theta2_deg: float = math.nan
 
 
 def native_executor(*args, **kw):
@@ -116,8 +123,8 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
         # that could not start, recorded as such (one seed must not end a sweep of hundreds)
         return RunOutcome(case=exp.name, method=method, seed=seed, held=False, dropped=False, max_object_slip_mm=0.0,
                           max_object_travel_mm=0.0, accepted_steps=0, stop_reason="",
-                          error=f"no initial grasp in the simulated hand: {exc}")
-    ex = native_executor(hand, OptimiserSource(exp.optimiser(opt_cfg)), exp.name,
+                          error=f"could not start: no initial grasp in the simulated hand: {exc}", started=False)
+    ex = native_executor(hand, OptimiserSource(exp.optimiser(opt_cfg), exp.faces), exp.name,
                         ExecuteConfig(release_object=True, final_hold_cycles=final_hold_cycles),
                         clock=lambda: hand.time_s)
     error = ""
@@ -128,11 +135,18 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
     finally:
         ex.hold()
     res = ex.result
+    accepted = max(0, len(res.steps) - 1)
+    if not res.steps:                      # iteration 0, the stabilised measured grasp, was refused
+        started, error = False, f"could not start: the planner refused the initial grasp: {error}"
+    else:                                  # no step accepted although some were asked for
+        started = bool(error) or accepted > 0 or opt_cfg.iterations == 0
     nominal, obj = scene.object, hand.sim.object
-    return RunOutcome(case=exp.name, method=method, seed=seed, held=not hand.dropped and not error,
+    return RunOutcome(case=exp.name, method=method, seed=seed, held=started and not hand.dropped and not error,
                       dropped=hand.dropped, max_object_slip_mm=hand.max_object_slip_m * 1000,
                       max_object_travel_mm=hand.max_object_distance_m * 1000,
-                      accepted_steps=max(0, len(res.steps) - 1), stop_reason=res.stop_reason, error=error,
+                      accepted_steps=accepted, stop_reason=res.stop_reason, error=error, started=started,
+                      initial_theta1_deg=res.steps[0].theta1_deg if res.steps else math.nan,
+                      initial_theta2_deg=res.steps[0].theta2_deg if res.steps else math.nan,
                       object_size_factor=obj.size_m[0] / nominal.size_m[0], object_mass_factor=obj.mass_kg / nominal.mass_kg,
                       friction_factor=obj.friction / nominal.friction,
                       max_encoder_offset_mrad=float(np.max(np.abs(hand.sim.encoder_offset_rad))) * 1000,
@@ -182,6 +196,7 @@ def summary(outcomes: list[RunOutcome]) -> list[dict]:
                 lo, hi = wilson_interval_pct(held, len(runs))
                 rows.append({"case": case, "method": method, "runs": len(runs), "held": held,
                              "dropped": sum(o.dropped for o in runs), "errors": sum(bool(o.error) for o in runs),
+                             "not_started": sum(not o.started for o in runs),
                              "success_pct": 100.0 * held / len(runs),
                              "success_ci95_pct": (round(lo, 1), round(hi, 1)), "paper_success": paper_success(case, method),
                              "median_object_slip_mm": statistics.median(o.max_object_slip_mm for o in runs),
@@ -190,11 +205,12 @@ def summary(outcomes: list[RunOutcome]) -> list[dict]:
 
 
 def format_table(rows: list[dict]) -> str:
-    lines = [f"{'case':10s} {'method':9s} {'held/runs':>9s} {'dropped':>7s} {'errors':>6s} {'success':>8s} "
-             f"{'95 % interval':>13s} {'paper':>8s} {'median slip':>11s} {'max slip':>10s}"]
+    lines = [f"{'case':10s} {'method':9s} {'held/runs':>9s} {'dropped':>7s} {'errors':>6s} {'not started':>11s} "
+             f"{'success':>8s} {'95 % interval':>13s} {'paper':>8s} {'median slip':>11s} {'max slip':>10s}"]
     for r in rows:
         lo, hi = r["success_ci95_pct"]
         lines.append(f"{r['case']:10s} {r['method']:9s} {r['held']:>4d}/{r['runs']:<4d} {r['dropped']:7d} {r['errors']:6d} "
+                     f"{r['not_started']:11d} "
                      f"{r['success_pct']:7.0f}% {f'{lo:.0f}-{hi:.0f} %':>13s} "
                      f"{r['paper_success']:>8s} {r['median_object_slip_mm']:8.1f} mm {r['max_object_slip_mm']:7.1f} mm")
     return "\n".join(lines)
@@ -203,11 +219,11 @@ def format_table(rows: list[dict]) -> str:
 def format_markdown(rows: list[dict]) -> str:
     """The summary as a Markdown table (planner/README.md's), the paper's figure beside each rate."""
     lines = ["| case | method | held / runs | success | 95 % interval | paper | dropped | refused or faulted "
-             "| median slip [mm] | max slip [mm] |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "| not started | median slip [mm] | max slip [mm] |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lo, hi = r["success_ci95_pct"]
         lines.append(f"| {r['case']} | {r['method']} | {r['held']}/{r['runs']} | {r['success_pct']:.0f} % | "
-                     f"{lo:.0f}-{hi:.0f} % | {r['paper_success']} | {r['dropped']} | {r['errors']} | "
+                     f"{lo:.0f}-{hi:.0f} % | {r['paper_success']} | {r['dropped']} | {r['errors']} | {r['not_started']} | "
                      f"{r['median_object_slip_mm']:.1f} | {r['max_object_slip_mm']:.1f} |")
     if any("(?)" in r["paper_success"] for r in rows):
         lines += ["", PAPER_CUBE_NOTE + "."]
@@ -348,8 +364,9 @@ def _report(outcomes: list[RunOutcome], args) -> int:
         if not args.markdown and any("(?)" in r["paper_success"] for r in rows):
             print(PAPER_CUBE_NOTE)
         for o in outcomes:
-            if o.error:
-                print(f"{o.case} {o.method} seed {o.seed}: {o.error}", file=sys.stderr)
+            if o.error or not o.started:
+                why = o.error or f"could not start: the planner refused the first step ({o.stop_reason})"
+                print(f"{o.case} {o.method} seed {o.seed}: {why}", file=sys.stderr)
     return 0
 
 
