@@ -256,7 +256,10 @@ ABLATION_HELP = textwrap.dedent("""\
     exactly as `cdscms execute` drives the rig: measured initial grasp, stabilised; the start-up
     pin of the object released; every accepted step as a 5-waypoint trajectory, settle; final hold.
     A run succeeds when the object never left the hand (moved by more than the simulator's drop
-    threshold, 30 mm, relative to the grasping fingertips) and the firmware never faulted. Methods:
+    threshold, 30 mm, relative to the grasping fingertips) and the firmware never faulted; a run
+    that could not start (no initial grasp in the simulated hand, the measured grasp or the first
+    step refused by the planner: the hand never left its initial grasp) is reported as not
+    started, never as held. Methods:
       full             stabilisation after every step, 1/PCR term (the method);
       ablation         the paper's ablation: no stabilisation after the initial one, no PCR term;
                        the optimised poses are commanded as they are (the initial squeeze is
