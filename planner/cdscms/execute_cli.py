@@ -158,4 +158,4 @@ def _load_source(experiment: str, method: str = "full"):
     """(name, StepSource) of an experiment name or file, optimised with `method` (ablation.py)."""
 
     exp = load_experiment(experiment)
-    return exp.name, OptimiserSource(exp.optimiser(dataclasses.replace(exp.config, **METHOD_CONFIG[method])))
+    return exp.name, OptimiserSource(exp.optimiser(dataclasses.replace(exp.config, **METHOD_CONFIG[method])), exp.faces)
