@@ -112,17 +112,18 @@ PY_RIG       := $(VPY) -m pytest --collect-only -q -m rig | sed -n 's/::.*//p' |
 # Tests whose SocketCAN half (the firmware, can_probe, canplayer, allegro-can-setup) runs in the
 # split rig's guest and everything else natively, on the rig's CAN lines (tests/rig/conftest.py)
 PY_SPLIT     := ALLEGRO_FAIL_ON_SKIP=1 $(VENV)/bin/allegro-rig --split --peer-line -- $(VPY) -m pytest -q -m split
-# make test runs clang-tidy (cold in a fresh clone: ~95 s of both cores) and the guest's stage
-# beside python-unit ('NAME&', tools/setup/run-stages.sh): the unit tests keep about one core
-# busy, the emulated guest about one
+# make test runs the guest's stage beside python-unit ('NAME&', tools/setup/run-stages.sh): the
+# unit tests keep about 0.75 of a core busy, the emulated guest about one. clang-tidy (cold in a
+# fresh clone: ~95 s of both cores) runs alone: beside them it slowed the unit tests 2.2x and
+# gained nothing (measured from a fresh clone: 755 s in all, as sequential)
 test:
 	tools/setup/run-stages.sh \
 	  setup "$(MAKE) --no-print-directory setup" \
 	  build "$(MAKE) --no-print-directory build" \
 	  lock-check "$(VPY) tools/setup/lock.py check" \
 	  lint "$(LINT_QUICK)" \
+	  clang-tidy "$(CXX_TIDY)" \
 	  cxx-tests "$(CXX_TESTS)" \
-	  'clang-tidy&' "$(CXX_TIDY)" \
 	  'rig&' "$(PY_RIG)" \
 	  python-unit "$(PY_UNIT)" \
 	  rig-split "$(PY_SPLIT)"
