@@ -10,6 +10,11 @@ def _run(*args):
     return subprocess.run([str(SCRIPT), *args], capture_output=True, text=True)
 
 
+def _await(path) -> str:
+    """sh that waits for `path` to exist (a handshake between stages; gives up after a minute)."""
+    return f"for i in $(seq 6000); do [ -e {path} ] && break; sleep 0.01; done; [ -e {path} ]"
+
+
 def test_every_stage_gets_a_time_line_and_the_total():
     r = _run("one", "echo first", "two", "echo second")
     assert r.returncode == 0
@@ -30,9 +35,8 @@ def test_a_stage_named_with_ampersand_runs_beside_the_next_and_its_output_is_sho
     # proof of overlap by a handshake, not by timing: the beside stage waits for a file that only
     # the next stage writes, and the next stage waits for the beside stage's file
     a, b = tmp_path / "a", tmp_path / "b"
-    wait = "for i in $(seq 6000); do [ -e {f} ] && break; sleep 0.01; done; [ -e {f} ]"
-    r = _run("guest&", f"echo guest-line-1; touch {a}; {wait.format(f=b)}; echo guest-line-2",
-             "unit", f"{wait.format(f=a)}; touch {b}; echo unit-line",
+    r = _run("guest&", f"echo guest-line-1; touch {a}; {_await(b)}; echo guest-line-2",
+             "unit", f"{_await(a)}; touch {b}; echo unit-line",
              "after", "echo after-line")
     assert r.returncode == 0, r.stdout + r.stderr
     out = r.stdout
@@ -59,10 +63,9 @@ def test_a_failing_stage_beside_which_another_ran_reports_its_own_code():
 
 def test_several_stages_run_beside_the_next_and_are_shown_in_their_order(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
-    wait = "for i in $(seq 6000); do [ -e {f} ] && break; sleep 0.01; done; [ -e {f} ]"
     # each beside stage waits for the other's file: they can only end if both run at once
-    r = _run("one&", f"touch {a}; {wait.format(f=b)}; echo one-line",
-             "two&", f"touch {b}; {wait.format(f=a)}; echo two-line",
+    r = _run("one&", f"touch {a}; {_await(b)}; echo one-line",
+             "two&", f"touch {b}; {_await(a)}; echo two-line",
              "unit", "echo unit-line", "after", "echo after-line")
     assert r.returncode == 0, r.stdout + r.stderr
     out = r.stdout
@@ -79,6 +82,6 @@ def test_a_beside_stage_is_timed_to_its_own_end_not_to_the_end_of_the_stage_besi
     # the next stage only starts its long part once the beside stage has ended (its file)
     done = tmp_path / "done"
     r = _run("short&", f"touch {done}",
-             "long", f"for i in $(seq 6000); do [ -e {done} ] && break; sleep 0.01; done; sleep 1.5")
+             "long", f"{_await(done)}; sleep 1.5")
     assert r.returncode == 0, r.stdout + r.stderr
     assert _seconds(r.stdout, "short") < _seconds(r.stdout, "long")
