@@ -30,10 +30,18 @@ from allegro_protocol.signed_publish import SIGNED_CHANNELS
 REPO = Path(__file__).resolve().parents[2]
 FW = Path(os.environ.get("ALLEGRO_FW_BIN", REPO / "build" / "firmware" / "allegro-fw"))
 MODEL = REPO / "firmware" / "config" / "allegro_v4_right.model.toml"
-KEY = bytes(range(32))  # the public test key of protocol/vectors/auth.json: key 1, the planner's (setpoints)
-OPERATOR_KEY = bytes(range(32, 64))  # key 2, the operator's (commands: auth.command_key_ids = [2])
-FEEDBACK_KEY = bytes(range(64, 96))  # key 3: a planner's, or the firmware's own (auth.feedback_key_id = 3)
-HAND = "right-0001"      # the firmware's auth.hand_id in these tests
+
+
+def _fw_rig_module():
+    spec = importlib.util.spec_from_file_location("_fw_rig_helpers", REPO / "tests" / "firmware" / "test_fw_rig.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+FWR = _fw_rig_module()   # the scripted hand, the LCM link, the firmware's side and the test keys
+KEY, OPERATOR_KEY, FEEDBACK_KEY, HAND = FWR.KEY, FWR.OPERATOR_KEY, FWR.FEEDBACK_KEY, FWR.HAND
+write_key_file = FWR.write_key_file
 AUTH_TABLE = 'required = true\ncommand_key_ids = [2]\nhand_id = "right-0001"\nkey_file = "{keys}"\n'
 SETPOINT_CHANNEL_SIGNED = auth.SIGNED_SETPOINT_CHANNEL
 CONTROL_CHANNEL_SIGNED = SIGNED_CHANNELS[channels.CONTROL][0]
@@ -47,14 +55,6 @@ def need_fw() -> None:
 def fw_help() -> str:
     need_fw()
     return subprocess.run([str(FW), "--help"], capture_output=True, text=True, timeout=60).stdout
-
-
-def write_key_file(tmp_path: Path) -> Path:
-    path = tmp_path / "setpoint-keys"
-    path.write_text(auth.format_key_line(1, KEY) + "\n" + auth.format_key_line(2, OPERATOR_KEY) + "\n"
-                    + auth.format_key_line(3, FEEDBACK_KEY) + "\n")
-    path.chmod(0o640)
-    return path
 
 
 def minimal_config(tmp_path: Path, extra: str) -> Path:
@@ -141,13 +141,6 @@ def test_rig_check_rt_on_the_rig_interface(can_lines, kernel_process, shared_tmp
     assert "vcan" in checks["can"]["detail"]
 
 
-def _fw_rig_module():
-    spec = importlib.util.spec_from_file_location("_fw_rig_helpers", REPO / "tests" / "firmware" / "test_fw_rig.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def signed_setpoint_bytes(rig, signer: auth.Signer, q_d, sequence: int) -> tuple[bytes, auth.SignedMessage]:
     m = lcmt_allegro_setpoint()
     m.utime = time.time_ns() // 1000
@@ -180,12 +173,8 @@ def network_mode_firmware(network_rig, **overrides: str):
     against the scripted hand; stopped at the end, which must be a clean exit."""
     can_lines, lcm_url, folder, kernel_process = network_rig
     need_auth_support(folder)
-    fwr = _fw_rig_module()
-    keys = write_key_file(folder)
-    config = fwr.write_config(folder, auth__required="true", auth__key_file=f'"{keys}"', auth__command_key_ids="[2]",
-                              auth__hand_id=f'"{HAND}"',
-                              auth__window_ms="10000",  # the longest allowed: the guest's clock is the sender's, but slow
-                              **overrides)
+    fwr = FWR
+    config = fwr.write_config(folder, **{**fwr.auth_overrides(write_key_file(folder)), **overrides})
     hand = fwr.ScriptedHand(can_lines.hand)
     hand.start()
     link = fwr.FwLink(lcm_url)
@@ -435,7 +424,7 @@ def test_rig_sd_notify_ready_and_watchdog(can_interface, lcm_url, tmp_path):
     if b"READY=1" not in FW.read_bytes():
         pytest.skip("allegro-fw does not notify systemd yet (sd_notify READY=1 / WATCHDOG=1); "
                     "allegro-fw.service is Type=notify")
-    fwr = _fw_rig_module()
+    fwr = FWR
     path = tmp_path / "notify.sock"
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     sock.bind(str(path))

@@ -1,9 +1,18 @@
-"""allegro-fw against a scripted hand on vcan0 (marker `rig`: runs inside allegro-rig).
+"""allegro-fw against a scripted hand on the rig's CAN bus.
 
 The hand is a small python-can peer written here with the protocol's Python codec: it answers
 the start-up requests, streams position frames at the period the firmware asks for, records every
 frame it receives and can be told to go silent, lose a finger or send junk. The checks are on the
 frames themselves, byte for byte against the codec, and on the firmware's LCM status.
+
+Two markers, by what a test needs of the kernel. `split` (most): allegro-fw on vcan0 in the split
+rig's guest, the hand and the test at native speed on the host, on the hand's line, and LCM across
+the rig's link - network mode, so the link signs setpoints and commands with the test keys, as a
+lab's planner and operator do (natively, where the kernel has CAN, all on vcan0 in local mode).
+`rig`: the tests of local mode itself (unsigned LCM kept on the machine: a LAN host cannot arm,
+malformed packets on the plain channels) and those that put frames on vcan0 from the kernel's side
+(cangen's flood, error frames, the timing of the hand's stream against the firmware's answers) run
+inside the guest with the hand.
 
 Waits are bounded conditions (the rig's guest emulates the CPU and may be slow), never speed
 checks.
@@ -27,13 +36,13 @@ import can
 import lcm
 import pytest
 from allegro_lcm import lcmt_allegro_control, lcmt_allegro_setpoint, lcmt_allegro_state, lcmt_allegro_status
-from allegro_protocol import channels, codec
+from allegro_protocol import auth, channels, codec
+from allegro_protocol.lcm_route import udpm_ttl
 from allegro_protocol.messages import Request, ServoOff, ServoOn, SetPeriod, Torque
 from allegro_protocol.pycan import from_can_message, to_can_message
 from allegro_protocol.scaling import RAD_PER_COUNT
+from allegro_protocol.signed_publish import SignedPublisher
 from allegro_tools import can_bus
-
-pytestmark = pytest.mark.rig
 
 REPO = Path(__file__).resolve().parents[2]
 FW = Path(os.environ.get("ALLEGRO_FW_BIN", REPO / "build" / "firmware" / "allegro-fw"))
@@ -53,6 +62,13 @@ STATE = {"idle": lcmt_allegro_status.STATE_IDLE, "armed": lcmt_allegro_status.ST
          "fault": lcmt_allegro_status.STATE_FAULT}
 FAULT_ENCODER_TIMEOUT = lcmt_allegro_status.FAULT_ENCODER_TIMEOUT
 FAULT_ENCODER_JUMP = lcmt_allegro_status.FAULT_ENCODER_JUMP
+
+# Network mode (LCM that leaves the machine, ttl >= 1): allegro-fw takes only signed setpoints and
+# commands. The public test keys of protocol/vectors/auth.json:
+KEY = bytes(range(32))               # key 1, a planner's (setpoints)
+OPERATOR_KEY = bytes(range(32, 64))  # key 2, the operator's (commands: auth.command_key_ids = [2])
+FEEDBACK_KEY = bytes(range(64, 96))  # key 3, a planner's, or the firmware's own (auth.feedback_key_id = 3)
+HAND = "right-0001"                  # the firmware's auth.hand_id
 
 # a pose inside every joint range (counts, bus order), and its angles as the firmware sees them
 Q_COUNTS = [[0, 5000, 6000, 5000], [0, 5000, 6000, 5000], [0, 5000, 6000, 5000], [10000, 3000, 4000, 5000]]
@@ -181,12 +197,34 @@ class ScriptedHand(threading.Thread):
         self.bus.shutdown()
 
 
-class FwLink:
-    """Test-side LCM: the firmware's status and state in, setpoints and commands out."""
+def write_key_file(folder: Path) -> Path:
+    """The firmware's key file (auth.key_file): every test key, readable by its group only."""
+    path = folder / "setpoint-keys"
+    path.write_text(auth.format_key_line(1, KEY) + "\n" + auth.format_key_line(2, OPERATOR_KEY) + "\n"
+                    + auth.format_key_line(3, FEEDBACK_KEY) + "\n")
+    path.chmod(0o640)
+    return path
 
-    def __init__(self, url: str):
+
+def auth_overrides(keys: Path) -> dict[str, str]:
+    """write_config overrides of network mode: signatures required, key 2 the operator's."""
+    return {"auth__required": "true", "auth__key_file": f'"{keys}"', "auth__command_key_ids": "[2]",
+            "auth__hand_id": f'"{HAND}"',
+            "auth__window_ms": "10000"}  # the longest allowed: the guest's clock follows the host's, but slowly
+
+
+class FwLink:
+    """Test-side LCM: the firmware's status and state in, setpoints and commands out; `signed`:
+    setpoints signed with key 1 and commands with the operator's key 2 (network mode)."""
+
+    def __init__(self, url: str, signed: bool = False, operator_key_file: Path | None = None):
         self.url = url
         self.lc = lcm.LCM(url)
+        self.signed = signed
+        self.operator_key_file = operator_key_file  # allegro-ctl's, when signed
+        self._pub = SignedPublisher(self.lc, auth.Signer(1, KEY, HAND) if signed else None,
+                                    command_signer=auth.Signer(2, OPERATOR_KEY, HAND) if signed else None)
+        self._pub_lock = threading.Lock()  # the signers' sequences: the test and a StreamingPlanner both publish
         self.status: lcmt_allegro_status | None = None
         self.statuses: list[lcmt_allegro_status] = []  # every one, in order
         self.lc.subscribe(channels.STATUS, self._on_status)
@@ -236,7 +274,11 @@ class FwLink:
         m.sequence = time.monotonic_ns()
         m.sender = "test_fw_rig"
         m.command = code
-        self.lc.publish(channels.CONTROL, m.encode())
+        self._publish(channels.CONTROL, m.encode())
+
+    def _publish(self, channel: str, data: bytes) -> None:
+        with self._pub_lock:
+            self._pub.publish(channel, data)
 
     def setpoint(self, q_d, k_q=2.0, k_d=None, cycles=1, sequence=None, num_joints=16, session=None) -> int:
         """`session` None: the firmware's current arm session (a stream started after the arm)."""
@@ -255,7 +297,7 @@ class FwLink:
         m.has_k_d = k_d is not None
         m.k_d_nm_s_per_rad = [k_d or 0.0] * num_joints
         m.interpolation_cycles = cycles
-        self.lc.publish(channels.SETPOINT, m.encode())
+        self._publish(channels.SETPOINT, m.encode())
         return self.sequence
 
     def close(self) -> None:
@@ -312,7 +354,8 @@ class Firmware:
         return self._log if self._reader is not None else self.proc.output().splitlines(keepends=True)
 
     def stop(self, sig: int = signal.SIGTERM, timeout_s: float = WAIT_S) -> int:
-        if self.proc.poll() is None:
+        """`sig` 0: wait for an exit of its own."""
+        if sig and self.proc.poll() is None:
             self.proc.send_signal(sig)
         try:
             code = self.proc.wait(timeout_s)
@@ -325,15 +368,38 @@ class Firmware:
 
 
 @pytest.fixture
-def rig(can_interface, lcm_url, tmp_path):
+def fw_side(can_lines, lcm_url, shared_tmp, kernel_process):
+    """`(config(**overrides), start(config, *extra), link)`: the firmware in the kernel's half of the
+    rig with its config in a folder it can read; network mode's keys where LCM leaves the machine."""
+    network = udpm_ttl(lcm_url) > 0
+    keys = write_key_file(shared_tmp) if network else None
+    operator = None
+    if network:  # allegro-ctl's own key file: a sender's holds its key alone
+        operator = shared_tmp / "operator.key"
+        operator.write_text(auth.format_key_line(2, OPERATOR_KEY) + "\n")
+        operator.chmod(0o600)
+
+    def config(**overrides: str) -> Path:
+        return write_config(shared_tmp, **({**auth_overrides(keys), **overrides} if network else overrides))
+
+    def start(config_path: Path, *extra: str) -> Firmware:
+        return Firmware(can_lines.kernel, lcm_url, config_path, *extra, launcher=kernel_process)
+
+    link = FwLink(lcm_url, signed=network, operator_key_file=operator)
+    yield config, start, link
+    link.close()
+
+
+@pytest.fixture
+def rig(can_lines, fw_side):
     """(hand, link, start_fw) with everything stopped at teardown."""
-    hand = ScriptedHand(can_interface)
+    config, start, link = fw_side
+    hand = ScriptedHand(can_lines.hand)
     hand.start()
-    link = FwLink(lcm_url)
     started: list[Firmware] = []
 
-    def start_fw(*extra: str, config: Path | None = None, **overrides: str) -> Firmware:
-        fw = Firmware(can_interface, lcm_url, config or write_config(tmp_path, **overrides), *extra)
+    def start_fw(*extra: str, config_path: Path | None = None, **overrides: str) -> Firmware:
+        fw = start(config_path or config(**overrides), *extra)
         started.append(fw)
         return fw
 
@@ -341,7 +407,6 @@ def rig(can_interface, lcm_url, tmp_path):
     for fw in started:
         fw.stop()
         print("allegro-fw log:\n" + "".join(fw.log))  # shown by pytest when the test failed
-    link.close()
     hand.close()
 
 
@@ -354,6 +419,7 @@ def expected_pwm(q_d, k_q, k_d=0.0) -> list[list[int]]:
     return out
 
 
+@pytest.mark.split
 def test_startup_idle_and_sigterm_shutdown_frames(rig):
     hand, link, start_fw = rig
     fw = start_fw()
@@ -375,6 +441,7 @@ def test_startup_idle_and_sigterm_shutdown_frames(rig):
     assert any("shutting down" in line for line in fw.log)
 
 
+@pytest.mark.rig
 def test_setpoint_before_arm_is_refused_then_torque_frames_match_the_law(rig):
     hand, link, start_fw = rig
     fw = start_fw()
@@ -385,8 +452,7 @@ def test_setpoint_before_arm_is_refused_then_torque_frames_match_the_law(rig):
     assert st.last_reject_reason == "firmware not armed"
     assert st.state == STATE["idle"]
 
-    arm = subprocess.run([str(CTL), "--lcm-url", link.url, "--timeout", str(WAIT_S), "arm"],
-                         capture_output=True, text=True, timeout=WAIT_S * 2)
+    arm = ctl(link, "arm")
     assert arm.returncode == 0, arm.stderr
     wait_for(lambda: hand.seen(ServoOn), "Servo ON after arm", detail=link.counters)
 
@@ -409,6 +475,7 @@ def test_setpoint_before_arm_is_refused_then_torque_frames_match_the_law(rig):
     assert fw.stop() == 0
 
 
+@pytest.mark.split
 def test_setpoint_watchdog_holds_and_a_fresh_setpoint_resumes(rig):
     hand, link, start_fw = rig
     start_fw("--arm", watchdog__setpoint_timeout_ms="300")
@@ -424,6 +491,7 @@ def test_setpoint_watchdog_holds_and_a_fresh_setpoint_resumes(rig):
     link.wait_status(lambda s: s.state == STATE["tracking"] or s.setpoints_accepted >= 2, "a fresh setpoint resumes")
 
 
+@pytest.mark.split
 def test_encoder_watchdog_latches_a_fault_until_clear_fault(rig):
     hand, link, start_fw = rig
     start_fw("--arm", watchdog__encoder_timeout_cycles=ENCODER_FAULT_CYCLES)
@@ -446,6 +514,7 @@ def test_encoder_watchdog_latches_a_fault_until_clear_fault(rig):
     link.wait_status(lambda s: s.state == STATE["idle"] and s.fault_flags == 0, "idle after clear-fault")
 
 
+@pytest.mark.split
 def test_malformed_and_foreign_frames_and_bad_setpoints_change_nothing(rig):
     hand, link, start_fw = rig
     # the flood below stalls the Python hand's stream in an emulated CPU: not what is tested here
@@ -500,6 +569,7 @@ def crash_setpoint(sender: str = "test_fw_rig") -> bytes:
     return bytes(b[:90])
 
 
+@pytest.mark.rig
 def test_crash_packets_are_counted_and_the_firmware_keeps_running(rig):
     hand, link, start_fw = rig
     fw = start_fw()
@@ -530,11 +600,13 @@ def test_crash_packets_are_counted_and_the_firmware_keeps_running(rig):
     assert fw.stop() == 0
 
 
-def test_a_hand_that_is_not_v4_is_refused(can_interface, lcm_url, tmp_path):
-    hand = ScriptedHand(can_interface, hardware_version=0x0300)
+@pytest.mark.split
+def test_a_hand_that_is_not_v4_is_refused(can_lines, fw_side):
+    config, start, _link = fw_side
+    hand = ScriptedHand(can_lines.hand, hardware_version=0x0300)
     hand.start()
     try:
-        fw = Firmware(can_interface, lcm_url, write_config(tmp_path))
+        fw = start(config())
         assert fw.stop(sig=0) == 4, "".join(fw.log)
         assert any("hardware version 3" in line for line in fw.log)
     finally:
@@ -564,7 +636,9 @@ class StreamingPlanner(threading.Thread):
 
 
 def ctl(link: FwLink, *argv: str) -> subprocess.CompletedProcess:
-    return subprocess.run([str(CTL), "--lcm-url", link.url, "--timeout", str(WAIT_S), *argv],
+    """allegro-ctl on the link's LCM, with the operator's key where the link signs."""
+    keys = ["--key-file", str(link.operator_key_file), "--hand-id", HAND] if link.signed else []
+    return subprocess.run([str(CTL), "--lcm-url", link.url, "--timeout", str(WAIT_S), *keys, *argv],
                           capture_output=True, text=True, timeout=WAIT_S * 4)
 
 
@@ -583,6 +657,7 @@ def nonzero_torque_frames(items: list) -> list[int]:
     return counts
 
 
+@pytest.mark.rig
 def test_position_silence_sends_zero_torque_at_once_and_faults_after_the_bound(rig):
     """The rule on the wire: torque only from positions of the current cycle. A finger's frame
     gives at most one cycle of torque, so per finger the non-zero torque frames never outnumber
@@ -630,6 +705,7 @@ def test_position_silence_sends_zero_torque_at_once_and_faults_after_the_bound(r
     assert st.encoder_zeroed_cycles >= timeout_cycles - 1
 
 
+@pytest.mark.split
 def test_operator_hold_sticks_against_a_streaming_planner_until_a_new_stream(rig):
     hand, link, start_fw = rig
     start_fw("--arm")
@@ -662,6 +738,7 @@ def test_operator_hold_sticks_against_a_streaming_planner_until_a_new_stream(rig
         resumed.stop()
 
 
+@pytest.mark.split
 def test_rearm_after_a_fault_refuses_a_stream_started_before_it(rig):
     hand, link, start_fw = rig
     start_fw("--arm", watchdog__encoder_timeout_cycles=ENCODER_FAULT_CYCLES)
@@ -686,6 +763,7 @@ def test_rearm_after_a_fault_refuses_a_stream_started_before_it(rig):
         planner.stop()
 
 
+@pytest.mark.split
 def test_an_implausible_jump_inside_the_limits_latches_encoder_jump(rig):
     hand, link, start_fw = rig
     speed = 10.0  # rad/s: 0.2 rad per 20 ms period
@@ -714,6 +792,7 @@ def sets_between(set_times: list[float], events: list[float]) -> int:
                for a, b in zip(events, events[1:]))
 
 
+@pytest.mark.rig
 def test_a_frame_flood_does_not_starve_the_status_or_the_info_poll(rig, can_interface):
     """A flood of valid-looking position frames of finger 0 (each closes a cycle: the expensive
     path) on top of the hand's stream: 10 kHz asked of cangen (an emulated guest reaches less, in
@@ -759,6 +838,7 @@ def test_a_frame_flood_does_not_starve_the_status_or_the_info_poll(rig, can_inte
     assert info_gap <= bound, (info_gap, calm_gap, len(sets))
 
 
+@pytest.mark.rig
 def test_bus_error_and_lost_arbitration_error_frames_are_counted(rig, can_interface):
     hand, link, start_fw = rig
     start_fw()
@@ -782,6 +862,7 @@ def test_bus_error_and_lost_arbitration_error_frames_are_counted(rig, can_interf
     assert out.returncode == 0 and "bus error 7, lost arbitration 3" in out.stdout, out.stdout
 
 
+@pytest.mark.split
 def test_startup_sets_up_the_loop_before_the_hand_streams(rig):
     """Set Periodic Read is the last start-up frame and comes after the real-time set-up (the log
     says so in order: before, mlockall came after it and the stream piled up); the socket drops
