@@ -600,6 +600,29 @@ def test_crash_packets_are_counted_and_the_firmware_keeps_running(rig):
     assert fw.stop() == 0
 
 
+@pytest.mark.rig
+def test_a_burst_while_the_firmware_is_held_up_is_counted_whole(rig):
+    """A loaded CPU holds allegro-fw up while packets arrive: every one must still reach its
+    handler and be counted, none dropped unseen. LCM queues 30 per subscription unless told more
+    (before: 31 of these 200 counted); the socket's default buffer holds ~270 of them."""
+    hand, link, start_fw = rig
+    fw = start_fw()
+    link.wait_status(lambda s: s.state == STATE["idle"], "idle")
+    before = link.status.malformed_setpoint
+    n = 200
+    fw.proc.send_signal(signal.SIGSTOP)
+    try:
+        for _ in range(n):
+            link.lc.publish(channels.SETPOINT, lcmt_allegro_setpoint._get_packed_fingerprint() + bytes(20))
+        time.sleep(1.0)  # held up: the packets wait in the socket, LCM's thread does not run
+    finally:
+        fw.proc.send_signal(signal.SIGCONT)
+    seq = link.wait_status(lambda s: s.malformed_setpoint > before, "the burst being counted").sequence
+    st = link.wait_status(lambda s: s.sequence >= seq + 5, "five more status messages")
+    assert st.malformed_setpoint - before == n, st.malformed_setpoint - before
+    assert fw.proc.poll() is None
+
+
 @pytest.mark.split
 def test_a_hand_that_is_not_v4_is_refused(can_lines, fw_side):
     config, start, _link = fw_side

@@ -26,6 +26,15 @@
 
 namespace allegro {
 
+namespace {
+// LCM keeps 30 unhandled messages per subscription by default and drops the rest before any
+// handler sees them, uncounted: a burst while this process is held up (a loaded CPU) lost
+// commands - a DISARM among them - without a trace (measured in the rig: 500 packets during a 1 s
+// stop of allegro-fw, 31 counted). 512 is 1.5 s of a planner streaming at the loop's 333 Hz; what
+// arrives beyond it while the thread is held up is a flood, which the refusal counters show.
+constexpr int kLcmQueueMessages = 512;
+}  // namespace
+
 std::vector<auth::Key> PrepareAuth(const FirmwareConfig& config, const RouteProbe& probe) {
   const AuthConfig& a = config.auth;
   if (auth::LcmUrlReachesNetwork(config.lcm.url) && !a.required) {
@@ -95,7 +104,14 @@ int RunFirmware(const AppOptions& options) {
     return exit_code::kUsage;
   }
   LcmInput input(config, *shared, std::move(setpoint_verifier), std::move(control_verifier));
-  for (const LcmInput::Route& r : input.Routes()) lcm.subscribe(r.channel, r.handler, &input);
+  for (const LcmInput::Route& r : input.Routes()) {
+    lcm::Subscription* sub = lcm.subscribe(r.channel, r.handler, &input);
+    if (sub == nullptr || sub->setQueueCapacity(kLcmQueueMessages) != 0) {
+      Log(LogLevel::kError, "cannot subscribe to LCM channel '%s' with a queue of %d messages", r.channel.c_str(),
+          kLcmQueueMessages);
+      return exit_code::kLcm;
+    }
+  }
   if (config.auth.required) {
     Log(LogLevel::kNotice,
         "auth: only signed setpoints (%s) and signed commands (%s) for hand '%s' are accepted; %zu key(s), window %d "
