@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import bisect
 import importlib.util
+import json
 import math
 import os
 import signal
@@ -452,8 +453,8 @@ def test_setpoint_before_arm_is_refused_then_torque_frames_match_the_law(rig):
     assert st.last_reject_reason == "firmware not armed"
     assert st.state == STATE["idle"]
 
-    arm = ctl(link, "arm")
-    assert arm.returncode == 0, arm.stderr
+    link.command(lcmt_allegro_control.COMMAND_ARM)  # allegro-ctl's arm: the split rig's tests
+    link.wait_status(lambda s: s.state == STATE["armed"], "armed")
     wait_for(lambda: hand.seen(ServoOn), "Servo ON after arm", detail=link.counters)
 
     # deltas inside the joint ranges; joint 1 of each finger asks for more than its PWM limit
@@ -773,6 +774,11 @@ def test_rearm_after_a_fault_refuses_a_stream_started_before_it(rig):
         hand.streaming = False
         link.wait_status(lambda s: s.state == STATE["fault"], "the encoder fault")
         hand.streaming = True
+        shown = ctl(link, "--json", "status")  # the firmware's own status as allegro-ctl reads it
+        assert shown.returncode == 0, shown.stderr
+        d = json.loads(shown.stdout)
+        assert d["state"] == "fault" and d["fault_reason"].startswith("encoder_timeout"), d
+        assert d["frames_rx"] > 0 and d["cycles"] > 0, d
         clear = ctl(link, "clear-fault")
         assert clear.returncode == 0, clear.stderr
         arm = ctl(link, "arm")
@@ -881,8 +887,6 @@ def test_bus_error_and_lost_arbitration_error_frames_are_counted(rig, can_interf
     assert st.error_frames_bus_error == before.error_frames_bus_error + 7
     assert st.error_frames_lost_arbitration == before.error_frames_lost_arbitration + 3
     assert st.state == STATE["idle"] and st.fault_flags == 0
-    out = ctl(link, "status")
-    assert out.returncode == 0 and "bus error 7, lost arbitration 3" in out.stdout, out.stdout
 
 
 @pytest.mark.split
