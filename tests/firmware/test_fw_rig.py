@@ -712,6 +712,9 @@ def test_position_silence_sends_zero_torque_at_once_and_faults_after_the_bound(r
     # last of which latches the fault and sends Servo OFF
     end = next(k for k, m in enumerate(after) if isinstance(m, ServoOff))
     torques = [m for m in after[:end] if isinstance(m, Torque)]
+    # the tail of a cycle whose first frames went out before the last set (a loaded CPU spreads a
+    # cycle's four frames over time; measured at load 9: fingers 2 and 3 after it) is no cycle of its own
+    torques = torques[next((k for k, t in enumerate(torques) if t.finger == 0), len(torques)):]
     groups = [torques[k:k + 4] for k in range(0, len(torques) - 3, 4)]
     zero = [not any(any(t.pwm) for t in g) for g in groups]
     trailing = len(zero) - next((k + 1 for k in range(len(zero) - 1, -1, -1) if not zero[k]), 0)
