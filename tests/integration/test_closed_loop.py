@@ -98,8 +98,12 @@ def _assert_every_can_frame_is_in_the_recording(rec):
     seqs = [r["data"]["sequence"] for r in cat.iter_records(rec, [channels.STATE])]
     cycles = max(seqs) - min(seqs) + 1
     assert cycles > 100, cycles
-    assert 0.9 * 4 * cycles <= kinds["torque"] <= 4 * cycles, (kinds, cycles)
-    assert abs(kinds["position"] - kinds["torque"]) <= 4 * 4, (kinds, cycles)
+    # the cycles are those of the first and last state recorded: the CAN frames reach the recorder
+    # by another path (the rig's monitor line), so at either end a few cycles' frames may be in the
+    # recording without their state (measured at load 4: 2 torque frames over 4 x 977 cycles)
+    edge_cycles = 4
+    assert 0.9 * 4 * cycles <= kinds["torque"] <= 4 * (cycles + edge_cycles), (kinds, cycles)
+    assert abs(kinds["position"] - kinds["torque"]) <= 4 * edge_cycles, (kinds, cycles)
 
 
 def _assert_the_hand_is_in_the_recording(rec):
