@@ -6,6 +6,7 @@ object, the fingertips touching where the model's tip spheres do), so that the s
 holds the file's posture. `python -m cdscms.experiment_fit cube` prints them."""
 from __future__ import annotations
 
+import argparse
 import sys
 
 import numpy as np
@@ -17,11 +18,14 @@ from .link_geometry import allegro_link_geometry
 from .objects import Cuboid
 
 
-def fit_experiments(names, q_start=None) -> tuple[np.ndarray, np.ndarray]:
+def fit_experiments(names, q_start=None, stop_margin_rad: float = 0.0,
+                    tip_depth_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The posture (and object centre) near `q_start` (default: the first named built-in
     experiment's initial one) whose initial axis errors are the paper's for every named
     experiment (they share the grasp); how the experiment files' q_rad were written. A cuboid
-    file's `[initial] faces` names the face each contact touches (see synthesise_grasp)."""
+    file's `[initial] faces` names the face each contact touches and its `[object] rpy_rad` the
+    box's orientation, which the fit keeps (see synthesise_grasp); `stop_margin_rad`: the joints
+    that far inside their range; `tip_depth_m`: the tips' collision geoms that far inside the object."""
     exps = [load_experiment(EXPERIMENTS_DIR / f"{n}.toml") for n in names]
     e = exps[0]
     errors = [(x.target, x.paper["theta1"][0], x.paper["theta2"][0]) for x in exps]
@@ -31,16 +35,25 @@ def fit_experiments(names, q_start=None) -> tuple[np.ndarray, np.ndarray]:
     links = allegro_link_geometry() if e.hand.name == "allegro_v4_right" else None
     return synthesise_grasp(e.hand, e.contacts, e.obj, e.q0 if q_start is None else q_start, errors=errors,
                             error_weight=0.005 if cuboid else 0.05, faces=faces, link_geometry=links,
-                            balance_weight=10.0)
+                            balance_weight=10.0, stop_margin_rad=stop_margin_rad, tip_depth_m=tip_depth_m)
 
 
 def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    if len(argv) != 1:
-        print("usage: python -m cdscms.experiment_fit EXPERIMENT[,EXPERIMENT...]  (built-in names sharing one grasp)",
-              file=sys.stderr)
-        return 2
-    q, centre = fit_experiments(argv[0].split(","))
+    p = argparse.ArgumentParser(prog="python -m cdscms.experiment_fit",
+                                description="The posture of the named built-in experiments (sharing one grasp) "
+                                            "whose initial axis errors are the paper's.")
+    p.add_argument("experiments", help="EXPERIMENT[,EXPERIMENT...]: built-in names sharing one grasp")
+    p.add_argument("--stop-margin-rad", type=float, default=0.0,
+                   help="keep the contacting fingers' joints this far inside their range (default 0)")
+    p.add_argument("--tip-depth-m", type=float, default=None,
+                   help="each contacting tip's collision geom exactly this far inside the object "
+                        "(allegro-sim's grasp presses its tips 0.001 m in); default: at most 2.5 mm")
+    a = p.parse_args(sys.argv[1:] if argv is None else argv)
+    if not (np.isfinite(a.stop_margin_rad) and a.stop_margin_rad >= 0):
+        p.error(f"--stop-margin-rad: must be finite and >= 0, got {a.stop_margin_rad}")
+    if a.tip_depth_m is not None and not (np.isfinite(a.tip_depth_m) and 0 <= a.tip_depth_m < 0.005):
+        p.error(f"--tip-depth-m: must be in [0, 0.005) m, got {a.tip_depth_m}")
+    q, centre = fit_experiments(a.experiments.split(","), stop_margin_rad=a.stop_margin_rad, tip_depth_m=a.tip_depth_m)
     print("q_rad = [" + ", ".join(f"{v:.6f}" for v in q) + "]")
     print("center_m = [" + ", ".join(f"{v:.6f}" for v in centre) + "]")
     return 0

@@ -14,7 +14,7 @@ from .grasp import StiffnessTarget, rotated_target
 from .hand import Hand
 from .clearance import LinkClearance
 from .kinematics import contact_points, forward_kinematics
-from .objects import CUBOID_FACE_AXES, Cuboid, Sphere
+from .objects import CUBOID_FACE_AXES, Cuboid, Sphere, face_contact_residuals
 from .state import GraspModel
 
 
@@ -86,7 +86,8 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
                      regularisation: float = 0.01, center_weight: float = 10.0, errors=(),
                      error_weight: float = 0.05, alpha: float = 4.0, faces=None,
                      face_margin_m: float = 0.005, link_geometry=None, clearance_m: float = 0.003,
-                     tip_overlap_m: float = 0.0025, min_axis_gap: float = 0.1, balance_weight: float = 0.0):
+                     tip_overlap_m: float = 0.0025, min_axis_gap: float = 0.1, balance_weight: float = 0.0,
+                     stop_margin_rad: float = 0.0, tip_depth_m: float | None = None):
     """A posture near the pre-shape q_shape whose fingertip spheres touch the object surface,
     with the object centre free (moved to centre the fingertips) or fixed. Returns (q, centre).
 
@@ -107,26 +108,32 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
     the contacting fingertips at least `clearance_m` from the object, no two fingers (or a
     finger and the palm) overlapping, and each contacting fingertip's own collision geom (the
     simulated hand's capsule, which contains the model's tip sphere) at most `tip_overlap_m`
-    inside the object, so that it touches where the tip sphere does. Without it only the tip
-    spheres are watched, and links may lie inside the object.
+    inside the object, so that it touches where the tip sphere does; with `tip_depth_m` exactly
+    that far inside (the simulated hand's grasp placement presses each tip capsule 1 mm into the
+    object: a posture fitted so is one it keeps). Without it only the tip spheres are watched,
+    and links may lie inside the object.
 
     `balance_weight` > 0: the grasp also holds without friction - normal forces of at least 1 at
     the contacts exist whose force and moment about the object centre sum to zero
     (`frictionless_unbalance`), weighed by this per unit of force left over. A grasp that needs
-    friction to balance its own squeeze loses the object where friction is low."""
+    friction to balance its own squeeze loses the object where friction is low.
+
+    `stop_margin_rad` > 0: the contacting fingers' joints stay that far inside their range, so that
+    the stabilisation's squeeze (a reference a few hundredths of a radian further in, method.md
+    5.3) is not clamped at a joint stop."""
     q_shape = hand.check_q(q_shape, "q_shape")
+    if not (np.isfinite(stop_margin_rad) and stop_margin_rad >= 0):
+        raise GraspInputError(f"stop_margin_rad: must be finite and >= 0, got {stop_margin_rad!r}")
     errors = [(t, float(a), float(b)) for t, a, b in errors]
     if errors and hand.gamma is None:
         raise GraspInputError("synthesise_grasp: matching stiffness errors needs the hand's gamma")
     model = GraspModel(hand, contacts, 1e-4) if errors else None
     gap_weight = 1000.0 if (errors or faces is not None) else 100.0
-    face_axes = None
     if faces is not None:
         if not isinstance(obj, Cuboid):
             raise GraspInputError("synthesise_grasp: faces are for a cuboid object")
         if len(faces) != contacts.nc or any(f not in _FACES for f in faces):
             raise GraspInputError(f"faces: expected {contacts.nc} of {sorted(_FACES)}, got {faces!r}")
-        face_axes = [_FACES[f] for f in faces]
     idx = np.concatenate([np.arange(hand.q_offsets[f], hand.q_offsets[f + 1]) for f in contacts.finger])
     radii = np.array([hand.fingers[f].tip_radius_m for f in contacts.finger])
     pose0 = obj.pose.copy()
@@ -158,20 +165,24 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
         r = [gap_weight * (o.signed_distance(c) - radii), regularisation * (z[:len(idx)] - q_shape[idx])]
         if free_center and balance_weight <= 0:      # (the balance below holds a centred grasp too)
             r.append(center_weight * (c - o.center).sum(axis=0))
-        if face_axes is not None:
+        if faces is not None:
             pl = (c - o.pose[:3, 3]) @ o.pose[:3, :3]          # tip centres in the cuboid's axes
-            h = o.half_extents_m
-            for i, (k, sgn) in enumerate(face_axes):
-                others = [j for j in range(3) if j != k]
-                r.append(100.0 * np.array([pl[i, k] - sgn * (h[k] + radii[i])]))
-                r.append(100.0 * np.maximum(np.abs(pl[i, others]) - (h[others] - face_margin_m), 0.0))
+            gap, outside = face_contact_residuals(pl, faces, o.half_extents_m, radii, face_margin_m)
+            r += [100.0 * gap, 100.0 * outside.ravel()]
         if balance_weight > 0:
             r.append(balance_weight * frictionless_unbalance(c, o.inward_normals(c), o.center, scale_m))
         if clear is not None:
             d = clear.distances(forward_kinematics(hand, q), o, derivatives=False).d
             do = d[:n_obj]
             r.append(gap_weight * np.maximum(np.where(is_tip, -tip_overlap_m, clearance_m) - do, 0.0))
+            if tip_depth_m is not None:
+                # the deepest point of each contacting tip's geoms (the capsule, its sphere caps)
+                r.append(gap_weight * np.array([do[clear.object_geoms == g].min() + tip_depth_m for g in tip_geoms]))
             r.append(gap_weight * np.maximum(-d[n_obj:], 0.0))
+        if stop_margin_rad > 0:
+            zq = z[:len(idx)]
+            r.append(gap_weight * (np.maximum(hand.lower_rad[idx] + stop_margin_rad - zq, 0.0)
+                                   + np.maximum(zq - (hand.upper_rad[idx] - stop_margin_rad), 0.0)))
         if errors:
             Kt = model.kt_and_contacts(q, alpha * hand.gamma)[0]
             w = np.linalg.eigvalsh(Kt)

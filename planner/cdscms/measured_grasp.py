@@ -15,6 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from ._validate import GraspInputError, array, scalar
 from .objects import CUBOID_FACE_AXES as _FACE_AXES
+from .objects import face_contact_residuals
 
 
 def sphere_center_from_tips(tip_centers_m, distance_m: float, hint_m) -> np.ndarray:
@@ -90,19 +91,17 @@ def cuboid_pose_from_tips(tip_centers_m, tip_radius_m, cuboid, prior_weight: flo
         T[:3, 3] = t0 + x[3:]
         return T
 
-    face_axes = None
     if faces is not None:
         if len(faces) != p.shape[0] or any(f not in _FACE_AXES for f in faces):
             raise GraspInputError(f"faces: expected {p.shape[0]} of {sorted(_FACE_AXES)}, got {faces!r}")
-        face_axes = [_FACE_AXES[f] for f in faces]
     h = np.asarray(cuboid.half_extents_m, float)
 
     def residuals(x):
         T = pose_of(x)
         d = cuboid.moved(T).signed_distance(p) - r
-        if face_axes is not None:
+        if faces is not None:
             L = (p - T[:3, 3]) @ T[:3, :3]                 # tip centres in the box's axes
-            d = np.concatenate([d, [sgn * L[i, k] - (h[k] + r[i]) for i, (k, sgn) in enumerate(face_axes)]])
+            d = np.concatenate([d, face_contact_residuals(L, faces, h, r, 0.0)[0]])
         return np.concatenate([d, w * 0.1 * x[:3], w * x[3:]])
 
     def fit(x0):
@@ -111,7 +110,7 @@ def cuboid_pose_from_tips(tip_centers_m, tip_radius_m, cuboid, prior_weight: flo
         return pose, float(np.abs(cuboid.moved(pose).signed_distance(p) - r).max()), sol.x
 
     pose, worst, x = fit(np.zeros(6))
-    if face_axes is None and _unbalance(cuboid.moved(pose), p) > _BALANCED:
+    if faces is None and _unbalance(cuboid.moved(pose), p) > _BALANCED:
         # the pose nearest the nominal one explains the tips with faces no squeeze can balance
         # (e.g. a finger on a side face of a box turned far from the nominal orientation): the
         # balanced explanation nearest the nominal pose, if the tips admit one within 1 mm (the

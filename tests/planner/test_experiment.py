@@ -160,3 +160,21 @@ def test_target_frames(tmp_path):
     # the initial errors do not see the mirror (|angle| between an axis and its image)
     e0, e1 = a2.optimiser().initial(a2.q0), left.optimiser().initial(left.q0)
     assert abs(e0.theta1_deg - e1.theta1_deg) < 1e-9 and abs(e0.theta2_deg - e1.theta2_deg) < 1e-9
+
+
+@pytest.mark.parametrize("value, msg", [("[0.0, 1.0]", "object.rpy_rad: expected shape 3"),
+                                        ('"x"', "object.rpy_rad: not a numeric array"),
+                                        ("[0.0, nan, 0.0]", "object.rpy_rad: contains NaN")])
+def test_a_cuboids_orientation_is_checked(tmp_path, value, msg):
+    """A cuboid's `rpy_rad` (palm <- box axes, R = Rz Ry Rx) is read into its pose; a bad one is
+    named, and a file without it is the identity (older files load as before)."""
+    exp = load_experiment("crackers")
+    roll, pitch, yaw = tf.matrix_to_rpy(exp.obj.pose[:3, :3])
+    assert (roll, yaw) == pytest.approx((0.0, 0.0)) and pitch == pytest.approx(-np.pi / 4, abs=1e-6)
+    src = exp.path.read_text()
+    p = tmp_path / "x.toml"
+    p.write_text(re.sub(r"^rpy_rad = .*$", "", src, flags=re.M))
+    np.testing.assert_array_equal(load_experiment(p).obj.pose[:3, :3], np.eye(3))
+    p.write_text(re.sub(r"^rpy_rad = .*$", f"rpy_rad = {value}", src, flags=re.M))
+    with pytest.raises(GraspInputError, match=re.escape(msg)):
+        load_experiment(p)

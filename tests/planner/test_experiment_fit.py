@@ -1,5 +1,6 @@
 """experiment_fit.py: the posture of a built-in experiment refitted has the paper's initial errors."""
 import numpy as np
+import pytest
 
 from cdscms.experiment import load_experiment
 from cdscms.experiment_fit import fit_experiments, main
@@ -14,5 +15,22 @@ def test_a_refit_posture_has_the_papers_initial_errors():
     assert abs(th1 - exp.paper["theta1"][0]) < 0.5 and abs(th2 - exp.paper["theta2"][0]) < 0.5
 
 
-def test_usage(capsys):
-    assert main([]) == 2 and "usage" in capsys.readouterr().err
+@pytest.mark.parametrize("argv, msg", [([], "the following arguments are required"),
+                                       (["crackers", "--stop-margin-rad", "-0.1"], "--stop-margin-rad: must be"),
+                                       (["crackers", "--tip-depth-m", "0.01"], "--tip-depth-m: must be in")])
+def test_usage(capsys, argv, msg):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2 and msg in capsys.readouterr().err
+
+
+def test_a_stop_margin_keeps_the_joints_inside_their_range():
+    """The crackers pack's fit with a margin: every contacting finger's joint that far from its
+    stops (the stabilisation's squeeze must not be clamped), the errors still the paper's."""
+    exp = load_experiment("crackers")
+    q, _ = fit_experiments(["crackers"], stop_margin_rad=0.08)
+    idx = np.concatenate([np.arange(exp.hand.q_offsets[f], exp.hand.q_offsets[f + 1]) for f in exp.contacts.finger])
+    room = np.minimum(q - exp.hand.lower_rad, exp.hand.upper_rad - q)[idx]
+    assert room.min() > 0.08 - 1e-4
+    th1, th2 = initial_errors(exp.hand, exp.contacts, q, exp.target)[:2]
+    assert abs(th1 - exp.paper["theta1"][0]) < 0.5 and abs(th2 - exp.paper["theta2"][0]) < 0.5

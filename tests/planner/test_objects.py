@@ -3,7 +3,7 @@ import pytest
 
 from cdscms import transforms as tf
 from cdscms._validate import GraspInputError
-from cdscms.objects import CenterOnly, Cuboid, Sphere, gravity_wrench, in_contact, penetration_depth
+from cdscms.objects import CenterOnly, Cuboid, Sphere, face_contact_residuals, gravity_wrench, in_contact, penetration_depth
 
 
 def test_sphere():
@@ -64,3 +64,15 @@ def test_moved_fast_is_moved(obj):
     assert a.mass_kg == b.mass_kg
     T[0, 3] = 9.0
     assert b.center[0] != 9.0
+
+
+def test_face_contact_residuals():
+    """The shared cuboid face model: the height over the named face less the offset, and how far
+    the point lies beyond the face's edges less the margin."""
+    h = np.array([0.015, 0.06, 0.03])
+    pts = np.array([[-0.027, 0.01, 0.0],        # 12 mm below face -x: on it for a 12 mm sphere
+                    [0.030, 0.058, -0.03],      # 15 mm over +x, 2 mm inside the y edge, on the z edge
+                    [0.0, 0.0, 0.040]])         # 10 mm over +z
+    gap, outside = face_contact_residuals(pts, ["-x", "+x", "+z"], h, [0.012, 0.012, 0.012], 0.004)
+    np.testing.assert_allclose(gap, [0.0, 0.003, -0.002], atol=1e-12)
+    np.testing.assert_allclose(outside, [[0.0, 0.0], [0.002, 0.004], [0.0, 0.0]], atol=1e-12)

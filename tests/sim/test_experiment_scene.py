@@ -4,10 +4,11 @@ object, posture and gravity, and the simulated hand holds that object at the sta
 loop (native hand: allegro-sim's physics driven by allegro-fw's control core)."""
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 from allegro_tools.sim.ablation import run_once
-from allegro_tools.sim.experiment_scene import experiment_scene
+from allegro_tools.sim.experiment_scene import StatedPose, experiment_scene
 from allegro_tools.sim.physics import PhysicsConfig
 from allegro_tools.sim.scene import CATALOGUE
 from allegro_tools.sim.simulator import SimConfig, SimHand
@@ -73,15 +74,38 @@ def test_the_simulated_hand_holds_a_new_experiments_object_at_start(new_cuboid):
     assert r.max_object_slip_mm < 5.0
 
 
-# crackers: its file's posture puts the index's and middle's medial links 17-19 mm into the pack,
-# allegro-sim moves the joints by 0.34 rad to take them out (50.5 / 51.1 deg for the paper's 38.6 /
-# 39.5); no refit with the links clear and a balanced squeeze reaches the paper's row yet
-# (planner/README.md). Strict: the test fails once it passes, so the mark goes with the defect.
-_NOT_YET = {"crackers": "the file's posture is not one the simulated hand holds (links inside the pack)"}
+def test_a_box_whose_file_names_its_faces_is_placed_at_the_files_pose():
+    """crackers states its pose (centre, rpy_rad) and faces: the scene carries them, and the
+    simulated hand's grasp keeps that orientation and the file's joints (within the 1 mm press)."""
+    exp, scene = load_experiment("crackers"), experiment_scene("crackers")
+    pose = scene.object_pose
+    assert pose.faces == exp.faces and pose.center_m == pytest.approx(exp.obj.center.tolist())
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, np.array(pose.quat_wxyz))
+    np.testing.assert_allclose(rot.reshape(3, 3), exp.obj.pose[:3, :3], atol=1e-9)
+    hand = SimHand(SimConfig(physics=PhysicsConfig(gravity_palm_m_per_s2=scene.gravity_palm_m_per_s2),
+                             object=scene.object, grasp_posture_rad=scene.posture_rad, grasp_object_pose=pose))
+    np.testing.assert_allclose(hand.placement.object_quat_wxyz, pose.quat_wxyz)
+    assert np.abs(hand.placement.q_rad - exp.q0).max() < 0.03
+    assert np.linalg.norm(hand.placement.object_pos_m - exp.obj.center) < 0.002
+    # a file without faces (the cube) states no grip: the simulator solves the box's orientation
+    assert experiment_scene("cube").object_pose is None
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(reason=_NOT_YET[n], strict=True))
-                                  if n in _NOT_YET else n for n in ALL_EXPERIMENTS])
+@pytest.mark.parametrize("change, match", [
+    ({"center_m": (0.1, 0.0)}, "center_m must be 3 finite numbers"),
+    ({"quat_wxyz": (1.0, 0.0, 0.0, 0.1)}, "unit quaternion"),
+    ({"quat_wxyz": (float("nan"), 0.0, 0.0, 0.0)}, "unit quaternion"),
+    ({"faces": ("-x", "+x")}, "faces must be 3 of"),
+    ({"faces": ("-x", "+x", "+w")}, "faces must be 3 of"),
+])
+def test_a_bad_stated_pose_is_named(change, match):
+    good = {"center_m": (0.1, 0.0, 0.05), "quat_wxyz": (1.0, 0.0, 0.0, 0.0), "faces": ("-x", "+x", "+x")}
+    with pytest.raises(ValueError, match=match):
+        StatedPose(**{**good, **change})
+
+
+@pytest.mark.parametrize("name", ALL_EXPERIMENTS)
 def test_the_simulated_hand_starts_from_the_papers_initial_errors(name):
     """The closed loop's initial grasp on the simulated hand - allegro-sim's grasp solved near the
     file's posture, read from the encoders, the object fitted to the measured tips, stabilised -

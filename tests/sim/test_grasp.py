@@ -30,12 +30,12 @@ def _tips_and_object(phys: HandPhysics, q_rad, object_pos_m) -> np.ndarray:
     return np.vstack([d.site_xpos[phys.tip_site_ids], np.asarray(object_pos_m)[None]])
 
 
-def assert_same_grasp(phys: HandPhysics, cached: dict, fresh: grasp.GraspPlacement) -> None:
+def assert_same_grasp(phys: HandPhysics, cached: dict, fresh: grasp.GraspPlacement, stated_pose=None) -> None:
     """The cached entry is the fresh solve's grasp: every fingertip and the object centre within the
     solver's contact accuracy, and it passes the same contact check."""
     g = grasp.GraspPlacement(np.array(cached["q_rad"]), np.array(cached["object_pos_m"]),
                              np.array(cached["object_quat_wxyz"]), fresh.penetration_m, cached["max_residual_m"])
-    assert grasp._verify(phys, g) < grasp.MAX_RESIDUAL_M
+    assert grasp._verify(phys, g, stated_pose) < grasp.MAX_RESIDUAL_M
     gap_m = np.linalg.norm(_tips_and_object(phys, g.q_rad, g.object_pos_m)
                            - _tips_and_object(phys, fresh.q_rad, fresh.object_pos_m), axis=1)
     assert gap_m.max() < grasp.MAX_RESIDUAL_M, f"cache and fresh solve differ by {gap_m.max() * 1e3:.3f} mm"
@@ -137,17 +137,19 @@ def test_object_from_args():
         object_from_args("banana")
 
 
-@pytest.mark.parametrize("exp, name, posture", grasp.experiment_postures(), ids=lambda v: v if isinstance(v, str) else "")
-def test_experiment_posture_grasp_is_cached_near_the_posture(exp, name, posture):
-    """allegro-demo starts the rig from each experiment's own initial posture; the guest must find
-    it in the cache (solving takes minutes there), touching with the three tips only."""
-    phys = HandPhysics(PhysicsConfig(), CATALOGUE[name])
-    key = grasp.cache_key(phys, 0.001, posture)
+@pytest.mark.parametrize("scene", grasp.experiment_postures(), ids=lambda s: s.name)
+def test_experiment_posture_grasp_is_cached_near_the_posture(scene):
+    """allegro-demo starts the rig from each experiment's own initial posture (a box whose file
+    names its faces: at the file's pose); the guest must find it in the cache (solving takes
+    minutes there), touching with the three tips only."""
+    posture, pose = np.array(scene.posture_rad), scene.object_pose
+    phys = HandPhysics(PhysicsConfig(), scene.object)
+    key = grasp.cache_key(phys, 0.001, posture, pose)
     assert key != grasp.cache_key(phys, 0.001)
     cached = grasp.read_cache()[1][key]
-    fresh = grasp.place_object(phys, posture_rad=posture)
-    assert grasp._verify(phys, fresh) < grasp.MAX_RESIDUAL_M
-    assert_same_grasp(phys, cached, fresh)
+    fresh = grasp.place_object(phys, posture_rad=posture, stated_pose=pose)
+    assert grasp._verify(phys, fresh, pose) < grasp.MAX_RESIDUAL_M
+    assert_same_grasp(phys, cached, fresh, pose)
     # nearer the experiment's posture than the default grasp is
     default = grasp.placement(phys)
     assert np.abs(fresh.q_rad - posture).max() < np.abs(default.q_rad - posture).max()

@@ -111,7 +111,7 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
         opt_cfg = dataclasses.replace(opt_cfg, iterations=iterations)
     try:
         hand = NativeHand(NativeHandConfig(scene.object, scene.gravity_palm_m_per_s2, seed=seed,
-                                           grasp_posture_rad=scene.posture_rad,
+                                           grasp_posture_rad=scene.posture_rad, grasp_object_pose=scene.object_pose,
                                            perturbation=REALISTIC if perturb else Perturbation()),
                           firmware_config_text(FW_MODEL, scene.gravity_palm_m_per_s2), str(FW_MODEL.parent))
     except ValueError as exc:

@@ -178,11 +178,12 @@ def _experiment_options(a: argparse.Namespace):
     scene = experiment_scene(a.experiment)
     a.gravity_palm = list(scene.gravity_palm_m_per_s2)
     a.grasp_posture_rad = list(scene.posture_rad)
-    return scene.object if a.object_friction is None else scene.object.with_(friction=a.object_friction)
+    obj = scene.object if a.object_friction is None else scene.object.with_(friction=a.object_friction)
+    return obj, scene.object_pose
 
 
 def _configs(a: argparse.Namespace):
-    scene_object = _experiment_options(a) if a.experiment is not None else None
+    scene_object, scene_pose = _experiment_options(a) if a.experiment is not None else (None, None)
     g_palm = gravity_palm(a.palm, a.palm_rpy_deg, a.gravity_palm)
     physics = PhysicsConfig(steps_per_ms=a.steps_per_ms, gravity_palm_m_per_s2=g_palm,
                             joint=JointDynamics(armature_kg_m2=a.armature, damping_nm_s_per_rad=a.damping,
@@ -194,6 +195,7 @@ def _configs(a: argparse.Namespace):
     return SimConfig(device=device, physics=physics, object=obj, encoder_noise_counts=a.encoder_noise_counts,
                      seed=a.seed, object_hold_ms=a.object_hold_ms, drop_threshold_m=a.drop_threshold_m,
                      grasp_posture_rad=tuple(a.grasp_posture_rad) if a.grasp_posture_rad else None,
+                     grasp_object_pose=scene_pose,
                      perturbation=REALISTIC if a.perturb_seed is not None else Perturbation(),
                      perturbation_seed=a.perturb_seed)
 

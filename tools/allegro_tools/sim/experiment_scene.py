@@ -13,14 +13,41 @@ solved by the simulator near the file's posture (grasp.py: its tips are capsules
 built-in files the result is the catalogue object itself, and their cached grasps apply."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import mujoco
+import numpy as np
 from cdscms._validate import GraspInputError
-from cdscms.experiment_file import experiment_setup
-from cdscms.objects import Cuboid, Sphere
+from cdscms.experiment_file import experiment_setup, read_experiment_file
+from cdscms.objects import CUBOID_FACE_AXES, Cuboid, Sphere
 
-from .grasp import check_posture
 from .scene import CATALOGUE, ObjectSpec
+
+GRASP_FINGER_NAMES = ("thumb", "index", "middle")   # the planner's names of grasp.py's th, ff, mf
+
+
+@dataclass(frozen=True)
+class StatedPose:
+    """Where an experiment file puts a box (palm frame): its centre, its orientation (unit
+    quaternion w, x, y, z: palm <- box axes) and the face each grasping tip (th, ff, mf) presses."""
+    center_m: tuple
+    quat_wxyz: tuple
+    faces: tuple
+
+    def __post_init__(self) -> None:
+        c, q = tuple(self.center_m), tuple(self.quat_wxyz)
+        if len(c) != 3 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in c):
+            raise ValueError(f"stated pose: center_m must be 3 finite numbers [m], got {self.center_m!r}")
+        if len(q) != 4 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in q) \
+                or abs(math.hypot(*q) - 1.0) > 1e-6:
+            raise ValueError(f"stated pose: quat_wxyz must be a unit quaternion (w, x, y, z), got {self.quat_wxyz!r}")
+        if len(self.faces) != len(GRASP_FINGER_NAMES) or any(f not in CUBOID_FACE_AXES for f in self.faces):
+            raise ValueError(f"stated pose: faces must be {len(GRASP_FINGER_NAMES)} of {sorted(CUBOID_FACE_AXES)} "
+                             f"(th, ff, mf), got {self.faces!r}")
+        object.__setattr__(self, "center_m", tuple(float(x) for x in c))
+        object.__setattr__(self, "quat_wxyz", tuple(float(x) for x in q))
+        object.__setattr__(self, "faces", tuple(self.faces))
 
 
 @dataclass(frozen=True)
@@ -29,6 +56,7 @@ class ExperimentScene:
     object: ObjectSpec
     posture_rad: tuple               # 16 joint angles, bus order: the initial grasp is solved near them
     gravity_palm_m_per_s2: tuple     # the hand's orientation
+    object_pose: StatedPose | None = None  # a box whose file states rpy_rad and faces: where it puts it
 
 
 def experiment_scene(name_or_path) -> ExperimentScene:
@@ -54,5 +82,18 @@ def experiment_scene(name_or_path) -> ExperimentScene:
     spec = ObjectSpec(known.name if known else exp.name, shape, size, float(obj.mass_kg),
                       **({"friction": known.friction, "torsional_friction_m": known.torsional_friction_m}
                          if known else {}))
-    return ExperimentScene(exp.name, spec, tuple(float(x) for x in check_posture(exp.q0)),
-                           tuple(float(x) for x in exp.gravity_palm))
+    pose = None
+    if isinstance(obj, Cuboid) and exp.faces is not None and "rpy_rad" in read_experiment_file(exp.path)[1]["object"]:
+        # the file states the box's orientation and how it is gripped: the simulated hand keeps
+        # that pose and those faces (th, ff, mf). Without rpy_rad (older files, `cdscms experiment
+        # new`'s, fitted with the tip spheres alone) the simulator solves the orientation.
+        fingers = [exp.hand.fingers[f].name for f in exp.contacts.finger]
+        if sorted(fingers) != sorted(GRASP_FINGER_NAMES):
+            raise ValueError(f"experiment {exp.path}: the simulated hand grasps a box with {list(GRASP_FINGER_NAMES)}, "
+                             f"the file's contacts are {fingers}")
+        faces = tuple(exp.faces[fingers.index(n)] for n in GRASP_FINGER_NAMES)
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(obj.pose[:3, :3]).reshape(-1))
+        pose = StatedPose(tuple(obj.center.tolist()), tuple(quat.tolist()), faces)
+    return ExperimentScene(exp.name, spec, tuple(float(x) for x in exp.q0),
+                           tuple(float(x) for x in exp.gravity_palm), pose)

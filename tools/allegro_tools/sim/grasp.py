@@ -9,7 +9,14 @@ fingertips' real collision geometry (capsules, radius 12 mm):
   equilibrium without friction - a balanced grasp);
 * cuboid: the thumb presses on the box face -x, index and middle on the face +x (the box's x
   half-extent is the grip half-width), contacts inside the faces with a margin, the thumb's contact
-  opposite the middle of the two finger contacts (no net moment from equal forces).
+  opposite the middle of the two finger contacts (no net moment from equal forces);
+* cuboid with a stated pose (`StatedPose`: an experiment file's `[object]` centre, orientation and
+  `[initial] faces`): the planner's contact model, so that both place the box alike - the box
+  keeps the file's orientation, its centre starts at the file's and stays free, each tip sphere
+  (the 12 mm sphere at the tip site, which the capsule contains) presses `penetration_m` into
+  the face the file names (cdscms.objects.face_contact_residuals), normal forces of at least 1
+  balance without friction (cdscms.initial.frictionless_unbalance), and the capsule itself lies
+  at most TIP_OVERLAP_M inside the box.
 
 Every other collision geom of the hand is kept `CLEARANCE_M` away from the object, so that only the
 fingertips touch. Small regularisation keeps the joints near a natural grasp posture and the
@@ -28,7 +35,10 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from cdscms.experiment_file import ALL_EXPERIMENTS, experiment_setup
+from cdscms.experiment_file import ALL_EXPERIMENTS
+from cdscms.objects import CUBOID_FACE_AXES, face_contact_residuals
+
+from .experiment_scene import StatedPose, experiment_scene
 
 from .physics import FINGER_PREFIXES, JOINT_NAMES, HandPhysics, PhysicsConfig, default_model_path
 from .scene import CATALOGUE
@@ -39,6 +49,10 @@ Q_NOMINAL = np.array([0.0, 0.6, 0.6, 0.6, 0.0, 0.6, 0.6, 0.6, 0.0, 0.0, 0.0, 0.0
 CENTRE_GUESS_M = np.array([0.07, 0.02, 0.07])  # in front of the palm, between thumb and fingers
 CLEARANCE_M = 0.002
 MAX_RESIDUAL_M = 5e-4
+# a stated pose (the planner's contact model): the tip capsule at most this deep in the box, the
+# planner's own bound (cdscms.initial.synthesise_grasp tip_overlap_m 2.5 mm) plus the press
+TIP_OVERLAP_M = 0.0035
+STATED_FACE_MARGIN_M = 0.004
 
 
 @dataclass(frozen=True)
@@ -77,14 +91,18 @@ def _segment_closest(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def place_object(phys: HandPhysics, penetration_m: float = 0.001,
-                 centre_guess_m: np.ndarray | None = None, posture_rad=None) -> GraspPlacement:
+                 centre_guess_m: np.ndarray | None = None, posture_rad=None,
+                 stated_pose: StatedPose | None = None) -> GraspPlacement:
     """Solve the initial grasp for `phys.obj` and return it (does not change `phys`'s state).
 
     `posture_rad` (16, bus order): the posture the grasp should stay near (an experiment's initial
     posture: extended, folded, middle); the solver starts there and regularises towards it, and the
     object centre is then only a start value (the tips' centroid). Default: Q_NOMINAL with the
-    object near CENTRE_GUESS_M."""
-    from scipy.optimize import least_squares  # noqa: PLC0415 - 0.5 s natively (python -X importtime), seconds in the rig's guest; only for a new grasp
+    object near CENTRE_GUESS_M. `stated_pose` (a box): its orientation and faces are kept, its
+    centre is the start value (see the module docstring); ignored for a sphere."""
+    # 0.5 s natively (python -X importtime), seconds in the rig's guest; only for a new grasp
+    from cdscms.initial import frictionless_unbalance  # noqa: PLC0415 - imports scipy, see above
+    from scipy.optimize import least_squares  # noqa: PLC0415 - see above
     if phys.obj is None:
         raise ValueError("place_object: the simulation has no object")
     if not (0.0 <= penetration_m < 0.005):
@@ -152,6 +170,35 @@ def place_object(phys: HandPhysics, penetration_m: float = 0.001,
     hi = np.r_[rng[:, 1], c0 + 0.05]
     if obj.shape == "sphere":
         residual = sphere_residual(obj.size_m[0])
+    elif stated_pose is not None:
+        quat = np.asarray(stated_pose.quat_wxyz, float)
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, quat)
+        rot = rot.reshape(3, 3)
+        faces = stated_pose.faces
+        normals_in = np.array([-sgn * rot[:, k] for k, sgn in (CUBOID_FACE_AXES[f] for f in faces)])
+        scale_m = float(max(obj.size_m))
+        c0 = np.asarray(stated_pose.center_m, float)
+        sites = phys.tip_site_ids[fidx]
+        r_sphere = float(m.site_size[sites[0], 0])
+
+        def residual(x):
+            segs, clear = pose(x, quat)
+            c = x[12:15]
+            # the planner's contact: each tip sphere (the site) penetration_m into its face
+            tips = d.site_xpos[sites]
+            gap, outside = face_contact_residuals((tips - c) @ rot, faces, obj.size_m, r_sphere - penetration_m,
+                                                  STATED_FACE_MARGIN_M)
+            unbalance = frictionless_unbalance(tips, normals_in, c, scale_m)
+            # the capsule (which holds the sphere) no deeper than TIP_OVERLAP_M
+            deep = [max(0.0, -TIP_OVERLAP_M - mujoco.mj_geomDistance(m, d, tip_geom[f], phys.object_geom_id, 0.05,
+                                                                     fromto)) * 100.0 for f in GRASP_FINGERS]
+            return np.r_[100.0 * gap, 100.0 * outside.ravel(), 10.0 * unbalance, deep, clear,
+                         0.05 * (x[:12] - q_nom[jsel]), w_centre * (x[12:15] - c0)]
+
+        x0 = np.r_[q_nom[jsel], c0]
+        lo = np.r_[rng[:, 0], c0 - 0.05]
+        hi = np.r_[rng[:, 1], c0 + 0.05]
     else:
         hx, hy, hz = obj.size_m
         margin = 0.004
@@ -202,7 +249,12 @@ def place_object(phys: HandPhysics, penetration_m: float = 0.001,
     q = q_nom.copy()
     q[jsel] = sol.x[:12]
     pos = sol.x[12:15].copy()
-    quat = np.array([1.0, 0, 0, 0]) if obj.shape == "sphere" else _quat_from_rotvec(sol.x[15:18])
+    if obj.shape == "sphere":
+        quat = np.array([1.0, 0, 0, 0])
+    elif stated_pose is not None:
+        quat = np.asarray(stated_pose.quat_wxyz, float)
+    else:
+        quat = _quat_from_rotvec(sol.x[15:18])
     if max_res > MAX_RESIDUAL_M:
         raise ValueError(f"place_object: no initial grasp for {obj.name} found (contact residual "
                          f"{max_res * 1e3:.2f} mm); the object is probably too large or too small")
@@ -264,7 +316,7 @@ def read_cache(path: Path | None = None) -> tuple[dict[str, str], dict[str, dict
     return versions, grasps
 
 
-def cache_key(phys: HandPhysics, penetration_m: float, posture_rad=None) -> str:
+def cache_key(phys: HandPhysics, penetration_m: float, posture_rad=None, stated_pose: StatedPose | None = None) -> str:
     obj = phys.obj
     model_file = phys.cfg.model_path or default_model_path()
     digest = hashlib.sha256(Path(model_file).read_bytes()).hexdigest()[:16]
@@ -273,12 +325,16 @@ def cache_key(phys: HandPhysics, penetration_m: float, posture_rad=None) -> str:
     if posture_rad is not None:
         q = ",".join(f"{x:.6f}" for x in check_posture(posture_rad))
         key += ":posture=" + hashlib.sha256(q.encode()).hexdigest()[:16]
+    if stated_pose is not None and obj.shape == "box":
+        p = ",".join(f"{x:.6f}" for x in stated_pose.center_m + stated_pose.quat_wxyz) + "," + ",".join(stated_pose.faces)
+        key += ":pose=" + hashlib.sha256(p.encode()).hexdigest()[:16]
     return key
 
 
-def _verify(phys: HandPhysics, g: GraspPlacement) -> float:
+def _verify(phys: HandPhysics, g: GraspPlacement, stated_pose: StatedPose | None = None) -> float:
     """Largest contact residual of a placement [m] (MuJoCo distance of each grasping tip geom to the
-    object vs -penetration); raises like place_object if anything else touches."""
+    object vs -penetration; a box at a stated pose: each tip sphere's height over its face vs its
+    radius less the penetration); raises like place_object if anything else touches."""
     _check_only_tips_touch(phys, g.q_rad, g.object_pos_m, g.object_quat_wxyz)
     m = phys.model
     d = mujoco.MjData(m)
@@ -287,18 +343,26 @@ def _verify(phys: HandPhysics, g: GraspPlacement) -> float:
     d.qpos[a:a + 3] = g.object_pos_m
     d.qpos[a + 3:a + 7] = g.object_quat_wxyz
     mujoco.mj_kinematics(m, d)
+    if stated_pose is not None and phys.obj.shape == "box":
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, g.object_quat_wxyz)
+        sites = phys.tip_site_ids[[FINGER_PREFIXES.index(f) for f in GRASP_FINGERS]]
+        gap, _ = face_contact_residuals((d.site_xpos[sites] - g.object_pos_m) @ rot.reshape(3, 3), stated_pose.faces,
+                                        phys.obj.size_m, float(m.site_size[sites[0], 0]) - g.penetration_m, 0.0)
+        return float(np.abs(gap).max())
     fromto = np.zeros(6)
     res = [abs(mujoco.mj_geomDistance(m, d, int(phys.tip_geom_ids[FINGER_PREFIXES.index(f)]), phys.object_geom_id,
                                       0.05, fromto) + g.penetration_m) for f in GRASP_FINGERS]
     return max(res)
 
 
-def placement(phys: HandPhysics, penetration_m: float = 0.001, posture_rad=None) -> GraspPlacement:
-    """The initial grasp of `phys.obj` (near `posture_rad` if given, see place_object): from the
-    cache if valid there, else solved."""
+def placement(phys: HandPhysics, penetration_m: float = 0.001, posture_rad=None,
+              stated_pose: StatedPose | None = None) -> GraspPlacement:
+    """The initial grasp of `phys.obj` (near `posture_rad` if given, a box at `stated_pose` if
+    given, see place_object): from the cache if valid there, else solved."""
     if phys.obj is None:
         raise ValueError("placement: the simulation has no object")
-    key = cache_key(phys, penetration_m, posture_rad)
+    key = cache_key(phys, penetration_m, posture_rad, stated_pose)
     versions, grasps = read_cache()
     try:
         if versions != solver_versions():
@@ -306,35 +370,33 @@ def placement(phys: HandPhysics, penetration_m: float = 0.001, posture_rad=None)
         entry = grasps[key]
         g = GraspPlacement(np.array(entry["q_rad"]), np.array(entry["object_pos_m"]),
                            np.array(entry["object_quat_wxyz"]), penetration_m, float(entry["max_residual_m"]))
-        if _verify(phys, g) <= MAX_RESIDUAL_M:
+        if _verify(phys, g, stated_pose) <= MAX_RESIDUAL_M:
             return g
     except (OSError, KeyError, ValueError, TypeError):
         pass
-    return place_object(phys, penetration_m, posture_rad=posture_rad)
+    return place_object(phys, penetration_m, posture_rad=posture_rad, stated_pose=stated_pose)
 
 
-def experiment_postures() -> list[tuple[str, str, np.ndarray]]:
-    """(experiment, catalogue object, initial posture) of the planner's built-in experiments,
-    whose grasps allegro-demo starts the rig from."""
-
-    setups = [experiment_setup(name) for name in ALL_EXPERIMENTS]
-    return [(e.name, e.object_name, check_posture(e.grasp_posture_rad)) for e in setups if e.grasp_posture_rad]
+def experiment_postures() -> list:
+    """The scenes (experiment_scene.ExperimentScene: object, initial posture, stated pose) of the
+    planner's built-in experiments, whose grasps allegro-demo starts the rig from."""
+    return [experiment_scene(name) for name in ALL_EXPERIMENTS]
 
 
 def write_cache(penetration_m: float = 0.001) -> dict:
     """Solve and store the default grasp of every catalogue object and the grasp near every
     built-in experiment's initial posture (solving takes minutes in the emulated guest)."""
 
-    jobs = [(obj.name, obj, None) for obj in CATALOGUE.values()]
-    jobs += [(f"{obj} ({exp})", CATALOGUE[obj], q) for exp, obj, q in experiment_postures()]
+    jobs = [(obj.name, obj, None, None) for obj in CATALOGUE.values()]
+    jobs += [(f"{s.object.name} ({s.name})", s.object, s.posture_rad, s.object_pose) for s in experiment_postures()]
     out = {}
-    for label, obj, posture in jobs:
+    for label, obj, posture, pose in jobs:
         phys = HandPhysics(PhysicsConfig(), obj)
-        key = cache_key(phys, penetration_m, posture)
+        key = cache_key(phys, penetration_m, posture, pose)
         if key in out:                         # experiments sharing a posture (apple1, apple2)
             out[key]["object"] = out[key]["object"][:-1] + ", " + label.split("(")[1]
             continue
-        g = place_object(phys, penetration_m, posture_rad=posture)
+        g = place_object(phys, penetration_m, posture_rad=posture, stated_pose=pose)
         out[key] = {
             "object": label, "q_rad": g.q_rad.tolist(), "object_pos_m": g.object_pos_m.tolist(),
             "object_quat_wxyz": g.object_quat_wxyz.tolist(), "max_residual_m": g.max_residual_m}

@@ -20,6 +20,7 @@ from allegro_protocol import codec
 from allegro_protocol.scaling import RAD_PER_COUNT
 from cdscms.hand_link import FwStatus, HandState
 
+from .experiment_scene import StatedPose
 from .perturbation import Perturbation
 from .physics import NUM_JOINTS, PhysicsConfig
 from .scene import ObjectSpec, object_from_args
@@ -38,6 +39,7 @@ class NativeHandConfig:
     placement_jitter_m: float = 3e-4       # object position perturbation at start (uniform per axis)
     steps_per_ms: int = 1                  # physics steps per ms (allegro-sim's default)
     grasp_posture_rad: tuple | None = None # the grasp is solved near this posture (allegro-sim --grasp-posture-rad)
+    grasp_object_pose: StatedPose | None = None  # a box: the experiment file's pose, kept by the grasp
     perturbation: Perturbation = field(default_factory=Perturbation)  # this run's object and encoders (seeded)
 
 
@@ -55,6 +57,7 @@ class NativeHand:
         sim = SimHand(SimConfig(physics=pcfg, object=obj,
                                 encoder_noise_counts=config.encoder_noise_counts, seed=config.seed,
                                 object_hold_ms=-1, grasp_posture_rad=config.grasp_posture_rad,
+                                grasp_object_pose=config.grasp_object_pose,
                                 placement_jitter_m=config.placement_jitter_m,
                                 perturbation=config.perturbation))
         self._attach(sim, fw_config_text, fw_base_dir)

@@ -33,6 +33,7 @@ from .device import NS_PER_MS, DeviceConfig, HandDevice
 from .drop import DropMonitor, grasp_points_m
 from .encoder import check_noise_counts, quantise
 from .faults import FaultInjector, FaultState
+from .experiment_scene import StatedPose
 from .grasp import Q_NOMINAL, GraspPlacement, check_posture, placement
 from .perturbation import Perturbation, encoder_offsets_rad, perturbed_object, perturbed_posture_rad
 from .physics import JOINT_NAMES, NUM_JOINTS, Contact, HandPhysics, PhysicsConfig
@@ -56,6 +57,7 @@ class SimConfig:
     drop_threshold_m: float = 0.03      # "dropped" once the object moved this far relative to the grasping fingertips (drop.py)
     q_initial_rad: tuple[float, ...] | None = None  # start posture without an object (default HOME_RAD)
     grasp_posture_rad: tuple[float, ...] | None = None  # with an object: solve the grasp near this posture (grasp.py)
+    grasp_object_pose: StatedPose | None = None  # a box: the pose (orientation, faces) its grasp keeps (grasp.py)
     placement_jitter_m: float = 0.0     # the object's start position perturbed by up to this per axis (seeded)
     perturbation: Perturbation = field(default_factory=Perturbation)  # object, encoders, posture of this run (seeded)
     perturbation_seed: int | None = None  # the perturbation's draws from this seed (default: seed)
@@ -148,7 +150,7 @@ class SimHand:
         self.faults = FaultInjector(np.random.default_rng([cfg.seed, 1]))
         self.placement: GraspPlacement | None = None
         if cfg.object is not None:
-            self.placement = placement(self.physics, posture_rad=posture)
+            self.placement = placement(self.physics, posture_rad=posture, stated_pose=cfg.grasp_object_pose)
             # its own stream: the jitter never shifts the encoder noise or the fault decisions
             jitter = np.random.default_rng([cfg.seed, 2]).uniform(-1, 1, 3) * cfg.placement_jitter_m
             self._object_home = self.placement.object_pos_m + jitter
