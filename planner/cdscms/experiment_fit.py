@@ -19,13 +19,14 @@ from .objects import Cuboid
 
 
 def fit_experiments(names, q_start=None, stop_margin_rad: float = 0.0,
-                    tip_depth_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                    tip_depth_m: float | None = None, face_margin_m: float = 0.005) -> tuple[np.ndarray, np.ndarray]:
     """The posture (and object centre) near `q_start` (default: the first named built-in
     experiment's initial one) whose initial axis errors are the paper's for every named
     experiment (they share the grasp); how the experiment files' q_rad were written. A cuboid
     file's `[initial] faces` names the face each contact touches and its `[object] rpy_rad` the
     box's orientation, which the fit keeps (see synthesise_grasp); `stop_margin_rad`: the joints
-    that far inside their range; `tip_depth_m`: the tips' collision geoms that far inside the object."""
+    that far inside their range; `tip_depth_m`: the tips' collision geoms that far inside the object;
+    `face_margin_m`: a cuboid's contacts that far inside their faces' edges."""
     exps = [load_experiment(EXPERIMENTS_DIR / f"{n}.toml") for n in names]
     e = exps[0]
     errors = [(x.target, x.paper["theta1"][0], x.paper["theta2"][0]) for x in exps]
@@ -35,7 +36,8 @@ def fit_experiments(names, q_start=None, stop_margin_rad: float = 0.0,
     links = allegro_link_geometry() if e.hand.name == "allegro_v4_right" else None
     return synthesise_grasp(e.hand, e.contacts, e.obj, e.q0 if q_start is None else q_start, errors=errors,
                             error_weight=0.005 if cuboid else 0.05, faces=faces, link_geometry=links,
-                            balance_weight=10.0, stop_margin_rad=stop_margin_rad, tip_depth_m=tip_depth_m)
+                            balance_weight=10.0, stop_margin_rad=stop_margin_rad, tip_depth_m=tip_depth_m,
+                            face_margin_m=face_margin_m)
 
 
 def main(argv=None) -> int:
@@ -48,12 +50,17 @@ def main(argv=None) -> int:
     p.add_argument("--tip-depth-m", type=float, default=None,
                    help="each contacting tip's collision geom exactly this far inside the object "
                         "(allegro-sim's grasp presses its tips 0.001 m in); default: at most 2.5 mm")
+    p.add_argument("--face-margin-m", type=float, default=0.005,
+                   help="a cuboid's contacts this far inside their faces' edges (default 0.005 m)")
     a = p.parse_args(sys.argv[1:] if argv is None else argv)
+    if not (np.isfinite(a.face_margin_m) and a.face_margin_m >= 0):
+        p.error(f"--face-margin-m: must be finite and >= 0, got {a.face_margin_m}")
     if not (np.isfinite(a.stop_margin_rad) and a.stop_margin_rad >= 0):
         p.error(f"--stop-margin-rad: must be finite and >= 0, got {a.stop_margin_rad}")
     if a.tip_depth_m is not None and not (np.isfinite(a.tip_depth_m) and 0 <= a.tip_depth_m < 0.005):
         p.error(f"--tip-depth-m: must be in [0, 0.005) m, got {a.tip_depth_m}")
-    q, centre = fit_experiments(a.experiments.split(","), stop_margin_rad=a.stop_margin_rad, tip_depth_m=a.tip_depth_m)
+    q, centre = fit_experiments(a.experiments.split(","), stop_margin_rad=a.stop_margin_rad, tip_depth_m=a.tip_depth_m,
+                              face_margin_m=a.face_margin_m)
     print("q_rad = [" + ", ".join(f"{v:.6f}" for v in q) + "]")
     print("center_m = [" + ", ".join(f"{v:.6f}" for v in centre) + "]")
     return 0

@@ -17,7 +17,8 @@ def test_a_refit_posture_has_the_papers_initial_errors():
 
 @pytest.mark.parametrize("argv, msg", [([], "the following arguments are required"),
                                        (["crackers", "--stop-margin-rad", "-0.1"], "--stop-margin-rad: must be"),
-                                       (["crackers", "--tip-depth-m", "0.01"], "--tip-depth-m: must be in")])
+                                       (["crackers", "--tip-depth-m", "0.01"], "--tip-depth-m: must be in"),
+                                       (["crackers", "--face-margin-m", "-1"], "--face-margin-m: must be")])
 def test_usage(capsys, argv, msg):
     with pytest.raises(SystemExit) as exc:
         main(argv)

@@ -181,12 +181,15 @@ def test_a_run_whose_first_step_the_planner_refuses_is_not_held():
     assert summary([r])[0]["not_started"] == 1
 
 
-def test_the_perturbed_crackers_grasp_is_squeezed_along_its_real_grip_axis():
-    """Seed 11 on the hand that varies: allegro-sim holds the pack turned from the nominal pose,
-    and three measured tips admit a box estimate turned 58 deg from it; the stabilisation then
-    squeezed along the wrong axis (finger normal forces 0.2 N instead of ~2 N) and the pack slid
-    out over the steps (283 mm). With the file's faces the estimate presses the faces the fingers
-    are on, and the pack is held."""
-    r = run_once("crackers", "full", 11, perturb=True, final_hold_cycles=30)
-    assert r.started and r.error == "" and r.accepted_steps == 25
+@pytest.mark.parametrize("seed", [11, 15])
+def test_the_perturbed_crackers_grasp_is_squeezed_along_its_real_grip_axis(seed):
+    """On the hand that varies. Seed 11: three measured tips admitted a box estimate turned 58 deg
+    from the pack allegro-sim held; the stabilisation squeezed along the wrong axis (finger normal
+    forces 0.2 N instead of ~2 N) and the pack slid out (283 mm) - with the file's faces the
+    estimate presses the faces the fingers are on. Seed 15: with the pack at its stated pose the
+    tips sat 5 mm inside the edge the pack's weight makes it creep towards, and it was lost after
+    12-15 steps (258 mm) - the file's posture now keeps them 15 mm inside."""
+    r = run_once("crackers", "full", seed, perturb=True, final_hold_cycles=30)
+    # past the steps where the pack was lost before (seed 15 stops at iteration 21 on stability)
+    assert r.started and r.error == "" and r.accepted_steps > 15
     assert r.held and r.max_object_slip_mm < 15.0
