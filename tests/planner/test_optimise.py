@@ -210,8 +210,8 @@ def _solve_through_osqps_interface(P, q, A, l, u):
 
 def test_subproblems_solved_directly_are_osqps_own_solutions(monkeypatch):
     """optimise._solve_qp sets osqp up through its extension module: on the subproblems of a run
-    (the crackers pack: some fail to polish and are solved again) the solution and status are
-    exactly the interface's."""
+    (the orange: some fail to polish and are solved again - the crackers pack's did, before its
+    pose fix) the solution and status are exactly the interface's."""
     seen = []
     real = optimise._solve_qp
 
@@ -219,7 +219,7 @@ def test_subproblems_solved_directly_are_osqps_own_solutions(monkeypatch):
         seen.append([np.array(a, copy=True) for a in qp])
         return real(*qp)
     monkeypatch.setattr(optimise, "_solve_qp", record)
-    exp = load_experiment("crackers")
+    exp = load_experiment("orange")
     exp.optimiser(dataclasses.replace(exp.config, iterations=3)).run(exp.q0)
     assert len(seen) > 40
     polish_failed = 0

@@ -12,6 +12,7 @@ from cdscms.contacts import make_contacts
 from cdscms.experiment import load_experiment
 from cdscms.experiment_new import NewExperiment, new_experiment
 from cdscms.initial import synthesise_grasp
+from cdscms.kinematics import contact_points, forward_kinematics
 from cdscms.objects import Cuboid, Sphere
 
 BUILTIN = ["apple1", "apple2", "apple3", "cube", "orange", "crackers"]
@@ -38,7 +39,11 @@ def _own_experiment(tmp_path, name):
         shape_q[4 * f + 1:4 * f + 4] += offset
     shape_q = np.clip(shape_q, hand.lower_rad, hand.upper_rad)
     centre = b.obj.center
-    obj = Sphere(centre, size[0], 0.1) if shape == "sphere" else Cuboid(b.obj.pose, size, 0.1)
+    # the box in the palm axes, as the file written below states it (no rpy_rad), started between
+    # the tips (as `cdscms experiment new` starts one): the base file's own box may be turned
+    box_pose = np.eye(4)
+    box_pose[:3, 3] = contact_points(forward_kinematics(hand, shape_q), contacts).mean(axis=0)
+    obj = Sphere(centre, size[0], 0.1) if shape == "sphere" else Cuboid(box_pose, size, 0.1)
     q, c = synthesise_grasp(hand, contacts, obj, shape_q)
     geom = f"radius_m = {size[0]}" if shape == "sphere" else f"half_extents_m = {list(size)}"
     text = f"""name = "{name}"
