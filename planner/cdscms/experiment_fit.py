@@ -11,9 +11,10 @@ import sys
 
 import numpy as np
 
+from ._validate import GraspInputError
 from .experiment import EXPERIMENTS_DIR, load_experiment
 from .experiment_file import read_experiment_file
-from .initial import synthesise_grasp
+from .initial import initial_errors, synthesise_grasp
 from .link_geometry import allegro_link_geometry
 from .objects import Cuboid
 
@@ -59,10 +60,19 @@ def main(argv=None) -> int:
         p.error(f"--stop-margin-rad: must be finite and >= 0, got {a.stop_margin_rad}")
     if a.tip_depth_m is not None and not (np.isfinite(a.tip_depth_m) and 0 <= a.tip_depth_m < 0.005):
         p.error(f"--tip-depth-m: must be in [0, 0.005) m, got {a.tip_depth_m}")
-    q, centre = fit_experiments(a.experiments.split(","), stop_margin_rad=a.stop_margin_rad, tip_depth_m=a.tip_depth_m,
-                              face_margin_m=a.face_margin_m)
+    try:
+        q, centre = fit_experiments(a.experiments.split(","), stop_margin_rad=a.stop_margin_rad,
+                                    tip_depth_m=a.tip_depth_m, face_margin_m=a.face_margin_m)
+    except GraspInputError as exc:
+        print(f"experiment_fit: no posture for {a.experiments}: {exc}", file=sys.stderr)
+        return 1
     print("q_rad = [" + ", ".join(f"{v:.6f}" for v in q) + "]")
     print("center_m = [" + ", ".join(f"{v:.6f}" for v in centre) + "]")
+    for name in a.experiments.split(","):
+        e = load_experiment(EXPERIMENTS_DIR / f"{name}.toml")
+        th1, th2, _ = initial_errors(e.hand, e.contacts, q, e.target)
+        print(f"# {name}: initial theta1 / theta2 {th1:.2f} / {th2:.2f} deg "
+              f"(paper {e.paper['theta1'][0]:g} / {e.paper['theta2'][0]:g})")
     return 0
 
 

@@ -17,6 +17,10 @@ from .kinematics import contact_points, forward_kinematics
 from .objects import CUBOID_FACE_AXES, Cuboid, Sphere, face_contact_residuals
 from .state import GraspModel
 
+_TOL_M = 1e-4            # a synthesised grasp's constraints hold to 0.1 mm ...
+_TOL_RAD = 1e-4          # ... and 0.1 mrad
+_BALANCE_TOL = 1e-3      # wrench left over per unit normal force
+
 
 def _penetration(hand, contacts, obj, q):
     c = contact_points(forward_kinematics(hand, q), contacts)
@@ -120,7 +124,13 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
 
     `stop_margin_rad` > 0: the contacting fingers' joints stay that far inside their range, so that
     the stabilisation's squeeze (a reference a few hundredths of a radian further in, method.md
-    5.3) is not clamped at a joint stop."""
+    5.3) is not clamped at a joint stop.
+
+    The constraints above are weighed terms of one least-squares solve, which can end touching
+    with some unmet (tips beyond their faces' edges, an unbalanced squeeze, a link in the
+    object): such a posture is refused (GraspInputError naming each unmet constraint), to 0.1 mm,
+    0.1 mrad and 1e-3 of a unit force. The errors are matched as closely as the rest allows:
+    the caller compares them."""
     q_shape = hand.check_q(q_shape, "q_shape")
     if not (np.isfinite(stop_margin_rad) and stop_margin_rad >= 0):
         raise GraspInputError(f"stop_margin_rad: must be finite and >= 0, got {stop_margin_rad!r}")
@@ -203,6 +213,40 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
     sol = least_squares(res, z0, bounds=(lo, hi), xtol=1e-12, ftol=1e-12, gtol=1e-12)
     q, o = unpack(sol.x)
     gap = _penetration(hand, contacts, o, q)
-    if np.abs(gap).max() > 1e-4:
+    if np.abs(gap).max() > _TOL_M:
         raise GraspInputError(f"synthesise_grasp: no touching posture near q_shape (gaps {np.round(gap * 1e3, 2)} mm)")
+    unmet = []
+    names = [hand.finger_names[f] for f in contacts.finger]
+    c = contact_points(forward_kinematics(hand, q), contacts)
+    if faces is not None:
+        pl = (c - o.pose[:3, 3]) @ o.pose[:3, :3]
+        outside = face_contact_residuals(pl, faces, o.half_extents_m, radii, face_margin_m)[1].max(axis=1)
+        unmet += [f"the {n} tip {d * 1e3:.2f} mm beyond face {f}'s edges less {face_margin_m * 1e3:g} mm"
+                  for n, f, d in zip(names, faces, outside) if d > _TOL_M]
+    if balance_weight > 0:
+        left = np.linalg.norm(frictionless_unbalance(c, o.inward_normals(c), o.center, scale_m))
+        if left > _BALANCE_TOL:
+            unmet.append(f"no squeeze of normal forces alone balances it ({left:.3g} of a unit force left over)")
+    if clear is not None:
+        d = clear.distances(forward_kinematics(hand, q), o, derivatives=False).d
+        do = d[:n_obj]
+        unmet += [f"link {link_geometry.names[g]} {-x * 1e3:.2f} mm inside the object (a tip at most "
+                  f"{tip_overlap_m * 1e3:g})" if t else
+                  f"link {link_geometry.names[g]} {x * 1e3:.2f} mm from the object (wants {clearance_m * 1e3:g})"
+                  for g, x, t in zip(clear.object_geoms, do, is_tip)
+                  if (x < -tip_overlap_m - _TOL_M if t else x < clearance_m - _TOL_M)]
+        unmet += [f"links {link_geometry.names[a]} and {link_geometry.names[b]} {-x * 1e3:.2f} mm into each other"
+                  for (a, b), x in zip(clear.pairs, d[n_obj:]) if x < -_TOL_M]
+        if tip_depth_m is not None:
+            for g in tip_geoms:
+                depth = -do[clear.object_geoms == g].min()
+                if abs(depth - tip_depth_m) > _TOL_M:
+                    unmet.append(f"tip {link_geometry.names[g]} {depth * 1e3:.2f} mm in (wants {tip_depth_m * 1e3:g})")
+    if stop_margin_rad > 0:
+        room = np.minimum(q[idx] - hand.lower_rad[idx], hand.upper_rad[idx] - q[idx])
+        unmet += [f"joint {hand.joint_names[j]} {r:.3f} rad from its stop (wants {stop_margin_rad:g})"
+                  for j, r in zip(idx, room) if r < stop_margin_rad - _TOL_RAD]
+    if unmet:
+        raise GraspInputError("synthesise_grasp: the touching posture near q_shape does not meet its constraints: "
+                              + "; ".join(unmet))
     return q, array("center", o.center, (3,))

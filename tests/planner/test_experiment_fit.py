@@ -1,4 +1,7 @@
 """experiment_fit.py: the posture of a built-in experiment refitted has the paper's initial errors."""
+import ast
+import re
+
 import numpy as np
 import pytest
 
@@ -7,12 +10,19 @@ from cdscms.experiment_fit import fit_experiments, main
 from cdscms.initial import initial_errors
 
 
-def test_a_refit_posture_has_the_papers_initial_errors():
+def test_a_refit_posture_has_the_papers_initial_errors(capsys):
+    """The printed posture has the paper's initial errors, and the fit says which it reached."""
     exp = load_experiment("apple3")
-    q, centre = fit_experiments(["apple3"])
+    assert main(["apple3"]) == 0
+    out = capsys.readouterr().out
+    values = {k.strip(): v for k, v in (ln.split("=", 1) for ln in out.splitlines() if "=" in ln and ln[0] != "#")}
+    q = np.array(ast.literal_eval(values["q_rad"]))
+    centre = np.array(ast.literal_eval(values["center_m"]))
     assert q.shape == (16,) and np.all(np.isfinite(centre))
     th1, th2 = initial_errors(exp.hand, exp.contacts, q, exp.target)[:2]
     assert abs(th1 - exp.paper["theta1"][0]) < 0.5 and abs(th2 - exp.paper["theta2"][0]) < 0.5
+    said = re.search(r"^# apple3: initial theta1 / theta2 ([\d.]+) / ([\d.]+) deg \(paper 45 / 44.89\)$", out, re.M)
+    assert said and abs(float(said[1]) - th1) < 0.01 and abs(float(said[2]) - th2) < 0.01, out
 
 
 @pytest.mark.parametrize("argv, msg", [([], "the following arguments are required"),

@@ -73,15 +73,20 @@ def test_synthesise_to_the_papers_initial_errors(setup):
     assert h.within_limits(q).all()
 
 
-def test_synthesise_on_named_cuboid_faces(setup):
-    """`faces` puts each fingertip on the named face of a cuboid (here the thumb under it,
-    index and middle on top); a bad face name is refused."""
-    h, cs = setup
+def _box_and_start():
+    """A 60 mm cube in front of the palm and a posture near which the three tips can touch it."""
     shape = np.zeros(16)
     shape[0:4] = [0.1, 0.5, 0.6, 0.7]
     shape[4:8] = [-0.1, 0.5, 0.6, 0.7]
     shape[12:16] = [1.3, 0.2, 0.9, 0.6]
-    box = Cuboid(tf.make_transform(np.eye(3), [0.08, 0.02, 0.04]), [0.03, 0.03, 0.03])
+    return shape, Cuboid(tf.make_transform(np.eye(3), [0.08, 0.02, 0.04]), [0.03, 0.03, 0.03])
+
+
+def test_synthesise_on_named_cuboid_faces(setup):
+    """`faces` puts each fingertip on the named face of a cuboid (here the thumb under it,
+    index and middle on top); a bad face name is refused."""
+    h, cs = setup
+    shape, box = _box_and_start()
     q, centre = synthesise_grasp(h, cs, box, shape, faces=["-z", "+z", "+z"])
     moved = box.moved(tf.make_transform(np.eye(3), centre))
     tips = contact_points(forward_kinematics(h, q), cs)
@@ -94,6 +99,21 @@ def test_synthesise_on_named_cuboid_faces(setup):
     with pytest.raises(GraspInputError, match="cuboid"):
         synthesise_grasp(h, cs, Sphere([0.08, 0.02, 0.08], 0.039), shape, faces=["-z", "+z", "+z"])
 
+
+
+def test_a_touching_posture_that_misses_its_constraints_is_refused_naming_them(setup):
+    """The solve may end touching but with a soft constraint unmet (tips off their faces, a
+    squeeze that needs friction): that posture is refused, each unmet constraint named, instead of
+    returned as if it met them (a file written from it would not be the grasp it says)."""
+    h, cs = setup
+    shape, box = _box_and_start()
+    # a margin wider than the half-extents leaves no point of a face to touch
+    with pytest.raises(GraspInputError, match=r"does not meet its constraints: the thumb tip .* beyond face -z's edges"):
+        synthesise_grasp(h, cs, box, shape, faces=["-z", "+z", "+z"], face_margin_m=0.035)
+    # the thumb under the box, index and middle on its sides: nothing opposes the thumb's push
+    # (weighed little, so that the solve ends touching)
+    with pytest.raises(GraspInputError, match="no squeeze of normal forces alone balances it"):
+        synthesise_grasp(h, cs, box, shape, faces=["-z", "+y", "-y"], balance_weight=0.01)
 
 def _clearances(h, cs, obj, q):
     """(distance of the nearest link other than the contacting tips to the object, the deepest
