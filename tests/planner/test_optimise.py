@@ -11,8 +11,9 @@ from cdscms.cli import main
 from cdscms.execute_source import measured_object_pose
 from cdscms.experiment import load_experiment
 from cdscms.kinematics import contact_points, forward_kinematics
-from cdscms.objects import penetration_depth
+from cdscms.objects import Cuboid, penetration_depth
 from cdscms.optimise import CdsCmsOptimiser, OptimiseConfig, _AnalyticObjective
+from cdscms.transforms import make_transform
 
 
 @pytest.fixture(scope="module")
@@ -126,12 +127,14 @@ def test_initial_grasp_must_hold(apple1):
 
 
 def test_the_initial_reference_stays_in_the_joint_range():
-    """A thumb measured 1.1 mrad below its stop (a perturbed simulated hand's cube grasp): the
-    stabilisation's squeeze would need a reference beyond the stop, which allegro-fw refuses; the
-    reference sent is clamped to it, and the grasp is checked (and holds) there."""
+    """A thumb measured 1.1 mrad below its stop (a perturbed simulated hand's grasp of the cube,
+    axis-aligned as the cube file had it before it stated its pose): the stabilisation's squeeze
+    would need a reference beyond the stop, which allegro-fw refuses; the reference sent is clamped
+    to it, and the grasp is checked (and holds) there."""
 
     exp = load_experiment("cube")
-    opt = exp.optimiser(exp.config)
+    cube = Cuboid(make_transform(np.eye(3), [0.073159, 0.024867, 0.051690]), exp.obj.half_extents_m, exp.obj.mass_kg)
+    opt = dataclasses.replace(exp, obj=cube, faces=None).optimiser(exp.config)
     q = np.array([0.1725, 0.2979, 0.67, 0.7817, -0.1156, 0.264, 0.5912, 0.725, 0.0277, 0.0098, -0.0141, 0.0119,
                   1.3959, 0.2604, 0.855, 0.7736])
     s = opt.initial(q, measured_object_pose(opt, q)[0])

@@ -74,10 +74,11 @@ def test_the_simulated_hand_holds_a_new_experiments_object_at_start(new_cuboid):
     assert r.max_object_slip_mm < 5.0
 
 
-def test_a_box_whose_file_names_its_faces_is_placed_at_the_files_pose():
-    """crackers states its pose (centre, rpy_rad) and faces: the scene carries them, and the
-    simulated hand's grasp keeps that orientation and the file's joints (within the 1 mm press)."""
-    exp, scene = load_experiment("crackers"), experiment_scene("crackers")
+@pytest.mark.parametrize("name", ["crackers", "cube"])
+def test_a_box_whose_file_names_its_faces_is_placed_at_the_files_pose(name, new_cuboid):
+    """crackers and cube state their pose (centre, rpy_rad) and faces: the scene carries them, and
+    the simulated hand's grasp keeps that orientation and the file's joints (within the 1 mm press)."""
+    exp, scene = load_experiment(name), experiment_scene(name)
     pose = scene.object_pose
     assert pose.faces == exp.faces and pose.center_m == pytest.approx(exp.obj.center.tolist())
     rot = np.zeros(9)
@@ -88,8 +89,8 @@ def test_a_box_whose_file_names_its_faces_is_placed_at_the_files_pose():
     np.testing.assert_allclose(hand.placement.object_quat_wxyz, pose.quat_wxyz)
     assert np.abs(hand.placement.q_rad - exp.q0).max() < 0.03
     assert np.linalg.norm(hand.placement.object_pos_m - exp.obj.center) < 0.002
-    # a file without faces (the cube) states no grip: the simulator solves the box's orientation
-    assert experiment_scene("cube").object_pose is None
+    # a file without rpy_rad (`cdscms experiment new`'s) states no pose: the simulator solves the box's orientation
+    assert experiment_scene(new_cuboid).object_pose is None
 
 
 @pytest.mark.parametrize("change, match", [
