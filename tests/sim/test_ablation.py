@@ -193,3 +193,19 @@ def test_the_perturbed_crackers_grasp_is_squeezed_along_its_real_grip_axis(seed)
     # past the steps where the pack was lost before (seed 15 stops at iteration 21 on stability)
     assert r.started and r.error == "" and r.accepted_steps > 15
     assert r.held and r.max_object_slip_mm < 15.0
+
+
+def test_the_crackers_pack_counted_as_held_without_the_squeeze_is_sliding_out():
+    """planner/README.md, the ablation's "Read beside the paper": without the stabilisation the pack
+    rests on the thumb with the index and middle tips on their friction cones, and it slides along its
+    faces in every run until their tips run over its edge. A run is read one second after its last
+    step; the runs counted as held are those the clock stopped first. Seed 0 is held so (slip ~20 mm,
+    still moving during that second); the same run held for 10 s drops the pack, while the method's
+    squeeze keeps it through the same 10 s."""
+    table = run_once("crackers", "ablation", 0, perturb=True)          # the table's final hold, 333 cycles
+    assert table.held and 10.0 < table.max_object_slip_mm < 30.0
+    assert table.final_hold_slip_mm > 0.1                              # still sliding when it is read
+    longer = run_once("crackers", "ablation", 0, perturb=True, final_hold_cycles=3333)
+    assert longer.dropped and not longer.held and longer.accepted_steps == table.accepted_steps
+    method = run_once("crackers", "full", 0, perturb=True, final_hold_cycles=3333)
+    assert method.held and method.max_object_slip_mm < 15.0 and abs(method.final_hold_slip_mm) < 5.0

@@ -84,6 +84,10 @@ class RunOutcome:
     # the initial stiffness axis errors at the measured, stabilised grasp (iteration 0) [deg]
     initial_theta1_deg: float = math.nan
     initial_theta2_deg: float = math.nan
+    # how far the object moved relative to the grasping fingertips during the final hold (the last
+    # step's pose held for final_hold_cycles) [mm]: a held object still sliding when the run is read
+    # shows here; nan if the run ended before the hold (a fault, a refused grasp)
+    final_hold_slip_mm: float = math.nan
 
 
 def native_executor(*args, **kw):
@@ -132,6 +136,9 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
         ex.hold()
     res = ex.result
     accepted = max(0, len(res.steps) - 1)
+    slips = hand.slip_history_m          # one per poll; the run's last final_hold_cycles polls are the hold
+    final_hold_slip_mm = ((slips[-1] - slips[-1 - final_hold_cycles]) * 1000
+                          if not error and res.steps and len(slips) > final_hold_cycles else math.nan)
     if not res.steps:                      # iteration 0, the stabilised measured grasp, was refused
         started, error = False, f"could not start: the planner refused the initial grasp: {error}"
     else:                                  # no step accepted although some were asked for
@@ -143,6 +150,7 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
                       accepted_steps=accepted, stop_reason=res.stop_reason, error=error, started=started,
                       initial_theta1_deg=res.steps[0].theta1_deg if res.steps else math.nan,
                       initial_theta2_deg=res.steps[0].theta2_deg if res.steps else math.nan,
+                      final_hold_slip_mm=final_hold_slip_mm,
                       object_size_factor=obj.size_m[0] / nominal.size_m[0], object_mass_factor=obj.mass_kg / nominal.mass_kg,
                       friction_factor=obj.friction / nominal.friction,
                       max_encoder_offset_mrad=float(np.max(np.abs(hand.sim.encoder_offset_rad))) * 1000,
@@ -282,6 +290,9 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--iterations", type=int, default=None, metavar="K",
                    help="optimisation iterations per run (default: the experiment's, 25)")
     a.add_argument("--first-seed", type=int, default=0, metavar="S", help="seed of the first repetition (default 0)")
+    a.add_argument("--final-hold-cycles", type=int, default=333, metavar="N",
+                   help="how long the last step's pose is held before the run is read, in 3 ms cycles (default 333, "
+                        "1 s); the object's slip over it is each run's final_hold_slip_mm")
     a.add_argument("--perturb", action="store_true",
                    help="a hand that varies like a real one: each run's object size (2 %%), mass (10 %%), friction "
                         "(15 %%), encoder offsets (5 mrad) and initial posture (0.03 rad per joint) drawn from its "
@@ -308,8 +319,8 @@ def main(argv=None) -> int:
 
 
 def _cmd_ablation(args) -> int:
-    if args.repetitions < 1 or (args.iterations is not None and args.iterations < 0):
-        print("allegro-ablation: --repetitions must be >= 1 and --iterations >= 0", file=sys.stderr)
+    if args.repetitions < 1 or (args.iterations is not None and args.iterations < 0) or args.final_hold_cycles < 0:
+        print("allegro-ablation: --repetitions must be >= 1, --iterations and --final-hold-cycles >= 0", file=sys.stderr)
         return 2
     if args.workers is not None and (args.workers < 1 or args.scheduler or args.serial):
         print("allegro-ablation: --workers must be >= 1, and is for the LocalCluster (not with --scheduler or --serial)",
@@ -334,7 +345,8 @@ def _cmd_ablation(args) -> int:
     try:
         outcomes = run_ablation(args.cases, args.repetitions, tuple(args.methods), args.iterations,
                                 args.first_seed, progress=not args.no_progress, perturb=args.perturb,
-                                serial=args.serial, scheduler=args.scheduler, workers=args.workers)
+                                serial=args.serial, scheduler=args.scheduler, workers=args.workers,
+                                final_hold_cycles=args.final_hold_cycles)
     except (GraspInputError, OSError, ValueError) as exc:
         print(f"allegro-ablation: {exc}", file=sys.stderr)
         return 2

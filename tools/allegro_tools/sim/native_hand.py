@@ -86,6 +86,9 @@ class NativeHand:
         self._seq = 0
         self.cycle = 0
         self.max_object_distance_m = 0.0     # palm frame, from the grasp position
+        # the object's slip relative to the grasping fingertips at the end of every poll since the
+        # release [m] (drop.py): how it moved over a stretch of the run, e.g. the final hold
+        self.slip_history_m: list[float] = []
         self.status: FwStatus | None = None
 
     @property
@@ -135,8 +138,9 @@ class NativeHand:
             for f in range(4):
                 sim.handle_frame(codec.encode_torque(f, pwm[4 * f:4 * f + 4]))
         sim.take_outgoing()                  # no replies expected; torque frames are not answered
-        if not self.physics.object_held:
+        if self.physics.has_object and not self.physics.object_held:
             self.max_object_distance_m = max(self.max_object_distance_m, self.object_distance_m())
+            self.slip_history_m.append(self.sim.drop.slip_m)
         self.status = FwStatus(state=self.fw.state, session=self.fw.session, fault_flags=self.fw.fault_flags,
                                fault_reason="",
                                setpoints_rejected=self.fw.setpoints_rejected,
