@@ -195,13 +195,14 @@ def test_the_perturbed_crackers_grasp_is_squeezed_along_its_real_grip_axis(seed)
     assert r.held and r.max_object_slip_mm < 15.0
 
 
-def test_the_crackers_pack_counted_as_held_without_the_squeeze_is_sliding_out():
+def test_the_crackers_pack_held_without_the_squeeze_slides_in_the_steps_and_creeps_only_in_mujocos_soft_friction():
     """planner/README.md, the ablation's "Read beside the paper": without the stabilisation the pack
-    rests on the thumb with the index and middle tips on their friction cones, and it slides along its
-    faces in every run until their tips run over its edge. A run is read one second after its last
-    step; the runs counted as held are those the clock stopped first. Seed 0 is held so (slip ~20 mm,
-    still moving during that second); the same run held for 10 s drops the pack, while the method's
-    squeeze keeps it through the same 10 s."""
+    rests on the thumb with the index and middle tips on their friction cones and slides along its
+    faces while the fingers move; where the slide ends with the tips still on the faces, the residual
+    press of the commanded poses holds it. Seed 0: held after the table's 1 s hold, ~20 mm out and
+    still moving in that second; held 10 s, MuJoCo's soft friction lets it creep on until it falls
+    (the method's squeeze keeps it through the same 10 s); with the noslip post-processor it rests
+    through the 10 s."""
     table = run_once("crackers", "ablation", 0, perturb=True)          # the table's final hold, 333 cycles
     assert table.held and 10.0 < table.max_object_slip_mm < 30.0
     assert table.final_hold_slip_mm > 0.1                              # still sliding when it is read
@@ -209,3 +210,5 @@ def test_the_crackers_pack_counted_as_held_without_the_squeeze_is_sliding_out():
     assert longer.dropped and not longer.held and longer.accepted_steps == table.accepted_steps
     method = run_once("crackers", "full", 0, perturb=True, final_hold_cycles=3333)
     assert method.held and method.max_object_slip_mm < 15.0 and abs(method.final_hold_slip_mm) < 5.0
+    no_creep = run_once("crackers", "ablation", 0, perturb=True, final_hold_cycles=3333, noslip_iterations=10)
+    assert no_creep.held and 5.0 < no_creep.max_object_slip_mm < 30.0 and abs(no_creep.final_hold_slip_mm) < 0.5

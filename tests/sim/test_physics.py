@@ -110,9 +110,36 @@ def test_pinned_joints_and_object_stay_put():
     assert p.object_pose()[0][0] < 0.15    # palm-up: falls toward the palm (-x)
 
 
+@pytest.mark.parametrize("noslip_iterations", [0, 10])
+@pytest.mark.parametrize("share_of_the_limit", [0.5, 0.8])
+def test_a_box_pushed_below_its_friction_limit_creeps_without_the_noslip_solver(noslip_iterations, share_of_the_limit):
+    """MuJoCo's soft friction carries a tangential load only while the contact slides: a box on the
+    floor pushed sideways at half or 0.8 of mu m g creeps steadily (0.15 / 0.33 mm in 2 s); the
+    noslip post-processor holds it, as Coulomb's static friction would."""
+    box = CATALOGUE["cube"]
+    p = HandPhysics(PhysicsConfig(gravity_palm_m_per_s2=GRAVITY_PRESETS["palm-down"],
+                                  noslip_iterations=noslip_iterations), box)
+    p.reset(np.zeros(16), object_pos_m=(0.25 - box.size_m[0], 0.0, 0.0))
+    for _ in range(500):
+        p.step(np.zeros(16))                                  # at rest on the floor
+    p.data.xfrc_applied[p.object_body_id, :3] = [0.0, share_of_the_limit * box.friction * box.mass_kg * 9.81, 0.0]
+    for _ in range(1000):
+        p.step(np.zeros(16))                                  # the push's transient
+    y0_m = p.object_pose()[0][1]
+    for _ in range(2000):
+        p.step(np.zeros(16))
+    moved_m = p.object_pose()[0][1] - y0_m
+    if noslip_iterations:
+        assert abs(moved_m) < 5e-6
+    else:
+        assert moved_m > 5e-5
+
+
 def test_config_validation():
     with pytest.raises(ValueError, match="steps_per_ms"):
         PhysicsConfig(steps_per_ms=0)
+    with pytest.raises(ValueError, match="noslip_iterations"):
+        PhysicsConfig(noslip_iterations=-1)
     with pytest.raises(ValueError, match="gravity"):
         PhysicsConfig(gravity_palm_m_per_s2=(0.0, float("nan"), 0.0))
     with pytest.raises(ValueError, match="16 values"):

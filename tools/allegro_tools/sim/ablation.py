@@ -102,10 +102,10 @@ def native_executor(*args, **kw):
 
 
 def run_once(case: str, method: str, seed: int, iterations: int | None = None,
-             final_hold_cycles: int = 333, perturb: bool = False) -> RunOutcome:
+             final_hold_cycles: int = 333, perturb: bool = False, noslip_iterations: int = 0) -> RunOutcome:
     """One closed-loop run of experiment `case` (name or file) with `method` and `seed`; `perturb`:
     the object's size, mass, friction and the encoder offsets drawn from the seed
-    (perturbation.REALISTIC)."""
+    (perturbation.REALISTIC); `noslip_iterations`: MuJoCo's noslip post-processor (physics.py)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     exp = load_experiment(case)
@@ -116,7 +116,8 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
     try:
         hand = NativeHand(NativeHandConfig(scene.object, scene.gravity_palm_m_per_s2, seed=seed,
                                            grasp_posture_rad=scene.posture_rad, grasp_object_pose=scene.object_pose,
-                                           perturbation=REALISTIC if perturb else Perturbation()),
+                                           perturbation=REALISTIC if perturb else Perturbation(),
+                                           noslip_iterations=noslip_iterations),
                           firmware_config_text(FW_MODEL, scene.gravity_palm_m_per_s2), str(FW_MODEL.parent))
     except ValueError as exc:
         # the simulator finds no initial grasp of this run's object from this run's posture: a run
@@ -159,13 +160,14 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
 
 def run_ablation(cases, repetitions: int, methods=DEFAULT_METHODS, iterations: int | None = None,
                  first_seed: int = 0, progress: bool = True, perturb: bool = False, final_hold_cycles: int = 333,
-                 serial: bool = False, scheduler: str | None = None, workers: int | None = None) -> list[RunOutcome]:
+                 serial: bool = False, scheduler: str | None = None, workers: int | None = None,
+                 noslip_iterations: int = 0) -> list[RunOutcome]:
     """Every case x method x repetition (seeds first_seed, first_seed + 1, ...), in that order: on
     Dask (sweep.py: a LocalCluster of `workers` processes, default one per core, or the cluster of
     `scheduler`), or one after the other in this process (`serial`). Each run depends only on its
     arguments, so both give the same outcomes."""
 
-    jobs = [(c, m, first_seed + r, iterations, final_hold_cycles, perturb)
+    jobs = [(c, m, first_seed + r, iterations, final_hold_cycles, perturb, noslip_iterations)
             for c in cases for m in methods for r in range(repetitions)]
     label = lambda job: f"{job[0]} {job[1]} seed {job[2]}"
     if not serial:
@@ -293,6 +295,9 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--final-hold-cycles", type=int, default=333, metavar="N",
                    help="how long the last step's pose is held before the run is read, in 3 ms cycles (default 333, "
                         "1 s); the object's slip over it is each run's final_hold_slip_mm")
+    a.add_argument("--noslip-iterations", type=int, default=0, metavar="N",
+                   help="MuJoCo's noslip post-processor in the simulated hand (default 0, MuJoCo's default: its soft "
+                        "friction lets a grasp held still creep; N > 0 removes the creep)")
     a.add_argument("--perturb", action="store_true",
                    help="a hand that varies like a real one: each run's object size (2 %%), mass (10 %%), friction "
                         "(15 %%), encoder offsets (5 mrad) and initial posture (0.03 rad per joint) drawn from its "
@@ -319,8 +324,10 @@ def main(argv=None) -> int:
 
 
 def _cmd_ablation(args) -> int:
-    if args.repetitions < 1 or (args.iterations is not None and args.iterations < 0) or args.final_hold_cycles < 0:
-        print("allegro-ablation: --repetitions must be >= 1, --iterations and --final-hold-cycles >= 0", file=sys.stderr)
+    if (args.repetitions < 1 or (args.iterations is not None and args.iterations < 0) or args.final_hold_cycles < 0
+            or not 0 <= args.noslip_iterations <= 1000):
+        print("allegro-ablation: --repetitions must be >= 1, --iterations and --final-hold-cycles >= 0, "
+              "--noslip-iterations in 0..1000", file=sys.stderr)
         return 2
     if args.workers is not None and (args.workers < 1 or args.scheduler or args.serial):
         print("allegro-ablation: --workers must be >= 1, and is for the LocalCluster (not with --scheduler or --serial)",
@@ -346,7 +353,7 @@ def _cmd_ablation(args) -> int:
         outcomes = run_ablation(args.cases, args.repetitions, tuple(args.methods), args.iterations,
                                 args.first_seed, progress=not args.no_progress, perturb=args.perturb,
                                 serial=args.serial, scheduler=args.scheduler, workers=args.workers,
-                                final_hold_cycles=args.final_hold_cycles)
+                                final_hold_cycles=args.final_hold_cycles, noslip_iterations=args.noslip_iterations)
     except (GraspInputError, OSError, ValueError) as exc:
         print(f"allegro-ablation: {exc}", file=sys.stderr)
         return 2

@@ -41,6 +41,7 @@ class NativeHandConfig:
     grasp_posture_rad: tuple | None = None # the grasp is solved near this posture (allegro-sim --grasp-posture-rad)
     grasp_object_pose: StatedPose | None = None  # a box: the experiment file's pose, kept by the grasp
     perturbation: Perturbation = field(default_factory=Perturbation)  # this run's object and encoders (seeded)
+    noslip_iterations: int = 0             # MuJoCo's noslip post-processor (PhysicsConfig.noslip_iterations)
 
 
 class NativeHand:
@@ -50,7 +51,8 @@ class NativeHand:
     def __init__(self, config: NativeHandConfig, fw_config_text: str, fw_base_dir: str):
         self.cfg = config
         pcfg = PhysicsConfig(steps_per_ms=config.steps_per_ms,
-                             gravity_palm_m_per_s2=tuple(float(x) for x in config.gravity_palm_m_per_s2))
+                             gravity_palm_m_per_s2=tuple(float(x) for x in config.gravity_palm_m_per_s2),
+                             noslip_iterations=config.noslip_iterations)
         # the object stays pinned until release_sim_object (object_hold_ms -1), as the demo's
         # start-up releases it only once the grasp is squeezed
         obj = object_from_args(config.object) if isinstance(config.object, str) else config.object

@@ -93,6 +93,10 @@ class PhysicsConfig:
     max_torque_nm: float = 1.0          # full PWM duty (1200 counts at 1200 PWM/Nm): the drive's limit
     floor_distance_m: float = 0.25      # floor plane this far from the palm origin along gravity
     model_path: Path | None = None      # None: the packaged copy
+    # MuJoCo's noslip post-processor (opt.noslip_iterations): its soft friction holds a tangential
+    # load only while the contact slides, so a grasp held still creeps (planner/README.md, the
+    # crackers ablation); N > 0 iterations remove that creep. 0: MuJoCo's default, as the tables ran
+    noslip_iterations: int = 0
 
     def __post_init__(self) -> None:
         if not (isinstance(self.steps_per_ms, int) and 1 <= self.steps_per_ms <= 20):
@@ -102,6 +106,8 @@ class PhysicsConfig:
             raise ValueError(f"gravity_palm_m_per_s2 must be 3 finite numbers, got {g}")
         if not (math.isfinite(self.max_torque_nm) and self.max_torque_nm > 0):
             raise ValueError(f"max_torque_nm must be finite and > 0, got {self.max_torque_nm}")
+        if not (isinstance(self.noslip_iterations, int) and 0 <= self.noslip_iterations <= 1000):
+            raise ValueError(f"noslip_iterations must be an integer in 0..1000, got {self.noslip_iterations!r}")
 
     @property
     def timestep_ns(self) -> int:
@@ -117,6 +123,7 @@ def build_model(cfg: PhysicsConfig, obj: ObjectSpec | None = None) -> mujoco.MjM
     spec = mujoco.MjSpec.from_file(str(cfg.model_path or default_model_path()))
     spec.option.timestep = cfg.timestep_s
     spec.option.gravity = list(cfg.gravity_palm_m_per_s2)
+    spec.option.noslip_iterations = cfg.noslip_iterations
     # implicitfast integrates the joint damping implicitly: stable at 1.5 ms with stiff PD gains.
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     palm = spec.body("palm")
