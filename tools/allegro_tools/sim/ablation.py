@@ -84,6 +84,10 @@ class RunOutcome:
     # the initial stiffness axis errors at the measured, stabilised grasp (iteration 0) [deg]
     initial_theta1_deg: float = math.nan
     initial_theta2_deg: float = math.nan
+    # how far the object moved relative to the grasping fingertips during the final hold (the last
+    # step's pose held for final_hold_cycles) [mm]: a held object still sliding when the run is read
+    # shows here; nan if the run ended before the hold (a fault, a refused grasp)
+    final_hold_slip_mm: float = math.nan
 
 
 def native_executor(*args, **kw):
@@ -98,10 +102,10 @@ def native_executor(*args, **kw):
 
 
 def run_once(case: str, method: str, seed: int, iterations: int | None = None,
-             final_hold_cycles: int = 333, perturb: bool = False) -> RunOutcome:
+             final_hold_cycles: int = 333, perturb: bool = False, noslip_iterations: int = 0) -> RunOutcome:
     """One closed-loop run of experiment `case` (name or file) with `method` and `seed`; `perturb`:
     the object's size, mass, friction and the encoder offsets drawn from the seed
-    (perturbation.REALISTIC)."""
+    (perturbation.REALISTIC); `noslip_iterations`: MuJoCo's noslip post-processor (physics.py)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     exp = load_experiment(case)
@@ -112,7 +116,8 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
     try:
         hand = NativeHand(NativeHandConfig(scene.object, scene.gravity_palm_m_per_s2, seed=seed,
                                            grasp_posture_rad=scene.posture_rad, grasp_object_pose=scene.object_pose,
-                                           perturbation=REALISTIC if perturb else Perturbation()),
+                                           perturbation=REALISTIC if perturb else Perturbation(),
+                                           noslip_iterations=noslip_iterations),
                           firmware_config_text(FW_MODEL, scene.gravity_palm_m_per_s2), str(FW_MODEL.parent))
     except ValueError as exc:
         # the simulator finds no initial grasp of this run's object from this run's posture: a run
@@ -132,6 +137,9 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
         ex.hold()
     res = ex.result
     accepted = max(0, len(res.steps) - 1)
+    slips = hand.slip_history_m          # one per poll; the run's last final_hold_cycles polls are the hold
+    final_hold_slip_mm = ((slips[-1] - slips[-1 - final_hold_cycles]) * 1000
+                          if not error and res.steps and len(slips) > final_hold_cycles else math.nan)
     if not res.steps:                      # iteration 0, the stabilised measured grasp, was refused
         started, error = False, f"could not start: the planner refused the initial grasp: {error}"
     else:                                  # no step accepted although some were asked for
@@ -143,6 +151,7 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
                       accepted_steps=accepted, stop_reason=res.stop_reason, error=error, started=started,
                       initial_theta1_deg=res.steps[0].theta1_deg if res.steps else math.nan,
                       initial_theta2_deg=res.steps[0].theta2_deg if res.steps else math.nan,
+                      final_hold_slip_mm=final_hold_slip_mm,
                       object_size_factor=obj.size_m[0] / nominal.size_m[0], object_mass_factor=obj.mass_kg / nominal.mass_kg,
                       friction_factor=obj.friction / nominal.friction,
                       max_encoder_offset_mrad=float(np.max(np.abs(hand.sim.encoder_offset_rad))) * 1000,
@@ -151,13 +160,14 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
 
 def run_ablation(cases, repetitions: int, methods=DEFAULT_METHODS, iterations: int | None = None,
                  first_seed: int = 0, progress: bool = True, perturb: bool = False, final_hold_cycles: int = 333,
-                 serial: bool = False, scheduler: str | None = None, workers: int | None = None) -> list[RunOutcome]:
+                 serial: bool = False, scheduler: str | None = None, workers: int | None = None,
+                 noslip_iterations: int = 0) -> list[RunOutcome]:
     """Every case x method x repetition (seeds first_seed, first_seed + 1, ...), in that order: on
     Dask (sweep.py: a LocalCluster of `workers` processes, default one per core, or the cluster of
     `scheduler`), or one after the other in this process (`serial`). Each run depends only on its
     arguments, so both give the same outcomes."""
 
-    jobs = [(c, m, first_seed + r, iterations, final_hold_cycles, perturb)
+    jobs = [(c, m, first_seed + r, iterations, final_hold_cycles, perturb, noslip_iterations)
             for c in cases for m in methods for r in range(repetitions)]
     label = lambda job: f"{job[0]} {job[1]} seed {job[2]}"
     if not serial:
@@ -282,6 +292,12 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--iterations", type=int, default=None, metavar="K",
                    help="optimisation iterations per run (default: the experiment's, 25)")
     a.add_argument("--first-seed", type=int, default=0, metavar="S", help="seed of the first repetition (default 0)")
+    a.add_argument("--final-hold-cycles", type=int, default=333, metavar="N",
+                   help="how long the last step's pose is held before the run is read, in 3 ms cycles (default 333, "
+                        "1 s); the object's slip over it is each run's final_hold_slip_mm")
+    a.add_argument("--noslip-iterations", type=int, default=0, metavar="N",
+                   help="MuJoCo's noslip post-processor in the simulated hand (default 0, MuJoCo's default: its soft "
+                        "friction lets a grasp held still creep; N > 0 removes the creep)")
     a.add_argument("--perturb", action="store_true",
                    help="a hand that varies like a real one: each run's object size (2 %%), mass (10 %%), friction "
                         "(15 %%), encoder offsets (5 mrad) and initial posture (0.03 rad per joint) drawn from its "
@@ -308,8 +324,10 @@ def main(argv=None) -> int:
 
 
 def _cmd_ablation(args) -> int:
-    if args.repetitions < 1 or (args.iterations is not None and args.iterations < 0):
-        print("allegro-ablation: --repetitions must be >= 1 and --iterations >= 0", file=sys.stderr)
+    if (args.repetitions < 1 or (args.iterations is not None and args.iterations < 0) or args.final_hold_cycles < 0
+            or not 0 <= args.noslip_iterations <= 1000):
+        print("allegro-ablation: --repetitions must be >= 1, --iterations and --final-hold-cycles >= 0, "
+              "--noslip-iterations in 0..1000", file=sys.stderr)
         return 2
     if args.workers is not None and (args.workers < 1 or args.scheduler or args.serial):
         print("allegro-ablation: --workers must be >= 1, and is for the LocalCluster (not with --scheduler or --serial)",
@@ -334,7 +352,8 @@ def _cmd_ablation(args) -> int:
     try:
         outcomes = run_ablation(args.cases, args.repetitions, tuple(args.methods), args.iterations,
                                 args.first_seed, progress=not args.no_progress, perturb=args.perturb,
-                                serial=args.serial, scheduler=args.scheduler, workers=args.workers)
+                                serial=args.serial, scheduler=args.scheduler, workers=args.workers,
+                                final_hold_cycles=args.final_hold_cycles, noslip_iterations=args.noslip_iterations)
     except (GraspInputError, OSError, ValueError) as exc:
         print(f"allegro-ablation: {exc}", file=sys.stderr)
         return 2

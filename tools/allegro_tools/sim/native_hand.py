@@ -41,6 +41,7 @@ class NativeHandConfig:
     grasp_posture_rad: tuple | None = None # the grasp is solved near this posture (allegro-sim --grasp-posture-rad)
     grasp_object_pose: StatedPose | None = None  # a box: the experiment file's pose, kept by the grasp
     perturbation: Perturbation = field(default_factory=Perturbation)  # this run's object and encoders (seeded)
+    noslip_iterations: int = 0             # MuJoCo's noslip post-processor (PhysicsConfig.noslip_iterations)
 
 
 class NativeHand:
@@ -50,7 +51,8 @@ class NativeHand:
     def __init__(self, config: NativeHandConfig, fw_config_text: str, fw_base_dir: str):
         self.cfg = config
         pcfg = PhysicsConfig(steps_per_ms=config.steps_per_ms,
-                             gravity_palm_m_per_s2=tuple(float(x) for x in config.gravity_palm_m_per_s2))
+                             gravity_palm_m_per_s2=tuple(float(x) for x in config.gravity_palm_m_per_s2),
+                             noslip_iterations=config.noslip_iterations)
         # the object stays pinned until release_sim_object (object_hold_ms -1), as the demo's
         # start-up releases it only once the grasp is squeezed
         obj = object_from_args(config.object) if isinstance(config.object, str) else config.object
@@ -86,6 +88,9 @@ class NativeHand:
         self._seq = 0
         self.cycle = 0
         self.max_object_distance_m = 0.0     # palm frame, from the grasp position
+        # the object's slip relative to the grasping fingertips at the end of every poll since the
+        # release [m] (drop.py): how it moved over a stretch of the run, e.g. the final hold
+        self.slip_history_m: list[float] = []
         self.status: FwStatus | None = None
 
     @property
@@ -135,8 +140,9 @@ class NativeHand:
             for f in range(4):
                 sim.handle_frame(codec.encode_torque(f, pwm[4 * f:4 * f + 4]))
         sim.take_outgoing()                  # no replies expected; torque frames are not answered
-        if not self.physics.object_held:
+        if self.physics.has_object and not self.physics.object_held:
             self.max_object_distance_m = max(self.max_object_distance_m, self.object_distance_m())
+            self.slip_history_m.append(self.sim.drop.slip_m)
         self.status = FwStatus(state=self.fw.state, session=self.fw.session, fault_flags=self.fw.fault_flags,
                                fault_reason="",
                                setpoints_rejected=self.fw.setpoints_rejected,
