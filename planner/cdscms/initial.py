@@ -221,7 +221,8 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
     if faces is not None:
         pl = (c - o.pose[:3, 3]) @ o.pose[:3, :3]
         outside = face_contact_residuals(pl, faces, o.half_extents_m, radii, face_margin_m)[1].max(axis=1)
-        unmet += [f"the {n} tip {d * 1e3:.2f} mm beyond face {f}'s edges less {face_margin_m * 1e3:g} mm"
+        unmet += [f"the {n} tip {d * 1e3:.2f} mm outside face {f}'s inner area ({face_margin_m * 1e3:g} mm in "
+                  "from its edges)"
                   for n, f, d in zip(names, faces, outside) if d > _TOL_M]
     if balance_weight > 0:
         left = np.linalg.norm(frictionless_unbalance(c, o.inward_normals(c), o.center, scale_m))

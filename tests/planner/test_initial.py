@@ -108,7 +108,7 @@ def test_a_touching_posture_that_misses_its_constraints_is_refused_naming_them(s
     h, cs = setup
     shape, box = _box_and_start()
     # a margin wider than the half-extents leaves no point of a face to touch
-    with pytest.raises(GraspInputError, match=r"does not meet its constraints: the thumb tip .* beyond face -z's edges"):
+    with pytest.raises(GraspInputError, match=r"does not meet its constraints: the thumb tip [\d.]+ mm outside face -z's inner area \(35 mm in from its edges\)"):
         synthesise_grasp(h, cs, box, shape, faces=["-z", "+z", "+z"], face_margin_m=0.035)
     # the thumb under the box, index and middle on its sides: nothing opposes the thumb's push
     # (weighed little, so that the solve ends touching)
