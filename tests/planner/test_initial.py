@@ -100,7 +100,6 @@ def test_synthesise_on_named_cuboid_faces(setup):
         synthesise_grasp(h, cs, Sphere([0.08, 0.02, 0.08], 0.039), shape, faces=["-z", "+z", "+z"])
 
 
-
 def test_a_touching_posture_that_misses_its_constraints_is_refused_naming_them(setup):
     """The solve may end touching but with a soft constraint unmet (tips off their faces, a
     squeeze that needs friction): that posture is refused, each unmet constraint named, instead of
@@ -114,6 +113,7 @@ def test_a_touching_posture_that_misses_its_constraints_is_refused_naming_them(s
     # (weighed little, so that the solve ends touching)
     with pytest.raises(GraspInputError, match="no squeeze of normal forces alone balances it"):
         synthesise_grasp(h, cs, box, shape, faces=["-z", "+y", "-y"], balance_weight=0.01)
+
 
 def _clearances(h, cs, obj, q):
     """(distance of the nearest link other than the contacting tips to the object, the deepest
