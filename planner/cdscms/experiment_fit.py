@@ -58,8 +58,8 @@ def main(argv=None) -> int:
         p.error(f"--face-margin-m: must be finite and >= 0, got {a.face_margin_m}")
     if not (np.isfinite(a.stop_margin_rad) and a.stop_margin_rad >= 0):
         p.error(f"--stop-margin-rad: must be finite and >= 0, got {a.stop_margin_rad}")
-    if a.tip_depth_m is not None and not (np.isfinite(a.tip_depth_m) and 0 <= a.tip_depth_m < 0.005):
-        p.error(f"--tip-depth-m: must be in [0, 0.005) m, got {a.tip_depth_m}")
+    if a.tip_depth_m is not None and not (np.isfinite(a.tip_depth_m) and 0 <= a.tip_depth_m <= 0.0025):
+        p.error(f"--tip-depth-m: must be in [0, 0.0025] m (a tip's own geom is at most 2.5 mm in), got {a.tip_depth_m}")
     try:
         q, centre = fit_experiments(a.experiments.split(","), stop_margin_rad=a.stop_margin_rad,
                                     tip_depth_m=a.tip_depth_m, face_margin_m=a.face_margin_m)

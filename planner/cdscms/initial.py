@@ -134,6 +134,9 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
     q_shape = hand.check_q(q_shape, "q_shape")
     if not (np.isfinite(stop_margin_rad) and stop_margin_rad >= 0):
         raise GraspInputError(f"stop_margin_rad: must be finite and >= 0, got {stop_margin_rad!r}")
+    if tip_depth_m is not None and (link_geometry is None or not 0 <= tip_depth_m <= tip_overlap_m):
+        raise GraspInputError(f"tip_depth_m: needs link_geometry and must be in [0, tip_overlap_m = {tip_overlap_m} m], "
+                              f"got {tip_depth_m!r}")
     errors = [(t, float(a), float(b)) for t, a, b in errors]
     if errors and hand.gamma is None:
         raise GraspInputError("synthesise_grasp: matching stiffness errors needs the hand's gamma")
@@ -220,7 +223,10 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
     c = contact_points(forward_kinematics(hand, q), contacts)
     if faces is not None:
         pl = (c - o.pose[:3, 3]) @ o.pose[:3, :3]
-        outside = face_contact_residuals(pl, faces, o.half_extents_m, radii, face_margin_m)[1].max(axis=1)
+        off_plane, outside = face_contact_residuals(pl, faces, o.half_extents_m, radii, face_margin_m)
+        outside = outside.max(axis=1)
+        unmet += [f"the {n} tip {d * 1e3:.2f} mm off face {f}'s plane"
+                  for n, f, d in zip(names, faces, off_plane) if abs(d) > _TOL_M]
         unmet += [f"the {n} tip {d * 1e3:.2f} mm outside face {f}'s inner area ({face_margin_m * 1e3:g} mm in "
                   "from its edges)"
                   for n, f, d in zip(names, faces, outside) if d > _TOL_M]
@@ -232,8 +238,8 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
         d = clear.distances(forward_kinematics(hand, q), o, derivatives=False).d
         do = d[:n_obj]
         unmet += [f"link {link_geometry.names[g]} {-x * 1e3:.2f} mm inside the object (a tip at most "
-                  f"{tip_overlap_m * 1e3:g})" if t else
-                  f"link {link_geometry.names[g]} {x * 1e3:.2f} mm from the object (wants {clearance_m * 1e3:g})"
+                  f"{tip_overlap_m * 1e3:g} mm)" if t else
+                  f"link {link_geometry.names[g]} {x * 1e3:.2f} mm from the object (wants {clearance_m * 1e3:g} mm)"
                   for g, x, t in zip(clear.object_geoms, do, is_tip)
                   if (x < -tip_overlap_m - _TOL_M if t else x < clearance_m - _TOL_M)]
         unmet += [f"links {link_geometry.names[a]} and {link_geometry.names[b]} {-x * 1e3:.2f} mm into each other"
@@ -242,10 +248,10 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
             for g in tip_geoms:
                 depth = -do[clear.object_geoms == g].min()
                 if abs(depth - tip_depth_m) > _TOL_M:
-                    unmet.append(f"tip {link_geometry.names[g]} {depth * 1e3:.2f} mm in (wants {tip_depth_m * 1e3:g})")
+                    unmet.append(f"tip {link_geometry.names[g]} {depth * 1e3:.2f} mm in (wants {tip_depth_m * 1e3:g} mm)")
     if stop_margin_rad > 0:
         room = np.minimum(q[idx] - hand.lower_rad[idx], hand.upper_rad[idx] - q[idx])
-        unmet += [f"joint {hand.joint_names[j]} {r:.3f} rad from its stop (wants {stop_margin_rad:g})"
+        unmet += [f"joint {hand.joint_names[j]} {r:.3f} rad from its stop (wants {stop_margin_rad:g} rad)"
                   for j, r in zip(idx, room) if r < stop_margin_rad - _TOL_RAD]
     if unmet:
         raise GraspInputError("synthesise_grasp: the touching posture near q_shape does not meet its constraints: "

@@ -113,6 +113,10 @@ def test_a_touching_posture_that_misses_its_constraints_is_refused_naming_them(s
     # (weighed little, so that the solve ends touching)
     with pytest.raises(GraspInputError, match="no squeeze of normal forces alone balances it"):
         synthesise_grasp(h, cs, box, shape, faces=["-z", "+y", "-y"], balance_weight=0.01)
+    # a tip depth the tip's own bound forbids (or without the links that define it): refused before the solve
+    for kw in ({"tip_depth_m": 0.003, "link_geometry": allegro_link_geometry()}, {"tip_depth_m": 0.001}):
+        with pytest.raises(GraspInputError, match="tip_depth_m: needs link_geometry and must be in"):
+            synthesise_grasp(h, cs, box, shape, faces=["-z", "+z", "+z"], **kw)
 
 
 def _clearances(h, cs, obj, q):

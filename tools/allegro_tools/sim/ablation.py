@@ -84,9 +84,11 @@ class RunOutcome:
     # the initial stiffness axis errors at the measured, stabilised grasp (iteration 0) [deg]
     initial_theta1_deg: float = math.nan
     initial_theta2_deg: float = math.nan
-    # how far the object moved relative to the grasping fingertips during the final hold (the last
-    # step's pose held for final_hold_cycles) [mm]: a held object still sliding when the run is read
-    # shows here; nan if the run ended before the hold (a fault, a refused grasp)
+    # the change of the slip (the object's distance from where it was gripped, relative to the
+    # grasping fingertips: drop.py) over the final hold (the last step's pose held for
+    # final_hold_cycles) [mm]: > 0 it moved further out, < 0 back; a lower bound of how far it moved
+    # (a motion at a constant distance reads 0). A held object still sliding out when the run is
+    # read shows here; nan if the run ended before the hold (a fault, a refused grasp)
     final_hold_slip_mm: float = math.nan
 
 
@@ -294,7 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--first-seed", type=int, default=0, metavar="S", help="seed of the first repetition (default 0)")
     a.add_argument("--final-hold-cycles", type=int, default=333, metavar="N",
                    help="how long the last step's pose is held before the run is read, in 3 ms cycles (default 333, "
-                        "1 s); the object's slip over it is each run's final_hold_slip_mm")
+                        "1 s); the change of the object's slip over it is each run's final_hold_slip_mm")
     a.add_argument("--noslip-iterations", type=int, default=0, metavar="N",
                    help="MuJoCo's noslip post-processor in the simulated hand (default 0, MuJoCo's default: its soft "
                         "friction lets a grasp held still creep; N > 0 removes the creep)")
