@@ -171,31 +171,49 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
             T[:3, 3] = z[len(idx):]
         return q, obj.moved(T)
 
+    def violations(q, o) -> dict:
+        """How far (q, o) is from each constraint (0 where met; tips' plane gaps signed), computed
+        once for both the solve's residual and the check of its result."""
+        frames = forward_kinematics(hand, q)
+        c = contact_points(frames, contacts)
+        v = {"tips": c}
+        if faces is not None:
+            pl = (c - o.pose[:3, 3]) @ o.pose[:3, :3]          # tip centres in the cuboid's axes
+            v["off_plane"], v["outside"] = face_contact_residuals(pl, faces, o.half_extents_m, radii, face_margin_m)
+        if balance_weight > 0:
+            v["unbalance"] = frictionless_unbalance(c, o.inward_normals(c), o.center, scale_m)
+        if clear is not None:
+            d = clear.distances(frames, o, derivatives=False).d
+            v["link_d"] = d[:n_obj]
+            v["link_short"] = np.maximum(np.where(is_tip, -tip_overlap_m, clearance_m) - v["link_d"], 0.0)
+            v["overlap"] = np.maximum(-d[n_obj:], 0.0)
+            if tip_depth_m is not None:
+                # the deepest point of each contacting tip's geoms (the capsule, its sphere caps)
+                v["tip_depth"] = np.array([v["link_d"][clear.object_geoms == g].min() + tip_depth_m for g in tip_geoms])
+        if stop_margin_rad > 0:
+            v["stop"] = (np.maximum(hand.lower_rad[idx] + stop_margin_rad - q[idx], 0.0)
+                         + np.maximum(q[idx] - (hand.upper_rad[idx] - stop_margin_rad), 0.0))
+        return v
+
     def res(z):
         q, o = unpack(z)
-        c = contact_points(forward_kinematics(hand, q), contacts)
+        v = violations(q, o)
+        c = v["tips"]
         # touching outweighs everything else (1 mm = 1 with errors to match, 0.1 without)
         r = [gap_weight * (o.signed_distance(c) - radii), regularisation * (z[:len(idx)] - q_shape[idx])]
         if free_center and balance_weight <= 0:      # (the balance below holds a centred grasp too)
             r.append(center_weight * (c - o.center).sum(axis=0))
         if faces is not None:
-            pl = (c - o.pose[:3, 3]) @ o.pose[:3, :3]          # tip centres in the cuboid's axes
-            gap, outside = face_contact_residuals(pl, faces, o.half_extents_m, radii, face_margin_m)
-            r += [100.0 * gap, 100.0 * outside.ravel()]
+            r += [100.0 * v["off_plane"], 100.0 * v["outside"].ravel()]
         if balance_weight > 0:
-            r.append(balance_weight * frictionless_unbalance(c, o.inward_normals(c), o.center, scale_m))
+            r.append(balance_weight * v["unbalance"])
         if clear is not None:
-            d = clear.distances(forward_kinematics(hand, q), o, derivatives=False).d
-            do = d[:n_obj]
-            r.append(gap_weight * np.maximum(np.where(is_tip, -tip_overlap_m, clearance_m) - do, 0.0))
+            r.append(gap_weight * v["link_short"])
             if tip_depth_m is not None:
-                # the deepest point of each contacting tip's geoms (the capsule, its sphere caps)
-                r.append(gap_weight * np.array([do[clear.object_geoms == g].min() + tip_depth_m for g in tip_geoms]))
-            r.append(gap_weight * np.maximum(-d[n_obj:], 0.0))
+                r.append(gap_weight * v["tip_depth"])
+            r.append(gap_weight * v["overlap"])
         if stop_margin_rad > 0:
-            zq = z[:len(idx)]
-            r.append(gap_weight * (np.maximum(hand.lower_rad[idx] + stop_margin_rad - zq, 0.0)
-                                   + np.maximum(zq - (hand.upper_rad[idx] - stop_margin_rad), 0.0)))
+            r.append(gap_weight * v["stop"])
         if errors:
             Kt = model.kt_and_contacts(q, alpha * hand.gamma)[0]
             w = np.linalg.eigvalsh(Kt)
@@ -220,39 +238,29 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
         raise GraspInputError(f"synthesise_grasp: no touching posture near q_shape (gaps {np.round(gap * 1e3, 2)} mm)")
     unmet = []
     names = [hand.finger_names[f] for f in contacts.finger]
-    c = contact_points(forward_kinematics(hand, q), contacts)
+    v = violations(q, o)
     if faces is not None:
-        pl = (c - o.pose[:3, 3]) @ o.pose[:3, :3]
-        off_plane, outside = face_contact_residuals(pl, faces, o.half_extents_m, radii, face_margin_m)
-        outside = outside.max(axis=1)
         unmet += [f"the {n} tip {d * 1e3:.2f} mm off face {f}'s plane"
-                  for n, f, d in zip(names, faces, off_plane) if abs(d) > _TOL_M]
+                  for n, f, d in zip(names, faces, v["off_plane"]) if abs(d) > _TOL_M]
         unmet += [f"the {n} tip {d * 1e3:.2f} mm outside face {f}'s inner area ({face_margin_m * 1e3:g} mm in "
-                  "from its edges)"
-                  for n, f, d in zip(names, faces, outside) if d > _TOL_M]
-    if balance_weight > 0:
-        left = np.linalg.norm(frictionless_unbalance(c, o.inward_normals(c), o.center, scale_m))
-        if left > _BALANCE_TOL:
-            unmet.append(f"no squeeze of normal forces alone balances it ({left:.3g} of a unit force left over)")
+                  "from its edges)" for n, f, d in zip(names, faces, v["outside"].max(axis=1)) if d > _TOL_M]
+    if balance_weight > 0 and np.linalg.norm(v["unbalance"]) > _BALANCE_TOL:
+        unmet.append(f"no squeeze of normal forces alone balances it ({np.linalg.norm(v['unbalance']):.3g} of a "
+                     "unit force left over)")
     if clear is not None:
-        d = clear.distances(forward_kinematics(hand, q), o, derivatives=False).d
-        do = d[:n_obj]
         unmet += [f"link {link_geometry.names[g]} {-x * 1e3:.2f} mm inside the object (a tip at most "
                   f"{tip_overlap_m * 1e3:g} mm)" if t else
                   f"link {link_geometry.names[g]} {x * 1e3:.2f} mm from the object (wants {clearance_m * 1e3:g} mm)"
-                  for g, x, t in zip(clear.object_geoms, do, is_tip)
-                  if (x < -tip_overlap_m - _TOL_M if t else x < clearance_m - _TOL_M)]
-        unmet += [f"links {link_geometry.names[a]} and {link_geometry.names[b]} {-x * 1e3:.2f} mm into each other"
-                  for (a, b), x in zip(clear.pairs, d[n_obj:]) if x < -_TOL_M]
+                  for g, x, t, short in zip(clear.object_geoms, v["link_d"], is_tip, v["link_short"]) if short > _TOL_M]
+        unmet += [f"links {link_geometry.names[a]} and {link_geometry.names[b]} {x * 1e3:.2f} mm into each other"
+                  for (a, b), x in zip(clear.pairs, v["overlap"]) if x > _TOL_M]
         if tip_depth_m is not None:
-            for g in tip_geoms:
-                depth = -do[clear.object_geoms == g].min()
-                if abs(depth - tip_depth_m) > _TOL_M:
-                    unmet.append(f"tip {link_geometry.names[g]} {depth * 1e3:.2f} mm in (wants {tip_depth_m * 1e3:g} mm)")
+            unmet += [f"tip {link_geometry.names[g]} {(tip_depth_m - e) * 1e3:.2f} mm in (wants {tip_depth_m * 1e3:g} mm)"
+                      for g, e in zip(tip_geoms, v["tip_depth"]) if abs(e) > _TOL_M]
     if stop_margin_rad > 0:
         room = np.minimum(q[idx] - hand.lower_rad[idx], hand.upper_rad[idx] - q[idx])
         unmet += [f"joint {hand.joint_names[j]} {r:.3f} rad from its stop (wants {stop_margin_rad:g} rad)"
-                  for j, r in zip(idx, room) if r < stop_margin_rad - _TOL_RAD]
+                  for j, r, x in zip(idx, room, v["stop"]) if x > _TOL_RAD]
     if unmet:
         raise GraspInputError("synthesise_grasp: the touching posture near q_shape does not meet its constraints: "
                               + "; ".join(unmet))
