@@ -14,7 +14,7 @@ import numpy as np
 from ._validate import GraspInputError
 from .experiment import EXPERIMENTS_DIR, load_experiment
 from .experiment_file import read_experiment_file
-from .initial import initial_errors, synthesise_grasp
+from .initial import TIP_OVERLAP_M, initial_errors, synthesise_grasp
 from .link_geometry import allegro_link_geometry
 from .objects import Cuboid
 
@@ -50,7 +50,7 @@ def main(argv=None) -> int:
                    help="keep the contacting fingers' joints this far inside their range (default 0)")
     p.add_argument("--tip-depth-m", type=float, default=None,
                    help="each contacting tip's collision geom exactly this far inside the object "
-                        "(allegro-sim's grasp presses its tips 0.001 m in); default: at most 2.5 mm")
+                        f"(allegro-sim's grasp presses its tips 0.001 m in); default: at most {TIP_OVERLAP_M} m")
     p.add_argument("--face-margin-m", type=float, default=0.005,
                    help="a cuboid's contacts this far inside their faces' edges (default 0.005 m)")
     a = p.parse_args(sys.argv[1:] if argv is None else argv)
@@ -58,8 +58,9 @@ def main(argv=None) -> int:
         p.error(f"--face-margin-m: must be finite and >= 0, got {a.face_margin_m}")
     if not (np.isfinite(a.stop_margin_rad) and a.stop_margin_rad >= 0):
         p.error(f"--stop-margin-rad: must be finite and >= 0, got {a.stop_margin_rad}")
-    if a.tip_depth_m is not None and not (np.isfinite(a.tip_depth_m) and 0 <= a.tip_depth_m <= 0.0025):
-        p.error(f"--tip-depth-m: must be in [0, 0.0025] m (a tip's own geom is at most 2.5 mm in), got {a.tip_depth_m}")
+    if a.tip_depth_m is not None and not (np.isfinite(a.tip_depth_m) and 0 <= a.tip_depth_m <= TIP_OVERLAP_M):
+        p.error(f"--tip-depth-m: must be in [0, {TIP_OVERLAP_M}] m (a tip's own geom is at most that far in), "
+                f"got {a.tip_depth_m}")
     try:
         q, centre = fit_experiments(a.experiments.split(","), stop_margin_rad=a.stop_margin_rad,
                                     tip_depth_m=a.tip_depth_m, face_margin_m=a.face_margin_m)

@@ -20,6 +20,7 @@ from .state import GraspModel
 _TOL_M = 1e-4            # a synthesised grasp's constraints hold to 0.1 mm ...
 _TOL_RAD = 1e-4          # ... and 0.1 mrad
 _BALANCE_TOL = 1e-3      # wrench left over per unit normal force
+TIP_OVERLAP_M = 0.0025   # a contacting tip's own collision geom at most this far inside the object
 
 
 def _penetration(hand, contacts, obj, q):
@@ -90,7 +91,7 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
                      regularisation: float = 0.01, center_weight: float = 10.0, errors=(),
                      error_weight: float = 0.05, alpha: float = 4.0, faces=None,
                      face_margin_m: float = 0.005, link_geometry=None, clearance_m: float = 0.003,
-                     tip_overlap_m: float = 0.0025, min_axis_gap: float = 0.1, balance_weight: float = 0.0,
+                     tip_overlap_m: float = TIP_OVERLAP_M, min_axis_gap: float = 0.1, balance_weight: float = 0.0,
                      stop_margin_rad: float = 0.0, tip_depth_m: float | None = None):
     """A posture near the pre-shape q_shape whose fingertip spheres touch the object surface,
     with the object centre free (moved to centre the fingertips) or fixed. Returns (q, centre).
