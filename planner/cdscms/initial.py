@@ -106,7 +106,8 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
 
     `faces` (cuboids): the face each contact touches, one of "+x", "-x", "+y", "-y", "+z", "-z"
     in the cuboid's axes, the tip inside the face by `face_margin_m` (without it a tip may touch
-    any face, e.g. index and middle pinching a cube from two sides).
+    any face, e.g. index and middle pinching a cube from two sides); a margin not smaller than a
+    named face's half-sizes leaves it nothing to touch and is refused before the solve.
 
     `link_geometry` (link_geometry.LinkGeometry, the hand's collision geoms: the simulated hand's
     MJCF): the posture must be one the hand's real links can take - every link geom other than
@@ -148,6 +149,14 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
             raise GraspInputError("synthesise_grasp: faces are for a cuboid object")
         if len(faces) != contacts.nc or any(f not in _FACES for f in faces):
             raise GraspInputError(f"faces: expected {contacts.nc} of {sorted(_FACES)}, got {faces!r}")
+        # the inner area of a face: its edges moved face_margin_m inwards; empty if the margin is
+        # not smaller than the face's half-sizes, and no solve can then touch it
+        for f in dict.fromkeys(faces):
+            k = _FACES[f][0]
+            half_m = min(obj.half_extents_m[j] for j in range(3) if j != k)
+            if not (np.isfinite(face_margin_m) and 0 <= face_margin_m < half_m):
+                raise GraspInputError(f"face_margin_m: must be in [0, {half_m * 1e3:g} mm), the half-size of face {f}, "
+                                      f"so that the face keeps an inner area to touch; got {face_margin_m * 1e3:g} mm")
     idx = np.concatenate([np.arange(hand.q_offsets[f], hand.q_offsets[f + 1]) for f in contacts.finger])
     radii = np.array([hand.fingers[f].tip_radius_m for f in contacts.finger])
     pose0 = obj.pose.copy()

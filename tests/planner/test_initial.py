@@ -106,13 +106,18 @@ def test_a_touching_posture_that_misses_its_constraints_is_refused_naming_them(s
     returned as if it met them (a file written from it would not be the grasp it says)."""
     h, cs = setup
     shape, box = _box_and_start()
-    # a margin wider than the half-extents leaves no point of a face to touch
-    with pytest.raises(GraspInputError, match=r"does not meet its constraints: the thumb tip [\d.]+ mm outside face -z's inner area \(35 mm in from its edges\)"):
-        synthesise_grasp(h, cs, box, shape, faces=["-z", "+z", "+z"], face_margin_m=0.035)
+    # the thumb under the box, index and middle on its side +x: the thumb cannot reach the bottom
+    # face's inner area while the others touch theirs (the solve weighs both and ends between)
+    with pytest.raises(GraspInputError, match=r"does not meet its constraints: the thumb tip [\d.]+ mm outside face -z's inner area \(5 mm in from its edges\)"):
+        synthesise_grasp(h, cs, box, shape, faces=["-z", "+x", "+x"])
     # the thumb under the box, index and middle on its sides: nothing opposes the thumb's push
     # (weighed little, so that the solve ends touching)
     with pytest.raises(GraspInputError, match="no squeeze of normal forces alone balances it"):
         synthesise_grasp(h, cs, box, shape, faces=["-z", "+y", "-y"], balance_weight=0.01)
+    # a margin not smaller than a face's half-size leaves no inner area: refused before the solve
+    for margin_m in (0.03, 0.035, float("nan"), -0.001):
+        with pytest.raises(GraspInputError, match=r"face_margin_m: must be in \[0, 30 mm\), the half-size of face -z"):
+            synthesise_grasp(h, cs, box, shape, faces=["-z", "+z", "+z"], face_margin_m=margin_m)
     # a tip depth the tip's own bound forbids (or without the links that define it): refused before the solve
     for kw in ({"tip_depth_m": 0.003, "link_geometry": allegro_link_geometry()}, {"tip_depth_m": 0.001}):
         with pytest.raises(GraspInputError, match="tip_depth_m: needs link_geometry and must be in"):

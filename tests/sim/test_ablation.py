@@ -126,18 +126,37 @@ def test_run_once_is_reproducible():
     b = run_once("apple1", "ablation", 3, iterations=1, final_hold_cycles=30)
     assert a == b
     assert summary([a])[0]["held"] == int(a.held)
+    assert a.final_hold_motion_mm >= abs(a.final_hold_slip_mm) - 1e-9   # |change of a vector| >= change of its norm
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--repetitions", "0"], "--repetitions"),
-    (["--workers", "0"], "--workers"),
-    (["--workers", "2", "--serial"], "--workers"),
+    (["--repetitions", "0"], "argument --repetitions/-n: must be >= 1, got 0"),
+    (["--repetitions", "two"], "argument --repetitions/-n: expected an integer, got 'two'"),
+    (["--iterations", "-1"], "argument --iterations: must be >= 0, got -1"),
+    (["--final-hold-cycles", "-5"], "argument --final-hold-cycles: must be >= 0, got -5"),
+    (["--noslip-iterations", "1001"], "argument --noslip-iterations: must be in 0..1000, got 1001"),
+    (["--workers", "0"], "argument --workers: must be >= 1, got 0"),
+    (["--workers", "2", "--serial"], "--workers is for the LocalCluster"),
     (["--scheduler", "tcp://127.0.0.1:1", "--serial"], "exclude each other"),
     (["--from-csv", "/nonexistent/runs.csv"], "not a run file"),
 ])
-def test_bad_options_exit_2(argv, message, capsys):
-    assert main(argv) == 2
+def test_bad_options_exit_2_naming_the_option(argv, message, capsys):
+    """Each bad option is named with its value (argparse's usage error, exit 2), one at a time."""
+    try:
+        rc = main(argv)
+    except SystemExit as exc:       # argparse's own error: usage and message on stderr
+        rc = exc.code
+    assert rc == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"noslip_iterations": -1}, "noslip_iterations must be an integer in 0..1000, got -1"),
+    ({"final_hold_cycles": -1}, "final_hold_cycles must be an integer >= 0, got -1"),
+])
+def test_run_once_refuses_a_bad_option_instead_of_recording_a_run_that_could_not_start(kw, message):
+    with pytest.raises(ValueError, match=message):
+        run_once("apple1", "full", 0, iterations=1, **kw)
 
 
 def _apple_file(tmp_path, old: str, new: str):
@@ -206,9 +225,11 @@ def test_the_crackers_pack_held_without_the_squeeze_slides_in_the_steps_and_cree
     table = run_once("crackers", "ablation", 0, perturb=True)          # the table's final hold, 333 cycles
     assert table.held and 10.0 < table.max_object_slip_mm < 30.0
     assert table.final_hold_slip_mm > 0.1                              # still sliding when it is read
+    assert table.final_hold_motion_mm >= table.final_hold_slip_mm - 1e-9  # how far it moved: at least that
     longer = run_once("crackers", "ablation", 0, perturb=True, final_hold_cycles=3333)
     assert longer.dropped and not longer.held and longer.accepted_steps == table.accepted_steps
     method = run_once("crackers", "full", 0, perturb=True, final_hold_cycles=3333)
     assert method.held and method.max_object_slip_mm < 15.0 and abs(method.final_hold_slip_mm) < 5.0
     no_creep = run_once("crackers", "ablation", 0, perturb=True, final_hold_cycles=3333, noslip_iterations=10)
     assert no_creep.held and 5.0 < no_creep.max_object_slip_mm < 30.0 and abs(no_creep.final_hold_slip_mm) < 0.5
+    assert no_creep.final_hold_motion_mm < 0.5                         # it rests: neither out nor along

@@ -35,6 +35,21 @@ def test_falling_out_of_the_fingers_latches():
     assert not m.dropped and m.max_slip_m == 0.0
 
 
+def test_the_slip_vector_says_how_far_the_object_moved_which_the_slip_does_not():
+    """An object that turns about where it was gripped at a constant distance keeps its slip, while
+    its slip vector - and so the motion between two readings - changes."""
+    m = DropMonitor(0.03)
+    m.reset(OBJ, TIPS)
+    np.testing.assert_array_equal(m.slip_vector_m, np.zeros(3))
+    m.update(OBJ + [0.01, 0.0, 0.0], TIPS)
+    before = m.slip_vector_m
+    m.update(OBJ + [0.0, 0.01, 0.0], TIPS)
+    np.testing.assert_allclose(m.slip_vector_m, [0.0, 0.01, 0.0], atol=1e-15)
+    assert m.slip_m == pytest.approx(0.01) and np.linalg.norm(m.slip_vector_m - before) == pytest.approx(0.01 * 2 ** 0.5)
+    m.reset(OBJ, TIPS)
+    np.testing.assert_array_equal(m.slip_vector_m, np.zeros(3))
+
+
 @pytest.mark.parametrize("thr", [0.0, -1.0, float("nan"), float("inf"), "3"])
 def test_bad_threshold(thr):
     with pytest.raises(ValueError, match="drop threshold"):

@@ -38,6 +38,7 @@ from .experiment_scene import experiment_scene
 from .firmware_config import FW_MODEL, firmware_config_text
 from .native_hand import NativeHand, NativeHandConfig
 from .perturbation import REALISTIC, Perturbation
+from .physics import PhysicsConfig
 from .sweep import SweepError, dask_client, run_sweep
 
 # paper section V: success over 20 repetitions per case. With the stabilisation and the PCR term
@@ -86,10 +87,12 @@ class RunOutcome:
     initial_theta2_deg: float = math.nan
     # the change of the slip (the object's distance from where it was gripped, relative to the
     # grasping fingertips: drop.py) over the final hold (the last step's pose held for
-    # final_hold_cycles) [mm]: > 0 it moved further out, < 0 back; a lower bound of how far it moved
-    # (a motion at a constant distance reads 0). A held object still sliding out when the run is
-    # read shows here; nan if the run ended before the hold (a fault, a refused grasp)
+    # final_hold_cycles) [mm]: > 0 it moved further out, < 0 back. A held object still sliding out
+    # when the run is read shows here; nan if the run ended before the hold (a fault, a refused grasp)
     final_hold_slip_mm: float = math.nan
+    # how far the object moved relative to the grasping fingertips over the same hold [mm] (the
+    # slip vector's change, >= |final_hold_slip_mm|: a motion at a constant distance counts too)
+    final_hold_motion_mm: float = math.nan
 
 
 def native_executor(*args, **kw):
@@ -110,6 +113,10 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
     (perturbation.REALISTIC); `noslip_iterations`: MuJoCo's noslip post-processor (physics.py)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    # a bad option is the caller's error, raised here - not a run "that could not start" below
+    PhysicsConfig(noslip_iterations=noslip_iterations)
+    if not (isinstance(final_hold_cycles, int) and final_hold_cycles >= 0):
+        raise ValueError(f"final_hold_cycles must be an integer >= 0, got {final_hold_cycles!r}")
     exp = load_experiment(case)
     scene = experiment_scene(exp.path)
     opt_cfg = dataclasses.replace(exp.config, seed=seed, **METHOD_CONFIG[method])
@@ -139,9 +146,12 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
         ex.hold()
     res = ex.result
     accepted = max(0, len(res.steps) - 1)
-    slips = hand.slip_history_m          # one per poll; the run's last final_hold_cycles polls are the hold
-    final_hold_slip_mm = ((slips[-1] - slips[-1 - final_hold_cycles]) * 1000
-                          if not error and res.steps and len(slips) > final_hold_cycles else math.nan)
+    slips = hand.slip_vector_history_m   # one per poll; the run's last final_hold_cycles polls are the hold
+    final_hold_slip_mm = final_hold_motion_mm = math.nan
+    if not error and res.steps and len(slips) > final_hold_cycles:
+        start_m, end_m = slips[-1 - final_hold_cycles], slips[-1]
+        final_hold_slip_mm = float(np.linalg.norm(end_m) - np.linalg.norm(start_m)) * 1000
+        final_hold_motion_mm = float(np.linalg.norm(end_m - start_m)) * 1000
     if not res.steps:                      # iteration 0, the stabilised measured grasp, was refused
         started, error = False, f"could not start: the planner refused the initial grasp: {error}"
     else:                                  # no step accepted although some were asked for
@@ -153,7 +163,7 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
                       accepted_steps=accepted, stop_reason=res.stop_reason, error=error, started=started,
                       initial_theta1_deg=res.steps[0].theta1_deg if res.steps else math.nan,
                       initial_theta2_deg=res.steps[0].theta2_deg if res.steps else math.nan,
-                      final_hold_slip_mm=final_hold_slip_mm,
+                      final_hold_slip_mm=final_hold_slip_mm, final_hold_motion_mm=final_hold_motion_mm,
                       object_size_factor=obj.size_m[0] / nominal.size_m[0], object_mass_factor=obj.mass_kg / nominal.mass_kg,
                       friction_factor=obj.friction / nominal.friction,
                       max_encoder_offset_mrad=float(np.max(np.abs(hand.sim.encoder_offset_rad))) * 1000,
@@ -281,23 +291,37 @@ ABLATION_HELP = textwrap.dedent("""\
     Needs the bindings: make build (pybind11-dev).""")
 
 
+def _int_in(lo: int, hi: int | None = None):
+    """An argparse type: an integer in lo..hi (hi None: no upper bound), else the option's error."""
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if n < lo or (hi is not None and n > hi):
+            raise argparse.ArgumentTypeError(f"must be {f'in {lo}..{hi}' if hi is not None else f'>= {lo}'}, got {n}")
+        return n
+    return parse
+
+
 def build_parser() -> argparse.ArgumentParser:
     a = argparse.ArgumentParser(prog="allegro-ablation", description=ABLATION_HELP,
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog="Exit codes: 0 done (whatever the rates), 1 a run could not be executed, 2 bad options.")
-    a.add_argument("--repetitions", "-n", type=int, default=20, metavar="N",
+    a.add_argument("--repetitions", "-n", type=_int_in(1), default=20, metavar="N",
                    help="runs per case and method (default 20, the paper's; each takes tens of seconds)")
     a.add_argument("--cases", nargs="+", default=list(ALL_EXPERIMENTS), metavar="CASE",
                    help="experiment names or files (default: the six built-in cases)")
     a.add_argument("--methods", nargs="+", choices=METHODS, default=list(DEFAULT_METHODS),
                    help="default: full ablation")
-    a.add_argument("--iterations", type=int, default=None, metavar="K",
+    a.add_argument("--iterations", type=_int_in(0), default=None, metavar="K",
                    help="optimisation iterations per run (default: the experiment's, 25)")
     a.add_argument("--first-seed", type=int, default=0, metavar="S", help="seed of the first repetition (default 0)")
-    a.add_argument("--final-hold-cycles", type=int, default=333, metavar="N",
+    a.add_argument("--final-hold-cycles", type=_int_in(0), default=333, metavar="N",
                    help="how long the last step's pose is held before the run is read, in 3 ms cycles (default 333, "
-                        "1 s); the change of the object's slip over it is each run's final_hold_slip_mm")
-    a.add_argument("--noslip-iterations", type=int, default=0, metavar="N",
+                        "1 s); the change of the object's slip over it is each run's final_hold_slip_mm, how far it "
+                        "moved final_hold_motion_mm")
+    a.add_argument("--noslip-iterations", type=_int_in(0, 1000), default=0, metavar="N",
                    help="MuJoCo's noslip post-processor in the simulated hand (default 0, MuJoCo's default: its soft "
                         "friction lets a grasp held still creep; N > 0 removes the creep)")
     a.add_argument("--perturb", action="store_true",
@@ -305,7 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(15 %%), encoder offsets (5 mrad) and initial posture (0.03 rad per joint) drawn from its "
                         "seed (standard deviations; allegro-sim --perturb-seed's)")
     eng = a.add_argument_group("where the runs run (dask.distributed)")
-    eng.add_argument("--workers", type=int, default=None, metavar="N",
+    eng.add_argument("--workers", type=_int_in(1), default=None, metavar="N",
                      help="processes of the LocalCluster (default: one per core of this machine)")
     eng.add_argument("--scheduler", default=None, metavar="ADDRESS",
                      help="run on an existing Dask cluster instead (tcp://host:8786; its workers need this project "
@@ -326,14 +350,8 @@ def main(argv=None) -> int:
 
 
 def _cmd_ablation(args) -> int:
-    if (args.repetitions < 1 or (args.iterations is not None and args.iterations < 0) or args.final_hold_cycles < 0
-            or not 0 <= args.noslip_iterations <= 1000):
-        print("allegro-ablation: --repetitions must be >= 1, --iterations and --final-hold-cycles >= 0, "
-              "--noslip-iterations in 0..1000", file=sys.stderr)
-        return 2
-    if args.workers is not None and (args.workers < 1 or args.scheduler or args.serial):
-        print("allegro-ablation: --workers must be >= 1, and is for the LocalCluster (not with --scheduler or --serial)",
-              file=sys.stderr)
+    if args.workers is not None and (args.scheduler or args.serial):
+        print("allegro-ablation: --workers is for the LocalCluster (not with --scheduler or --serial)", file=sys.stderr)
         return 2
     if args.scheduler and args.serial:
         print("allegro-ablation: --scheduler and --serial exclude each other", file=sys.stderr)

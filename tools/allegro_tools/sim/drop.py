@@ -39,24 +39,29 @@ class DropMonitor:
 
     `reset(object_pos_m, tips)` takes the reference offset (the grasp as placed); `update(...)`
     returns the slip [m] = |offset - reference| and latches `dropped` once it exceeds
-    `threshold_m`. Updates are ignored while `active` is False (the object still pinned)."""
+    `threshold_m`. `slip_vector_m` is offset - reference itself (palm frame): two of them say how
+    far the object moved between them, which two slips do not (a motion at a constant slip).
+    Updates are ignored while `active` is False (the object still pinned)."""
 
     def __init__(self, threshold_m: float) -> None:
         if not (isinstance(threshold_m, (int, float)) and math.isfinite(threshold_m) and threshold_m > 0):
             raise ValueError(f"drop threshold must be finite and > 0 [m], got {threshold_m!r}")
         self.threshold_m = float(threshold_m)
         self._offset0_m = np.zeros(3)
+        self.slip_vector_m = np.zeros(3)
         self.slip_m = 0.0
         self.max_slip_m = 0.0
         self.dropped = False
 
     def reset(self, object_pos_m, tip_positions_m) -> None:
         self._offset0_m = grasp_offset_m(object_pos_m, tip_positions_m)
+        self.slip_vector_m = np.zeros(3)
         self.slip_m = self.max_slip_m = 0.0
         self.dropped = False
 
     def update(self, object_pos_m, tip_positions_m) -> float:
-        self.slip_m = float(np.linalg.norm(grasp_offset_m(object_pos_m, tip_positions_m) - self._offset0_m))
+        self.slip_vector_m = grasp_offset_m(object_pos_m, tip_positions_m) - self._offset0_m
+        self.slip_m = float(np.linalg.norm(self.slip_vector_m))
         self.max_slip_m = max(self.max_slip_m, self.slip_m)
         self.dropped = self.dropped or self.slip_m > self.threshold_m
         return self.slip_m

@@ -16,7 +16,7 @@ fingertips' real collision geometry (capsules, radius 12 mm):
   (the 12 mm sphere at the tip site, which the capsule contains) presses `penetration_m` into
   the face the file names (cdscms.objects.face_contact_residuals), normal forces of at least 1
   balance without friction (cdscms.initial.frictionless_unbalance), and the capsule itself lies
-  at most TIP_OVERLAP_M inside the box.
+  at most the planner's bound (cdscms.initial.TIP_OVERLAP_M) plus the press inside the box.
 
 Every other collision geom of the hand is kept `CLEARANCE_M` away from the object, so that only the
 fingertips touch. Small regularisation keeps the joints near a natural grasp posture and the
@@ -49,9 +49,6 @@ Q_NOMINAL = np.array([0.0, 0.6, 0.6, 0.6, 0.0, 0.6, 0.6, 0.6, 0.0, 0.0, 0.0, 0.0
 CENTRE_GUESS_M = np.array([0.07, 0.02, 0.07])  # in front of the palm, between thumb and fingers
 CLEARANCE_M = 0.002
 MAX_RESIDUAL_M = 5e-4
-# a stated pose (the planner's contact model): the tip capsule at most this deep in the box, the
-# planner's own bound (cdscms.initial.synthesise_grasp tip_overlap_m 2.5 mm) plus the press
-TIP_OVERLAP_M = 0.0035
 STATED_FACE_MARGIN_M = 0.004
 
 
@@ -101,7 +98,7 @@ def place_object(phys: HandPhysics, penetration_m: float = 0.001,
     object near CENTRE_GUESS_M. `stated_pose` (a box): its orientation and faces are kept, its
     centre is the start value (see the module docstring); ignored for a sphere."""
     # 0.5 s natively (python -X importtime), seconds in the rig's guest; only for a new grasp
-    from cdscms.initial import frictionless_unbalance  # noqa: PLC0415 - imports scipy, see above
+    from cdscms.initial import TIP_OVERLAP_M, frictionless_unbalance  # noqa: PLC0415 - imports scipy, see above
     from scipy.optimize import least_squares  # noqa: PLC0415 - see above
     if phys.obj is None:
         raise ValueError("place_object: the simulation has no object")
@@ -190,8 +187,8 @@ def place_object(phys: HandPhysics, penetration_m: float = 0.001,
             gap, outside = face_contact_residuals((tips - c) @ rot, faces, obj.size_m, r_sphere - penetration_m,
                                                   STATED_FACE_MARGIN_M)
             unbalance = frictionless_unbalance(tips, normals_in, c, scale_m)
-            # the capsule (which holds the sphere) no deeper than TIP_OVERLAP_M
-            deep = [max(0.0, -TIP_OVERLAP_M - mujoco.mj_geomDistance(m, d, tip_geom[f], phys.object_geom_id, 0.05,
+            # the capsule (which holds the sphere) no deeper than the planner's bound plus the press
+            deep = [max(0.0, -(TIP_OVERLAP_M + penetration_m) - mujoco.mj_geomDistance(m, d, tip_geom[f], phys.object_geom_id, 0.05,
                                                                      fromto)) * 100.0 for f in GRASP_FINGERS]
             return np.r_[100.0 * gap, 100.0 * outside.ravel(), 10.0 * unbalance, deep, clear,
                          0.05 * (x[:12] - q_nom[jsel]), w_centre * (x[12:15] - c0)]

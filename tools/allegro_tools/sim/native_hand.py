@@ -88,9 +88,10 @@ class NativeHand:
         self._seq = 0
         self.cycle = 0
         self.max_object_distance_m = 0.0     # palm frame, from the grasp position
-        # the object's slip relative to the grasping fingertips at the end of every poll since the
-        # release [m] (drop.py): how it moved over a stretch of the run, e.g. the final hold
-        self.slip_history_m: list[float] = []
+        # the object's slip vector relative to the grasping fingertips (drop.py's slip_vector_m,
+        # palm frame) at the end of every poll since the release [m]: how it moved over a stretch
+        # of the run, e.g. the final hold
+        self.slip_vector_history_m: list[np.ndarray] = []
         self.status: FwStatus | None = None
 
     @property
@@ -142,7 +143,7 @@ class NativeHand:
         sim.take_outgoing()                  # no replies expected; torque frames are not answered
         if self.physics.has_object and not self.physics.object_held:
             self.max_object_distance_m = max(self.max_object_distance_m, self.object_distance_m())
-            self.slip_history_m.append(self.sim.drop.slip_m)
+            self.slip_vector_history_m.append(self.sim.drop.slip_vector_m)
         self.status = FwStatus(state=self.fw.state, session=self.fw.session, fault_flags=self.fw.fault_flags,
                                fault_reason="",
                                setpoints_rejected=self.fw.setpoints_rejected,
