@@ -14,8 +14,8 @@ import numpy as np
 from ._validate import GraspInputError
 from .experiment import EXPERIMENTS_DIR, load_experiment
 from .experiment_file import read_experiment_file
-from .initial import TIP_OVERLAP_M, initial_errors, synthesise_grasp
-from .link_geometry import allegro_link_geometry
+from .initial import BALANCE_WEIGHT, TIP_OVERLAP_M, initial_errors, synthesise_grasp
+from .link_geometry import builtin_link_geometry
 from .objects import Cuboid
 
 
@@ -34,10 +34,10 @@ def fit_experiments(names, q_start=None, stop_margin_rad: float = 0.0,
     # cuboids: the face residuals and the centring compete with the angles; weigh them less
     cuboid = isinstance(e.obj, Cuboid)
     faces = read_experiment_file(e.path)[1]["initial"].get("faces")
-    links = allegro_link_geometry() if e.hand.name == "allegro_v4_right" else None
     return synthesise_grasp(e.hand, e.contacts, e.obj, e.q0 if q_start is None else q_start, errors=errors,
-                            error_weight=0.005 if cuboid else 0.05, faces=faces, link_geometry=links,
-                            balance_weight=10.0, stop_margin_rad=stop_margin_rad, tip_depth_m=tip_depth_m,
+                            error_weight=0.005 if cuboid else 0.05, faces=faces,
+                            link_geometry=builtin_link_geometry(e.hand),
+                            balance_weight=BALANCE_WEIGHT, stop_margin_rad=stop_margin_rad, tip_depth_m=tip_depth_m,
                             face_margin_m=face_margin_m)
 
 

@@ -2,9 +2,12 @@
 cuboid, its size and mass), the posture the grasp starts near (a named pre-shape of the built-in
 files, or joint angles), the contacting fingers and the target (a rotation of the initial Kt, or
 Kt_d's diagonal), with a synthesised initial grasp - the posture near the chosen one whose
-fingertip spheres touch the object, the object centre moved to centre them
-(initial.synthesise_grasp). The text is checked before it is returned: it loads as an
-experiment file and its initial grasp is stabilised (the hand holds the object)."""
+fingertip spheres touch the object, with the object centre free, a squeeze that balances without
+friction and, for a hand with collision geometry (the Allegro's MJCF), every other link clear of
+the object and no two fingers overlapping (initial.synthesise_grasp, as experiment_fit fits the
+built-in files). A cuboid's orientation (`rpy_rad`) and faces are stated in the file, so that the
+simulated hand grips it as the planner does. The text is checked before it is returned: it loads
+as an experiment file and its initial grasp is stabilised (the hand holds the object)."""
 from __future__ import annotations
 
 import json
@@ -20,12 +23,18 @@ from .allegro import builtin_hand
 from .contacts import make_contacts
 from .experiment import AXES, TARGET_FRAMES, builtin_experiments, load_experiment
 from .experiment_file import read_experiment_file
-from .initial import CUBOID_FACES, synthesise_grasp
+from .initial import BALANCE_WEIGHT, CUBOID_FACES, synthesise_grasp
 from .kinematics import contact_points, forward_kinematics
+from .link_geometry import builtin_link_geometry
 from .objects import Cuboid, Sphere
+from .transforms import rpy_to_matrix
 
 SHAPES = ("sphere", "cuboid")
 FINGERS_UP_M_S2 = (0.0, 0.0, -9.81)      # the built-in files' (the paper's vertical mount)
+# a cuboid's default orientation, the built-in crackers pack's: turned 45 deg about the palm's y,
+# so that the thumb (face -x) and index and middle (face +x) reach parallel faces with every
+# other link clear - with the box's axes the palm's, the fingers cannot reach around it
+BOX_RPY_RAD = (0.0, -math.pi / 4, 0.0)
 
 
 class SynthesisError(RuntimeError):
@@ -59,6 +68,7 @@ class NewExperiment:
     title: str | None = None
     faces: tuple | None = None       # cuboid: the face each contact touches ("+x", "-x", ...)
     center_m: tuple | None = None    # where the object centre starts (default: among the fingertips)
+    rpy_rad: tuple | None = None     # cuboid: its orientation in the palm frame (default BOX_RPY_RAD)
     gravity_palm_m_s2: tuple = FINGERS_UP_M_S2
     seed: int = 0
     iterations: int = 25
@@ -125,10 +135,19 @@ def _check(spec: NewExperiment):
         if len(spec.faces) != contacts.nc or any(f not in CUBOID_FACES for f in spec.faces):
             raise GraspInputError(f"faces: expected {contacts.nc} of {list(CUBOID_FACES)} (one per finger), "
                                   f"got {list(spec.faces)}")
+    if spec.rpy_rad is not None:
+        if spec.shape != "cuboid":
+            raise GraspInputError("rpy_rad: only for a cuboid (a sphere has no orientation)")
+        array("rpy_rad", spec.rpy_rad, (3,))
     array("gravity_palm_m_s2", spec.gravity_palm_m_s2, (3,))
     if not (isinstance(spec.seed, int) and isinstance(spec.iterations, int) and spec.iterations >= 0):
         raise GraspInputError("seed, iterations: expected integers (iterations >= 0)")
     return hand, fingers, contacts, mass, size, q_shape
+
+
+def box_rpy_rad(spec: NewExperiment) -> tuple:
+    """A cuboid's orientation: the given one, else BOX_RPY_RAD."""
+    return tuple(spec.rpy_rad) if spec.rpy_rad is not None else BOX_RPY_RAD
 
 
 def _num(v) -> str:
@@ -156,15 +175,17 @@ def render(spec: NewExperiment, q, center, fingers, faces) -> str:
         size = f"radius_m = {_num(spec.size_m[0])}"
         what = f"sphere (radius {float(spec.size_m[0]) * 1e3:g} mm)"
     else:
-        size = f"half_extents_m = {_list(spec.size_m)}"
+        size = (f"rpy_rad = {_list(box_rpy_rad(spec))}   # its orientation in the palm frame, kept by the fit "
+                "and the simulated hand\n" f"half_extents_m = {_list(spec.size_m)}")
         what = "cuboid (" + " x ".join(f"{2e3 * float(h):g}" for h in spec.size_m) + " mm)"
     start = f"posture {spec.posture!r}" if spec.posture is not None else "the given joint angles"
     title = spec.title or f"{what}, {start}, target {label}"
     lines = [
         f"# {title}",
         "# Written by `cdscms experiment new`: the initial joint angles are the touching posture near",
-        f"# {start} (fingertip spheres on the object, the object centre among them;",
-        "# initial.synthesise_grasp), checked to load and to hold the object after stabilisation.",
+        f"# {start} (fingertip spheres on the object, the object centre free, a squeeze that",
+        "# balances without friction, the other links clear of the object; initial.synthesise_grasp),",
+        "# checked to load and to hold the object after stabilisation.",
         f"name = {json.dumps(spec.name)}",
         f"title = {json.dumps(title)}",
         f"gravity_palm_m_s2 = {_list(spec.gravity_palm_m_s2)}",
@@ -209,15 +230,20 @@ def new_experiment(spec: NewExperiment) -> str:
     else:
         c0 = contact_points(forward_kinematics(hand, q_shape), contacts).mean(axis=0)
     T = np.eye(4)
+    if spec.shape == "cuboid":
+        T[:3, :3] = rpy_to_matrix(np.asarray(box_rpy_rad(spec), float))
     T[:3, 3] = c0
     obj = Sphere(c0, float(size[0]), mass) if spec.shape == "sphere" else Cuboid(T, size, mass)
     faces = None
     if spec.shape == "cuboid":
         faces = list(spec.faces) if spec.faces is not None else _default_faces(fingers)
     try:
-        q, center = synthesise_grasp(hand, contacts, obj, q_shape, faces=faces)
+        q, center = synthesise_grasp(hand, contacts, obj, q_shape, faces=faces, balance_weight=BALANCE_WEIGHT,
+                                     link_geometry=builtin_link_geometry(hand))
     except GraspInputError as exc:
-        raise SynthesisError(f"no initial grasp: {exc}") from None
+        hint = (" (a box: another orientation rpy_rad, other faces or another posture may grip it)"
+                if spec.shape == "cuboid" else "")
+        raise SynthesisError(f"no initial grasp: {exc}{hint}") from None
     if not all(math.isfinite(v) for v in (*q, *center)):
         raise SynthesisError("no initial grasp: the synthesis did not converge")
     text = render(spec, q, center, fingers, faces)

@@ -189,13 +189,17 @@ EXPERIMENT_NEW_HELP = """\
 Write a new experiment file (the form of planner/experiments/*.toml) for `cdscms run`: the
 object, the posture the grasp starts near, the contacting fingers and the target. The initial
 grasp is synthesised - the joint angles near the chosen posture whose fingertip spheres touch the
-object, the object centre moved to centre the fingertips - and checked: the file loads, and the
-stabilised initial grasp holds the object. Nothing is written otherwise.
+object, with the object centre free, a squeeze that balances without friction, and every other
+link of the Allegro hand clear of the object - and checked: the file loads, and the stabilised
+initial grasp holds the object. Nothing is written otherwise.
 
   object    --shape sphere --radius-m R | --shape cuboid --half-extents-m HX,HY,HZ; --mass-kg M
             (cuboid: --faces=F1,F2,... names the face each finger touches, in the cuboid's
             axes, e.g. --faces=-x,+x,+x - with "=", as the value starts with "-"; default the
-            thumb on -x, the others on +x: gripped across the x extent)
+            thumb on -x, the others on +x: gripped across the x extent; --rpy-rad R,P,Y its
+            orientation in the palm frame, default 0,-0.785398,0: the crackers pack's, turned
+            45 deg about the palm's y; the file states both, and the simulated hand grips the
+            box so)
   posture   --posture NAME (a pre-shape of the built-in files: extended, middle, folded) or
             --q-rad Q1,...,Q16 (joint angles, index middle ring thumb, 4 each)
   fingers   --fingers thumb,index,middle (the default)
@@ -242,6 +246,7 @@ def _spec_from_args(args):
         frame=args.frame, title=args.title,
         faces=tuple(f.strip() for f in args.faces.split(",")) if args.faces else None,
         center_m=_floats(args.center_m, "center-m") if args.center_m else None,
+        rpy_rad=_floats(args.rpy_rad, "rpy-rad") if args.rpy_rad else None,
         gravity_palm_m_s2=_floats(args.gravity_palm_m_s2, "gravity-palm-m-s2") if args.gravity_palm_m_s2
         else (0.0, 0.0, -9.81),
         seed=args.seed, iterations=args.iterations)
@@ -289,6 +294,8 @@ def _add_experiment_new(sub) -> None:
     t.add_argument("--kt-diag-n-per-m", metavar="K1,K2,K3", help="target Kt_d = diag(K1, K2, K3) (N/m)")
     p.add_argument("--frame", default="paper", help="the target's frame: paper (default), palm, syngrasp-example")
     p.add_argument("--faces", metavar="F1,F2,...", help="cuboid: the face each finger touches (+x, -x, +y, ...)")
+    p.add_argument("--rpy-rad", metavar="R,P,Y", help="cuboid: its orientation in the palm frame (roll, pitch, "
+                                                      "yaw; default 0,-0.785398,0, the crackers pack's)")
     p.add_argument("--center-m", metavar="X,Y,Z", help="where the object centre starts (default: among the "
                                                        "fingertips of the posture)")
     p.add_argument("--gravity-palm-m-s2", metavar="GX,GY,GZ",

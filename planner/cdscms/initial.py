@@ -21,6 +21,9 @@ _TOL_M = 1e-4            # a synthesised grasp's constraints hold to 0.1 mm ...
 _TOL_RAD = 1e-4          # ... and 0.1 mrad
 _BALANCE_TOL = 1e-3      # wrench left over per unit normal force
 TIP_OVERLAP_M = 0.0025   # a contacting tip's own collision geom at most this far inside the object
+# synthesise_grasp's balance_weight for the files' fits (experiment_fit, experiment new): the
+# weight of a unit force left unbalanced, so that a fit ends balanced without friction
+BALANCE_WEIGHT = 10.0
 
 
 def _penetration(hand, contacts, obj, q):

@@ -218,3 +218,9 @@ def load_link_geometry(path, hand: Hand, palm_body: str = "palm") -> LinkGeometr
 @lru_cache(maxsize=None)
 def allegro_link_geometry() -> LinkGeometry:
     return load_link_geometry(allegro_mjcf_path(), allegro_v4_right())
+
+
+def builtin_link_geometry(hand: Hand) -> LinkGeometry | None:
+    """The collision geometry of a built-in hand model (the in-tree MJCF of the simulated hand),
+    None for a hand without one: what keeps a grasp's and a plan's links out of the object."""
+    return allegro_link_geometry() if hand.name == "allegro_v4_right" else None

@@ -44,7 +44,7 @@ from .forces import (AUTHORS_PCR, PAPER_PCR, STABILISATION_PARAMS, ForceParams, 
 from .grasp import StiffnessTarget, rotated_target
 from .hand import Hand
 from .kinematics import _cross, contact_points, forward_kinematics
-from .link_geometry import allegro_link_geometry
+from .link_geometry import builtin_link_geometry
 from .objects import Cuboid, Sphere, penetration_depth
 from .stabilise import Stabilisation, VirtualObject, _rpy_batch, commanded_reference, stabilise
 from .state import GraspModel, GraspState
@@ -189,8 +189,8 @@ class CdsCmsOptimiser:
         self._y_warm = None
         self._analytic = None
         self._Ks = None
-        if link_geometry is None and config.clearance and hand.name == "allegro_v4_right":
-            link_geometry = allegro_link_geometry()
+        if link_geometry is None and config.clearance:
+            link_geometry = builtin_link_geometry(hand)
         self.link_geometry = link_geometry
         self._clear: LinkClearance | None = None
         self._B = None                     # the SQP's quasi-Newton Hessian, carried from step to step

@@ -1,13 +1,19 @@
 """Random hands and grasps for property-based tests and benchmarks (like numpy.testing): serial
 revolute fingers defined by DH rows or by URDF-style fixed transforms + axes, arranged around a
-palm so that their tips surround an object; and a ring of point contacts on a sphere."""
+palm so that their tips surround an object; a ring of point contacts on a sphere; and how
+physically possible a grasp posture is (its links' clearance, its frictionless balance)."""
 from __future__ import annotations
 
 import numpy as np
 
 from . import transforms as tf
+from .clearance import LinkClearance
 from .grasp import grasp_matrix
 from .hand import Finger, Hand
+from .initial import frictionless_unbalance
+from .kinematics import contact_points, forward_kinematics
+from .link_geometry import allegro_link_geometry
+from .objects import Cuboid
 
 
 def ring_grasp(latitude_deg: float, radius_m: float = 0.039):
@@ -62,3 +68,21 @@ def random_spd(rng: np.random.Generator, n: int, cond: float = 100.0) -> np.ndar
     Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
     w = np.sort(rng.uniform(1.0, cond, n))
     return (Q * w) @ Q.T
+
+
+def posture_clearances(hand: Hand, contacts, obj, q) -> tuple[float, float, float, float]:
+    """How physically possible a grasp posture is, with the Allegro's collision geometry: (nearest
+    distance of a link other than the contacting tips to the object, deepest contacting tip geom
+    inside it, deepest overlap of two links [m], the wrench a squeeze of normal forces >= 1 leaves
+    unbalanced without friction, per unit force)."""
+    g = allegro_link_geometry()
+    cl = LinkClearance(g, hand, range(len(hand.fingers)))
+    frames = forward_kinematics(hand, q)
+    d = cl.distances(frames, obj).d
+    n = len(cl.object_geoms)
+    tips = np.isin(cl.object_geoms, [i for i in range(g.n) if g.leaf[i] and g.finger[i] in list(contacts.finger)])
+    c = contact_points(frames, contacts)
+    scale_m = float(np.max(obj.half_extents_m)) if isinstance(obj, Cuboid) else float(obj.radius_m)
+    left = frictionless_unbalance(c, obj.inward_normals(c), obj.center, scale_m)
+    overlap = float(max(0.0, -d[n:].min())) if len(d) > n else 0.0
+    return float(d[:n][~tips].min()), float(-d[:n][tips].min()), overlap, float(np.linalg.norm(left))

@@ -10,8 +10,10 @@ import pytest
 from cdscms._validate import GraspInputError
 from cdscms.cli import main
 from cdscms.experiment import load_experiment
-from cdscms.experiment_new import NewExperiment, SynthesisError, named_postures, new_experiment
+from cdscms.experiment_new import BOX_RPY_RAD, NewExperiment, SynthesisError, named_postures, new_experiment
 from cdscms.kinematics import contact_points, forward_kinematics
+from cdscms.testing import posture_clearances
+from cdscms.transforms import rpy_to_matrix
 
 SPHERE = ["--shape", "sphere", "--radius-m", "0.03", "--mass-kg", "0.1", "--posture", "folded", "--rotate", "Y:-30"]
 CUBOID = ["--shape", "cuboid", "--half-extents-m", "0.02,0.035,0.025", "--mass-kg", "0.12", "--posture", "middle",
@@ -27,6 +29,9 @@ def _touching(exp):
 
 @pytest.mark.parametrize("args, shape", [(SPHERE, "sphere"), (CUBOID, "cuboid")])
 def test_written_file_loads_touches_holds_and_runs(tmp_path, capsys, args, shape):
+    """The grasp it writes is one the hand can take: tips on the surface, every other link at
+    least the fit's 3 mm from the object, no two fingers overlapping, a squeeze of normal forces
+    that balances without friction; a box's orientation and faces are stated."""
     out = tmp_path / "mine.toml"
     assert main(["experiment", "new", str(out), *args]) == 0
     assert out.is_file()
@@ -34,6 +39,14 @@ def test_written_file_loads_touches_holds_and_runs(tmp_path, capsys, args, shape
     assert e.name == "mine" and type(e.obj).__name__.lower() == shape
     assert np.abs(_touching(e)).max() < 1e-4                 # every fingertip on the surface
     assert e.hand.within_limits(e.q0).all()
+    clear, tip_depth, overlap, left = posture_clearances(e.hand, e.contacts, e.obj, e.q0)
+    assert clear > 0.003 - 1e-4 and tip_depth < 0.0025 + 1e-4 and overlap < 1e-4 and left < 1e-3, (clear, tip_depth,
+                                                                                                   overlap, left)
+    if shape == "cuboid":
+        np.testing.assert_allclose(e.obj.pose[:3, :3], rpy_to_matrix(BOX_RPY_RAD), atol=1e-12)
+        assert tuple(e.faces) == ("-x", "+x", "+x")
+        # the default orientation is the built-in crackers pack's
+        np.testing.assert_allclose(load_experiment("crackers").obj.pose[:3, :3], rpy_to_matrix(BOX_RPY_RAD), atol=1e-6)
     s = e.optimiser().initial(e.q0)
     assert s.in_contact.all() and s.stable.all()
     capsys.readouterr()
@@ -44,14 +57,15 @@ def test_written_file_loads_touches_holds_and_runs(tmp_path, capsys, args, shape
 
 
 def test_the_choices_are_in_the_file(tmp_path):
-    text = new_experiment(NewExperiment("ring4", "sphere", (0.035,), 0.2, posture="extended",
+    # (with the ring, a 35 mm apple finds no grip that keeps the links clear and balances; a 40 mm one does)
+    text = new_experiment(NewExperiment("ring4", "sphere", (0.04,), 0.2, posture="folded",
                                         fingers=("thumb", "index", "middle", "ring"), rotate=("Z", 45.0),
                                         gravity_palm_m_s2=(-9.81, 0.0, 0.0), seed=3, iterations=7))
     p = tmp_path / "ring4.toml"
     p.write_text(text)
     e = load_experiment(p)
     assert [e.hand.fingers[f].name for f in e.contacts.finger] == ["thumb", "index", "middle", "ring"]
-    assert e.obj.radius_m == 0.035 and e.obj.mass_kg == 0.2 and e.posture == "extended"
+    assert e.obj.radius_m == 0.04 and e.obj.mass_kg == 0.2 and e.posture == "folded"
     np.testing.assert_array_equal(e.gravity_palm, [-9.81, 0.0, 0.0])
     assert e.config.seed == 3 and e.config.iterations == 7
     assert e.target_label.startswith("Rot(Z, 45 deg)")
@@ -87,6 +101,7 @@ def test_a_typo_in_the_written_file_is_refused_by_name(tmp_path):
     (["--frame", "world"], "frame: expected one of"),
     (["--center-m", "0.1,0.0"], "center_m: expected shape 3"),
     (["--faces=+x,-x,+x"], "faces: only for a cuboid"),
+    (["--rpy-rad", "0,0.1,0"], "rpy_rad: only for a cuboid"),
 ])
 def test_bad_choices_are_named_and_nothing_is_written(tmp_path, capsys, change, msg):
     args = list(SPHERE)
@@ -141,6 +156,17 @@ def test_no_touching_posture_is_a_failure_exit_1(tmp_path, capsys):
     assert not out.exists()
     with pytest.raises(SynthesisError):
         new_experiment(NewExperiment("big", "sphere", (0.4,), 0.1, posture="folded", rotate=("Y", 30.0)))
+
+
+def test_a_box_no_grip_reaches_names_what_to_change(tmp_path, capsys):
+    """The box with its axes the palm's (rpy 0): thumb on -x, index and middle on +x would need the
+    fingers to reach around it through it - no touching posture keeps the links out, and the
+    message says what else may grip it; nothing is written."""
+    out = tmp_path / "square.toml"
+    assert main(["experiment", "new", str(out), *CUBOID, "--rpy-rad", "0,0,0"]) == 1
+    err = capsys.readouterr().err
+    assert "no initial grasp" in err and "another orientation rpy_rad, other faces or another posture" in err
+    assert not out.exists()
 
 
 def test_help_explains(capsys):

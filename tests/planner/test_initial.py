@@ -4,12 +4,12 @@ from cdscms import transforms as tf
 from cdscms._validate import GraspInputError
 from cdscms.allegro import allegro_v4_right
 from cdscms.contacts import fingertip_contacts
-from cdscms.clearance import LinkClearance
 from cdscms.experiment import load_experiment
-from cdscms.initial import close_fingers, frictionless_unbalance, initial_errors, synthesise_grasp
+from cdscms.initial import close_fingers, initial_errors, synthesise_grasp
 from cdscms.kinematics import contact_points, forward_kinematics
 from cdscms.link_geometry import allegro_link_geometry
 from cdscms.objects import Cuboid, Sphere
+from cdscms.testing import posture_clearances
 
 
 @pytest.fixture(scope="module")
@@ -125,15 +125,9 @@ def test_a_touching_posture_that_misses_its_constraints_is_refused_naming_them(s
 
 
 def _clearances(h, cs, obj, q):
-    """(distance of the nearest link other than the contacting tips to the object, the deepest
-    contacting tip geom's overlap, the frictionless squeeze's left-over wrench) at q."""
-    g = allegro_link_geometry()
-    cl = LinkClearance(g, h, range(len(h.fingers)))
-    d = cl.distances(forward_kinematics(h, q), obj).d[:len(cl.object_geoms)]
-    tips = np.isin(cl.object_geoms, [i for i in range(g.n) if g.leaf[i] and g.finger[i] in list(cs.finger)])
-    c = contact_points(forward_kinematics(h, q), cs)
-    left = frictionless_unbalance(c, obj.inward_normals(c), obj.center, obj.radius_m)
-    return float(d[~tips].min()), float(-d[tips].min()), float(np.linalg.norm(left))
+    """(nearest other link, deepest contacting tip geom, the frictionless squeeze's left-over) at q."""
+    clear, tip_depth, _, left = posture_clearances(h, cs, obj, q)
+    return clear, tip_depth, left
 
 
 @pytest.mark.slow
@@ -153,11 +147,12 @@ def test_a_posture_the_hands_links_can_take(setup):
     assert clear > 0.0025 and overlap < 0.0026 and left < 1e-3, (clear, overlap, left)
 
 
-@pytest.mark.parametrize("name", ["orange"])
-def test_the_refitted_files_postures_are_ones_the_hand_takes(setup, name):
-    """The experiment files fitted with the hand's links (experiment_fit): at the file's object
-    centre no other link within 2 mm of the object (allegro-sim keeps its other geoms 2 mm away),
-    and the grasp balanced without friction (allegro-sim's sphere grasp is)."""
+@pytest.mark.parametrize("name", ["apple1", "apple2", "apple3", "cube", "orange", "crackers"])
+def test_the_files_postures_are_ones_the_hand_takes(setup, name):
+    """Every built-in file's posture is fitted with the hand's links (experiment_fit): at the file's
+    object pose no other link within 2 mm of the object (allegro-sim keeps its other geoms 2 mm
+    away), no tip geom deeper than its bound, and the grasp balanced without friction (allegro-sim's
+    grasp is). apple1/apple2's earlier posture had the index's distal link 4.4 mm in the apple."""
     h, cs = setup
     exp = load_experiment(name)
     clear, overlap, left = _clearances(h, cs, exp.obj, exp.q0)

@@ -122,7 +122,7 @@ NEW = {
     "plum_folded_new": NewExperiment("plum_folded_new", "sphere", (0.03,), 0.1, posture="folded", rotate=("Y", -30.0)),
     "box_middle_new": NewExperiment("box_middle_new", "cuboid", (0.02, 0.035, 0.025), 0.12, posture="middle",
                                     kt_diag_n_per_m=(2000.0, 200.0, 100.0)),
-    "four_fingers_new": NewExperiment("four_fingers_new", "sphere", (0.035,), 0.15, posture="folded",
+    "four_fingers_new": NewExperiment("four_fingers_new", "sphere", (0.04,), 0.15, posture="folded",
                                       fingers=("thumb", "index", "middle", "ring"), rotate=("Z", 45.0)),
 }
 

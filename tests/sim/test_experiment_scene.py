@@ -74,11 +74,13 @@ def test_the_simulated_hand_holds_a_new_experiments_object_at_start(new_cuboid):
     assert r.max_object_slip_mm < 5.0
 
 
-@pytest.mark.parametrize("name", ["crackers", "cube"])
+@pytest.mark.parametrize("name", ["crackers", "cube", "new"])
 def test_a_box_whose_file_names_its_faces_is_placed_at_the_files_pose(name, new_cuboid):
-    """crackers and cube state their pose (centre, rpy_rad) and faces: the scene carries them, and
-    the simulated hand's grasp keeps that orientation and the file's joints (within the 1 mm press)."""
-    exp, scene = load_experiment(name), experiment_scene(name)
+    """crackers, cube and the boxes `cdscms experiment new` writes state their pose (centre,
+    rpy_rad) and faces: the scene carries them, and the simulated hand's grasp keeps that
+    orientation and the file's joints (within the 1 mm press)."""
+    path = new_cuboid if name == "new" else name
+    exp, scene = load_experiment(path), experiment_scene(path)
     pose = scene.object_pose
     assert pose.faces == exp.faces and pose.center_m == pytest.approx(exp.obj.center.tolist())
     rot = np.zeros(9)
@@ -89,8 +91,15 @@ def test_a_box_whose_file_names_its_faces_is_placed_at_the_files_pose(name, new_
     np.testing.assert_allclose(hand.placement.object_quat_wxyz, pose.quat_wxyz)
     assert np.abs(hand.placement.q_rad - exp.q0).max() < 0.03
     assert np.linalg.norm(hand.placement.object_pos_m - exp.obj.center) < 0.002
-    # a file without rpy_rad (`cdscms experiment new`'s) states no pose: the simulator solves the box's orientation
-    assert experiment_scene(new_cuboid).object_pose is None
+
+
+def test_a_box_whose_file_states_no_orientation_is_turned_by_the_simulator(new_cuboid, tmp_path):
+    """Without rpy_rad (files written before the files stated it) the scene states no pose: the
+    simulator solves the box's orientation itself."""
+    path = tmp_path / "brick_no_rpy.toml"
+    path.write_text("\n".join(line for line in new_cuboid.read_text().splitlines() if not line.startswith("rpy_rad")))
+    assert experiment_scene(new_cuboid).object_pose is not None
+    assert experiment_scene(path).object_pose is None
 
 
 @pytest.mark.parametrize("change, match", [
