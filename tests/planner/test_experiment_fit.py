@@ -28,7 +28,8 @@ def test_a_refit_posture_has_the_papers_initial_errors(capsys):
 @pytest.mark.parametrize("argv, msg", [([], "the following arguments are required"),
                                        (["crackers", "--stop-margin-rad", "-0.1"], "--stop-margin-rad: must be"),
                                        (["crackers", "--tip-depth-m", "0.01"], "--tip-depth-m: must be in"),
-                                       (["crackers", "--face-margin-m", "-1"], "--face-margin-m: must be")])
+                                       (["crackers", "--face-margin-m", "-1"], "--face-margin-m: must be"),
+                                       (["apple1", "--error-weight", "nan"], "--error-weight: must be finite and >= 0")])
 def test_usage(capsys, argv, msg):
     with pytest.raises(SystemExit) as exc:
         main(argv)
@@ -45,3 +46,16 @@ def test_a_stop_margin_keeps_the_joints_inside_their_range():
     assert room.min() > 0.08 - 1e-4
     th1, th2 = initial_errors(exp.hand, exp.contacts, q, exp.target)[:2]
     assert abs(th1 - exp.paper["theta1"][0]) < 0.5 and abs(th2 - exp.paper["theta2"][0]) < 0.5
+
+
+def test_apple1_and_apple2_are_the_nearest_posture_the_links_allow():
+    """apple1/apple2's posture is fitted with --error-weight 0 (the posture nearest the earlier
+    one whose links are clear): from the file itself that fit stays where it is (the file is
+    what its stated command gives), and its initial errors are within 2.5 deg of the paper's."""
+    q, _ = fit_experiments(["apple1", "apple2"], error_weight=0.0)
+    e = load_experiment("apple1")
+    assert np.abs(q - e.q0).max() < 1e-3
+    for name in ("apple1", "apple2"):
+        x = load_experiment(name)
+        th1, th2, _ = initial_errors(x.hand, x.contacts, x.q0, x.target)
+        assert abs(th1 - x.paper["theta1"][0]) < 2.5 and abs(th2 - x.paper["theta2"][0]) < 2.5, (name, th1, th2)
