@@ -80,11 +80,18 @@ def frictionless_unbalance(points_m, inward_normals, center_m, scale_m: float) -
     forces) minimising |A lam|, A = [n_i; (p_i - c) x n_i / scale_m] (6 x nc: force and moment per
     unit normal force, the moment over a length of the object's size). Zero: equal-ish normal
     forces alone hold the object in equilibrium (the simulated hand's balanced grasp)."""
-    p = np.asarray(points_m, float)
-    n = np.asarray(inward_normals, float)
-    A = np.vstack([n.T, np.cross(p - np.asarray(center_m, float), n).T / scale_m])
+    A = squeeze_wrench_matrix(points_m, inward_normals, center_m, scale_m)
     lam = lsq_linear(A, np.zeros(6), bounds=(1.0, np.inf)).x
     return A @ lam
+
+
+def squeeze_wrench_matrix(points_m, inward_normals, center_m, scale_m: float) -> np.ndarray:
+    """A = [n_i; (p_i - c) x n_i / scale_m] (6 x nc): the force and the moment about c (over a
+    length of the object's size) of a unit normal force at each contact; A lam is the wrench of
+    the normal forces lam (frictionless_unbalance)."""
+    p = np.asarray(points_m, float)
+    n = np.asarray(inward_normals, float)
+    return np.vstack([n.T, np.cross(p - np.asarray(center_m, float), n).T / scale_m])
 
 
 def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_center: bool = True,

@@ -22,7 +22,7 @@ def _unchecked(cls, **fields):
 CUBOID_FACE_AXES = {f"{s}{a}": (k, 1.0 if s == "+" else -1.0) for k, a in enumerate("xyz") for s in "+-"}
 
 
-def face_contact_residuals(points_local, faces, half_extents_m, offset_m, margin_m: float):
+def face_contact_residuals(points_local, faces, half_extents_m, offset_m, margin_m: float, clip: bool = True):
     """The face contact model of a cuboid, shared by the planner's grasp synthesis and pose
     estimate and the simulated hand's grasp placement: contact i touches face `faces[i]` (a
     CUBOID_FACE_AXES name) at the point `points_local[i]` (in the cuboid's axes, from its centre).
@@ -30,7 +30,8 @@ def face_contact_residuals(points_local, faces, half_extents_m, offset_m, margin
     Returns (gap, outside): gap_i = the point's height above the face's plane minus `offset_m[i]`
     (0: the point lies offset_m outside the face, e.g. a fingertip sphere's centre at its radius);
     outside_i (2 values) = how far the point's projection lies beyond the face's edges moved
-    `margin_m` inwards (0 inside)."""
+    `margin_m` inwards (0 inside; with clip=False the signed excess, < 0 inside: for a solve that
+    bounds it by a slack instead of meeting the kink of max(0, .))."""
     p = np.atleast_2d(np.asarray(points_local, float))
     h = np.asarray(half_extents_m, float)
     off = np.broadcast_to(np.asarray(offset_m, float), (len(faces),))
@@ -39,7 +40,8 @@ def face_contact_residuals(points_local, faces, half_extents_m, offset_m, margin
         k, sgn = CUBOID_FACE_AXES[f]
         others = [j for j in range(3) if j != k]
         gap[i] = sgn * p[i, k] - h[k] - off[i]
-        outside[i] = np.maximum(np.abs(p[i, others]) - (h[others] - margin_m), 0.0)
+        excess = np.abs(p[i, others]) - (h[others] - margin_m)
+        outside[i] = np.maximum(excess, 0.0) if clip else excess
     return gap, outside
 
 

@@ -6,7 +6,7 @@ from cdscms.allegro import allegro_v4_right
 from cdscms.contacts import fingertip_contacts
 from cdscms.clearance import LinkClearance
 from cdscms.experiment import load_experiment
-from cdscms.initial import close_fingers, frictionless_unbalance, initial_errors, synthesise_grasp
+from cdscms.initial import close_fingers, frictionless_unbalance, initial_errors, squeeze_wrench_matrix, synthesise_grasp
 from cdscms.kinematics import contact_points, forward_kinematics
 from cdscms.link_geometry import allegro_link_geometry
 from cdscms.objects import Cuboid, Sphere
@@ -129,6 +129,27 @@ def _clearances(h, cs, obj, q):
     c = contact_points(forward_kinematics(h, q), cs)
     left = frictionless_unbalance(c, obj.inward_normals(c), obj.center, obj.radius_m)
     return float(d[~tips].min()), float(-d[tips].min()), float(np.linalg.norm(left))
+
+
+def test_the_unbalance_is_the_least_wrench_of_forces_of_at_least_one():
+    """frictionless_unbalance = A lam (A: squeeze_wrench_matrix) for the best lam >= 1: no forces
+    >= 1 leave less, and where forces balance it is zero (the simulated hand's placement minimises
+    |A lam| over lam >= 1 itself, as variables of its solve)."""
+    rng = np.random.default_rng(4)
+    n = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
+    c = np.zeros(3)
+    off = np.array([[-0.03, 0.0, 0.0], [0.03, 0.012, 0.0], [0.03, -0.01, 0.0]])   # thumb a little off the middle
+    for p in (off, off + rng.normal(0.0, 0.003, (3, 3))):
+        A = squeeze_wrench_matrix(p, n, c, 0.03)
+        assert A.shape == (6, 3)
+        np.testing.assert_allclose(A[:3], n.T)
+        np.testing.assert_allclose(A[3:], np.cross(p - c, n).T / 0.03)
+        left = frictionless_unbalance(p, n, c, 0.03)
+        for lam in 1.0 + rng.exponential(3.0, (200, 3)):
+            assert np.linalg.norm(left) <= np.linalg.norm(A @ lam) + 1e-9
+    # the thumb between the fingers' contacts: forces >= 1 balance (zero left over)
+    p = np.array([[-0.03, 0.0, 0.0], [0.03, 0.01, 0.0], [0.03, -0.01, 0.0]])
+    assert np.linalg.norm(frictionless_unbalance(p, n, c, 0.03)) < 1e-8
 
 
 @pytest.mark.slow

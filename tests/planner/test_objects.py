@@ -76,3 +76,8 @@ def test_face_contact_residuals():
     gap, outside = face_contact_residuals(pts, ["-x", "+x", "+z"], h, [0.012, 0.012, 0.012], 0.004)
     np.testing.assert_allclose(gap, [0.0, 0.003, -0.002], atol=1e-12)
     np.testing.assert_allclose(outside, [[0.0, 0.0], [0.002, 0.004], [0.0, 0.0]], atol=1e-12)
+    # unclipped: the signed excess (< 0 inside the margin), whose positive part is the clipped one
+    gap_s, signed = face_contact_residuals(pts, ["-x", "+x", "+z"], h, [0.012, 0.012, 0.012], 0.004, clip=False)
+    np.testing.assert_array_equal(gap_s, gap)
+    np.testing.assert_allclose(signed, [[-0.046, -0.026], [0.002, 0.004], [-0.011, -0.056]], atol=1e-12)
+    np.testing.assert_array_equal(np.maximum(signed, 0.0), outside)
