@@ -15,8 +15,13 @@ import numpy as np
 import pytest
 
 from allegro_tools.sim import grasp
+from allegro_tools.sim.experiment_scene import experiment_scene
+from allegro_tools.sim.perturbation import REALISTIC
 from allegro_tools.sim.physics import HandPhysics, PhysicsConfig
 from allegro_tools.sim.scene import CATALOGUE, ObjectSpec, object_from_args
+from allegro_tools.sim.simulator import SimConfig, SimHand
+from cdscms.initial import frictionless_unbalance
+from cdscms.objects import CUBOID_FACE_AXES, face_contact_residuals
 
 
 REPO = Path(__file__).resolve().parents[2]
@@ -160,3 +165,73 @@ def test_posture_validated():
     for bad in ([0.1] * 15, [0.1] * 15 + [float("nan")], "x"):
         with pytest.raises(ValueError, match="16 finite joint angles"):
             grasp.check_posture(bad)
+
+
+def _stated_penalty(phys: HandPhysics, pose, q_nom, penetration_m, x) -> np.ndarray:
+    """The residual of a stated-pose placement as the module docstring states the problem, written
+    with max(0, .) penalties and the inner force solve (cdscms.initial.frictionless_unbalance):
+    x = the grasping fingers' 12 joints and the box centre."""
+    m, d = phys.model, mujoco.MjData(phys.model)
+    fidx = [grasp.FINGER_PREFIXES.index(f) for f in grasp.GRASP_FINGERS]
+    jsel = np.concatenate([np.arange(4 * i, 4 * i + 4) for i in fidx])
+    q = np.array(q_nom, float)
+    q[jsel] = x[:12]
+    d.qpos[phys.qpos_adr] = q
+    a = phys.object_qpos_adr
+    d.qpos[a:a + 3] = x[12:15]
+    d.qpos[a + 3:a + 7] = pose.quat_wxyz
+    mujoco.mj_kinematics(m, d)
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, np.array(pose.quat_wxyz))
+    rot = rot.reshape(3, 3)
+    sites = phys.tip_site_ids[fidx]
+    tips = d.site_xpos[sites]
+    gap, outside = face_contact_residuals((tips - x[12:15]) @ rot, pose.faces, phys.obj.size_m,
+                                          float(m.site_size[sites[0], 0]) - penetration_m, grasp.STATED_FACE_MARGIN_M)
+    normals = np.array([-s * rot[:, k] for k, s in (CUBOID_FACE_AXES[f] for f in pose.faces)])
+    unbalance = frictionless_unbalance(tips, normals, x[12:15], float(max(phys.obj.size_m)))
+    tip_geoms = [int(phys.tip_geom_ids[i]) for i in fidx]
+    fromto = np.zeros(6)
+    dist = lambda g: mujoco.mj_geomDistance(m, d, g, phys.object_geom_id, 0.05, fromto)
+    others = [g for g in range(m.ngeom) if m.geom_contype[g] and g not in tip_geoms
+              and g not in (phys.object_geom_id, phys.floor_geom_id)]
+    deep = [max(0.0, -grasp.TIP_OVERLAP_M - dist(g)) for g in tip_geoms]
+    clear = [max(0.0, grasp.CLEARANCE_M - dist(g)) for g in others]
+    return np.r_[100 * gap, 100 * outside.ravel(), 10 * unbalance, 100 * np.array(deep), 100 * np.array(clear),
+                 0.05 * (x[:12] - np.asarray(q_nom)[jsel]), 0.01 * (x[12:15] - np.asarray(pose.center_m))]
+
+
+def test_a_perturbed_box_at_its_stated_pose_is_the_minimum_of_the_stated_problem():
+    """A perturbed cube (allegro-ablation --perturb's hand: size, posture) is placed fresh at the
+    file's pose. The solve states the inequalities with slacks and the normal forces as its own
+    variables (no kinks); its result must meet every constraint and be a minimum of the problem
+    as written with max(0, .) penalties and the inner force solve: no step of one coordinate
+    (1e-4 to 1e-6 rad or m) lowers that objective by more than a millionth."""
+    scene = experiment_scene("cube")
+    hand = SimHand(SimConfig(physics=PhysicsConfig(gravity_palm_m_per_s2=scene.gravity_palm_m_per_s2),
+                             object=scene.object, seed=2, grasp_posture_rad=scene.posture_rad,
+                             grasp_object_pose=scene.object_pose, perturbation=REALISTIC))
+    phys, g, pose = hand.physics, hand.placement, scene.object_pose
+    assert phys.obj.size_m != scene.object.size_m              # a perturbed cube: solved, not cached
+    # ended by its convergence test, not at the evaluation cap (the penalty form's solve of this
+    # cube did: 3000 evaluations)
+    assert g.solver_status > 0 and g.solver_evaluations < 3000
+    q_nom = np.asarray(scene.posture_rad) + hand.posture_shift_rad
+    assert grasp._verify(phys, g, pose) < grasp.MAX_RESIDUAL_M  # touching its faces, only the tips touch
+    np.testing.assert_allclose(g.object_quat_wxyz, pose.quat_wxyz)
+    fidx = [grasp.FINGER_PREFIXES.index(f) for f in grasp.GRASP_FINGERS]
+    jsel = np.concatenate([np.arange(4 * i, 4 * i + 4) for i in fidx])
+    x = np.r_[g.q_rad[jsel], g.object_pos_m]
+    r = _stated_penalty(phys, pose, q_nom, g.penetration_m, x)
+    # the constraints (penalties) met to 0.01 mm and 1e-4 of a unit force: faces' margins, capsule
+    # depth, clearance of the other links, a squeeze balanced without friction
+    n_ineq = len(r) - 3 - 15
+    assert np.abs(r[3:3 + n_ineq]).max() < 1e-3
+    cost = float(r @ r)
+    for i in range(len(x)):
+        for h in (1e-4, 1e-5, 1e-6):
+            for step in (h, -h):
+                y = x.copy()
+                y[i] += step
+                ry = _stated_penalty(phys, pose, q_nom, g.penetration_m, y)
+                assert float(ry @ ry) > cost * (1 - 1e-6), f"coordinate {i} moved by {step}: the objective falls"

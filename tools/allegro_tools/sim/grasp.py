@@ -16,7 +16,10 @@ fingertips' real collision geometry (capsules, radius 12 mm):
   (the 12 mm sphere at the tip site, which the capsule contains) presses `penetration_m` into
   the face the file names (cdscms.objects.face_contact_residuals), normal forces of at least 1
   balance without friction (cdscms.initial.frictionless_unbalance), and the capsule itself lies
-  at most TIP_OVERLAP_M inside the box.
+  at most TIP_OVERLAP_M inside the box. The normal forces and a slack for every inequality are
+  variables of the solve (bounded >= 1 and <= 0), which makes its residual smooth: minimised over
+  them, it is the max(0, .) penalties' and the inner force solve's - the same problem, without
+  the kinks along which a penalty solve crawled to its evaluation cap.
 
 Every other collision geom of the hand is kept `CLEARANCE_M` away from the object, so that only the
 fingertips touch. Small regularisation keeps the joints near a natural grasp posture and the
@@ -53,6 +56,7 @@ MAX_RESIDUAL_M = 5e-4
 # planner's own bound (cdscms.initial.synthesise_grasp tip_overlap_m 2.5 mm) plus the press
 TIP_OVERLAP_M = 0.0035
 STATED_FACE_MARGIN_M = 0.004
+_FD_STEP = float(np.finfo(float).eps) ** 0.5   # least_squares' 2-point step
 
 
 @dataclass(frozen=True)
@@ -62,6 +66,10 @@ class GraspPlacement:
     object_quat_wxyz: np.ndarray
     penetration_m: float
     max_residual_m: float
+    # how the final solve ended (least_squares' status: 0 at its evaluation cap, > 0 by its
+    # convergence tests) and its evaluations; None: from the cache
+    solver_status: int | None = None
+    solver_evaluations: int | None = None
 
 
 def check_posture(posture_rad) -> np.ndarray:
@@ -101,8 +109,8 @@ def place_object(phys: HandPhysics, penetration_m: float = 0.001,
     object near CENTRE_GUESS_M. `stated_pose` (a box): its orientation and faces are kept, its
     centre is the start value (see the module docstring); ignored for a sphere."""
     # 0.5 s natively (python -X importtime), seconds in the rig's guest; only for a new grasp
-    from cdscms.initial import frictionless_unbalance  # noqa: PLC0415 - imports scipy, see above
-    from scipy.optimize import least_squares  # noqa: PLC0415 - see above
+    from cdscms.initial import squeeze_wrench_matrix  # noqa: PLC0415 - imports scipy, see above
+    from scipy.optimize import least_squares, nnls  # noqa: PLC0415 - see above
     if phys.obj is None:
         raise ValueError("place_object: the simulation has no object")
     if not (0.0 <= penetration_m < 0.005):
@@ -144,17 +152,19 @@ def place_object(phys: HandPhysics, penetration_m: float = 0.001,
         for f, g in tip_geom.items():
             axis = d.geom_xmat[g].reshape(3, 3)[:, 2] * m.geom_size[g, 1]
             segs[f] = (d.geom_xpos[g] - axis, d.geom_xpos[g] + axis)
-        clear = []
-        for g in others:
-            dist = mujoco.mj_geomDistance(m, d, g, phys.object_geom_id, 0.05, fromto)
-            clear.append(max(0.0, CLEARANCE_M - dist) * 100.0)
-        return segs, clear
+        # how far each other geom is inside the clearance (< 0: clear)
+        excess = [CLEARANCE_M - mujoco.mj_geomDistance(m, d, g, phys.object_geom_id, 0.05, fromto) for g in others]
+        return segs, excess
+
+    def clip(excess):
+        return [max(0.0, e) * 100.0 for e in excess]
 
     target = r_tip - penetration_m
 
     def sphere_residual(radius):
         def residual(x):
-            segs, clear = pose(x, np.array([1.0, 0, 0, 0]))
+            segs, excess = pose(x, np.array([1.0, 0, 0, 0]))
+            clear = clip(excess)
             c = x[12:15]
             r, us = [], []
             for f in GRASP_FINGERS:
@@ -168,6 +178,7 @@ def place_object(phys: HandPhysics, penetration_m: float = 0.001,
     x0 = np.r_[q_nom[jsel], c0]
     lo = np.r_[rng[:, 0], c0 - 0.05]
     hi = np.r_[rng[:, 1], c0 + 0.05]
+    jac = "2-point"
     if obj.shape == "sphere":
         residual = sphere_residual(obj.size_m[0])
     elif stated_pose is not None:
@@ -182,23 +193,61 @@ def place_object(phys: HandPhysics, penetration_m: float = 0.001,
         sites = phys.tip_site_ids[fidx]
         r_sphere = float(m.site_size[sites[0], 0])
 
-        def residual(x):
-            segs, clear = pose(x, quat)
-            c = x[12:15]
+        n_out = 2 * len(GRASP_FINGERS)
+
+        def terms(x):
+            """The tip spheres, the gap of each to its face and the excess of every inequality
+            (> 0: violated): tips beyond the face margins, capsules too deep, links too near."""
+            segs, excess = pose(x, quat)
+            tips = d.site_xpos[sites].copy()
             # the planner's contact: each tip sphere (the site) penetration_m into its face
-            tips = d.site_xpos[sites]
-            gap, outside = face_contact_residuals((tips - c) @ rot, faces, obj.size_m, r_sphere - penetration_m,
-                                                  STATED_FACE_MARGIN_M)
-            unbalance = frictionless_unbalance(tips, normals_in, c, scale_m)
+            gap, outside = face_contact_residuals((tips - x[12:15]) @ rot, faces, obj.size_m, r_sphere - penetration_m,
+                                                  STATED_FACE_MARGIN_M, clip=False)
             # the capsule (which holds the sphere) no deeper than TIP_OVERLAP_M
-            deep = [max(0.0, -TIP_OVERLAP_M - mujoco.mj_geomDistance(m, d, tip_geom[f], phys.object_geom_id, 0.05,
-                                                                     fromto)) * 100.0 for f in GRASP_FINGERS]
-            return np.r_[100.0 * gap, 100.0 * outside.ravel(), 10.0 * unbalance, deep, clear,
+            deep = [-TIP_OVERLAP_M - mujoco.mj_geomDistance(m, d, tip_geom[f], phys.object_geom_id, 0.05, fromto)
+                    for f in GRASP_FINGERS]
+            return tips, gap, np.r_[outside.ravel(), deep, excess]
+
+        def residual(x):
+            c = x[12:15]
+            tips, gap, ineq = terms(x)
+            # the wrench of the normal forces x[15:18] (>= 1, bounds), minimised over them by the
+            # same solve: frictionless_unbalance's, without the kinks of an inner solve
+            unbalance = squeeze_wrench_matrix(tips, normals_in, c, scale_m) @ x[15:18]
+            # each inequality as its excess less a slack <= 0 (x[18:]): minimised over the slack,
+            # the max(0, excess) of a penalty - the same problem, smooth where an inequality is met
+            # with equality (where the penalty's kink made the solve crawl to its evaluation cap)
+            ineq = 100.0 * (ineq - x[18:])
+            return np.r_[100.0 * gap, ineq[:n_out], 10.0 * unbalance, ineq[n_out:],
                          0.05 * (x[:12] - q_nom[jsel]), w_centre * (x[12:15] - c0)]
 
+        rows_unbalance = slice(3 + n_out, 9 + n_out)
+        rows_ineq = np.r_[3:3 + n_out, 9 + n_out:9 + n_out + len(GRASP_FINGERS) + len(others)]
+
+        def jacobian(x):
+            """Forward differences (least_squares' 2-point steps) over the joints and the centre;
+            the residual is linear in the forces and the slacks, so their columns are exact."""
+            f0 = residual(x)
+            tips = d.site_xpos[sites].copy()
+            J = np.zeros((len(f0), len(x)))
+            for i in range(15):
+                h = _FD_STEP * max(1.0, abs(x[i]))
+                h = h if x[i] + h <= hi[i] else -h
+                xh = x.copy()
+                xh[i] += h
+                J[:, i] = (residual(xh) - f0) / h
+            J[rows_unbalance, 15:18] = 10.0 * squeeze_wrench_matrix(tips, normals_in, x[12:15], scale_m)
+            J[rows_ineq, 18 + np.arange(len(rows_ineq))] = -100.0
+            return J
+
         x0 = np.r_[q_nom[jsel], c0]
-        lo = np.r_[rng[:, 0], c0 - 0.05]
-        hi = np.r_[rng[:, 1], c0 + 0.05]
+        tips0, _, ineq0 = terms(x0)
+        A0 = squeeze_wrench_matrix(tips0, normals_in, c0, scale_m)
+        lam0 = 1.0 + nnls(A0, -A0.sum(axis=1))[0]      # the best forces >= 1 at the start
+        x0 = np.r_[x0, lam0, np.minimum(ineq0, 0.0)]   # the slacks: the start's residual is the penalty's
+        lo = np.r_[rng[:, 0], c0 - 0.05, np.ones(3), np.full(len(ineq0), -np.inf)]
+        hi = np.r_[rng[:, 1], c0 + 0.05, np.full(3, np.inf), np.zeros(len(ineq0))]
+        jac = jacobian
     else:
         hx, hy, hz = obj.size_m
         margin = 0.004
@@ -220,7 +269,8 @@ def place_object(phys: HandPhysics, penetration_m: float = 0.001,
 
         def residual(x):
             quat = _quat_from_rotvec(x[15:18])
-            segs, clear = pose(x, quat)
+            segs, excess = pose(x, quat)
+            clear = clip(excess)
             c = x[12:15]
             rot = np.zeros(9)
             mujoco.mju_quat2Mat(rot, quat)
@@ -244,7 +294,7 @@ def place_object(phys: HandPhysics, penetration_m: float = 0.001,
         lo = np.r_[lo, rv0 - np.pi]
         hi = np.r_[hi, rv0 + np.pi]
 
-    sol = least_squares(residual, x0, bounds=(lo, hi), xtol=1e-12, ftol=1e-12, max_nfev=3000)
+    sol = least_squares(residual, x0, jac=jac, bounds=(lo, hi), xtol=1e-12, ftol=1e-12, max_nfev=3000)
     max_res = float(np.max(np.abs(sol.fun[:3]))) / 100.0
     q = q_nom.copy()
     q[jsel] = sol.x[:12]
@@ -259,7 +309,7 @@ def place_object(phys: HandPhysics, penetration_m: float = 0.001,
         raise ValueError(f"place_object: no initial grasp for {obj.name} found (contact residual "
                          f"{max_res * 1e3:.2f} mm); the object is probably too large or too small")
     _check_only_tips_touch(phys, q, pos, quat)
-    return GraspPlacement(q, pos, quat, penetration_m, max_res)
+    return GraspPlacement(q, pos, quat, penetration_m, max_res, int(sol.status), int(sol.nfev))
 
 
 def _check_only_tips_touch(phys: HandPhysics, q, pos, quat) -> None:
