@@ -49,7 +49,7 @@ def test_six_experiments_load_and_hold():
      "initial.faces: expected 3 of"),
     (lambda s: s.replace('axis = "Y"', 'axis = "W"'), "target.rotate.axis"),
     (lambda s: s.replace("radius_m = 0.039", "radius_m = -1"), "object.radius_m: must be > 0"),
-    (lambda s: s.replace("q_rad = [0.2", "q_rad = [3.2"), "outside the joint limits"),
+    (lambda s: re.sub(r"^q_rad = \[[-\d.]+", "q_rad = [3.2", s, count=1, flags=re.M), "outside the joint limits"),
     (lambda s: s + "\n[[broken", "not valid TOML"),
     # unknown keys in every table are refused, a missing key is reported as missing
     (lambda s: s.replace("mass_kg = 0.15", "mass = 0.18"), "[object (sphere)]: unknown keys ['mass']"),
