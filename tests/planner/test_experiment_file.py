@@ -1,6 +1,7 @@
 """experiment_file.py: the rig's view of a planner experiment file, and its errors."""
 import pytest
 
+from cdscms.experiment import load_experiment
 from cdscms.experiment_file import ALL_EXPERIMENTS, EXPERIMENTS_DIR, experiment_setup
 
 
@@ -9,7 +10,7 @@ def test_experiment_setup_of_the_builtin_apple():
     assert exp.path == EXPERIMENTS_DIR / "apple1.toml" and exp.name == "apple1"
     assert exp.object_name == "apple"
     assert exp.gravity_palm_m_per_s2 == (0.0, 0.0, -9.81)          # the paper's vertical mount
-    assert len(exp.grasp_posture_rad) == 16 and exp.grasp_posture_rad[12] == pytest.approx(1.362068)
+    assert exp.grasp_posture_rad == tuple(load_experiment("apple1").q0)        # the file's [initial] q_rad
 
 
 def test_experiment_setup_errors(tmp_path):

@@ -109,9 +109,10 @@ def test_own_planned_poses_stay_out_of_the_object(name, tmp_path, mujoco_hand_sc
 
 @pytest.mark.slow
 def test_unconstrained_steps_do_enter_the_object(mujoco_hand_scene):
-    """The measurement can fail: the same steps without the clearance constraints and check (apple2)
-    put the index's links far into the apple."""
-    e = load_experiment("apple2")
+    """The measurement can fail: the same steps without the clearance constraints and check (apple1)
+    put a link far into the apple (the thumb's distal link 11 mm; apple2's earlier posture put the
+    index's in too)."""
+    e = load_experiment("apple1")
     run = e.run(dataclasses.replace(e.config, clearance=False))
     worst = max(_deepest_beyond_initial(e, run, mujoco_hand_scene(e.obj)))
     assert worst[0] > 5e-3, worst

@@ -20,7 +20,7 @@ from allegro_tools.sim.perturbation import REALISTIC
 from allegro_tools.sim.physics import HandPhysics, PhysicsConfig
 from allegro_tools.sim.scene import CATALOGUE, ObjectSpec, object_from_args
 from allegro_tools.sim.simulator import SimConfig, SimHand
-from cdscms.initial import frictionless_unbalance
+from cdscms.initial import TIP_OVERLAP_M, frictionless_unbalance
 from cdscms.objects import CUBOID_FACE_AXES, face_contact_residuals
 
 
@@ -195,7 +195,7 @@ def _stated_penalty(phys: HandPhysics, pose, q_nom, penetration_m, x) -> np.ndar
     dist = lambda g: mujoco.mj_geomDistance(m, d, g, phys.object_geom_id, 0.05, fromto)
     others = [g for g in range(m.ngeom) if m.geom_contype[g] and g not in tip_geoms
               and g not in (phys.object_geom_id, phys.floor_geom_id)]
-    deep = [max(0.0, -grasp.TIP_OVERLAP_M - dist(g)) for g in tip_geoms]
+    deep = [max(0.0, -(TIP_OVERLAP_M + penetration_m) - dist(g)) for g in tip_geoms]
     clear = [max(0.0, grasp.CLEARANCE_M - dist(g)) for g in others]
     return np.r_[100 * gap, 100 * outside.ravel(), 10 * unbalance, 100 * np.array(deep), 100 * np.array(clear),
                  0.05 * (x[:12] - np.asarray(q_nom)[jsel]), 0.01 * (x[12:15] - np.asarray(pose.center_m))]
