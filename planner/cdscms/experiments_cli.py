@@ -13,7 +13,7 @@ from tqdm import tqdm
 from . import tables
 from ._validate import GraspInputError
 from .experiment import builtin_experiments, load_experiment, table_row
-from .experiment_new import NewExperiment, SynthesisError, new_experiment
+from .experiment_new import BOX_RPY_RAD, NewExperiment, SynthesisError, new_experiment
 from .figures import plot_run
 
 RUN_HELP = """\
@@ -196,23 +196,27 @@ initial grasp holds the object. Nothing is written otherwise.
   object    --shape sphere --radius-m R | --shape cuboid --half-extents-m HX,HY,HZ; --mass-kg M
             (cuboid: --faces=F1,F2,... names the face each finger touches, in the cuboid's
             axes, e.g. --faces=-x,+x,+x - with "=", as the value starts with "-"; default the
-            thumb on -x, the others on +x: gripped across the x extent; --rpy-rad R,P,Y its
-            orientation in the palm frame, default 0,-0.785398,0: the crackers pack's, turned
-            45 deg about the palm's y; the file states both, and the simulated hand grips the
-            box so)
+            thumb on -x, the others on +x: gripped across the x extent; --rpy-rad=R,P,Y its
+            orientation in the palm frame, default {box_rpy}: the crackers pack's, turned
+            45 deg about the palm's y, which suits a thin pack gripped across its thin side (a
+            60 mm cube finds no clear grip so); the file states both, and the simulated hand
+            grips the box so)
   posture   --posture NAME (a pre-shape of the built-in files: extended, middle, folded) or
             --q-rad Q1,...,Q16 (joint angles, index middle ring thumb, 4 each)
   fingers   --fingers thumb,index,middle (the default)
   target    --rotate AXIS:DEG (Kt_d = R Kt0 R^T of the initial Kt, AXIS one of X, Y, Z) or
             --kt-diag-n-per-m K1,K2,K3 (Kt_d = diag); in --frame paper (default; the palm axes)
 
-Example:
+Examples:
   cdscms experiment new plum.toml --shape sphere --radius-m 0.03 --mass-kg 0.1 \\
       --posture folded --rotate Y:-30
   cdscms run plum.toml
+  cdscms experiment new pack.toml --shape cuboid --half-extents-m 0.015,0.05,0.03 \\
+      --mass-kg 0.08 --posture middle --kt-diag-n-per-m 2000,200,100
 
 Exit codes: 0 written, 2 bad arguments (the message names the one) or OUT exists (--force
-overwrites), 1 no touching posture near the start, or a grasp the hand would not hold."""
+overwrites), 1 no touching posture near the start, or a grasp the hand would not hold.""".format(
+    box_rpy=",".join(f"{v:g}" for v in BOX_RPY_RAD))
 
 
 def _floats(text, what):
@@ -295,7 +299,8 @@ def _add_experiment_new(sub) -> None:
     p.add_argument("--frame", default="paper", help="the target's frame: paper (default), palm, syngrasp-example")
     p.add_argument("--faces", metavar="F1,F2,...", help="cuboid: the face each finger touches (+x, -x, +y, ...)")
     p.add_argument("--rpy-rad", metavar="R,P,Y", help="cuboid: its orientation in the palm frame (roll, pitch, "
-                                                      "yaw; default 0,-0.785398,0, the crackers pack's)")
+                                                      "yaw; with '=' when it starts with '-'; default "
+                                                      + ",".join(f"{v:g}" for v in BOX_RPY_RAD) + ", the crackers pack's)")
     p.add_argument("--center-m", metavar="X,Y,Z", help="where the object centre starts (default: among the "
                                                        "fingertips of the posture)")
     p.add_argument("--gravity-palm-m-s2", metavar="GX,GY,GZ",

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from .kinematics import forward_kinematics
-from .link_geometry import BOX, allegro_link_geometry
+from .link_geometry import BOX, builtin_link_geometry
 from .objects import Cuboid, Sphere
 
 AXIS_COLOURS = ("red", "blue", "black")          # the paper's: main, secondary, third axis
@@ -49,9 +49,9 @@ def _draw_hand(ax, hand, q, colour, label, palm=None):
 
 
 def _palm_box(hand):
-    if hand.name != "allegro_v4_right":
+    g = builtin_link_geometry(hand)
+    if g is None:
         return None
-    g = allegro_link_geometry()
     i = next((i for i in range(g.n) if g.finger[i] == -1 and g.kind[i] == BOX), None)
     return None if i is None else (g.local[i], g.size[i])
 

@@ -254,8 +254,6 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
     sol = least_squares(res, z0, bounds=(lo, hi), xtol=1e-12, ftol=1e-12, gtol=1e-12)
     q, o = unpack(sol.x)
     gap = _penetration(hand, contacts, o, q)
-    if np.abs(gap).max() > _TOL_M:
-        raise GraspInputError(f"synthesise_grasp: no touching posture near q_shape (gaps {np.round(gap * 1e3, 2)} mm)")
     unmet = []
     names = [hand.finger_names[f] for f in contacts.finger]
     v = violations(q, o)
@@ -281,7 +279,13 @@ def synthesise_grasp(hand: Hand, contacts: ContactSet, obj, q_shape, *, free_cen
         room = np.minimum(q[idx] - hand.lower_rad[idx], hand.upper_rad[idx] - q[idx])
         unmet += [f"joint {hand.joint_names[j]} {r:.3f} rad from its stop (wants {stop_margin_rad:g} rad)"
                   for j, r, x in zip(idx, room, v["stop"]) if x > _TOL_RAD]
+    if np.abs(gap).max() > _TOL_M:
+        # the solve weighs touching against the rest: where they cannot all hold it ends between,
+        # its tips a little off the surface - name what pulled them off too
+        also = f"; where it ended, also unmet: {'; '.join(unmet)}" if unmet else ""
+        raise GraspInputError(f"synthesise_grasp: no touching posture near the start posture (tip gaps "
+                              f"{np.round(gap * 1e3, 2)} mm, wants 0 within {_TOL_M * 1e3:g}){also}")
     if unmet:
-        raise GraspInputError("synthesise_grasp: the touching posture near q_shape does not meet its constraints: "
-                              + "; ".join(unmet))
+        raise GraspInputError("synthesise_grasp: the touching posture near the start posture does not meet its "
+                              "constraints: " + "; ".join(unmet))
     return q, array("center", o.center, (3,))

@@ -5,7 +5,8 @@ from cdscms._validate import GraspInputError
 from cdscms.allegro import allegro_v4_right
 from cdscms.contacts import fingertip_contacts
 from cdscms.experiment import load_experiment
-from cdscms.initial import close_fingers, frictionless_unbalance, initial_errors, squeeze_wrench_matrix, synthesise_grasp
+from cdscms.initial import (TIP_OVERLAP_M, close_fingers, frictionless_unbalance, initial_errors, squeeze_wrench_matrix,
+                            synthesise_grasp)
 from cdscms.kinematics import contact_points, forward_kinematics
 from cdscms.link_geometry import allegro_link_geometry
 from cdscms.objects import Cuboid, Sphere
@@ -170,11 +171,13 @@ def test_a_posture_the_hands_links_can_take(setup):
 
 @pytest.mark.parametrize("name", ["apple1", "apple2", "apple3", "cube", "orange", "crackers"])
 def test_the_files_postures_are_ones_the_hand_takes(setup, name):
-    """Every built-in file's posture is fitted with the hand's links (experiment_fit): at the file's
-    object pose no other link within 2 mm of the object (allegro-sim keeps its other geoms 2 mm
-    away), no tip geom deeper than its bound, and the grasp balanced without friction (allegro-sim's
-    grasp is). apple1/apple2's earlier posture had the index's distal link 4.4 mm in the apple."""
+    """Every built-in file's posture is fitted with the hand's links (experiment_fit), to the fit's
+    own bounds and tolerances: at the file's object pose every other link 3 mm from the object, no
+    contacting tip geom deeper than TIP_OVERLAP_M, no two links into each other, and the grasp
+    balanced without friction (allegro-sim's grasp is). apple1/apple2's earlier posture had the
+    index's distal link 4.4 mm in the apple."""
     h, cs = setup
     exp = load_experiment(name)
-    clear, overlap, left = _clearances(h, cs, exp.obj, exp.q0)
-    assert clear > 0.002 and overlap < 0.003 and left < 0.01, (clear, overlap, left)
+    clear, tip_depth, overlap, left = posture_clearances(h, cs, exp.obj, exp.q0)
+    assert (clear > 0.003 - 1e-4 and tip_depth < TIP_OVERLAP_M + 1e-4 and overlap < 1e-4
+            and left < 1e-3), (clear, tip_depth, overlap, left)

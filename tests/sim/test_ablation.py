@@ -136,6 +136,7 @@ def test_run_once_is_reproducible():
     (["--final-hold-cycles", "-5"], "argument --final-hold-cycles: must be >= 0, got -5"),
     (["--noslip-iterations", "1001"], "argument --noslip-iterations: must be in 0..1000, got 1001"),
     (["--workers", "0"], "argument --workers: must be >= 1, got 0"),
+    (["--first-seed", "-1"], "argument --first-seed: must be >= 0, got -1"),
     (["--workers", "2", "--serial"], "--workers is for the LocalCluster"),
     (["--scheduler", "tcp://127.0.0.1:1", "--serial"], "exclude each other"),
     (["--from-csv", "/nonexistent/runs.csv"], "not a run file"),
@@ -153,10 +154,11 @@ def test_bad_options_exit_2_naming_the_option(argv, message, capsys):
 @pytest.mark.parametrize("kw, message", [
     ({"noslip_iterations": -1}, "noslip_iterations must be an integer in 0..1000, got -1"),
     ({"final_hold_cycles": -1}, "final_hold_cycles must be an integer >= 0, got -1"),
+    ({"seed": -1}, "seed must be an integer >= 0, got -1"),
 ])
 def test_run_once_refuses_a_bad_option_instead_of_recording_a_run_that_could_not_start(kw, message):
     with pytest.raises(ValueError, match=message):
-        run_once("apple1", "full", 0, iterations=1, **kw)
+        run_once("apple1", "full", **{"seed": 0, **kw}, iterations=1)
 
 
 def _apple_file(tmp_path, old: str, new: str):

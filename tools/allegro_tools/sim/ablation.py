@@ -117,6 +117,8 @@ def run_once(case: str, method: str, seed: int, iterations: int | None = None,
     PhysicsConfig(noslip_iterations=noslip_iterations)
     if not (isinstance(final_hold_cycles, int) and final_hold_cycles >= 0):
         raise ValueError(f"final_hold_cycles must be an integer >= 0, got {final_hold_cycles!r}")
+    if not (isinstance(seed, int) and seed >= 0):
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
     exp = load_experiment(case)
     scene = experiment_scene(exp.path)
     opt_cfg = dataclasses.replace(exp.config, seed=seed, **METHOD_CONFIG[method])
@@ -316,7 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="default: full ablation")
     a.add_argument("--iterations", type=_int_in(0), default=None, metavar="K",
                    help="optimisation iterations per run (default: the experiment's, 25)")
-    a.add_argument("--first-seed", type=int, default=0, metavar="S", help="seed of the first repetition (default 0)")
+    a.add_argument("--first-seed", type=_int_in(0), default=0, metavar="S", help="seed of the first repetition (default 0)")
     a.add_argument("--final-hold-cycles", type=_int_in(0), default=333, metavar="N",
                    help="how long the last step's pose is held before the run is read, in 3 ms cycles (default 333, "
                         "1 s); the change of the object's slip over it is each run's final_hold_slip_mm, how far it "
